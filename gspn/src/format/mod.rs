@@ -1,0 +1,107 @@
+//! Reading and writing nets: native TOML, GreatSPN PNPRO, PIPE-style PNML,
+//! and Graphviz DOT (write only).
+//!
+//! The reader is chosen by file extension: `.toml`, `.pnpro`/`.PNPRO`,
+//! `.pnml`. Every reader ends in [`crate::model::Net::validate`].
+
+pub mod toml_net;
+
+use std::path::Path;
+
+use thiserror::Error;
+
+use crate::model::Net;
+
+/// A file that could not be read as a net. The message names the file and,
+/// where known, the line and the element.
+#[derive(Debug, Error, PartialEq)]
+#[error("{path}: {message}")]
+pub struct FormatError {
+    /// The file.
+    pub path: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl FormatError {
+    /// An error in `path`.
+    pub fn at(path: &str, message: impl Into<String>) -> Self {
+        Self {
+            path: path.to_string(),
+            message: message.into(),
+        }
+    }
+}
+
+/// The formats we read and write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// Native TOML.
+    Toml,
+    /// GreatSPN project file.
+    Pnpro,
+    /// PIPE-style PNML.
+    Pnml,
+    /// Graphviz DOT (write only).
+    Dot,
+}
+
+impl Format {
+    /// The format a path's extension names.
+    pub fn from_path(path: &Path) -> Option<Self> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        Self::from_name(&ext)
+    }
+
+    /// The format called `name` (`toml`, `pnpro`, `pnml`, `dot`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Some(match name.to_ascii_lowercase().as_str() {
+            "toml" => Format::Toml,
+            "pnpro" => Format::Pnpro,
+            "pnml" | "xml" => Format::Pnml,
+            "dot" | "gv" => Format::Dot,
+            _ => return None,
+        })
+    }
+}
+
+/// Integer parameters given on the command line (`--const N=3`).
+pub type Constants = Vec<(String, f64)>;
+
+/// Parses `text` in `format`; `path` is for messages only.
+pub fn parse(
+    text: &str,
+    format: Format,
+    path: &str,
+    consts: &Constants,
+) -> Result<Net, FormatError> {
+    let _ = consts;
+    match format {
+        Format::Toml => toml_net::read(text, path),
+        Format::Pnpro | Format::Pnml => {
+            Err(FormatError::at(path, "this format is not readable yet"))
+        }
+        Format::Dot => Err(FormatError::at(
+            path,
+            "DOT is an output format; it cannot be read",
+        )),
+    }
+}
+
+/// Reads a net from a file, choosing the reader by extension.
+pub fn read_file(path: &Path, consts: &Constants) -> Result<Net, FormatError> {
+    let shown = path.display().to_string();
+    let format = Format::from_path(path).ok_or_else(|| {
+        FormatError::at(&shown, "unknown extension; expected .toml, .pnpro or .pnml")
+    })?;
+    let text = std::fs::read_to_string(path).map_err(|e| FormatError::at(&shown, e.to_string()))?;
+    parse(&text, format, &shown, consts)
+}
+
+/// Writes a net in `format`.
+pub fn write(net: &Net, format: Format) -> String {
+    match format {
+        Format::Toml => toml_net::write(net),
+        _ => String::new(),
+    }
+}

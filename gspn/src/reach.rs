@@ -1,0 +1,675 @@
+//! Reachability graph: breadth-first exploration with packed markings.
+//!
+//! A marking is stored as a few `u64` words. Each place gets a bit field just
+//! wide enough for the tokens seen so far; when a successor would overflow a
+//! field, that field is widened and the whole store re-encoded. Kanban N=5
+//! (16 places, at most 5 tokens each) fits one word per marking.
+//!
+//! Successors are computed on the packed form: firing a transition adds and
+//! subtracts a precomputed per-word delta, so the hot loop never re-encodes a
+//! marking. States are numbered in discovery order, which is the BFS queue
+//! itself; the hash table holds only state numbers and compares keys in the
+//! store.
+
+use thiserror::Error;
+
+use crate::model::{Net, Servers, Timing};
+
+/// Why exploration stopped.
+#[derive(Debug, Error, PartialEq)]
+pub enum ReachError {
+    /// More markings than `--max-states` allows, for example on an unbounded net.
+    #[error("the state space exceeds --max-states {limit} (the net may be unbounded); last marking explored: {marking}")]
+    TooManyStates {
+        /// The limit.
+        limit: usize,
+        /// A marking near the frontier, for diagnosis.
+        marking: String,
+    },
+    /// A place would hold more tokens than the encoding allows (2^31).
+    #[error("place `{0}` would exceed 2^31 tokens: the net is unbounded")]
+    Unbounded(String),
+}
+
+/// Options for [`explore`].
+#[derive(Debug, Clone, Copy)]
+pub struct ExploreOptions {
+    /// Stop with [`ReachError::TooManyStates`] beyond this many markings.
+    pub max_states: usize,
+}
+
+impl Default for ExploreOptions {
+    fn default() -> Self {
+        Self {
+            max_states: 50_000_000,
+        }
+    }
+}
+
+/// Where each place's bit field lives.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    word: Vec<u32>,
+    shift: Vec<u32>,
+    width: Vec<u32>,
+    words: usize,
+}
+
+impl Layout {
+    fn new(widths: Vec<u32>) -> Self {
+        let mut word = Vec::with_capacity(widths.len());
+        let mut shift = Vec::with_capacity(widths.len());
+        let (mut w, mut s) = (0u32, 0u32);
+        for &b in &widths {
+            if s + b > 64 {
+                w += 1;
+                s = 0;
+            }
+            word.push(w);
+            shift.push(s);
+            s += b;
+        }
+        let words = if widths.is_empty() { 1 } else { w as usize + 1 };
+        Self {
+            word,
+            shift,
+            width: widths,
+            words,
+        }
+    }
+
+    /// Words per marking.
+    pub fn words(&self) -> usize {
+        self.words
+    }
+
+    fn max(&self, p: usize) -> u32 {
+        if self.width[p] >= 32 {
+            u32::MAX
+        } else {
+            (1u32 << self.width[p]) - 1
+        }
+    }
+
+    fn encode(&self, m: &[u32], out: &mut [u64]) {
+        out.iter_mut().for_each(|w| *w = 0);
+        for (p, &v) in m.iter().enumerate() {
+            out[self.word[p] as usize] |= u64::from(v) << self.shift[p];
+        }
+    }
+
+    fn decode(&self, key: &[u64], m: &mut [u32]) {
+        for (p, v) in m.iter_mut().enumerate() {
+            let mask = (1u64 << self.width[p]) - 1;
+            *v = ((key[self.word[p] as usize] >> self.shift[p]) & mask) as u32;
+        }
+    }
+}
+
+/// Packed markings, one after another.
+#[derive(Debug, Clone)]
+pub struct MarkingStore {
+    layout: Layout,
+    places: usize,
+    words: Vec<u64>,
+}
+
+impl MarkingStore {
+    fn new(layout: Layout, places: usize) -> Self {
+        Self {
+            layout,
+            places,
+            words: Vec::new(),
+        }
+    }
+
+    /// Number of markings stored.
+    pub fn len(&self) -> usize {
+        self.words.len() / self.layout.words
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.words.is_empty()
+    }
+
+    /// Number of places per marking.
+    pub fn places(&self) -> usize {
+        self.places
+    }
+
+    fn key(&self, i: usize) -> &[u64] {
+        let w = self.layout.words;
+        &self.words[i * w..(i + 1) * w]
+    }
+
+    /// Writes marking `i` into `m` (one entry per place).
+    pub fn decode_into(&self, i: usize, m: &mut [u32]) {
+        self.layout.decode(self.key(i), m);
+    }
+
+    /// Marking `i` as a token vector.
+    pub fn get(&self, i: usize) -> Vec<u32> {
+        let mut m = vec![0; self.places];
+        self.decode_into(i, &mut m);
+        m
+    }
+
+    /// Bytes used by the packed markings.
+    pub fn bytes(&self) -> usize {
+        self.words.len() * 8
+    }
+
+    /// A store holding only the markings `keep`, in that order.
+    pub fn select(&self, keep: impl Iterator<Item = usize>) -> Self {
+        let mut out = Self::new(self.layout.clone(), self.places);
+        for i in keep {
+            out.words.extend_from_slice(self.key(i));
+        }
+        out.words.shrink_to_fit();
+        out
+    }
+}
+
+#[inline]
+fn hash_key(key: &[u64]) -> u64 {
+    let mut h = 0x9E37_79B9_7F4A_7C15u64;
+    for &w in key {
+        h = (h ^ w).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h ^= h >> 31;
+    }
+    h.wrapping_mul(0x94D0_49BB_1331_11EB) ^ (h >> 29)
+}
+
+/// Open-addressing set of state numbers, keyed by the packed marking.
+struct StateTable {
+    slots: Vec<u32>,
+    mask: usize,
+}
+
+const EMPTY: u32 = u32::MAX;
+
+impl StateTable {
+    fn with_capacity(n: usize) -> Self {
+        let cap = (n * 2).next_power_of_two().max(1024);
+        Self {
+            slots: vec![EMPTY; cap],
+            mask: cap - 1,
+        }
+    }
+
+    /// Finds `key` or inserts it as state `next`. Returns `(id, inserted)`.
+    #[inline]
+    fn find_or_insert(&mut self, store: &mut MarkingStore, key: &[u64]) -> (u32, bool) {
+        let w = store.layout.words;
+        let mut i = hash_key(key) as usize & self.mask;
+        loop {
+            let s = self.slots[i];
+            if s == EMPTY {
+                let id = store.len() as u32;
+                self.slots[i] = id;
+                store.words.extend_from_slice(key);
+                return (id, true);
+            }
+            let off = s as usize * w;
+            if &store.words[off..off + w] == key {
+                return (s, false);
+            }
+            i = (i + 1) & self.mask;
+        }
+    }
+
+    fn grow_if_needed(&mut self, store: &MarkingStore) {
+        if store.len() * 2 > self.slots.len() {
+            self.rebuild(store, self.slots.len() * 2);
+        }
+    }
+
+    fn rebuild(&mut self, store: &MarkingStore, cap: usize) {
+        self.slots = vec![EMPTY; cap];
+        self.mask = cap - 1;
+        for id in 0..store.len() {
+            let mut i = hash_key(store.key(id)) as usize & self.mask;
+            while self.slots[i] != EMPTY {
+                i = (i + 1) & self.mask;
+            }
+            self.slots[i] = id as u32;
+        }
+    }
+}
+
+/// An edge of the reachability graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Edge {
+    /// Target state.
+    pub target: u32,
+    /// Transition that fires.
+    pub transition: u32,
+}
+
+/// The explored reachability graph, tangible and vanishing markings together.
+#[derive(Debug, Clone)]
+pub struct ReachabilityGraph {
+    /// Every reachable marking; state 0 is the initial marking.
+    pub store: MarkingStore,
+    /// `vanishing[i]` is true when an immediate transition is enabled in state `i`.
+    pub vanishing: Vec<bool>,
+    /// Edges of state `i` are `edges[edge_start[i]..edge_start[i + 1]]`.
+    pub edge_start: Vec<usize>,
+    /// All edges.
+    pub edges: Vec<Edge>,
+}
+
+impl ReachabilityGraph {
+    /// Number of markings.
+    pub fn len(&self) -> usize {
+        self.vanishing.len()
+    }
+
+    /// True when there are no markings (never, after [`explore`]).
+    pub fn is_empty(&self) -> bool {
+        self.vanishing.is_empty()
+    }
+
+    /// Edges leaving state `i`.
+    pub fn out(&self, i: usize) -> &[Edge] {
+        &self.edges[self.edge_start[i]..self.edge_start[i + 1]]
+    }
+
+    /// States with no enabled transition.
+    pub fn dead(&self) -> Vec<u32> {
+        (0..self.len())
+            .filter(|&i| self.out(i).is_empty())
+            .map(|i| i as u32)
+            .collect()
+    }
+
+    /// Number of vanishing markings.
+    pub fn vanishing_count(&self) -> usize {
+        self.vanishing.iter().filter(|v| **v).count()
+    }
+}
+
+/// A transition compiled for the exploration loop.
+#[derive(Debug, Clone)]
+struct Compiled {
+    index: u32,
+    inputs: Vec<(usize, u32)>,
+    inhibitors: Vec<(usize, u32)>,
+    /// Places whose count rises: `(place, rise)`.
+    rises: Vec<(usize, u32)>,
+    add: Vec<u64>,
+    sub: Vec<u64>,
+}
+
+/// The firing rule shared by exploration, the CTMC builder and the token game.
+#[derive(Debug, Clone)]
+pub struct FiringRule {
+    /// Compiled transitions, indexed like [`Net::transitions`].
+    compiled: Vec<Compiled>,
+    /// Immediate transitions grouped by priority, highest first.
+    immediate_groups: Vec<Vec<u32>>,
+    timed: Vec<u32>,
+    capacity: Vec<u32>,
+}
+
+impl FiringRule {
+    /// Compiles the net's transitions.
+    pub fn new(net: &Net) -> Self {
+        let places = net.places.len();
+        let mut groups: Vec<(u32, Vec<u32>)> = Vec::new();
+        let mut timed = Vec::new();
+        let mut compiled = Vec::new();
+        for (i, t) in net.transitions.iter().enumerate() {
+            let change = net_change(net, i, places);
+            let mut inputs: Vec<(usize, u32)> = Vec::new();
+            for a in &t.inputs {
+                match inputs.iter_mut().find(|(p, _)| *p == a.place) {
+                    Some(e) => e.1 += a.multiplicity,
+                    None => inputs.push((a.place, a.multiplicity)),
+                }
+            }
+            compiled.push(Compiled {
+                index: i as u32,
+                inputs,
+                inhibitors: t
+                    .inhibitors
+                    .iter()
+                    .map(|a| (a.place, a.multiplicity))
+                    .collect(),
+                rises: change
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, d)| **d > 0)
+                    .map(|(p, d)| (p, *d as u32))
+                    .collect(),
+                add: Vec::new(),
+                sub: Vec::new(),
+            });
+            match t.timing {
+                Timing::Immediate { priority, .. } => {
+                    match groups.iter_mut().find(|(p, _)| *p == priority) {
+                        Some(g) => g.1.push(i as u32),
+                        None => groups.push((priority, vec![i as u32])),
+                    }
+                }
+                Timing::Timed { .. } => timed.push(i as u32),
+            }
+        }
+        groups.sort_by_key(|g| std::cmp::Reverse(g.0));
+        Self {
+            compiled,
+            immediate_groups: groups.into_iter().map(|(_, g)| g).collect(),
+            timed,
+            capacity: net
+                .places
+                .iter()
+                .map(|p| p.capacity.unwrap_or(u32::MAX))
+                .collect(),
+        }
+    }
+
+    fn pack_deltas(&mut self, net: &Net, layout: &Layout) {
+        for c in &mut self.compiled {
+            let change = net_change(net, c.index as usize, net.places.len());
+            c.add = vec![0; layout.words];
+            c.sub = vec![0; layout.words];
+            for (p, d) in change.iter().enumerate() {
+                let w = layout.word[p] as usize;
+                if *d > 0 {
+                    c.add[w] += (*d as u64) << layout.shift[p];
+                } else if *d < 0 {
+                    c.sub[w] += ((-*d) as u64) << layout.shift[p];
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn enabled(&self, t: u32, m: &[u32]) -> bool {
+        let c = &self.compiled[t as usize];
+        c.inputs.iter().all(|&(p, k)| m[p] >= k)
+            && c.inhibitors.iter().all(|&(p, k)| m[p] < k)
+            && c.rises
+                .iter()
+                .all(|&(p, d)| m[p] <= self.capacity[p].saturating_sub(d))
+    }
+
+    /// The transitions that may fire in `m`, and whether `m` is vanishing.
+    /// In a vanishing marking these are the enabled immediates of the highest
+    /// enabled priority; otherwise the enabled timed transitions.
+    pub fn firable(&self, m: &[u32], out: &mut Vec<u32>) -> bool {
+        out.clear();
+        for g in &self.immediate_groups {
+            out.extend(g.iter().copied().filter(|&t| self.enabled(t, m)));
+            if !out.is_empty() {
+                return true;
+            }
+        }
+        out.extend(self.timed.iter().copied().filter(|&t| self.enabled(t, m)));
+        false
+    }
+
+    /// Fires `t` in the unpacked marking `m`.
+    pub fn fire(&self, net: &Net, t: u32, m: &mut [u32]) {
+        let tr = &net.transitions[t as usize];
+        for a in &tr.inputs {
+            m[a.place] -= a.multiplicity;
+        }
+        for a in &tr.outputs {
+            m[a.place] += a.multiplicity;
+        }
+    }
+}
+
+fn net_change(net: &Net, t: usize, places: usize) -> Vec<i64> {
+    let tr = &net.transitions[t];
+    let mut change = vec![0i64; places];
+    for a in &tr.inputs {
+        change[a.place] -= i64::from(a.multiplicity);
+    }
+    for a in &tr.outputs {
+        change[a.place] += i64::from(a.multiplicity);
+    }
+    change
+}
+
+/// Enabling degree of transition `t` in `m`: how many times it could fire at once.
+pub fn enabling_degree(net: &Net, t: usize, m: &[u32]) -> u32 {
+    let tr = &net.transitions[t];
+    let mut need: Vec<(usize, u32)> = Vec::new();
+    for a in &tr.inputs {
+        match need.iter_mut().find(|(p, _)| *p == a.place) {
+            Some(e) => e.1 += a.multiplicity,
+            None => need.push((a.place, a.multiplicity)),
+        }
+    }
+    need.iter().map(|&(p, k)| m[p] / k).min().unwrap_or(1)
+}
+
+/// Rate of timed transition `t` in marking `m` (where it is enabled), or the
+/// weight of an immediate one.
+pub fn firing_value(net: &Net, t: usize, m: &[u32]) -> f64 {
+    match net.transitions[t].timing {
+        Timing::Timed { rate, servers } => match servers {
+            Servers::Single => rate,
+            Servers::K(k) => rate * f64::from(enabling_degree(net, t, m).min(k)),
+            Servers::Infinite => rate * f64::from(enabling_degree(net, t, m)),
+        },
+        Timing::Immediate { weight, .. } => weight,
+    }
+}
+
+/// Formats a marking as `{p: n, ...}` listing the marked places.
+pub fn format_marking(net: &Net, m: &[u32]) -> String {
+    let parts: Vec<String> = m
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| **v > 0)
+        .map(|(p, v)| {
+            if *v == 1 {
+                net.places[p].name.clone()
+            } else {
+                format!("{}={v}", net.places[p].name)
+            }
+        })
+        .collect();
+    format!("{{{}}}", parts.join(", "))
+}
+
+fn bits_for(v: u32) -> u32 {
+    32 - v.leading_zeros()
+}
+
+/// Explores every reachable marking breadth first.
+pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, ReachError> {
+    let places = net.places.len();
+    let init = net.initial_marking();
+    let widths: Vec<u32> = net
+        .places
+        .iter()
+        .map(|p| {
+            let hint = p.capacity.unwrap_or(p.initial.max(1));
+            bits_for(hint.min(1 << 20)).max(1)
+        })
+        .collect();
+    let mut layout = Layout::new(widths);
+    let mut rule = FiringRule::new(net);
+    rule.pack_deltas(net, &layout);
+    let mut store = MarkingStore::new(layout.clone(), places);
+    let mut table = StateTable::with_capacity(1 << 12);
+    let mut key = vec![0u64; layout.words];
+    layout.encode(&init, &mut key);
+    table.find_or_insert(&mut store, &key);
+    drop(key);
+
+    let mut vanishing = Vec::new();
+    let mut edge_start = vec![0usize];
+    let mut edges: Vec<Edge> = Vec::new();
+    let mut m = vec![0u32; places];
+    let mut succ = vec![0u64; layout.words];
+    let mut firable = Vec::new();
+    let mut s = 0usize;
+    'states: while s < store.len() {
+        store.decode_into(s, &mut m);
+        let is_vanishing = rule.firable(&m, &mut firable);
+        let w = layout.words;
+        for &t in &firable {
+            let c = &rule.compiled[t as usize];
+            // A successor that overflows a bit field forces a wider layout.
+            if let Some(&(p, d)) = c.rises.iter().find(|&&(p, d)| m[p] + d > layout.max(p)) {
+                let needed = m[p].checked_add(d).filter(|v| *v < (1 << 31));
+                let Some(needed) = needed else {
+                    return Err(ReachError::Unbounded(net.places[p].name.clone()));
+                };
+                let mut widths = layout.width.clone();
+                widths[p] = (bits_for(needed) + 1).max(widths[p] * 2).min(31);
+                let new_layout = Layout::new(widths);
+                let mut new_store = MarkingStore::new(new_layout.clone(), places);
+                let mut tmp = vec![0u32; places];
+                let mut k = vec![0u64; new_layout.words];
+                for i in 0..store.len() {
+                    store.decode_into(i, &mut tmp);
+                    new_layout.encode(&tmp, &mut k);
+                    new_store.words.extend_from_slice(&k);
+                }
+                store = new_store;
+                layout = new_layout;
+                rule.pack_deltas(net, &layout);
+                table.rebuild(&store, table.slots.len());
+                succ = vec![0u64; layout.words];
+                edges.truncate(edge_start[s]);
+                continue 'states;
+            }
+            let cur = store.key(s);
+            for i in 0..w {
+                succ[i] = cur[i].wrapping_sub(c.sub[i]).wrapping_add(c.add[i]);
+            }
+            if store.len() >= opts.max_states {
+                let (_, inserted) = probe(&table, &store, &succ);
+                if inserted {
+                    return Err(ReachError::TooManyStates {
+                        limit: opts.max_states,
+                        marking: format_marking(net, &m),
+                    });
+                }
+            }
+            let (id, _) = table.find_or_insert(&mut store, &succ);
+            table.grow_if_needed(&store);
+            edges.push(Edge {
+                target: id,
+                transition: t,
+            });
+        }
+        vanishing.push(is_vanishing);
+        edge_start.push(edges.len());
+        s += 1;
+    }
+    Ok(ReachabilityGraph {
+        store,
+        vanishing,
+        edge_start,
+        edges,
+    })
+}
+
+/// Whether `key` would be a new state, without inserting it.
+fn probe(table: &StateTable, store: &MarkingStore, key: &[u64]) -> ((), bool) {
+    let w = store.layout.words;
+    let mut i = hash_key(key) as usize & table.mask;
+    loop {
+        let s = table.slots[i];
+        if s == EMPTY {
+            return ((), true);
+        }
+        let off = s as usize * w;
+        if &store.words[off..off + w] == key {
+            return ((), false);
+        }
+        i = (i + 1) & table.mask;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::NetBuilder;
+
+    #[test]
+    fn layout_round_trips_markings() {
+        let l = Layout::new(vec![3, 40, 30, 1]);
+        assert_eq!(l.words(), 2);
+        let m = [5, 1 << 30, 12345, 1];
+        let mut k = vec![0; 2];
+        l.encode(&m, &mut k);
+        let mut back = [0; 4];
+        l.decode(&k, &mut back);
+        assert_eq!(back, m);
+    }
+
+    #[test]
+    fn fields_widen_when_tokens_grow() {
+        // A producer bounded at 100 by an inhibitor: the field starts 1 bit wide.
+        let mut b = NetBuilder::new("grow");
+        let p = b.place("p", 0);
+        let t = b.timed("t", 1.0);
+        b.output(t, p, 1).inhibitor(t, p, 100);
+        let net = b.build().unwrap();
+        let rg = explore(&net, ExploreOptions::default()).unwrap();
+        assert_eq!(rg.len(), 101);
+        assert_eq!(rg.store.get(100), vec![100]);
+        assert_eq!(rg.dead(), vec![100]);
+    }
+
+    #[test]
+    fn unbounded_net_hits_max_states_with_clear_error() {
+        let mut b = NetBuilder::new("unbounded");
+        let p = b.place("p", 0);
+        let t = b.timed("t", 1.0);
+        b.output(t, p, 1);
+        let net = b.build().unwrap();
+        let err = explore(&net, ExploreOptions { max_states: 1000 }).unwrap_err();
+        assert!(matches!(err, ReachError::TooManyStates { limit: 1000, .. }));
+    }
+
+    #[test]
+    fn capacity_disables_transitions() {
+        let mut b = NetBuilder::new("cap");
+        let p = b.place("p", 0);
+        let t = b.timed("t", 1.0);
+        b.output(t, p, 1);
+        let mut net = b.build().unwrap();
+        net.places[p].capacity = Some(3);
+        let rg = explore(&net, ExploreOptions::default()).unwrap();
+        assert_eq!(rg.len(), 4);
+    }
+
+    #[test]
+    fn only_top_priority_immediates_fire() {
+        let mut b = NetBuilder::new("prio");
+        let p = b.place("p", 1);
+        let a = b.place("a", 0);
+        let c = b.place("c", 0);
+        let hi = b.transition(
+            "hi",
+            Timing::Immediate {
+                weight: 1.0,
+                priority: 2,
+            },
+        );
+        let lo = b.transition(
+            "lo",
+            Timing::Immediate {
+                weight: 1.0,
+                priority: 1,
+            },
+        );
+        b.input(hi, p, 1).output(hi, a, 1);
+        b.input(lo, p, 1).output(lo, c, 1);
+        let net = b.build().unwrap();
+        let rg = explore(&net, ExploreOptions::default()).unwrap();
+        assert_eq!(rg.len(), 2);
+        assert!(rg.vanishing[0]);
+        assert_eq!(rg.store.get(1), vec![0, 1, 0]);
+    }
+}

@@ -1,0 +1,611 @@
+//! Steady state, three ways, and mean time to absorption.
+//!
+//! - [`Method::Emc`] is the paper's method (eqs. 4–6): solve the reduced
+//!   embedded Markov chain `Y = Y·U′`, then weight by the mean sojourn times,
+//!   `π_i = y_i·m_i / Σ_j y_j·m_j`.
+//! - [`Method::Direct`] solves `πQ = 0, Σπ = 1` with faer's sparse LU.
+//! - [`Method::Iterative`] is Gauss–Seidel (SOR when `omega != 1`) on the
+//!   incoming-transition layout, stopped when the scaled residual
+//!   `‖πQ‖∞ / max_i q_i` falls below the tolerance.
+//!
+//! A reducible chain is split into its recurrent (bottom) classes. Each class
+//! is solved on its own, and the answer is the mixture weighted by the
+//! probability of ending in each class, which is exactly the long-run
+//! distribution from the initial marking. When every class is a single
+//! absorbing state, the mean time to absorption is reported as well.
+
+use faer::linalg::solvers::Solve;
+use faer::sparse::{SparseColMat, Triplet};
+use faer::Mat;
+use thiserror::Error;
+
+use crate::ctmc::Ctmc;
+use crate::graph::tarjan;
+
+/// Which steady-state solver to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Direct for small chains, iterative for large ones.
+    Auto,
+    /// The paper's embedded-Markov-chain method.
+    Emc,
+    /// Sparse LU on the generator.
+    Direct,
+    /// Gauss–Seidel / SOR.
+    Iterative,
+}
+
+impl Method {
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Auto => "auto",
+            Method::Emc => "emc",
+            Method::Direct => "direct",
+            Method::Iterative => "iterative",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "auto" => Method::Auto,
+            "emc" => Method::Emc,
+            "direct" => Method::Direct,
+            "iterative" | "gauss-seidel" | "sor" => Method::Iterative,
+            _ => {
+                return Err(format!(
+                    "unknown method `{s}`; expected auto, emc, direct or iterative"
+                ))
+            }
+        })
+    }
+}
+
+/// Solver settings.
+#[derive(Debug, Clone, Copy)]
+pub struct SolveOptions {
+    /// Which solver.
+    pub method: Method,
+    /// Residual at which the iterative solver stops.
+    pub tolerance: f64,
+    /// Sweeps before the iterative solver gives up.
+    pub max_iterations: usize,
+    /// Relaxation factor; 1 is Gauss–Seidel.
+    pub omega: f64,
+    /// Largest chain `auto` solves directly.
+    pub direct_limit: usize,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        Self {
+            method: Method::Auto,
+            tolerance: 1e-12,
+            max_iterations: 100_000,
+            omega: 1.0,
+            direct_limit: 20_000,
+        }
+    }
+}
+
+/// Why a solve failed.
+#[derive(Debug, Error, PartialEq)]
+pub enum SolveError {
+    /// The iterative solver did not reach the tolerance.
+    #[error("Gauss–Seidel did not converge: residual {residual:e} after {iterations} sweeps (tolerance {tolerance:e}); try --method direct or a larger --tolerance")]
+    NotConverged {
+        /// Last residual.
+        residual: f64,
+        /// Sweeps done.
+        iterations: usize,
+        /// Requested tolerance.
+        tolerance: f64,
+    },
+    /// The sparse factorization failed.
+    #[error("sparse LU failed: {0}")]
+    Factorization(String),
+    /// The result is not a probability distribution (singular system).
+    #[error(
+        "the linear system is singular or ill-conditioned: the solution is not a distribution"
+    )]
+    Singular,
+}
+
+/// One recurrent class of the chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecurrentClass {
+    /// States of the class.
+    pub states: Vec<u32>,
+    /// Probability of ending up in it from the initial marking.
+    pub probability: f64,
+}
+
+/// The long-run distribution and how it was obtained.
+#[derive(Debug, Clone)]
+pub struct SteadyState {
+    /// Probability of each tangible state.
+    pub pi: Vec<f64>,
+    /// The solver that ran.
+    pub method: Method,
+    /// Scaled residual `‖πQ‖∞ / max q` of the answer.
+    pub residual: f64,
+    /// Gauss–Seidel sweeps, summed over classes (0 for direct solvers).
+    pub iterations: usize,
+    /// Recurrent classes; one entry for an irreducible chain.
+    pub classes: Vec<RecurrentClass>,
+    /// Expected time until absorption, when every class is one absorbing state.
+    pub mean_time_to_absorption: Option<f64>,
+}
+
+/// Solves the long-run distribution of `ctmc` from its initial distribution.
+pub fn steady_state(ctmc: &Ctmc, opts: &SolveOptions) -> Result<SteadyState, SolveError> {
+    let n = ctmc.len();
+    let method = match opts.method {
+        Method::Auto if n <= opts.direct_limit => Method::Direct,
+        Method::Auto => Method::Iterative,
+        m => m,
+    };
+    let (bottoms, in_bottom) = bottom_classes(ctmc);
+    if bottoms.len() == 1 {
+        let (pi, iterations) = solve_class(ctmc, method, opts)?;
+        let residual = residual(ctmc, &pi);
+        let absorbing = bottoms[0].len() == 1 && n > 1;
+        let mtta = if absorbing {
+            Some(transient_times(ctmc, &in_bottom, opts)?.iter().sum())
+        } else {
+            None
+        };
+        return Ok(SteadyState {
+            pi,
+            method,
+            residual,
+            iterations,
+            classes: vec![RecurrentClass {
+                states: bottoms.into_iter().next().unwrap_or_default(),
+                probability: 1.0,
+            }],
+            mean_time_to_absorption: mtta,
+        });
+    }
+    // Reducible: where does the initial distribution end up?
+    let tau = transient_times(ctmc, &in_bottom, opts)?;
+    let mut reach = vec![0.0; bottoms.len()];
+    let mut class_of = vec![u32::MAX; n];
+    for (c, states) in bottoms.iter().enumerate() {
+        for &s in states {
+            class_of[s as usize] = c as u32;
+        }
+    }
+    for &(s, p) in &ctmc.initial {
+        if class_of[s as usize] != u32::MAX {
+            reach[class_of[s as usize] as usize] += p;
+        }
+    }
+    for j in 0..n {
+        let c = class_of[j];
+        if c == u32::MAX {
+            continue;
+        }
+        for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
+            let i = ctmc.in_src[e] as usize;
+            if !in_bottom[i] {
+                reach[c as usize] += tau[i] * ctmc.in_rate[e];
+            }
+        }
+    }
+    let mut pi = vec![0.0; n];
+    let mut iterations = 0;
+    for (c, states) in bottoms.iter().enumerate() {
+        if reach[c] == 0.0 {
+            continue;
+        }
+        let (local, its) = if states.len() == 1 {
+            (vec![1.0], 0)
+        } else {
+            solve_class(&ctmc.restrict(states), method, opts)?
+        };
+        iterations += its;
+        for (k, &s) in states.iter().enumerate() {
+            pi[s as usize] = reach[c] * local[k];
+        }
+    }
+    let all_absorbing = bottoms.iter().all(|b| b.len() == 1);
+    let residual = residual(ctmc, &pi);
+    Ok(SteadyState {
+        pi,
+        method,
+        residual,
+        iterations,
+        classes: bottoms
+            .into_iter()
+            .zip(reach)
+            .map(|(states, probability)| RecurrentClass {
+                states,
+                probability,
+            })
+            .collect(),
+        mean_time_to_absorption: all_absorbing.then(|| tau.iter().sum()),
+    })
+}
+
+/// The bottom strongly connected components, and a flag per state.
+fn bottom_classes(ctmc: &Ctmc) -> (Vec<Vec<u32>>, Vec<bool>) {
+    let n = ctmc.len();
+    // SCCs of the reversed graph are those of the chain.
+    let sccs = tarjan(n, |j, out| {
+        let j = j as usize;
+        out.extend_from_slice(&ctmc.in_src[ctmc.in_ptr[j]..ctmc.in_ptr[j + 1]]);
+    });
+    let mut leaves = vec![false; sccs.members.len()];
+    for j in 0..n {
+        let cj = sccs.component[j];
+        for &i in &ctmc.in_src[ctmc.in_ptr[j]..ctmc.in_ptr[j + 1]] {
+            if sccs.component[i as usize] != cj {
+                leaves[sccs.component[i as usize] as usize] = true;
+            }
+        }
+    }
+    let mut in_bottom = vec![false; n];
+    let mut bottoms = Vec::new();
+    for (c, mut states) in sccs.members.into_iter().enumerate() {
+        if !leaves[c] {
+            states.sort_unstable();
+            for &s in &states {
+                in_bottom[s as usize] = true;
+            }
+            bottoms.push(states);
+        }
+    }
+    bottoms.sort();
+    (bottoms, in_bottom)
+}
+
+fn solve_class(
+    ctmc: &Ctmc,
+    method: Method,
+    opts: &SolveOptions,
+) -> Result<(Vec<f64>, usize), SolveError> {
+    if ctmc.len() == 1 {
+        return Ok((vec![1.0], 0));
+    }
+    match method {
+        Method::Emc => Ok((emc(ctmc)?, 0)),
+        Method::Direct | Method::Auto => Ok((direct(ctmc)?, 0)),
+        Method::Iterative => gauss_seidel(ctmc, opts),
+    }
+}
+
+/// `‖πQ‖∞ / max_i q_i`.
+pub fn residual(ctmc: &Ctmc, pi: &[f64]) -> f64 {
+    let mut worst: f64 = 0.0;
+    let mut qmax: f64 = 0.0;
+    for j in 0..ctmc.len() {
+        let mut s = -pi[j] * ctmc.exit_rate[j];
+        for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
+            s += pi[ctmc.in_src[e] as usize] * ctmc.in_rate[e];
+        }
+        worst = worst.max(s.abs());
+        qmax = qmax.max(ctmc.exit_rate[j]);
+    }
+    if qmax > 0.0 {
+        worst / qmax
+    } else {
+        worst
+    }
+}
+
+/// Gauss–Seidel / SOR for `πQ = 0`.
+///
+/// Stops when the scaled residual is within the tolerance *and* so is the
+/// error estimated from the contraction rate ρ of successive sweeps,
+/// `δ·ρ/(1 − ρ)`: on stiff chains a small residual alone can hide an error a
+/// thousand times larger.
+pub fn gauss_seidel(ctmc: &Ctmc, opts: &SolveOptions) -> Result<(Vec<f64>, usize), SolveError> {
+    let n = ctmc.len();
+    let mut pi = vec![1.0 / n as f64; n];
+    let omega = opts.omega;
+    let mut last = f64::INFINITY;
+    let mut prev_delta = f64::INFINITY;
+    for it in 1..=opts.max_iterations {
+        let mut delta: f64 = 0.0;
+        for j in 0..n {
+            let q = ctmc.exit_rate[j];
+            if q == 0.0 {
+                continue;
+            }
+            let mut s = 0.0;
+            for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
+                s += pi[ctmc.in_src[e] as usize] * ctmc.in_rate[e];
+            }
+            let new = if omega == 1.0 {
+                s / q
+            } else {
+                (1.0 - omega) * pi[j] + omega * s / q
+            };
+            delta = delta.max((new - pi[j]).abs());
+            pi[j] = new;
+        }
+        let sum: f64 = pi.iter().sum();
+        if !(sum.is_finite() && sum > 0.0) {
+            return Err(SolveError::Singular);
+        }
+        pi.iter_mut().for_each(|x| *x /= sum);
+        let delta = delta / sum;
+        let rho = (delta / prev_delta).min(0.999_999);
+        prev_delta = delta;
+        let error_estimate = delta * rho / (1.0 - rho);
+        if error_estimate <= opts.tolerance && (it % 10 == 0 || it == opts.max_iterations || it > 2)
+        {
+            last = residual(ctmc, &pi);
+            if last <= opts.tolerance {
+                return Ok((pi, it));
+            }
+        }
+    }
+    Err(SolveError::NotConverged {
+        residual: last,
+        iterations: opts.max_iterations,
+        tolerance: opts.tolerance,
+    })
+}
+
+/// Solves `A x = e_last` where `A` is given by `(row, col, value)` triplets
+/// whose last row has already been replaced by the normalization.
+fn sparse_solve(n: usize, mut t: Vec<(usize, usize, f64)>) -> Result<Vec<f64>, SolveError> {
+    t.sort_unstable_by_key(|&(r, c, _)| (c, r));
+    let mut merged: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(t.len());
+    for (r, c, v) in t {
+        match merged.last_mut() {
+            Some(last) if last.row == r && last.col == c => last.val += v,
+            _ => merged.push(Triplet::new(r, c, v)),
+        }
+    }
+    let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &merged)
+        .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
+    let lu = a
+        .sp_lu()
+        .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
+    let mut b = Mat::<f64>::zeros(n, 1);
+    b[(n - 1, 0)] = 1.0;
+    lu.solve_in_place(b.as_mut());
+    let x: Vec<f64> = (0..n).map(|i| b[(i, 0)]).collect();
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(SolveError::Singular);
+    }
+    Ok(x)
+}
+
+fn clean_distribution(mut x: Vec<f64>) -> Result<Vec<f64>, SolveError> {
+    let sum: f64 = x.iter().sum();
+    if !(sum.is_finite() && sum > 0.0) || x.iter().any(|&v| v < -1e-9 * sum.abs()) {
+        return Err(SolveError::Singular);
+    }
+    x.iter_mut().for_each(|v| *v = v.max(0.0) / sum);
+    Ok(x)
+}
+
+/// Sparse LU on `Qᵀ π = 0` with the last equation replaced by `Σπ = 1`.
+pub fn direct(ctmc: &Ctmc) -> Result<Vec<f64>, SolveError> {
+    let n = ctmc.len();
+    let last = n - 1;
+    let mut t = Vec::with_capacity(ctmc.transitions() + 2 * n);
+    for j in 0..last {
+        t.push((j, j, -ctmc.exit_rate[j]));
+        for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
+            t.push((j, ctmc.in_src[e] as usize, ctmc.in_rate[e]));
+        }
+    }
+    t.extend((0..n).map(|i| (last, i, 1.0)));
+    clean_distribution(sparse_solve(n, t)?)
+}
+
+/// The paper's method: `Y = Y·U′`, then `π_i ∝ y_i·m_i`.
+pub fn emc(ctmc: &Ctmc) -> Result<Vec<f64>, SolveError> {
+    let n = ctmc.len();
+    let last = n - 1;
+    let total: Vec<f64> = (0..n)
+        .map(|i| ctmc.exit_rate[i] + ctmc.self_rate[i])
+        .collect();
+    if total.iter().any(|&q| q <= 0.0) {
+        return Err(SolveError::Singular);
+    }
+    // Row j of (U′ᵀ − I): Σ_i y_i U′_ij − y_j = 0.
+    let mut t = Vec::with_capacity(ctmc.transitions() + 2 * n);
+    for j in 0..last {
+        t.push((j, j, ctmc.self_rate[j] / total[j] - 1.0));
+        for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
+            let i = ctmc.in_src[e] as usize;
+            t.push((j, i, ctmc.in_rate[e] / total[i]));
+        }
+    }
+    t.extend((0..n).map(|i| (last, i, 1.0)));
+    let y = clean_distribution(sparse_solve(n, t)?)?;
+    let weighted: Vec<f64> = y.iter().zip(&total).map(|(y, q)| y / q).collect();
+    clean_distribution(weighted)
+}
+
+/// Expected time spent in each transient state (0 for recurrent states)
+/// before reaching a recurrent class, from the initial distribution:
+/// `τ_j·q_j = α_j + Σ_{i transient} τ_i·q_ij`.
+fn transient_times(
+    ctmc: &Ctmc,
+    recurrent: &[bool],
+    opts: &SolveOptions,
+) -> Result<Vec<f64>, SolveError> {
+    let n = ctmc.len();
+    let transient: Vec<u32> = (0..n as u32).filter(|&s| !recurrent[s as usize]).collect();
+    let mut tau = vec![0.0; n];
+    if transient.is_empty() {
+        return Ok(tau);
+    }
+    let mut alpha = vec![0.0; n];
+    for &(s, p) in &ctmc.initial {
+        alpha[s as usize] += p;
+    }
+    if transient.len() <= opts.direct_limit.max(50_000) {
+        let mut local = vec![usize::MAX; n];
+        for (k, &s) in transient.iter().enumerate() {
+            local[s as usize] = k;
+        }
+        let mut t: Vec<Triplet<usize, usize, f64>> = Vec::new();
+        for (k, &j) in transient.iter().enumerate() {
+            let j = j as usize;
+            t.push(Triplet::new(k, k, ctmc.exit_rate[j]));
+            for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
+                let i = local[ctmc.in_src[e] as usize];
+                if i != usize::MAX {
+                    t.push(Triplet::new(k, i, -ctmc.in_rate[e]));
+                }
+            }
+        }
+        let m = transient.len();
+        t.sort_unstable_by_key(|x| (x.col, x.row));
+        let mut merged: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(t.len());
+        for x in t {
+            match merged.last_mut() {
+                Some(l) if l.row == x.row && l.col == x.col => l.val += x.val,
+                _ => merged.push(x),
+            }
+        }
+        let a = SparseColMat::<usize, f64>::try_new_from_triplets(m, m, &merged)
+            .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
+        let lu = a
+            .sp_lu()
+            .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
+        let mut b = Mat::<f64>::zeros(m, 1);
+        for (k, &s) in transient.iter().enumerate() {
+            b[(k, 0)] = alpha[s as usize];
+        }
+        lu.solve_in_place(b.as_mut());
+        for (k, &s) in transient.iter().enumerate() {
+            tau[s as usize] = b[(k, 0)];
+        }
+        if tau.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::Singular);
+        }
+        return Ok(tau);
+    }
+    // Gauss–Seidel on the transient block; it converges because every
+    // transient state leaks probability towards the recurrent classes.
+    let mut last = f64::INFINITY;
+    for it in 1..=opts.max_iterations {
+        let mut change: f64 = 0.0;
+        let mut size: f64 = 0.0;
+        for &j in &transient {
+            let j = j as usize;
+            let mut s = alpha[j];
+            for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
+                let i = ctmc.in_src[e] as usize;
+                if !recurrent[i] {
+                    s += tau[i] * ctmc.in_rate[e];
+                }
+            }
+            let new = s / ctmc.exit_rate[j];
+            change = change.max((new - tau[j]).abs());
+            size = size.max(new.abs());
+            tau[j] = new;
+        }
+        last = change / size.max(f64::MIN_POSITIVE);
+        if last <= opts.tolerance && it > 1 {
+            return Ok(tau);
+        }
+    }
+    Err(SolveError::NotConverged {
+        residual: last,
+        iterations: opts.max_iterations,
+        tolerance: opts.tolerance,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two-state birth–death chain: π = (μ, λ)/(λ+μ).
+    fn two_state(l: f64, m: f64) -> Ctmc {
+        Ctmc::from_triples(2, &[(0, 1, l), (1, 0, m)], vec![(0, 1.0)])
+    }
+
+    #[test]
+    fn all_three_methods_solve_a_two_state_chain() {
+        let c = two_state(2.0, 3.0);
+        for method in [Method::Emc, Method::Direct, Method::Iterative] {
+            let opts = SolveOptions {
+                method,
+                ..SolveOptions::default()
+            };
+            let s = steady_state(&c, &opts).unwrap();
+            assert!((s.pi[0] - 0.6).abs() < 1e-12, "{method:?} {:?}", s.pi);
+            assert!(s.residual < 1e-12);
+        }
+    }
+
+    #[test]
+    fn self_loops_change_nothing() {
+        let mut c = two_state(2.0, 3.0);
+        c.self_rate[0] = 7.0;
+        let s = emc(&c).unwrap();
+        assert!((s[0] - 0.6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn two_absorbing_states_split_by_race() {
+        // 0 -> 1 at rate 1, 0 -> 2 at rate 3: absorbed in 2 w.p. 3/4; MTTA 1/4.
+        let c = Ctmc::from_triples(3, &[(0, 1, 1.0), (0, 2, 3.0)], vec![(0, 1.0)]);
+        let s = steady_state(&c, &SolveOptions::default()).unwrap();
+        assert_eq!(s.classes.len(), 2);
+        assert!((s.pi[2] - 0.75).abs() < 1e-14);
+        assert!((s.mean_time_to_absorption.unwrap() - 0.25).abs() < 1e-14);
+    }
+
+    #[test]
+    fn reducible_chain_mixes_its_recurrent_classes() {
+        // 0 -> {1,2} (a cycle, 1<->2) or -> 3 (absorbing), equal rates.
+        let c = Ctmc::from_triples(
+            4,
+            &[(0, 1, 1.0), (0, 3, 1.0), (1, 2, 1.0), (2, 1, 3.0)],
+            vec![(0, 1.0)],
+        );
+        let s = steady_state(&c, &SolveOptions::default()).unwrap();
+        assert_eq!(s.classes.len(), 2);
+        assert!((s.pi[1] - 0.5 * 0.75).abs() < 1e-12);
+        assert!((s.pi[2] - 0.5 * 0.25).abs() < 1e-12);
+        assert!((s.pi[3] - 0.5).abs() < 1e-12);
+        assert_eq!(s.mean_time_to_absorption, None);
+    }
+
+    #[test]
+    fn iterative_solver_reports_non_convergence() {
+        // A ring against the sweep order, with uneven rates: one sweep is not enough.
+        let c = Ctmc::from_triples(
+            4,
+            &[
+                (1, 0, 1.0),
+                (2, 1, 100.0),
+                (3, 2, 0.01),
+                (0, 3, 5.0),
+                (0, 2, 1.0),
+            ],
+            vec![(0, 1.0)],
+        );
+        let opts = SolveOptions {
+            method: Method::Iterative,
+            tolerance: 1e-15,
+            max_iterations: 1,
+            ..SolveOptions::default()
+        };
+        let r = gauss_seidel(&c, &opts);
+        assert!(
+            matches!(r, Err(SolveError::NotConverged { iterations: 1, .. })),
+            "{r:?}"
+        );
+        let ok = gauss_seidel(&c, &SolveOptions::default()).unwrap().0;
+        let exact = direct(&c).unwrap();
+        for (a, b) in ok.iter().zip(&exact) {
+            assert!((a - b).abs() < 1e-11, "{a} vs {b}");
+        }
+    }
+}

@@ -1,0 +1,246 @@
+//! `petrinav gspn ...`: the GSPN analyser's command line. Its outputs are
+//! read by other tools; the JSON keys are a stable interface.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use gspn::format::{self, Constants};
+use gspn::reach::ExploreOptions;
+use gspn::solve::{Method, SolveOptions};
+use gspn::{Analysis, AnalysisOptions, Net};
+use serde_json::{json, Map, Value};
+
+#[derive(Debug, Subcommand)]
+pub(crate) enum GspnCommand {
+    /// Steady-state analysis: state space, measures, mean time to absorption.
+    Analyze(AnalyzeArgs),
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct NetArgs {
+    /// The net: .toml, .pnpro/.PNPRO or .pnml.
+    pub(crate) net: PathBuf,
+    /// A template parameter or constant, `NAME=VALUE` (repeatable).
+    #[arg(long = "const", value_name = "NAME=VALUE")]
+    pub(crate) consts: Vec<String>,
+    /// Stop with an error beyond this many markings.
+    #[arg(long, default_value_t = 50_000_000)]
+    pub(crate) max_states: usize,
+    /// An extra measure, `NAME=EXPR` (repeatable), e.g. `busy=P(M3on > 0)`.
+    #[arg(long = "measure", value_name = "NAME=EXPR")]
+    pub(crate) measures: Vec<String>,
+    /// Print one JSON object instead of the report.
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct AnalyzeArgs {
+    #[command(flatten)]
+    pub(crate) net: NetArgs,
+    /// Steady-state solver.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "emc", "direct", "iterative"])]
+    pub(crate) method: String,
+    /// Residual at which the iterative solver stops.
+    #[arg(long, default_value_t = 1e-12)]
+    pub(crate) tolerance: f64,
+    /// SOR relaxation factor (1 is Gauss–Seidel).
+    #[arg(long, default_value_t = 1.0)]
+    pub(crate) omega: f64,
+}
+
+pub(crate) fn run(cmd: GspnCommand) -> Result<()> {
+    match cmd {
+        GspnCommand::Analyze(a) => analyze(&a),
+    }
+}
+
+/// Parses `NAME=VALUE` pairs given with `--const`.
+pub(crate) fn parse_consts(raw: &[String]) -> Result<Constants> {
+    raw.iter()
+        .map(|s| {
+            let (k, v) = s
+                .split_once('=')
+                .with_context(|| format!("--const `{s}`: expected NAME=VALUE"))?;
+            let v: f64 = v
+                .trim()
+                .parse()
+                .with_context(|| format!("--const `{s}`: `{v}` is not a number"))?;
+            Ok((k.trim().to_string(), v))
+        })
+        .collect()
+}
+
+/// Parses `NAME=EXPR` pairs given with `--measure`; a bare expression is
+/// named by itself.
+pub(crate) fn parse_measures(raw: &[String]) -> Vec<(String, String)> {
+    raw.iter()
+        .map(|s| match s.split_once('=') {
+            Some((k, v))
+                if !k.is_empty()
+                    && k.chars().all(|c| c.is_alphanumeric() || c == '_')
+                    && !v.starts_with('=') =>
+            {
+                (k.to_string(), v.to_string())
+            }
+            _ => (s.clone(), s.clone()),
+        })
+        .collect()
+}
+
+pub(crate) fn load(path: &Path, consts: &[String]) -> Result<Net> {
+    let consts = parse_consts(consts)?;
+    Ok(format::read_file(path, &consts)?)
+}
+
+fn analyze(a: &AnalyzeArgs) -> Result<()> {
+    let net = load(&a.net.net, &a.net.consts)?;
+    if !(a.tolerance.is_finite() && a.tolerance >= 0.0) {
+        bail!("--tolerance must be a finite number >= 0");
+    }
+    if !(a.omega > 0.0 && a.omega < 2.0) {
+        bail!("--omega must lie in (0, 2)");
+    }
+    let opts = AnalysisOptions {
+        explore: ExploreOptions {
+            max_states: a.net.max_states,
+        },
+        solve: SolveOptions {
+            method: a.method.parse::<Method>().map_err(anyhow::Error::msg)?,
+            tolerance: a.tolerance,
+            omega: a.omega,
+            ..SolveOptions::default()
+        },
+        measures: parse_measures(&a.net.measures),
+    };
+    let r =
+        gspn::analyze(&net, &opts).with_context(|| format!("analysing {}", a.net.net.display()))?;
+    if a.net.json {
+        println!("{}", serde_json::to_string_pretty(&analysis_json(&r))?);
+    } else {
+        print!("{}", report(&net, &r));
+    }
+    Ok(())
+}
+
+fn object(pairs: &[(String, f64)]) -> Value {
+    let mut m = Map::new();
+    for (k, v) in pairs {
+        m.insert(k.clone(), json!(v));
+    }
+    Value::Object(m)
+}
+
+/// Peak resident memory of this process in MB, from /proc (Linux only).
+pub(crate) fn peak_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+fn analysis_json(r: &Analysis) -> Value {
+    let mut v = json!({
+        "reachable": r.reachable,
+        "tangible": r.tangible,
+        "vanishing": r.vanishing,
+        "dead": r.dead.len(),
+        "dead_markings": r.dead.iter().take(100).collect::<Vec<_>>(),
+        "graph_edges": r.graph_edges,
+        "ctmc_transitions": r.ctmc_transitions,
+        "place_marked": object(&r.place_marked),
+        "mean_tokens": object(&r.mean_tokens),
+        "throughput": object(&r.throughput),
+        "measures": object(&r.measures),
+        "method": r.steady.method.name(),
+        "residual": r.steady.residual,
+        "iterations": r.steady.iterations,
+        "recurrent_classes": r.steady.classes.iter().map(|c| json!({
+            "states": c.states.len(), "probability": c.probability
+        })).collect::<Vec<_>>(),
+        "timing_s": { "explore": r.explore_s, "solve": r.solve_s },
+        "bytes_per_marking": if r.tangible > 0 { r.marking_bytes as f64 / r.tangible as f64 } else { 0.0 },
+        "peak_mb": peak_mb(),
+    });
+    if let Some(t) = r.steady.mean_time_to_absorption {
+        v["mean_time_to_absorption"] = json!(t);
+    }
+    if !r.distribution.is_empty() {
+        v["steady_state"] = Value::Array(
+            r.distribution
+                .iter()
+                .map(|(m, p)| json!({"marking": m, "probability": p}))
+                .collect(),
+        );
+    }
+    v
+}
+
+fn report(net: &Net, r: &Analysis) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "net {}: {} places, {} transitions",
+        net.name,
+        net.places.len(),
+        net.transitions.len()
+    );
+    let _ = writeln!(
+        s,
+        "state space: {} reachable markings, {} tangible, {} vanishing, {} dead; {} CTMC transitions",
+        r.reachable, r.tangible, r.vanishing, r.dead.len(), r.ctmc_transitions
+    );
+    for d in r.dead.iter().take(10) {
+        let _ = writeln!(s, "  dead marking {d}");
+    }
+    let _ = writeln!(
+        s,
+        "solver: {} (residual {:.2e}, {} sweeps); explore {:.3}s, solve {:.3}s",
+        r.steady.method.name(),
+        r.steady.residual,
+        r.steady.iterations,
+        r.explore_s,
+        r.solve_s
+    );
+    if r.steady.classes.len() > 1 {
+        let _ = writeln!(
+            s,
+            "reducible chain: {} recurrent classes",
+            r.steady.classes.len()
+        );
+        for c in r.steady.classes.iter().take(10) {
+            let _ = writeln!(
+                s,
+                "  class of {} states reached with probability {:.10}",
+                c.states.len(),
+                c.probability
+            );
+        }
+    }
+    if let Some(t) = r.steady.mean_time_to_absorption {
+        let _ = writeln!(s, "mean time to absorption: {t:.10}");
+    }
+    if !r.measures.is_empty() {
+        let _ = writeln!(s, "measures:");
+        for (n, v) in &r.measures {
+            let _ = writeln!(s, "  {n:<24} {v:.10}");
+        }
+    }
+    let _ = writeln!(s, "places:                  P(m>=1)        E[m]");
+    for ((n, p), (_, e)) in r.place_marked.iter().zip(&r.mean_tokens) {
+        let _ = writeln!(s, "  {n:<20} {p:>12.8} {e:>12.8}");
+    }
+    let _ = writeln!(s, "throughput:");
+    for (n, x) in &r.throughput {
+        let _ = writeln!(s, "  {n:<20} {x:>12.8}");
+    }
+    if !r.distribution.is_empty() && r.distribution.len() <= 50 {
+        let _ = writeln!(s, "steady state:");
+        for (m, p) in &r.distribution {
+            let _ = writeln!(s, "  {p:.10}  {m}");
+        }
+    }
+    s
+}

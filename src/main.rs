@@ -1,0 +1,49 @@
+//! `petrinav`: the one launcher of the robot runtime.
+//!
+//! The binary is glue only. `gspn` subcommands call the `gspn` crate;
+//! `bench` runs the benchmarks that compare petrinav with its peers. Every
+//! error is printed as one message and exits with code 2.
+
+mod bench;
+mod gspn_cmd;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// petrinav: dependable mobile-robot navigation with GSPN error recovery.
+#[derive(Debug, Parser)]
+#[command(name = "petrinav", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Analyse, convert and simulate generalized stochastic Petri nets.
+    Gspn {
+        #[command(subcommand)]
+        command: gspn_cmd::GspnCommand,
+    },
+    /// Benchmarks against the named peers, in one run.
+    Bench {
+        #[command(subcommand)]
+        command: bench::BenchCommand,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Gspn { command } => gspn_cmd::run(command),
+        Command::Bench { command } => bench::run(command),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
