@@ -41,6 +41,7 @@ pub mod expr;
 pub mod format;
 pub mod graph;
 pub mod model;
+pub mod models;
 pub mod reach;
 pub mod solve;
 

@@ -445,7 +445,12 @@ fn transient_times(
     for &(s, p) in &ctmc.initial {
         alpha[s as usize] += p;
     }
-    if transient.len() <= opts.direct_limit.max(50_000) {
+    let direct = match opts.method {
+        Method::Auto => transient.len() <= opts.direct_limit,
+        Method::Iterative => false,
+        Method::Emc | Method::Direct => true,
+    };
+    if direct {
         let mut local = vec![usize::MAX; n];
         for (k, &s) in transient.iter().enumerate() {
             local[s as usize] = k;

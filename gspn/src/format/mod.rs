@@ -4,7 +4,9 @@
 //! The reader is chosen by file extension: `.toml`, `.pnpro`/`.PNPRO`,
 //! `.pnml`. Every reader ends in [`crate::model::Net::validate`].
 
+pub mod pnpro;
 pub mod toml_net;
+mod xml;
 
 use std::path::Path;
 
@@ -75,12 +77,10 @@ pub fn parse(
     path: &str,
     consts: &Constants,
 ) -> Result<Net, FormatError> {
-    let _ = consts;
     match format {
         Format::Toml => toml_net::read(text, path),
-        Format::Pnpro | Format::Pnml => {
-            Err(FormatError::at(path, "this format is not readable yet"))
-        }
+        Format::Pnpro => pnpro::read(text, path, consts),
+        Format::Pnml => Err(FormatError::at(path, "PNML is not readable yet")),
         Format::Dot => Err(FormatError::at(
             path,
             "DOT is an output format; it cannot be read",
@@ -102,6 +102,7 @@ pub fn read_file(path: &Path, consts: &Constants) -> Result<Net, FormatError> {
 pub fn write(net: &Net, format: Format) -> String {
     match format {
         Format::Toml => toml_net::write(net),
+        Format::Pnpro => pnpro::write(net),
         _ => String::new(),
     }
 }

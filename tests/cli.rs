@@ -1,0 +1,111 @@
+//! The command line as other tools see it: stable JSON keys, exit code 2 on
+//! bad input, never a panic.
+
+use std::process::Command;
+
+fn petrinav(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_petrinav"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs")
+}
+
+#[test]
+fn analyze_json_has_the_stable_keys() {
+    let out = petrinav(&[
+        "gspn",
+        "analyze",
+        "config/nets/error_recoverer.toml",
+        "--measure",
+        "ready=P(P0 > 0)",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "reachable",
+        "tangible",
+        "vanishing",
+        "dead",
+        "place_marked",
+        "mean_tokens",
+        "throughput",
+        "measures",
+        "method",
+        "residual",
+        "timing_s",
+        "steady_state",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(v["reachable"], 8);
+    assert_eq!(v["tangible"], 6);
+    assert!(v["measures"]["U_AutoMove"].is_number());
+    assert!(v["measures"]["ready"].is_number());
+    assert!(v["timing_s"]["explore"].is_number() && v["timing_s"]["solve"].is_number());
+    assert_eq!(v["steady_state"].as_array().unwrap().len(), 6);
+}
+
+#[test]
+fn bad_input_exits_2_with_a_message_naming_the_file() {
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "name = \"x\"\n[[place]]\nname = \"p\"\ntokens = 1\n").unwrap();
+    let cases: Vec<Vec<String>> = vec![
+        vec!["gspn".into(), "analyze".into(), bad.display().to_string()],
+        vec![
+            "gspn".into(),
+            "analyze".into(),
+            "does/not/exist.toml".into(),
+        ],
+        vec!["gspn".into(), "analyze".into(), "README.md".into()],
+        vec![
+            "gspn".into(),
+            "analyze".into(),
+            "config/nets/error_recoverer.toml".into(),
+            "--measure".into(),
+            "m=P(nowhere > 1)".into(),
+        ],
+    ];
+    for args in cases {
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let out = petrinav(&refs);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.starts_with("error: "), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let out = petrinav(&["gspn", "analyze", &bad.display().to_string()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.toml") && err.contains("tokens"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn unbounded_net_is_a_clear_error_not_out_of_memory() {
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-ub-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let net = dir.join("unbounded.toml");
+    std::fs::write(
+        &net,
+        "name = \"u\"\n[[place]]\nname = \"p\"\n[[transition]]\nname = \"t\"\nrate = 1.0\noutputs = [\"p\"]\n",
+    )
+    .unwrap();
+    let out = petrinav(&[
+        "gspn",
+        "analyze",
+        &net.display().to_string(),
+        "--max-states",
+        "5000",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--max-states 5000"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
