@@ -24,12 +24,12 @@ pub enum AnalysisError {
     #[error(transparent)]
     Solve(#[from] SolveError),
     /// A measure does not compile.
-    #[error("measure `{name}`: {source}")]
+    #[error("measure `{name}`: {error}")]
     Measure {
         /// The measure.
         name: String,
         /// Why.
-        source: ExprError,
+        error: ExprError,
     },
 }
 
@@ -94,9 +94,9 @@ pub fn compile_measures(
         .chain(extra.iter().map(|(n, e)| (n.as_str(), e.as_str())));
     for (name, expr) in all {
         c.add(name, expr, &place, &transition)
-            .map_err(|source| AnalysisError::Measure {
+            .map_err(|error| AnalysisError::Measure {
                 name: name.to_string(),
-                source,
+                error,
             })?;
     }
     Ok(c)

@@ -86,7 +86,7 @@ impl Default for SolveOptions {
             tolerance: 1e-12,
             max_iterations: 100_000,
             omega: 1.0,
-            direct_limit: 20_000,
+            direct_limit: 2_000,
         }
     }
 }
@@ -150,7 +150,7 @@ pub fn steady_state(ctmc: &Ctmc, opts: &SolveOptions) -> Result<SteadyState, Sol
     };
     let (bottoms, in_bottom) = bottom_classes(ctmc);
     if bottoms.len() == 1 {
-        let (pi, iterations) = solve_class(ctmc, method, opts)?;
+        let (pi, iterations) = solve_class(ctmc, bottoms[0][0] as usize, method, opts)?;
         let residual = residual(ctmc, &pi);
         let absorbing = bottoms[0].len() == 1 && n > 1;
         let mtta = if absorbing {
@@ -205,7 +205,7 @@ pub fn steady_state(ctmc: &Ctmc, opts: &SolveOptions) -> Result<SteadyState, Sol
         let (local, its) = if states.len() == 1 {
             (vec![1.0], 0)
         } else {
-            solve_class(&ctmc.restrict(states), method, opts)?
+            solve_class(&ctmc.restrict(states), 0, method, opts)?
         };
         iterations += its;
         for (k, &s) in states.iter().enumerate() {
@@ -263,8 +263,10 @@ fn bottom_classes(ctmc: &Ctmc) -> (Vec<Vec<u32>>, Vec<bool>) {
     (bottoms, in_bottom)
 }
 
+/// Solves a chain with one recurrent class, which contains state `pin`.
 fn solve_class(
     ctmc: &Ctmc,
+    pin: usize,
     method: Method,
     opts: &SolveOptions,
 ) -> Result<(Vec<f64>, usize), SolveError> {
@@ -272,8 +274,8 @@ fn solve_class(
         return Ok((vec![1.0], 0));
     }
     match method {
-        Method::Emc => Ok((emc(ctmc)?, 0)),
-        Method::Direct | Method::Auto => Ok((direct(ctmc)?, 0)),
+        Method::Emc => Ok((emc(ctmc, pin)?, 0)),
+        Method::Direct | Method::Auto => Ok((direct(ctmc, pin)?, 0)),
         Method::Iterative => gauss_seidel(ctmc, opts),
     }
 }
@@ -316,9 +318,10 @@ pub fn gauss_seidel(ctmc: &Ctmc, opts: &SolveOptions) -> Result<(Vec<f64>, usize
             if q == 0.0 {
                 continue;
             }
+            let (a, b) = (ctmc.in_ptr[j], ctmc.in_ptr[j + 1]);
             let mut s = 0.0;
-            for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
-                s += pi[ctmc.in_src[e] as usize] * ctmc.in_rate[e];
+            for (&i, &r) in ctmc.in_src[a..b].iter().zip(&ctmc.in_rate[a..b]) {
+                s += pi[i as usize] * r;
             }
             let new = if omega == 1.0 {
                 s / q
@@ -337,8 +340,7 @@ pub fn gauss_seidel(ctmc: &Ctmc, opts: &SolveOptions) -> Result<(Vec<f64>, usize
         let rho = (delta / prev_delta).min(0.999_999);
         prev_delta = delta;
         let error_estimate = delta * rho / (1.0 - rho);
-        if error_estimate <= opts.tolerance && (it % 10 == 0 || it == opts.max_iterations || it > 2)
-        {
+        if error_estimate <= opts.tolerance && (it % 5 == 0 || it == opts.max_iterations) {
             last = residual(ctmc, &pi);
             if last <= opts.tolerance {
                 return Ok((pi, it));
@@ -352,9 +354,16 @@ pub fn gauss_seidel(ctmc: &Ctmc, opts: &SolveOptions) -> Result<(Vec<f64>, usize
     })
 }
 
-/// Solves `A x = e_last` where `A` is given by `(row, col, value)` triplets
-/// whose last row has already been replaced by the normalization.
-fn sparse_solve(n: usize, mut t: Vec<(usize, usize, f64)>) -> Result<Vec<f64>, SolveError> {
+/// Solves `A x = e_pin` where `A` is given by `(row, col, value)` triplets
+/// whose row `pin` has already been replaced by `x_pin = 1`.
+///
+/// Pinning one recurrent state keeps the system as sparse as the chain; the
+/// textbook `Σπ = 1` row is dense and makes sparse LU fill in completely.
+fn sparse_solve(
+    n: usize,
+    pin: usize,
+    mut t: Vec<(usize, usize, f64)>,
+) -> Result<Vec<f64>, SolveError> {
     t.sort_unstable_by_key(|&(r, c, _)| (c, r));
     let mut merged: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(t.len());
     for (r, c, v) in t {
@@ -369,7 +378,7 @@ fn sparse_solve(n: usize, mut t: Vec<(usize, usize, f64)>) -> Result<Vec<f64>, S
         .sp_lu()
         .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
     let mut b = Mat::<f64>::zeros(n, 1);
-    b[(n - 1, 0)] = 1.0;
+    b[(pin, 0)] = 1.0;
     lu.solve_in_place(b.as_mut());
     let x: Vec<f64> = (0..n).map(|i| b[(i, 0)]).collect();
     if x.iter().any(|v| !v.is_finite()) {
@@ -387,25 +396,27 @@ fn clean_distribution(mut x: Vec<f64>) -> Result<Vec<f64>, SolveError> {
     Ok(x)
 }
 
-/// Sparse LU on `Qᵀ π = 0` with the last equation replaced by `Σπ = 1`.
-pub fn direct(ctmc: &Ctmc) -> Result<Vec<f64>, SolveError> {
+/// Sparse LU on `Qᵀ π = 0` with the equation of the recurrent state `pin`
+/// replaced by `π_pin = 1`, then normalized.
+pub fn direct(ctmc: &Ctmc, pin: usize) -> Result<Vec<f64>, SolveError> {
     let n = ctmc.len();
-    let last = n - 1;
-    let mut t = Vec::with_capacity(ctmc.transitions() + 2 * n);
-    for j in 0..last {
+    let mut t = Vec::with_capacity(ctmc.transitions() + n);
+    for j in 0..n {
+        if j == pin {
+            t.push((j, j, 1.0));
+            continue;
+        }
         t.push((j, j, -ctmc.exit_rate[j]));
         for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
             t.push((j, ctmc.in_src[e] as usize, ctmc.in_rate[e]));
         }
     }
-    t.extend((0..n).map(|i| (last, i, 1.0)));
-    clean_distribution(sparse_solve(n, t)?)
+    clean_distribution(sparse_solve(n, pin, t)?)
 }
 
-/// The paper's method: `Y = Y·U′`, then `π_i ∝ y_i·m_i`.
-pub fn emc(ctmc: &Ctmc) -> Result<Vec<f64>, SolveError> {
+/// The paper's method: `Y = Y·U′`, then `π_i ∝ y_i·m_i`; `pin` as in [`direct`].
+pub fn emc(ctmc: &Ctmc, pin: usize) -> Result<Vec<f64>, SolveError> {
     let n = ctmc.len();
-    let last = n - 1;
     let total: Vec<f64> = (0..n)
         .map(|i| ctmc.exit_rate[i] + ctmc.self_rate[i])
         .collect();
@@ -413,16 +424,19 @@ pub fn emc(ctmc: &Ctmc) -> Result<Vec<f64>, SolveError> {
         return Err(SolveError::Singular);
     }
     // Row j of (U′ᵀ − I): Σ_i y_i U′_ij − y_j = 0.
-    let mut t = Vec::with_capacity(ctmc.transitions() + 2 * n);
-    for j in 0..last {
+    let mut t = Vec::with_capacity(ctmc.transitions() + n);
+    for j in 0..n {
+        if j == pin {
+            t.push((j, j, 1.0));
+            continue;
+        }
         t.push((j, j, ctmc.self_rate[j] / total[j] - 1.0));
         for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
             let i = ctmc.in_src[e] as usize;
             t.push((j, i, ctmc.in_rate[e] / total[i]));
         }
     }
-    t.extend((0..n).map(|i| (last, i, 1.0)));
-    let y = clean_distribution(sparse_solve(n, t)?)?;
+    let y = clean_distribution(sparse_solve(n, pin, t)?)?;
     let weighted: Vec<f64> = y.iter().zip(&total).map(|(y, q)| y / q).collect();
     clean_distribution(weighted)
 }
@@ -552,7 +566,7 @@ mod tests {
     fn self_loops_change_nothing() {
         let mut c = two_state(2.0, 3.0);
         c.self_rate[0] = 7.0;
-        let s = emc(&c).unwrap();
+        let s = emc(&c, 0).unwrap();
         assert!((s[0] - 0.6).abs() < 1e-12);
     }
 
@@ -608,7 +622,7 @@ mod tests {
             "{r:?}"
         );
         let ok = gauss_seidel(&c, &SolveOptions::default()).unwrap().0;
-        let exact = direct(&c).unwrap();
+        let exact = direct(&c, 0).unwrap();
         for (a, b) in ok.iter().zip(&exact) {
             assert!((a - b).abs() < 1e-11, "{a} vs {b}");
         }
