@@ -15,6 +15,40 @@ use serde_json::{json, Map, Value};
 pub(crate) enum GspnCommand {
     /// Steady-state analysis: state space, measures, mean time to absorption.
     Analyze(AnalyzeArgs),
+    /// Converts a net between formats (toml, pnpro, pnml) or draws it (dot).
+    Convert(ConvertArgs),
+    /// Writes the reachability graph as Graphviz DOT.
+    Graph(GraphArgs),
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct ConvertArgs {
+    /// The input net: .toml, .pnpro/.PNPRO or .pnml.
+    input: PathBuf,
+    /// The output format.
+    #[arg(long, value_parser = ["toml", "pnpro", "pnml", "dot"])]
+    to: String,
+    /// Output file (default: standard output).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// A template parameter or constant, `NAME=VALUE` (repeatable).
+    #[arg(long = "const", value_name = "NAME=VALUE")]
+    consts: Vec<String>,
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct GraphArgs {
+    /// The net.
+    net: PathBuf,
+    /// The DOT file to write.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// A template parameter or constant, `NAME=VALUE` (repeatable).
+    #[arg(long = "const", value_name = "NAME=VALUE")]
+    consts: Vec<String>,
+    /// Refuse graphs with more markings than this (DOT is for looking at).
+    #[arg(long, default_value_t = 10_000)]
+    max_states: usize,
 }
 
 #[derive(Debug, Args)]
@@ -53,7 +87,37 @@ pub(crate) struct AnalyzeArgs {
 pub(crate) fn run(cmd: GspnCommand) -> Result<()> {
     match cmd {
         GspnCommand::Analyze(a) => analyze(&a),
+        GspnCommand::Convert(c) => convert(&c),
+        GspnCommand::Graph(g) => graph(&g),
     }
+}
+
+fn emit(text: &str, output: Option<&Path>) -> Result<()> {
+    match output {
+        Some(path) => crate::bench::write_atomic(path, text),
+        None => {
+            print!("{text}");
+            Ok(())
+        }
+    }
+}
+
+fn convert(c: &ConvertArgs) -> Result<()> {
+    let net = load(&c.input, &c.consts)?;
+    let to = format::Format::from_name(&c.to).context("unknown output format")?;
+    emit(&format::write(&net, to), c.output.as_deref())
+}
+
+fn graph(g: &GraphArgs) -> Result<()> {
+    let net = load(&g.net, &g.consts)?;
+    let rg = gspn::reach::explore(
+        &net,
+        ExploreOptions {
+            max_states: g.max_states,
+        },
+    )
+    .with_context(|| format!("exploring {}", g.net.display()))?;
+    emit(&format::dot::reachability_graph(&net, &rg), Some(&g.output))
 }
 
 /// Parses `NAME=VALUE` pairs given with `--const`.

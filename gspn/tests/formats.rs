@@ -159,3 +159,80 @@ fn bad_toml_input_names_line_and_key() {
     );
     assert!(e.message.contains("ghost"), "{e}");
 }
+
+#[test]
+fn reads_pnml_written_by_storm() {
+    let net = format::read_file(&data("storm_export.pnml"), &Vec::new()).unwrap();
+    let pnpro = format::read_file(&data("storm_export.pnpro"), &Vec::new()).unwrap();
+    assert_eq!(net.initial_marking(), vec![2, 0, 1, 0]);
+    // Storm writes `inhibition`, PIPE `inhibitor`.
+    assert_eq!(
+        arcs(&net, "arrive"),
+        (s(&[]), s(&[("buf", 1)]), s(&[("buf", 4)]))
+    );
+    for t in ["start", "serve", "skip", "flush"] {
+        assert_eq!(arcs(&net, t), arcs(&pnpro, t), "{t}");
+    }
+    // Storm's PNML keeps the weight in <rate> but drops priorities.
+    let start = &net.transitions[net.transition_index("start").unwrap()];
+    assert_eq!(
+        start.timing,
+        Timing::Immediate {
+            weight: 3.0,
+            priority: 1
+        }
+    );
+}
+
+#[test]
+fn pnml_round_trip_keeps_priorities_and_inhibitors() {
+    let net = format::read_file(&data("storm_export.pnpro"), &Vec::new()).unwrap();
+    let text = format::write(&net, Format::Pnml);
+    let back = format::parse(&text, Format::Pnml, "round-trip", &Vec::new()).unwrap();
+    assert_eq!(net.places, back.places);
+    assert_eq!(net.transitions, back.transitions);
+}
+
+#[test]
+fn pipe_pnml_with_text_labels_and_inhibitor_spelling_reads() {
+    let text = r#"<pnml><net id="n"><page id="pg">
+      <place id="p"><initialMarking><text>3</text></initialMarking></place>
+      <transition id="t"><rate><value>2.5</value></rate><timed><value>true</value></timed>
+        <infiniteServer><value>true</value></infiniteServer></transition>
+      <transition id="i"><rate><value>4</value></rate><timed><value>false</value></timed>
+        <priority><value>3</value></priority></transition>
+      <arc id="a" source="p" target="t"><inscription><text>2</text></inscription></arc>
+      <arc id="b" source="p" target="i"><type value="inhibitor"/></arc>
+    </page></net></pnml>"#;
+    let net = format::parse(text, Format::Pnml, "pipe.pnml", &Vec::new()).unwrap();
+    assert_eq!(net.initial_marking(), vec![3]);
+    assert_eq!(
+        net.transitions[0].timing,
+        Timing::Timed {
+            rate: 2.5,
+            servers: Servers::Infinite
+        }
+    );
+    assert_eq!(
+        net.transitions[1].timing,
+        Timing::Immediate {
+            weight: 4.0,
+            priority: 3
+        }
+    );
+    assert_eq!(arcs(&net, "t").0, s(&[("p", 2)]));
+    assert_eq!(arcs(&net, "i").2, s(&[("p", 1)]));
+}
+
+#[test]
+fn dot_marks_vanishing_markings_differently() {
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/nets/error_recoverer.toml");
+    let net = format::read_file(&path, &Vec::new()).unwrap();
+    let rg = gspn::reach::explore(&net, Default::default()).unwrap();
+    let dot = format::dot::reachability_graph(&net, &rg);
+    assert_eq!(dot.matches("style=dashed, color=grey40").count(), 2);
+    assert_eq!(dot.matches("shape=ellipse").count(), 6);
+    let drawn = format::write(&net, Format::Dot);
+    assert!(drawn.starts_with("digraph") && drawn.contains("fillcolor=black"));
+}

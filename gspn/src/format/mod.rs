@@ -4,6 +4,8 @@
 //! The reader is chosen by file extension: `.toml`, `.pnpro`/`.PNPRO`,
 //! `.pnml`. Every reader ends in [`crate::model::Net::validate`].
 
+pub mod dot;
+pub mod pnml;
 pub mod pnpro;
 pub mod toml_net;
 mod xml;
@@ -80,7 +82,7 @@ pub fn parse(
     match format {
         Format::Toml => toml_net::read(text, path),
         Format::Pnpro => pnpro::read(text, path, consts),
-        Format::Pnml => Err(FormatError::at(path, "PNML is not readable yet")),
+        Format::Pnml => pnml::read(text, path),
         Format::Dot => Err(FormatError::at(
             path,
             "DOT is an output format; it cannot be read",
@@ -103,6 +105,7 @@ pub fn write(net: &Net, format: Format) -> String {
     match format {
         Format::Toml => toml_net::write(net),
         Format::Pnpro => pnpro::write(net),
-        _ => String::new(),
+        Format::Pnml => pnml::write(net),
+        Format::Dot => dot::net(net),
     }
 }

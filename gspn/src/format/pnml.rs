@@ -1,0 +1,291 @@
+//! PIPE-style PNML, as written by PIPE2 and by Storm's `export_gspn_pnml_file`.
+//!
+//! - Places: `<initialMarking><value>Default,1</value>` (PIPE, Storm) or
+//!   `<text>1</text>` (standard PNML); `<capacity><value>` when above 0.
+//! - Transitions: `<rate><value>` is the rate of a timed transition and the
+//!   weight of an immediate one; `<timed><value>true|false`;
+//!   `<priority><value>` (Storm omits it: default 1); `<infiniteServer>`.
+//! - Arcs: `source`/`target` ids, `<inscription><value>Default,k` or
+//!   `<text>k</text>`, and `<type value="normal|inhibitor|inhibition"/>`
+//!   (PIPE writes `inhibitor`, Storm `inhibition`).
+//! - Ids name elements; a `<name><value>` or `<name><text>` label is used
+//!   only where an id is missing.
+
+use super::xml::{self, Element};
+use super::FormatError;
+use crate::model::{Arc, Net, Place, Servers, Timing, Transition};
+
+fn value_of(el: &Element) -> Option<String> {
+    el.child("value")
+        .or_else(|| el.child("text"))
+        .map(|v| v.text.trim().to_string())
+}
+
+/// `Default,3` → `3`; `3` → `3`.
+fn strip_token_class(s: &str) -> &str {
+    s.rsplit(',').next().unwrap_or(s).trim()
+}
+
+/// Parses a PNML document.
+pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
+    let doc = xml::parse(text, path)?;
+    let net_el = doc
+        .find("net")
+        .ok_or_else(|| FormatError::at(path, "no <net> element: not a PNML file"))?;
+    let err = |el: &Element, msg: String| FormatError::at(path, format!("line {}: {msg}", el.line));
+    // Elements may sit directly in <net> or inside <page>.
+    let mut items: Vec<&Element> = Vec::new();
+    for c in &net_el.children {
+        if c.name == "page" {
+            items.extend(c.children.iter());
+        } else {
+            items.push(c);
+        }
+    }
+    let id = |el: &Element| -> Result<String, FormatError> {
+        el.attr("id")
+            .map(str::to_string)
+            .or_else(|| el.child("name").and_then(value_of))
+            .ok_or_else(|| err(el, format!("<{}> without an id", el.name)))
+    };
+    let uint = |el: &Element, what: &str, raw: &str| -> Result<u32, FormatError> {
+        let s = strip_token_class(raw);
+        s.parse::<u32>()
+            .or_else(|_| {
+                s.parse::<f64>()
+                    .ok()
+                    .filter(|v| v.fract() == 0.0 && *v >= 0.0)
+                    .map(|v| v as u32)
+                    .ok_or(())
+            })
+            .map_err(|_| {
+                err(
+                    el,
+                    format!("{what}: expected a non-negative integer, got `{raw}`"),
+                )
+            })
+    };
+    let mut places = Vec::new();
+    let mut transitions = Vec::new();
+    for el in items.iter().filter(|e| e.name == "place") {
+        let name = id(el)?;
+        let initial = match el.child("initialMarking").and_then(value_of) {
+            Some(v) if !v.is_empty() => uint(el, &format!("place `{name}`: initialMarking"), &v)?,
+            _ => 0,
+        };
+        let capacity = match el.child("capacity").and_then(value_of) {
+            Some(v) if !v.is_empty() => {
+                Some(uint(el, &format!("place `{name}`: capacity"), &v)?).filter(|c| *c > 0)
+            }
+            _ => None,
+        };
+        places.push(Place {
+            name,
+            initial,
+            capacity,
+            description: None,
+        });
+    }
+    for el in items.iter().filter(|e| e.name == "transition") {
+        let name = id(el)?;
+        let num = |what: &str| -> Result<Option<f64>, FormatError> {
+            match el.child(what).and_then(value_of) {
+                Some(v) if !v.is_empty() => v.parse::<f64>().map(Some).map_err(|_| {
+                    err(
+                        el,
+                        format!("transition `{name}`: <{what}> `{v}` is not a number"),
+                    )
+                }),
+                _ => Ok(None),
+            }
+        };
+        let timed = el
+            .child("timed")
+            .and_then(value_of)
+            .map_or(true, |v| v.eq_ignore_ascii_case("true"));
+        let rate = num("rate")?.unwrap_or(1.0);
+        let timing = if timed {
+            let infinite = el
+                .child("infiniteServer")
+                .and_then(value_of)
+                .is_some_and(|v| v.eq_ignore_ascii_case("true"));
+            Timing::Timed {
+                rate,
+                servers: if infinite {
+                    Servers::Infinite
+                } else {
+                    Servers::Single
+                },
+            }
+        } else {
+            let priority = num("priority")?.unwrap_or(1.0);
+            if priority < 0.0 || priority.fract() != 0.0 {
+                return Err(err(
+                    el,
+                    format!("transition `{name}`: priority must be a non-negative integer"),
+                ));
+            }
+            Timing::Immediate {
+                weight: rate,
+                priority: priority as u32,
+            }
+        };
+        transitions.push(Transition {
+            name,
+            timing,
+            inputs: Vec::new(),
+            outputs: Vec::new(),
+            inhibitors: Vec::new(),
+            description: None,
+        });
+    }
+    for el in items.iter().filter(|e| e.name == "arc") {
+        let src = el
+            .attr("source")
+            .ok_or_else(|| err(el, "arc without source".into()))?;
+        let dst = el
+            .attr("target")
+            .ok_or_else(|| err(el, "arc without target".into()))?;
+        let kind = el
+            .child("type")
+            .and_then(|t| t.attr("value").map(str::to_string).or_else(|| value_of(t)))
+            .unwrap_or_else(|| "normal".into());
+        let multiplicity = match el.child("inscription").and_then(value_of) {
+            Some(v) if !v.is_empty() => uint(el, &format!("arc {src} -> {dst}: inscription"), &v)?,
+            _ => 1,
+        };
+        let pi = |n: &str| places.iter().position(|p: &Place| p.name == n);
+        let ti = |n: &str| transitions.iter().position(|t: &Transition| t.name == n);
+        let inhibitor = matches!(kind.as_str(), "inhibitor" | "inhibition");
+        if !inhibitor && kind != "normal" {
+            return Err(err(
+                el,
+                format!("arc {src} -> {dst}: type `{kind}`: expected normal or inhibitor"),
+            ));
+        }
+        match (pi(src), ti(dst), ti(src), pi(dst)) {
+            (Some(p), Some(t), _, _) => {
+                let arc = Arc { place: p, multiplicity };
+                if inhibitor {
+                    transitions[t].inhibitors.push(arc);
+                } else {
+                    transitions[t].inputs.push(arc);
+                }
+            }
+            (_, _, Some(t), Some(p)) if !inhibitor => {
+                transitions[t].outputs.push(Arc { place: p, multiplicity })
+            }
+            _ => {
+                return Err(err(
+                    el,
+                    format!("arc {src} -> {dst}: must join a place and a transition that exist (inhibitors go place -> transition)"),
+                ))
+            }
+        }
+    }
+    let net = Net {
+        name: net_el.attr("id").unwrap_or("net").to_string(),
+        places,
+        transitions,
+        measures: Vec::new(),
+    };
+    net.validate()
+        .map_err(|e| FormatError::at(path, e.to_string()))?;
+    Ok(net)
+}
+
+/// Writes PIPE-style PNML. k-server semantics have no PNML spelling and are
+/// written as single-server.
+pub fn write(net: &Net) -> String {
+    use std::fmt::Write;
+    let e = xml::escape;
+    let v = |s: &mut String, tag: &str, val: &str| {
+        let _ = writeln!(s, "      <{tag}><value>{val}</value></{tag}>");
+    };
+    let mut s = String::new();
+    let _ = writeln!(s, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
+    let _ = writeln!(s, "<pnml>");
+    let _ = writeln!(s, "  <net id=\"{}\" type=\"P/T net\">", e(&net.name));
+    for p in &net.places {
+        let _ = writeln!(s, "    <place id=\"{}\">", e(&p.name));
+        v(&mut s, "name", &e(&p.name));
+        v(&mut s, "initialMarking", &format!("Default,{}", p.initial));
+        v(&mut s, "capacity", &p.capacity.unwrap_or(0).to_string());
+        let _ = writeln!(s, "    </place>");
+    }
+    for t in &net.transitions {
+        let _ = writeln!(s, "    <transition id=\"{}\">", e(&t.name));
+        v(&mut s, "name", &e(&t.name));
+        match t.timing {
+            Timing::Timed { rate, servers } => {
+                v(&mut s, "rate", &format!("{rate:?}"));
+                v(&mut s, "timed", "true");
+                v(
+                    &mut s,
+                    "infiniteServer",
+                    if servers == Servers::Infinite {
+                        "true"
+                    } else {
+                        "false"
+                    },
+                );
+                v(&mut s, "priority", "0");
+            }
+            Timing::Immediate { weight, priority } => {
+                v(&mut s, "rate", &format!("{weight:?}"));
+                v(&mut s, "timed", "false");
+                v(&mut s, "infiniteServer", "false");
+                v(&mut s, "priority", &priority.to_string());
+            }
+        }
+        let _ = writeln!(s, "    </transition>");
+    }
+    let mut k = 0;
+    let mut arc = |s: &mut String, src: &str, dst: &str, m: u32, kind: &str| {
+        let _ = writeln!(
+            s,
+            "    <arc id=\"a{k}\" source=\"{}\" target=\"{}\">",
+            e(src),
+            e(dst)
+        );
+        let _ = writeln!(
+            s,
+            "      <inscription><value>Default,{m}</value></inscription>"
+        );
+        let _ = writeln!(s, "      <type value=\"{kind}\"/>");
+        let _ = writeln!(s, "    </arc>");
+        k += 1;
+    };
+    for t in &net.transitions {
+        for a in &t.inputs {
+            arc(
+                &mut s,
+                &net.places[a.place].name,
+                &t.name,
+                a.multiplicity,
+                "normal",
+            );
+        }
+        for a in &t.outputs {
+            arc(
+                &mut s,
+                &t.name,
+                &net.places[a.place].name,
+                a.multiplicity,
+                "normal",
+            );
+        }
+        for a in &t.inhibitors {
+            arc(
+                &mut s,
+                &net.places[a.place].name,
+                &t.name,
+                a.multiplicity,
+                "inhibitor",
+            );
+        }
+    }
+    let _ = writeln!(s, "  </net>");
+    let _ = writeln!(s, "</pnml>");
+    s
+}
