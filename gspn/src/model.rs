@@ -79,7 +79,28 @@ pub struct Transition {
     pub description: Option<String>,
 }
 
+/// Which way an arc points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ArcKind {
+    /// Place to transition, consuming tokens.
+    Input,
+    /// Transition to place, producing tokens.
+    Output,
+    /// Place to transition, disabling it at the multiplicity.
+    Inhibitor,
+}
+
 impl Transition {
+    /// Every arc of the transition with its kind: inputs, outputs, inhibitors.
+    pub fn arcs(&self) -> impl Iterator<Item = (ArcKind, &Arc)> {
+        fn tagged(k: ArcKind, arcs: &[Arc]) -> impl Iterator<Item = (ArcKind, &Arc)> {
+            arcs.iter().map(move |a| (k, a))
+        }
+        tagged(ArcKind::Input, &self.inputs)
+            .chain(tagged(ArcKind::Output, &self.outputs))
+            .chain(tagged(ArcKind::Inhibitor, &self.inhibitors))
+    }
+
     /// True for immediate transitions.
     pub fn is_immediate(&self) -> bool {
         matches!(self.timing, Timing::Immediate { .. })

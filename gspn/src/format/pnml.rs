@@ -13,7 +13,7 @@
 
 use super::xml::{self, Element};
 use super::FormatError;
-use crate::model::{Arc, Net, Place, Servers, Timing, Transition};
+use crate::model::{Arc, ArcKind, Net, Place, Servers, Timing, Transition};
 
 fn value_of(el: &Element) -> Option<String> {
     el.child("value")
@@ -257,32 +257,14 @@ pub fn write(net: &Net) -> String {
         k += 1;
     };
     for t in &net.transitions {
-        for a in &t.inputs {
-            arc(
-                &mut s,
-                &net.places[a.place].name,
-                &t.name,
-                a.multiplicity,
-                "normal",
-            );
-        }
-        for a in &t.outputs {
-            arc(
-                &mut s,
-                &t.name,
-                &net.places[a.place].name,
-                a.multiplicity,
-                "normal",
-            );
-        }
-        for a in &t.inhibitors {
-            arc(
-                &mut s,
-                &net.places[a.place].name,
-                &t.name,
-                a.multiplicity,
-                "inhibitor",
-            );
+        for (kind, a) in t.arcs() {
+            let place = &net.places[a.place].name;
+            let (src, dst, kind) = match kind {
+                ArcKind::Input => (place, &t.name, "normal"),
+                ArcKind::Output => (&t.name, place, "normal"),
+                ArcKind::Inhibitor => (place, &t.name, "inhibitor"),
+            };
+            arc(&mut s, src, dst, a.multiplicity, kind);
         }
     }
     let _ = writeln!(s, "  </net>");

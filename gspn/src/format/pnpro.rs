@@ -17,7 +17,7 @@ use std::collections::HashMap;
 use super::xml::{self, Element};
 use super::{Constants, FormatError};
 use crate::expr::eval_const;
-use crate::model::{Arc, Net, Place, Servers, Timing, Transition};
+use crate::model::{Arc, ArcKind, Net, Place, Servers, Timing, Transition};
 
 /// Parses a PNPRO document.
 pub fn read(text: &str, path: &str, consts: &Constants) -> Result<Net, FormatError> {
@@ -289,29 +289,18 @@ pub fn write(net: &Net) -> String {
     let _ = writeln!(s, "    </nodes>");
     let _ = writeln!(s, "    <edges>");
     for t in &net.transitions {
-        let name = e(&t.name);
-        for a in &t.inputs {
+        for (kind, a) in t.arcs() {
+            let place = e(&net.places[a.place].name);
+            let name = e(&t.name);
+            let (head, tail, kind) = match kind {
+                ArcKind::Input => (name, place, "INPUT"),
+                ArcKind::Output => (place, name, "OUTPUT"),
+                ArcKind::Inhibitor => (name, place, "INHIBITOR"),
+            };
             let _ = writeln!(
                 s,
-                "      <arc head=\"{name}\" kind=\"INPUT\" mult=\"{}\" tail=\"{}\"/>",
-                a.multiplicity,
-                e(&net.places[a.place].name)
-            );
-        }
-        for a in &t.outputs {
-            let _ = writeln!(
-                s,
-                "      <arc head=\"{}\" kind=\"OUTPUT\" mult=\"{}\" tail=\"{name}\"/>",
-                e(&net.places[a.place].name),
+                "      <arc head=\"{head}\" kind=\"{kind}\" mult=\"{}\" tail=\"{tail}\"/>",
                 a.multiplicity
-            );
-        }
-        for a in &t.inhibitors {
-            let _ = writeln!(
-                s,
-                "      <arc head=\"{name}\" kind=\"INHIBITOR\" mult=\"{}\" tail=\"{}\"/>",
-                a.multiplicity,
-                e(&net.places[a.place].name)
             );
         }
     }
