@@ -79,9 +79,9 @@ pub(crate) struct AnalyzeArgs {
     /// Residual at which the iterative solver stops.
     #[arg(long, default_value_t = 1e-12)]
     pub(crate) tolerance: f64,
-    /// SOR relaxation factor (1 is Gauss–Seidel).
-    #[arg(long, default_value_t = 1.0)]
-    pub(crate) omega: f64,
+    /// SOR relaxation factor (1 is Gauss–Seidel); default: adaptive.
+    #[arg(long)]
+    pub(crate) omega: Option<f64>,
 }
 
 pub(crate) fn run(cmd: GspnCommand) -> Result<()> {
@@ -163,7 +163,7 @@ fn analyze(a: &AnalyzeArgs) -> Result<()> {
     if !(a.tolerance.is_finite() && a.tolerance >= 0.0) {
         bail!("--tolerance must be a finite number >= 0");
     }
-    if !(a.omega > 0.0 && a.omega < 2.0) {
+    if a.omega.is_some_and(|w| !(w > 0.0 && w < 2.0)) {
         bail!("--omega must lie in (0, 2)");
     }
     let opts = AnalysisOptions {
