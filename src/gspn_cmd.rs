@@ -19,6 +19,40 @@ pub(crate) enum GspnCommand {
     Convert(ConvertArgs),
     /// Writes the reachability graph as Graphviz DOT.
     Graph(GraphArgs),
+    /// The marking distribution and the measures at time T (uniformization).
+    Transient(TransientArgs),
+    /// The token game: a seeded simulation with 95% confidence intervals.
+    Simulate(SimulateArgs),
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct TransientArgs {
+    #[command(flatten)]
+    net: NetArgs,
+    /// The time at which to evaluate.
+    #[arg(long)]
+    time: f64,
+    /// Truncation error of the Poisson sum.
+    #[arg(long, default_value_t = 1e-12)]
+    epsilon: f64,
+}
+
+#[derive(Debug, Args)]
+pub(crate) struct SimulateArgs {
+    #[command(flatten)]
+    net: NetArgs,
+    /// Simulated time to run.
+    #[arg(long)]
+    horizon: f64,
+    /// Seed; the same seed gives the same run.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Batches for the confidence intervals.
+    #[arg(long, default_value_t = 20)]
+    batches: usize,
+    /// Fraction of the horizon discarded as warm-up.
+    #[arg(long, default_value_t = 0.05)]
+    warmup: f64,
 }
 
 #[derive(Debug, Args)]
@@ -89,7 +123,104 @@ pub(crate) fn run(cmd: GspnCommand) -> Result<()> {
         GspnCommand::Analyze(a) => analyze(&a),
         GspnCommand::Convert(c) => convert(&c),
         GspnCommand::Graph(g) => graph(&g),
+        GspnCommand::Transient(t) => transient(&t),
+        GspnCommand::Simulate(s) => simulate(&s),
     }
+}
+
+fn transient(a: &TransientArgs) -> Result<()> {
+    let net = load(&a.net.net, &a.net.consts)?;
+    let measures = gspn::analysis::compile_measures(&net, &parse_measures(&a.net.measures))?;
+    let t0 = std::time::Instant::now();
+    let chain = gspn::analysis::tangible_chain(
+        &net,
+        ExploreOptions {
+            max_states: a.net.max_states,
+        },
+    )
+    .with_context(|| format!("exploring {}", a.net.net.display()))?;
+    let r = gspn::transient::transient(&chain.ctmc, a.time, a.epsilon)?;
+    let e = gspn::analysis::evaluate(&net, &chain, &r.pi, &measures);
+    let secs = t0.elapsed().as_secs_f64();
+    if a.net.json {
+        let v = json!({
+            "time": a.time,
+            "tangible": chain.ctmc.len(),
+            "uniformization_rate": r.rate,
+            "poisson_terms": [r.terms.0, r.terms.1],
+            "place_marked": object(&e.place_marked),
+            "mean_tokens": object(&e.mean_tokens),
+            "throughput": object(&e.throughput),
+            "measures": object(&e.measures),
+            "timing_s": secs,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "net {} at time {} ({} tangible markings, Poisson terms {}..{}):",
+            net.name,
+            a.time,
+            chain.ctmc.len(),
+            r.terms.0,
+            r.terms.1
+        );
+        for (n, v) in &e.measures {
+            println!("  {n:<24} {v:.10}");
+        }
+        for ((n, p), (_, m)) in e.place_marked.iter().zip(&e.mean_tokens) {
+            println!("  P({n} >= 1) = {p:.10}   E[{n}] = {m:.10}");
+        }
+    }
+    Ok(())
+}
+
+fn simulate(a: &SimulateArgs) -> Result<()> {
+    let net = load(&a.net.net, &a.net.consts)?;
+    let measures = gspn::analysis::compile_measures(&net, &parse_measures(&a.net.measures))?;
+    let opts = gspn::simulate::SimulateOptions {
+        horizon: a.horizon,
+        seed: a.seed,
+        warmup_fraction: a.warmup,
+        batches: a.batches,
+    };
+    let s = gspn::simulate::simulate(&net, &measures, &opts)?;
+    let est = |pairs: &[(String, gspn::simulate::Estimate)]| {
+        let mut m = Map::new();
+        for (k, e) in pairs {
+            m.insert(
+                k.clone(),
+                json!({"mean": e.mean, "half_width_95": e.half_width}),
+            );
+        }
+        Value::Object(m)
+    };
+    if a.net.json {
+        let v = json!({
+            "horizon": a.horizon,
+            "seed": a.seed,
+            "firings": s.firings,
+            "dead_at": s.dead_at,
+            "measures": est(&s.measures),
+            "throughput": est(&s.throughput),
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "net {}: {} firings to time {} (seed {}), 95% intervals by {} batch means",
+            net.name, s.firings, a.horizon, a.seed, a.batches
+        );
+        if let Some(t) = s.dead_at {
+            println!("  reached a dead marking at time {t}");
+        }
+        for (n, e) in &s.measures {
+            println!("  {n:<24} {:.6} ± {:.6}", e.mean, e.half_width);
+        }
+        for (n, e) in &s.throughput {
+            let label = format!("X({n})");
+            println!("  {label:<24} {:.6} ± {:.6}", e.mean, e.half_width);
+        }
+    }
+    Ok(())
 }
 
 fn emit(text: &str, output: Option<&Path>) -> Result<()> {

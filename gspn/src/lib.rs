@@ -44,7 +44,9 @@ pub mod learning;
 pub mod model;
 pub mod models;
 pub mod reach;
+pub mod simulate;
 pub mod solve;
+pub mod transient;
 
 pub use analysis::{analyze, Analysis, AnalysisError, AnalysisOptions};
 pub use model::{Net, NetBuilder};
