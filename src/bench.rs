@@ -175,6 +175,8 @@ fn gspn(b: &GspnBench) -> Result<()> {
             "tangible": last["tangible"],
             "petrinav_s": median(times),
             "petrinav_explore_s": last["timing_s"]["explore"],
+            "petrinav_reachability_s": last["timing_s"]["reachability"],
+            "petrinav_markings_per_s": last["markings_per_s"],
             "petrinav_solve_s": last["timing_s"]["solve"],
             "petrinav_peak_mb": last["peak_mb"],
             "petrinav_bytes_per_marking": last["bytes_per_marking"],

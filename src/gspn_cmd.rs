@@ -354,7 +354,8 @@ fn analysis_json(r: &Analysis) -> Value {
         "recurrent_classes": r.steady.classes.iter().map(|c| json!({
             "states": c.states.len(), "probability": c.probability
         })).collect::<Vec<_>>(),
-        "timing_s": { "explore": r.explore_s, "solve": r.solve_s },
+        "timing_s": { "explore": r.explore_s, "reachability": r.reachability_s, "solve": r.solve_s },
+        "markings_per_s": r.reachable as f64 / r.reachability_s.max(1e-9),
         "bytes_per_marking": if r.tangible > 0 { r.marking_bytes as f64 / r.tangible as f64 } else { 0.0 },
         "peak_mb": peak_mb(),
     });

@@ -73,6 +73,8 @@ pub struct Analysis {
     pub distribution: Vec<(String, f64)>,
     /// Seconds spent exploring and eliminating.
     pub explore_s: f64,
+    /// Of which: seconds spent exploring the reachability graph alone.
+    pub reachability_s: f64,
     /// Seconds spent solving and evaluating measures.
     pub solve_s: f64,
     /// Bytes used by the packed tangible markings.
@@ -112,7 +114,9 @@ pub fn tangible_chain(net: &Net, opts: ExploreOptions) -> Result<TangibleChain, 
 pub fn analyze(net: &Net, opts: &AnalysisOptions) -> Result<Analysis, AnalysisError> {
     let measures = compile_measures(net, &opts.measures)?;
     let t0 = Instant::now();
-    let chain = tangible_chain(net, opts.explore)?;
+    let rg = reach::explore(net, opts.explore)?;
+    let reachability_s = t0.elapsed().as_secs_f64();
+    let chain = ctmc::build(net, rg)?;
     let explore_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let steady = solve::steady_state(&chain.ctmc, &opts.solve)?;
@@ -143,6 +147,7 @@ pub fn analyze(net: &Net, opts: &AnalysisOptions) -> Result<Analysis, AnalysisEr
         steady,
         distribution,
         explore_s,
+        reachability_s,
         solve_s,
         marking_bytes: chain.markings.bytes(),
     })

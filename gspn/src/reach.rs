@@ -182,12 +182,21 @@ fn hash_key(key: &[u64]) -> u64 {
 }
 
 /// Open-addressing set of state numbers, keyed by the packed marking.
+///
+/// A slot holds the state number in its low 32 bits and 32 bits of the key's
+/// hash in its high bits, so a probe that meets another key is rejected
+/// without touching the marking store: one cache miss per probe, not two.
 struct StateTable {
-    slots: Vec<u32>,
+    slots: Vec<u64>,
     mask: usize,
 }
 
-const EMPTY: u32 = u32::MAX;
+const EMPTY: u64 = u64::MAX;
+
+#[inline]
+fn slot(hash: u64, id: u32) -> u64 {
+    (hash & 0xFFFF_FFFF_0000_0000) | u64::from(id)
+}
 
 impl StateTable {
     fn with_capacity(n: usize) -> Self {
@@ -198,24 +207,46 @@ impl StateTable {
         }
     }
 
-    /// Finds `key` or inserts it as state `next`. Returns `(id, inserted)`.
+    /// Finds `key`: `Ok(id)` if present, `Err(slot index)` where it would go.
     #[inline]
-    fn find_or_insert(&mut self, store: &mut MarkingStore, key: &[u64]) -> (u32, bool) {
+    fn find(&self, store: &MarkingStore, key: &[u64], hash: u64) -> Result<u32, usize> {
         let w = store.layout.words;
-        let mut i = hash_key(key) as usize & self.mask;
+        let tag = hash & 0xFFFF_FFFF_0000_0000;
+        let mut i = hash as usize & self.mask;
         loop {
             let s = self.slots[i];
             if s == EMPTY {
-                let id = store.len() as u32;
-                self.slots[i] = id;
-                store.words.extend_from_slice(key);
-                return (id, true);
+                return Err(i);
             }
-            let off = s as usize * w;
-            if &store.words[off..off + w] == key {
-                return (s, false);
+            if s & 0xFFFF_FFFF_0000_0000 == tag {
+                let id = s as u32;
+                let off = id as usize * w;
+                // One-word keys (most nets) compare as integers, not slices.
+                let same = if w == 1 {
+                    store.words[off] == key[0]
+                } else {
+                    &store.words[off..off + w] == key
+                };
+                if same {
+                    return Ok(id);
+                }
             }
             i = (i + 1) & self.mask;
+        }
+    }
+
+    /// Finds `key` or inserts it as a new state. Returns `(id, inserted)`.
+    #[inline]
+    fn find_or_insert(&mut self, store: &mut MarkingStore, key: &[u64]) -> (u32, bool) {
+        let hash = hash_key(key);
+        match self.find(store, key, hash) {
+            Ok(id) => (id, false),
+            Err(i) => {
+                let id = store.len() as u32;
+                self.slots[i] = slot(hash, id);
+                store.words.extend_from_slice(key);
+                (id, true)
+            }
         }
     }
 
@@ -229,11 +260,12 @@ impl StateTable {
         self.slots = vec![EMPTY; cap];
         self.mask = cap - 1;
         for id in 0..store.len() {
-            let mut i = hash_key(store.key(id)) as usize & self.mask;
+            let hash = hash_key(store.key(id));
+            let mut i = hash as usize & self.mask;
             while self.slots[i] != EMPTY {
                 i = (i + 1) & self.mask;
             }
-            self.slots[i] = id as u32;
+            self.slots[i] = slot(hash, id as u32);
         }
     }
 }
@@ -545,14 +577,12 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
             for i in 0..w {
                 succ[i] = cur[i].wrapping_sub(c.sub[i]).wrapping_add(c.add[i]);
             }
-            if store.len() >= opts.max_states {
-                let (_, inserted) = probe(&table, &store, &succ);
-                if inserted {
-                    return Err(ReachError::TooManyStates {
-                        limit: opts.max_states,
-                        marking: format_marking(net, &m),
-                    });
-                }
+            if store.len() >= opts.max_states && table.find(&store, &succ, hash_key(&succ)).is_err()
+            {
+                return Err(ReachError::TooManyStates {
+                    limit: opts.max_states,
+                    marking: format_marking(net, &m),
+                });
             }
             let (id, _) = table.find_or_insert(&mut store, &succ);
             table.grow_if_needed(&store);
@@ -571,23 +601,6 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
         edge_start,
         edges,
     })
-}
-
-/// Whether `key` would be a new state, without inserting it.
-fn probe(table: &StateTable, store: &MarkingStore, key: &[u64]) -> ((), bool) {
-    let w = store.layout.words;
-    let mut i = hash_key(key) as usize & table.mask;
-    loop {
-        let s = table.slots[i];
-        if s == EMPTY {
-            return ((), true);
-        }
-        let off = s as usize * w;
-        if &store.words[off..off + w] == key {
-            return ((), false);
-        }
-        i = (i + 1) & table.mask;
-    }
 }
 
 #[cfg(test)]
