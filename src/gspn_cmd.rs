@@ -59,8 +59,8 @@ pub(crate) struct SimulateArgs {
 pub(crate) struct ConvertArgs {
     /// The input net: .toml, .pnpro/.PNPRO or .pnml.
     input: PathBuf,
-    /// The output format.
-    #[arg(long, value_parser = ["toml", "pnpro", "pnml", "dot"])]
+    /// The output format (`pnml` is PIPE's dialect, `pnml-storm` Storm's).
+    #[arg(long, value_parser = ["toml", "pnpro", "pnml", "pnml-storm", "dot"])]
     to: String,
     /// Output file (default: standard output).
     #[arg(short, long)]

@@ -185,12 +185,18 @@ fn reads_pnml_written_by_storm() {
 }
 
 #[test]
-fn pnml_round_trip_keeps_priorities_and_inhibitors() {
+fn pnml_round_trip_keeps_priorities_and_inhibitors_in_both_dialects() {
     let net = format::read_file(&data("storm_export.pnpro"), &Vec::new()).unwrap();
-    let text = format::write(&net, Format::Pnml);
-    let back = format::parse(&text, Format::Pnml, "round-trip", &Vec::new()).unwrap();
-    assert_eq!(net.places, back.places);
-    assert_eq!(net.transitions, back.transitions);
+    for (dialect, spelling) in [
+        (Format::Pnml, "\"inhibitor\""),
+        (Format::PnmlStorm, "\"inhibition\""),
+    ] {
+        let text = format::write(&net, dialect);
+        assert!(text.contains(spelling), "{dialect:?}");
+        let back = format::parse(&text, Format::Pnml, "round-trip", &Vec::new()).unwrap();
+        assert_eq!(net.places, back.places);
+        assert_eq!(net.transitions, back.transitions);
+    }
 }
 
 #[test]

@@ -46,6 +46,8 @@ pub enum Format {
     Pnpro,
     /// PIPE-style PNML.
     Pnml,
+    /// PNML with Storm's spellings (write only; reading accepts both).
+    PnmlStorm,
     /// Graphviz DOT (write only).
     Dot,
 }
@@ -63,6 +65,7 @@ impl Format {
             "toml" => Format::Toml,
             "pnpro" => Format::Pnpro,
             "pnml" | "xml" => Format::Pnml,
+            "pnml-storm" => Format::PnmlStorm,
             "dot" | "gv" => Format::Dot,
             _ => return None,
         })
@@ -82,7 +85,7 @@ pub fn parse(
     match format {
         Format::Toml => toml_net::read(text, path),
         Format::Pnpro => pnpro::read(text, path, consts),
-        Format::Pnml => pnml::read(text, path),
+        Format::Pnml | Format::PnmlStorm => pnml::read(text, path),
         Format::Dot => Err(FormatError::at(
             path,
             "DOT is an output format; it cannot be read",
@@ -105,7 +108,8 @@ pub fn write(net: &Net, format: Format) -> String {
     match format {
         Format::Toml => toml_net::write(net),
         Format::Pnpro => pnpro::write(net),
-        Format::Pnml => pnml::write(net),
+        Format::Pnml => pnml::write(net, pnml::Dialect::Pipe),
+        Format::PnmlStorm => pnml::write(net, pnml::Dialect::Storm),
         Format::Dot => dot::net(net),
     }
 }

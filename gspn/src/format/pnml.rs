@@ -4,7 +4,8 @@
 //!   `<text>1</text>` (standard PNML); `<capacity><value>` when above 0.
 //! - Transitions: `<rate><value>` is the rate of a timed transition and the
 //!   weight of an immediate one; `<timed><value>true|false`;
-//!   `<priority><value>` (Storm omits it: default 1); `<infiniteServer>`.
+//!   `<priority><value>` as `2` or `Default,2` (Storm omits it on export
+//!   but needs the prefix on import; default 1); `<infiniteServer>`.
 //! - Arcs: `source`/`target` ids, `<inscription><value>Default,k` or
 //!   `<text>k</text>`, and `<type value="normal|inhibitor|inhibition"/>`
 //!   (PIPE writes `inhibitor`, Storm `inhibition`).
@@ -90,12 +91,14 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
         let name = id(el)?;
         let num = |what: &str| -> Result<Option<f64>, FormatError> {
             match el.child(what).and_then(value_of) {
-                Some(v) if !v.is_empty() => v.parse::<f64>().map(Some).map_err(|_| {
-                    err(
-                        el,
-                        format!("transition `{name}`: <{what}> `{v}` is not a number"),
-                    )
-                }),
+                Some(v) if !v.is_empty() => {
+                    strip_token_class(&v).parse::<f64>().map(Some).map_err(|_| {
+                        err(
+                            el,
+                            format!("transition `{name}`: <{what}> `{v}` is not a number"),
+                        )
+                    })
+                }
                 _ => Ok(None),
             }
         };
@@ -194,9 +197,23 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
     Ok(net)
 }
 
-/// Writes PIPE-style PNML. k-server semantics have no PNML spelling and are
-/// written as single-server.
-pub fn write(net: &Net) -> String {
+/// Which tool's PNML spellings to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dialect {
+    /// PIPE2: `inhibitor` arcs, plain priorities.
+    Pipe,
+    /// Storm: `inhibition` arcs, priorities as `Default,k` (its reader rejects
+    /// the PIPE spellings).
+    Storm,
+}
+
+/// Writes PNML in the given dialect. k-server semantics have no PNML
+/// spelling and are written as single-server.
+pub fn write(net: &Net, dialect: Dialect) -> String {
+    let (inhibitor, prio) = match dialect {
+        Dialect::Pipe => ("inhibitor", ""),
+        Dialect::Storm => ("inhibition", "Default,"),
+    };
     use std::fmt::Write;
     let e = xml::escape;
     let v = |s: &mut String, tag: &str, val: &str| {
@@ -210,7 +227,11 @@ pub fn write(net: &Net) -> String {
         let _ = writeln!(s, "    <place id=\"{}\">", e(&p.name));
         v(&mut s, "name", &e(&p.name));
         v(&mut s, "initialMarking", &format!("Default,{}", p.initial));
-        v(&mut s, "capacity", &p.capacity.unwrap_or(0).to_string());
+        // Storm's PNML reader fails on a capacity written as a plain "0", so
+        // unbounded places carry no <capacity> at all.
+        if let Some(c) = p.capacity {
+            v(&mut s, "capacity", &c.to_string());
+        }
         let _ = writeln!(s, "    </place>");
     }
     for t in &net.transitions {
@@ -229,13 +250,13 @@ pub fn write(net: &Net) -> String {
                         "false"
                     },
                 );
-                v(&mut s, "priority", "0");
+                v(&mut s, "priority", &format!("{prio}0"));
             }
             Timing::Immediate { weight, priority } => {
                 v(&mut s, "rate", &format!("{weight:?}"));
                 v(&mut s, "timed", "false");
                 v(&mut s, "infiniteServer", "false");
-                v(&mut s, "priority", &priority.to_string());
+                v(&mut s, "priority", &format!("{prio}{priority}"));
             }
         }
         let _ = writeln!(s, "    </transition>");
@@ -262,7 +283,7 @@ pub fn write(net: &Net) -> String {
             let (src, dst, kind) = match kind {
                 ArcKind::Input => (place, &t.name, "normal"),
                 ArcKind::Output => (&t.name, place, "normal"),
-                ArcKind::Inhibitor => (place, &t.name, "inhibitor"),
+                ArcKind::Inhibitor => (place, &t.name, inhibitor),
             };
             arc(&mut s, src, dst, a.multiplicity, kind);
         }
