@@ -7,7 +7,7 @@
 //! `shared/peers/storm_gspn.py` on the very same file. Times are medians over
 //! `--repeat` runs.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
 
@@ -113,7 +113,7 @@ fn gspn(b: &GspnBench) -> Result<()> {
     let kanban = |n: u32, exact: f64| -> Result<Case> {
         let net = gspn::models::kanban(n)?;
         let file = tmp.join(format!("kanban{n}.pnpro"));
-        write_atomic(
+        crate::write_atomic(
             &file,
             &gspn::format::write(&net, gspn::format::Format::Pnpro),
         )?;
@@ -250,12 +250,4 @@ fn print_row(r: &Value) {
         e("storm_error"),
         e("petrinav_vs_storm"),
     );
-}
-
-/// Writes `text` to `path` through a temporary file and a rename.
-pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension("tmp~");
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
 }

@@ -225,7 +225,7 @@ fn simulate(a: &SimulateArgs) -> Result<()> {
 
 fn emit(text: &str, output: Option<&Path>) -> Result<()> {
     match output {
-        Some(path) => crate::bench::write_atomic(path, text),
+        Some(path) => crate::write_atomic(path, text),
         None => {
             print!("{text}");
             Ok(())

@@ -7,7 +7,10 @@
 mod bench;
 mod gspn_cmd;
 
+use std::path::Path;
 use std::process::ExitCode;
+
+use anyhow::{Context, Result};
 
 use clap::{Parser, Subcommand};
 
@@ -46,4 +49,12 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// Writes `text` to `path` through a temporary file and a rename.
+pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension("tmp~");
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    Ok(())
 }
