@@ -37,6 +37,13 @@ impl FormatError {
     }
 }
 
+/// Validates a net a reader has assembled; every reader ends here.
+fn finish(net: Net, path: &str) -> Result<Net, FormatError> {
+    net.validate()
+        .map_err(|e| FormatError::at(path, e.to_string()))?;
+    Ok(net)
+}
+
 /// The formats we read and write.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {

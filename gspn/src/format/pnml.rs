@@ -186,15 +186,15 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
             }
         }
     }
-    let net = Net {
-        name: net_el.attr("id").unwrap_or("net").to_string(),
-        places,
-        transitions,
-        measures: Vec::new(),
-    };
-    net.validate()
-        .map_err(|e| FormatError::at(path, e.to_string()))?;
-    Ok(net)
+    super::finish(
+        Net {
+            name: net_el.attr("id").unwrap_or("net").to_string(),
+            places,
+            transitions,
+            measures: Vec::new(),
+        },
+        path,
+    )
 }
 
 /// Which tool's PNML spellings to write.

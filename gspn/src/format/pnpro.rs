@@ -229,15 +229,15 @@ pub fn read(text: &str, path: &str, consts: &Constants) -> Result<Net, FormatErr
             list.push(arc);
         }
     }
-    let net = Net {
-        name: gspn.attr("name").unwrap_or("net").to_string(),
-        places,
-        transitions,
-        measures: Vec::new(),
-    };
-    net.validate()
-        .map_err(|e| FormatError::at(path, e.to_string()))?;
-    Ok(net)
+    super::finish(
+        Net {
+            name: gspn.attr("name").unwrap_or("net").to_string(),
+            places,
+            transitions,
+            measures: Vec::new(),
+        },
+        path,
+    )
 }
 
 /// Writes a PNPRO project, laid out on a simple grid.

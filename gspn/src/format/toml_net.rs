@@ -239,8 +239,7 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
             })
             .collect(),
     };
-    net.validate().map_err(|e| err(e.to_string()))?;
-    Ok(net)
+    super::finish(net, path)
 }
 
 /// Writes a net as native TOML.
