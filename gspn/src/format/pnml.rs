@@ -143,12 +143,8 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
         });
     }
     for el in items.iter().filter(|e| e.name == "arc") {
-        let src = el
-            .attr("source")
-            .ok_or_else(|| err(el, "arc without source".into()))?;
-        let dst = el
-            .attr("target")
-            .ok_or_else(|| err(el, "arc without target".into()))?;
+        let src = el.required("source", path)?;
+        let dst = el.required("target", path)?;
         let kind = el
             .child("type")
             .and_then(|t| t.attr("value").map(str::to_string).or_else(|| value_of(t)))

@@ -112,9 +112,7 @@ pub fn read(text: &str, path: &str, consts: &Constants) -> Result<Net, FormatErr
     for el in &nodes.children {
         match el.name.as_str() {
             "place" => {
-                let name = el
-                    .attr("name")
-                    .ok_or_else(|| err(el, "place without a name".into()))?;
+                let name = el.required("name", path)?;
                 let initial = match el.attr("marking") {
                     Some(m) => count(el, &format!("place `{name}`: marking"), m)?,
                     None => 0,
@@ -127,9 +125,7 @@ pub fn read(text: &str, path: &str, consts: &Constants) -> Result<Net, FormatErr
                 });
             }
             "transition" => {
-                let name = el
-                    .attr("name")
-                    .ok_or_else(|| err(el, "transition without a name".into()))?;
+                let name = el.required("name", path)?;
                 let what = |k: &str| format!("transition `{name}`: {k}");
                 let timing = match el.attr("type").unwrap_or("EXP") {
                     "EXP" => {
@@ -180,12 +176,8 @@ pub fn read(text: &str, path: &str, consts: &Constants) -> Result<Net, FormatErr
     }
     if let Some(edges) = gspn.child("edges") {
         for el in edges.children_named("arc") {
-            let head = el
-                .attr("head")
-                .ok_or_else(|| err(el, "arc without head".into()))?;
-            let tail = el
-                .attr("tail")
-                .ok_or_else(|| err(el, "arc without tail".into()))?;
+            let head = el.required("head", path)?;
+            let tail = el.required("tail", path)?;
             let kind = el
                 .attr("kind")
                 .or_else(|| el.attr("type"))

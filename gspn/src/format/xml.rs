@@ -24,6 +24,19 @@ impl Element {
             .map(|(_, v)| v.as_str())
     }
 
+    /// The attribute `key`, or an error in `path` naming the element and line.
+    pub(crate) fn required(&self, key: &str, path: &str) -> Result<&str, FormatError> {
+        self.attr(key).ok_or_else(|| {
+            FormatError::at(
+                path,
+                format!(
+                    "line {}: <{}> without the `{key}` attribute",
+                    self.line, self.name
+                ),
+            )
+        })
+    }
+
     pub(crate) fn child(&self, name: &str) -> Option<&Element> {
         self.children.iter().find(|c| c.name == name)
     }
