@@ -183,27 +183,46 @@ fn hash_key(key: &[u64]) -> u64 {
 
 /// Open-addressing set of state numbers, keyed by the packed marking.
 ///
-/// A slot holds the state number in its low 32 bits and 32 bits of the key's
-/// hash in its high bits, so a probe that meets another key is rejected
-/// without touching the marking store: one cache miss per probe, not two.
+/// A slot holds the state number and a 64-bit tag. When a marking fits one
+/// word (every benchmark here) the tag is the marking itself, so a probe is
+/// decided by the slot alone: one cache miss per successor, never a second
+/// one into the marking store. Wider markings keep the full hash as the tag
+/// and compare with the store only when the tags agree.
 struct StateTable {
-    slots: Vec<u64>,
+    slots: Vec<Slot>,
     mask: usize,
+    /// True when markings are one word and tags are the markings.
+    exact: bool,
 }
 
-const EMPTY: u64 = u64::MAX;
-
-#[inline]
-fn slot(hash: u64, id: u32) -> u64 {
-    (hash & 0xFFFF_FFFF_0000_0000) | u64::from(id)
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(16))]
+struct Slot {
+    tag: u64,
+    id: u32,
 }
+
+const EMPTY: Slot = Slot {
+    tag: 0,
+    id: u32::MAX,
+};
 
 impl StateTable {
-    fn with_capacity(n: usize) -> Self {
+    fn with_capacity(n: usize, words: usize) -> Self {
         let cap = (n * 2).next_power_of_two().max(1024);
         Self {
             slots: vec![EMPTY; cap],
             mask: cap - 1,
+            exact: words == 1,
+        }
+    }
+
+    #[inline]
+    fn tag(&self, key: &[u64], hash: u64) -> u64 {
+        if self.exact {
+            key[0]
+        } else {
+            hash
         }
     }
 
@@ -211,24 +230,17 @@ impl StateTable {
     #[inline]
     fn find(&self, store: &MarkingStore, key: &[u64], hash: u64) -> Result<u32, usize> {
         let w = store.layout.words;
-        let tag = hash & 0xFFFF_FFFF_0000_0000;
+        let tag = self.tag(key, hash);
         let mut i = hash as usize & self.mask;
         loop {
             let s = self.slots[i];
-            if s == EMPTY {
+            if s.id == u32::MAX {
                 return Err(i);
             }
-            if s & 0xFFFF_FFFF_0000_0000 == tag {
-                let id = s as u32;
-                let off = id as usize * w;
-                // One-word keys (most nets) compare as integers, not slices.
-                let same = if w == 1 {
-                    store.words[off] == key[0]
-                } else {
-                    &store.words[off..off + w] == key
-                };
-                if same {
-                    return Ok(id);
+            if s.tag == tag {
+                let off = s.id as usize * w;
+                if self.exact || &store.words[off..off + w] == key {
+                    return Ok(s.id);
                 }
             }
             i = (i + 1) & self.mask;
@@ -236,38 +248,76 @@ impl StateTable {
     }
 
     /// Finds `key` or inserts it as a new state. Returns `(id, inserted)`.
-    #[inline]
     fn find_or_insert(&mut self, store: &mut MarkingStore, key: &[u64]) -> (u32, bool) {
         let hash = hash_key(key);
+        self.reserve(store, 1);
         match self.find(store, key, hash) {
             Ok(id) => (id, false),
-            Err(i) => {
-                let id = store.len() as u32;
-                self.slots[i] = slot(hash, id);
-                store.words.extend_from_slice(key);
-                (id, true)
-            }
+            Err(i) => (self.insert_at(store, key, hash, i), true),
         }
     }
 
-    fn grow_if_needed(&mut self, store: &MarkingStore) {
-        if store.len() * 2 > self.slots.len() {
-            self.rebuild(store, self.slots.len() * 2);
+    /// Stores `key` as a new state in the empty slot `i` that [`Self::find`] returned.
+    #[inline]
+    fn insert_at(&mut self, store: &mut MarkingStore, key: &[u64], hash: u64, i: usize) -> u32 {
+        let id = store.len() as u32;
+        self.slots[i] = Slot {
+            tag: self.tag(key, hash),
+            id,
+        };
+        store.words.extend_from_slice(key);
+        id
+    }
+
+    /// Grows the table so that `extra` more states keep the load under one half.
+    fn reserve(&mut self, store: &MarkingStore, extra: usize) {
+        let mut cap = self.slots.len();
+        while (store.len() + extra) * 2 > cap {
+            cap *= 2;
+        }
+        if cap != self.slots.len() {
+            self.rebuild(store, cap);
         }
     }
 
+    /// Asks the CPU to start loading the slot where a probe for `hash` begins.
+    #[inline]
+    fn prefetch(&self, hash: u64) {
+        prefetch(self.slots.as_ptr().wrapping_add(hash as usize & self.mask));
+    }
+
+    /// Re-inserts every stored marking into `cap` slots; also called when
+    /// the layout widens, which may change whether tags are exact.
     fn rebuild(&mut self, store: &MarkingStore, cap: usize) {
         self.slots = vec![EMPTY; cap];
         self.mask = cap - 1;
+        self.exact = store.layout.words == 1;
         for id in 0..store.len() {
-            let hash = hash_key(store.key(id));
+            let key = store.key(id);
+            let hash = hash_key(key);
             let mut i = hash as usize & self.mask;
-            while self.slots[i] != EMPTY {
+            while self.slots[i].id != u32::MAX {
                 i = (i + 1) & self.mask;
             }
-            self.slots[i] = slot(hash, id as u32);
+            self.slots[i] = Slot {
+                tag: self.tag(key, hash),
+                id: id as u32,
+            };
         }
     }
+}
+
+/// Asks the CPU to start loading the cache line at `p`.
+#[inline]
+fn prefetch<T>(p: *const T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE is part of the x86_64 baseline, and a prefetch is only a
+    // hint: it never faults, whatever the address.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
 
 /// An edge of the reachability graph.
@@ -326,12 +376,44 @@ impl ReachabilityGraph {
 #[derive(Debug, Clone)]
 struct Compiled {
     index: u32,
-    inputs: Vec<(usize, u32)>,
-    inhibitors: Vec<(usize, u32)>,
     /// Places whose count rises: `(place, rise)`.
     rises: Vec<(usize, u32)>,
     add: Vec<u64>,
     sub: Vec<u64>,
+}
+
+/// One test of the enabling rule: `(m[place] >= threshold) == want`.
+///
+/// Input arcs, inhibitor arcs and place capacities all reduce to this form,
+/// so the hot loop is one flat scan with no per-kind branching.
+#[derive(Debug, Clone, Copy)]
+struct Check {
+    place: u32,
+    threshold: u32,
+    want: bool,
+}
+
+/// A [`Check`] on the packed marking: the field is `(key[word] >> shift) & mask`.
+/// Rebuilt whenever the layout widens, so exploration never decodes a marking.
+#[derive(Debug, Clone, Copy, Default)]
+struct PackedCheck {
+    word: u32,
+    shift: u32,
+    mask: u64,
+    threshold: u64,
+    want: bool,
+}
+
+/// A rise of a place's field, checked against the field's width: the
+/// successor overflows when the field exceeds `limit`.
+#[derive(Debug, Clone, Copy)]
+struct PackedRise {
+    place: u32,
+    rise: u32,
+    word: u32,
+    shift: u32,
+    mask: u64,
+    limit: i64,
 }
 
 /// The firing rule shared by exploration, the CTMC builder and the token game.
@@ -339,10 +421,17 @@ struct Compiled {
 pub struct FiringRule {
     /// Compiled transitions, indexed like [`Net::transitions`].
     compiled: Vec<Compiled>,
+    /// The checks of transition `t` are `checks[check_start[t]..check_start[t + 1]]`.
+    checks: Vec<Check>,
+    check_start: Vec<usize>,
+    /// `checks` for the current layout, same indexing.
+    packed_checks: Vec<PackedCheck>,
+    /// Rises of transition `t` are `packed_rises[rise_start[t]..rise_start[t + 1]]`.
+    packed_rises: Vec<PackedRise>,
+    rise_start: Vec<usize>,
     /// Immediate transitions grouped by priority, highest first.
     immediate_groups: Vec<Vec<u32>>,
     timed: Vec<u32>,
-    capacity: Vec<u32>,
 }
 
 impl FiringRule {
@@ -352,6 +441,8 @@ impl FiringRule {
         let mut groups: Vec<(u32, Vec<u32>)> = Vec::new();
         let mut timed = Vec::new();
         let mut compiled = Vec::new();
+        let mut checks = Vec::new();
+        let mut check_start = vec![0];
         for (i, t) in net.transitions.iter().enumerate() {
             let change = net_change(net, i, places);
             let mut inputs: Vec<(usize, u32)> = Vec::new();
@@ -361,20 +452,41 @@ impl FiringRule {
                     None => inputs.push((a.place, a.multiplicity)),
                 }
             }
+            let rises: Vec<(usize, u32)> = change
+                .iter()
+                .enumerate()
+                .filter(|(_, d)| **d > 0)
+                .map(|(p, d)| (p, *d as u32))
+                .collect();
+            for &(p, k) in &inputs {
+                checks.push(Check {
+                    place: p as u32,
+                    threshold: k,
+                    want: true,
+                });
+            }
+            for a in &t.inhibitors {
+                checks.push(Check {
+                    place: a.place as u32,
+                    threshold: a.multiplicity,
+                    want: false,
+                });
+            }
+            for &(p, d) in &rises {
+                // m[p] + d <= cap, i.e. not m[p] >= cap - d + 1; a rise larger
+                // than the capacity can never fire.
+                if let Some(cap) = net.places[p].capacity {
+                    checks.push(Check {
+                        place: p as u32,
+                        threshold: cap.saturating_add(1).saturating_sub(d),
+                        want: false,
+                    });
+                }
+            }
+            check_start.push(checks.len());
             compiled.push(Compiled {
                 index: i as u32,
-                inputs,
-                inhibitors: t
-                    .inhibitors
-                    .iter()
-                    .map(|a| (a.place, a.multiplicity))
-                    .collect(),
-                rises: change
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, d)| **d > 0)
-                    .map(|(p, d)| (p, *d as u32))
-                    .collect(),
+                rises,
                 add: Vec::new(),
                 sub: Vec::new(),
             });
@@ -391,13 +503,13 @@ impl FiringRule {
         groups.sort_by_key(|g| std::cmp::Reverse(g.0));
         Self {
             compiled,
+            checks,
+            check_start,
+            packed_checks: Vec::new(),
+            packed_rises: Vec::new(),
+            rise_start: Vec::new(),
             immediate_groups: groups.into_iter().map(|(_, g)| g).collect(),
             timed,
-            capacity: net
-                .places
-                .iter()
-                .map(|p| p.capacity.unwrap_or(u32::MAX))
-                .collect(),
         }
     }
 
@@ -415,30 +527,93 @@ impl FiringRule {
                 }
             }
         }
+        let field = |p: usize| {
+            let mask = (1u64 << layout.width[p]) - 1;
+            (layout.word[p], layout.shift[p], mask)
+        };
+        self.packed_checks = self
+            .checks
+            .iter()
+            .map(|c| {
+                let (word, shift, mask) = field(c.place as usize);
+                PackedCheck {
+                    word,
+                    shift,
+                    mask,
+                    threshold: u64::from(c.threshold),
+                    want: c.want,
+                }
+            })
+            .collect();
+        self.packed_rises.clear();
+        self.rise_start = vec![0];
+        for c in &self.compiled {
+            for &(p, d) in &c.rises {
+                let (word, shift, mask) = field(p);
+                self.packed_rises.push(PackedRise {
+                    place: p as u32,
+                    rise: d,
+                    word,
+                    shift,
+                    mask,
+                    limit: i64::from(layout.max(p)) - i64::from(d),
+                });
+            }
+            self.rise_start.push(self.packed_rises.len());
+        }
+    }
+
+    #[inline]
+    fn enabled_packed(&self, t: u32, key: &[u64]) -> bool {
+        let t = t as usize;
+        self.packed_checks[self.check_start[t]..self.check_start[t + 1]]
+            .iter()
+            .all(|c| (((key[c.word as usize] >> c.shift) & c.mask) >= c.threshold) == c.want)
+    }
+
+    /// [`Self::firable`] on a packed marking of the layout given to `pack_deltas`.
+    #[inline]
+    fn firable_packed(&self, key: &[u64], out: &mut Vec<u32>) -> bool {
+        self.firable_by(|t| self.enabled_packed(t, key), out)
+    }
+
+    /// The first `(place, rise)` among `firable` whose field would overflow.
+    #[inline]
+    fn overflow_packed(&self, firable: &[u32], key: &[u64]) -> Option<(usize, u32)> {
+        firable.iter().find_map(|&t| {
+            let t = t as usize;
+            self.packed_rises[self.rise_start[t]..self.rise_start[t + 1]]
+                .iter()
+                .find(|r| (((key[r.word as usize] >> r.shift) & r.mask) as i64) > r.limit)
+                .map(|r| (r.place as usize, r.rise))
+        })
     }
 
     #[inline]
     fn enabled(&self, t: u32, m: &[u32]) -> bool {
-        let c = &self.compiled[t as usize];
-        c.inputs.iter().all(|&(p, k)| m[p] >= k)
-            && c.inhibitors.iter().all(|&(p, k)| m[p] < k)
-            && c.rises
-                .iter()
-                .all(|&(p, d)| m[p] <= self.capacity[p].saturating_sub(d))
+        let t = t as usize;
+        self.checks[self.check_start[t]..self.check_start[t + 1]]
+            .iter()
+            .all(|c| (m[c.place as usize] >= c.threshold) == c.want)
     }
 
     /// The transitions that may fire in `m`, and whether `m` is vanishing.
     /// In a vanishing marking these are the enabled immediates of the highest
     /// enabled priority; otherwise the enabled timed transitions.
     pub fn firable(&self, m: &[u32], out: &mut Vec<u32>) -> bool {
+        self.firable_by(|t| self.enabled(t, m), out)
+    }
+
+    #[inline]
+    fn firable_by(&self, enabled: impl Fn(u32) -> bool, out: &mut Vec<u32>) -> bool {
         out.clear();
         for g in &self.immediate_groups {
-            out.extend(g.iter().copied().filter(|&t| self.enabled(t, m)));
+            out.extend(g.iter().copied().filter(|&t| enabled(t)));
             if !out.is_empty() {
                 return true;
             }
         }
-        out.extend(self.timed.iter().copied().filter(|&t| self.enabled(t, m)));
+        out.extend(self.timed.iter().copied().filter(|&t| enabled(t)));
         false
     }
 
@@ -509,6 +684,9 @@ pub fn format_marking(net: &Net, m: &[u32]) -> String {
     format!("{{{}}}", parts.join(", "))
 }
 
+/// States expanded together so that their memory accesses overlap.
+const WINDOW: usize = 16;
+
 fn bits_for(v: u32) -> u32 {
     32 - v.leading_zeros()
 }
@@ -521,15 +699,17 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
         .places
         .iter()
         .map(|p| {
-            let hint = p.capacity.unwrap_or(p.initial.max(1));
-            bits_for(hint.min(1 << 20)).max(1)
+            // Room for the capacity (within reason), and always for the
+            // initial marking, which is encoded before any widening.
+            let hint = p.capacity.map_or(1, |c| c.min(1 << 20)).max(p.initial);
+            bits_for(hint).max(1)
         })
         .collect();
     let mut layout = Layout::new(widths);
     let mut rule = FiringRule::new(net);
     rule.pack_deltas(net, &layout);
     let mut store = MarkingStore::new(layout.clone(), places);
-    let mut table = StateTable::with_capacity(1 << 12);
+    let mut table = StateTable::with_capacity(1 << 12, layout.words);
     let mut key = vec![0u64; layout.words];
     layout.encode(&init, &mut key);
     table.find_or_insert(&mut store, &key);
@@ -539,17 +719,38 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
     let mut edge_start = vec![0usize];
     let mut edges: Vec<Edge> = Vec::new();
     let mut m = vec![0u32; places];
-    let mut succ = vec![0u64; layout.words];
     let mut firable = Vec::new();
+    // States are expanded a window at a time. The successors of the whole
+    // window are computed first and their table slots prefetched; only then
+    // are the probes made, in order. On big nets nearly every probe misses
+    // the cache, and this way the misses of a window overlap instead of being
+    // paid one after another. The numbering of states is the same as
+    // expanding them one at a time.
+    let mut win_firable: Vec<u32> = Vec::new();
+    let mut win_firable_start: Vec<usize> = Vec::new();
+    let mut win_vanishing: Vec<bool> = Vec::new();
+    let mut succs: Vec<u64> = Vec::new();
+    let mut hashes: Vec<u64> = Vec::new();
     let mut s = 0usize;
-    'states: while s < store.len() {
-        store.decode_into(s, &mut m);
-        let is_vanishing = rule.firable(&m, &mut firable);
+    'window: while s < store.len() {
         let w = layout.words;
-        for &t in &firable {
-            let c = &rule.compiled[t as usize];
+        let end = store.len().min(s + WINDOW);
+        win_firable.clear();
+        win_firable_start.clear();
+        win_firable_start.push(0);
+        win_vanishing.clear();
+        succs.clear();
+        hashes.clear();
+        for state in s..end {
+            let cur = store.key(state);
+            let is_vanishing = rule.firable_packed(cur, &mut firable);
             // A successor that overflows a bit field forces a wider layout.
-            if let Some(&(p, d)) = c.rises.iter().find(|&&(p, d)| m[p] + d > layout.max(p)) {
+            if let Some((p, d)) = rule.overflow_packed(&firable, cur) {
+                if state > s {
+                    // Expand the states before it first.
+                    break;
+                }
+                store.decode_into(s, &mut m);
                 let needed = m[p].checked_add(d).filter(|v| *v < (1 << 31));
                 let Some(needed) = needed else {
                     return Err(ReachError::Unbounded(net.places[p].name.clone()));
@@ -569,31 +770,47 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
                 layout = new_layout;
                 rule.pack_deltas(net, &layout);
                 table.rebuild(&store, table.slots.len());
-                succ = vec![0u64; layout.words];
-                edges.truncate(edge_start[s]);
-                continue 'states;
+                continue 'window;
             }
-            let cur = store.key(s);
-            for i in 0..w {
-                succ[i] = cur[i].wrapping_sub(c.sub[i]).wrapping_add(c.add[i]);
+            for &t in &firable {
+                let c = &rule.compiled[t as usize];
+                let at = succs.len();
+                succs.extend((0..w).map(|i| cur[i].wrapping_sub(c.sub[i]).wrapping_add(c.add[i])));
+                let h = hash_key(&succs[at..]);
+                table.prefetch(h);
+                hashes.push(h);
             }
-            if store.len() >= opts.max_states && table.find(&store, &succ, hash_key(&succ)).is_err()
-            {
-                return Err(ReachError::TooManyStates {
-                    limit: opts.max_states,
-                    marking: format_marking(net, &m),
+            win_firable.extend_from_slice(&firable);
+            win_firable_start.push(win_firable.len());
+            win_vanishing.push(is_vanishing);
+        }
+        // Growing now keeps the prefetched slots valid for the whole window.
+        table.reserve(&store, hashes.len());
+        for (k, &is_vanishing) in win_vanishing.iter().enumerate() {
+            let range = win_firable_start[k]..win_firable_start[k + 1];
+            for j in range {
+                let succ = &succs[j * w..(j + 1) * w];
+                let hash = hashes[j];
+                let id = match table.find(&store, succ, hash) {
+                    Ok(id) => id,
+                    Err(_) if store.len() >= opts.max_states => {
+                        store.decode_into(s + k, &mut m);
+                        return Err(ReachError::TooManyStates {
+                            limit: opts.max_states,
+                            marking: format_marking(net, &m),
+                        });
+                    }
+                    Err(slot) => table.insert_at(&mut store, succ, hash, slot),
+                };
+                edges.push(Edge {
+                    target: id,
+                    transition: win_firable[j],
                 });
             }
-            let (id, _) = table.find_or_insert(&mut store, &succ);
-            table.grow_if_needed(&store);
-            edges.push(Edge {
-                target: id,
-                transition: t,
-            });
+            vanishing.push(is_vanishing);
+            edge_start.push(edges.len());
         }
-        vanishing.push(is_vanishing);
-        edge_start.push(edges.len());
-        s += 1;
+        s += win_vanishing.len();
     }
     Ok(ReachabilityGraph {
         store,
@@ -655,6 +872,58 @@ mod tests {
         net.places[p].capacity = Some(3);
         let rg = explore(&net, ExploreOptions::default()).unwrap();
         assert_eq!(rg.len(), 4);
+    }
+
+    #[test]
+    fn arc_heavier_than_capacity_never_fires() {
+        let mut b = NetBuilder::new("cap2");
+        let p = b.place("p", 0);
+        let t = b.timed("t", 1.0);
+        b.output(t, p, 3);
+        let mut net = b.build().unwrap();
+        net.places[p].capacity = Some(2);
+        let rg = explore(&net, ExploreOptions::default()).unwrap();
+        assert_eq!(rg.len(), 1);
+        assert_eq!(rg.dead(), vec![0]);
+    }
+
+    #[test]
+    fn markings_wider_than_a_word_are_told_apart() {
+        // Three places of 2^25 tokens need 78 bits: two words per marking, so
+        // the table compares hashed tags and then the stored markings.
+        let big = 1 << 25;
+        let mut b = NetBuilder::new("wide");
+        let x = b.place("x", big);
+        let y = b.place("y", big);
+        let z = b.place("z", big);
+        let t = b.timed("t", 1.0);
+        b.input(t, x, 1).output(t, y, 1).inhibitor(t, y, big + 3);
+        let u = b.timed("u", 1.0);
+        b.input(u, y, 1).output(u, z, 1).inhibitor(u, z, big + 2);
+        let net = b.build().unwrap();
+        let rg = explore(&net, ExploreOptions::default()).unwrap();
+        assert_eq!(rg.store.layout.words(), 2);
+        // The same state space by a plain search on unpacked markings.
+        let rule = FiringRule::new(&net);
+        let mut seen = vec![net.initial_marking()];
+        let mut k = 0;
+        let mut firable = Vec::new();
+        while k < seen.len() {
+            let m = seen[k].clone();
+            rule.firable(&m, &mut firable);
+            for &t in &firable {
+                let mut n = m.clone();
+                rule.fire(&net, t, &mut n);
+                if !seen.contains(&n) {
+                    seen.push(n);
+                }
+            }
+            k += 1;
+        }
+        let mut got: Vec<Vec<u32>> = (0..rg.len()).map(|i| rg.store.get(i)).collect();
+        got.sort();
+        seen.sort();
+        assert_eq!(got, seen);
     }
 
     #[test]
