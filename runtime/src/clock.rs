@@ -1,0 +1,340 @@
+//! The clock every timer goes through, and the lockstep tick handshake.
+//!
+//! [`Clock::realtime`] follows the wall clock. [`Clock::lockstep`] is
+//! simulated time: it stands still until the simulator calls
+//! [`LockstepDriver::advance_to`], which moves it and wakes, in deadline
+//! order, every sleeper that is due.
+//!
+//! # The tick handshake
+//!
+//! The simulator runs on its own OS thread, outside tokio. One step at
+//! simulated time `t` goes like this ([`SimSide::step`]):
+//!
+//! 1. The simulator advances the lockstep clock to `t`. Timers due by `t`
+//!    fire.
+//! 2. It publishes the sensor frames stamped `t`, with
+//!    [`Addr::blocking_tell`](crate::Addr::blocking_tell) into the mailboxes
+//!    of the actors that consume them.
+//! 3. It blocks on a crossbeam channel until every participant has sent its
+//!    reply for `t` (a velocity command, say) through its [`ReplyPort`].
+//!    Replies stamped with an earlier tick are stale and skipped. A wall-clock
+//!    deadline turns a participant that never answers into an error instead
+//!    of a hang.
+//! 4. Only then does it integrate the world to the next step.
+//!
+//! Nothing here relies on tokio's paused clock, which would advance on its
+//! own whenever the runtime is idle, including while the simulator thread is
+//! still computing. For runs that must repeat message for message, drive the
+//! actors with a current-thread tokio runtime: with one thread and
+//! simulated time, the order in which tasks run depends only on the messages.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+use std::future::Future;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::sync::oneshot;
+
+/// Simulated or wall-clock time, as a duration since the clock's start.
+#[derive(Clone, Debug)]
+pub struct Clock(Kind);
+
+#[derive(Clone, Debug)]
+enum Kind {
+    Realtime(Instant),
+    Lockstep(Arc<Lockstep>),
+}
+
+#[derive(Debug, Default)]
+struct Lockstep {
+    state: Mutex<LockstepState>,
+}
+
+#[derive(Debug, Default)]
+struct LockstepState {
+    now: Duration,
+    seq: u64,
+    timers: BinaryHeap<Reverse<Timer>>,
+}
+
+#[derive(Debug)]
+struct Timer {
+    deadline: Duration,
+    seq: u64,
+    wake: oneshot::Sender<()>,
+}
+
+impl PartialEq for Timer {
+    fn eq(&self, other: &Self) -> bool {
+        (self.deadline, self.seq) == (other.deadline, other.seq)
+    }
+}
+impl Eq for Timer {}
+impl PartialOrd for Timer {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Timer {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        (self.deadline, self.seq).cmp(&(other.deadline, other.seq))
+    }
+}
+
+impl Clock {
+    /// Wall-clock time, starting now.
+    pub fn realtime() -> Self {
+        Self(Kind::Realtime(Instant::now()))
+    }
+
+    /// Simulated time starting at zero, and the driver that advances it.
+    pub fn lockstep() -> (Self, LockstepDriver) {
+        let shared = Arc::new(Lockstep::default());
+        (
+            Self(Kind::Lockstep(Arc::clone(&shared))),
+            LockstepDriver(shared),
+        )
+    }
+
+    /// True for simulated time.
+    pub fn is_lockstep(&self) -> bool {
+        matches!(self.0, Kind::Lockstep(_))
+    }
+
+    /// Time since the clock started.
+    pub fn now(&self) -> Duration {
+        match &self.0 {
+            Kind::Realtime(origin) => origin.elapsed(),
+            Kind::Lockstep(l) => l.state.lock().map(|s| s.now).unwrap_or_default(),
+        }
+    }
+
+    /// Waits until the clock reads at least `t`.
+    pub async fn sleep_until(&self, t: Duration) {
+        match &self.0 {
+            Kind::Realtime(origin) => {
+                tokio::time::sleep_until((*origin + t).into()).await;
+            }
+            Kind::Lockstep(l) => {
+                let rx = {
+                    let Ok(mut s) = l.state.lock() else { return };
+                    if s.now >= t {
+                        return;
+                    }
+                    let (wake, rx) = oneshot::channel();
+                    s.seq += 1;
+                    let seq = s.seq;
+                    s.timers.push(Reverse(Timer {
+                        deadline: t,
+                        seq,
+                        wake,
+                    }));
+                    rx
+                };
+                let _ = rx.await;
+            }
+        }
+    }
+
+    /// Waits for `d` on this clock.
+    pub async fn sleep(&self, d: Duration) {
+        self.sleep_until(self.now() + d).await;
+    }
+
+    /// Runs `fut`, giving up after `d` on this clock.
+    pub async fn timeout<F: Future>(&self, d: Duration, fut: F) -> Option<F::Output> {
+        tokio::select! {
+            biased;
+            v = fut => Some(v),
+            _ = self.sleep(d) => None,
+        }
+    }
+}
+
+/// The simulator's handle on a lockstep clock.
+#[derive(Debug, Clone)]
+pub struct LockstepDriver(Arc<Lockstep>);
+
+impl LockstepDriver {
+    /// Moves simulated time to `t` (never backwards) and wakes every timer
+    /// due by then, earliest first.
+    pub fn advance_to(&self, t: Duration) {
+        let due = {
+            let Ok(mut s) = self.0.state.lock() else {
+                return;
+            };
+            if t > s.now {
+                s.now = t;
+            }
+            let now = s.now;
+            let mut due = Vec::new();
+            while s.timers.peek().is_some_and(|r| r.0.deadline <= now) {
+                if let Some(Reverse(timer)) = s.timers.pop() {
+                    due.push(timer.wake);
+                }
+            }
+            due
+        };
+        for wake in due {
+            let _ = wake.send(());
+        }
+    }
+
+    /// The current simulated time.
+    pub fn now(&self) -> Duration {
+        self.0.state.lock().map(|s| s.now).unwrap_or_default()
+    }
+}
+
+/// Where an actor sends its reply for a tick. Cloneable; handed to the
+/// actors that take part in the handshake through their configuration.
+#[derive(Debug, Clone)]
+pub struct ReplyPort<R>(crossbeam_channel::Sender<(Duration, R)>);
+
+impl<R> ReplyPort<R> {
+    /// Replies for tick `t`. Never blocks: the channel is unbounded, and the
+    /// simulator drains it every step.
+    pub fn reply(&self, t: Duration, value: R) {
+        let _ = self.0.send((t, value));
+    }
+}
+
+/// Why a lockstep step failed.
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+pub enum HandshakeError {
+    /// Some participant did not reply for the tick in time.
+    #[error("tick at {tick:?}: {got} of {expected} replies within {deadline:?} of wall time")]
+    MissingReplies {
+        /// The tick.
+        tick: Duration,
+        /// Replies received.
+        got: usize,
+        /// Replies expected.
+        expected: usize,
+        /// The wall-clock deadline.
+        deadline: Duration,
+    },
+    /// Every reply port was dropped: the actors are gone.
+    #[error("tick at {0:?}: the actors have shut down")]
+    Disconnected(Duration),
+}
+
+/// The simulator thread's end of the handshake.
+#[derive(Debug)]
+pub struct SimSide<R> {
+    driver: LockstepDriver,
+    replies: crossbeam_channel::Receiver<(Duration, R)>,
+    deadline: Duration,
+}
+
+/// A lockstep handshake: the simulator's side, and the port actors reply on.
+/// `deadline` is the wall time a step may wait for replies.
+pub fn handshake<R>(driver: LockstepDriver, deadline: Duration) -> (SimSide<R>, ReplyPort<R>) {
+    let (tx, rx) = crossbeam_channel::unbounded();
+    (
+        SimSide {
+            driver,
+            replies: rx,
+            deadline,
+        },
+        ReplyPort(tx),
+    )
+}
+
+impl<R> SimSide<R> {
+    /// One step at simulated time `t`: advance the clock, `publish` the
+    /// frames for `t`, then wait for `expected` replies stamped `t`.
+    pub fn step(
+        &self,
+        t: Duration,
+        publish: impl FnOnce(Duration),
+        expected: usize,
+    ) -> Result<Vec<R>, HandshakeError> {
+        self.driver.advance_to(t);
+        publish(t);
+        let until = Instant::now() + self.deadline;
+        let mut got = Vec::with_capacity(expected);
+        while got.len() < expected {
+            match self.replies.recv_deadline(until) {
+                Ok((stamp, r)) if stamp == t => got.push(r),
+                Ok(_) => {}
+                Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
+                    return Err(HandshakeError::MissingReplies {
+                        tick: t,
+                        got: got.len(),
+                        expected,
+                        deadline: self.deadline,
+                    })
+                }
+                Err(crossbeam_channel::RecvTimeoutError::Disconnected) => {
+                    return Err(HandshakeError::Disconnected(t))
+                }
+            }
+        }
+        Ok(got)
+    }
+
+    /// The clock driver, for stepping time without a handshake.
+    pub fn driver(&self) -> &LockstepDriver {
+        &self.driver
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn lockstep_time_moves_only_when_driven() {
+        let (clock, driver) = Clock::lockstep();
+        let c = clock.clone();
+        let sleeper = tokio::spawn(async move {
+            c.sleep(Duration::from_millis(100)).await;
+            c.now()
+        });
+        // However long the runtime idles, simulated time stands still.
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        assert_eq!(clock.now(), Duration::ZERO);
+        assert!(!sleeper.is_finished());
+        driver.advance_to(Duration::from_millis(50));
+        tokio::task::yield_now().await;
+        assert!(!sleeper.is_finished());
+        driver.advance_to(Duration::from_millis(150));
+        let woke_at = sleeper.await.unwrap();
+        assert_eq!(woke_at, Duration::from_millis(150));
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn lockstep_timers_fire_in_deadline_order() {
+        let (clock, driver) = Clock::lockstep();
+        let order = Arc::new(Mutex::new(Vec::new()));
+        let mut tasks = Vec::new();
+        for ms in [30u64, 10, 20] {
+            let (c, o) = (clock.clone(), Arc::clone(&order));
+            tasks.push(tokio::spawn(async move {
+                c.sleep_until(Duration::from_millis(ms)).await;
+                o.lock().unwrap().push(ms);
+            }));
+            tokio::task::yield_now().await;
+        }
+        driver.advance_to(Duration::from_millis(100));
+        for t in tasks {
+            t.await.unwrap();
+        }
+        assert_eq!(*order.lock().unwrap(), vec![10, 20, 30]);
+    }
+
+    #[test]
+    fn missing_reply_is_an_error_not_a_hang() {
+        let (_clock, driver) = Clock::lockstep();
+        let (sim, port) = handshake::<u32>(driver, Duration::from_millis(50));
+        port.reply(Duration::from_millis(1), 7);
+        let got = sim.step(Duration::from_millis(1), |_| {}, 1).unwrap();
+        assert_eq!(got, vec![7]);
+        // A stale reply for the old tick does not count for the new one.
+        port.reply(Duration::from_millis(1), 8);
+        let err = sim.step(Duration::from_millis(2), |_| {}, 1).unwrap_err();
+        assert!(matches!(err, HandshakeError::MissingReplies { got: 0, .. }));
+    }
+}

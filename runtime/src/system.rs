@@ -1,0 +1,163 @@
+//! A running supervision tree: start it, reach its mailboxes from outside,
+//! wait for it, stop it.
+
+use std::sync::{Arc, Mutex};
+
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+use tracing::Instrument;
+
+use crate::actor::Message;
+use crate::clock::Clock;
+use crate::mailbox::Addr;
+use crate::supervisor::{run_supervisor, Exit, Node, SupervisorSpec};
+use crate::telemetry::ActorStats;
+
+/// A message that was dropped instead of delivered.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DeadLetter {
+    /// The actor or supervisor where it was dropped.
+    pub path: String,
+    /// Its kind.
+    pub kind: &'static str,
+    /// Why: a panic message, a missing route, a type the actor refuses.
+    pub reason: String,
+}
+
+/// How a system ended, when not by [`System::shutdown`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SystemError {
+    /// The root supervisor exceeded its restart intensity.
+    #[error("the root supervisor gave up: {0}")]
+    RootGaveUp(String),
+    /// The root supervisor's task itself went away.
+    #[error("the root supervisor's task ended unexpectedly: {0}")]
+    RootLost(String),
+}
+
+/// What all supervisors of one system share.
+#[derive(Default)]
+pub(crate) struct SystemShared {
+    dead_letters: Mutex<Vec<DeadLetter>>,
+    stats: Mutex<Vec<Arc<ActorStats>>>,
+}
+
+/// Dead letters kept for inspection; later ones are only traced.
+const KEEP_DEAD_LETTERS: usize = 10_000;
+
+impl SystemShared {
+    pub(crate) fn dead_letter(&self, path: &str, kind: &'static str, reason: &str) {
+        tracing::warn!(actor = %path, kind, reason, "dead letter");
+        if let Ok(mut d) = self.dead_letters.lock() {
+            if d.len() < KEEP_DEAD_LETTERS {
+                d.push(DeadLetter {
+                    path: path.to_string(),
+                    kind,
+                    reason: reason.to_string(),
+                });
+            }
+        }
+    }
+
+    pub(crate) fn register(&self, stats: Arc<ActorStats>) {
+        if let Ok(mut s) = self.stats.lock() {
+            s.push(stats);
+        }
+    }
+}
+
+/// A running supervision tree.
+pub struct System<M: Message> {
+    node: Arc<Node<M>>,
+    shared: Arc<SystemShared>,
+    clock: Clock,
+    root: JoinHandle<Exit>,
+    stop: Option<oneshot::Sender<()>>,
+}
+
+impl<M: Message> System<M> {
+    /// Builds the tree under `root` (its path is `/<name>`), starts every
+    /// child in order, and returns once all have started.
+    pub async fn start(root: SupervisorSpec<M>, clock: Clock) -> Self {
+        let shared = Arc::new(SystemShared::default());
+        let path: Arc<str> = format!("/{}", root.name).into();
+        let node = Node::build(&root, path.clone(), None, &shared);
+        let (stop_tx, stop_rx) = oneshot::channel();
+        let (ready_tx, ready_rx) = oneshot::channel();
+        let span = tracing::info_span!("actor", path = %path);
+        let root = tokio::spawn(
+            run_supervisor(
+                Arc::clone(&node),
+                Arc::new(root),
+                clock.clone(),
+                stop_rx,
+                ready_tx,
+            )
+            .instrument(span),
+        );
+        let _ = ready_rx.await;
+        Self {
+            node,
+            shared,
+            clock,
+            root,
+            stop: Some(stop_tx),
+        }
+    }
+
+    /// The mailbox at `path` (such as `/root/mobile/auto_move`), for code
+    /// outside the tree.
+    pub fn addr(&self, path: &str) -> Option<Addr<M>> {
+        self.node.find(path).map(|mailbox| Addr {
+            mailbox,
+            clock: self.clock.clone(),
+        })
+    }
+
+    /// The system's clock.
+    pub fn clock(&self) -> &Clock {
+        &self.clock
+    }
+
+    /// Dead letters so far (the first 10 000).
+    pub fn dead_letters(&self) -> Vec<DeadLetter> {
+        self.shared
+            .dead_letters
+            .lock()
+            .map(|d| d.clone())
+            .unwrap_or_default()
+    }
+
+    /// Every actor's counters, in tree order.
+    pub fn stats(&self) -> Vec<Arc<ActorStats>> {
+        self.shared
+            .stats
+            .lock()
+            .map(|s| s.clone())
+            .unwrap_or_default()
+    }
+
+    /// Waits until the root supervisor ends by itself: `Err` with the reason
+    /// when it gave up.
+    pub async fn wait(mut self) -> Result<(), SystemError> {
+        let root = &mut self.root;
+        Self::outcome(root.await)
+    }
+
+    /// Stops every child in reverse order and waits for the root.
+    pub async fn shutdown(mut self) -> Result<(), SystemError> {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        let root = &mut self.root;
+        Self::outcome(root.await)
+    }
+
+    fn outcome(r: Result<Exit, tokio::task::JoinError>) -> Result<(), SystemError> {
+        match r {
+            Ok(Exit::Normal | Exit::Shutdown) => Ok(()),
+            Ok(Exit::Failed(f)) => Err(SystemError::RootGaveUp(f.0)),
+            Err(e) => Err(SystemError::RootLost(e.to_string())),
+        }
+    }
+}
