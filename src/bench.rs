@@ -19,6 +19,8 @@ use serde_json::{json, Value};
 pub(crate) enum BenchCommand {
     /// petrinav against Storm on Kanban and FMS.
     Gspn(GspnBench),
+    /// A ping-pong routed through a supervisor against bare tokio mpsc.
+    Runtime(crate::bench_runtime::RuntimeBench),
 }
 
 #[derive(Debug, Args)]
@@ -46,6 +48,7 @@ pub(crate) struct GspnBench {
 pub(crate) fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Gspn(b) => gspn(&b),
+        BenchCommand::Runtime(b) => crate::bench_runtime::run(&b),
     }
 }
 

@@ -5,6 +5,7 @@
 //! error is printed as one message and exits with code 2.
 
 mod bench;
+mod bench_runtime;
 mod gspn_cmd;
 
 use std::path::Path;

@@ -109,3 +109,39 @@ fn unbounded_net_is_a_clear_error_not_out_of_memory() {
     assert!(err.contains("--max-states 5000"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn bench_runtime_json_has_the_stable_keys() {
+    let out = petrinav(&[
+        "bench",
+        "runtime",
+        "--messages",
+        "20000",
+        "--repeat",
+        "1",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "routed_msgs_per_s",
+        "direct_msgs_per_s",
+        "throughput_ratio",
+        "routed_p99_us",
+        "direct_p99_us",
+    ] {
+        let x = v[key].as_f64();
+        assert!(x.is_some_and(|x| x > 0.0), "{key}: {:?}", v[key]);
+    }
+}
+
+#[test]
+fn bench_runtime_rejects_a_zero_repeat_with_exit_code_2() {
+    let out = petrinav(&["bench", "runtime", "--repeat", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--repeat"));
+}
