@@ -1,0 +1,28 @@
+//! The vocabulary every part of petrinav shares, and nothing else.
+//!
+//! # Where this sits
+//!
+//! At the bottom of the architecture (Fig. 3 of the paper): the components,
+//! the supervisors and the simulated backend all speak these types, and none
+//! of them may depend on another for a type. This crate depends on no crate
+//! of ours; it uses nalgebra for covariances and `image` for map images.
+//!
+//! - [`geometry`]: poses and velocities in SI units, REP-103 frames.
+//! - [`messages`]: odometry, laser scans, object detections, paths,
+//!   navigation goals and results, and the component events the error
+//!   recovery supervisor turns into GSPN transitions.
+//! - [`maps`]: the four maps of Fig. 2 ([`GridMap`], [`ObjectMap`],
+//!   [`HybridMap`], [`ProbabilityMap`]).
+//! - [`map_server`]: ROS `map_server` YAML + image loading and saving, so
+//!   Nav2 users' maps work unchanged.
+
+pub mod geometry;
+pub mod map_server;
+pub mod maps;
+pub mod messages;
+
+pub use geometry::{Pose2D, Twist};
+pub use maps::{GridMap, HybridMap, MapObject, ObjectMap, ProbabilityMap};
+pub use messages::{
+    ComponentEvent, Detections, LaserScan, NavGoal, NavResult, ObjectDetection, Odometry, Path,
+};
