@@ -19,6 +19,12 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "petrinav", version, about)]
 struct Cli {
+    /// Also write every trace event as JSON lines to this file.
+    #[arg(long, global = true, value_name = "FILE")]
+    log_json: Option<std::path::PathBuf>,
+    /// Also write a Chrome trace (open it in ui.perfetto.dev) to this file.
+    #[arg(long, global = true, value_name = "FILE")]
+    chrome_trace: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -39,6 +45,21 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // RUST_LOG filters; by default only warnings and errors reach stderr.
+    let telemetry = runtime::telemetry::init(&runtime::telemetry::TelemetryConfig {
+        default_filter: "warn".into(),
+        file_filter: "info".into(),
+        console: true,
+        json_file: cli.log_json.clone(),
+        chrome_file: cli.chrome_trace.clone(),
+    });
+    let _telemetry = match telemetry {
+        Ok(guard) => guard,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let result = match cli.command {
         Command::Gspn { command } => gspn_cmd::run(command),
         Command::Bench { command } => bench::run(command),

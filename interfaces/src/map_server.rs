@@ -384,8 +384,9 @@ pub fn load(yaml: &Path) -> Result<(GridMap, MapMetadata), MapError> {
 
 /// The pixel map_saver writes for a cell, by mode: trinary writes 0 for
 /// occupied (≥ `occupied` percent), 254 for free (≤ `free` percent) and 205
-/// for the rest; scale writes the occupancy as a shade, 205 when unknown;
-/// raw writes the value itself, 255 when unknown.
+/// for the rest; scale writes the occupancy as a shade (unknown cells are
+/// made transparent by the caller); raw writes the value itself, 255 when
+/// unknown.
 fn pixel_for(v: i8, mode: MapMode, free: i8, occupied: i8) -> u8 {
     match mode {
         MapMode::Trinary => {
@@ -416,29 +417,54 @@ fn pixel_for(v: i8, mode: MapMode, free: i8, occupied: i8) -> u8 {
     }
 }
 
-/// Writes `grid` as `<stem>.yaml` and `<stem>.pgm`, as Nav2's map_saver
-/// does (thresholds 0.65 and 0.25 for trinary). Each file goes through a
-/// temporary file and a rename, so a failed save leaves the old map intact.
+/// Writes `grid` as `<stem>.yaml` and an image, as ROS's map_saver does
+/// (thresholds 0.65 and 0.196, so that the unknown shade 205 reads back as
+/// unknown). Trinary and raw maps are PGM; scale maps are PNG with unknown
+/// cells transparent, since a PGM shade cannot tell them from known ones.
+/// Each file goes through a temporary file and a rename, so a failed save
+/// leaves the old map intact.
 pub fn save(grid: &GridMap, yaml: &Path, mode: MapMode) -> Result<(), MapError> {
-    let pgm = yaml.with_extension("pgm");
-    let image_name = pgm
+    let image_path = yaml.with_extension(if mode == MapMode::Scale { "png" } else { "pgm" });
+    let image_name = image_path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "map.pgm".into());
-    let (occ, free) = (0.65, 0.25);
-    let mut bytes =
-        format!("P5\n# petrinav map\n{} {}\n255\n", grid.width, grid.height).into_bytes();
-    for row in (0..grid.height).rev() {
-        for col in 0..grid.width {
-            let v = grid.get((col, row)).unwrap_or(UNKNOWN);
-            bytes.push(pixel_for(
-                v,
-                mode,
-                (free * 100.0) as i8,
-                (occ * 100.0) as i8,
-            ));
+    let (occ, free) = (0.65, 0.196);
+    let (free_pct, occ_pct) = ((free * 100.0) as i8, (occ * 100.0) as i8);
+    let rows = || {
+        (0..grid.height)
+            .rev()
+            .flat_map(move |row| (0..grid.width).map(move |col| (col, row)))
+    };
+    let bytes = if mode == MapMode::Scale {
+        let mut pixels = Vec::with_capacity(grid.width * grid.height * 2);
+        for cell in rows() {
+            let v = grid.get(cell).unwrap_or(UNKNOWN);
+            pixels.push(pixel_for(v, mode, free_pct, occ_pct));
+            pixels.push(if v == UNKNOWN { 0 } else { 255 });
         }
-    }
+        let img = image::GrayAlphaImage::from_raw(grid.width as u32, grid.height as u32, pixels)
+            .ok_or_else(|| MapError::Image {
+                path: image_path.clone(),
+                message: "the grid's size does not match its cells".into(),
+            })?;
+        let mut out = std::io::Cursor::new(Vec::new());
+        image::DynamicImage::ImageLumaA8(img)
+            .write_to(&mut out, image::ImageFormat::Png)
+            .map_err(|e| MapError::Image {
+                path: image_path.clone(),
+                message: e.to_string(),
+            })?;
+        out.into_inner()
+    } else {
+        let mut bytes =
+            format!("P5\n# petrinav map\n{} {}\n255\n", grid.width, grid.height).into_bytes();
+        for cell in rows() {
+            let v = grid.get(cell).unwrap_or(UNKNOWN);
+            bytes.push(pixel_for(v, mode, free_pct, occ_pct));
+        }
+        bytes
+    };
     let mode_name = match mode {
         MapMode::Trinary => "trinary",
         MapMode::Scale => "scale",
@@ -449,7 +475,7 @@ pub fn save(grid: &GridMap, yaml: &Path, mode: MapMode) -> Result<(), MapError> 
         "image: {image_name}\nmode: {mode_name}\nresolution: {}\norigin: [{}, {}, {}]\nnegate: 0\noccupied_thresh: {occ}\nfree_thresh: {free}\n",
         grid.resolution, o.x, o.y, o.theta
     );
-    write_atomic(&pgm, &bytes)?;
+    write_atomic(&image_path, &bytes)?;
     write_atomic(yaml, text.as_bytes())
 }
 

@@ -127,3 +127,51 @@ fn a_missing_image_is_an_error_naming_the_file() {
     assert!(e.contains("bad.pgm") && e.contains("decode"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn raw_and_scale_modes_round_trip_through_files() {
+    use interfaces::geometry::Pose2D;
+    use interfaces::maps::GridMap;
+    let mut grid = GridMap::unknown(5, 3, 0.1, Pose2D::new(1.0, -2.0, 0.0));
+    for (k, v) in [0i8, 10, 40, 60, 90, 100, UNKNOWN].iter().enumerate() {
+        grid.set((k % 5, k / 5), *v);
+    }
+    let dir = std::env::temp_dir().join(format!("petrinav-modes-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let yaml = dir.join("raw.yaml");
+    map_server::save(&grid, &yaml, MapMode::Raw).unwrap();
+    let (back, meta) = map_server::load(&yaml).unwrap();
+    assert_eq!(meta.mode, MapMode::Raw);
+    assert_eq!(back, grid, "raw mode keeps every value");
+    let yaml = dir.join("scale.yaml");
+    map_server::save(&grid, &yaml, MapMode::Scale).unwrap();
+    let (back, meta) = map_server::load(&yaml).unwrap();
+    assert_eq!(meta.mode, MapMode::Scale);
+    for (a, b) in grid.cells.iter().zip(&back.cells) {
+        match *a {
+            // Shades above occupied_thresh or below free_thresh saturate.
+            v if v == UNKNOWN => assert_eq!(*b, UNKNOWN),
+            v if v >= 66 => assert_eq!(*b, 100),
+            v if v <= 19 => assert_eq!(*b, 0),
+            v => {
+                let want = (f64::from(v) - 19.6) / (65.0 - 19.6) * 100.0;
+                assert!((f64::from(*b) - want).abs() <= 2.0, "{v} came back as {b}");
+            }
+        }
+    }
+    let yaml = dir.join("trinary.yaml");
+    map_server::save(&grid, &yaml, MapMode::Trinary).unwrap();
+    let (back, _) = map_server::load(&yaml).unwrap();
+    let want: Vec<i8> = grid
+        .cells
+        .iter()
+        .map(|&v| match v {
+            UNKNOWN => UNKNOWN,
+            v if v >= 65 => OCCUPIED,
+            v if v <= 19 => FREE,
+            _ => UNKNOWN,
+        })
+        .collect();
+    assert_eq!(back.cells, want, "trinary keeps unknown cells unknown");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -73,8 +73,10 @@ impl ActorStats {
 /// Where trace output goes.
 #[derive(Debug, Clone)]
 pub struct TelemetryConfig {
-    /// The filter when `RUST_LOG` is unset, such as `info`.
+    /// The console's filter when `RUST_LOG` is unset, such as `warn`.
     pub default_filter: String,
+    /// The trace files' filter when `RUST_LOG` is unset, such as `info`.
+    pub file_filter: String,
     /// A pretty, human-readable console on stderr.
     pub console: bool,
     /// One JSON object per line, for tools.
@@ -87,6 +89,7 @@ impl Default for TelemetryConfig {
     fn default() -> Self {
         Self {
             default_filter: "info".into(),
+            file_filter: "info".into(),
             console: true,
             json_file: None,
             chrome_file: None,
@@ -125,20 +128,24 @@ fn create(path: &Path) -> Result<File, TelemetryError> {
     })
 }
 
-/// Installs the global subscriber: `RUST_LOG` filtering (else
-/// `default_filter`), and the outputs `cfg` asks for.
+/// Installs the global subscriber with the outputs `cfg` asks for. `RUST_LOG`,
+/// when set, filters every output; otherwise the console uses
+/// `default_filter` and the files `file_filter`.
 pub fn init(cfg: &TelemetryConfig) -> Result<TelemetryGuard, TelemetryError> {
-    let filter = match std::env::var("RUST_LOG") {
-        Ok(s) if !s.is_empty() => EnvFilter::try_new(&s),
-        _ => EnvFilter::try_new(&cfg.default_filter),
-    }
-    .map_err(|e| TelemetryError::Filter(e.to_string()))?;
-    let console = cfg.console.then(|| {
-        tracing_subscriber::fmt::layer()
-            .pretty()
-            .with_writer(std::io::stderr)
-            .boxed()
-    });
+    let rust_log = std::env::var("RUST_LOG").ok().filter(|s| !s.is_empty());
+    let filter = |default: &str| {
+        EnvFilter::try_new(rust_log.as_deref().unwrap_or(default))
+            .map_err(|e| TelemetryError::Filter(e.to_string()))
+    };
+    let console = match cfg.console {
+        true => Some(
+            tracing_subscriber::fmt::layer()
+                .pretty()
+                .with_writer(std::io::stderr)
+                .with_filter(filter(&cfg.default_filter)?),
+        ),
+        false => None,
+    };
     let json = match &cfg.json_file {
         Some(p) => {
             let file = create(p)?;
@@ -148,7 +155,7 @@ pub fn init(cfg: &TelemetryConfig) -> Result<TelemetryGuard, TelemetryError> {
                     .with_current_span(true)
                     .with_span_list(true)
                     .with_writer(Arc::new(file))
-                    .boxed(),
+                    .with_filter(filter(&cfg.file_filter)?),
             )
         }
         None => None,
@@ -161,12 +168,14 @@ pub fn init(cfg: &TelemetryConfig) -> Result<TelemetryGuard, TelemetryError> {
                 .file(p.clone())
                 .include_args(true)
                 .build();
-            (Some(layer), Some(guard))
+            (
+                Some(layer.with_filter(filter(&cfg.file_filter)?)),
+                Some(guard),
+            )
         }
         None => (None, None),
     };
     tracing_subscriber::registry()
-        .with(filter)
         .with(console)
         .with(json)
         .with(chrome)
