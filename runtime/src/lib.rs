@@ -22,6 +22,16 @@
 //! [`Addr`]s exist only outside the tree ([`System::addr`]), for the
 //! simulator or a robot driver to inject sensor data.
 //!
+//! ```compile_fail
+//! use runtime::{Context, Message};
+//! struct Note;
+//! impl Message for Note {}
+//! // A component holding only its context cannot look a sibling up:
+//! fn reach_sibling(ctx: &Context<Note>) {
+//!     let _ = ctx.addr("/root/mobile/path_planner");
+//! }
+//! ```
+//!
 //! Routing happens in the sender's own task: the router is the supervisor's
 //! function, shared by its children, so a routed message costs one mailbox
 //! hop like a direct one (see `petrinav bench runtime`).
