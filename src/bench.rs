@@ -21,6 +21,8 @@ pub(crate) enum BenchCommand {
     Gspn(GspnBench),
     /// A ping-pong routed through a supervisor against bare tokio mpsc.
     Runtime(crate::bench_runtime::RuntimeBench),
+    /// The simulator alone, in lockstep: times faster than real time.
+    Sim(crate::bench_sim::SimBench),
 }
 
 #[derive(Debug, Args)]
@@ -49,6 +51,7 @@ pub(crate) fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Gspn(b) => gspn(&b),
         BenchCommand::Runtime(b) => crate::bench_runtime::run(&b),
+        BenchCommand::Sim(b) => crate::bench_sim::run(&b),
     }
 }
 

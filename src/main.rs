@@ -6,7 +6,9 @@
 
 mod bench;
 mod bench_runtime;
+mod bench_sim;
 mod gspn_cmd;
+mod sim_cmd;
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -36,6 +38,11 @@ enum Command {
         #[command(subcommand)]
         command: gspn_cmd::GspnCommand,
     },
+    /// The simulated backend: the office map, and scenario runs.
+    Sim {
+        #[command(subcommand)]
+        command: sim_cmd::SimCommand,
+    },
     /// Benchmarks against the named peers, in one run.
     Bench {
         #[command(subcommand)]
@@ -62,6 +69,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Gspn { command } => gspn_cmd::run(command),
+        Command::Sim { command } => sim_cmd::run(command),
         Command::Bench { command } => bench::run(command),
     };
     match result {

@@ -105,7 +105,7 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
         let timed = el
             .child("timed")
             .and_then(value_of)
-            .map_or(true, |v| v.eq_ignore_ascii_case("true"));
+            .is_none_or(|v| v.eq_ignore_ascii_case("true"));
         let rate = num("rate")?.unwrap_or(1.0);
         let timing = if timed {
             let infinite = el

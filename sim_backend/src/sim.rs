@@ -1,0 +1,617 @@
+//! The simulator: one step per control tick, sensors on their own rates,
+//! and runners for lockstep and real time.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use interfaces::geometry::{Pose2D, Twist};
+use interfaces::maps::Footprint;
+use interfaces::messages::{Detections, LaserScan, Odometry};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::kinematics::{arc, limited};
+use crate::scenario::{pose3, EventSpec, Scenario, ScenarioError};
+use crate::sensors::{camera_frame, lidar_scan, OdometryModel};
+use crate::shapes::Shape;
+use crate::world::{Behaviour, Person, SimObject, World};
+
+/// Something that happened in the world, for the record and the plots.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimEvent {
+    /// The robot touched something and was stopped.
+    Collision {
+        /// What: `wall`, `object <id>` or `person <id>`.
+        with: String,
+    },
+    /// A scripted move of an object.
+    ObjectMoved {
+        /// The object.
+        id: u32,
+        /// Its new pose.
+        pose: Pose2D,
+    },
+    /// A region was closed.
+    RegionClosed(String),
+    /// A region was opened.
+    RegionOpened(String),
+}
+
+/// The sensor frames due at one tick.
+#[derive(Debug, Clone, Default)]
+pub struct Frames {
+    /// The tick's time.
+    pub stamp: Duration,
+    /// A lidar sweep, when due.
+    pub scan: Option<LaserScan>,
+    /// Camera detections, when due.
+    pub detections: Option<Detections>,
+    /// Odometry, when due.
+    pub odometry: Option<Odometry>,
+}
+
+/// A sensor's schedule in integer nanoseconds, so rates never drift.
+#[derive(Debug, Clone)]
+struct Schedule {
+    period: u64,
+    next: u64,
+}
+
+impl Schedule {
+    fn new(hz: u32) -> Self {
+        Self {
+            period: if hz == 0 {
+                u64::MAX
+            } else {
+                1_000_000_000 / u64::from(hz)
+            },
+            next: 0,
+        }
+    }
+
+    fn due(&mut self, now: u64) -> bool {
+        if now >= self.next {
+            self.next = self.next.saturating_add(self.period);
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// A running simulation.
+pub struct Simulator {
+    scenario: Scenario,
+    world: World,
+    pose: Pose2D,
+    twist: Twist,
+    now_ns: u64,
+    step_ns: u64,
+    events: Vec<EventSpec>,
+    next_event: usize,
+    lidar: Schedule,
+    camera: Schedule,
+    odom: Schedule,
+    lidar_rng: ChaCha8Rng,
+    camera_rng: ChaCha8Rng,
+    odom_rng: ChaCha8Rng,
+    odometry: OdometryModel,
+    stopped_by: Option<String>,
+}
+
+fn invalid(path: &Path, key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid {
+        path: path.to_path_buf(),
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+impl Simulator {
+    /// Loads a scenario file and starts its run (or the named variant's).
+    pub fn load(path: &Path, variant: Option<&str>) -> Result<Self, ScenarioError> {
+        Self::new(Scenario::read(path)?, path, variant)
+    }
+
+    /// Starts `scenario` (read from `path`, for errors), checking every
+    /// value against the map.
+    pub fn new(
+        scenario: Scenario,
+        path: &Path,
+        variant: Option<&str>,
+    ) -> Result<Self, ScenarioError> {
+        let skip_events = match variant {
+            None => false,
+            Some(name) => {
+                scenario
+                    .variants
+                    .iter()
+                    .find(|v| v.name == name)
+                    .ok_or_else(|| {
+                        let known: Vec<&str> =
+                            scenario.variants.iter().map(|v| v.name.as_str()).collect();
+                        invalid(
+                            path,
+                            "variants",
+                            format!("no variant `{name}`; the file has {known:?}"),
+                        )
+                    })?
+                    .skip_events
+            }
+        };
+        let (map, _) =
+            interfaces::map_server::load(&scenario.map).map_err(|source| ScenarioError::Map {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let mut world = World::new(map);
+        let r = &scenario.rates;
+        if r.control_hz == 0 || 1_000_000_000 % u64::from(r.control_hz) != 0 {
+            return Err(invalid(
+                path,
+                "rates.control_hz",
+                "must be a positive divisor of 1e9 (such as 10, 20, 50, 100)",
+            ));
+        }
+        for (key, hz) in [
+            ("rates.lidar_hz", r.lidar_hz),
+            ("rates.camera_hz", r.camera_hz),
+            ("rates.odometry_hz", r.odometry_hz),
+        ] {
+            if hz > r.control_hz || (hz > 0 && r.control_hz % hz != 0) {
+                return Err(invalid(
+                    path,
+                    key,
+                    format!("must divide the control rate {} Hz", r.control_hz),
+                ));
+            }
+        }
+        let on_map = |key: String, x: f64, y: f64| -> Result<(), ScenarioError> {
+            if !(x.is_finite() && y.is_finite() && world.occupancy.on_map(x, y)) {
+                let (w, h) = world.map.size_m();
+                let o = world.map.origin;
+                return Err(invalid(
+                    path,
+                    key,
+                    format!(
+                        "({x}, {y}) is off the map, which spans x {}..{}, y {}..{}",
+                        o.x,
+                        o.x + w,
+                        o.y,
+                        o.y + h
+                    ),
+                ));
+            }
+            Ok(())
+        };
+        let rb = &scenario.robot;
+        on_map("robot.start".into(), rb.start[0], rb.start[1])?;
+        if !(rb.radius > 0.0 && rb.radius.is_finite()) {
+            return Err(invalid(
+                path,
+                "robot.radius",
+                "must be a positive number of metres",
+            ));
+        }
+        let l = &rb.limits;
+        for (key, v) in [
+            ("robot.limits.max_linear", l.max_linear),
+            ("robot.limits.max_angular", l.max_angular),
+            ("robot.limits.max_linear_accel", l.max_linear_accel),
+            ("robot.limits.max_angular_accel", l.max_angular_accel),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(invalid(path, key, "must be positive"));
+            }
+        }
+        if let Some(hit) = world.disc_collision(rb.start[0], rb.start[1], rb.radius) {
+            return Err(invalid(
+                path,
+                "robot.start",
+                format!("the robot would start inside a {hit}"),
+            ));
+        }
+        for (i, o) in scenario.objects.iter().enumerate() {
+            on_map(format!("objects[{i}].pose"), o.pose[0], o.pose[1])?;
+            let footprint = match (o.disc, o.box_) {
+                (Some(r), None) if r > 0.0 => Footprint::Disc { radius: r },
+                (None, Some([l, w])) if l > 0.0 && w > 0.0 => Footprint::Box { length: l, width: w },
+                _ => {
+                    return Err(invalid(
+                        path,
+                        format!("objects[{i}]"),
+                        "needs exactly one footprint: `disc = radius` or `box = [length, width]`, positive",
+                    ))
+                }
+            };
+            if world.objects.iter().any(|x| x.id == o.id) {
+                return Err(invalid(
+                    path,
+                    format!("objects[{i}].id"),
+                    format!("id {} is used twice", o.id),
+                ));
+            }
+            let pose = pose3(o.pose);
+            world.objects.push(SimObject {
+                id: o.id,
+                label: o.label.clone(),
+                pose,
+                footprint,
+                shape: Shape::placed(footprint, pose),
+            });
+        }
+        for (i, p) in scenario.people.iter().enumerate() {
+            on_map(format!("people[{i}].start"), p.start[0], p.start[1])?;
+            let behaviour = match (&p.waypoints, &p.random, &p.go_to) {
+                (None, None, None) => Behaviour::Stand,
+                (Some(w), None, None) => {
+                    for (k, wp) in w.iter().enumerate() {
+                        on_map(format!("people[{i}].waypoints[{k}]"), wp[0], wp[1])?;
+                    }
+                    Behaviour::Loop(w.iter().map(|p| (p[0], p[1])).collect(), 0)
+                }
+                (None, Some(rw), None) => {
+                    let [x0, y0, x1, y1] = rw.area;
+                    on_map(format!("people[{i}].random.area"), x0, y0)?;
+                    on_map(format!("people[{i}].random.area"), x1, y1)?;
+                    Behaviour::Random((x0.min(x1), y0.min(y1), x0.max(x1), y0.max(y1)), (0.0, 0.0))
+                }
+                (None, None, Some(g)) => {
+                    on_map(
+                        format!("people[{i}].go_to.target"),
+                        g.target[0],
+                        g.target[1],
+                    )?;
+                    Behaviour::GoTo(g.at, (g.target[0], g.target[1]))
+                }
+                _ => {
+                    return Err(invalid(
+                        path,
+                        format!("people[{i}]"),
+                        "give at most one of `waypoints`, `random`, `go_to`",
+                    ))
+                }
+            };
+            if !(p.radius > 0.0 && p.speed >= 0.0) {
+                return Err(invalid(
+                    path,
+                    format!("people[{i}]"),
+                    "`radius` must be positive and `speed` not negative",
+                ));
+            }
+            let seed = scenario.seed ^ (u64::from(p.id) << 32) ^ 0x5EED;
+            world.people.push(Person::new(
+                p.id, p.start[0], p.start[1], p.radius, p.speed, behaviour, seed,
+            ));
+        }
+        for (i, g) in scenario.goals.iter().enumerate() {
+            on_map(format!("goals[{i}].pose"), g.pose[0], g.pose[1])?;
+        }
+        let mut events = if skip_events {
+            Vec::new()
+        } else {
+            scenario.events.clone()
+        };
+        for (i, e) in events.iter().enumerate() {
+            if !(e.at >= 0.0 && e.at.is_finite()) {
+                return Err(invalid(
+                    path,
+                    format!("events[{i}].at"),
+                    "must be a time ≥ 0 in seconds",
+                ));
+            }
+            let actions = usize::from(e.move_object.is_some())
+                + usize::from(e.close_region.is_some())
+                + usize::from(e.open_region.is_some());
+            if actions != 1 {
+                return Err(invalid(
+                    path,
+                    format!("events[{i}]"),
+                    "needs exactly one of `move_object`, `close_region`, `open_region`",
+                ));
+            }
+            if let Some(m) = &e.move_object {
+                if !world.objects.iter().any(|o| o.id == m.id) {
+                    return Err(invalid(
+                        path,
+                        format!("events[{i}].move_object.id"),
+                        format!("no object with id {}", m.id),
+                    ));
+                }
+                on_map(
+                    format!("events[{i}].move_object.pose"),
+                    m.pose[0],
+                    m.pose[1],
+                )?;
+            }
+            if let Some(r) = &e.close_region {
+                on_map(format!("events[{i}].close_region.min"), r.min[0], r.min[1])?;
+                on_map(format!("events[{i}].close_region.max"), r.max[0], r.max[1])?;
+            }
+        }
+        events.sort_by(|a, b| a.at.total_cmp(&b.at));
+        let seed = scenario.seed;
+        let mut odom_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0D0);
+        let odometry = OdometryModel::new(&scenario.odometry, &mut odom_rng);
+        let mut sim = Self {
+            pose: pose3(rb.start),
+            twist: Twist::default(),
+            now_ns: 0,
+            step_ns: 1_000_000_000 / u64::from(r.control_hz),
+            events,
+            next_event: 0,
+            lidar: Schedule::new(r.lidar_hz),
+            camera: Schedule::new(r.camera_hz),
+            odom: Schedule::new(r.odometry_hz),
+            lidar_rng: ChaCha8Rng::seed_from_u64(seed ^ 0x11DA),
+            camera_rng: ChaCha8Rng::seed_from_u64(seed ^ 0xCA3),
+            odom_rng,
+            odometry,
+            stopped_by: None,
+            world,
+            scenario,
+        };
+        // Events at t = 0 shape the world before the first frame.
+        sim.apply_events();
+        Ok(sim)
+    }
+
+    /// The scenario being run.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The world, for evaluation and plots.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Simulated time.
+    pub fn now(&self) -> Duration {
+        Duration::from_nanos(self.now_ns)
+    }
+
+    /// Length of one step (one control tick).
+    pub fn step(&self) -> Duration {
+        Duration::from_nanos(self.step_ns)
+    }
+
+    /// The true pose: for evaluation and plots only, never for the robot's
+    /// own decisions.
+    pub fn ground_truth(&self) -> Pose2D {
+        self.pose
+    }
+
+    /// The velocity the base is moving with.
+    pub fn velocity(&self) -> Twist {
+        self.twist
+    }
+
+    fn apply_events(&mut self) -> Vec<SimEvent> {
+        let now = self.now_ns as f64 * 1e-9;
+        let mut out = Vec::new();
+        while self.next_event < self.events.len() && self.events[self.next_event].at <= now + 1e-12
+        {
+            let e = self.events[self.next_event].clone();
+            self.next_event += 1;
+            if let Some(m) = e.move_object {
+                let pose = pose3(m.pose);
+                self.world.move_object(m.id, pose);
+                out.push(SimEvent::ObjectMoved { id: m.id, pose });
+            }
+            if let Some(r) = e.close_region {
+                self.world
+                    .close_region(&r.name, (r.min[0], r.min[1]), (r.max[0], r.max[1]));
+                out.push(SimEvent::RegionClosed(r.name));
+            }
+            if let Some(name) = e.open_region {
+                self.world.open_region(&name);
+                out.push(SimEvent::RegionOpened(name));
+            }
+        }
+        out
+    }
+
+    /// The sensor frames for the current time.
+    pub fn sense(&mut self) -> Frames {
+        let stamp = self.now();
+        let now = self.now_ns;
+        let scan = self.lidar.due(now).then(|| {
+            lidar_scan(
+                &self.scenario.lidar,
+                &self.world,
+                &self.pose,
+                stamp,
+                &mut self.lidar_rng,
+            )
+        });
+        let detections = self.camera.due(now).then(|| {
+            camera_frame(
+                &self.scenario.camera,
+                &self.world,
+                &self.pose,
+                stamp,
+                &mut self.camera_rng,
+            )
+        });
+        let odometry = self
+            .odom
+            .due(now)
+            .then(|| self.odometry.message(stamp, self.twist));
+        Frames {
+            stamp,
+            scan,
+            detections,
+            odometry,
+        }
+    }
+
+    /// Applies `command` for one step: limits, exact motion, collision
+    /// checks along the way, then people and scripted events.
+    pub fn advance(&mut self, command: Twist) -> Vec<SimEvent> {
+        let dt = self.step_ns as f64 * 1e-9;
+        let before = self.pose;
+        let mut events = Vec::new();
+        self.twist = limited(self.twist, command, &self.scenario.robot.limits, dt);
+        let radius = self.scenario.robot.radius;
+        // Check the arc at points no further apart than a fifth of the
+        // robot's radius or one cell, so nothing is tunnelled through.
+        let spacing = (radius / 5.0).min(self.world.occupancy.resolution());
+        let n = ((self.twist.linear.abs() * dt) / spacing).ceil().max(1.0) as usize;
+        let mut hit = None;
+        if self.twist.linear != 0.0 {
+            for k in 1..=n {
+                let p = arc(before, self.twist, dt * k as f64 / n as f64);
+                if let Some(what) = self.world.disc_collision(p.x, p.y, radius) {
+                    hit = Some(what);
+                    break;
+                }
+                self.pose = p;
+            }
+        }
+        match hit {
+            Some(what) => {
+                self.twist = Twist::default();
+                if self.stopped_by.as_deref() != Some(what.as_str()) {
+                    events.push(SimEvent::Collision { with: what.clone() });
+                }
+                self.stopped_by = Some(what);
+            }
+            None => {
+                self.pose = arc(before, self.twist, dt);
+                // Turning in place against an obstacle does not free the robot.
+                if self.twist.linear != 0.0 {
+                    self.stopped_by = None;
+                }
+            }
+        }
+        self.odometry
+            .integrate(&before, &self.pose, &mut self.odom_rng);
+        self.now_ns += self.step_ns;
+        let t = self.now_ns as f64 * 1e-9;
+        for p in &mut self.world.people {
+            p.update(t, dt);
+        }
+        events.extend(self.apply_events());
+        events
+    }
+}
+
+/// One row of a recorded trajectory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrajectoryRow {
+    /// Time.
+    pub t: Duration,
+    /// Ground truth.
+    pub truth: Pose2D,
+    /// The robot's own estimate, when one was supplied.
+    pub estimate: Option<Pose2D>,
+    /// Events of this step.
+    pub events: Vec<SimEvent>,
+}
+
+/// A recorded run: ground truth, estimates and events, step by step.
+#[derive(Debug, Clone, Default)]
+pub struct Trajectory {
+    /// The rows, in time order.
+    pub rows: Vec<TrajectoryRow>,
+}
+
+impl Trajectory {
+    /// Writes CSV (`t,x,y,theta,est_x,est_y,est_theta,events`) through a
+    /// temporary file and a rename.
+    pub fn write_csv(&self, path: &Path) -> std::io::Result<()> {
+        use std::fmt::Write as _;
+        let mut s = String::from("t,x,y,theta,est_x,est_y,est_theta,events\n");
+        for r in &self.rows {
+            let est = r.estimate.map_or(",,".to_string(), |e| {
+                format!("{:.6},{:.6},{:.6}", e.x, e.y, e.theta)
+            });
+            let events: Vec<String> = r.events.iter().map(describe).collect();
+            let _ = writeln!(
+                s,
+                "{:.3},{:.6},{:.6},{:.6},{est},{}",
+                r.t.as_secs_f64(),
+                r.truth.x,
+                r.truth.y,
+                r.truth.theta,
+                events.join(";")
+            );
+        }
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".tmp~");
+        let tmp = PathBuf::from(tmp);
+        std::fs::write(&tmp, s)?;
+        std::fs::rename(&tmp, path)
+    }
+}
+
+fn describe(e: &SimEvent) -> String {
+    match e {
+        SimEvent::Collision { with } => format!("collision with {with}"),
+        SimEvent::ObjectMoved { id, pose } => format!(
+            "object {id} moved to ({:.2} {:.2} {:.2})",
+            pose.x, pose.y, pose.theta
+        ),
+        SimEvent::RegionClosed(n) => format!("region {n} closed"),
+        SimEvent::RegionOpened(n) => format!("region {n} opened"),
+    }
+}
+
+/// How a run is paced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pacing {
+    /// As fast as the controller answers: each step publishes the frames for
+    /// t, waits for the command for that tick, then integrates.
+    Lockstep,
+    /// Paced to the wall clock, `speed` times real time, for watching.
+    Realtime {
+        /// 1.0 is real time.
+        speed: f64,
+    },
+}
+
+/// What the controller returns for a tick: the command, and optionally the
+/// robot's own pose estimate for the record.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Command {
+    /// The velocity command.
+    pub twist: Twist,
+    /// The robot's estimate, recorded beside the truth.
+    pub estimate: Option<Pose2D>,
+}
+
+/// Runs `sim` until `until` (simulated) or until `control` returns `None`,
+/// calling it with each tick's frames. `control` is where a caller hands
+/// the frames to the actors and waits for their command (the runtime's tick
+/// handshake); the simulator itself never looks at the robot's decisions
+/// beyond that command. Meant to be called on the simulator's own thread.
+pub fn run(
+    sim: &mut Simulator,
+    pacing: Pacing,
+    until: Duration,
+    mut control: impl FnMut(&Frames) -> Option<Command>,
+) -> Trajectory {
+    let start = Instant::now();
+    let mut traj = Trajectory::default();
+    while sim.now() < until {
+        if let Pacing::Realtime { speed } = pacing {
+            let due = sim.now().as_secs_f64() / speed.max(1e-6);
+            let wait = due - start.elapsed().as_secs_f64();
+            if wait > 0.0 {
+                std::thread::sleep(Duration::from_secs_f64(wait));
+            }
+        }
+        let frames = sim.sense();
+        let Some(cmd) = control(&frames) else { break };
+        let t = sim.now();
+        let events = sim.advance(cmd.twist);
+        traj.rows.push(TrajectoryRow {
+            t,
+            truth: sim.ground_truth(),
+            estimate: cmd.estimate,
+            events,
+        });
+    }
+    traj
+}

@@ -1,0 +1,294 @@
+//! The world the robot drives in: the static map with its closable regions,
+//! the ground-truth objects, and the people.
+
+use interfaces::geometry::Pose2D;
+use interfaces::maps::{Footprint, GridMap};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::occupancy::{CellRect, Occupancy};
+use crate::shapes::Shape;
+
+/// A ground-truth object.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimObject {
+    /// Id.
+    pub id: u32,
+    /// Class label.
+    pub label: String,
+    /// Pose in the map frame.
+    pub pose: Pose2D,
+    /// Footprint.
+    pub footprint: Footprint,
+    /// The footprint placed at the pose.
+    pub shape: Shape,
+}
+
+/// How a person moves.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Behaviour {
+    /// Stands still.
+    Stand,
+    /// Walks the waypoints in a loop; the index is the next one.
+    Loop(Vec<(f64, f64)>, usize),
+    /// Walks to random points of the area (x0, y0, x1, y1).
+    Random((f64, f64, f64, f64), (f64, f64)),
+    /// Sets off for the target at the time, then stands there.
+    GoTo(f64, (f64, f64)),
+}
+
+/// A person: a disc with a behaviour.
+#[derive(Debug, Clone)]
+pub struct Person {
+    /// Id.
+    pub id: u32,
+    /// Position.
+    pub x: f64,
+    /// Position.
+    pub y: f64,
+    /// Disc radius.
+    pub radius: f64,
+    /// Walking speed.
+    pub speed: f64,
+    /// What they do.
+    pub behaviour: Behaviour,
+    rng: ChaCha8Rng,
+}
+
+impl Person {
+    /// A person at `(x, y)`; `seed` drives a random walk.
+    pub fn new(
+        id: u32,
+        x: f64,
+        y: f64,
+        radius: f64,
+        speed: f64,
+        behaviour: Behaviour,
+        seed: u64,
+    ) -> Self {
+        let mut p = Self {
+            id,
+            x,
+            y,
+            radius,
+            speed,
+            behaviour,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        };
+        if let Behaviour::Random(area, _) = p.behaviour {
+            let t = p.random_point(area);
+            p.behaviour = Behaviour::Random(area, t);
+        }
+        p
+    }
+
+    fn random_point(&mut self, (x0, y0, x1, y1): (f64, f64, f64, f64)) -> (f64, f64) {
+        (self.rng.gen_range(x0..=x1), self.rng.gen_range(y0..=y1))
+    }
+
+    /// Moves towards `(tx, ty)` by at most `d`; true once there.
+    fn walk(&mut self, (tx, ty): (f64, f64), d: f64) -> bool {
+        let (dx, dy) = (tx - self.x, ty - self.y);
+        let len = dx.hypot(dy);
+        if len <= d {
+            self.x = tx;
+            self.y = ty;
+            true
+        } else {
+            self.x += dx / len * d;
+            self.y += dy / len * d;
+            false
+        }
+    }
+
+    /// Advances the person over `dt` ending at time `t`.
+    pub fn update(&mut self, t: f64, dt: f64) {
+        let d = self.speed * dt;
+        match self.behaviour.clone() {
+            Behaviour::Stand => {}
+            Behaviour::Loop(wps, i) => {
+                if !wps.is_empty() && self.walk(wps[i], d) {
+                    self.behaviour = Behaviour::Loop(wps.clone(), (i + 1) % wps.len());
+                }
+            }
+            Behaviour::Random(area, target) => {
+                if self.walk(target, d) {
+                    let next = self.random_point(area);
+                    self.behaviour = Behaviour::Random(area, next);
+                }
+            }
+            Behaviour::GoTo(at, target) => {
+                if t >= at {
+                    self.walk(target, d);
+                }
+            }
+        }
+    }
+
+    /// The person's disc.
+    pub fn shape(&self) -> Shape {
+        Shape::Disc {
+            x: self.x,
+            y: self.y,
+            r: self.radius,
+        }
+    }
+}
+
+/// Everything the sensors see and the robot can hit.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The map as loaded.
+    pub map: GridMap,
+    /// Walls: the map plus closed regions.
+    pub occupancy: Occupancy,
+    /// Closed regions by name.
+    pub regions: Vec<(String, CellRect)>,
+    /// Ground-truth objects.
+    pub objects: Vec<SimObject>,
+    /// People.
+    pub people: Vec<Person>,
+}
+
+impl World {
+    /// A world on `map` with no objects or people.
+    pub fn new(map: GridMap) -> Self {
+        let occupancy = Occupancy::new(&map, &[]);
+        Self {
+            map,
+            occupancy,
+            regions: Vec::new(),
+            objects: Vec::new(),
+            people: Vec::new(),
+        }
+    }
+
+    /// Adds a static obstacle region (a closed door). Returns false when it
+    /// lies off the map.
+    pub fn close_region(&mut self, name: &str, min: (f64, f64), max: (f64, f64)) -> bool {
+        let Some(rect) = self.occupancy.cell_rect(min.0, min.1, max.0, max.1) else {
+            return false;
+        };
+        self.regions.retain(|(n, _)| n != name);
+        self.regions.push((name.to_string(), rect));
+        self.rebuild();
+        true
+    }
+
+    /// Removes a region by name. Returns false when there is none.
+    pub fn open_region(&mut self, name: &str) -> bool {
+        let before = self.regions.len();
+        self.regions.retain(|(n, _)| n != name);
+        let changed = self.regions.len() != before;
+        if changed {
+            self.rebuild();
+        }
+        changed
+    }
+
+    fn rebuild(&mut self) {
+        let rects: Vec<CellRect> = self.regions.iter().map(|(_, r)| *r).collect();
+        self.occupancy = Occupancy::new(&self.map, &rects);
+    }
+
+    /// Moves object `id`. Returns false when there is no such object.
+    pub fn move_object(&mut self, id: u32, pose: Pose2D) -> bool {
+        match self.objects.iter_mut().find(|o| o.id == id) {
+            Some(o) => {
+                o.pose = pose;
+                o.shape = Shape::placed(o.footprint, pose);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// What a disc of radius `r` at `(x, y)` would hit: `wall`, `object <id>`
+    /// or `person <id>`.
+    pub fn disc_collision(&self, x: f64, y: f64, r: f64) -> Option<String> {
+        if self.occupancy.disc_hits_wall(x, y, r) {
+            return Some("wall".into());
+        }
+        if let Some(o) = self.objects.iter().find(|o| o.shape.overlaps_disc(x, y, r)) {
+            return Some(format!("object {}", o.id));
+        }
+        self.people
+            .iter()
+            .find(|p| p.shape().overlaps_disc(x, y, r))
+            .map(|p| format!("person {}", p.id))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_loop_walker_cycles_through_its_waypoints() {
+        let mut p = Person::new(
+            1,
+            0.0,
+            0.0,
+            0.2,
+            1.0,
+            Behaviour::Loop(vec![(1.0, 0.0), (1.0, 1.0), (0.0, 0.0)], 0),
+            1,
+        );
+        // Steps of 1/8 s add up exactly.
+        for _ in 0..8 {
+            p.update(0.0, 0.125);
+        }
+        assert_eq!((p.x, p.y), (1.0, 0.0));
+        for _ in 0..8 {
+            p.update(0.0, 0.125);
+        }
+        assert_eq!((p.x, p.y), (1.0, 1.0));
+        // √2 m back to the start takes 12 steps of 0.125 m.
+        for _ in 0..12 {
+            p.update(0.0, 0.125);
+        }
+        assert!(p.x.hypot(p.y) < 1e-9, "back at the start of the loop");
+    }
+
+    #[test]
+    fn a_go_to_person_waits_then_walks_and_stays() {
+        let mut p = Person::new(2, 0.0, 0.0, 0.2, 1.0, Behaviour::GoTo(5.0, (2.0, 0.0)), 1);
+        let mut t = 0.0;
+        while t < 5.0 {
+            t += 0.1;
+            p.update(t, 0.1);
+            if t < 4.95 {
+                assert_eq!(p.x, 0.0);
+            }
+        }
+        for _ in 0..40 {
+            t += 0.1;
+            p.update(t, 0.1);
+        }
+        assert_eq!((p.x, p.y), (2.0, 0.0));
+    }
+
+    #[test]
+    fn a_random_walk_repeats_with_its_seed_and_stays_in_its_area() {
+        let walk = |seed| {
+            let mut p = Person::new(
+                3,
+                1.0,
+                1.0,
+                0.2,
+                1.0,
+                Behaviour::Random((0.0, 0.0, 4.0, 3.0), (0.0, 0.0)),
+                seed,
+            );
+            (0..500)
+                .map(|k| {
+                    p.update(k as f64 * 0.1, 0.1);
+                    assert!((0.0..=4.0).contains(&p.x) && (0.0..=3.0).contains(&p.y));
+                    (p.x, p.y)
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(walk(9), walk(9));
+        assert_ne!(walk(9), walk(10));
+    }
+}
