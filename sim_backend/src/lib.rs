@@ -20,6 +20,18 @@
 //! - [`sensors`]: lidar, camera detections, Stage-like odometry.
 //! - [`sim`]: the step loop, the lockstep and real-time runners, recording.
 //!
+//! # Running beside the actors
+//!
+//! The launcher gives the simulator its own OS thread and calls [`run`]
+//! there. Its `control` closure is the tick handshake of the runtime
+//! (`runtime::clock::SimSide::step`): it advances the lockstep clock to the
+//! tick, puts the tick's frames into the consuming actors' mailboxes, and
+//! blocks on a crossbeam channel until their command for that tick comes
+//! back; only then does the simulator integrate. `tests/sim_in_lockstep.rs`
+//! at the workspace root does exactly this and checks that two runs agree
+//! bit for bit. With [`Pacing::Realtime`] the same loop is paced to the wall
+//! clock, for watching.
+//!
 //! A run is a pure function of the scenario and its seed: every random
 //! stream (lidar, camera, odometry, each person) is its own ChaCha8 stream
 //! seeded from the scenario's seed, so the same seed gives bit-identical runs.
