@@ -232,6 +232,157 @@ impl Occupancy {
     }
 }
 
+impl Occupancy {
+    /// [`Occupancy::ray_dir`] for many directions from one point at once,
+    /// with the same results. The rays advance together, one step each in
+    /// turn: a ray's steps depend on each other through memory loads, but
+    /// different rays' do not, so the processor overlaps them.
+    pub fn rays_from(
+        &self,
+        x: f64,
+        y: f64,
+        dirs: &[(f64, f64)],
+        max: f64,
+        out: &mut Vec<Option<f64>>,
+    ) {
+        const LANES: usize = 8;
+        out.clear();
+        out.resize(dirs.len(), None);
+        let (ox, oy) = self.to_grid(x, y);
+        let (_, _, c, s) = self.frame;
+        let max_c = max / self.resolution;
+        for (chunk_no, chunk) in dirs.chunks(LANES).enumerate() {
+            let mut lanes = [Lane::default(); LANES];
+            let mut active = 0usize;
+            for (k, &(ux, uy)) in chunk.iter().enumerate() {
+                let (dx, dy) = (c * ux + s * uy, -s * ux + c * uy);
+                lanes[k] = Lane::new(dx, dy);
+                active |= 1 << k;
+            }
+            while active != 0 {
+                let mut bits = active;
+                while bits != 0 {
+                    let k = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    if let Some(result) = self.lane_step(&mut lanes[k], ox, oy, max_c) {
+                        out[chunk_no * LANES + k] = result.map(|t| t * self.resolution);
+                        active &= !(1 << k);
+                    }
+                }
+            }
+        }
+    }
+
+    /// One jump or one cell of a ray; `Some` when the ray is finished, with
+    /// its hit distance in cells.
+    #[inline(always)]
+    fn lane_step(&self, l: &mut Lane, ox: f64, oy: f64, max_c: f64) -> Option<Option<f64>> {
+        if !l.dda {
+            if l.t > max_c {
+                return Some(None);
+            }
+            let (px, py) = (ox + l.dx * l.t, oy + l.dy * l.t);
+            if px < 0.0 || py < 0.0 || px >= self.width as f64 || py >= self.height as f64 {
+                return Some(None);
+            }
+            let (c, r) = (px as i64, py as i64);
+            let d = self.dist[r as usize * self.width + c as usize];
+            if d == 0.0 {
+                return Some(Some(l.t));
+            }
+            if d > 2.5 {
+                l.t += f64::from(d) - 1.5;
+                return None;
+            }
+            l.c = c;
+            l.r = r;
+            l.tmx = if l.dx > 0.0 {
+                (c as f64 + 1.0 - px) * l.tdx
+            } else if l.dx < 0.0 {
+                (px - c as f64) * l.tdx
+            } else {
+                f64::INFINITY
+            };
+            l.tmy = if l.dy > 0.0 {
+                (r as f64 + 1.0 - py) * l.tdy
+            } else if l.dy < 0.0 {
+                (py - r as f64) * l.tdy
+            } else {
+                f64::INFINITY
+            };
+            l.dda = true;
+            return None;
+        }
+        let t_enter = if l.tmx < l.tmy {
+            l.c += l.sx;
+            let e = l.tmx;
+            l.tmx += l.tdx;
+            e
+        } else {
+            l.r += l.sy;
+            let e = l.tmy;
+            l.tmy += l.tdy;
+            e
+        };
+        if l.t + t_enter > max_c
+            || l.c < 0
+            || l.r < 0
+            || l.c >= self.width as i64
+            || l.r >= self.height as i64
+        {
+            return Some(None);
+        }
+        let d = self.dist[l.r as usize * self.width + l.c as usize];
+        if d == 0.0 {
+            return Some(Some(l.t + t_enter));
+        }
+        if d > 4.0 {
+            l.t += t_enter + 1e-9;
+            l.dda = false;
+        }
+        None
+    }
+}
+
+/// The state of one ray in [`Occupancy::rays_from`].
+#[derive(Debug, Clone, Copy, Default)]
+struct Lane {
+    dx: f64,
+    dy: f64,
+    sx: i64,
+    sy: i64,
+    tdx: f64,
+    tdy: f64,
+    t: f64,
+    dda: bool,
+    c: i64,
+    r: i64,
+    tmx: f64,
+    tmy: f64,
+}
+
+impl Lane {
+    fn new(dx: f64, dy: f64) -> Self {
+        Self {
+            dx,
+            dy,
+            sx: if dx > 0.0 { 1 } else { -1 },
+            sy: if dy > 0.0 { 1 } else { -1 },
+            tdx: if dx != 0.0 {
+                1.0 / dx.abs()
+            } else {
+                f64::INFINITY
+            },
+            tdy: if dy != 0.0 {
+                1.0 / dy.abs()
+            } else {
+                f64::INFINITY
+            },
+            ..Self::default()
+        }
+    }
+}
+
 /// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher): for
 /// every cell, the distance between its centre and the nearest wall cell's,
 /// in cells. Without walls every distance is effectively infinite.
@@ -372,6 +523,28 @@ mod tests {
                 s += 1e-4;
             }
             assert!((t - s).abs() < 2e-4, "theta {theta}: {t} vs {s}");
+        }
+    }
+
+    #[test]
+    fn rays_cast_together_equal_rays_cast_alone() {
+        let occ = Occupancy::new(&room(), &[]);
+        let dirs: Vec<(f64, f64)> = (0..100)
+            .map(|k| {
+                let a = k as f64 * 0.0631;
+                (a.cos(), a.sin())
+            })
+            .collect();
+        let mut out = Vec::new();
+        for max in [2.0, 30.0] {
+            occ.rays_from(0.3, 0.2, &dirs, max, &mut out);
+            for (k, &(ux, uy)) in dirs.iter().enumerate() {
+                assert_eq!(
+                    out[k],
+                    occ.ray_dir(0.3, 0.2, ux, uy, max),
+                    "ray {k}, max {max}"
+                );
+            }
         }
     }
 

@@ -93,11 +93,10 @@ pub fn lidar_scan(
     };
     let angle_min = if full { -PI } else { -fov / 2.0 };
     let cands = candidates(world, pose, spec.range_max);
-    let mut ranges = Vec::with_capacity(n);
     // Beam directions by rotating the first one step by step: one sin_cos
-    // per sweep instead of one per beam. Resynchronised every 64 beams so
-    // rounding cannot build up.
+    // per 64 beams instead of one per beam, so rounding cannot build up.
     let (si, ci) = increment.sin_cos();
+    let mut dirs = Vec::with_capacity(n);
     let (mut dx, mut dy) = (0.0, 0.0);
     for i in 0..n {
         if i % 64 == 0 {
@@ -106,18 +105,22 @@ pub fn lidar_scan(
         } else {
             (dx, dy) = (dx * ci - dy * si, dx * si + dy * ci);
         }
-        let mut hit = world
-            .occupancy
-            .ray_dir(pose.x, pose.y, dx, dy, spec.range_max);
-        if !cands.is_empty() {
-            for c in &cands {
-                if dx * c.ux + dy * c.uy < c.cos_half {
-                    continue;
-                }
-                if let Some(t) = c.shape.ray(pose.x, pose.y, dx, dy) {
-                    if t <= spec.range_max && hit.is_none_or(|h| t < h) {
-                        hit = Some(t);
-                    }
+        dirs.push((dx, dy));
+    }
+    let mut walls = Vec::with_capacity(n);
+    world
+        .occupancy
+        .rays_from(pose.x, pose.y, &dirs, spec.range_max, &mut walls);
+    let mut ranges = Vec::with_capacity(n);
+    for (i, &(dx, dy)) in dirs.iter().enumerate() {
+        let mut hit = walls[i];
+        for c in &cands {
+            if dx * c.ux + dy * c.uy < c.cos_half {
+                continue;
+            }
+            if let Some(t) = c.shape.ray(pose.x, pose.y, dx, dy) {
+                if t <= spec.range_max && hit.is_none_or(|h| t < h) {
+                    hit = Some(t);
                 }
             }
         }
