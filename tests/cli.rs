@@ -145,3 +145,76 @@ fn bench_runtime_rejects_a_zero_repeat_with_exit_code_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--repeat"));
 }
+
+#[test]
+fn bench_sim_json_reports_the_realtime_factor_and_scaling() {
+    let out = petrinav(&["bench", "sim", "--seconds", "5", "--repeat", "1", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["realtime_factor"].as_f64().is_some_and(|f| f > 1.0));
+    assert_eq!(v["beam_scaling"].as_array().map(Vec::len), Some(5));
+    assert_eq!(v["people_scaling"].as_array().map(Vec::len), Some(5));
+}
+
+#[test]
+fn sim_run_on_a_bad_scenario_exits_2_naming_the_key() {
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-sim-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    let map = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/maps/office.yaml");
+    std::fs::write(
+        &bad,
+        format!(
+            "map = {:?}\nseed = 1\n[robot]\nstart = [5.0, 5.0, 0.0]\n[[goals]]\npose = [99.0, 5.0, 0.0]\n",
+            map.display().to_string()
+        ),
+    )
+    .unwrap();
+    let out = petrinav(&["sim", "run", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("`goals[0].pose`"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn sim_run_records_a_trajectory() {
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-rec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("run.csv");
+    let out = petrinav(&[
+        "sim",
+        "run",
+        "config/scenarios/pose_uncertainty.toml",
+        "--variant",
+        "stale_map",
+        "--seconds",
+        "10",
+        "--record",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("t,x,y,theta,est_x,est_y,est_theta,events")
+    );
+    let first: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(first.len(), 8);
+    // The dead-reckoning estimate is recorded beside the truth.
+    assert!(first[4].parse::<f64>().is_ok(), "{first:?}");
+    assert_eq!(lines.count(), 199);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
