@@ -145,88 +145,18 @@ impl Occupancy {
     }
 
     /// [`Occupancy::ray`] along the unit map-frame direction `(ux, uy)`.
+    ///
+    /// Far from walls the ray jumps by the clearance the distance transform
+    /// guarantees; near walls it steps cell by cell (DDA) until it hits a
+    /// wall cell or is clear of walls again.
     pub fn ray_dir(&self, x: f64, y: f64, ux: f64, uy: f64, max: f64) -> Option<f64> {
         let (ox, oy) = self.to_grid(x, y);
         let (_, _, c, s) = self.frame;
-        let (dx, dy) = (c * ux + s * uy, -s * ux + c * uy);
+        let mut lane = Lane::new(c * ux + s * uy, -s * ux + c * uy);
         let max_c = max / self.resolution;
-        let (w, h) = (self.width as f64, self.height as f64);
-        let (sx, sy): (i64, i64) = (if dx > 0.0 { 1 } else { -1 }, if dy > 0.0 { 1 } else { -1 });
-        let tdx = if dx != 0.0 {
-            1.0 / dx.abs()
-        } else {
-            f64::INFINITY
-        };
-        let tdy = if dy != 0.0 {
-            1.0 / dy.abs()
-        } else {
-            f64::INFINITY
-        };
-        let mut t = 0.0f64;
         loop {
-            // Far from walls: jump by the clearance.
-            if t > max_c {
-                return None;
-            }
-            let (px, py) = (ox + dx * t, oy + dy * t);
-            if px < 0.0 || py < 0.0 || px >= w || py >= h {
-                return None;
-            }
-            let (mut c, mut r) = (px as i64, py as i64);
-            let d = self.dist[r as usize * self.width + c as usize];
-            if d == 0.0 {
-                return Some(t * self.resolution);
-            }
-            if d > 2.5 {
-                // Free for at least d − √2 cells around the point.
-                t += f64::from(d) - 1.5;
-                continue;
-            }
-            // Near walls: exact traversal, cell by cell, until the ray hits
-            // a wall or is clear of walls again.
-            let mut tmx = if dx > 0.0 {
-                (c as f64 + 1.0 - px) * tdx
-            } else if dx < 0.0 {
-                (px - c as f64) * tdx
-            } else {
-                f64::INFINITY
-            };
-            let mut tmy = if dy > 0.0 {
-                (r as f64 + 1.0 - py) * tdy
-            } else if dy < 0.0 {
-                (py - r as f64) * tdy
-            } else {
-                f64::INFINITY
-            };
-            loop {
-                let t_enter = if tmx < tmy {
-                    c += sx;
-                    let e = tmx;
-                    tmx += tdx;
-                    e
-                } else {
-                    r += sy;
-                    let e = tmy;
-                    tmy += tdy;
-                    e
-                };
-                if t + t_enter > max_c
-                    || c < 0
-                    || r < 0
-                    || c >= self.width as i64
-                    || r >= self.height as i64
-                {
-                    return None;
-                }
-                let d = self.dist[r as usize * self.width + c as usize];
-                if d == 0.0 {
-                    return Some((t + t_enter) * self.resolution);
-                }
-                if d > 4.0 {
-                    // Just inside the cell entered, and back to jumping.
-                    t += t_enter + 1e-9;
-                    break;
-                }
+            if let Some(hit) = self.lane_step(&mut lane, ox, oy, max_c) {
+                return hit.map(|t| t * self.resolution);
             }
         }
     }
