@@ -57,7 +57,7 @@
 //! | `temporary` child fails | never restarted, not even by a sibling's `one_for_all` | `temporary_child_never_restarted` |
 //! | more than `intensity` restarts within `period` | all children stopped in reverse order, the supervisor fails, its parent handles that failure | `intensity_exceeded_escalates_to_parent` |
 //! | restarts spread wider than `period` | no escalation: old restarts fall out of the window | `restarts_outside_the_period_do_not_escalate` |
-//! | the root gives up | [`System::wait`] returns the reason; the binary exits non-zero | `root_giving_up_ends_the_system_with_the_reason` |
+//! | the root gives up | [`System::wait`] returns the reason; [`System::exit_code`] prints it and the program exits with code 1 | `root_giving_up_ends_the_system_with_the_reason`, `root_giving_up_exits_the_program_with_the_reason` |
 //! | messages sent while a child restarts | wait in its mailbox and are delivered to the new instance | `messages_sent_during_restart_are_delivered` |
 //! | a restarted child | receives the failure reason in its `restarted` hook | `restarted_hook_receives_the_failure_reason` |
 //!

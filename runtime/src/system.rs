@@ -153,6 +153,21 @@ impl<M: Message> System<M> {
         Self::outcome(root.await)
     }
 
+    /// Waits for the root and turns the outcome into the process's exit
+    /// code, for a program's `main`: success when the tree stopped, and when
+    /// the root gave up, the reason on stderr (and as an error event) and
+    /// exit code 1.
+    pub async fn exit_code(self) -> std::process::ExitCode {
+        match self.wait().await {
+            Ok(()) => std::process::ExitCode::SUCCESS,
+            Err(e) => {
+                tracing::error!(reason = %e, "the actor system ended");
+                eprintln!("error: {e}");
+                std::process::ExitCode::FAILURE
+            }
+        }
+    }
+
     fn outcome(r: Result<Exit, tokio::task::JoinError>) -> Result<(), SystemError> {
         match r {
             Ok(Exit::Normal | Exit::Shutdown) => Ok(()),
