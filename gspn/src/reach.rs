@@ -47,34 +47,48 @@ impl Default for ExploreOptions {
 }
 
 /// Where each place's bit field lives.
+///
+/// Every field has a guard bit just above it, always zero in a stored
+/// marking. Guards make whole-word arithmetic safe: setting every guard and
+/// subtracting packed thresholds leaves a field's guard set exactly when
+/// the field is at least its threshold, with no borrow into the next field;
+/// and a successor whose field outgrew its width shows as a set guard.
 #[derive(Debug, Clone)]
 pub struct Layout {
     word: Vec<u32>,
     shift: Vec<u32>,
     width: Vec<u32>,
     words: usize,
+    /// The guard bits of each word.
+    guards: Vec<u64>,
 }
 
 impl Layout {
     fn new(widths: Vec<u32>) -> Self {
         let mut word = Vec::with_capacity(widths.len());
         let mut shift = Vec::with_capacity(widths.len());
+        let mut guards = vec![0u64];
         let (mut w, mut s) = (0u32, 0u32);
         for &b in &widths {
-            if s + b > 64 {
+            // The field and its guard.
+            if s + b + 1 > 64 {
                 w += 1;
                 s = 0;
+                guards.push(0);
             }
             word.push(w);
             shift.push(s);
-            s += b;
+            guards[w as usize] |= 1u64 << (s + b);
+            s += b + 1;
         }
         let words = if widths.is_empty() { 1 } else { w as usize + 1 };
+        guards.truncate(words);
         Self {
             word,
             shift,
             width: widths,
             words,
+            guards,
         }
     }
 
@@ -226,8 +240,24 @@ impl StateTable {
         }
     }
 
+    /// [`Self::find`] for one-word markings, whose tags are the markings.
+    #[inline(always)]
+    fn find_exact(&self, key: u64, hash: u64) -> Result<u32, usize> {
+        let mut i = hash as usize & self.mask;
+        loop {
+            let s = self.slots[i];
+            if s.id == u32::MAX {
+                return Err(i);
+            }
+            if s.tag == key {
+                return Ok(s.id);
+            }
+            i = (i + 1) & self.mask;
+        }
+    }
+
     /// Finds `key`: `Ok(id)` if present, `Err(slot index)` where it would go.
-    #[inline]
+    #[inline(always)]
     fn find(&self, store: &MarkingStore, key: &[u64], hash: u64) -> Result<u32, usize> {
         let w = store.layout.words;
         let tag = self.tag(key, hash);
@@ -393,29 +423,6 @@ struct Check {
     want: bool,
 }
 
-/// A [`Check`] on the packed marking: the field is `(key[word] >> shift) & mask`.
-/// Rebuilt whenever the layout widens, so exploration never decodes a marking.
-#[derive(Debug, Clone, Copy, Default)]
-struct PackedCheck {
-    word: u32,
-    shift: u32,
-    mask: u64,
-    threshold: u64,
-    want: bool,
-}
-
-/// A rise of a place's field, checked against the field's width: the
-/// successor overflows when the field exceeds `limit`.
-#[derive(Debug, Clone, Copy)]
-struct PackedRise {
-    place: u32,
-    rise: u32,
-    word: u32,
-    shift: u32,
-    mask: u64,
-    limit: i64,
-}
-
 /// The firing rule shared by exploration, the CTMC builder and the token game.
 #[derive(Debug, Clone)]
 pub struct FiringRule {
@@ -424,11 +431,14 @@ pub struct FiringRule {
     /// The checks of transition `t` are `checks[check_start[t]..check_start[t + 1]]`.
     checks: Vec<Check>,
     check_start: Vec<usize>,
-    /// `checks` for the current layout, same indexing.
-    packed_checks: Vec<PackedCheck>,
-    /// Rises of transition `t` are `packed_rises[rise_start[t]..rise_start[t + 1]]`.
-    packed_rises: Vec<PackedRise>,
-    rise_start: Vec<usize>,
+    /// The checks of every transition as whole-word tests for the current
+    /// layout: per transition and word (index `t * words + word`),
+    /// `[pos, pos_guards, neg, neg_guards]`.
+    /// The transition is enabled when, for every word,
+    /// `((key | guards) - pos) & pos_guards == pos_guards` (every field at
+    /// least its threshold) and `((key | guards) - neg) & neg_guards == 0`
+    /// (every field below it).
+    swar: Vec<[u64; 4]>,
     /// Immediate transitions grouped by priority, highest first.
     immediate_groups: Vec<Vec<u32>>,
     timed: Vec<u32>,
@@ -505,9 +515,7 @@ impl FiringRule {
             compiled,
             checks,
             check_start,
-            packed_checks: Vec::new(),
-            packed_rises: Vec::new(),
-            rise_start: Vec::new(),
+            swar: Vec::new(),
             immediate_groups: groups.into_iter().map(|(_, g)| g).collect(),
             timed,
         }
@@ -527,66 +535,34 @@ impl FiringRule {
                 }
             }
         }
-        let field = |p: usize| {
-            let mask = (1u64 << layout.width[p]) - 1;
-            (layout.word[p], layout.shift[p], mask)
-        };
-        self.packed_checks = self
-            .checks
-            .iter()
-            .map(|c| {
-                let (word, shift, mask) = field(c.place as usize);
-                PackedCheck {
-                    word,
-                    shift,
-                    mask,
-                    threshold: u64::from(c.threshold),
-                    want: c.want,
+        let w = layout.words;
+        self.swar = vec![[0u64; 4]; self.compiled.len() * w];
+        for t in 0..self.compiled.len() {
+            // The tightest threshold per place and polarity.
+            let mut pos: Vec<(usize, u32)> = Vec::new();
+            let mut neg: Vec<(usize, u32)> = Vec::new();
+            for c in &self.checks[self.check_start[t]..self.check_start[t + 1]] {
+                let list = if c.want { &mut pos } else { &mut neg };
+                match list.iter_mut().find(|(p, _)| *p == c.place as usize) {
+                    // "At least" keeps the largest threshold, "below" the smallest.
+                    Some(e) if c.want => e.1 = e.1.max(c.threshold),
+                    Some(e) => e.1 = e.1.min(c.threshold),
+                    None => list.push((c.place as usize, c.threshold)),
                 }
-            })
-            .collect();
-        self.packed_rises.clear();
-        self.rise_start = vec![0];
-        for c in &self.compiled {
-            for &(p, d) in &c.rises {
-                let (word, shift, mask) = field(p);
-                self.packed_rises.push(PackedRise {
-                    place: p as u32,
-                    rise: d,
-                    word,
-                    shift,
-                    mask,
-                    limit: i64::from(layout.max(p)) - i64::from(d),
-                });
             }
-            self.rise_start.push(self.packed_rises.len());
+            for (list, off) in [(&pos, 0), (&neg, 2)] {
+                for &(p, k) in list.iter() {
+                    let (wd, sh) = (layout.word[p] as usize, layout.shift[p]);
+                    // Thresholds above the field's range are clamped to one
+                    // past its maximum: "at least 2^w" is as false as "at
+                    // least k" for a field that holds at most 2^w − 1.
+                    let k = u64::from(k).min(1u64 << layout.width[p]);
+                    let test = &mut self.swar[t * w + wd];
+                    test[off] |= k << sh;
+                    test[off + 1] |= 1u64 << (sh + layout.width[p]);
+                }
+            }
         }
-    }
-
-    #[inline]
-    fn enabled_packed(&self, t: u32, key: &[u64]) -> bool {
-        let t = t as usize;
-        self.packed_checks[self.check_start[t]..self.check_start[t + 1]]
-            .iter()
-            .all(|c| (((key[c.word as usize] >> c.shift) & c.mask) >= c.threshold) == c.want)
-    }
-
-    /// [`Self::firable`] on a packed marking of the layout given to `pack_deltas`.
-    #[inline]
-    fn firable_packed(&self, key: &[u64], out: &mut Vec<u32>) -> bool {
-        self.firable_by(|t| self.enabled_packed(t, key), out)
-    }
-
-    /// The first `(place, rise)` among `firable` whose field would overflow.
-    #[inline]
-    fn overflow_packed(&self, firable: &[u32], key: &[u64]) -> Option<(usize, u32)> {
-        firable.iter().find_map(|&t| {
-            let t = t as usize;
-            self.packed_rises[self.rise_start[t]..self.rise_start[t + 1]]
-                .iter()
-                .find(|r| (((key[r.word as usize] >> r.shift) & r.mask) as i64) > r.limit)
-                .map(|r| (r.place as usize, r.rise))
-        })
     }
 
     #[inline]
@@ -595,6 +571,35 @@ impl FiringRule {
         self.checks[self.check_start[t]..self.check_start[t + 1]]
             .iter()
             .all(|c| (m[c.place as usize] >= c.threshold) == c.want)
+    }
+
+    /// True when transition `t` is enabled in the packed marking `key`.
+    #[inline(always)]
+    fn enabled_packed(&self, t: u32, key: &[u64], guards: &[u64]) -> bool {
+        let w = key.len();
+        let tests = &self.swar[t as usize * w..(t as usize + 1) * w];
+        tests.iter().enumerate().all(|(i, c)| {
+            let x = key[i] | guards[i];
+            (x.wrapping_sub(c[0]) & c[1]) == c[1] && (x.wrapping_sub(c[2]) & c[3]) == 0
+        })
+    }
+
+    /// [`Self::firable`] on a packed marking of the layout given to
+    /// `pack_deltas`, appending to `out`.
+    #[inline(always)]
+    fn firable_packed(&self, key: &[u64], guards: &[u64], out: &mut Vec<u32>) -> bool {
+        if key.len() == 1 {
+            // One-word markings (most nets): the tests are four words each.
+            let x = key[0] | guards[0];
+            return self.append_firable(
+                |t| {
+                    let c = &self.swar[t as usize];
+                    (x.wrapping_sub(c[0]) & c[1]) == c[1] && (x.wrapping_sub(c[2]) & c[3]) == 0
+                },
+                out,
+            );
+        }
+        self.append_firable(|t| self.enabled_packed(t, key, guards), out)
     }
 
     /// The transitions that may fire in `m`, and whether `m` is vanishing.
@@ -607,9 +612,16 @@ impl FiringRule {
     #[inline]
     fn firable_by(&self, enabled: impl Fn(u32) -> bool, out: &mut Vec<u32>) -> bool {
         out.clear();
+        self.append_firable(enabled, out)
+    }
+
+    /// Appends the firable transitions to `out`, keeping what is there.
+    #[inline(always)]
+    fn append_firable(&self, enabled: impl Fn(u32) -> bool, out: &mut Vec<u32>) -> bool {
+        let start = out.len();
         for g in &self.immediate_groups {
             out.extend(g.iter().copied().filter(|&t| enabled(t)));
-            if !out.is_empty() {
+            if out.len() > start {
                 return true;
             }
         }
@@ -705,6 +717,17 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
             bits_for(hint).max(1)
         })
         .collect();
+    // A rise of d must satisfy d ≤ 2^width, so that a field plus its rise
+    // never carries past its guard bit into the next field.
+    let mut widths = widths;
+    for t in 0..net.transitions.len() {
+        for (p, d) in net_change(net, t, places).into_iter().enumerate() {
+            if d > 0 {
+                let need = bits_for((d - 1).min(i64::from(u32::MAX)) as u32);
+                widths[p] = widths[p].max(need).min(31);
+            }
+        }
+    }
     let mut layout = Layout::new(widths);
     let mut rule = FiringRule::new(net);
     rule.pack_deltas(net, &layout);
@@ -719,7 +742,6 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
     let mut edge_start = vec![0usize];
     let mut edges: Vec<Edge> = Vec::new();
     let mut m = vec![0u32; places];
-    let mut firable = Vec::new();
     // States are expanded a window at a time. The successors of the whole
     // window are computed first and their table slots prefetched; only then
     // are the probes made, in order. On big nets nearly every probe misses
@@ -743,14 +765,56 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
         hashes.clear();
         for state in s..end {
             let cur = store.key(state);
-            let is_vanishing = rule.firable_packed(cur, &mut firable);
-            // A successor that overflows a bit field forces a wider layout.
-            if let Some((p, d)) = rule.overflow_packed(&firable, cur) {
+            let fire_mark = win_firable.len();
+            let is_vanishing = rule.firable_packed(cur, &layout.guards, &mut win_firable);
+            let (succ_mark, hash_mark) = (succs.len(), hashes.len());
+            // A successor whose field outgrew its width shows a guard bit.
+            let mut overflow = None;
+            for &t in &win_firable[fire_mark..] {
+                let c = &rule.compiled[t as usize];
+                let h = if w == 1 {
+                    // One-word markings (most nets): no slice iteration.
+                    let k = cur[0].wrapping_sub(c.sub[0]).wrapping_add(c.add[0]);
+                    if k & layout.guards[0] != 0 {
+                        overflow = Some(t);
+                        break;
+                    }
+                    succs.push(k);
+                    hash_key(std::slice::from_ref(&k))
+                } else {
+                    let at = succs.len();
+                    succs.extend(
+                        (0..w).map(|i| cur[i].wrapping_sub(c.sub[i]).wrapping_add(c.add[i])),
+                    );
+                    if succs[at..]
+                        .iter()
+                        .zip(&layout.guards)
+                        .any(|(k, g)| k & g != 0)
+                    {
+                        overflow = Some(t);
+                        break;
+                    }
+                    hash_key(&succs[at..])
+                };
+                table.prefetch(h);
+                hashes.push(h);
+            }
+            if let Some(t) = overflow {
+                succs.truncate(succ_mark);
+                hashes.truncate(hash_mark);
+                win_firable.truncate(fire_mark);
                 if state > s {
                     // Expand the states before it first.
                     break;
                 }
                 store.decode_into(s, &mut m);
+                let rises = &rule.compiled[t as usize].rises;
+                let Some(&(p, d)) = rises.iter().find(|&&(p, d)| m[p] + d > layout.max(p)) else {
+                    return Err(ReachError::Unbounded(format!(
+                        "{} (inconsistent encoding)",
+                        net.transitions[t as usize].name
+                    )));
+                };
                 let needed = m[p].checked_add(d).filter(|v| *v < (1 << 31));
                 let Some(needed) = needed else {
                     return Err(ReachError::Unbounded(net.places[p].name.clone()));
@@ -772,15 +836,6 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
                 table.rebuild(&store, table.slots.len());
                 continue 'window;
             }
-            for &t in &firable {
-                let c = &rule.compiled[t as usize];
-                let at = succs.len();
-                succs.extend((0..w).map(|i| cur[i].wrapping_sub(c.sub[i]).wrapping_add(c.add[i])));
-                let h = hash_key(&succs[at..]);
-                table.prefetch(h);
-                hashes.push(h);
-            }
-            win_firable.extend_from_slice(&firable);
             win_firable_start.push(win_firable.len());
             win_vanishing.push(is_vanishing);
         }
@@ -791,7 +846,12 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
             for j in range {
                 let succ = &succs[j * w..(j + 1) * w];
                 let hash = hashes[j];
-                let id = match table.find(&store, succ, hash) {
+                let found = if table.exact {
+                    table.find_exact(succ[0], hash)
+                } else {
+                    table.find(&store, succ, hash)
+                };
+                let id = match found {
                     Ok(id) => id,
                     Err(_) if store.len() >= opts.max_states => {
                         store.decode_into(s + k, &mut m);
