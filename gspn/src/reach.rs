@@ -947,6 +947,35 @@ mod tests {
         assert_eq!(rg.dead(), vec![0]);
     }
 
+    /// The markings of `net` by a plain search on unpacked markings, sorted.
+    fn plain_search(net: &Net) -> Vec<Vec<u32>> {
+        let rule = FiringRule::new(net);
+        let mut seen = vec![net.initial_marking()];
+        let mut k = 0;
+        let mut firable = Vec::new();
+        while k < seen.len() {
+            let m = seen[k].clone();
+            rule.firable(&m, &mut firable);
+            for &t in &firable {
+                let mut n = m.clone();
+                rule.fire(net, t, &mut n);
+                if !seen.contains(&n) {
+                    seen.push(n);
+                }
+            }
+            k += 1;
+        }
+        seen.sort();
+        seen
+    }
+
+    fn packed_search(net: &Net) -> Vec<Vec<u32>> {
+        let rg = explore(net, ExploreOptions::default()).unwrap();
+        let mut got: Vec<Vec<u32>> = (0..rg.len()).map(|i| rg.store.get(i)).collect();
+        got.sort();
+        got
+    }
+
     #[test]
     fn markings_wider_than_a_word_are_told_apart() {
         // Three places of 2^25 tokens need 78 bits: two words per marking, so
@@ -963,27 +992,45 @@ mod tests {
         let net = b.build().unwrap();
         let rg = explore(&net, ExploreOptions::default()).unwrap();
         assert_eq!(rg.store.layout.words(), 2);
-        // The same state space by a plain search on unpacked markings.
-        let rule = FiringRule::new(&net);
-        let mut seen = vec![net.initial_marking()];
-        let mut k = 0;
-        let mut firable = Vec::new();
-        while k < seen.len() {
-            let m = seen[k].clone();
-            rule.firable(&m, &mut firable);
-            for &t in &firable {
-                let mut n = m.clone();
-                rule.fire(&net, t, &mut n);
-                if !seen.contains(&n) {
-                    seen.push(n);
-                }
-            }
-            k += 1;
-        }
-        let mut got: Vec<Vec<u32>> = (0..rg.len()).map(|i| rg.store.get(i)).collect();
-        got.sort();
-        seen.sort();
-        assert_eq!(got, seen);
+        assert_eq!(packed_search(&net), plain_search(&net));
+    }
+
+    #[test]
+    fn big_rises_widen_a_field_without_touching_its_neighbours() {
+        // `pump` adds 5 tokens to a 1-bit field at a time, up to 20; `a` and
+        // `b` sit on either side of it in the packed word.
+        let mut b = NetBuilder::new("rises");
+        let a = b.place("a", 1);
+        let p = b.place("p", 0);
+        let c = b.place("b", 1);
+        let pump = b.timed("pump", 1.0);
+        b.output(pump, p, 5).inhibitor(pump, p, 20);
+        let drain = b.timed("drain", 1.0);
+        b.input(drain, p, 3).input(drain, a, 1).output(drain, c, 1);
+        let back = b.timed("back", 1.0);
+        b.input(back, c, 2).output(back, a, 2);
+        let net = b.build().unwrap();
+        let got = packed_search(&net);
+        assert_eq!(got, plain_search(&net));
+        assert!(got.iter().any(|m| m[1] >= 20));
+    }
+
+    #[test]
+    fn inhibitor_and_capacity_on_one_place_both_hold() {
+        // t fills p up to its capacity 6 unless p holds 4 or more (the
+        // inhibitor is the tighter bound); u empties it two at a time.
+        let mut b = NetBuilder::new("bounds");
+        let p = b.place("p", 0);
+        let t = b.timed("t", 1.0);
+        b.output(t, p, 3).inhibitor(t, p, 4);
+        let u = b.timed("u", 1.0);
+        b.input(u, p, 2);
+        let mut net = b.build().unwrap();
+        net.places[p].capacity = Some(6);
+        let got = packed_search(&net);
+        assert_eq!(got, plain_search(&net));
+        let counts: Vec<u32> = got.iter().map(|m| m[0]).collect();
+        assert_eq!(counts, vec![0, 1, 2, 3, 4, 5, 6]);
     }
 
     #[test]
