@@ -412,6 +412,43 @@ struct Compiled {
     sub: Vec<u64>,
 }
 
+/// Everything the one-word fast path needs about a transition, in one
+/// cache line: the whole-word enabling tests and the packed change.
+#[derive(Debug, Clone, Copy, Default)]
+struct OneWord {
+    pos: u64,
+    pos_guards: u64,
+    neg: u64,
+    neg_guards: u64,
+    sub: u64,
+    add: u64,
+}
+
+impl OneWord {
+    /// Enabled in a marking whose guards are set (`x = key | guards`).
+    #[inline(always)]
+    fn enabled(&self, x: u64) -> bool {
+        (x.wrapping_sub(self.pos) & self.pos_guards) == self.pos_guards
+            && (x.wrapping_sub(self.neg) & self.neg_guards) == 0
+    }
+}
+
+/// A successor waiting for its table lookup.
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    key: u64,
+    hash: u64,
+    transition: u32,
+}
+
+/// How a window of the one-word fast path ended.
+enum Window {
+    /// This many states were expanded.
+    Expanded(usize),
+    /// A successor of the window's first state overflows a field.
+    Overflow,
+}
+
 /// One test of the enabling rule: `(m[place] >= threshold) == want`.
 ///
 /// Input arcs, inhibitor arcs and place capacities all reduce to this form,
@@ -439,6 +476,8 @@ pub struct FiringRule {
     /// least its threshold) and `((key | guards) - neg) & neg_guards == 0`
     /// (every field below it).
     swar: Vec<[u64; 4]>,
+    /// For one-word layouts: the tests and changes per transition.
+    one_word: Vec<OneWord>,
     /// Immediate transitions grouped by priority, highest first.
     immediate_groups: Vec<Vec<u32>>,
     timed: Vec<u32>,
@@ -516,6 +555,7 @@ impl FiringRule {
             checks,
             check_start,
             swar: Vec::new(),
+            one_word: Vec::new(),
             immediate_groups: groups.into_iter().map(|(_, g)| g).collect(),
             timed,
         }
@@ -563,6 +603,22 @@ impl FiringRule {
                 }
             }
         }
+        self.one_word = if w == 1 {
+            self.compiled
+                .iter()
+                .zip(&self.swar)
+                .map(|(c, t)| OneWord {
+                    pos: t[0],
+                    pos_guards: t[1],
+                    neg: t[2],
+                    neg_guards: t[3],
+                    sub: c.sub[0],
+                    add: c.add[0],
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
     }
 
     #[inline]
@@ -574,6 +630,8 @@ impl FiringRule {
     }
 
     /// True when transition `t` is enabled in the packed marking `key`.
+    ///
+    /// (`pack_deltas` also fills the one-word table when markings fit a word.)
     #[inline(always)]
     fn enabled_packed(&self, t: u32, key: &[u64], guards: &[u64]) -> bool {
         let w = key.len();
@@ -696,6 +754,106 @@ pub fn format_marking(net: &Net, m: &[u32]) -> String {
     format!("{{{}}}", parts.join(", "))
 }
 
+/// Expands states `s..end` of a one-word store: enabling tests, successors
+/// and their hashes for the whole window first (prefetching each slot),
+/// then the lookups in order. Separate from [`explore`] so that the hot
+/// loop has few live values and they stay in registers.
+#[allow(clippy::too_many_arguments)]
+fn expand_one_word(
+    rule: &FiringRule,
+    guards: u64,
+    store: &mut MarkingStore,
+    table: &mut StateTable,
+    range: (usize, usize),
+    pending: &mut Vec<Pending>,
+    per_state: &mut Vec<(u32, bool)>,
+    graph: (&mut Vec<bool>, &mut Vec<usize>, &mut Vec<Edge>),
+    max_states: usize,
+) -> Result<Window, usize> {
+    let (s, end) = range;
+    let (vanishing, edge_start, edges) = graph;
+    pending.clear();
+    per_state.clear();
+    let one = &rule.one_word;
+    for state in s..end {
+        let cur = store.words[state];
+        let x = cur | guards;
+        let mark = pending.len();
+        let mut is_vanishing = false;
+        let mut overflow = false;
+        let mut expand = |t: u32, pending: &mut Vec<Pending>| -> bool {
+            let o = &one[t as usize];
+            if !o.enabled(x) {
+                return true;
+            }
+            let key = cur.wrapping_sub(o.sub).wrapping_add(o.add);
+            if key & guards != 0 {
+                overflow = true;
+                return false;
+            }
+            let hash = hash_key(std::slice::from_ref(&key));
+            table.prefetch(hash);
+            pending.push(Pending {
+                key,
+                hash,
+                transition: t,
+            });
+            true
+        };
+        'rule: {
+            for g in &rule.immediate_groups {
+                for &t in g {
+                    if !expand(t, pending) {
+                        break 'rule;
+                    }
+                }
+                if pending.len() > mark {
+                    is_vanishing = true;
+                    break 'rule;
+                }
+            }
+            for &t in &rule.timed {
+                if !expand(t, pending) {
+                    break 'rule;
+                }
+            }
+        }
+        if overflow {
+            pending.truncate(mark);
+            if state == s {
+                return Ok(Window::Overflow);
+            }
+            break;
+        }
+        per_state.push(((pending.len() - mark) as u32, is_vanishing));
+    }
+    // Growing now keeps the prefetched slots valid for the whole window.
+    table.reserve(store, pending.len());
+    let mut j = 0;
+    for &(n, is_vanishing) in per_state.iter() {
+        for p in &pending[j..j + n as usize] {
+            let id = match table.find_exact(p.key, p.hash) {
+                Ok(id) => id,
+                Err(_) if store.len() >= max_states => return Err(s),
+                Err(slot) => {
+                    let id = store.words.len() as u32;
+                    table.slots[slot] = Slot { tag: p.key, id };
+                    store.words.push(p.key);
+                    id
+                }
+            };
+            edges.push(Edge {
+                target: id,
+                transition: p.transition,
+            });
+        }
+        j += n as usize;
+        vanishing.push(is_vanishing);
+        edge_start.push(edges.len());
+    }
+    Ok(Window::Expanded(per_state.len()))
+}
+
 /// States expanded together so that their memory accesses overlap.
 const WINDOW: usize = 16;
 
@@ -754,9 +912,41 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
     let mut succs: Vec<u64> = Vec::new();
     let mut hashes: Vec<u64> = Vec::new();
     let mut s = 0usize;
+    let mut pending = Vec::new();
+    let mut per_state = Vec::new();
     'window: while s < store.len() {
         let w = layout.words;
         let end = store.len().min(s + WINDOW);
+        if w == 1 && table.exact {
+            let outcome = expand_one_word(
+                &rule,
+                layout.guards[0],
+                &mut store,
+                &mut table,
+                (s, end),
+                &mut pending,
+                &mut per_state,
+                (&mut vanishing, &mut edge_start, &mut edges),
+                opts.max_states,
+            );
+            match outcome {
+                Ok(Window::Expanded(n)) => {
+                    s += n;
+                    continue 'window;
+                }
+                Ok(Window::Overflow) => {
+                    // Fall through: the general path below finds the field
+                    // and widens the layout.
+                }
+                Err(state) => {
+                    store.decode_into(state, &mut m);
+                    return Err(ReachError::TooManyStates {
+                        limit: opts.max_states,
+                        marking: format_marking(net, &m),
+                    });
+                }
+            }
+        }
         win_firable.clear();
         win_firable_start.clear();
         win_firable_start.push(0);
