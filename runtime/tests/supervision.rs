@@ -63,61 +63,46 @@ async fn child_missing_shutdown_timeout_is_aborted() {
     assert_eq!(log.entries(), ["start a", "start slow", "stop a"]);
 }
 
+/// Fails `/root/b` of three children under `strategy` and returns what the
+/// log shows after the first start-up, once `last` has started again.
+async fn after_b_fails(strategy: Strategy, last: &str) -> Vec<String> {
+    let log = Log::default();
+    let sys = System::start(three(strategy, &log), Clock::realtime()).await;
+    tell(&sys, "/root/b", Msg::Fail).await;
+    log.wait_for(last, 2).await;
+    let got = after_start(&log);
+    sys.shutdown().await.unwrap();
+    got
+}
+
+const B_FAILED: &str = "restarted b: handling `Fail`: asked to fail";
+
+fn sibling_restarted(name: &str) -> String {
+    format!("restarted {name}: sibling /root/b failed: handling `Fail`: asked to fail")
+}
+
 #[tokio::test]
 async fn one_for_one_restarts_only_the_failed_child() {
-    let log = Log::default();
-    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime()).await;
-    tell(&sys, "/root/b", Msg::Fail).await;
-    log.wait_for("start b", 2).await;
-    assert_eq!(
-        after_start(&log),
-        ["restarted b: handling `Fail`: asked to fail", "start b"]
-    );
-    sys.shutdown().await.unwrap();
+    let got = after_b_fails(Strategy::OneForOne, "start b").await;
+    assert_eq!(got, [B_FAILED, "start b"]);
 }
 
 #[tokio::test]
 async fn one_for_all_restarts_every_sibling() {
-    let log = Log::default();
-    let sys = System::start(three(Strategy::OneForAll, &log), Clock::realtime()).await;
-    tell(&sys, "/root/b", Msg::Fail).await;
-    log.wait_for("start c", 2).await;
-    let got = after_start(&log);
+    let got = after_b_fails(Strategy::OneForAll, "start c").await;
+    let (a, c) = (sibling_restarted("a"), sibling_restarted("c"));
     assert_eq!(
         got,
-        [
-            "stop c",
-            "stop a",
-            "restarted a: sibling /root/b failed: handling `Fail`: asked to fail",
-            "start a",
-            "restarted b: handling `Fail`: asked to fail",
-            "start b",
-            "restarted c: sibling /root/b failed: handling `Fail`: asked to fail",
-            "start c",
-        ]
+        ["stop c", "stop a", &a, "start a", B_FAILED, "start b", &c, "start c"]
     );
-    sys.shutdown().await.unwrap();
 }
 
 #[tokio::test]
 async fn rest_for_one_restarts_younger_siblings_only() {
-    let log = Log::default();
-    let sys = System::start(three(Strategy::RestForOne, &log), Clock::realtime()).await;
-    tell(&sys, "/root/b", Msg::Fail).await;
-    log.wait_for("start c", 2).await;
-    let got = after_start(&log);
-    assert_eq!(
-        got,
-        [
-            "stop c",
-            "restarted b: handling `Fail`: asked to fail",
-            "start b",
-            "restarted c: sibling /root/b failed: handling `Fail`: asked to fail",
-            "start c",
-        ]
-    );
-    assert_eq!(log.count("start a"), 1);
-    sys.shutdown().await.unwrap();
+    let got = after_b_fails(Strategy::RestForOne, "start c").await;
+    let c = sibling_restarted("c");
+    // `a`, older than `b`, is neither stopped nor started again.
+    assert_eq!(got, ["stop c", B_FAILED, "start b", &c, "start c"]);
 }
 
 #[tokio::test]

@@ -226,20 +226,8 @@ impl Occupancy {
             }
             l.c = c;
             l.r = r;
-            l.tmx = if l.dx > 0.0 {
-                (c as f64 + 1.0 - px) * l.tdx
-            } else if l.dx < 0.0 {
-                (px - c as f64) * l.tdx
-            } else {
-                f64::INFINITY
-            };
-            l.tmy = if l.dy > 0.0 {
-                (r as f64 + 1.0 - py) * l.tdy
-            } else if l.dy < 0.0 {
-                (py - r as f64) * l.tdy
-            } else {
-                f64::INFINITY
-            };
+            l.tmx = first_crossing(px, c, l.dx, l.tdx);
+            l.tmy = first_crossing(py, r, l.dy, l.tdy);
             l.dda = true;
             return None;
         }
@@ -271,6 +259,20 @@ impl Occupancy {
             l.dda = false;
         }
         None
+    }
+}
+
+/// Distance along the ray from coordinate `p` (in cell `cell`) to the first
+/// cell boundary it crosses on that axis, given the direction component `d`
+/// and `td = 1/|d|`.
+#[inline(always)]
+fn first_crossing(p: f64, cell: i64, d: f64, td: f64) -> f64 {
+    if d > 0.0 {
+        (cell as f64 + 1.0 - p) * td
+    } else if d < 0.0 {
+        (p - cell as f64) * td
+    } else {
+        f64::INFINITY
     }
 }
 
