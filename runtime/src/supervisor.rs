@@ -217,6 +217,10 @@ pub(crate) enum NodeChild<M: Message> {
     Supervisor(Arc<Node<M>>),
 }
 
+/// Where a route ends: the node holding the mailbox (`None` for the node
+/// the route started at) and the child's index there.
+type Target<M> = (Option<Arc<Node<M>>>, usize);
+
 /// Routes never loop more than this many supervisors deep.
 const MAX_HOPS: usize = 32;
 
@@ -259,20 +263,17 @@ impl<M: Message> Node<M> {
         })
     }
 
-    /// Follows routers from this node until a mailbox is reached.
-    fn resolve<R>(
-        &self,
-        msg: &M,
-        from: RouteFrom,
-        deliver: impl FnOnce(&Arc<Mailbox<M>>) -> R,
-    ) -> Result<R, String> {
+    /// Follows routers from this node until a mailbox is reached: the
+    /// mailbox's node (`None` for this one, so the common sibling route
+    /// costs no reference counting) and the child's index there.
+    fn resolve(&self, msg: &M, from: RouteFrom) -> Result<Target<M>, String> {
         let mut hop: Option<Arc<Node<M>>> = None;
         let mut from = from;
         for _ in 0..MAX_HOPS {
             let node: &Node<M> = hop.as_deref().unwrap_or(self);
             match (node.router)(msg, from) {
                 Route::Child(i) => match node.children.get(i) {
-                    Some(NodeChild::Worker(mb)) => return Ok(deliver(mb)),
+                    Some(NodeChild::Worker(_)) => return Ok((hop, i)),
                     Some(NodeChild::Supervisor(sub)) => {
                         let sub = Arc::clone(sub);
                         from = RouteFrom::Parent;
@@ -303,6 +304,14 @@ impl<M: Message> Node<M> {
         ))
     }
 
+    /// The mailbox of worker child `i` (which [`Self::resolve`] checked).
+    fn worker(&self, i: usize) -> Option<&Mailbox<M>> {
+        match self.children.get(i) {
+            Some(NodeChild::Worker(mb)) => Some(mb),
+            _ => None,
+        }
+    }
+
     fn unroutable(&self, msg: &M, why: String) -> TellError<M> {
         let kind = msg.kind();
         self.system.dead_letter(&self.path, kind, &why);
@@ -310,15 +319,29 @@ impl<M: Message> Node<M> {
     }
 
     pub(crate) async fn route_and_send(&self, msg: M, from: RouteFrom) -> Result<(), TellError<M>> {
-        match self.resolve(&msg, from, Arc::clone) {
-            Ok(mb) => mb.send(msg).await,
+        match self.resolve(&msg, from) {
+            Ok((None, i)) => match self.worker(i) {
+                Some(mb) => mb.send(msg).await,
+                None => Err(self.unroutable(&msg, format!("child {i} is not an actor"))),
+            },
+            Ok((Some(node), i)) => match node.worker(i) {
+                Some(mb) => mb.send(msg).await,
+                None => Err(self.unroutable(&msg, format!("child {i} is not an actor"))),
+            },
             Err(why) => Err(self.unroutable(&msg, why)),
         }
     }
 
     pub(crate) fn route_and_try_send(&self, msg: M, from: RouteFrom) -> Result<(), TellError<M>> {
-        match self.resolve(&msg, from, Arc::clone) {
-            Ok(mb) => mb.try_send(msg),
+        match self.resolve(&msg, from) {
+            Ok((None, i)) => match self.worker(i) {
+                Some(mb) => mb.try_send(msg),
+                None => Err(self.unroutable(&msg, format!("child {i} is not an actor"))),
+            },
+            Ok((Some(node), i)) => match node.worker(i) {
+                Some(mb) => mb.try_send(msg),
+                None => Err(self.unroutable(&msg, format!("child {i} is not an actor"))),
+            },
             Err(why) => Err(self.unroutable(&msg, why)),
         }
     }
@@ -425,11 +448,15 @@ where
             let fut = std::pin::pin!(actor.handle(typed, &mut ctx));
             CatchUnwind(fut).await
         };
+        // Only the running instance writes these two counters, so a plain
+        // load and store suffice: no locked read-modify-write per message.
         let stats = &ctx.stats;
-        stats.handled.fetch_add(1, Ordering::Relaxed);
+        let handled = stats.handled.load(Ordering::Relaxed);
+        stats.handled.store(handled + 1, Ordering::Relaxed);
+        let ns = stats.handling_ns.load(Ordering::Relaxed);
         stats
             .handling_ns
-            .fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
+            .store(ns + t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
         match result {
             Ok(Ok(Flow::Continue)) => {}
             Ok(Ok(Flow::Stop)) => {
