@@ -269,13 +269,21 @@ fn the_same_seed_gives_a_bit_identical_run() {
     assert!(a.len() > 50_000);
     assert_eq!(a, b);
     // And the comparison can fail: another seed, another run.
+    // The copy goes to a temporary folder, so its map path is made absolute.
+    let map = repo().join("config/maps/office.yaml");
     let text = std::fs::read_to_string(&path)
         .unwrap()
-        .replace("seed = 53", "seed = 54");
-    let other = repo().join("config/scenarios/.path_blocking_seed54.toml");
+        .replace("seed = 53", "seed = 54")
+        .replace(
+            "\"../maps/office.yaml\"",
+            &format!("{:?}", map.display().to_string()),
+        );
+    let dir = std::env::temp_dir().join(format!("petrinav-sim-seed-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let other = dir.join("path_blocking_seed54.toml");
     std::fs::write(&other, text).unwrap();
     let c = fingerprint(&other, None, 20);
-    std::fs::remove_file(&other).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
     assert_ne!(a, c);
 }
 
