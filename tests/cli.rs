@@ -11,9 +11,20 @@ fn petrinav(args: &[&str]) -> std::process::Output {
         .expect("the binary runs")
 }
 
+/// Runs a command that must succeed and print one JSON object.
+fn petrinav_json(args: &[&str]) -> serde_json::Value {
+    let out = petrinav(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
 #[test]
 fn analyze_json_has_the_stable_keys() {
-    let out = petrinav(&[
+    let v = petrinav_json(&[
         "gspn",
         "analyze",
         "config/nets/error_recoverer.toml",
@@ -21,12 +32,6 @@ fn analyze_json_has_the_stable_keys() {
         "ready=P(P0 > 0)",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for key in [
         "reachable",
         "tangible",
@@ -112,7 +117,7 @@ fn unbounded_net_is_a_clear_error_not_out_of_memory() {
 
 #[test]
 fn bench_runtime_json_has_the_stable_keys() {
-    let out = petrinav(&[
+    let v = petrinav_json(&[
         "bench",
         "runtime",
         "--messages",
@@ -121,12 +126,6 @@ fn bench_runtime_json_has_the_stable_keys() {
         "1",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for key in [
         "routed_msgs_per_s",
         "direct_msgs_per_s",
@@ -148,13 +147,7 @@ fn bench_runtime_rejects_a_zero_repeat_with_exit_code_2() {
 
 #[test]
 fn bench_sim_json_reports_the_realtime_factor_and_scaling() {
-    let out = petrinav(&["bench", "sim", "--seconds", "5", "--repeat", "1", "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = petrinav_json(&["bench", "sim", "--seconds", "5", "--repeat", "1", "--json"]);
     assert!(v["realtime_factor"].as_f64().is_some_and(|f| f > 1.0));
     assert_eq!(v["beam_scaling"].as_array().map(Vec::len), Some(5));
     assert_eq!(v["people_scaling"].as_array().map(Vec::len), Some(5));
