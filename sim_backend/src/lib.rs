@@ -14,7 +14,8 @@
 //! - [`scenario`]: the TOML scenario format.
 //! - [`office`]: the generator of the shipped office map.
 //! - [`world`]: the map with closable regions, objects and people.
-//! - [`occupancy`]: the wall grid, its distance transform, and grid ray casts.
+//! - [`occupancy`]: the wall grid, its free rectangles and distance
+//!   transform, and ray casts through it.
 //! - [`shapes`]: exact ray and overlap tests for discs and boxes.
 //! - [`kinematics`]: differential drive with limits, integrated exactly.
 //! - [`sensors`]: lidar, camera detections, Stage-like odometry.

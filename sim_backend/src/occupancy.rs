@@ -1,18 +1,47 @@
 //! The static part of the world as a grid: which cells are walls, how far
 //! every cell is from the nearest wall, and rays cast through it.
 //!
-//! Rays use grid traversal (Amanatides & Woo's DDA), so a hit is exactly
-//! the first wall cell the ray enters. Far from walls the ray jumps ahead
-//! by the cell's distance to the nearest wall, from an exact Euclidean
-//! distance transform, so a 12 m beam down an empty corridor costs a few
-//! jumps instead of 240 cell steps, and never skips a wall.
+//! A ray's hit is exactly the first wall cell it enters, as grid traversal
+//! (Amanatides & Woo's DDA) would find it, but the ray does not visit every
+//! cell. Free space is covered by axis-aligned rectangles of free cells,
+//! and every free cell knows two that contain it: one grown from its row's
+//! free run, one from its column's. A ray leaves the current cell's
+//! rectangle in one slab test, so a 12 m beam down a corridor costs one
+//! step instead of 240. Where walls are irregular and rectangles small, the
+//! ray instead jumps by the clearance of an exact Euclidean distance
+//! transform, whichever goes further; neither can skip a wall.
 
 use interfaces::maps::GridMap;
 
 /// Cells with occupancy above this are walls.
 const WALL: i8 = 50;
 
-/// A wall grid with its distance transform.
+/// The rectangle index of a wall cell.
+const NO_RECT: u32 = u32::MAX;
+
+/// The rectangle index of a free cell whose rectangle has fewer than
+/// [`LEAP_CELLS`] cells, too few to be worth leaping: rays step through
+/// such cells one at a time. It indexes [`NOWHERE`].
+const SMALL_RECT: u32 = 0;
+const LEAP_CELLS: usize = 16;
+
+/// Bounds that every ray "leaves" far behind its start, so that the other
+/// rectangle or the clearance always wins over a small rectangle.
+const NOWHERE: [f32; 4] = [f32::MAX, f32::MAX, f32::MIN, f32::MIN];
+
+/// What a ray needs to know of one cell, together so that a step costs one
+/// cache line.
+#[derive(Debug, Clone, Copy)]
+struct Cell {
+    /// The free rectangle grown from this cell's row run, or [`NO_RECT`].
+    row_rect: u32,
+    /// The free rectangle grown from this cell's column run.
+    col_rect: u32,
+    /// Distance from the cell centre to the nearest wall cell centre, in cells.
+    clearance: f32,
+}
+
+/// A wall grid with its free rectangles and distance transform.
 #[derive(Debug, Clone)]
 pub struct Occupancy {
     width: usize,
@@ -21,9 +50,10 @@ pub struct Occupancy {
     /// The map frame's origin and heading, as (x, y, cos, sin), so that a
     /// transform costs no trigonometry.
     frame: (f64, f64, f64, f64),
-    walls: Vec<bool>,
-    /// Distance from each cell centre to the nearest wall cell centre, in cells.
-    dist: Vec<f32>,
+    cells: Vec<Cell>,
+    /// Free rectangles as cell-boundary coordinates `[x0, y0, x1, y1]`: the
+    /// cells `x0 ≤ c < x1`, `y0 ≤ r < y1`.
+    rects: Vec<[f32; 4]>,
 }
 
 /// A rectangle of cells, inclusive: (col0, row0, col1, row1).
@@ -32,18 +62,29 @@ pub type CellRect = (usize, usize, usize, usize);
 impl Occupancy {
     /// The walls of `grid`, plus the extra wall rectangles `closed`.
     pub fn new(grid: &GridMap, closed: &[CellRect]) -> Self {
+        let (w, h) = (grid.width, grid.height);
         let mut walls: Vec<bool> = grid.cells.iter().map(|&v| v > WALL).collect();
         for &(c0, r0, c1, r1) in closed {
-            for r in r0..=r1.min(grid.height.saturating_sub(1)) {
-                for c in c0..=c1.min(grid.width.saturating_sub(1)) {
-                    walls[r * grid.width + c] = true;
+            for r in r0..=r1.min(h.saturating_sub(1)) {
+                for c in c0..=c1.min(w.saturating_sub(1)) {
+                    walls[r * w + c] = true;
                 }
             }
         }
-        let dist = distance_transform(&walls, grid.width, grid.height);
+        let dist = distance_transform(&walls, w, h);
+        let mut rects = vec![NOWHERE];
+        let row_rect = free_rectangles(&walls, w, h, false, &mut rects);
+        let col_rect = free_rectangles(&walls, w, h, true, &mut rects);
+        let cells = (0..w * h)
+            .map(|i| Cell {
+                row_rect: row_rect[i],
+                col_rect: col_rect[i],
+                clearance: dist[i],
+            })
+            .collect();
         Self {
-            width: grid.width,
-            height: grid.height,
+            width: w,
+            height: h,
             resolution: grid.resolution,
             frame: (
                 grid.origin.x,
@@ -51,8 +92,8 @@ impl Occupancy {
                 grid.origin.theta.cos(),
                 grid.origin.theta.sin(),
             ),
-            walls,
-            dist,
+            cells,
+            rects,
         }
     }
 
@@ -84,7 +125,7 @@ impl Occupancy {
             && r >= 0
             && (c as usize) < self.width
             && (r as usize) < self.height
-            && self.walls[r as usize * self.width + c as usize]
+            && self.cells[r as usize * self.width + c as usize].row_rect == NO_RECT
     }
 
     /// The cell rectangle covering the map-frame axis-aligned box, clipped
@@ -117,8 +158,8 @@ impl Occupancy {
             return true;
         }
         let (c, row) = (gx.floor() as usize, gy.floor() as usize);
-        // Every wall cell is at least dist − √2 cells from any point of this cell.
-        if f64::from(self.dist[row * self.width + c]) - std::f64::consts::SQRT_2 > rc {
+        // Every wall cell is at least clearance − √2 cells from any point of this cell.
+        if f64::from(self.cells[row * self.width + c].clearance) - std::f64::consts::SQRT_2 > rc {
             return false;
         }
         let (c0, c1) = ((gx - rc).floor() as i64, (gx + rc).floor() as i64);
@@ -145,24 +186,21 @@ impl Occupancy {
     }
 
     /// [`Occupancy::ray`] along the unit map-frame direction `(ux, uy)`.
-    ///
-    /// Far from walls the ray jumps by the clearance the distance transform
-    /// guarantees; near walls it steps cell by cell (DDA) until it hits a
-    /// wall cell or is clear of walls again.
     pub fn ray_dir(&self, x: f64, y: f64, ux: f64, uy: f64, max: f64) -> Option<f64> {
         let (ox, oy) = self.to_grid(x, y);
         let (_, _, c, s) = self.frame;
-        let mut lane = Lane::new(c * ux + s * uy, -s * ux + c * uy);
         let max_c = max / self.resolution;
+        let mut lane = match self.start_lane(c * ux + s * uy, -s * ux + c * uy, ox, oy) {
+            Ok(lane) => lane,
+            Err(done) => return done.map(|t| t * self.resolution),
+        };
         loop {
             if let Some(hit) = self.lane_step(&mut lane, ox, oy, max_c) {
                 return hit.map(|t| t * self.resolution);
             }
         }
     }
-}
 
-impl Occupancy {
     /// [`Occupancy::ray_dir`] for many directions from one point at once,
     /// with the same results. The rays advance together, one step each in
     /// turn: a ray's steps depend on each other through memory loads, but
@@ -185,9 +223,13 @@ impl Occupancy {
             let mut lanes = [Lane::default(); LANES];
             let mut active = 0usize;
             for (k, &(ux, uy)) in chunk.iter().enumerate() {
-                let (dx, dy) = (c * ux + s * uy, -s * ux + c * uy);
-                lanes[k] = Lane::new(dx, dy);
-                active |= 1 << k;
+                match self.start_lane(c * ux + s * uy, -s * ux + c * uy, ox, oy) {
+                    Ok(lane) => {
+                        lanes[k] = lane;
+                        active |= 1 << k;
+                    }
+                    Err(done) => out[chunk_no * LANES + k] = done.map(|t| t * self.resolution),
+                }
             }
             while active != 0 {
                 let mut bits = active;
@@ -203,34 +245,138 @@ impl Occupancy {
         }
     }
 
-    /// One jump or one cell of a ray; `Some` when the ray is finished, with
-    /// its hit distance in cells.
+    /// A ray from the grid point `(ox, oy)` along the grid direction
+    /// `(dx, dy)`, or its result when it ends where it starts: off the map,
+    /// or inside a wall.
+    #[inline(always)]
+    fn start_lane(&self, dx: f64, dy: f64, ox: f64, oy: f64) -> Result<Lane, Option<f64>> {
+        if !(ox >= 0.0 && oy >= 0.0 && ox < self.width as f64 && oy < self.height as f64) {
+            return Err(None);
+        }
+        let (c, r) = (ox as i64, oy as i64);
+        if self.cells[r as usize * self.width + c as usize].row_rect == NO_RECT {
+            return Err(Some(0.0));
+        }
+        // With no x motion the exit through an x face must never come; the
+        // far face is strictly ahead of `ox` in its own cell, and a positive
+        // distance times +∞ is +∞.
+        let reciprocal = |d: f64| if d == 0.0 { f64::INFINITY } else { 1.0 / d };
+        Ok(Lane {
+            dx,
+            dy,
+            inv_dx: reciprocal(dx),
+            inv_dy: reciprocal(dy),
+            x_face: if dx < 0.0 { 0 } else { 2 },
+            y_face: if dy < 0.0 { 1 } else { 3 },
+            t: 0.0,
+            c,
+            r,
+            dda: false,
+            sx: if dx > 0.0 { 1 } else { -1 },
+            sy: if dy > 0.0 { 1 } else { -1 },
+            tdx: 1.0 / dx.abs(),
+            tdy: 1.0 / dy.abs(),
+            tmx: 0.0,
+            tmy: 0.0,
+        })
+    }
+
+    /// The ray parameter at which the ray leaves rectangle `k`, and whether
+    /// it leaves through an x face.
+    #[inline(always)]
+    fn exit(&self, l: &Lane, k: u32, ox: f64, oy: f64) -> (f64, bool) {
+        let b = self.rects[k as usize];
+        let tx = (f64::from(b[l.x_face]) - ox) * l.inv_dx;
+        let ty = (f64::from(b[l.y_face]) - oy) * l.inv_dy;
+        if tx < ty {
+            (tx, true)
+        } else {
+            (ty, false)
+        }
+    }
+
+    /// One step of a ray; `Some` when the ray is finished, with its hit
+    /// distance in cells.
+    ///
+    /// A leaping ray takes whichever goes further: leaving the larger of
+    /// its cell's rectangles, or jumping by the cell's clearance. Where
+    /// neither goes beyond the cell (next to irregular walls) it steps cell
+    /// by cell instead, which is cheaper there, and leaps again from the
+    /// first cell that offers a worthwhile rectangle or clearance.
     #[inline(always)]
     fn lane_step(&self, l: &mut Lane, ox: f64, oy: f64, max_c: f64) -> Option<Option<f64>> {
-        if !l.dda {
-            if l.t > max_c {
+        if l.dda {
+            return self.dda_step(l, max_c);
+        }
+        let cell = self.cells[l.r as usize * self.width + l.c as usize];
+        let (ta, xa) = self.exit(l, cell.row_rect, ox, oy);
+        let (tb, xb) = self.exit(l, cell.col_rect, ox, oy);
+        let (t_rect, through_x, k) = if ta >= tb {
+            (ta, xa, cell.row_rect)
+        } else {
+            (tb, xb, cell.col_rect)
+        };
+        // Every wall cell is at least clearance − √2 cells from any point
+        // of this cell, so a jump of clearance − 1.5 cannot reach one.
+        let t_jump = l.t + f64::from(cell.clearance) - 1.5;
+        if t_jump > t_rect && t_jump > l.t {
+            if t_jump > max_c {
                 return Some(None);
             }
-            let (px, py) = (ox + l.dx * l.t, oy + l.dy * l.t);
-            if px < 0.0 || py < 0.0 || px >= self.width as f64 || py >= self.height as f64 {
+            l.t = t_jump;
+            let (px, py) = (ox + l.dx * t_jump, oy + l.dy * t_jump);
+            if !(px >= 0.0 && py >= 0.0 && px < self.width as f64 && py < self.height as f64) {
                 return Some(None);
             }
-            let (c, r) = (px as i64, py as i64);
-            let d = self.dist[r as usize * self.width + c as usize];
-            if d == 0.0 {
-                return Some(Some(l.t));
-            }
-            if d > 2.5 {
-                l.t += f64::from(d) - 1.5;
-                return None;
-            }
-            l.c = c;
-            l.r = r;
-            l.tmx = first_crossing(px, c, l.dx, l.tdx);
-            l.tmy = first_crossing(py, r, l.dy, l.tdy);
-            l.dda = true;
+            (l.c, l.r) = (px as i64, py as i64);
             return None;
         }
+        if k == SMALL_RECT {
+            // Nothing here leaps beyond this cell: walk from the current point.
+            let (px, py) = (ox + l.dx * l.t, oy + l.dy * l.t);
+            l.tmx = first_crossing(px, l.c, l.dx, l.tdx);
+            l.tmy = first_crossing(py, l.r, l.dy, l.tdy);
+            l.dda = true;
+            return self.dda_step(l, max_c);
+        }
+        let t = t_rect.max(l.t);
+        if t > max_c {
+            return Some(None);
+        }
+        let b = self.rects[k as usize];
+        // The cell just across the exit face, at the exit point, clamped to
+        // the face so that rounding cannot pick a cell beside it.
+        let (c, r) = if through_x {
+            let c = if l.x_face == 0 {
+                b[0] as i64 - 1
+            } else {
+                b[2] as i64
+            };
+            (c, truncate_into(oy + l.dy * t, b[1], b[3]))
+        } else {
+            let r = if l.y_face == 1 {
+                b[1] as i64 - 1
+            } else {
+                b[3] as i64
+            };
+            (truncate_into(ox + l.dx * t, b[0], b[2]), r)
+        };
+        if c < 0 || r < 0 || c >= self.width as i64 || r >= self.height as i64 {
+            return Some(None);
+        }
+        if self.cells[r as usize * self.width + c as usize].row_rect == NO_RECT {
+            return Some(Some(t));
+        }
+        l.t = t;
+        l.c = c;
+        l.r = r;
+        None
+    }
+
+    /// One cell of grid traversal: `l.tmx` and `l.tmy` are the distances
+    /// from `l.t` to the next x and y cell boundaries.
+    #[inline(always)]
+    fn dda_step(&self, l: &mut Lane, max_c: f64) -> Option<Option<f64>> {
         let t_enter = if l.tmx < l.tmy {
             l.c += l.sx;
             let e = l.tmx;
@@ -250,12 +396,13 @@ impl Occupancy {
         {
             return Some(None);
         }
-        let d = self.dist[l.r as usize * self.width + l.c as usize];
-        if d == 0.0 {
+        let cell = self.cells[l.r as usize * self.width + l.c as usize];
+        if cell.row_rect == NO_RECT {
             return Some(Some(l.t + t_enter));
         }
-        if d > 4.0 {
-            l.t += t_enter + 1e-9;
+        if cell.row_rect != SMALL_RECT || cell.col_rect != SMALL_RECT || cell.clearance > 4.0 {
+            // The ray stands on this cell's boundary, so in it: leap again.
+            l.t += t_enter;
             l.dda = false;
         }
         None
@@ -276,43 +423,118 @@ fn first_crossing(p: f64, cell: i64, d: f64, td: f64) -> f64 {
     }
 }
 
-/// The state of one ray in [`Occupancy::rays_from`].
+/// The cell index of coordinate `v`, clamped to the cells `lo ≤ i < hi`.
+/// Truncation stands in for `floor`, which is a library call without
+/// SSE 4.1: they differ only below zero, and `lo` is never below zero.
+#[inline(always)]
+fn truncate_into(v: f64, lo: f32, hi: f32) -> i64 {
+    (v as i64).clamp(lo as i64, hi as i64 - 1)
+}
+
+/// The state of one ray in [`Occupancy::rays_from`], in grid cells.
 #[derive(Debug, Clone, Copy, Default)]
 struct Lane {
     dx: f64,
     dy: f64,
-    sx: i64,
-    sy: i64,
-    tdx: f64,
-    tdy: f64,
+    /// `1/dx`, or +∞ when `dx` is zero.
+    inv_dx: f64,
+    inv_dy: f64,
+    /// Which rectangle bound the ray leaves through on each axis: 0 or 2
+    /// (the low or high x), 1 or 3 (y).
+    x_face: usize,
+    y_face: usize,
+    /// How far along the ray it has come: the point `o + t·d` lies in the
+    /// free cell `(c, r)`.
     t: f64,
-    dda: bool,
     c: i64,
     r: i64,
+    /// Walking cell by cell, with the grid traversal state below.
+    dda: bool,
+    sx: i64,
+    sy: i64,
+    /// `1/|dx|` and `1/|dy|`: the ray length per cell on each axis.
+    tdx: f64,
+    tdy: f64,
     tmx: f64,
     tmy: f64,
 }
 
-impl Lane {
-    fn new(dx: f64, dy: f64) -> Self {
-        Self {
-            dx,
-            dy,
-            sx: if dx > 0.0 { 1 } else { -1 },
-            sy: if dy > 0.0 { 1 } else { -1 },
-            tdx: if dx != 0.0 {
-                1.0 / dx.abs()
-            } else {
-                f64::INFINITY
-            },
-            tdy: if dy != 0.0 {
-                1.0 / dy.abs()
-            } else {
-                f64::INFINITY
-            },
-            ..Self::default()
+/// Covers the free cells with rectangles and appends them to `rects`: each
+/// maximal free run of a row (of a column, when `by_column`) grown across
+/// neighbouring rows (columns) as far as they are free along the whole
+/// run. Returns each cell's rectangle index: [`NO_RECT`] for walls,
+/// [`SMALL_RECT`] where the rectangle would be small.
+fn free_rectangles(
+    walls: &[bool],
+    w: usize,
+    h: usize,
+    by_column: bool,
+    rects: &mut Vec<[f32; 4]>,
+) -> Vec<u32> {
+    // Lines are rows, or columns when `by_column`; `at(line, pos)` reads a cell.
+    let (lines, len) = if by_column { (w, h) } else { (h, w) };
+    let at = |line: usize, pos: usize| {
+        if by_column {
+            walls[pos * w + line]
+        } else {
+            walls[line * w + pos]
+        }
+    };
+    // Walls per line, as prefix sums, so that a span is tested in O(1).
+    let mut prefix = vec![0u32; lines * (len + 1)];
+    for line in 0..lines {
+        let row = &mut prefix[line * (len + 1)..(line + 1) * (len + 1)];
+        for pos in 0..len {
+            row[pos + 1] = row[pos] + u32::from(at(line, pos));
         }
     }
+    let span_free = |line: usize, a: usize, b: usize| {
+        let row = &prefix[line * (len + 1)..(line + 1) * (len + 1)];
+        row[b + 1] == row[a]
+    };
+    let mut of = vec![NO_RECT; w * h];
+    for line in 0..lines {
+        let mut pos = 0;
+        while pos < len {
+            if at(line, pos) {
+                pos += 1;
+                continue;
+            }
+            let a = pos;
+            while pos < len && !at(line, pos) {
+                pos += 1;
+            }
+            let b = pos - 1;
+            let mut lo = line;
+            while lo > 0 && span_free(lo - 1, a, b) {
+                lo -= 1;
+            }
+            let mut hi = line;
+            while hi + 1 < lines && span_free(hi + 1, a, b) {
+                hi += 1;
+            }
+            let k = if (b + 1 - a) * (hi + 1 - lo) < LEAP_CELLS {
+                SMALL_RECT
+            } else {
+                rects.len() as u32
+            };
+            if k != SMALL_RECT {
+                rects.push(if by_column {
+                    [lo as f32, a as f32, (hi + 1) as f32, (b + 1) as f32]
+                } else {
+                    [a as f32, lo as f32, (b + 1) as f32, (hi + 1) as f32]
+                });
+            }
+            for p in a..=b {
+                of[if by_column {
+                    p * w + line
+                } else {
+                    line * w + p
+                }] = k;
+            }
+        }
+    }
+    of
 }
 
 /// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher): for
@@ -476,6 +698,93 @@ mod tests {
                     occ.ray_dir(0.3, 0.2, ux, uy, max),
                     "ray {k}, max {max}"
                 );
+            }
+        }
+    }
+
+    /// Plain Amanatides & Woo grid traversal, one cell at a time: the
+    /// definition the fast casts must reproduce.
+    fn dda(occ: &Occupancy, ox: f64, oy: f64, dx: f64, dy: f64, max_c: f64) -> Option<f64> {
+        let (mut c, mut r) = (ox.floor() as i64, oy.floor() as i64);
+        if occ.wall(c, r) {
+            return Some(0.0);
+        }
+        let (sx, sy) = (if dx > 0.0 { 1 } else { -1 }, if dy > 0.0 { 1 } else { -1 });
+        let (tdx, tdy) = (1.0 / dx.abs(), 1.0 / dy.abs());
+        let mut tmx = first_crossing(ox, c, dx, tdx);
+        let mut tmy = first_crossing(oy, r, dy, tdy);
+        loop {
+            let t = if tmx < tmy {
+                c += sx;
+                tmx += tdx;
+                tmx - tdx
+            } else {
+                r += sy;
+                tmy += tdy;
+                tmy - tdy
+            };
+            if t > max_c || c < 0 || r < 0 || c >= occ.width as i64 || r >= occ.height as i64 {
+                return None;
+            }
+            if occ.wall(c, r) {
+                return Some(t);
+            }
+        }
+    }
+
+    fn first_crossing(p: f64, cell: i64, d: f64, td: f64) -> f64 {
+        if d > 0.0 {
+            (cell as f64 + 1.0 - p) * td
+        } else if d < 0.0 {
+            (p - cell as f64) * td
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    #[test]
+    fn rectangle_and_clearance_jumps_find_the_cell_grid_traversal_finds() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for density in [0.002, 0.02, 0.2] {
+            let (w, h) = (150, 90);
+            let mut g = GridMap::unknown(w, h, 0.05, Pose2D::new(0.0, 0.0, 0.0));
+            for r in 0..h {
+                for c in 0..w {
+                    let wall = rng.gen_bool(density);
+                    g.set((c, r), if wall { OCCUPIED } else { FREE });
+                }
+            }
+            // Some long axis-aligned walls too, as in buildings.
+            for k in 0..6 {
+                let r = rng.gen_range(0..h);
+                for c in rng.gen_range(0..w / 2)..w {
+                    g.set((c, r), OCCUPIED);
+                }
+                let c = rng.gen_range(0..w);
+                for r in 0..rng.gen_range(h / 3..h) {
+                    g.set((c, (r + k) % h), OCCUPIED);
+                }
+            }
+            let occ = Occupancy::new(&g, &[]);
+            for _ in 0..3000 {
+                let (x, y) = (rng.gen_range(0.0..7.5), rng.gen_range(0.0..4.5));
+                let a: f64 = match rng.gen_range(0..4) {
+                    // Exactly along an axis.
+                    0 => f64::from(rng.gen_range(0..4)) * std::f64::consts::FRAC_PI_2,
+                    _ => rng.gen_range(-3.2..3.2),
+                };
+                let (ux, uy) = (a.cos(), a.sin());
+                let max = rng.gen_range(0.5..12.0);
+                let want = dda(&occ, x / 0.05, y / 0.05, ux, uy, max / 0.05).map(|t| t * 0.05);
+                let got = occ.ray_dir(x, y, ux, uy, max);
+                match (want, got) {
+                    (None, None) => {}
+                    (Some(a), Some(b)) if (a - b).abs() < 1e-9 => {}
+                    _ => {
+                        panic!("density {density}, from ({x}, {y}) at {a}: {got:?}, want {want:?}")
+                    }
+                }
             }
         }
     }
