@@ -75,6 +75,50 @@ fn candidates(world: &World, pose: &Pose2D, range: f64) -> Vec<Candidate> {
         .collect()
 }
 
+/// The beams, as indices to take modulo `n`, that the candidate's bounding
+/// cone may cover, for beam `i` at angle `first + i·increment`.
+///
+/// The cone test itself still decides, so the range only needs to hold
+/// every beam it covers: one beam of slack each side keeps a beam at the
+/// edge from being lost to rounding. A beam visited twice takes the same
+/// minimum twice, so the ranges may overlap.
+fn cone_beams(
+    c: &Candidate,
+    first: f64,
+    increment: f64,
+    n: usize,
+    full: bool,
+) -> impl Iterator<Item = i64> {
+    let last = n as i64 - 1;
+    let all = [(0, last), (0, -1), (0, -1)];
+    let ranges = if c.cos_half < -1.0 || increment <= 0.0 {
+        all
+    } else {
+        let centre = (c.uy.atan2(c.ux) - first).rem_euclid(TAU);
+        let half = c.cos_half.clamp(-1.0, 1.0).acos();
+        let span = |shift: f64| {
+            let lo = ((centre + shift - half) / increment).floor() as i64 - 1;
+            let hi = ((centre + shift + half) / increment).ceil() as i64 + 1;
+            (lo, hi)
+        };
+        if full {
+            // Indices wrap round the sweep.
+            let (lo, hi) = span(0.0);
+            if hi - lo >= last {
+                all
+            } else {
+                [(lo, hi), (0, -1), (0, -1)]
+            }
+        } else {
+            // The cone may sit just before the first beam, or wrap past
+            // the last one; clip each turn of the circle to the sweep.
+            let clip = |(lo, hi): (i64, i64)| (lo.max(0), hi.min(last));
+            [clip(span(0.0)), clip(span(-TAU)), clip(span(TAU))]
+        }
+    };
+    ranges.into_iter().flat_map(|(lo, hi)| lo..=hi)
+}
+
 /// One lidar sweep from the robot at `pose`.
 pub fn lidar_scan(
     spec: &LidarSpec,
@@ -107,30 +151,32 @@ pub fn lidar_scan(
         }
         dirs.push((dx, dy));
     }
-    let mut walls = Vec::with_capacity(n);
+    let mut hits = Vec::with_capacity(n);
     world
         .occupancy
-        .rays_from(pose.x, pose.y, &dirs, spec.range_max, &mut walls);
-    let mut ranges = Vec::with_capacity(n);
-    for (i, &(dx, dy)) in dirs.iter().enumerate() {
-        let mut hit = walls[i];
-        for c in &cands {
+        .rays_from(pose.x, pose.y, &dirs, spec.range_max, &mut hits);
+    for c in &cands {
+        for k in cone_beams(c, pose.theta + angle_min, increment, n, full) {
+            let i = k.rem_euclid(n as i64) as usize;
+            let (dx, dy) = dirs[i];
             if dx * c.ux + dy * c.uy < c.cos_half {
                 continue;
             }
             if let Some(t) = c.shape.ray(pose.x, pose.y, dx, dy) {
-                if t <= spec.range_max && hit.is_none_or(|h| t < h) {
-                    hit = Some(t);
+                if t <= spec.range_max && hits[i].is_none_or(|h| t < h) {
+                    hits[i] = Some(t);
                 }
             }
         }
-        let r = match hit {
+    }
+    let ranges = hits
+        .iter()
+        .map(|&hit| match hit {
             _ if spec.dropout > 0.0 && rng.gen_bool(spec.dropout.clamp(0.0, 1.0)) => f64::NAN,
             Some(t) => (t + gauss(rng, spec.noise_std)).clamp(spec.range_min, spec.range_max),
             None => f64::INFINITY,
-        };
-        ranges.push(r);
-    }
+        })
+        .collect();
     LaserScan {
         stamp,
         angle_min,
@@ -233,6 +279,72 @@ impl OdometryModel {
             pose: self.pose,
             twist,
             covariance,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Every beam that passes a candidate's cone test is among the beams
+    /// `cone_beams` lists, for full sweeps and for partial ones, with
+    /// shapes near the sensor, far away, and straddling the sweep's seam.
+    #[test]
+    fn cone_beams_hold_every_beam_the_cone_covers() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..2000 {
+            let n = rng.gen_range(1..800);
+            let fov = if rng.gen_bool(0.5) {
+                TAU
+            } else {
+                rng.gen_range(0.1..TAU)
+            };
+            let full = (fov - TAU).abs() < 1e-9;
+            let increment = if full || n == 1 {
+                fov / n as f64
+            } else {
+                fov / (n - 1) as f64
+            };
+            let first: f64 = rng.gen_range(-10.0..10.0);
+            let shape = Shape::Disc {
+                x: rng.gen_range(-5.0..5.0),
+                y: rng.gen_range(-5.0..5.0),
+                r: rng.gen_range(0.01..2.0),
+            };
+            let (cx, cy) = shape.centre();
+            let d = cx.hypot(cy);
+            let r = bounding_radius(&shape);
+            let c = if d <= r {
+                Candidate {
+                    shape,
+                    ux: 1.0,
+                    uy: 0.0,
+                    cos_half: -2.0,
+                }
+            } else {
+                Candidate {
+                    shape,
+                    ux: cx / d,
+                    uy: cy / d,
+                    cos_half: (1.0 - (r / d).powi(2)).sqrt() - 1e-12,
+                }
+            };
+            let listed: std::collections::HashSet<usize> =
+                cone_beams(&c, first, increment, n, full)
+                    .map(|k| k.rem_euclid(n as i64) as usize)
+                    .collect();
+            for i in 0..n {
+                let (s, co) = (first + increment * i as f64).sin_cos();
+                if co * c.ux + s * c.uy >= c.cos_half {
+                    assert!(
+                        listed.contains(&i),
+                        "beam {i} of {n} (fov {fov}, first {first}) missed for {c:?}",
+                        c = (c.ux, c.uy, c.cos_half)
+                    );
+                }
+            }
         }
     }
 }
