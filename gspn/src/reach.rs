@@ -185,14 +185,27 @@ impl MarkingStore {
     }
 }
 
+/// Hashes a packed marking. Table slots come from the low bits, so every
+/// bit of every word must reach them: each word goes through MurmurHash3's
+/// 64-bit finalizer, which mixes every input bit into every output bit.
+/// (A weaker mix once left the top ten bits of a word out of the slot
+/// index, and probes on Kanban ran five to seven slots long.)
 #[inline]
 fn hash_key(key: &[u64]) -> u64 {
     let mut h = 0x9E37_79B9_7F4A_7C15u64;
     for &w in key {
-        h = (h ^ w).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        h ^= h >> 31;
+        h = fmix64(h ^ w);
     }
-    h.wrapping_mul(0x94D0_49BB_1331_11EB) ^ (h >> 29)
+    h
+}
+
+#[inline(always)]
+fn fmix64(mut h: u64) -> u64 {
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xFF51_AFD7_ED55_8CCD);
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xC4CE_B9FE_1A85_EC53);
+    h ^ (h >> 33)
 }
 
 /// Open-addressing set of state numbers, keyed by the packed marking.
@@ -225,7 +238,7 @@ impl StateTable {
     fn with_capacity(n: usize, words: usize) -> Self {
         let cap = (n * 2).next_power_of_two().max(1024);
         Self {
-            slots: vec![EMPTY; cap],
+            slots: empty_slots(cap),
             mask: cap - 1,
             exact: words == 1,
         }
@@ -299,6 +312,12 @@ impl StateTable {
         id
     }
 
+    /// True when `states` states would push the load over one half.
+    #[inline(always)]
+    fn needs_room(&self, states: usize) -> bool {
+        states * 2 > self.slots.len()
+    }
+
     /// Grows the table so that `extra` more states keep the load under one half.
     fn reserve(&mut self, store: &MarkingStore, extra: usize) {
         let mut cap = self.slots.len();
@@ -306,7 +325,7 @@ impl StateTable {
             cap *= 2;
         }
         if cap != self.slots.len() {
-            self.rebuild(store, cap);
+            self.rebuild(store, cap, false);
         }
     }
 
@@ -316,12 +335,27 @@ impl StateTable {
         prefetch(self.slots.as_ptr().wrapping_add(hash as usize & self.mask));
     }
 
-    /// Re-inserts every stored marking into `cap` slots; also called when
-    /// the layout widens, which may change whether tags are exact.
-    fn rebuild(&mut self, store: &MarkingStore, cap: usize) {
-        self.slots = vec![EMPTY; cap];
+    /// Re-inserts every stored marking into `cap` slots. `re_encoded`
+    /// says the layout widened, so the old tags are stale and whether tags
+    /// are exact may have changed.
+    fn rebuild(&mut self, store: &MarkingStore, cap: usize, re_encoded: bool) {
+        let old = std::mem::replace(&mut self.slots, empty_slots(cap));
         self.mask = cap - 1;
         self.exact = store.layout.words == 1;
+        if self.exact && !re_encoded {
+            // The tags are the markings, so the old table can be read in slot
+            // order, which is nearly hash order: the writes then sweep the
+            // new table instead of landing at random, one cache miss each.
+            for s in old.iter().filter(|s| s.id != u32::MAX) {
+                let mut i = hash_key(std::slice::from_ref(&s.tag)) as usize & self.mask;
+                while self.slots[i].id != u32::MAX {
+                    i = (i + 1) & self.mask;
+                }
+                self.slots[i] = *s;
+            }
+            return;
+        }
+        drop(old);
         for id in 0..store.len() {
             let key = store.key(id);
             let hash = hash_key(key);
@@ -335,6 +369,37 @@ impl StateTable {
             };
         }
     }
+}
+
+/// `n` empty slots. A big table is asked to live on huge pages: its probes
+/// land at random, and with 4 KiB pages nearly each one would also miss the
+/// TLB.
+fn empty_slots(n: usize) -> Vec<Slot> {
+    let mut v = Vec::with_capacity(n);
+    advise_huge_pages(v.as_mut_ptr(), n * std::mem::size_of::<Slot>());
+    v.resize(n, EMPTY);
+    v
+}
+
+/// Advises the kernel to back `len` bytes at `p` with transparent huge
+/// pages, where the system leaves that to the program (`madvise` mode).
+fn advise_huge_pages<T>(p: *mut T, len: usize) {
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE: usize = 2 << 20;
+        let start = (p as usize).next_multiple_of(HUGE);
+        let end = (p as usize + len) / HUGE * HUGE;
+        if end > start {
+            // SAFETY: the range lies inside one live allocation of ours, and
+            // MADV_HUGEPAGE changes only how it is backed, never its contents;
+            // a failure (no THP support) leaves ordinary pages.
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = (p, len);
 }
 
 /// Asks the CPU to start loading the cache line at `p`.
@@ -433,20 +498,18 @@ impl OneWord {
     }
 }
 
-/// A successor waiting for its table lookup.
-#[derive(Debug, Clone, Copy)]
-struct Pending {
-    key: u64,
-    hash: u64,
-    transition: u32,
-}
+/// Successors in flight in the one-word fast path: each one's slot is
+/// prefetched when it enters and probed when it leaves, this many later.
+const IN_FLIGHT: usize = 32;
 
-/// How a window of the one-word fast path ended.
-enum Window {
-    /// This many states were expanded.
-    Expanded(usize),
-    /// A successor of the window's first state overflows a field.
-    Overflow,
+/// How a run of the one-word fast path ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Run {
+    /// Every state was expanded: exploration is complete.
+    Done,
+    /// A successor of this state overflows a field; every state before it
+    /// is expanded.
+    Overflow(usize),
 }
 
 /// One test of the enabling rule: `(m[place] >= threshold) == want`.
@@ -754,107 +817,132 @@ pub fn format_marking(net: &Net, m: &[u32]) -> String {
     format!("{{{}}}", parts.join(", "))
 }
 
-/// Expands states `s..end` of a one-word store: enabling tests, successors
-/// and their hashes for the whole window first (prefetching each slot),
-/// then the lookups in order. Separate from [`explore`] so that the hot
-/// loop has few live values and they stay in registers.
-#[allow(clippy::too_many_arguments)]
+/// Expands the states of a one-word store from `s` on, breadth first.
+///
+/// Successors pass through a ring of [`IN_FLIGHT`]: a successor's table
+/// slot is prefetched when it is computed and probed only when the ring is
+/// full, so the cache misses of many probes overlap while no more of them
+/// are outstanding than the processor can track. A state's edges are
+/// written when it is expanded, with their targets filled in as the probes
+/// come out of the ring; probes happen in the order successors were
+/// computed, so states are numbered exactly as expanding them one at a
+/// time would. Separate from [`explore`] so that the hot loop has few live
+/// values and they stay in registers.
 fn expand_one_word(
     rule: &FiringRule,
     guards: u64,
     store: &mut MarkingStore,
     table: &mut StateTable,
-    range: (usize, usize),
-    pending: &mut Vec<Pending>,
-    per_state: &mut Vec<(u32, bool)>,
+    s: usize,
     graph: (&mut Vec<bool>, &mut Vec<usize>, &mut Vec<Edge>),
     max_states: usize,
-) -> Result<Window, usize> {
-    let (s, end) = range;
+) -> Result<Run, usize> {
     let (vanishing, edge_start, edges) = graph;
-    pending.clear();
-    per_state.clear();
     let one = &rule.one_word;
-    for state in s..end {
-        let cur = store.words[state];
-        let x = cur | guards;
-        let mark = pending.len();
-        let mut is_vanishing = false;
-        let mut overflow = false;
-        let mut expand = |t: u32, pending: &mut Vec<Pending>| -> bool {
-            let o = &one[t as usize];
-            if !o.enabled(x) {
-                return true;
-            }
-            let key = cur.wrapping_sub(o.sub).wrapping_add(o.add);
-            if key & guards != 0 {
-                overflow = true;
-                return false;
-            }
-            let hash = hash_key(std::slice::from_ref(&key));
-            table.prefetch(hash);
-            pending.push(Pending {
-                key,
-                hash,
-                transition: t,
-            });
-            true
-        };
-        'rule: {
-            for g in &rule.immediate_groups {
-                for &t in g {
-                    if !expand(t, pending) {
+    // Room for a full ring plus every successor of one more state.
+    let cap = (IN_FLIGHT + one.len()).next_power_of_two();
+    let ring_mask = cap - 1;
+    let mut ring = vec![(0u64, 0u64); cap];
+    // Successors `head..tail` are in flight; successor `k` is the target
+    // of edge `first_edge + k`.
+    let (mut head, mut tail) = (0usize, 0usize);
+    let first_edge = edges.len();
+    let mut next = s;
+    let mut overflow = None;
+    loop {
+        // Fill the ring with the successors of the next states.
+        while tail - head < IN_FLIGHT && next < store.words.len() {
+            let cur = store.words[next];
+            let x = cur | guards;
+            let mark = tail;
+            let mut is_vanishing = false;
+            let mut over = false;
+            let mut push = |t: u32, tail: &mut usize| -> bool {
+                let o = &one[t as usize];
+                if !o.enabled(x) {
+                    return true;
+                }
+                let key = cur.wrapping_sub(o.sub).wrapping_add(o.add);
+                if key & guards != 0 {
+                    over = true;
+                    return false;
+                }
+                let hash = hash_key(std::slice::from_ref(&key));
+                table.prefetch(hash);
+                ring[*tail & ring_mask] = (key, hash);
+                edges.push(Edge {
+                    target: u32::MAX,
+                    transition: t,
+                });
+                *tail += 1;
+                true
+            };
+            'rule: {
+                for g in &rule.immediate_groups {
+                    for &t in g {
+                        if !push(t, &mut tail) {
+                            break 'rule;
+                        }
+                    }
+                    if tail > mark {
+                        is_vanishing = true;
                         break 'rule;
                     }
                 }
-                if pending.len() > mark {
-                    is_vanishing = true;
-                    break 'rule;
+                for &t in &rule.timed {
+                    if !push(t, &mut tail) {
+                        break 'rule;
+                    }
                 }
             }
-            for &t in &rule.timed {
-                if !expand(t, pending) {
-                    break 'rule;
+            if over {
+                // Leave this state to the general path, which widens the
+                // layout; finish the probes of the states before it.
+                edges.truncate(first_edge + mark);
+                tail = mark;
+                overflow = Some(next);
+                break;
+            }
+            vanishing.push(is_vanishing);
+            edge_start.push(edges.len());
+            next += 1;
+        }
+        if head == tail {
+            if overflow.is_some() || next >= store.words.len() {
+                return Ok(overflow.map_or(Run::Done, Run::Overflow));
+            }
+            continue;
+        }
+        let (key, hash) = ring[head & ring_mask];
+        let id = match table.find_exact(key, hash) {
+            Ok(id) => id,
+            Err(_) if store.len() >= max_states => {
+                // The state whose edge this is.
+                let edge = first_edge + head;
+                return Err(edge_start.partition_point(|&e| e <= edge) - 1);
+            }
+            Err(mut slot) => {
+                if table.needs_room(store.len() + 1) {
+                    // Growing moves every slot; the probes in flight only
+                    // lose their prefetch.
+                    table.reserve(store, 1);
+                    slot = table
+                        .find_exact(key, hash)
+                        .expect_err("a marking absent before growing is absent after");
                 }
+                let id = store.words.len() as u32;
+                table.slots[slot] = Slot { tag: key, id };
+                store.words.push(key);
+                id
             }
-        }
-        if overflow {
-            pending.truncate(mark);
-            if state == s {
-                return Ok(Window::Overflow);
-            }
-            break;
-        }
-        per_state.push(((pending.len() - mark) as u32, is_vanishing));
+        };
+        edges[first_edge + head].target = id;
+        head += 1;
     }
-    // Growing now keeps the prefetched slots valid for the whole window.
-    table.reserve(store, pending.len());
-    let mut j = 0;
-    for &(n, is_vanishing) in per_state.iter() {
-        for p in &pending[j..j + n as usize] {
-            let id = match table.find_exact(p.key, p.hash) {
-                Ok(id) => id,
-                Err(_) if store.len() >= max_states => return Err(s),
-                Err(slot) => {
-                    let id = store.words.len() as u32;
-                    table.slots[slot] = Slot { tag: p.key, id };
-                    store.words.push(p.key);
-                    id
-                }
-            };
-            edges.push(Edge {
-                target: id,
-                transition: p.transition,
-            });
-        }
-        j += n as usize;
-        vanishing.push(is_vanishing);
-        edge_start.push(edges.len());
-    }
-    Ok(Window::Expanded(per_state.len()))
 }
 
-/// States expanded together so that their memory accesses overlap.
+/// States expanded together on the general path, so that their memory
+/// accesses overlap.
 const WINDOW: usize = 16;
 
 fn bits_for(v: u32) -> u32 {
@@ -912,8 +1000,6 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
     let mut succs: Vec<u64> = Vec::new();
     let mut hashes: Vec<u64> = Vec::new();
     let mut s = 0usize;
-    let mut pending = Vec::new();
-    let mut per_state = Vec::new();
     'window: while s < store.len() {
         let w = layout.words;
         let end = store.len().min(s + WINDOW);
@@ -923,18 +1009,17 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
                 layout.guards[0],
                 &mut store,
                 &mut table,
-                (s, end),
-                &mut pending,
-                &mut per_state,
+                s,
                 (&mut vanishing, &mut edge_start, &mut edges),
                 opts.max_states,
             );
             match outcome {
-                Ok(Window::Expanded(n)) => {
-                    s += n;
+                Ok(Run::Done) => break 'window,
+                Ok(Run::Overflow(state)) if state > s => {
+                    s = state;
                     continue 'window;
                 }
-                Ok(Window::Overflow) => {
+                Ok(Run::Overflow(_)) => {
                     // Fall through: the general path below finds the field
                     // and widens the layout.
                 }
@@ -1023,7 +1108,7 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
                 store = new_store;
                 layout = new_layout;
                 rule.pack_deltas(net, &layout);
-                table.rebuild(&store, table.slots.len());
+                table.rebuild(&store, table.slots.len(), true);
                 continue 'window;
             }
             win_firable_start.push(win_firable.len());
@@ -1110,6 +1195,22 @@ mod tests {
         let net = b.build().unwrap();
         let err = explore(&net, ExploreOptions { max_states: 1000 }).unwrap_err();
         assert!(matches!(err, ReachError::TooManyStates { limit: 1000, .. }));
+    }
+
+    #[test]
+    fn bounded_net_beyond_max_states_names_a_marking_it_reached() {
+        // Kanban N=3 fits one word, so this stops inside the fast path.
+        let net = crate::models::kanban(3).unwrap();
+        let err = explore(&net, ExploreOptions { max_states: 5000 }).unwrap_err();
+        let ReachError::TooManyStates { limit, marking } = err else {
+            panic!("{err:?}");
+        };
+        assert_eq!(limit, 5000);
+        let full = explore(&net, ExploreOptions::default()).unwrap();
+        let reached: Vec<String> = (0..full.len())
+            .map(|i| format_marking(&net, &full.store.get(i)))
+            .collect();
+        assert!(reached.contains(&marking), "{marking}");
     }
 
     #[test]
