@@ -487,15 +487,46 @@ struct OneWord {
     neg_guards: u64,
     sub: u64,
     add: u64,
+    transition: u32,
 }
 
 impl OneWord {
     /// Enabled in a marking whose guards are set (`x = key | guards`).
+    /// Both tests are always made, so that this compiles without branches.
     #[inline(always)]
     fn enabled(&self, x: u64) -> bool {
-        (x.wrapping_sub(self.pos) & self.pos_guards) == self.pos_guards
-            && (x.wrapping_sub(self.neg) & self.neg_guards) == 0
+        ((x.wrapping_sub(self.pos) & self.pos_guards) == self.pos_guards)
+            & ((x.wrapping_sub(self.neg) & self.neg_guards) == 0)
     }
+}
+
+/// The entries of `tests` enabled in `x`, found as a bit set per 64
+/// entries, passed to `each` in order; how many there were, or `None` when
+/// `each` stopped early. Computing the set first keeps the enabling tests
+/// free of branches, which the processor could not predict: which
+/// transitions are enabled changes from one marking to the next.
+#[inline(always)]
+fn for_each_enabled(
+    tests: &[OneWord],
+    x: u64,
+    mut each: impl FnMut(&OneWord) -> bool,
+) -> Option<usize> {
+    let mut count = 0;
+    for chunk in tests.chunks(64) {
+        let mut set = 0u64;
+        for (k, o) in chunk.iter().enumerate() {
+            set |= u64::from(o.enabled(x)) << k;
+        }
+        count += set.count_ones() as usize;
+        while set != 0 {
+            let k = set.trailing_zeros() as usize;
+            set &= set - 1;
+            if !each(&chunk[k]) {
+                return None;
+            }
+        }
+    }
+    Some(count)
 }
 
 /// Successors in flight in the one-word fast path: each one's slot is
@@ -539,8 +570,14 @@ pub struct FiringRule {
     /// least its threshold) and `((key | guards) - neg) & neg_guards == 0`
     /// (every field below it).
     swar: Vec<[u64; 4]>,
-    /// For one-word layouts: the tests and changes per transition.
+    /// For one-word layouts: the tests and changes of the immediate
+    /// transitions by priority group, highest first, then of the timed
+    /// ones, each group in its order in [`Self::immediate_groups`] and
+    /// [`Self::timed`].
     one_word: Vec<OneWord>,
+    /// Where each immediate group's entries end in `one_word`; the timed
+    /// ones follow the last.
+    one_word_group_ends: Vec<usize>,
     /// Immediate transitions grouped by priority, highest first.
     immediate_groups: Vec<Vec<u32>>,
     timed: Vec<u32>,
@@ -619,6 +656,7 @@ impl FiringRule {
             check_start,
             swar: Vec::new(),
             one_word: Vec::new(),
+            one_word_group_ends: Vec::new(),
             immediate_groups: groups.into_iter().map(|(_, g)| g).collect(),
             timed,
         }
@@ -666,22 +704,27 @@ impl FiringRule {
                 }
             }
         }
-        self.one_word = if w == 1 {
-            self.compiled
-                .iter()
-                .zip(&self.swar)
-                .map(|(c, t)| OneWord {
-                    pos: t[0],
-                    pos_guards: t[1],
-                    neg: t[2],
-                    neg_guards: t[3],
+        self.one_word.clear();
+        self.one_word_group_ends.clear();
+        if w == 1 {
+            let entry = |t: u32| {
+                let (c, test) = (&self.compiled[t as usize], &self.swar[t as usize]);
+                OneWord {
+                    pos: test[0],
+                    pos_guards: test[1],
+                    neg: test[2],
+                    neg_guards: test[3],
                     sub: c.sub[0],
                     add: c.add[0],
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
+                    transition: t,
+                }
+            };
+            for g in &self.immediate_groups {
+                self.one_word.extend(g.iter().map(|&t| entry(t)));
+                self.one_word_group_ends.push(self.one_word.len());
+            }
+            self.one_word.extend(self.timed.iter().map(|&t| entry(t)));
+        }
     }
 
     #[inline]
@@ -857,11 +900,7 @@ fn expand_one_word(
             let mark = tail;
             let mut is_vanishing = false;
             let mut over = false;
-            let mut push = |t: u32, tail: &mut usize| -> bool {
-                let o = &one[t as usize];
-                if !o.enabled(x) {
-                    return true;
-                }
+            let mut push = |o: &OneWord| -> bool {
                 let key = cur.wrapping_sub(o.sub).wrapping_add(o.add);
                 if key & guards != 0 {
                     over = true;
@@ -869,31 +908,27 @@ fn expand_one_word(
                 }
                 let hash = hash_key(std::slice::from_ref(&key));
                 table.prefetch(hash);
-                ring[*tail & ring_mask] = (key, hash);
+                ring[tail & ring_mask] = (key, hash);
                 edges.push(Edge {
                     target: u32::MAX,
-                    transition: t,
+                    transition: o.transition,
                 });
-                *tail += 1;
+                tail += 1;
                 true
             };
+            let mut from = 0;
             'rule: {
-                for g in &rule.immediate_groups {
-                    for &t in g {
-                        if !push(t, &mut tail) {
+                for &end in &rule.one_word_group_ends {
+                    match for_each_enabled(&one[from..end], x, &mut push) {
+                        None => break 'rule,
+                        Some(0) => from = end,
+                        Some(_) => {
+                            is_vanishing = true;
                             break 'rule;
                         }
                     }
-                    if tail > mark {
-                        is_vanishing = true;
-                        break 'rule;
-                    }
                 }
-                for &t in &rule.timed {
-                    if !push(t, &mut tail) {
-                        break 'rule;
-                    }
-                }
+                for_each_enabled(&one[from..], x, &mut push);
             }
             if over {
                 // Leave this state to the general path, which widens the
