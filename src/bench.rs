@@ -186,6 +186,7 @@ fn gspn(b: &GspnBench) -> Result<()> {
             "petrinav_solve_s": last["timing_s"]["solve"],
             "petrinav_peak_mb": last["peak_mb"],
             "petrinav_bytes_per_marking": last["bytes_per_marking"],
+            "petrinav_explore_bytes_per_marking": last["exploration_bytes_per_marking"],
             "petrinav_value": ours,
             "petrinav_error": (ours - c.exact).abs(),
             "exact": c.exact,
@@ -245,11 +246,13 @@ fn print_row(r: &Value) {
             .map_or("-".to_string(), |v| format!("{v:.1e}"))
     };
     println!(
-        "{:<10} {:>9} states  petrinav {:>8}s ({} MB)  Storm {:>8}s  ratio {:>6}x  error vs README: petrinav {} Storm {}  |petrinav-Storm| {}",
+        "{:<10} {:>9} states  petrinav {:>8}s ({} MB; explores {:.2} M markings/s, {:.0} B per marking)  Storm {:>8}s  ratio {:>6}x  error vs README: petrinav {} Storm {}  |petrinav-Storm| {}",
         r["name"].as_str().unwrap_or(""),
         r["states"],
         f("petrinav_s"),
         f("petrinav_peak_mb"),
+        r["petrinav_markings_per_s"].as_f64().unwrap_or(f64::NAN) / 1e6,
+        r["petrinav_explore_bytes_per_marking"].as_f64().unwrap_or(f64::NAN),
         f("storm_s"),
         f("ratio"),
         e("petrinav_error"),

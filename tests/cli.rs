@@ -54,6 +54,10 @@ fn analyze_json_has_the_stable_keys() {
     assert!(v["measures"]["ready"].is_number());
     assert!(v["timing_s"]["explore"].is_number() && v["timing_s"]["solve"].is_number());
     assert_eq!(v["steady_state"].as_array().unwrap().len(), 6);
+    // Exploration holds at least a table slot and the packed marking per state.
+    let per_marking = v["exploration_bytes_per_marking"].as_f64().unwrap();
+    assert!(per_marking >= 16.0, "{per_marking}");
+    assert!(v["markings_per_s"].as_f64().unwrap() > 0.0);
 }
 
 #[test]

@@ -79,6 +79,8 @@ pub struct Analysis {
     pub solve_s: f64,
     /// Bytes used by the packed tangible markings.
     pub marking_bytes: usize,
+    /// Bytes the exploration held at its end: state table, markings, edges.
+    pub exploration_bytes: usize,
 }
 
 /// Compiles the net's declared measures and `extra`.
@@ -116,6 +118,7 @@ pub fn analyze(net: &Net, opts: &AnalysisOptions) -> Result<Analysis, AnalysisEr
     let t0 = Instant::now();
     let rg = reach::explore(net, opts.explore)?;
     let reachability_s = t0.elapsed().as_secs_f64();
+    let exploration_bytes = rg.peak_bytes;
     let chain = ctmc::build(net, rg)?;
     let explore_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
@@ -150,6 +153,7 @@ pub fn analyze(net: &Net, opts: &AnalysisOptions) -> Result<Analysis, AnalysisEr
         reachability_s,
         solve_s,
         marking_bytes: chain.markings.bytes(),
+        exploration_bytes,
     })
 }
 

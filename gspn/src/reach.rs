@@ -435,6 +435,9 @@ pub struct ReachabilityGraph {
     pub edge_start: Vec<usize>,
     /// All edges.
     pub edges: Vec<Edge>,
+    /// Bytes exploration held at its end: the state table, the markings,
+    /// the edges and their index.
+    pub peak_bytes: usize,
 }
 
 impl ReachabilityGraph {
@@ -951,13 +954,14 @@ fn expand_one_word(
         let (key, hash) = ring[head & ring_mask];
         let id = match table.find_exact(key, hash) {
             Ok(id) => id,
-            Err(_) if store.len() >= max_states => {
+            // One word per marking: the store's length needs no division.
+            Err(_) if store.words.len() >= max_states => {
                 // The state whose edge this is.
                 let edge = first_edge + head;
                 return Err(edge_start.partition_point(|&e| e <= edge) - 1);
             }
             Err(mut slot) => {
-                if table.needs_room(store.len() + 1) {
+                if table.needs_room(store.words.len() + 1) {
                     // Growing moves every slot; the probes in flight only
                     // lose their prefetch.
                     table.reserve(store, 1);
@@ -1182,11 +1186,20 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
         }
         s += win_vanishing.len();
     }
+    // What exploration held at its end, when it held the most. Vectors
+    // count by length: their spare capacity is address space that was
+    // never touched, so never backed by memory.
+    let peak_bytes = table.slots.len() * std::mem::size_of::<Slot>()
+        + store.bytes()
+        + edges.len() * std::mem::size_of::<Edge>()
+        + edge_start.len() * std::mem::size_of::<usize>()
+        + vanishing.len();
     Ok(ReachabilityGraph {
         store,
         vanishing,
         edge_start,
         edges,
+        peak_bytes,
     })
 }
 
@@ -1246,6 +1259,27 @@ mod tests {
             .map(|i| format_marking(&net, &full.store.get(i)))
             .collect();
         assert!(reached.contains(&marking), "{marking}");
+    }
+
+    #[test]
+    fn every_bit_of_a_marking_reaches_the_slot_index() {
+        // Flipping any one bit must move the slot (the low bits of the
+        // hash) nearly always; a mix that drops high bits never does.
+        let mask = (1u64 << 20) - 1;
+        let mut x = 0x1234_5678_9ABC_DEF0u64;
+        for bit in 0..64 {
+            let mut moved = 0;
+            for _ in 0..200 {
+                x = x.rotate_left(7).wrapping_mul(0x2545_F491_4F6C_DD1D) ^ 0x9E37;
+                let a = hash_key(&[x]) & mask;
+                let b = hash_key(&[x ^ (1 << bit)]) & mask;
+                moved += usize::from(a != b);
+            }
+            assert!(
+                moved >= 195,
+                "bit {bit} moved the slot {moved} times in 200"
+            );
+        }
     }
 
     #[test]
