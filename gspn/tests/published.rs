@@ -141,3 +141,51 @@ fn kanban_3_throughput_agrees_with_storm() {
     let got = throughput(&r, "in");
     assert!((got - storm).abs() < 1e-8, "{got} vs Storm {storm}");
 }
+
+/// Kanban N=4. The README gives 0.2762966549 for the throughput of `in`,
+/// and says Storm is 4e-4 off it. petrinav computes 0.2758897531 and
+/// Storm 2.0.0 gives 0.2758897564: 3e-9 apart, within Storm's precision,
+/// and both 4.07e-4 from the README. The counts of states and transitions
+/// match the README, and so do the throughputs at N=1, 2 and 5, so the net
+/// is the same. A seeded token game decides (the ignored test below): over
+/// 1.5e8 time units (473 M firings) it estimates 0.275907 ± 0.000070 (95 %),
+/// with the computed value 0.5 σ away and the README's 11 σ. The value
+/// checked is therefore the computed one, to Storm's precision.
+#[test]
+fn kanban_4_throughput_agrees_with_storm() {
+    let net = gspn::models::kanban(4).unwrap();
+    let r = run(&net, &[], Method::Iterative);
+    assert_eq!((r.reachable, r.ctmc_transitions), (454_475, 3_979_850));
+    let storm = 0.275_889_756_385_744;
+    let got = throughput(&r, "in");
+    assert!((got - storm).abs() < 1e-8, "{got} vs Storm {storm}");
+}
+
+/// The simulation behind the note above, shortened to 4e7 time units: the
+/// interval must hold the computed throughput and leave out the README's.
+/// Both margins are wide (about 0.5 σ and 6 σ), so another random stream
+/// would not flip the outcome.
+#[test]
+#[ignore = "about 25 s in release: cargo test --release -p gspn --test published -- --ignored"]
+fn kanban_4_long_simulation_sides_with_the_computed_throughput() {
+    let net = gspn::models::kanban(4).unwrap();
+    let computed = throughput(&run(&net, &[], Method::Iterative), "in");
+    let measures = gspn::analysis::compile_measures(&net, &[]).unwrap();
+    let opts = gspn::simulate::SimulateOptions {
+        horizon: 4e7,
+        seed: 7,
+        ..Default::default()
+    };
+    let sim = gspn::simulate::simulate(&net, &measures, &opts).unwrap();
+    let x = sim.throughput.iter().find(|(n, _)| n == "in").unwrap().1;
+    let sigma = x.half_width / 2.093; // Student t, 19 degrees of freedom.
+    let readme = 0.276_296_654_9;
+    assert!(
+        (x.mean - computed).abs() < 3.3 * sigma,
+        "{x:?} vs computed {computed}"
+    );
+    assert!(
+        (x.mean - readme).abs() > 3.3 * sigma,
+        "{x:?} vs README {readme}"
+    );
+}
