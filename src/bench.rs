@@ -67,6 +67,8 @@ struct Case {
     quantity: &'static str,
     /// The exact value published in shared/benchmarks/gspn/README.md.
     exact: f64,
+    /// Why the published value is in doubt, when it is.
+    disputed: Option<&'static str>,
 }
 
 fn shared_dir(arg: &Option<PathBuf>) -> Result<PathBuf> {
@@ -116,7 +118,7 @@ fn gspn(b: &GspnBench) -> Result<()> {
     let shared = shared_dir(&b.shared)?;
     let tmp = std::env::temp_dir().join(format!("petrinav-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    let kanban = |n: u32, exact: f64| -> Result<Case> {
+    let kanban = |n: u32, exact: f64, disputed: Option<&'static str>| -> Result<Case> {
         let net = gspn::models::kanban(n)?;
         let file = tmp.join(format!("kanban{n}.pnpro"));
         crate::write_atomic(
@@ -132,11 +134,20 @@ fn gspn(b: &GspnBench) -> Result<()> {
             scale: 1.0,
             quantity: "throughput of in",
             exact,
+            disputed,
         })
     };
     let mut cases = vec![
-        kanban(3, 0.2330632923)?,
-        kanban(4, 0.2762966549)?,
+        kanban(
+            3,
+            0.2330632923,
+            Some("petrinav, Storm and an independent scipy solve agree on 0.23307117; see gspn/tests/published.rs"),
+        )?,
+        kanban(
+            4,
+            0.2762966549,
+            Some("petrinav and Storm agree on 0.27588975, and a 473 M-firing simulation gives 0.275907 +- 0.000070; see gspn/tests/published.rs"),
+        )?,
         Case {
             name: "fms-9".into(),
             file: shared.join("benchmarks/gspn/flexible-manufacturing.PNPRO"),
@@ -145,10 +156,11 @@ fn gspn(b: &GspnBench) -> Result<()> {
             scale: 1.0,
             quantity: "P(M3on > 0 & M3go = 0)",
             exact: 0.228839725,
+            disputed: None,
         },
     ];
     if b.large {
-        cases.push(kanban(5, 0.30712475930)?);
+        cases.push(kanban(5, 0.30712475930, None)?);
     }
     let storm = !b.no_storm && storm_available();
     if !storm && !b.no_storm {
@@ -190,6 +202,7 @@ fn gspn(b: &GspnBench) -> Result<()> {
             "petrinav_value": ours,
             "petrinav_error": (ours - c.exact).abs(),
             "exact": c.exact,
+            "exact_disputed": c.disputed,
             "storm_s": Value::Null,
             "ratio": Value::Null,
             "storm_error": Value::Null,
@@ -259,4 +272,7 @@ fn print_row(r: &Value) {
         e("storm_error"),
         e("petrinav_vs_storm"),
     );
+    if let Some(why) = r["exact_disputed"].as_str() {
+        println!("{:<10} (the README's value is in doubt: {why})", "");
+    }
 }
