@@ -51,6 +51,10 @@ pub struct Occupancy {
     /// transform costs no trigonometry.
     frame: (f64, f64, f64, f64),
     cells: Vec<Cell>,
+    /// One bit per cell, set for walls: what a ray asks of the cell it
+    /// enters, in an array small enough to stay in the first-level cache
+    /// (30 KB for the office), while `cells` is 2.9 MB.
+    wall_bits: Vec<u64>,
     /// Free rectangles as cell-boundary coordinates `[x0, y0, x1, y1]`: the
     /// cells `x0 ≤ c < x1`, `y0 ≤ r < y1`.
     rects: Vec<[f32; 4]>,
@@ -75,6 +79,10 @@ impl Occupancy {
         let mut rects = vec![NOWHERE];
         let row_rect = free_rectangles(&walls, w, h, false, &mut rects);
         let col_rect = free_rectangles(&walls, w, h, true, &mut rects);
+        let mut wall_bits = vec![0u64; (w * h).div_ceil(64)];
+        for (i, _) in walls.iter().enumerate().filter(|(_, &b)| b) {
+            wall_bits[i / 64] |= 1 << (i % 64);
+        }
         let cells = (0..w * h)
             .map(|i| Cell {
                 row_rect: row_rect[i],
@@ -93,8 +101,15 @@ impl Occupancy {
                 grid.origin.theta.sin(),
             ),
             cells,
+            wall_bits,
             rects,
         }
+    }
+
+    /// True when the cell at index `i` (row-major) is a wall.
+    #[inline(always)]
+    fn is_wall(&self, i: usize) -> bool {
+        self.wall_bits[i / 64] & (1 << (i % 64)) != 0
     }
 
     /// Metres per cell.
@@ -125,7 +140,7 @@ impl Occupancy {
             && r >= 0
             && (c as usize) < self.width
             && (r as usize) < self.height
-            && self.cells[r as usize * self.width + c as usize].row_rect == NO_RECT
+            && self.is_wall(r as usize * self.width + c as usize)
     }
 
     /// The cell rectangle covering the map-frame axis-aligned box, clipped
@@ -254,7 +269,7 @@ impl Occupancy {
             return Err(None);
         }
         let (c, r) = (ox as i64, oy as i64);
-        if self.cells[r as usize * self.width + c as usize].row_rect == NO_RECT {
+        if self.is_wall(r as usize * self.width + c as usize) {
             return Err(Some(0.0));
         }
         // With no x motion the exit through an x face must never come; the
@@ -364,7 +379,7 @@ impl Occupancy {
         if c < 0 || r < 0 || c >= self.width as i64 || r >= self.height as i64 {
             return Some(None);
         }
-        if self.cells[r as usize * self.width + c as usize].row_rect == NO_RECT {
+        if self.is_wall(r as usize * self.width + c as usize) {
             return Some(Some(t));
         }
         l.t = t;
@@ -396,10 +411,11 @@ impl Occupancy {
         {
             return Some(None);
         }
-        let cell = self.cells[l.r as usize * self.width + l.c as usize];
-        if cell.row_rect == NO_RECT {
+        let i = l.r as usize * self.width + l.c as usize;
+        if self.is_wall(i) {
             return Some(Some(l.t + t_enter));
         }
+        let cell = self.cells[i];
         if cell.row_rect != SMALL_RECT || cell.col_rect != SMALL_RECT || cell.clearance > 4.0 {
             // The ray stands on this cell's boundary, so in it: leap again.
             l.t += t_enter;
