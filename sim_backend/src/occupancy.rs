@@ -748,16 +748,6 @@ mod tests {
         }
     }
 
-    fn first_crossing(p: f64, cell: i64, d: f64, td: f64) -> f64 {
-        if d > 0.0 {
-            (cell as f64 + 1.0 - p) * td
-        } else if d < 0.0 {
-            (p - cell as f64) * td
-        } else {
-            f64::INFINITY
-        }
-    }
-
     #[test]
     fn rectangle_and_clearance_jumps_find_the_cell_grid_traversal_finds() {
         use rand::{Rng, SeedableRng};

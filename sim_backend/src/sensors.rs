@@ -48,31 +48,35 @@ fn candidates(world: &World, pose: &Pose2D, range: f64) -> Vec<Candidate> {
         .iter()
         .map(|o| o.shape)
         .chain(world.people.iter().map(|p| p.shape()))
-        .filter_map(|shape| {
-            let (cx, cy) = shape.centre();
-            let (dx, dy) = (cx - pose.x, cy - pose.y);
-            let d = dx.hypot(dy);
-            let r = bounding_radius(&shape);
-            if d - r > range {
-                return None;
-            }
-            if d <= r {
-                // The sensor is inside the bounding circle: test every beam.
-                return Some(Candidate {
-                    shape,
-                    ux: 1.0,
-                    uy: 0.0,
-                    cos_half: -2.0,
-                });
-            }
-            Some(Candidate {
-                shape,
-                ux: dx / d,
-                uy: dy / d,
-                cos_half: (1.0 - (r / d).powi(2)).sqrt() - 1e-12,
-            })
-        })
+        .filter_map(|shape| candidate(shape, pose.x, pose.y, range))
         .collect()
+}
+
+/// `shape` as a candidate for a sweep from `(x, y)` out to `range`, or
+/// `None` when it lies out of range.
+fn candidate(shape: Shape, x: f64, y: f64, range: f64) -> Option<Candidate> {
+    let (cx, cy) = shape.centre();
+    let (dx, dy) = (cx - x, cy - y);
+    let d = dx.hypot(dy);
+    let r = bounding_radius(&shape);
+    if d - r > range {
+        return None;
+    }
+    if d <= r {
+        // The sensor is inside the bounding circle: test every beam.
+        return Some(Candidate {
+            shape,
+            ux: 1.0,
+            uy: 0.0,
+            cos_half: -2.0,
+        });
+    }
+    Some(Candidate {
+        shape,
+        ux: dx / d,
+        uy: dy / d,
+        cos_half: (1.0 - (r / d).powi(2)).sqrt() - 1e-12,
+    })
 }
 
 /// The beams, as indices to take modulo `n`, that the candidate's bounding
@@ -313,24 +317,8 @@ mod tests {
                 y: rng.gen_range(-5.0..5.0),
                 r: rng.gen_range(0.01..2.0),
             };
-            let (cx, cy) = shape.centre();
-            let d = cx.hypot(cy);
-            let r = bounding_radius(&shape);
-            let c = if d <= r {
-                Candidate {
-                    shape,
-                    ux: 1.0,
-                    uy: 0.0,
-                    cos_half: -2.0,
-                }
-            } else {
-                Candidate {
-                    shape,
-                    ux: cx / d,
-                    uy: cy / d,
-                    cos_half: (1.0 - (r / d).powi(2)).sqrt() - 1e-12,
-                }
-            };
+            // Nothing is out of an infinite range.
+            let c = candidate(shape, 0.0, 0.0, f64::INFINITY).unwrap();
             let listed: std::collections::HashSet<usize> =
                 cone_beams(&c, first, increment, n, full)
                     .map(|k| k.rem_euclid(n as i64) as usize)
