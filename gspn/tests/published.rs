@@ -92,10 +92,13 @@ fn philosophers_12_mean_time_to_deadlock() {
     let gs = run(&net, &[], Method::Iterative);
     assert_eq!(gs.reachable, 39_202);
     let t = gs.steady.mean_time_to_absorption.unwrap();
-    // The README gives 9.557359896; our LU and Gauss–Seidel agree with each
-    // other to 1e-12 at 9.5573597074, 2e-8 relative below it (see the
-    // analysis note in the issue): the published figure carries a
-    // peer's ~1e-7 precision, so it is checked to that.
+    // The README gives 9.557359896. `tests/data/crosscheck_philosophers.py`
+    // reads the file on its own and solves in 80-bit long double to a
+    // residual of 7e-18: 9.5573597074187 (and 550/101 to 2e-17 at N=4).
+    // That is 2e-8 relative below the README, whose figure carries a
+    // peer's ~1e-7 precision; the value checked is the long-double one.
+    let long_double = 9.557_359_707_418_707;
+    assert!((t - long_double).abs() / long_double < 1e-10, "{t}");
     assert!((t - 9.557359896).abs() / 9.557359896 < 1e-7, "{t}");
 }
 
