@@ -988,17 +988,71 @@ fn bits_for(v: u32) -> u32 {
     32 - v.leading_zeros()
 }
 
+/// Firings of the walk that sizes the bit fields before exploring.
+const WALK_STEPS: usize = 1024;
+
+/// The most tokens each place held on a seeded random walk of `steps`
+/// firings from the initial marking, restarting from it at dead markings.
+///
+/// Exploration widens a field, re-encoding every marking stored so far,
+/// whenever a place outgrows it; on the flexible manufacturing system a
+/// quarter of the time went to that. A walk reaches the counts that BFS
+/// reaches late in a fraction of a millisecond. It only sizes fields: a
+/// count it missed is widened as before, and the numbering of states does
+/// not depend on the encoding.
+fn tokens_seen_on_a_walk(net: &Net, rule: &FiringRule, steps: usize) -> Vec<u32> {
+    use rand::{Rng, SeedableRng};
+    let init = net.initial_marking();
+    let mut seen = init.clone();
+    let mut m = init.clone();
+    let mut firable = Vec::new();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5EED);
+    for _ in 0..steps {
+        rule.firable(&m, &mut firable);
+        if firable.is_empty() {
+            m.copy_from_slice(&init);
+            continue;
+        }
+        let t = firable[rng.gen_range(0..firable.len())];
+        let tr = &net.transitions[t as usize];
+        for a in &tr.inputs {
+            m[a.place] -= a.multiplicity;
+        }
+        for a in &tr.outputs {
+            // A walk up an unbounded place stops well short of overflow.
+            m[a.place] = m[a.place].saturating_add(a.multiplicity);
+            if m[a.place] > WALK_CEILING {
+                return seen;
+            }
+            seen[a.place] = seen[a.place].max(m[a.place]);
+        }
+    }
+    seen
+}
+
+/// Counts above this end the walk: they come from unbounded places, which
+/// exploration will report anyway.
+const WALK_CEILING: u32 = 1 << 20;
+
 /// Explores every reachable marking breadth first.
 pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, ReachError> {
     let places = net.places.len();
     let init = net.initial_marking();
+    let mut rule = FiringRule::new(net);
+    let seen = tokens_seen_on_a_walk(net, &rule, WALK_STEPS);
     let widths: Vec<u32> = net
         .places
         .iter()
-        .map(|p| {
+        .zip(&seen)
+        .map(|(p, &seen)| {
             // Room for the capacity (within reason), and always for the
-            // initial marking, which is encoded before any widening.
-            let hint = p.capacity.map_or(1, |c| c.min(1 << 20)).max(p.initial);
+            // initial marking, which is encoded before any widening; and
+            // for what a short walk met, which saves most widenings.
+            let hint = p
+                .capacity
+                .map_or(1, |c| c.min(1 << 20))
+                .max(p.initial)
+                .max(seen);
             bits_for(hint).max(1)
         })
         .collect();
@@ -1014,7 +1068,6 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
         }
     }
     let mut layout = Layout::new(widths);
-    let mut rule = FiringRule::new(net);
     rule.pack_deltas(net, &layout);
     let mut store = MarkingStore::new(layout.clone(), places);
     let mut table = StateTable::with_capacity(1 << 12, layout.words);
@@ -1232,6 +1285,33 @@ mod tests {
         assert_eq!(rg.len(), 101);
         assert_eq!(rg.store.get(100), vec![100]);
         assert_eq!(rg.dead(), vec![100]);
+    }
+
+    #[test]
+    fn the_sizing_walk_sees_the_counts_breadth_first_search_reaches_last() {
+        // Nine tokens move one at a time from p to q: q holds 9 only at
+        // the end, where BFS would have widened its field twice.
+        let mut b = NetBuilder::new("drain");
+        let p = b.place("p", 9);
+        let q = b.place("q", 0);
+        let t = b.timed("t", 1.0);
+        b.input(t, p, 1);
+        b.output(t, q, 1);
+        let net = b.build().unwrap();
+        let rule = FiringRule::new(&net);
+        assert_eq!(tokens_seen_on_a_walk(&net, &rule, 100), vec![9, 9]);
+    }
+
+    #[test]
+    fn the_sizing_walk_stops_short_of_overflow_on_an_unbounded_place() {
+        let mut b = NetBuilder::new("pump");
+        let p = b.place("p", 0);
+        let t = b.timed("t", 1.0);
+        b.output(t, p, 1 << 19);
+        let net = b.build().unwrap();
+        let rule = FiringRule::new(&net);
+        let seen = tokens_seen_on_a_walk(&net, &rule, 1000);
+        assert!(seen[0] <= WALK_CEILING, "{seen:?}");
     }
 
     #[test]
