@@ -868,11 +868,10 @@ pub fn format_marking(net: &Net, m: &[u32]) -> String {
 /// Successors pass through a ring of [`IN_FLIGHT`]: a successor's table
 /// slot is prefetched when it is computed and probed only when the ring is
 /// full, so the cache misses of many probes overlap while no more of them
-/// are outstanding than the processor can track. A state's edges are
-/// written when it is expanded, with their targets filled in as the probes
-/// come out of the ring; probes happen in the order successors were
-/// computed, so states are numbered exactly as expanding them one at a
-/// time would. Separate from [`explore`] so that the hot loop has few live
+/// are outstanding than the processor can track. Edges are written as the
+/// probes come out of the ring, in the order successors were computed, so
+/// states and edges are numbered exactly as expanding one state at a time
+/// would. Separate from [`explore`] so that the hot loop has few live
 /// values and they stay in registers.
 fn expand_one_word(
     rule: &FiringRule,
@@ -888,9 +887,10 @@ fn expand_one_word(
     // Room for a full ring plus every successor of one more state.
     let cap = (IN_FLIGHT + one.len()).next_power_of_two();
     let ring_mask = cap - 1;
-    let mut ring = vec![(0u64, 0u64); cap];
-    // Successors `head..tail` are in flight; successor `k` is the target
-    // of edge `first_edge + k`.
+    // (marking, hash, transition) of each successor in flight.
+    let mut ring = vec![(0u64, 0u64, 0u32); cap];
+    // Successors `head..tail` are in flight; successor `k` becomes edge
+    // `first_edge + k` when its probe retires.
     let (mut head, mut tail) = (0usize, 0usize);
     let first_edge = edges.len();
     let mut next = s;
@@ -911,11 +911,7 @@ fn expand_one_word(
                 }
                 let hash = hash_key(std::slice::from_ref(&key));
                 table.prefetch(hash);
-                ring[tail & ring_mask] = (key, hash);
-                edges.push(Edge {
-                    target: u32::MAX,
-                    transition: o.transition,
-                });
+                ring[tail & ring_mask] = (key, hash, o.transition);
                 tail += 1;
                 true
             };
@@ -936,13 +932,12 @@ fn expand_one_word(
             if over {
                 // Leave this state to the general path, which widens the
                 // layout; finish the probes of the states before it.
-                edges.truncate(first_edge + mark);
                 tail = mark;
                 overflow = Some(next);
                 break;
             }
             vanishing.push(is_vanishing);
-            edge_start.push(edges.len());
+            edge_start.push(first_edge + tail);
             next += 1;
         }
         if head == tail {
@@ -951,7 +946,7 @@ fn expand_one_word(
             }
             continue;
         }
-        let (key, hash) = ring[head & ring_mask];
+        let (key, hash, transition) = ring[head & ring_mask];
         let id = match table.find_exact(key, hash) {
             Ok(id) => id,
             // One word per marking: the store's length needs no division.
@@ -975,7 +970,10 @@ fn expand_one_word(
                 id
             }
         };
-        edges[first_edge + head].target = id;
+        edges.push(Edge {
+            target: id,
+            transition,
+        });
         head += 1;
     }
 }
