@@ -947,6 +947,12 @@ fn expand_one_word(
             continue;
         }
         let (key, hash, transition) = ring[head & ring_mask];
+        if table.needs_room(store.words.len() + 1) {
+            // Grow before probing, so that a miss can insert where it
+            // ended; growing moves every slot, and the probes in flight
+            // only lose their prefetch.
+            table.reserve(store, 1);
+        }
         let id = match table.find_exact(key, hash) {
             Ok(id) => id,
             // One word per marking: the store's length needs no division.
@@ -955,15 +961,7 @@ fn expand_one_word(
                 let edge = first_edge + head;
                 return Err(edge_start.partition_point(|&e| e <= edge) - 1);
             }
-            Err(mut slot) => {
-                if table.needs_room(store.words.len() + 1) {
-                    // Growing moves every slot; the probes in flight only
-                    // lose their prefetch.
-                    table.reserve(store, 1);
-                    slot = table
-                        .find_exact(key, hash)
-                        .expect_err("a marking absent before growing is absent after");
-                }
+            Err(slot) => {
                 let id = store.words.len() as u32;
                 table.slots[slot] = Slot { tag: key, id };
                 store.words.push(key);
