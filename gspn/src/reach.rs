@@ -112,12 +112,37 @@ impl Layout {
         }
     }
 
+    /// How each place's field moves from this layout to `to`, for
+    /// re-encoding markings without unpacking them.
+    fn moves_to(&self, to: &Layout) -> Vec<FieldMove> {
+        (0..self.width.len())
+            .map(|p| FieldMove {
+                from_word: self.word[p] as usize,
+                from_shift: self.shift[p],
+                mask: (1u64 << self.width[p]) - 1,
+                to_word: to.word[p] as usize,
+                to_shift: to.shift[p],
+            })
+            .collect()
+    }
+
     fn decode(&self, key: &[u64], m: &mut [u32]) {
         for (p, v) in m.iter_mut().enumerate() {
             let mask = (1u64 << self.width[p]) - 1;
             *v = ((key[self.word[p] as usize] >> self.shift[p]) & mask) as u32;
         }
     }
+}
+
+/// Where one place's field goes when the layout widens: its bits
+/// `(old[from_word] >> from_shift) & mask` land at `to_shift` of `to_word`.
+#[derive(Debug, Clone, Copy)]
+struct FieldMove {
+    from_word: usize,
+    from_shift: u32,
+    mask: u64,
+    to_word: usize,
+    to_shift: u32,
 }
 
 /// Packed markings, one after another.
@@ -1032,10 +1057,20 @@ const WALK_CEILING: u32 = 1 << 20;
 
 /// Explores every reachable marking breadth first.
 pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, ReachError> {
+    explore_sized(net, opts, WALK_STEPS)
+}
+
+/// [`explore`], with bit fields sized by a walk of `walk_steps` firings;
+/// with none, every field starts narrow and widens as tokens grow.
+fn explore_sized(
+    net: &Net,
+    opts: ExploreOptions,
+    walk_steps: usize,
+) -> Result<ReachabilityGraph, ReachError> {
     let places = net.places.len();
     let init = net.initial_marking();
     let mut rule = FiringRule::new(net);
-    let seen = tokens_seen_on_a_walk(net, &rule, WALK_STEPS);
+    let seen = tokens_seen_on_a_walk(net, &rule, walk_steps);
     let widths: Vec<u32> = net
         .places
         .iter()
@@ -1186,11 +1221,15 @@ pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, Rea
                 widths[p] = (bits_for(needed) + 1).max(widths[p] * 2).min(31);
                 let new_layout = Layout::new(widths);
                 let mut new_store = MarkingStore::new(new_layout.clone(), places);
-                let mut tmp = vec![0u32; places];
+                new_store.words.reserve(store.len() * new_layout.words);
+                let moves = layout.moves_to(&new_layout);
                 let mut k = vec![0u64; new_layout.words];
                 for i in 0..store.len() {
-                    store.decode_into(i, &mut tmp);
-                    new_layout.encode(&tmp, &mut k);
+                    let old = store.key(i);
+                    k.iter_mut().for_each(|w| *w = 0);
+                    for m in &moves {
+                        k[m.to_word] |= ((old[m.from_word] >> m.from_shift) & m.mask) << m.to_shift;
+                    }
                     new_store.words.extend_from_slice(&k);
                 }
                 store = new_store;
@@ -1277,7 +1316,7 @@ mod tests {
         let t = b.timed("t", 1.0);
         b.output(t, p, 1).inhibitor(t, p, 100);
         let net = b.build().unwrap();
-        let rg = explore(&net, ExploreOptions::default()).unwrap();
+        let rg = explore_sized(&net, ExploreOptions::default(), 0).unwrap();
         assert_eq!(rg.len(), 101);
         assert_eq!(rg.store.get(100), vec![100]);
         assert_eq!(rg.dead(), vec![100]);
@@ -1405,11 +1444,37 @@ mod tests {
         seen
     }
 
+    /// The markings exploration finds, sorted. Explored twice, with fields
+    /// sized by the walk and with every field starting narrow (so that it
+    /// widens as tokens grow), and both must give the same graph.
     fn packed_search(net: &Net) -> Vec<Vec<u32>> {
         let rg = explore(net, ExploreOptions::default()).unwrap();
+        let narrow = explore_sized(net, ExploreOptions::default(), 0).unwrap();
+        assert_same_graph(&rg, &narrow);
         let mut got: Vec<Vec<u32>> = (0..rg.len()).map(|i| rg.store.get(i)).collect();
         got.sort();
         got
+    }
+
+    fn assert_same_graph(a: &ReachabilityGraph, b: &ReachabilityGraph) {
+        assert_eq!(a.len(), b.len());
+        for i in 0..a.len() {
+            assert_eq!(a.store.get(i), b.store.get(i), "marking {i}");
+            assert_eq!(a.out(i), b.out(i), "edges of {i}");
+        }
+        assert_eq!(a.vanishing, b.vanishing);
+    }
+
+    #[test]
+    fn sizing_the_fields_first_changes_the_encoding_not_the_graph() {
+        // Kanban widens every non-initial place, and FMS-like growth is
+        // covered by the nets of the other tests through packed_search.
+        for n in 1..=2 {
+            let net = crate::models::kanban(n).unwrap();
+            let sized = explore(&net, ExploreOptions::default()).unwrap();
+            let narrow = explore_sized(&net, ExploreOptions::default(), 0).unwrap();
+            assert_same_graph(&sized, &narrow);
+        }
     }
 
     #[test]
