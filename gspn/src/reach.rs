@@ -1089,15 +1089,20 @@ fn explore_sized(
         .collect();
     // A rise of d must satisfy d ≤ 2^width, so that a field plus its rise
     // never carries past its guard bit into the next field.
-    let mut widths = widths;
+    let mut rise_bits = vec![0u32; places];
     for t in 0..net.transitions.len() {
         for (p, d) in net_change(net, t, places).into_iter().enumerate() {
             if d > 0 {
                 let need = bits_for((d - 1).min(i64::from(u32::MAX)) as u32);
-                widths[p] = widths[p].max(need).min(31);
+                rise_bits[p] = rise_bits[p].max(need).min(31);
             }
         }
     }
+    let widths: Vec<u32> = widths
+        .iter()
+        .zip(&rise_bits)
+        .map(|(&w, &r)| w.max(r))
+        .collect();
     let mut layout = Layout::new(widths);
     rule.pack_deltas(net, &layout);
     let mut store = MarkingStore::new(layout.clone(), places);
@@ -1217,9 +1222,32 @@ fn explore_sized(
                 let Some(needed) = needed else {
                     return Err(ReachError::Unbounded(net.places[p].name.clone()));
                 };
+                // Room to grow, so that one place does not widen again and
+                // again. When that room would cost a whole extra word, which
+                // every later probe pays for, first try every field as
+                // tight as the markings stored so far allow.
                 let mut widths = layout.width.clone();
                 widths[p] = (bits_for(needed) + 1).max(widths[p] * 2).min(31);
-                let new_layout = Layout::new(widths);
+                let mut new_layout = Layout::new(widths);
+                if new_layout.words > layout.words {
+                    let mut most = vec![0u32; places];
+                    for i in 0..store.len() {
+                        store.decode_into(i, &mut m);
+                        for (a, &v) in most.iter_mut().zip(&m) {
+                            *a = (*a).max(v);
+                        }
+                    }
+                    most[p] = most[p].max(needed);
+                    let tight: Vec<u32> = most
+                        .iter()
+                        .zip(&rise_bits)
+                        .map(|(&v, &r)| bits_for(v).max(r).max(1))
+                        .collect();
+                    let tight = Layout::new(tight);
+                    if tight.words < new_layout.words {
+                        new_layout = tight;
+                    }
+                }
                 let mut new_store = MarkingStore::new(new_layout.clone(), places);
                 new_store.words.reserve(store.len() * new_layout.words);
                 let moves = layout.moves_to(&new_layout);
@@ -1320,6 +1348,22 @@ mod tests {
         assert_eq!(rg.len(), 101);
         assert_eq!(rg.store.get(100), vec![100]);
         assert_eq!(rg.dead(), vec![100]);
+    }
+
+    #[test]
+    fn widening_never_spends_a_word_on_room_the_markings_do_not_need() {
+        // Kanban N=4 needs 3 bits in each of 16 places: exactly one word
+        // with the guards. A short walk sees some places at 2 or 3 tokens
+        // only, and the room a later widening adds would push the layout
+        // to two words; the fields must be re-fitted tightly instead.
+        let net = crate::models::kanban(4).unwrap();
+        let reference = explore_sized(&net, ExploreOptions::default(), WALK_STEPS).unwrap();
+        for steps in [0, 5, 20, 60, 200] {
+            let rg = explore_sized(&net, ExploreOptions::default(), steps).unwrap();
+            assert_eq!(rg.store.layout.words(), 1, "walk of {steps}");
+            assert_eq!(rg.len(), 454_475);
+            assert_eq!(rg.edges, reference.edges, "walk of {steps}");
+        }
     }
 
     #[test]
