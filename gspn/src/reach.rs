@@ -1,9 +1,11 @@
 //! Reachability graph: breadth-first exploration with packed markings.
 //!
 //! A marking is stored as a few `u64` words. Each place gets a bit field just
-//! wide enough for the tokens seen so far; when a successor would overflow a
-//! field, that field is widened and the whole store re-encoded. Kanban N=5
-//! (16 places, at most 5 tokens each) fits one word per marking.
+//! wide enough for the tokens seen so far, starting from what a short
+//! seeded walk of the token game met; when a successor would overflow a
+//! field, that field is widened and the whole store re-encoded, with room
+//! to grow unless the room would cost a word. Kanban N=5 (16 places, at
+//! most 5 tokens each) fits one word per marking.
 //!
 //! Successors are computed on the packed form: firing a transition adds and
 //! subtracts a precomputed per-word delta, so the hot loop never re-encodes a
