@@ -137,12 +137,17 @@ fn kanban_states_transitions_and_throughput() {
 /// tools agree on, to Storm's precision.
 #[test]
 fn kanban_3_throughput_agrees_with_storm() {
-    let net = gspn::models::kanban(3).unwrap();
+    kanban_agrees_with_storm(3, (58_400, 446_400), 0.233_071_168_967_501_77);
+}
+
+/// Kanban with `n` cards: the README's counts of markings and CTMC
+/// transitions, and the throughput of `in` to 1e-8 of Storm's.
+fn kanban_agrees_with_storm(n: u32, counts: (usize, usize), storm: f64) {
+    let net = gspn::models::kanban(n).unwrap();
     let r = run(&net, &[], Method::Iterative);
-    assert_eq!((r.reachable, r.ctmc_transitions), (58_400, 446_400));
-    let storm = 0.233_071_168_967_501_77;
+    assert_eq!((r.reachable, r.ctmc_transitions), counts);
     let got = throughput(&r, "in");
-    assert!((got - storm).abs() < 1e-8, "{got} vs Storm {storm}");
+    assert!((got - storm).abs() < 1e-8, "N={n}: {got} vs Storm {storm}");
 }
 
 /// Kanban N=4. The README gives 0.2762966549 for the throughput of `in`,
@@ -156,12 +161,7 @@ fn kanban_3_throughput_agrees_with_storm() {
 /// checked is therefore the computed one, to Storm's precision.
 #[test]
 fn kanban_4_throughput_agrees_with_storm() {
-    let net = gspn::models::kanban(4).unwrap();
-    let r = run(&net, &[], Method::Iterative);
-    assert_eq!((r.reachable, r.ctmc_transitions), (454_475, 3_979_850));
-    let storm = 0.275_889_756_385_744;
-    let got = throughput(&r, "in");
-    assert!((got - storm).abs() < 1e-8, "{got} vs Storm {storm}");
+    kanban_agrees_with_storm(4, (454_475, 3_979_850), 0.275_889_756_385_744);
 }
 
 /// The simulation behind the note above, shortened to 4e7 time units: the
