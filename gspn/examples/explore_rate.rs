@@ -1,5 +1,6 @@
 //! Exploration rate: explores a reachability graph a few times and prints
-//! the median markings per second. Only exploration is timed.
+//! the median markings per second, and the best. Only exploration is
+//! timed.
 //!
 //! The net is Kanban with N cards per cell, or a net file with its
 //! template constants:
@@ -41,10 +42,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         states = rg.len();
     }
     times.sort_by(f64::total_cmp);
-    let median = times[times.len() / 2];
+    let (median, best) = (times[times.len() / 2], times[0]);
     println!(
-        "{name}: {states} markings, median {median:.3} s, {:.2} M markings/s",
-        states as f64 / median / 1e6
+        "{name}: {states} markings, median {median:.3} s, {:.2} M markings/s (best {:.2})",
+        states as f64 / median / 1e6,
+        states as f64 / best / 1e6
     );
     Ok(())
 }

@@ -264,7 +264,7 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
         rg.store.decode_into(s as usize, &mut m);
         let edges = rg.out(s as usize);
         let total: f64 = edges
-            .iter()
+            .clone()
             .map(|e| firing_value(net, e.transition as usize, &m))
             .sum();
         for e in edges {
@@ -391,7 +391,7 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
         }
         let i = tid[s];
         let edges = rg.out(s);
-        if edges.is_empty() {
+        if edges.len() == 0 {
             dead.push(i);
         }
         let mut decoded = false;
@@ -455,7 +455,7 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
         vec![(0, 1.0)]
     };
     let reachable = n;
-    let graph_edges = rg.edges.len();
+    let graph_edges = rg.edge_count();
     let vanishing = nv as usize;
     let markings = rg.store.select((0..n).filter(|&s| !rg.vanishing[s]));
     drop(rg);

@@ -451,6 +451,74 @@ pub struct Edge {
     pub transition: u32,
 }
 
+/// The transition each edge fires, in edge order: two bytes an edge when
+/// the net has at most 65 536 transitions, as nearly every net does, and
+/// four otherwise.
+///
+/// Edges are most of exploration's memory (Kanban has ten per marking), so
+/// they are kept as two parallel arrays, targets and transitions, rather
+/// than as eight-byte pairs: six bytes an edge instead of eight.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum EdgeLabels {
+    /// Transition indices of a net with at most 65 536 transitions.
+    Narrow(Vec<u16>),
+    /// Transition indices of a bigger net.
+    Wide(Vec<u32>),
+}
+
+impl EdgeLabels {
+    /// The transition of edge `k`.
+    #[inline]
+    pub fn get(&self, k: usize) -> u32 {
+        match self {
+            Self::Narrow(v) => u32::from(v[k]),
+            Self::Wide(v) => v[k],
+        }
+    }
+
+    /// Number of edges.
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Narrow(v) => v.len(),
+            Self::Wide(v) => v.len(),
+        }
+    }
+
+    /// True when there are no edges.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// How exploration writes a transition index: `u16` or `u32`.
+trait Label: Copy {
+    fn of(t: u32) -> Self;
+    fn into_labels(v: Vec<Self>) -> EdgeLabels;
+}
+
+impl Label for u16 {
+    #[inline(always)]
+    fn of(t: u32) -> Self {
+        // Chosen only for nets whose transition indices fit.
+        t as u16
+    }
+
+    fn into_labels(v: Vec<Self>) -> EdgeLabels {
+        EdgeLabels::Narrow(v)
+    }
+}
+
+impl Label for u32 {
+    #[inline(always)]
+    fn of(t: u32) -> Self {
+        t
+    }
+
+    fn into_labels(v: Vec<Self>) -> EdgeLabels {
+        EdgeLabels::Wide(v)
+    }
+}
+
 /// The explored reachability graph, tangible and vanishing markings together.
 #[derive(Debug, Clone)]
 pub struct ReachabilityGraph {
@@ -458,10 +526,13 @@ pub struct ReachabilityGraph {
     pub store: MarkingStore,
     /// `vanishing[i]` is true when an immediate transition is enabled in state `i`.
     pub vanishing: Vec<bool>,
-    /// Edges of state `i` are `edges[edge_start[i]..edge_start[i + 1]]`.
+    /// Edges of state `i` are `edge_start[i]..edge_start[i + 1]`, indices
+    /// into `targets` and `labels`.
     pub edge_start: Vec<usize>,
-    /// All edges.
-    pub edges: Vec<Edge>,
+    /// The target state of every edge.
+    pub targets: Vec<u32>,
+    /// The transition of every edge.
+    pub labels: EdgeLabels,
     /// Bytes exploration held at its end: the state table, the markings,
     /// the edges and their index.
     pub peak_bytes: usize,
@@ -478,15 +549,23 @@ impl ReachabilityGraph {
         self.vanishing.is_empty()
     }
 
-    /// Edges leaving state `i`.
-    pub fn out(&self, i: usize) -> &[Edge] {
-        &self.edges[self.edge_start[i]..self.edge_start[i + 1]]
+    /// Edges leaving state `i`, in firing order.
+    pub fn out(&self, i: usize) -> impl ExactSizeIterator<Item = Edge> + Clone + '_ {
+        (self.edge_start[i]..self.edge_start[i + 1]).map(|k| Edge {
+            target: self.targets[k],
+            transition: self.labels.get(k),
+        })
+    }
+
+    /// Number of edges.
+    pub fn edge_count(&self) -> usize {
+        self.targets.len()
     }
 
     /// States with no enabled transition.
     pub fn dead(&self) -> Vec<u32> {
         (0..self.len())
-            .filter(|&i| self.out(i).is_empty())
+            .filter(|&i| self.edge_start[i] == self.edge_start[i + 1])
             .map(|i| i as u32)
             .collect()
     }
@@ -900,16 +979,21 @@ pub fn format_marking(net: &Net, m: &[u32]) -> String {
 /// states and edges are numbered exactly as expanding one state at a time
 /// would. Separate from [`explore`] so that the hot loop has few live
 /// values and they stay in registers.
-fn expand_one_word(
+fn expand_one_word<L: Label>(
     rule: &FiringRule,
     guards: u64,
     store: &mut MarkingStore,
     table: &mut StateTable,
     s: usize,
-    graph: (&mut Vec<bool>, &mut Vec<usize>, &mut Vec<Edge>),
+    graph: GraphOut<'_, L>,
     max_states: usize,
 ) -> Result<Run, usize> {
-    let (vanishing, edge_start, edges) = graph;
+    let GraphOut {
+        vanishing,
+        edge_start,
+        targets,
+        labels,
+    } = graph;
     let one = &rule.one_word;
     // Room for a full ring plus every successor of one more state.
     let cap = (IN_FLIGHT + one.len()).next_power_of_two();
@@ -919,7 +1003,7 @@ fn expand_one_word(
     // Successors `head..tail` are in flight; successor `k` becomes edge
     // `first_edge + k` when its probe retires.
     let (mut head, mut tail) = (0usize, 0usize);
-    let first_edge = edges.len();
+    let first_edge = targets.len();
     let mut next = s;
     let mut overflow = None;
     loop {
@@ -995,12 +1079,18 @@ fn expand_one_word(
                 id
             }
         };
-        edges.push(Edge {
-            target: id,
-            transition,
-        });
+        targets.push(id);
+        labels.push(L::of(transition));
         head += 1;
     }
+}
+
+/// Where exploration writes the graph.
+struct GraphOut<'a, L> {
+    vanishing: &'a mut Vec<bool>,
+    edge_start: &'a mut Vec<usize>,
+    targets: &'a mut Vec<u32>,
+    labels: &'a mut Vec<L>,
 }
 
 /// States expanded together on the general path, so that their memory
@@ -1069,6 +1159,19 @@ fn explore_sized(
     opts: ExploreOptions,
     walk_steps: usize,
 ) -> Result<ReachabilityGraph, ReachError> {
+    if net.transitions.len() <= 1 << 16 {
+        explore_labelled::<u16>(net, opts, walk_steps)
+    } else {
+        explore_labelled::<u32>(net, opts, walk_steps)
+    }
+}
+
+/// [`explore_sized`], writing each edge's transition as an `L`.
+fn explore_labelled<L: Label>(
+    net: &Net,
+    opts: ExploreOptions,
+    walk_steps: usize,
+) -> Result<ReachabilityGraph, ReachError> {
     let places = net.places.len();
     let init = net.initial_marking();
     let mut rule = FiringRule::new(net);
@@ -1116,7 +1219,8 @@ fn explore_sized(
 
     let mut vanishing = Vec::new();
     let mut edge_start = vec![0usize];
-    let mut edges: Vec<Edge> = Vec::new();
+    let mut targets: Vec<u32> = Vec::new();
+    let mut labels: Vec<L> = Vec::new();
     let mut m = vec![0u32; places];
     // States are expanded a window at a time. The successors of the whole
     // window are computed first and their table slots prefetched; only then
@@ -1140,7 +1244,12 @@ fn explore_sized(
                 &mut store,
                 &mut table,
                 s,
-                (&mut vanishing, &mut edge_start, &mut edges),
+                GraphOut {
+                    vanishing: &mut vanishing,
+                    edge_start: &mut edge_start,
+                    targets: &mut targets,
+                    labels: &mut labels,
+                },
                 opts.max_states,
             );
             match outcome {
@@ -1294,13 +1403,11 @@ fn explore_sized(
                     }
                     Err(slot) => table.insert_at(&mut store, succ, hash, slot),
                 };
-                edges.push(Edge {
-                    target: id,
-                    transition: win_firable[j],
-                });
+                targets.push(id);
+                labels.push(L::of(win_firable[j]));
             }
             vanishing.push(is_vanishing);
-            edge_start.push(edges.len());
+            edge_start.push(targets.len());
         }
         s += win_vanishing.len();
     }
@@ -1309,14 +1416,16 @@ fn explore_sized(
     // never touched, so never backed by memory.
     let peak_bytes = table.slots.len() * std::mem::size_of::<Slot>()
         + store.bytes()
-        + edges.len() * std::mem::size_of::<Edge>()
+        + targets.len() * std::mem::size_of::<u32>()
+        + labels.len() * std::mem::size_of::<L>()
         + edge_start.len() * std::mem::size_of::<usize>()
         + vanishing.len();
     Ok(ReachabilityGraph {
         store,
         vanishing,
         edge_start,
-        edges,
+        targets,
+        labels: L::into_labels(labels),
         peak_bytes,
     })
 }
@@ -1336,6 +1445,39 @@ mod tests {
         let mut back = [0; 4];
         l.decode(&k, &mut back);
         assert_eq!(back, m);
+    }
+
+    #[test]
+    fn edges_of_a_net_past_65536_transitions_keep_their_transitions() {
+        // One token that any of 70 000 transitions moves to `done`: two
+        // markings, and 70 000 edges whose transition indices need four
+        // bytes.
+        let mut b = NetBuilder::new("wide");
+        let start = b.place("start", 1);
+        let done = b.place("done", 0);
+        for i in 0..70_000 {
+            let t = b.timed(format!("t{i}"), 1.0);
+            b.input(t, start, 1).output(t, done, 1);
+        }
+        let net = b.build().unwrap();
+        let rg = explore(&net, ExploreOptions::default()).unwrap();
+        assert_eq!(rg.len(), 2);
+        assert!(matches!(rg.labels, EdgeLabels::Wide(_)));
+        let out: Vec<Edge> = rg.out(0).collect();
+        assert_eq!(out.len(), 70_000);
+        assert!(out
+            .iter()
+            .enumerate()
+            .all(|(i, e)| e.transition == i as u32 && e.target == 1));
+        assert!(matches!(
+            explore(
+                &crate::models::kanban(1).unwrap(),
+                ExploreOptions::default()
+            )
+            .unwrap()
+            .labels,
+            EdgeLabels::Narrow(_)
+        ));
     }
 
     #[test]
@@ -1364,7 +1506,8 @@ mod tests {
             let rg = explore_sized(&net, ExploreOptions::default(), steps).unwrap();
             assert_eq!(rg.store.layout.words(), 1, "walk of {steps}");
             assert_eq!(rg.len(), 454_475);
-            assert_eq!(rg.edges, reference.edges, "walk of {steps}");
+            assert_eq!(rg.targets, reference.targets, "walk of {steps}");
+            assert_eq!(rg.labels, reference.labels, "walk of {steps}");
         }
     }
 
@@ -1506,7 +1649,7 @@ mod tests {
         assert_eq!(a.len(), b.len());
         for i in 0..a.len() {
             assert_eq!(a.store.get(i), b.store.get(i), "marking {i}");
-            assert_eq!(a.out(i), b.out(i), "edges of {i}");
+            assert!(a.out(i).eq(b.out(i)), "edges of {i}");
         }
         assert_eq!(a.vanishing, b.vanishing);
     }
