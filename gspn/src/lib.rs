@@ -40,6 +40,7 @@ pub mod ctmc;
 pub mod expr;
 pub mod format;
 pub mod graph;
+pub mod invariants;
 pub mod learning;
 pub mod model;
 pub mod models;

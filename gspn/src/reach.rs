@@ -536,6 +536,9 @@ pub struct ReachabilityGraph {
     /// Bytes exploration held at its end: the state table, the markings,
     /// the edges and their index.
     pub peak_bytes: usize,
+    /// How many times a place outgrew its bit field, so that exploration
+    /// widened it and re-encoded every marking stored so far.
+    pub widenings: usize,
 }
 
 impl ReachabilityGraph {
@@ -1147,22 +1150,42 @@ fn tokens_seen_on_a_walk(net: &Net, rule: &FiringRule, steps: usize) -> Vec<u32>
 /// exploration will report anyway.
 const WALK_CEILING: u32 = 1 << 20;
 
-/// Explores every reachable marking breadth first.
-pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, ReachError> {
-    explore_sized(net, opts, WALK_STEPS)
+/// How exploration sizes the bit fields before it starts.
+#[derive(Debug, Clone, Copy)]
+struct Sizing {
+    /// Firings of the walk that sizes fields no semiflow bounds.
+    walk_steps: usize,
+    /// Whether fields take the widths the P-semiflows prove enough.
+    semiflows: bool,
 }
 
-/// [`explore`], with bit fields sized by a walk of `walk_steps` firings;
-/// with none, every field starts narrow and widens as tokens grow.
+/// What [`explore`] uses. Tests turn both off to make fields widen.
+const SIZING: Sizing = Sizing {
+    walk_steps: WALK_STEPS,
+    semiflows: true,
+};
+
+/// The most rows the Farkas algorithm may hold while exploration looks
+/// for semiflows; past it, fields are sized by the walk alone. Every
+/// benchmark net needs fewer than 20.
+const SEMIFLOW_ROWS: usize = 1024;
+
+/// Explores every reachable marking breadth first.
+pub fn explore(net: &Net, opts: ExploreOptions) -> Result<ReachabilityGraph, ReachError> {
+    explore_sized(net, opts, SIZING)
+}
+
+/// [`explore`], with bit fields sized as `sizing` says; with neither a walk
+/// nor semiflows, every field starts narrow and widens as tokens grow.
 fn explore_sized(
     net: &Net,
     opts: ExploreOptions,
-    walk_steps: usize,
+    sizing: Sizing,
 ) -> Result<ReachabilityGraph, ReachError> {
     if net.transitions.len() <= 1 << 16 {
-        explore_labelled::<u16>(net, opts, walk_steps)
+        explore_labelled::<u16>(net, opts, sizing)
     } else {
-        explore_labelled::<u32>(net, opts, walk_steps)
+        explore_labelled::<u32>(net, opts, sizing)
     }
 }
 
@@ -1170,25 +1193,46 @@ fn explore_sized(
 fn explore_labelled<L: Label>(
     net: &Net,
     opts: ExploreOptions,
-    walk_steps: usize,
+    sizing: Sizing,
 ) -> Result<ReachabilityGraph, ReachError> {
     let places = net.places.len();
     let init = net.initial_marking();
     let mut rule = FiringRule::new(net);
+    // A place a semiflow bounds gets exactly the width of its bound, so
+    // that on a conservative net no field ever widens; the walk sizes the
+    // others, and is not needed when there are none.
+    let bounds: Vec<Option<u32>> = if sizing.semiflows {
+        crate::invariants::place_bounds(net, SEMIFLOW_ROWS)
+            .into_iter()
+            .map(|b| b.filter(|&b| b < 1 << 31).map(|b| b as u32))
+            .collect()
+    } else {
+        vec![None; places]
+    };
+    let walk_steps = if bounds.iter().all(Option::is_some) {
+        0
+    } else {
+        sizing.walk_steps
+    };
     let seen = tokens_seen_on_a_walk(net, &rule, walk_steps);
     let widths: Vec<u32> = net
         .places
         .iter()
         .zip(&seen)
-        .map(|(p, &seen)| {
-            // Room for the capacity (within reason), and always for the
-            // initial marking, which is encoded before any widening; and
-            // for what a short walk met, which saves most widenings.
-            let hint = p
-                .capacity
-                .map_or(1, |c| c.min(1 << 20))
-                .max(p.initial)
-                .max(seen);
+        .zip(&bounds)
+        .map(|((p, &seen), &bound)| {
+            let hint = match bound {
+                Some(b) => p.capacity.map_or(b, |c| c.min(b)),
+                // Room for the capacity (within reason), and always for the
+                // initial marking, which is encoded before any widening;
+                // and for what a short walk met, which saves most
+                // widenings.
+                None => p
+                    .capacity
+                    .map_or(1, |c| c.min(1 << 20))
+                    .max(p.initial)
+                    .max(seen),
+            };
             bits_for(hint).max(1)
         })
         .collect();
@@ -1219,6 +1263,7 @@ fn explore_labelled<L: Label>(
 
     let mut vanishing = Vec::new();
     let mut edge_start = vec![0usize];
+    let mut widenings = 0;
     let mut targets: Vec<u32> = Vec::new();
     let mut labels: Vec<L> = Vec::new();
     let mut m = vec![0u32; places];
@@ -1375,6 +1420,7 @@ fn explore_labelled<L: Label>(
                 layout = new_layout;
                 rule.pack_deltas(net, &layout);
                 table.rebuild(&store, table.slots.len(), true);
+                widenings += 1;
                 continue 'window;
             }
             win_firable_start.push(win_firable.len());
@@ -1427,6 +1473,7 @@ fn explore_labelled<L: Label>(
         targets,
         labels: L::into_labels(labels),
         peak_bytes,
+        widenings,
     })
 }
 
@@ -1434,6 +1481,13 @@ fn explore_labelled<L: Label>(
 mod tests {
     use super::*;
     use crate::model::NetBuilder;
+
+    /// Every field starts one bit wide (or as wide as its initial marking or
+    /// capacity) and widens as tokens grow.
+    const NARROW: Sizing = Sizing {
+        walk_steps: 0,
+        semiflows: false,
+    };
 
     #[test]
     fn layout_round_trips_markings() {
@@ -1481,6 +1535,32 @@ mod tests {
     }
 
     #[test]
+    fn semiflow_bounds_give_kanban_fields_their_final_width_from_the_start() {
+        // Every Kanban place is bounded by N through its cell's semiflow:
+        // 3 bits for N = 4 or 5, with nothing left to widen, and no walk.
+        for n in [4, 5] {
+            let net = crate::models::kanban(n).unwrap();
+            let bounds = crate::invariants::place_bounds(&net, SEMIFLOW_ROWS);
+            assert!(bounds.iter().all(|b| *b == Some(u64::from(n))));
+        }
+        let net = crate::models::kanban(4).unwrap();
+        let rg = explore_sized(
+            &net,
+            ExploreOptions::default(),
+            Sizing {
+                walk_steps: 0,
+                semiflows: true,
+            },
+        )
+        .unwrap();
+        assert_eq!(rg.store.layout.width, vec![3; 16]);
+        assert_eq!(rg.widenings, 0);
+        let narrow = explore_sized(&net, ExploreOptions::default(), NARROW).unwrap();
+        assert!(narrow.widenings > 0, "without the bounds the fields widen");
+        assert_same_graph(&rg, &narrow);
+    }
+
+    #[test]
     fn fields_widen_when_tokens_grow() {
         // A producer bounded at 100 by an inhibitor: the field starts 1 bit wide.
         let mut b = NetBuilder::new("grow");
@@ -1488,8 +1568,9 @@ mod tests {
         let t = b.timed("t", 1.0);
         b.output(t, p, 1).inhibitor(t, p, 100);
         let net = b.build().unwrap();
-        let rg = explore_sized(&net, ExploreOptions::default(), 0).unwrap();
+        let rg = explore_sized(&net, ExploreOptions::default(), NARROW).unwrap();
         assert_eq!(rg.len(), 101);
+        assert!(rg.widenings > 0);
         assert_eq!(rg.store.get(100), vec![100]);
         assert_eq!(rg.dead(), vec![100]);
     }
@@ -1501,13 +1582,17 @@ mod tests {
         // only, and the room a later widening adds would push the layout
         // to two words; the fields must be re-fitted tightly instead.
         let net = crate::models::kanban(4).unwrap();
-        let reference = explore_sized(&net, ExploreOptions::default(), WALK_STEPS).unwrap();
-        for steps in [0, 5, 20, 60, 200] {
-            let rg = explore_sized(&net, ExploreOptions::default(), steps).unwrap();
-            assert_eq!(rg.store.layout.words(), 1, "walk of {steps}");
+        let reference = explore(&net, ExploreOptions::default()).unwrap();
+        for walk_steps in [0, 5, 20, 60, 200] {
+            let sizing = Sizing {
+                walk_steps,
+                semiflows: false,
+            };
+            let rg = explore_sized(&net, ExploreOptions::default(), sizing).unwrap();
+            assert_eq!(rg.store.layout.words(), 1, "walk of {walk_steps}");
             assert_eq!(rg.len(), 454_475);
-            assert_eq!(rg.targets, reference.targets, "walk of {steps}");
-            assert_eq!(rg.labels, reference.labels, "walk of {steps}");
+            assert_eq!(rg.targets, reference.targets, "walk of {walk_steps}");
+            assert_eq!(rg.labels, reference.labels, "walk of {walk_steps}");
         }
     }
 
@@ -1638,7 +1723,7 @@ mod tests {
     /// widens as tokens grow), and both must give the same graph.
     fn packed_search(net: &Net) -> Vec<Vec<u32>> {
         let rg = explore(net, ExploreOptions::default()).unwrap();
-        let narrow = explore_sized(net, ExploreOptions::default(), 0).unwrap();
+        let narrow = explore_sized(net, ExploreOptions::default(), NARROW).unwrap();
         assert_same_graph(&rg, &narrow);
         let mut got: Vec<Vec<u32>> = (0..rg.len()).map(|i| rg.store.get(i)).collect();
         got.sort();
@@ -1661,7 +1746,7 @@ mod tests {
         for n in 1..=2 {
             let net = crate::models::kanban(n).unwrap();
             let sized = explore(&net, ExploreOptions::default()).unwrap();
-            let narrow = explore_sized(&net, ExploreOptions::default(), 0).unwrap();
+            let narrow = explore_sized(&net, ExploreOptions::default(), NARROW).unwrap();
             assert_same_graph(&sized, &narrow);
         }
     }

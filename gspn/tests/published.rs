@@ -192,3 +192,36 @@ fn kanban_4_long_simulation_sides_with_the_computed_throughput() {
         "{x:?} vs README {readme}"
     );
 }
+
+#[test]
+fn semiflow_bounds_hold_in_every_reachable_marking_of_the_benchmarks() {
+    let nets = [
+        bench_net("flexible-manufacturing.PNPRO", &[("N", 3.0)]),
+        bench_net("readers-writers.pnpro", &[("K", 5.0)]),
+        bench_net("philosophers.12.PNPRO", &[]),
+        gspn::models::kanban(3).unwrap(),
+    ];
+    for net in &nets {
+        let bounds = gspn::invariants::place_bounds(net, 10_000);
+        assert!(
+            bounds.iter().all(Option::is_some),
+            "{} is conservative",
+            net.name
+        );
+        let rg = gspn::reach::explore(net, Default::default()).unwrap();
+        let mut most = vec![0u64; net.places.len()];
+        for i in 0..rg.len() {
+            for (m, v) in most.iter_mut().zip(rg.store.get(i)) {
+                *m = (*m).max(u64::from(v));
+            }
+        }
+        for (p, (b, m)) in bounds.iter().zip(&most).enumerate() {
+            assert!(
+                b.unwrap() >= *m,
+                "{}: place {} holds {m}, above its bound {b:?}",
+                net.name,
+                net.places[p].name
+            );
+        }
+    }
+}
