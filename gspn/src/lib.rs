@@ -11,7 +11,7 @@
 //! 1. [`format`] reads a net (native TOML, GreatSPN PNPRO, PIPE PNML) into a
 //!    [`model::Net`] and validates it.
 //! 2. [`reach`] explores the reachability graph breadth first, with packed
-//!    markings.
+//!    markings whose bit fields [`invariants`] sizes from the P-semiflows.
 //! 3. [`ctmc`] eliminates the vanishing markings, leaving the CTMC over the
 //!    tangible ones.
 //! 4. [`solve`] finds the long-run distribution three ways (the paper's

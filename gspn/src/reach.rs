@@ -1,17 +1,23 @@
 //! Reachability graph: breadth-first exploration with packed markings.
 //!
-//! A marking is stored as a few `u64` words. Each place gets a bit field just
-//! wide enough for the tokens seen so far, starting from what a short
-//! seeded walk of the token game met; when a successor would overflow a
-//! field, that field is widened and the whole store re-encoded, with room
-//! to grow unless the room would cost a word. Kanban N=5 (16 places, at
-//! most 5 tokens each) fits one word per marking.
+//! A marking is stored as a few `u64` words. Each place gets a bit field:
+//!
+//! - exactly as wide as its bound, when a P-semiflow bounds it
+//!   ([`crate::invariants`]); on a conservative net such as Kanban or FMS
+//!   every place is bounded and no field ever changes width;
+//! - otherwise as wide as the tokens seen so far, starting from what a
+//!   short seeded walk of the token game met. When a successor would
+//!   overflow such a field, the field is widened and the whole store
+//!   re-encoded, with room to grow unless the room would cost a word.
+//!
+//! Kanban N=5 (16 places, at most 5 tokens each) fits one word per marking.
 //!
 //! Successors are computed on the packed form: firing a transition adds and
 //! subtracts a precomputed per-word delta, so the hot loop never re-encodes a
 //! marking. States are numbered in discovery order, which is the BFS queue
 //! itself; the hash table holds only state numbers and compares keys in the
-//! store.
+//! store. Edges are kept as two parallel arrays, targets and transition
+//! indices (two bytes each for nets of up to 65 536 transitions).
 
 use thiserror::Error;
 
