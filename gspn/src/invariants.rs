@@ -19,72 +19,121 @@
 
 use crate::model::Net;
 
+/// Word operations the Farkas algorithm may spend before giving up: about
+/// a tenth of a second. Nets with hundreds of places and transitions can
+/// need far more, and exploration then sizes fields without the bounds.
+const WORK_BUDGET: usize = 1 << 27;
+
 /// The minimal-support P-semiflows of `net`, or `None` when the Farkas
-/// algorithm would need more than `max_rows` rows at some step (or its
-/// integers would overflow).
+/// algorithm would need more than `max_rows` rows at some step, more work
+/// than a fraction of a second or more than 16 MB of rows (nets of well
+/// over a thousand places and transitions), or integers that overflow.
 pub fn p_semiflows(net: &Net, max_rows: usize) -> Option<Vec<Vec<u64>>> {
     let places = net.places.len();
     let transitions = net.transitions.len();
+    // The rows are dense: past about 16 MB for the first ones, give up.
+    if places.saturating_mul(places + transitions) > 1 << 21 {
+        return None;
+    }
+    let words = places.div_ceil(64);
+    let mut work = 0usize;
     // Row p starts as (C[p, ·] | e_p): the incidence row of p and its weight.
-    let mut rows: Vec<(Vec<i64>, Vec<i64>)> = (0..places)
+    let mut rows: Vec<Row> = (0..places)
         .map(|p| {
-            let mut e = vec![0i64; places];
-            e[p] = 1;
-            (vec![0i64; transitions], e)
+            let mut y = vec![0i64; places];
+            y[p] = 1;
+            Row::new(vec![0i64; transitions], y)
         })
         .collect();
     for (t, tr) in net.transitions.iter().enumerate() {
         for a in &tr.inputs {
-            rows[a.place].0[t] -= i64::from(a.multiplicity);
+            rows[a.place].c[t] -= i64::from(a.multiplicity);
         }
         for a in &tr.outputs {
-            rows[a.place].0[t] += i64::from(a.multiplicity);
+            rows[a.place].c[t] += i64::from(a.multiplicity);
         }
     }
     for t in 0..transitions {
-        let (zero, rest): (Vec<_>, Vec<_>) = rows.into_iter().partition(|r| r.0[t] == 0);
-        let (pos, neg): (Vec<_>, Vec<_>) = rest.into_iter().partition(|r| r.0[t] > 0);
-        let mut next = zero;
+        let (zero, rest): (Vec<_>, Vec<_>) = rows.into_iter().partition(|r| r.c[t] == 0);
+        let (pos, neg): (Vec<_>, Vec<_>) = rest.into_iter().partition(|r| r.c[t] > 0);
+        work += zero.len() + pos.len() + neg.len();
+        if pos.is_empty() || neg.is_empty() {
+            // Nothing to combine: the rows with a zero in column t were
+            // minimal before and stay so.
+            rows = zero;
+            continue;
+        }
+        let mut new = Vec::new();
         for a in &pos {
             for b in &neg {
                 // |b_t|·a + a_t·b cancels column t.
-                let (ka, kb) = (-b.0[t], a.0[t]);
+                let (ka, kb) = (-b.c[t], a.c[t]);
                 let combine = |x: &[i64], y: &[i64]| -> Option<Vec<i64>> {
                     x.iter()
                         .zip(y)
                         .map(|(&u, &v)| u.checked_mul(ka)?.checked_add(v.checked_mul(kb)?))
                         .collect()
                 };
-                let row = (combine(&a.0, &b.0)?, combine(&a.1, &b.1)?);
-                next.push(normalized(row));
-                if next.len() > max_rows {
+                new.push(Row::new(combine(&a.c, &b.c)?, combine(&a.y, &b.y)?));
+                work += places + transitions;
+                if zero.len() + new.len() > max_rows || work > WORK_BUDGET {
                     return None;
                 }
             }
         }
-        rows = minimal_supports(next);
+        work += new.len() * (zero.len() + new.len()) * words;
+        if work > WORK_BUDGET {
+            return None;
+        }
+        rows = zero;
+        keep_minimal(&mut rows, new);
     }
     Some(
         rows.into_iter()
-            .map(|(_, y)| y.into_iter().map(|v| v as u64).collect())
+            .map(|r| r.y.into_iter().map(|v| v as u64).collect())
             .collect(),
     )
 }
 
-/// Divides a row by the gcd of its entries.
-fn normalized((c, y): (Vec<i64>, Vec<i64>)) -> (Vec<i64>, Vec<i64>) {
-    let g = c
-        .iter()
-        .chain(&y)
-        .fold(0u64, |g, &v| gcd(g, v.unsigned_abs()));
-    if g <= 1 {
-        return (c, y);
+/// A row of the Farkas algorithm: what the weighting `y` does to each
+/// transition (`c = y · C`), and the support of `y` as a bit set, so that
+/// a containment test is a few word operations however many places there
+/// are.
+struct Row {
+    c: Vec<i64>,
+    y: Vec<i64>,
+    support: Vec<u64>,
+}
+
+impl Row {
+    /// The row, divided by the gcd of its entries.
+    fn new(c: Vec<i64>, y: Vec<i64>) -> Self {
+        let g = c
+            .iter()
+            .chain(&y)
+            .fold(0u64, |g, &v| gcd(g, v.unsigned_abs()));
+        let (c, y) = if g > 1 {
+            let g = g as i64;
+            (
+                c.into_iter().map(|v| v / g).collect(),
+                y.into_iter().map(|v| v / g).collect::<Vec<_>>(),
+            )
+        } else {
+            (c, y)
+        };
+        let mut support = vec![0u64; y.len().div_ceil(64)];
+        for (p, _) in y.iter().enumerate().filter(|(_, &v)| v != 0) {
+            support[p / 64] |= 1 << (p % 64);
+        }
+        Self { c, y, support }
     }
-    let g = g as i64;
-    (
-        c.into_iter().map(|v| v / g).collect(),
-        y.into_iter().map(|v| v / g).collect(),
-    )
+
+    fn support_within(&self, other: &Row) -> bool {
+        self.support
+            .iter()
+            .zip(&other.support)
+            .all(|(s, o)| s & !o == 0)
+    }
 }
 
 fn gcd(mut a: u64, mut b: u64) -> u64 {
@@ -94,35 +143,32 @@ fn gcd(mut a: u64, mut b: u64) -> u64 {
     a
 }
 
-/// Keeps the rows whose weight support contains no other row's support,
-/// and one row of each support: a row with a larger support is a
-/// combination of smaller ones and proves nothing they do not.
-fn minimal_supports(rows: Vec<(Vec<i64>, Vec<i64>)>) -> Vec<(Vec<i64>, Vec<i64>)> {
-    // Supports as bit sets, so that a containment test is a few word
-    // operations however many places there are.
-    let supports: Vec<Vec<u64>> = rows
+/// Adds to `rows` the `new` rows whose support contains no other row's,
+/// one row per support: a row with a larger support is a combination of
+/// smaller ones and proves nothing they do not.
+///
+/// `rows` are minimal among themselves already, and no new row can
+/// dominate one of them: a new row's support is the union of the supports
+/// of two rows that were minimal beside them. So only the new rows are
+/// tested.
+fn keep_minimal(rows: &mut Vec<Row>, new: Vec<Row>) {
+    let old = rows.len();
+    let dominated: Vec<bool> = new
         .iter()
-        .map(|(_, y)| {
-            let mut bits = vec![0u64; y.len().div_ceil(64)];
-            for (p, _) in y.iter().enumerate().filter(|(_, &v)| v != 0) {
-                bits[p / 64] |= 1 << (p % 64);
-            }
-            bits
+        .enumerate()
+        .map(|(i, r)| {
+            rows[..old].iter().any(|o| o.support_within(r))
+                || new.iter().enumerate().any(|(j, o)| {
+                    j != i && o.support_within(r) && (o.support != r.support || j < i)
+                })
         })
         .collect();
-    let within = |small: &[u64], big: &[u64]| small.iter().zip(big).all(|(s, b)| s & !b == 0);
-    let mut keep = Vec::new();
-    for (i, row) in rows.into_iter().enumerate() {
-        let mine = &supports[i];
-        let dominated = supports
-            .iter()
-            .enumerate()
-            .any(|(j, s)| j != i && within(s, mine) && (s != mine || j < i));
-        if !dominated {
-            keep.push(row);
-        }
-    }
-    keep
+    rows.extend(
+        new.into_iter()
+            .zip(dominated)
+            .filter(|(_, d)| !d)
+            .map(|(r, _)| r),
+    );
 }
 
 /// The most tokens each place can hold by the semiflows: `Some(bound)` for
@@ -195,6 +241,34 @@ mod tests {
         b.input(t, q, 1).output(t, q, 1).output(t, p, 1);
         let net = b.build().unwrap();
         assert_eq!(place_bounds(&net, 100), vec![None, Some(2)]);
+    }
+
+    #[test]
+    fn a_ring_of_a_thousand_places_is_one_semiflow() {
+        // t_i moves the tokens of p_i to p_{i+1}: the sum of all places is
+        // the only semiflow, found in a thousand cheap steps.
+        let n = 1000;
+        let mut b = NetBuilder::new("ring");
+        let places: Vec<usize> = (0..n)
+            .map(|i| b.place(format!("p{i}"), u32::from(i < 3)))
+            .collect();
+        for i in 0..n {
+            let t = b.timed(format!("t{i}"), 1.0);
+            b.input(t, places[i], 1).output(t, places[(i + 1) % n], 1);
+        }
+        let net = b.build().unwrap();
+        let flows = p_semiflows(&net, 1024).unwrap();
+        assert_eq!(flows, vec![vec![1; n]]);
+        assert!(place_bounds(&net, 1024).iter().all(|b| *b == Some(3)));
+        // Three times bigger, the dense rows alone would take 144 MB.
+        let mut b = NetBuilder::new("big ring");
+        let places: Vec<usize> = (0..3 * n).map(|i| b.place(format!("p{i}"), 1)).collect();
+        for i in 0..3 * n {
+            let t = b.timed(format!("t{i}"), 1.0);
+            b.input(t, places[i], 1)
+                .output(t, places[(i + 1) % (3 * n)], 1);
+        }
+        assert!(p_semiflows(&b.build().unwrap(), 1024).is_none());
     }
 
     #[test]
