@@ -12,10 +12,10 @@
 //! Kanban or the flexible manufacturing system exploration then never has
 //! to widen a field and re-encode the markings it stored.
 //!
-//! The semiflows are found by the Farkas algorithm (as in GreatSPN and
-//! Colom & Silva), keeping only minimal supports. It can need exponentially
-//! many intermediate rows, so it gives up past a row limit; callers then
-//! fall back to bounds found another way.
+//! The semiflows are found by the Farkas algorithm (Martínez and Silva,
+//! 1982), keeping only minimal supports. It can need exponentially many
+//! intermediate rows, so it gives up past a row limit, a memory limit or a
+//! work budget; callers then fall back to bounds found another way.
 
 use crate::model::Net;
 
