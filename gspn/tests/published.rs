@@ -194,7 +194,7 @@ fn kanban_4_long_simulation_sides_with_the_computed_throughput() {
 }
 
 #[test]
-fn semiflow_bounds_hold_in_every_reachable_marking_of_the_benchmarks() {
+fn semiflow_bounds_hold_in_every_reachable_marking_and_no_field_widens() {
     let nets = [
         bench_net("flexible-manufacturing.PNPRO", &[("N", 3.0)]),
         bench_net("readers-writers.pnpro", &[("K", 5.0)]),
@@ -209,6 +209,9 @@ fn semiflow_bounds_hold_in_every_reachable_marking_of_the_benchmarks() {
             net.name
         );
         let rg = gspn::reach::explore(net, Default::default()).unwrap();
+        assert_eq!(rg.widenings, 0, "{}: fields sized by the bounds", net.name);
+        // Exploration widens a field a marking outgrows, so a bound that
+        // were too small would still show here as a larger count.
         let mut most = vec![0u64; net.places.len()];
         for i in 0..rg.len() {
             for (m, v) in most.iter_mut().zip(rg.store.get(i)) {
