@@ -243,32 +243,29 @@ mod tests {
         assert_eq!(place_bounds(&net, 100), vec![None, Some(2)]);
     }
 
-    #[test]
-    fn a_ring_of_a_thousand_places_is_one_semiflow() {
-        // t_i moves the tokens of p_i to p_{i+1}: the sum of all places is
-        // the only semiflow, found in a thousand cheap steps.
-        let n = 1000;
+    /// A ring of `n` places where t_i moves the tokens of p_i to p_{i+1},
+    /// with one token in each of the first `tokens` places.
+    fn ring(n: usize, tokens: usize) -> crate::model::Net {
         let mut b = NetBuilder::new("ring");
         let places: Vec<usize> = (0..n)
-            .map(|i| b.place(format!("p{i}"), u32::from(i < 3)))
+            .map(|i| b.place(format!("p{i}"), u32::from(i < tokens)))
             .collect();
         for i in 0..n {
             let t = b.timed(format!("t{i}"), 1.0);
             b.input(t, places[i], 1).output(t, places[(i + 1) % n], 1);
         }
-        let net = b.build().unwrap();
-        let flows = p_semiflows(&net, 1024).unwrap();
-        assert_eq!(flows, vec![vec![1; n]]);
+        b.build().unwrap()
+    }
+
+    #[test]
+    fn a_ring_of_a_thousand_places_is_one_semiflow() {
+        // The sum of all places is the only semiflow, found in a thousand
+        // cheap steps.
+        let net = ring(1000, 3);
+        assert_eq!(p_semiflows(&net, 1024).unwrap(), vec![vec![1; 1000]]);
         assert!(place_bounds(&net, 1024).iter().all(|b| *b == Some(3)));
         // Three times bigger, the dense rows alone would take 144 MB.
-        let mut b = NetBuilder::new("big ring");
-        let places: Vec<usize> = (0..3 * n).map(|i| b.place(format!("p{i}"), 1)).collect();
-        for i in 0..3 * n {
-            let t = b.timed(format!("t{i}"), 1.0);
-            b.input(t, places[i], 1)
-                .output(t, places[(i + 1) % (3 * n)], 1);
-        }
-        assert!(p_semiflows(&b.build().unwrap(), 1024).is_none());
+        assert!(p_semiflows(&ring(3000, 3), 1024).is_none());
     }
 
     #[test]
