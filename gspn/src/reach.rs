@@ -457,15 +457,17 @@ pub struct Edge {
     pub transition: u32,
 }
 
-/// The transition each edge fires, in edge order: two bytes an edge when
-/// the net has at most 65 536 transitions, as nearly every net does, and
-/// four otherwise.
+/// The transition each edge fires, in edge order: one byte an edge when
+/// the net has at most 256 transitions, as most nets do, two bytes up to
+/// 65 536 transitions, and four beyond.
 ///
 /// Edges are most of exploration's memory (Kanban has ten per marking), so
 /// they are kept as two parallel arrays, targets and transitions, rather
-/// than as eight-byte pairs: six bytes an edge instead of eight.
+/// than as eight-byte pairs: five bytes an edge instead of eight.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum EdgeLabels {
+    /// Transition indices of a net with at most 256 transitions.
+    Byte(Vec<u8>),
     /// Transition indices of a net with at most 65 536 transitions.
     Narrow(Vec<u16>),
     /// Transition indices of a bigger net.
@@ -477,6 +479,7 @@ impl EdgeLabels {
     #[inline]
     pub fn get(&self, k: usize) -> u32 {
         match self {
+            Self::Byte(v) => u32::from(v[k]),
             Self::Narrow(v) => u32::from(v[k]),
             Self::Wide(v) => v[k],
         }
@@ -485,6 +488,7 @@ impl EdgeLabels {
     /// Number of edges.
     pub fn len(&self) -> usize {
         match self {
+            Self::Byte(v) => v.len(),
             Self::Narrow(v) => v.len(),
             Self::Wide(v) => v.len(),
         }
@@ -496,10 +500,96 @@ impl EdgeLabels {
     }
 }
 
-/// How exploration writes a transition index: `u16` or `u32`.
+/// Where each state's edges begin, as indices into the edge arrays, with
+/// one more entry at the end: four bytes a state while the edges number
+/// fewer than 2³², as in any graph that fits a workstation's memory, and
+/// eight beyond, switched to when the count first passes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum EdgeOffsets {
+    /// Offsets that fit in 32 bits.
+    Narrow(Vec<u32>),
+    /// Offsets of a graph with 2³² edges or more.
+    Wide(Vec<u64>),
+}
+
+impl EdgeOffsets {
+    /// The offsets `[0]`: no states yet.
+    fn new() -> Self {
+        Self::Narrow(vec![0])
+    }
+
+    /// Offset `i`: where state `i`'s edges begin, or for `i` = the number
+    /// of states, how many edges there are.
+    #[inline]
+    pub fn get(&self, i: usize) -> usize {
+        match self {
+            Self::Narrow(v) => v[i] as usize,
+            Self::Wide(v) => v[i] as usize,
+        }
+    }
+
+    /// Number of offsets: one more than the states.
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Narrow(v) => v.len(),
+            Self::Wide(v) => v.len(),
+        }
+    }
+
+    /// Never true: there is always the final offset.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Appends the offset where the next state's edges begin.
+    #[inline(always)]
+    fn push(&mut self, offset: usize) {
+        match self {
+            Self::Narrow(v) => match u32::try_from(offset) {
+                Ok(o) => v.push(o),
+                Err(_) => {
+                    let mut wide: Vec<u64> = v.iter().map(|&o| u64::from(o)).collect();
+                    wide.push(offset as u64);
+                    *self = Self::Wide(wide);
+                }
+            },
+            Self::Wide(v) => v.push(offset as u64),
+        }
+    }
+
+    /// The state whose edges include edge `edge`.
+    fn state_of_edge(&self, edge: usize) -> usize {
+        match self {
+            Self::Narrow(v) => v.partition_point(|&e| e as usize <= edge) - 1,
+            Self::Wide(v) => v.partition_point(|&e| e as usize <= edge) - 1,
+        }
+    }
+
+    /// Bytes held.
+    fn bytes(&self) -> usize {
+        match self {
+            Self::Narrow(v) => v.len() * 4,
+            Self::Wide(v) => v.len() * 8,
+        }
+    }
+}
+
+/// How exploration writes a transition index: `u8`, `u16` or `u32`.
 trait Label: Copy {
     fn of(t: u32) -> Self;
     fn into_labels(v: Vec<Self>) -> EdgeLabels;
+}
+
+impl Label for u8 {
+    #[inline(always)]
+    fn of(t: u32) -> Self {
+        // Chosen only for nets whose transition indices fit.
+        t as u8
+    }
+
+    fn into_labels(v: Vec<Self>) -> EdgeLabels {
+        EdgeLabels::Byte(v)
+    }
 }
 
 impl Label for u16 {
@@ -532,9 +622,9 @@ pub struct ReachabilityGraph {
     pub store: MarkingStore,
     /// `vanishing[i]` is true when an immediate transition is enabled in state `i`.
     pub vanishing: Vec<bool>,
-    /// Edges of state `i` are `edge_start[i]..edge_start[i + 1]`, indices
+    /// Edges of state `i` are `edge_start.get(i)..edge_start.get(i + 1)`, indices
     /// into `targets` and `labels`.
-    pub edge_start: Vec<usize>,
+    pub edge_start: EdgeOffsets,
     /// The target state of every edge.
     pub targets: Vec<u32>,
     /// The transition of every edge.
@@ -560,7 +650,7 @@ impl ReachabilityGraph {
 
     /// Edges leaving state `i`, in firing order.
     pub fn out(&self, i: usize) -> impl ExactSizeIterator<Item = Edge> + Clone + '_ {
-        (self.edge_start[i]..self.edge_start[i + 1]).map(|k| Edge {
+        (self.edge_start.get(i)..self.edge_start.get(i + 1)).map(|k| Edge {
             target: self.targets[k],
             transition: self.labels.get(k),
         })
@@ -574,7 +664,7 @@ impl ReachabilityGraph {
     /// States with no enabled transition.
     pub fn dead(&self) -> Vec<u32> {
         (0..self.len())
-            .filter(|&i| self.edge_start[i] == self.edge_start[i + 1])
+            .filter(|&i| self.edge_start.get(i) == self.edge_start.get(i + 1))
             .map(|i| i as u32)
             .collect()
     }
@@ -1079,7 +1169,7 @@ fn expand_one_word<L: Label>(
             Err(_) if store.words.len() >= max_states => {
                 // The state whose edge this is.
                 let edge = first_edge + head;
-                return Err(edge_start.partition_point(|&e| e <= edge) - 1);
+                return Err(edge_start.state_of_edge(edge));
             }
             Err(slot) => {
                 let id = store.words.len() as u32;
@@ -1097,7 +1187,7 @@ fn expand_one_word<L: Label>(
 /// Where exploration writes the graph.
 struct GraphOut<'a, L> {
     vanishing: &'a mut Vec<bool>,
-    edge_start: &'a mut Vec<usize>,
+    edge_start: &'a mut EdgeOffsets,
     targets: &'a mut Vec<u32>,
     labels: &'a mut Vec<L>,
 }
@@ -1188,7 +1278,9 @@ fn explore_sized(
     opts: ExploreOptions,
     sizing: Sizing,
 ) -> Result<ReachabilityGraph, ReachError> {
-    if net.transitions.len() <= 1 << 16 {
+    if net.transitions.len() <= 1 << 8 {
+        explore_labelled::<u8>(net, opts, sizing)
+    } else if net.transitions.len() <= 1 << 16 {
         explore_labelled::<u16>(net, opts, sizing)
     } else {
         explore_labelled::<u32>(net, opts, sizing)
@@ -1268,7 +1360,7 @@ fn explore_labelled<L: Label>(
     drop(key);
 
     let mut vanishing = Vec::new();
-    let mut edge_start = vec![0usize];
+    let mut edge_start = EdgeOffsets::new();
     let mut widenings = 0;
     let mut targets: Vec<u32> = Vec::new();
     let mut labels: Vec<L> = Vec::new();
@@ -1470,7 +1562,7 @@ fn explore_labelled<L: Label>(
         + store.bytes()
         + targets.len() * std::mem::size_of::<u32>()
         + labels.len() * std::mem::size_of::<L>()
-        + edge_start.len() * std::mem::size_of::<usize>()
+        + edge_start.bytes()
         + vanishing.len();
     Ok(ReachabilityGraph {
         store,
@@ -1507,37 +1599,56 @@ mod tests {
         assert_eq!(back, m);
     }
 
-    #[test]
-    fn edges_of_a_net_past_65536_transitions_keep_their_transitions() {
-        // One token that any of 70 000 transitions moves to `done`: two
-        // markings, and 70 000 edges whose transition indices need four
-        // bytes.
-        let mut b = NetBuilder::new("wide");
+    /// One token that any of `n` transitions moves to `done`: two
+    /// markings, and `n` edges out of the first, in transition order.
+    fn fan(n: usize) -> ReachabilityGraph {
+        let mut b = NetBuilder::new("fan");
         let start = b.place("start", 1);
         let done = b.place("done", 0);
-        for i in 0..70_000 {
+        for i in 0..n {
             let t = b.timed(format!("t{i}"), 1.0);
             b.input(t, start, 1).output(t, done, 1);
         }
-        let net = b.build().unwrap();
-        let rg = explore(&net, ExploreOptions::default()).unwrap();
+        let rg = explore(&b.build().unwrap(), ExploreOptions::default()).unwrap();
         assert_eq!(rg.len(), 2);
-        assert!(matches!(rg.labels, EdgeLabels::Wide(_)));
         let out: Vec<Edge> = rg.out(0).collect();
-        assert_eq!(out.len(), 70_000);
+        assert_eq!(out.len(), n);
         assert!(out
             .iter()
             .enumerate()
             .all(|(i, e)| e.transition == i as u32 && e.target == 1));
-        assert!(matches!(
-            explore(
-                &crate::models::kanban(1).unwrap(),
-                ExploreOptions::default()
-            )
-            .unwrap()
-            .labels,
-            EdgeLabels::Narrow(_)
-        ));
+        rg
+    }
+
+    #[test]
+    fn edge_offsets_past_32_bits_switch_to_64_keeping_the_earlier_ones() {
+        let mut o = EdgeOffsets::new();
+        o.push(7);
+        o.push(u32::MAX as usize);
+        assert!(matches!(o, EdgeOffsets::Narrow(_)));
+        let big = u32::MAX as usize + 3;
+        o.push(big);
+        o.push(big + 10);
+        assert!(matches!(o, EdgeOffsets::Wide(_)));
+        let all: Vec<usize> = (0..o.len()).map(|i| o.get(i)).collect();
+        assert_eq!(all, [0, 7, u32::MAX as usize, big, big + 10]);
+        assert_eq!(o.state_of_edge(big + 1), 3);
+        assert_eq!(o.state_of_edge(6), 0);
+        assert_eq!(o.bytes(), 5 * 8);
+    }
+
+    #[test]
+    fn edges_keep_their_transitions_at_every_label_width() {
+        // 256 and 65 536 transitions are the most each narrower width holds.
+        for (n, width) in [(256, 1), (257, 2), (65_536, 2), (70_000, 4)] {
+            let labels = fan(n).labels;
+            let got = match labels {
+                EdgeLabels::Byte(_) => 1,
+                EdgeLabels::Narrow(_) => 2,
+                EdgeLabels::Wide(_) => 4,
+            };
+            assert_eq!(got, width, "{n} transitions");
+        }
     }
 
     #[test]
