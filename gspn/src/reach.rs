@@ -15,13 +15,22 @@
 //! Successors are computed on the packed form: firing a transition adds and
 //! subtracts a precomputed per-word delta, so the hot loop never re-encodes a
 //! marking. States are numbered in discovery order, which is the BFS queue
-//! itself; the hash table holds only state numbers and compares keys in the
-//! store. Edges are kept as two parallel arrays, targets and transition
-//! indices (two bytes each for nets of up to 65 536 transitions).
+//! itself. The set of markings seen is an open-addressing table: when a
+//! marking fits one word with a few bits to spare, as on every benchmark
+//! here, a slot is eight bytes holding the state number and the part of
+//! the marking its position does not already tell (see `compact`);
+//! otherwise a slot is sixteen bytes, a tag and the state number. Edges
+//! are kept as two parallel arrays, targets and transition indices (one
+//! byte each for nets of up to 256 transitions, two up to 65 536), and each
+//! state's first edge as a 32-bit offset.
 
 use thiserror::Error;
 
 use crate::model::{Net, Servers, Timing};
+
+mod compact;
+
+use compact::{CompactTable, Probe};
 
 /// Why exploration stopped.
 #[derive(Debug, Error, PartialEq)]
@@ -241,13 +250,14 @@ fn fmix64(mut h: u64) -> u64 {
     h ^ (h >> 33)
 }
 
-/// Open-addressing set of state numbers, keyed by the packed marking.
+/// Open-addressing set of state numbers, keyed by the packed marking, for
+/// markings [`CompactTable`] cannot hold.
 ///
 /// A slot holds the state number and a 64-bit tag. When a marking fits one
-/// word (every benchmark here) the tag is the marking itself, so a probe is
-/// decided by the slot alone: one cache miss per successor, never a second
-/// one into the marking store. Wider markings keep the full hash as the tag
-/// and compare with the store only when the tags agree.
+/// word the tag is the marking itself, so a probe is decided by the slot
+/// alone: one cache miss per successor, never a second one into the
+/// marking store. Wider markings keep the full hash as the tag and compare
+/// with the store only when the tags agree.
 struct StateTable {
     slots: Vec<Slot>,
     mask: usize,
@@ -271,7 +281,7 @@ impl StateTable {
     fn with_capacity(n: usize, words: usize) -> Self {
         let cap = (n * 2).next_power_of_two().max(1024);
         Self {
-            slots: empty_slots(cap),
+            slots: empty_slots(cap, EMPTY),
             mask: cap - 1,
             exact: words == 1,
         }
@@ -283,22 +293,6 @@ impl StateTable {
             key[0]
         } else {
             hash
-        }
-    }
-
-    /// [`Self::find`] for one-word markings, whose tags are the markings.
-    #[inline(always)]
-    fn find_exact(&self, key: u64, hash: u64) -> Result<u32, usize> {
-        let mut i = hash as usize & self.mask;
-        loop {
-            let s = self.slots[i];
-            if s.id == u32::MAX {
-                return Err(i);
-            }
-            if s.tag == key {
-                return Ok(s.id);
-            }
-            i = (i + 1) & self.mask;
         }
     }
 
@@ -323,16 +317,6 @@ impl StateTable {
         }
     }
 
-    /// Finds `key` or inserts it as a new state. Returns `(id, inserted)`.
-    fn find_or_insert(&mut self, store: &mut MarkingStore, key: &[u64]) -> (u32, bool) {
-        let hash = hash_key(key);
-        self.reserve(store, 1);
-        match self.find(store, key, hash) {
-            Ok(id) => (id, false),
-            Err(i) => (self.insert_at(store, key, hash, i), true),
-        }
-    }
-
     /// Stores `key` as a new state in the empty slot `i` that [`Self::find`] returned.
     #[inline]
     fn insert_at(&mut self, store: &mut MarkingStore, key: &[u64], hash: u64, i: usize) -> u32 {
@@ -343,12 +327,6 @@ impl StateTable {
         };
         store.words.extend_from_slice(key);
         id
-    }
-
-    /// True when `states` states would push the load over one half.
-    #[inline(always)]
-    fn needs_room(&self, states: usize) -> bool {
-        states * 2 > self.slots.len()
     }
 
     /// Grows the table so that `extra` more states keep the load under one half.
@@ -372,7 +350,7 @@ impl StateTable {
     /// says the layout widened, so the old tags are stale and whether tags
     /// are exact may have changed.
     fn rebuild(&mut self, store: &MarkingStore, cap: usize, re_encoded: bool) {
-        let old = std::mem::replace(&mut self.slots, empty_slots(cap));
+        let old = std::mem::replace(&mut self.slots, empty_slots(cap, EMPTY));
         self.mask = cap - 1;
         self.exact = store.layout.words == 1;
         if self.exact && !re_encoded {
@@ -404,13 +382,128 @@ impl StateTable {
     }
 }
 
+/// The set of markings seen: eight-byte slots when markings fit one word
+/// with room to spare ([`compact`]), sixteen-byte tagged slots otherwise.
+enum Table {
+    Tagged(StateTable),
+    Compact(CompactTable),
+}
+
+impl Table {
+    /// A table of `cap` slots (a power of two) holding every marking in
+    /// `store`, of the kind its layout allows.
+    fn for_store(store: &MarkingStore, mut cap: usize) -> Self {
+        let layout = &store.layout;
+        while store.len() * 2 > cap {
+            cap *= 2;
+        }
+        if let Some(coding) = compact::Coding::new(layout) {
+            'size: while let Some(mut t) = CompactTable::new(coding.clone(), cap) {
+                for id in 0..store.len() {
+                    match t.probe(coding.hash(coding.code(store.key(id)[0]))) {
+                        Probe::Vacant(at) => t.insert(at, id as u32),
+                        Probe::Full => {
+                            cap *= 2;
+                            continue 'size;
+                        }
+                        Probe::Found(_) => unreachable!("stored markings are distinct"),
+                    }
+                }
+                return Self::Compact(t);
+            }
+        }
+        let mut t = StateTable::with_capacity(cap / 2, layout.words);
+        t.rebuild(store, t.slots.len(), true);
+        Self::Tagged(t)
+    }
+
+    /// The hash a probe for `key` starts from.
+    #[inline]
+    fn hash(&self, key: &[u64]) -> u64 {
+        match self {
+            Self::Tagged(_) => hash_key(key),
+            Self::Compact(t) => t.coding().hash(t.coding().code(key[0])),
+        }
+    }
+
+    #[inline]
+    fn prefetch(&self, hash: u64) {
+        match self {
+            Self::Tagged(t) => t.prefetch(hash),
+            Self::Compact(t) => t.prefetch(hash),
+        }
+    }
+
+    /// Grows the table so that `extra` more states keep the load under one half.
+    fn reserve(&mut self, store: &MarkingStore, extra: usize) {
+        match self {
+            Self::Tagged(t) => t.reserve(store, extra),
+            Self::Compact(t) => {
+                let mut cap = t.capacity();
+                while (store.len() + extra) * 2 > cap {
+                    cap *= 2;
+                }
+                if cap != t.capacity() {
+                    *t = t.grown(cap);
+                }
+            }
+        }
+    }
+
+    /// The state of `key`, whose hash is `hash`: an old one, or a new one
+    /// stored now unless the store already holds `limit` states, when
+    /// there is no room (`None`).
+    fn get_or_insert(
+        &mut self,
+        store: &mut MarkingStore,
+        key: &[u64],
+        hash: u64,
+        limit: usize,
+    ) -> Option<u32> {
+        match self {
+            Self::Tagged(t) => match t.find(store, key, hash) {
+                Ok(id) => Some(id),
+                Err(_) if store.len() >= limit => None,
+                Err(slot) => Some(t.insert_at(store, key, hash, slot)),
+            },
+            Self::Compact(t) => loop {
+                match t.probe(hash) {
+                    Probe::Found(id) => return Some(id),
+                    Probe::Vacant(_) if store.len() >= limit => return None,
+                    Probe::Vacant(at) => {
+                        let id = store.len() as u32;
+                        t.insert(at, id);
+                        store.words.extend_from_slice(key);
+                        return Some(id);
+                    }
+                    Probe::Full => *t = t.grown(t.capacity() * 2),
+                }
+            },
+        }
+    }
+
+    fn capacity(&self) -> usize {
+        match self {
+            Self::Tagged(t) => t.slots.len(),
+            Self::Compact(t) => t.capacity(),
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        match self {
+            Self::Tagged(t) => t.slots.len() * std::mem::size_of::<Slot>(),
+            Self::Compact(t) => t.bytes(),
+        }
+    }
+}
+
 /// `n` empty slots. A big table is asked to live on huge pages: its probes
 /// land at random, and with 4 KiB pages nearly each one would also miss the
 /// TLB.
-fn empty_slots(n: usize) -> Vec<Slot> {
+fn empty_slots<T: Copy>(n: usize, empty: T) -> Vec<T> {
     let mut v = Vec::with_capacity(n);
-    advise_huge_pages(v.as_mut_ptr(), n * std::mem::size_of::<Slot>());
-    v.resize(n, EMPTY);
+    advise_huge_pages(v.as_mut_ptr(), n * std::mem::size_of::<T>());
+    v.resize(n, empty);
     v
 }
 
@@ -686,15 +779,21 @@ struct Compiled {
 }
 
 /// Everything the one-word fast path needs about a transition, in one
-/// cache line: the whole-word enabling tests and the packed change.
+/// cache line: the whole-word enabling tests, the packed change, and the
+/// change to the compact table's code.
 #[derive(Debug, Clone, Copy, Default)]
 struct OneWord {
     pos: u64,
     pos_guards: u64,
     neg: u64,
     neg_guards: u64,
-    sub: u64,
-    add: u64,
+    /// The packed change, wrapping: adding it subtracts the falls and adds
+    /// the rises, and no field borrows from its neighbour, since an enabled
+    /// transition never takes a field below zero.
+    delta: u64,
+    /// The change to the marking's code in the compact table
+    /// ([`compact::Coding::delta`]); 0 when the layout has no coding.
+    code_delta: u64,
     transition: u32,
 }
 
@@ -915,6 +1014,8 @@ impl FiringRule {
         self.one_word.clear();
         self.one_word_group_ends.clear();
         if w == 1 {
+            let coding = compact::Coding::new(layout);
+            let places = net.places.len();
             let entry = |t: u32| {
                 let (c, test) = (&self.compiled[t as usize], &self.swar[t as usize]);
                 OneWord {
@@ -922,8 +1023,10 @@ impl FiringRule {
                     pos_guards: test[1],
                     neg: test[2],
                     neg_guards: test[3],
-                    sub: c.sub[0],
-                    add: c.add[0],
+                    delta: c.add[0].wrapping_sub(c.sub[0]),
+                    code_delta: coding
+                        .as_ref()
+                        .map_or(0, |k| k.delta(&net_change(net, t as usize, places))),
                     transition: t,
                 }
             };
@@ -1082,7 +1185,7 @@ fn expand_one_word<L: Label>(
     rule: &FiringRule,
     guards: u64,
     store: &mut MarkingStore,
-    table: &mut StateTable,
+    table: &mut CompactTable,
     s: usize,
     graph: GraphOut<'_, L>,
     max_states: usize,
@@ -1094,6 +1197,7 @@ fn expand_one_word<L: Label>(
         labels,
     } = graph;
     let one = &rule.one_word;
+    let coding = table.coding().clone();
     // Room for a full ring plus every successor of one more state.
     let cap = (IN_FLIGHT + one.len()).next_power_of_two();
     let ring_mask = cap - 1;
@@ -1109,17 +1213,18 @@ fn expand_one_word<L: Label>(
         // Fill the ring with the successors of the next states.
         while tail - head < IN_FLIGHT && next < store.words.len() {
             let cur = store.words[next];
+            let code = coding.code(cur);
             let x = cur | guards;
             let mark = tail;
             let mut is_vanishing = false;
             let mut over = false;
             let mut push = |o: &OneWord| -> bool {
-                let key = cur.wrapping_sub(o.sub).wrapping_add(o.add);
+                let key = cur.wrapping_add(o.delta);
                 if key & guards != 0 {
                     over = true;
                     return false;
                 }
-                let hash = hash_key(std::slice::from_ref(&key));
+                let hash = coding.hash(code.wrapping_add(o.code_delta));
                 table.prefetch(hash);
                 ring[tail & ring_mask] = (key, hash, o.transition);
                 tail += 1;
@@ -1161,21 +1266,24 @@ fn expand_one_word<L: Label>(
             // Grow before probing, so that a miss can insert where it
             // ended; growing moves every slot, and the probes in flight
             // only lose their prefetch.
-            table.reserve(store, 1);
+            *table = table.grown(table.capacity() * 2);
         }
-        let id = match table.find_exact(key, hash) {
-            Ok(id) => id,
-            // One word per marking: the store's length needs no division.
-            Err(_) if store.words.len() >= max_states => {
-                // The state whose edge this is.
-                let edge = first_edge + head;
-                return Err(edge_start.state_of_edge(edge));
-            }
-            Err(slot) => {
-                let id = store.words.len() as u32;
-                table.slots[slot] = Slot { tag: key, id };
-                store.words.push(key);
-                id
+        let id = loop {
+            match table.probe(hash) {
+                Probe::Found(id) => break id,
+                // One word per marking: the store's length needs no division.
+                Probe::Vacant(_) if store.words.len() >= max_states => {
+                    // The state whose edge this is.
+                    let edge = first_edge + head;
+                    return Err(edge_start.state_of_edge(edge));
+                }
+                Probe::Vacant(at) => {
+                    let id = store.words.len() as u32;
+                    table.insert(at, id);
+                    store.words.push(key);
+                    break id;
+                }
+                Probe::Full => *table = table.grown(table.capacity() * 2),
             }
         };
         targets.push(id);
@@ -1353,10 +1461,11 @@ fn explore_labelled<L: Label>(
     let mut layout = Layout::new(widths);
     rule.pack_deltas(net, &layout);
     let mut store = MarkingStore::new(layout.clone(), places);
-    let mut table = StateTable::with_capacity(1 << 12, layout.words);
+    let mut table = Table::for_store(&store, 1 << 13);
     let mut key = vec![0u64; layout.words];
     layout.encode(&init, &mut key);
-    table.find_or_insert(&mut store, &key);
+    let hash = table.hash(&key);
+    table.get_or_insert(&mut store, &key, hash, usize::MAX);
     drop(key);
 
     let mut vanishing = Vec::new();
@@ -1380,12 +1489,12 @@ fn explore_labelled<L: Label>(
     'window: while s < store.len() {
         let w = layout.words;
         let end = store.len().min(s + WINDOW);
-        if w == 1 && table.exact {
+        if let Table::Compact(compact) = &mut table {
             let outcome = expand_one_word(
                 &rule,
                 layout.guards[0],
                 &mut store,
-                &mut table,
+                compact,
                 s,
                 GraphOut {
                     vanishing: &mut vanishing,
@@ -1437,7 +1546,7 @@ fn explore_labelled<L: Label>(
                         break;
                     }
                     succs.push(k);
-                    hash_key(std::slice::from_ref(&k))
+                    table.hash(std::slice::from_ref(&k))
                 } else {
                     let at = succs.len();
                     succs.extend(
@@ -1451,7 +1560,7 @@ fn explore_labelled<L: Label>(
                         overflow = Some(t);
                         break;
                     }
-                    hash_key(&succs[at..])
+                    table.hash(&succs[at..])
                 };
                 table.prefetch(h);
                 hashes.push(h);
@@ -1517,7 +1626,7 @@ fn explore_labelled<L: Label>(
                 store = new_store;
                 layout = new_layout;
                 rule.pack_deltas(net, &layout);
-                table.rebuild(&store, table.slots.len(), true);
+                table = Table::for_store(&store, table.capacity());
                 widenings += 1;
                 continue 'window;
             }
@@ -1531,21 +1640,12 @@ fn explore_labelled<L: Label>(
             for j in range {
                 let succ = &succs[j * w..(j + 1) * w];
                 let hash = hashes[j];
-                let found = if table.exact {
-                    table.find_exact(succ[0], hash)
-                } else {
-                    table.find(&store, succ, hash)
-                };
-                let id = match found {
-                    Ok(id) => id,
-                    Err(_) if store.len() >= opts.max_states => {
-                        store.decode_into(s + k, &mut m);
-                        return Err(ReachError::TooManyStates {
-                            limit: opts.max_states,
-                            marking: format_marking(net, &m),
-                        });
-                    }
-                    Err(slot) => table.insert_at(&mut store, succ, hash, slot),
+                let Some(id) = table.get_or_insert(&mut store, succ, hash, opts.max_states) else {
+                    store.decode_into(s + k, &mut m);
+                    return Err(ReachError::TooManyStates {
+                        limit: opts.max_states,
+                        marking: format_marking(net, &m),
+                    });
                 };
                 targets.push(id);
                 labels.push(L::of(win_firable[j]));
@@ -1558,7 +1658,7 @@ fn explore_labelled<L: Label>(
     // What exploration held at its end, when it held the most. Vectors
     // count by length: their spare capacity is address space that was
     // never touched, so never backed by memory.
-    let peak_bytes = table.slots.len() * std::mem::size_of::<Slot>()
+    let peak_bytes = table.bytes()
         + store.bytes()
         + targets.len() * std::mem::size_of::<u32>()
         + labels.len() * std::mem::size_of::<L>()
@@ -1885,6 +1985,47 @@ mod tests {
         let rg = explore(&net, ExploreOptions::default()).unwrap();
         assert_eq!(rg.store.layout.words(), 2);
         assert_eq!(packed_search(&net), plain_search(&net));
+    }
+
+    #[test]
+    fn one_word_markings_too_dense_for_eight_byte_slots_keep_tagged_slots() {
+        // Two places bounded by 2^29 need 30 bits each: 60 bits of counts
+        // leave a compact slot too few bits for its displacement, so these
+        // one-word markings go in sixteen-byte slots.
+        let big = 1 << 28;
+        let mut b = NetBuilder::new("dense");
+        let x = b.place("x", big);
+        let y = b.place("y", big);
+        let t = b.timed("t", 1.0);
+        b.input(t, x, 1).output(t, y, 1).inhibitor(t, y, big + 3);
+        let net = b.build().unwrap();
+        let rg = explore(&net, ExploreOptions::default()).unwrap();
+        assert_eq!(rg.store.layout.words(), 1);
+        assert!(compact::Coding::new(&rg.store.layout).is_none());
+        assert!(matches!(
+            Table::for_store(&rg.store, 1024),
+            Table::Tagged(_)
+        ));
+        assert_eq!(rg.len(), 4);
+        assert_eq!(packed_search(&net), plain_search(&net));
+    }
+
+    #[test]
+    fn compact_slots_keep_kanban_probes_short() {
+        // At load ¼ to ½ linear probing averages well under one slot past
+        // home; a mix that left bits of the code out of the slot index (as
+        // one once did) makes runs of several slots.
+        let rg = explore(
+            &crate::models::kanban(3).unwrap(),
+            ExploreOptions::default(),
+        )
+        .unwrap();
+        let Table::Compact(t) = Table::for_store(&rg.store, 1024) else {
+            panic!("Kanban markings fit compact slots");
+        };
+        assert_eq!(t.capacity(), 1 << 17);
+        let d = t.mean_displacement();
+        assert!(d < 0.5, "mean displacement {d}");
     }
 
     #[test]

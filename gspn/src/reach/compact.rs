@@ -1,0 +1,373 @@
+//! The state table for markings that fit one word: eight bytes a slot.
+//!
+//! A one-word marking holds `K` bits of counts and one guard bit per
+//! field, and stored markings have every guard clear. Squeezing the guards
+//! out gives a `K`-bit code, which goes through a bijection of `K`-bit
+//! words to make its hash. The slot a probe starts at is given by the low
+//! `b` bits of the hash (the table has 2^b slots), so a slot need only keep
+//! the other `K − b` bits, the *remainder*, to tell markings apart: this
+//! is quotienting, as in Cleary's compact hash tables (1984). Beside the
+//! remainder a slot keeps the state number, which needs `b − 1` bits since
+//! the table stays at most half full, and how far the marking sits past
+//! its home slot, which needs the rest: `64 − (K − b) − (b − 1) = 65 − K`.
+//! With `K ≤ 57` that leaves at least eight bits, and a displacement that
+//! would not fit (a run of 255 slots, at load ½) makes the table grow.
+//!
+//! Compared with sixteen-byte slots that hold the whole marking and a
+//! 32-bit state number, this halves the table, the largest structure
+//! exploration builds after the edges: fewer pages to fault in, more slots
+//! per cache line, and growing needs neither the markings nor their hashes,
+//! since a slot's position, displacement and remainder give the hash back.
+//!
+//! Codes are linear in the fields: when a firing changes no field past its
+//! width, the successor's code is the code plus a per-transition constant,
+//! so the hot loop squeezes out guards once per expanded state, not once
+//! per successor.
+
+use super::Layout;
+
+/// An empty slot. No stored slot equals it: displacements stop one short
+/// of all ones.
+const FREE: u64 = u64::MAX;
+
+/// Fewest displacement bits worth the compact table.
+const MIN_DISPLACEMENT_BITS: u32 = 8;
+
+/// More displacement bits than any run at load ½ will use.
+const MAX_DISPLACEMENT_BITS: u32 = 24;
+
+/// How one-word markings of a layout become codes and hashes.
+#[derive(Debug, Clone)]
+pub(super) struct Coding {
+    /// Per field: `(shift in the marking, mask of its width, shift in the code)`.
+    fields: Vec<(u32, u64, u32)>,
+    /// Bits of a code, `K`.
+    bits: u32,
+    /// `2^K − 1`.
+    mask: u64,
+    /// The xor-shift of the mixing bijection.
+    shift: u32,
+}
+
+impl Coding {
+    /// The coding of `layout`, if its markings fit one word and their
+    /// codes leave room for eight displacement bits.
+    pub(super) fn new(layout: &Layout) -> Option<Self> {
+        if layout.words != 1 {
+            return None;
+        }
+        let mut fields = Vec::with_capacity(layout.width.len());
+        let mut bits = 0u32;
+        for (&shift, &width) in layout.shift.iter().zip(&layout.width) {
+            fields.push((shift, (1u64 << width) - 1, bits));
+            bits += width;
+        }
+        if bits + MIN_DISPLACEMENT_BITS > 65 || bits == 0 {
+            return None;
+        }
+        Some(Self {
+            bits,
+            mask: if bits == 64 {
+                u64::MAX
+            } else {
+                (1 << bits) - 1
+            },
+            shift: bits.div_ceil(2),
+            fields,
+        })
+    }
+
+    /// The code of a stored marking: its fields side by side, without guards.
+    #[inline]
+    pub(super) fn code(&self, key: u64) -> u64 {
+        self.fields
+            .iter()
+            .fold(0, |c, &(from, mask, to)| c | ((key >> from) & mask) << to)
+    }
+
+    /// What firing adds to a code, from the transition's net change per
+    /// place: wrapping, so that falls are added as their complement.
+    pub(super) fn delta(&self, change: &[i64]) -> u64 {
+        change
+            .iter()
+            .zip(&self.fields)
+            .fold(0u64, |c, (&d, &(_, _, to))| {
+                c.wrapping_add((d as u64).wrapping_shl(to))
+            })
+    }
+
+    /// A bijection of `K`-bit words that mixes every bit of the code into
+    /// the low bits, where slots are chosen: MurmurHash3's finalizer, with
+    /// each step taken modulo 2^K so that each stays invertible.
+    #[inline(always)]
+    pub(super) fn hash(&self, code: u64) -> u64 {
+        let mut h = code;
+        h ^= h >> self.shift;
+        h = h.wrapping_mul(0xFF51_AFD7_ED55_8CCD) & self.mask;
+        h ^= h >> self.shift;
+        h = h.wrapping_mul(0xC4CE_B9FE_1A85_EC53) & self.mask;
+        h ^ (h >> self.shift)
+    }
+}
+
+/// Where a marking the table lacks would go: the slot, and the slot's
+/// contents but for the state number.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Vacancy {
+    slot: usize,
+    entry: u64,
+}
+
+/// What a probe found.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Probe {
+    /// The marking is state `id`.
+    Found(u32),
+    /// The marking is new, and would go here.
+    Vacant(Vacancy),
+    /// The marking is new, but its run is too long to record its
+    /// displacement: the table must grow first.
+    Full,
+}
+
+/// Open-addressing set of one-word markings, eight bytes a slot.
+#[derive(Debug)]
+pub(super) struct CompactTable {
+    slots: Vec<u64>,
+    /// `2^b − 1`.
+    mask: usize,
+    /// `b`.
+    index_bits: u32,
+    coding: Coding,
+    /// Bits of the displacement, at the bottom of a slot.
+    displacement_bits: u32,
+    /// Bits of the state number, above the displacement.
+    id_mask: u64,
+    /// Every bit of a slot but the state number's.
+    ignore_id: u64,
+    /// Where the remainder starts.
+    remainder_shift: u32,
+    /// The longest displacement a slot records.
+    max_displacement: u64,
+}
+
+impl CompactTable {
+    /// A table of `cap` slots (a power of two) for markings coded by
+    /// `coding`, or `None` when its slots would have too few bits for the
+    /// displacement.
+    pub(super) fn new(coding: Coding, cap: usize) -> Option<Self> {
+        let index_bits = cap.trailing_zeros();
+        let remainder_bits = coding.bits.saturating_sub(index_bits);
+        let id_bits = (index_bits - 1).min(32);
+        let displacement_bits = 64u32
+            .checked_sub(remainder_bits + id_bits)?
+            .min(MAX_DISPLACEMENT_BITS);
+        if displacement_bits < MIN_DISPLACEMENT_BITS {
+            return None;
+        }
+        Some(Self {
+            slots: super::empty_slots(cap, FREE),
+            mask: cap - 1,
+            index_bits,
+            coding,
+            displacement_bits,
+            id_mask: (1u64 << id_bits) - 1,
+            ignore_id: !(((1u64 << id_bits) - 1) << displacement_bits),
+            remainder_shift: displacement_bits + id_bits,
+            max_displacement: (1u64 << displacement_bits) - 2,
+        })
+    }
+
+    pub(super) fn coding(&self) -> &Coding {
+        &self.coding
+    }
+
+    pub(super) fn capacity(&self) -> usize {
+        self.slots.len()
+    }
+
+    pub(super) fn bytes(&self) -> usize {
+        self.slots.len() * std::mem::size_of::<u64>()
+    }
+
+    /// Asks the CPU to start loading the slot where a probe for `hash` begins.
+    #[inline(always)]
+    pub(super) fn prefetch(&self, hash: u64) {
+        super::prefetch(self.slots.as_ptr().wrapping_add(hash as usize & self.mask));
+    }
+
+    /// Looks up the marking whose hash is `hash`.
+    #[inline(always)]
+    pub(super) fn probe(&self, hash: u64) -> Probe {
+        let mut i = hash as usize & self.mask;
+        // The slot the marking would fill at displacement 0; each step on
+        // adds one to the displacement at the bottom.
+        let mut entry = (hash >> self.index_bits) << self.remainder_shift;
+        let ignore_id = self.ignore_id;
+        loop {
+            let s = self.slots[i];
+            if s == FREE {
+                return Probe::Vacant(Vacancy { slot: i, entry });
+            }
+            if s & ignore_id == entry {
+                return Probe::Found(((s >> self.displacement_bits) & self.id_mask) as u32);
+            }
+            if entry & self.max_displacement == self.max_displacement {
+                return Probe::Full;
+            }
+            entry += 1;
+            i = (i + 1) & self.mask;
+        }
+    }
+
+    /// Records state `id` where [`Self::probe`] found room.
+    #[inline(always)]
+    pub(super) fn insert(&mut self, at: Vacancy, id: u32) {
+        self.slots[at.slot] = at.entry | u64::from(id) << self.displacement_bits;
+    }
+
+    /// True when `states` states would push the load over one half.
+    #[inline(always)]
+    pub(super) fn needs_room(&self, states: usize) -> bool {
+        states * 2 > self.slots.len()
+    }
+
+    /// The hash of the marking in slot `i`, from where it sits, how far
+    /// that is from its home, and its remainder.
+    fn hash_at(&self, i: usize, s: u64) -> u64 {
+        let displacement = s & ((1 << self.displacement_bits) - 1);
+        let home = (i as u64).wrapping_sub(displacement) & self.mask as u64;
+        ((s >> self.remainder_shift) << self.index_bits) | home
+    }
+
+    /// A table of at least `cap` slots with the same markings: bigger
+    /// still if some run is too long for the displacement bits.
+    pub(super) fn grown(&self, mut cap: usize) -> Self {
+        'size: loop {
+            let Some(mut bigger) = Self::new(self.coding.clone(), cap) else {
+                unreachable!("a bigger table leaves as many displacement bits");
+            };
+            // Slot order is home order, but for wrapped runs: the writes
+            // sweep the new table instead of landing at random.
+            for (i, &s) in self.slots.iter().enumerate() {
+                if s == FREE {
+                    continue;
+                }
+                let id = ((s >> self.displacement_bits) & self.id_mask) as u32;
+                match bigger.probe(self.hash_at(i, s)) {
+                    Probe::Vacant(at) => bigger.insert(at, id),
+                    Probe::Full => {
+                        cap *= 2;
+                        continue 'size;
+                    }
+                    Probe::Found(_) => unreachable!("stored markings are distinct"),
+                }
+            }
+            return bigger;
+        }
+    }
+
+    /// Mean displacement of the stored markings: how many slots past the
+    /// first a successful probe reads.
+    #[cfg(test)]
+    pub(super) fn mean_displacement(&self) -> f64 {
+        let mask = (1 << self.displacement_bits) - 1;
+        let (sum, n) = self
+            .slots
+            .iter()
+            .filter(|&&s| s != FREE)
+            .fold((0u64, 0u64), |(sum, n), &s| (sum + (s & mask), n + 1));
+        sum as f64 / n.max(1) as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn coding(widths: Vec<u32>) -> Coding {
+        Coding::new(&Layout::new(widths)).unwrap()
+    }
+
+    #[test]
+    fn the_code_hash_is_a_bijection_of_k_bit_words() {
+        let c = coding(vec![3, 4, 5]);
+        assert_eq!(c.bits, 12);
+        let mut seen = vec![false; 1 << 12];
+        for code in 0..1u64 << 12 {
+            let h = c.hash(code);
+            assert!(h < 1 << 12);
+            assert!(!seen[h as usize], "two codes hash to {h}");
+            seen[h as usize] = true;
+        }
+    }
+
+    #[test]
+    fn codes_follow_firings_by_a_constant() {
+        let layout = Layout::new(vec![3, 2, 4]);
+        let c = Coding::new(&layout).unwrap();
+        let key = |m: [u32; 3]| {
+            let mut k = [0u64];
+            layout.encode(&m, &mut k);
+            k[0]
+        };
+        // Move two tokens out of place 0, one into place 1 and five into place 2.
+        let delta = c.delta(&[-2, 1, 5]);
+        for (before, after) in [([2, 0, 0], [0, 1, 5]), ([7, 2, 10], [5, 3, 15])] {
+            assert_eq!(c.code(key(before)).wrapping_add(delta), c.code(key(after)));
+        }
+    }
+
+    #[test]
+    fn layouts_too_dense_for_displacement_bits_get_no_compact_coding() {
+        // 58 bits of counts leave seven bits for the displacement.
+        assert!(Coding::new(&Layout::new(vec![29, 29])).is_none());
+        assert!(Coding::new(&Layout::new(vec![28, 29])).is_some());
+        assert!(Coding::new(&Layout::new(vec![20, 20, 20])).is_none());
+    }
+
+    #[test]
+    fn every_marking_is_found_again_after_the_table_grows() {
+        let c = coding(vec![7; 6]);
+        let mut t = CompactTable::new(c.clone(), 1024).unwrap();
+        let codes: Vec<u64> = (0..5000u64).map(|i| i * 7919 % (1 << 42)).collect();
+        for (id, &code) in codes.iter().enumerate() {
+            if t.needs_room(id + 1) {
+                t = t.grown(t.capacity() * 2);
+            }
+            match t.probe(c.hash(code)) {
+                Probe::Vacant(at) => t.insert(at, id as u32),
+                other => panic!("code {code} new but probe says {other:?}"),
+            }
+        }
+        assert_eq!(t.capacity(), 16384);
+        for (id, &code) in codes.iter().enumerate() {
+            assert!(matches!(t.probe(c.hash(code)), Probe::Found(i) if i == id as u32));
+        }
+        assert!(matches!(t.probe(c.hash(1)), Probe::Vacant(_)));
+    }
+
+    #[test]
+    fn a_run_longer_than_the_displacement_bits_asks_for_growth() {
+        // 57 bits of counts leave exactly eight bits: runs up to 254.
+        let c = coding(vec![19, 19, 19]);
+        let mut t = CompactTable::new(c.clone(), 1024).unwrap();
+        assert_eq!(t.displacement_bits, 8);
+        // Hashes that all start at slot 0: 255 of them fill displacements
+        // 0..=254, and the next cannot be recorded.
+        let hashes: Vec<u64> = (0..256u64).map(|r| r << 10).collect();
+        for (id, &h) in hashes.iter().take(255).enumerate() {
+            match t.probe(h) {
+                Probe::Vacant(at) => t.insert(at, id as u32),
+                other => panic!("{other:?}"),
+            }
+        }
+        assert!(matches!(t.probe(hashes[255]), Probe::Full));
+        assert!(matches!(t.probe(hashes[254]), Probe::Found(254)));
+        // Growing spreads them over two homes; every one is still there.
+        let g = t.grown(2048);
+        for (id, &h) in hashes.iter().take(255).enumerate() {
+            assert!(matches!(g.probe(h), Probe::Found(i) if i == id as u32));
+        }
+    }
+}
