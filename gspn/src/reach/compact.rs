@@ -152,10 +152,11 @@ pub(super) struct CompactTable {
 }
 
 impl CompactTable {
-    /// A table of `cap` slots (a power of two) for markings coded by
-    /// `coding`, or `None` when its slots would have too few bits for the
-    /// displacement.
+    /// A table of `cap` slots (a power of two, at least 1024) for markings
+    /// coded by `coding`, or `None` when its slots would have too few bits
+    /// for the displacement.
     pub(super) fn new(coding: Coding, cap: usize) -> Option<Self> {
+        let cap = cap.max(1024);
         let index_bits = cap.trailing_zeros();
         let remainder_bits = coding.bits.saturating_sub(index_bits);
         let id_bits = (index_bits - 1).min(32);
