@@ -6,12 +6,14 @@
 //! words to make its hash. The slot a probe starts at is given by the low
 //! `b` bits of the hash (the table has 2^b slots), so a slot need only keep
 //! the other `K − b` bits, the *remainder*, to tell markings apart: this
-//! is quotienting, as in Cleary's compact hash tables (1984). Beside the
-//! remainder a slot keeps the state number, which needs `b − 1` bits since
-//! the table stays at most half full, and how far the marking sits past
-//! its home slot, which needs the rest: `64 − (K − b) − (b − 1) = 65 − K`.
-//! With `K ≤ 57` that leaves at least eight bits, and a displacement that
-//! would not fit (a run of 255 slots, at load ½) makes the table grow.
+//! is quotienting, as in Cleary's compact hash tables (1984). A slot keeps
+//! the remainder where it sits in the hash, bits `b..K`; the state number
+//! in the low `b` bits, which the slot's position makes free; and in the
+//! `64 − K` bits above, how far the marking sits past its home slot. So a
+//! probe compares a slot with the hash under one mask, and reads the state
+//! number with another. With `K ≤ 56` the displacement has at least eight
+//! bits, and one that would not fit (a run of 255 slots, at load ½) makes
+//! the table grow.
 //!
 //! Compared with sixteen-byte slots that hold the whole marking and a
 //! 32-bit state number, this halves the table, the largest structure
@@ -32,9 +34,6 @@ const FREE: u64 = u64::MAX;
 
 /// Fewest displacement bits worth the compact table.
 const MIN_DISPLACEMENT_BITS: u32 = 8;
-
-/// More displacement bits than any run at load ½ will use.
-const MAX_DISPLACEMENT_BITS: u32 = 24;
 
 /// How one-word markings of a layout become codes and hashes.
 #[derive(Debug, Clone)]
@@ -62,7 +61,7 @@ impl Coding {
             fields.push((shift, (1u64 << width) - 1, bits));
             bits += width;
         }
-        if bits + MIN_DISPLACEMENT_BITS > 65 || bits == 0 {
+        if bits + MIN_DISPLACEMENT_BITS > 64 || bits == 0 {
             return None;
         }
         Some(Self {
@@ -134,21 +133,15 @@ pub(super) enum Probe {
 #[derive(Debug)]
 pub(super) struct CompactTable {
     slots: Vec<u64>,
-    /// `2^b − 1`.
+    /// `2^b − 1`: the slot index of a hash, and the state number of a slot.
     mask: usize,
-    /// `b`.
-    index_bits: u32,
     coding: Coding,
-    /// Bits of the displacement, at the bottom of a slot.
-    displacement_bits: u32,
-    /// Bits of the state number, above the displacement.
-    id_mask: u64,
-    /// Every bit of a slot but the state number's.
-    ignore_id: u64,
-    /// Where the remainder starts.
-    remainder_shift: u32,
-    /// The longest displacement a slot records.
-    max_displacement: u64,
+    /// Where the displacement starts: `max(K, b)`.
+    displacement_shift: u32,
+    /// A displacement of one.
+    step: u64,
+    /// The longest displacement a slot records, at its place.
+    last: u64,
 }
 
 impl CompactTable {
@@ -157,25 +150,19 @@ impl CompactTable {
     /// for the displacement.
     pub(super) fn new(coding: Coding, cap: usize) -> Option<Self> {
         let cap = cap.max(1024);
-        let index_bits = cap.trailing_zeros();
-        let remainder_bits = coding.bits.saturating_sub(index_bits);
-        let id_bits = (index_bits - 1).min(32);
-        let displacement_bits = 64u32
-            .checked_sub(remainder_bits + id_bits)?
-            .min(MAX_DISPLACEMENT_BITS);
-        if displacement_bits < MIN_DISPLACEMENT_BITS {
+        let displacement_shift = coding.bits.max(cap.trailing_zeros());
+        if displacement_shift + MIN_DISPLACEMENT_BITS > 64 {
             return None;
         }
+        let step = 1u64 << displacement_shift;
         Some(Self {
             slots: super::empty_slots(cap, FREE),
             mask: cap - 1,
-            index_bits,
             coding,
-            displacement_bits,
-            id_mask: (1u64 << id_bits) - 1,
-            ignore_id: !(((1u64 << id_bits) - 1) << displacement_bits),
-            remainder_shift: displacement_bits + id_bits,
-            max_displacement: (1u64 << displacement_bits) - 2,
+            displacement_shift,
+            step,
+            // All ones but the lowest displacement bit: one short of FREE.
+            last: (u64::MAX << displacement_shift).wrapping_sub(step),
         })
     }
 
@@ -200,31 +187,34 @@ impl CompactTable {
     /// Looks up the marking whose hash is `hash`.
     #[inline(always)]
     pub(super) fn probe(&self, hash: u64) -> Probe {
-        let mut i = hash as usize & self.mask;
-        // The slot the marking would fill at displacement 0; each step on
-        // adds one to the displacement at the bottom.
-        let mut entry = (hash >> self.index_bits) << self.remainder_shift;
-        let ignore_id = self.ignore_id;
+        let mask = self.mask as u64;
+        let mut i = hash & mask;
+        // The slot the marking would fill at displacement 0, but for the
+        // state number; each step on adds one to the displacement.
+        let mut entry = hash & !mask;
         loop {
-            let s = self.slots[i];
+            let s = self.slots[i as usize];
             if s == FREE {
-                return Probe::Vacant(Vacancy { slot: i, entry });
+                return Probe::Vacant(Vacancy {
+                    slot: i as usize,
+                    entry,
+                });
             }
-            if s & ignore_id == entry {
-                return Probe::Found(((s >> self.displacement_bits) & self.id_mask) as u32);
+            if s & !mask == entry {
+                return Probe::Found((s & mask) as u32);
             }
-            if entry & self.max_displacement == self.max_displacement {
+            if entry >= self.last {
                 return Probe::Full;
             }
-            entry += 1;
-            i = (i + 1) & self.mask;
+            entry += self.step;
+            i = (i + 1) & mask;
         }
     }
 
     /// Records state `id` where [`Self::probe`] found room.
     #[inline(always)]
     pub(super) fn insert(&mut self, at: Vacancy, id: u32) {
-        self.slots[at.slot] = at.entry | u64::from(id) << self.displacement_bits;
+        self.slots[at.slot] = at.entry | u64::from(id);
     }
 
     /// True when `states` states would push the load over one half.
@@ -236,9 +226,9 @@ impl CompactTable {
     /// The hash of the marking in slot `i`, from where it sits, how far
     /// that is from its home, and its remainder.
     fn hash_at(&self, i: usize, s: u64) -> u64 {
-        let displacement = s & ((1 << self.displacement_bits) - 1);
-        let home = (i as u64).wrapping_sub(displacement) & self.mask as u64;
-        ((s >> self.remainder_shift) << self.index_bits) | home
+        let mask = self.mask as u64;
+        let home = (i as u64).wrapping_sub(s >> self.displacement_shift) & mask;
+        (s & (self.step - 1) & !mask) | home
     }
 
     /// A table of at least `cap` slots with the same markings: bigger
@@ -254,7 +244,7 @@ impl CompactTable {
                 if s == FREE {
                     continue;
                 }
-                let id = ((s >> self.displacement_bits) & self.id_mask) as u32;
+                let id = (s & self.mask as u64) as u32;
                 match bigger.probe(self.hash_at(i, s)) {
                     Probe::Vacant(at) => bigger.insert(at, id),
                     Probe::Full => {
@@ -272,12 +262,13 @@ impl CompactTable {
     /// first a successful probe reads.
     #[cfg(test)]
     pub(super) fn mean_displacement(&self) -> f64 {
-        let mask = (1 << self.displacement_bits) - 1;
         let (sum, n) = self
             .slots
             .iter()
             .filter(|&&s| s != FREE)
-            .fold((0u64, 0u64), |(sum, n), &s| (sum + (s & mask), n + 1));
+            .fold((0u64, 0u64), |(sum, n), &s| {
+                (sum + (s >> self.displacement_shift), n + 1)
+            });
         sum as f64 / n.max(1) as f64
     }
 }
@@ -321,9 +312,9 @@ mod tests {
 
     #[test]
     fn layouts_too_dense_for_displacement_bits_get_no_compact_coding() {
-        // 58 bits of counts leave seven bits for the displacement.
-        assert!(Coding::new(&Layout::new(vec![29, 29])).is_none());
-        assert!(Coding::new(&Layout::new(vec![28, 29])).is_some());
+        // 57 bits of counts leave seven bits for the displacement.
+        assert!(Coding::new(&Layout::new(vec![28, 29])).is_none());
+        assert!(Coding::new(&Layout::new(vec![28, 28])).is_some());
         assert!(Coding::new(&Layout::new(vec![20, 20, 20])).is_none());
     }
 
@@ -350,10 +341,10 @@ mod tests {
 
     #[test]
     fn a_run_longer_than_the_displacement_bits_asks_for_growth() {
-        // 57 bits of counts leave exactly eight bits: runs up to 254.
-        let c = coding(vec![19, 19, 19]);
+        // 56 bits of counts leave exactly eight bits: runs up to 254.
+        let c = coding(vec![18, 19, 19]);
         let mut t = CompactTable::new(c.clone(), 1024).unwrap();
-        assert_eq!(t.displacement_bits, 8);
+        assert_eq!(t.displacement_shift, 56);
         // Hashes that all start at slot 0: 255 of them fill displacements
         // 0..=254, and the next cannot be recorded.
         let hashes: Vec<u64> = (0..256u64).map(|r| r << 10).collect();
