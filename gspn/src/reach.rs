@@ -650,6 +650,15 @@ impl EdgeOffsets {
         }
     }
 
+    /// Makes room for `extra` more offsets.
+    #[inline(always)]
+    fn make_room(&mut self, extra: usize) {
+        match self {
+            Self::Narrow(v) => make_room(v, extra),
+            Self::Wide(v) => make_room(v, extra),
+        }
+    }
+
     /// The state whose edges include edge `edge`.
     fn state_of_edge(&self, edge: usize) -> usize {
         match self {
@@ -1254,6 +1263,12 @@ fn expand_one_word<L: Label>(
             vanishing.push(is_vanishing);
             edge_start.push(first_edge + tail);
             next += 1;
+            let most = one.len();
+            make_room(targets, most);
+            make_room(labels, most);
+            make_room(&mut store.words, most);
+            make_room(vanishing, 1);
+            edge_start.make_room(1);
         }
         if head == tail {
             if overflow.is_some() || next >= store.words.len() {
@@ -1290,6 +1305,36 @@ fn expand_one_word<L: Label>(
         labels.push(L::of(transition));
         head += 1;
     }
+}
+
+/// Bytes past which a growing array jumps to [`MAPPED_BYTES`].
+const SMALL_BYTES: usize = 1 << 20;
+
+/// A capacity the allocator serves with its own memory mapping, and then
+/// grows by moving page tables (glibc's `realloc` uses `mremap` for
+/// mappings, and maps every request of 32 MiB or more), never by copying.
+/// Below it, glibc raises its threshold for mapping to the size of the
+/// biggest block freed, the old state tables among them, and a growing
+/// edge array is then copied at every doubling. The capacity is address
+/// space until written: no page of it is backed before then.
+const MAPPED_BYTES: usize = 32 << 20;
+
+/// Makes room for `extra` more items in `v`.
+#[inline(always)]
+fn make_room<T>(v: &mut Vec<T>, extra: usize) {
+    if v.capacity() - v.len() < extra {
+        grow(v, extra);
+    }
+}
+
+#[cold]
+fn grow<T>(v: &mut Vec<T>, extra: usize) {
+    let size = std::mem::size_of::<T>().max(1);
+    let mut want = (v.len() + extra).max(v.capacity() * 2);
+    if want * size > SMALL_BYTES {
+        want = want.max(MAPPED_BYTES / size);
+    }
+    v.reserve_exact(want - v.len());
 }
 
 /// Where exploration writes the graph.
@@ -1635,6 +1680,9 @@ fn explore_labelled<L: Label>(
         }
         // Growing now keeps the prefetched slots valid for the whole window.
         table.reserve(&store, hashes.len());
+        make_room(&mut targets, hashes.len());
+        make_room(&mut labels, hashes.len());
+        make_room(&mut store.words, succs.len());
         for (k, &is_vanishing) in win_vanishing.iter().enumerate() {
             let range = win_firable_start[k]..win_firable_start[k + 1];
             for j in range {
@@ -1718,6 +1766,21 @@ mod tests {
             .enumerate()
             .all(|(i, e)| e.transition == i as u32 && e.target == 1));
         rg
+    }
+
+    #[test]
+    fn growing_arrays_double_until_a_mebibyte_then_jump_to_a_mapped_capacity() {
+        let mut v: Vec<u32> = Vec::new();
+        make_room(&mut v, 1000);
+        assert!(v.capacity() >= 1000 && v.capacity() < 4096);
+        v.resize(v.capacity(), 7);
+        let before = v.capacity();
+        make_room(&mut v, 1);
+        assert_eq!(v.capacity(), before * 2);
+        v.resize((SMALL_BYTES / 4) - 10, 7);
+        make_room(&mut v, 100);
+        assert_eq!(v.capacity(), MAPPED_BYTES / 4);
+        assert!(v.iter().all(|&x| x == 7));
     }
 
     #[test]
