@@ -9,7 +9,8 @@
 //! is quotienting, as in Cleary's compact hash tables (1984). A slot keeps
 //! the remainder where it sits in the hash, bits `b..K`; the state number
 //! in the low `b` bits, which the slot's position makes free; and in the
-//! `64 − K` bits above, how far the marking sits past its home slot. So a
+//! `64 − K` bits above the code (above the index, in a table of more than
+//! 2^K slots), how far the marking sits past its home slot. So a
 //! probe compares a slot with the hash under one mask, and reads the state
 //! number with another. With `K ≤ 56` the displacement has at least eight
 //! bits, and one that would not fit (a run of 255 slots, at load ½) makes
@@ -66,11 +67,7 @@ impl Coding {
         }
         Some(Self {
             bits,
-            mask: if bits == 64 {
-                u64::MAX
-            } else {
-                (1 << bits) - 1
-            },
+            mask: (1 << bits) - 1,
             shift: bits.div_ceil(2),
             fields,
         })
