@@ -233,7 +233,7 @@ impl CompactTable {
     pub(super) fn grown(&self, mut cap: usize) -> Self {
         'size: loop {
             let Some(mut bigger) = Self::new(self.coding.clone(), cap) else {
-                unreachable!("a bigger table leaves as many displacement bits");
+                unreachable!("tables of up to 2^56 slots leave eight displacement bits");
             };
             // Slot order is home order, but for wrapped runs: the writes
             // sweep the new table instead of landing at random.
