@@ -413,7 +413,9 @@ impl Table {
             }
         }
         let mut t = StateTable::with_capacity(cap / 2, layout.words);
-        t.rebuild(store, t.slots.len(), true);
+        if !store.is_empty() {
+            t.rebuild(store, t.slots.len(), true);
+        }
         Self::Tagged(t)
     }
 
