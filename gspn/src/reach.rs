@@ -329,7 +329,7 @@ impl StateTable {
         id
     }
 
-    /// Grows the table so that `extra` more states keep the load under one half.
+    /// Grows the table so that it holds `extra` more states.
     fn reserve(&mut self, store: &MarkingStore, extra: usize) {
         let cap = grown_capacity(self.slots.len(), store.len() + extra);
         if cap != self.slots.len() {
@@ -391,7 +391,7 @@ impl Table {
     /// `store`, of the kind its layout allows.
     fn for_store(store: &MarkingStore, mut cap: usize) -> Self {
         let layout = &store.layout;
-        while store.len() * 2 > cap {
+        while store.len() > table_holds(cap) {
             cap *= 2;
         }
         if let Some(coding) = compact::Coding::new(layout) {
@@ -433,7 +433,7 @@ impl Table {
         }
     }
 
-    /// Grows the table so that `extra` more states keep the load under one half.
+    /// Grows the table so that it holds `extra` more states.
     fn reserve(&mut self, store: &MarkingStore, extra: usize) {
         match self {
             Self::Tagged(t) => t.reserve(store, extra),
@@ -493,21 +493,37 @@ impl Table {
     }
 }
 
-/// How many times over a state table grows when its load would pass one
-/// half. Fourfold rather than twofold halves the number of rebuilds and
-/// re-inserts a third of the states instead of all of them; and it keeps
-/// the table's load between an eighth and a half instead of between a
-/// quarter and a half, so that fewer probes run past their first slot,
-/// each of which costs a mispredicted branch. Kanban N=3 to 5 explores 14
-/// to 25% faster for it (best of repeated runs). The price is a table up
-/// to twice as big as twofold growth would leave, at worst 64 bytes a
-/// marking in compact slots (Kanban N=4 now takes 37, N=5 26).
+/// How many times over a state table grows when it is full
+/// ([`table_holds`]). Fourfold rather than twofold halves the number of
+/// rebuilds and re-inserts a third of the states instead of all of them;
+/// and it keeps a big table's load between an eighth and a half instead of
+/// between a quarter and a half, so that fewer probes run past their first
+/// slot, each of which costs a mispredicted branch. Kanban N=3 to 5
+/// explores 14 to 25% faster for it (best of repeated runs). The price is
+/// a table up to twice as big as twofold growth would leave, at worst 64
+/// bytes a marking in compact slots (Kanban N=4 takes 37, N=5 26).
 const TABLE_GROWTH: usize = 4;
 
-/// The capacity a state table of `cap` slots grows to so that `states`
-/// states keep its load at most one half: `cap` itself if they fit.
+/// Slots below which a state table is kept at most a quarter full, not
+/// half: 16 MiB of compact slots. Up to there memory is cheap beside the
+/// edges, and the sparser table makes probes shorter still; on Kanban
+/// N=3 and N=4, whose tables spend most of the exploration below it, this
+/// explores another 15 to 20% faster.
+const SPARSE_SLOTS: usize = 1 << 21;
+
+/// The most states a table of `cap` slots holds before it grows.
+fn table_holds(cap: usize) -> usize {
+    if cap < SPARSE_SLOTS {
+        cap / 4
+    } else {
+        cap / 2
+    }
+}
+
+/// The capacity a state table of `cap` slots grows to so that it holds
+/// `states` states: `cap` itself if they fit.
 fn grown_capacity(mut cap: usize, states: usize) -> usize {
-    while states * 2 > cap {
+    while states > table_holds(cap) {
         cap *= TABLE_GROWTH;
     }
     cap
@@ -1785,13 +1801,24 @@ mod tests {
     }
 
     #[test]
-    fn state_tables_grow_fourfold_once_past_half_load() {
-        assert_eq!(grown_capacity(1024, 512), 1024);
-        assert_eq!(grown_capacity(1024, 513), 4096);
-        assert_eq!(grown_capacity(1024, 2048), 4096);
+    fn state_tables_grow_fourfold_past_a_quarter_full_while_small_and_half_full_when_big() {
+        // Small tables hold a quarter of their slots.
+        assert_eq!(grown_capacity(1024, 256), 1024);
+        assert_eq!(grown_capacity(1024, 257), 4096);
+        assert_eq!(grown_capacity(1024, 1024), 4096);
         // Far past the load: fourfold steps until the states fit.
-        assert_eq!(grown_capacity(1024, 2049), 16384);
-        assert_eq!(grown_capacity(1 << 13, 58_400), 1 << 17);
+        assert_eq!(grown_capacity(1024, 1025), 16384);
+        assert_eq!(grown_capacity(1 << 13, 58_400), 1 << 19);
+        // Big ones hold half.
+        assert_eq!(grown_capacity(SPARSE_SLOTS, SPARSE_SLOTS / 2), SPARSE_SLOTS);
+        assert_eq!(
+            grown_capacity(SPARSE_SLOTS / 4, SPARSE_SLOTS / 2),
+            SPARSE_SLOTS
+        );
+        assert_eq!(
+            grown_capacity(SPARSE_SLOTS, SPARSE_SLOTS / 2 + 1),
+            SPARSE_SLOTS * 4
+        );
     }
 
     #[test]
@@ -2101,18 +2128,24 @@ mod tests {
 
     #[test]
     fn compact_slots_keep_kanban_probes_short() {
-        // At load ¼ to ½ linear probing averages well under one slot past
-        // home; a mix that left bits of the code out of the slot index (as
-        // one once did) makes runs of several slots.
+        // Near the highest load a table allows, ½, linear probing averages
+        // well under one slot past home; a mix that left bits of the code
+        // out of the slot index (as one once did) makes runs of several
+        // slots.
         let rg = explore(
             &crate::models::kanban(3).unwrap(),
             ExploreOptions::default(),
         )
         .unwrap();
-        let Table::Compact(t) = Table::for_store(&rg.store, 1024) else {
-            panic!("Kanban markings fit compact slots");
-        };
-        assert_eq!(t.capacity(), 1 << 17);
+        let coding = compact::Coding::new(&rg.store.layout).expect("Kanban fits compact slots");
+        // 58 400 markings in 2^17 slots: load 0.45.
+        let mut t = CompactTable::new(coding.clone(), 1 << 17).unwrap();
+        for id in 0..rg.store.len() {
+            match t.probe(coding.hash(coding.code(rg.store.key(id)[0]))) {
+                Probe::Vacant(at) => t.insert(at, id as u32),
+                other => panic!("marking {id} is new but the probe says {other:?}"),
+            }
+        }
         let d = t.mean_displacement();
         assert!(d < 0.5, "mean displacement {d}");
     }

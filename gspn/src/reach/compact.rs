@@ -214,10 +214,11 @@ impl CompactTable {
         self.slots[at.slot] = at.entry | u64::from(id);
     }
 
-    /// True when `states` states would push the load over one half.
+    /// True when `states` states are more than the table holds
+    /// ([`super::table_holds`]).
     #[inline(always)]
     pub(super) fn needs_room(&self, states: usize) -> bool {
-        states * 2 > self.slots.len()
+        states > super::table_holds(self.slots.len())
     }
 
     /// The hash of the marking in slot `i`, from where it sits, how far
@@ -329,7 +330,7 @@ mod tests {
                 other => panic!("code {code} new but probe says {other:?}"),
             }
         }
-        assert_eq!(t.capacity(), 16384);
+        assert_eq!(t.capacity(), 32768);
         for (id, &code) in codes.iter().enumerate() {
             assert!(matches!(t.probe(c.hash(code)), Probe::Found(i) if i == id as u32));
         }
