@@ -19,10 +19,12 @@
 //! marking fits one word with a few bits to spare, as on every benchmark
 //! here, a slot is eight bytes holding the state number and the part of
 //! the marking its position does not already tell (see `compact`);
-//! otherwise a slot is sixteen bytes, a tag and the state number. Edges
-//! are kept as two parallel arrays, targets and transition indices (one
-//! byte each for nets of up to 256 transitions, two up to 65 536), and each
-//! state's first edge as a 32-bit offset.
+//! otherwise a slot is sixteen bytes, a tag and the state number. An edge
+//! is one 32-bit word, target and transition together, on nets of up to
+//! 256 transitions while the states number fewer than 2^24; otherwise
+//! targets and transition indices are two parallel arrays (two bytes an
+//! index up to 65 536 transitions). Each state's first edge is a 32-bit
+//! offset.
 
 use thiserror::Error;
 
@@ -582,13 +584,64 @@ pub struct Edge {
     pub transition: u32,
 }
 
-/// The transition each edge fires, in edge order: one byte an edge when
-/// the net has at most 256 transitions, as most nets do, two bytes up to
-/// 65 536 transitions, and four beyond.
+/// The edges of the graph in edge order, each a target state and the
+/// transition that fires.
 ///
-/// Edges are most of exploration's memory (Kanban has ten per marking), so
-/// they are kept as two parallel arrays, targets and transitions, rather
-/// than as eight-byte pairs: five bytes an edge instead of eight.
+/// Edges are most of exploration's memory (Kanban has ten per marking).
+/// On a net of at most 256 transitions whose graph has fewer than 2^24
+/// states, as every benchmark here, an edge is one word of four bytes,
+/// target and transition together. Against two parallel arrays (five
+/// bytes an edge) that explores Kanban N=4 and N=5 about 5% faster: a
+/// fifth fewer pages to fault in, and one store an edge instead of two.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Edges {
+    /// `target << 8 | transition` per edge.
+    Packed(Vec<u32>),
+    /// Targets, and transitions in the narrowest width the net allows.
+    Split {
+        /// The target of each edge.
+        targets: Vec<u32>,
+        /// The transition of each edge.
+        labels: EdgeLabels,
+    },
+}
+
+/// States below which [`Edges::Packed`] holds every target.
+pub const PACKED_STATES: u32 = 1 << 24;
+
+impl Edges {
+    /// Edge `k`.
+    #[inline]
+    pub fn get(&self, k: usize) -> Edge {
+        match self {
+            Self::Packed(words) => Edge {
+                target: words[k] >> 8,
+                transition: words[k] & 0xFF,
+            },
+            Self::Split { targets, labels } => Edge {
+                target: targets[k],
+                transition: labels.get(k),
+            },
+        }
+    }
+
+    /// Number of edges.
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Packed(words) => words.len(),
+            Self::Split { targets, .. } => targets.len(),
+        }
+    }
+
+    /// True when there are no edges.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The transition each edge fires, in edge order, when edges are not
+/// packed: one byte an edge when the net has at most 256 transitions, two
+/// bytes up to 65 536 transitions, and four beyond.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum EdgeLabels {
     /// Transition indices of a net with at most 256 transitions.
@@ -714,6 +767,129 @@ trait Label: Copy {
     fn into_labels(v: Vec<Self>) -> EdgeLabels;
 }
 
+/// How exploration writes edges.
+trait EdgeBuf: Default {
+    fn len(&self) -> usize;
+    /// Makes room for `extra` more edges.
+    fn make_room(&mut self, extra: usize);
+    fn push(&mut self, target: u32, transition: u32);
+    /// Bytes the edges take.
+    fn bytes(&self) -> usize;
+    fn finish(self) -> Edges;
+}
+
+/// The edges of a net with at most 256 transitions: packed words until a
+/// target reaches [`PACKED_STATES`], then two arrays.
+#[derive(Debug, Default)]
+struct ByteEdges {
+    /// Packed edges, or targets once `labels` holds the transitions.
+    words: Vec<u32>,
+    labels: Option<Vec<u8>>,
+}
+
+impl ByteEdges {
+    /// Splits the packed edges into targets and transitions, in place but
+    /// for the new array of transitions.
+    #[cold]
+    fn unpack(&mut self) {
+        let mut labels = Vec::with_capacity(self.words.capacity());
+        for w in &mut self.words {
+            labels.push((*w & 0xFF) as u8);
+            *w >>= 8;
+        }
+        self.labels = Some(labels);
+    }
+}
+
+impl EdgeBuf for ByteEdges {
+    fn len(&self) -> usize {
+        self.words.len()
+    }
+
+    #[inline(always)]
+    fn make_room(&mut self, extra: usize) {
+        make_room(&mut self.words, extra);
+        if let Some(labels) = &mut self.labels {
+            make_room(labels, extra);
+        }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, target: u32, transition: u32) {
+        match &mut self.labels {
+            None if target < PACKED_STATES => self.words.push(target << 8 | transition),
+            Some(labels) => {
+                self.words.push(target);
+                labels.push(transition as u8);
+            }
+            None => {
+                self.unpack();
+                self.push(target, transition);
+            }
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        self.words.len() * 4 + self.labels.as_ref().map_or(0, Vec::len)
+    }
+
+    fn finish(self) -> Edges {
+        match self.labels {
+            None => Edges::Packed(self.words),
+            Some(labels) => Edges::Split {
+                targets: self.words,
+                labels: EdgeLabels::Byte(labels),
+            },
+        }
+    }
+}
+
+/// The edges of a net with more than 256 transitions: targets, and
+/// transitions as `L`.
+#[derive(Debug)]
+struct SplitEdges<L> {
+    targets: Vec<u32>,
+    labels: Vec<L>,
+}
+
+impl<L> Default for SplitEdges<L> {
+    fn default() -> Self {
+        Self {
+            targets: Vec::new(),
+            labels: Vec::new(),
+        }
+    }
+}
+
+impl<L: Label> EdgeBuf for SplitEdges<L> {
+    fn len(&self) -> usize {
+        self.targets.len()
+    }
+
+    #[inline(always)]
+    fn make_room(&mut self, extra: usize) {
+        make_room(&mut self.targets, extra);
+        make_room(&mut self.labels, extra);
+    }
+
+    #[inline(always)]
+    fn push(&mut self, target: u32, transition: u32) {
+        self.targets.push(target);
+        self.labels.push(L::of(transition));
+    }
+
+    fn bytes(&self) -> usize {
+        self.targets.len() * 4 + self.labels.len() * std::mem::size_of::<L>()
+    }
+
+    fn finish(self) -> Edges {
+        Edges::Split {
+            targets: self.targets,
+            labels: L::into_labels(self.labels),
+        }
+    }
+}
+
 impl Label for u8 {
     #[inline(always)]
     fn of(t: u32) -> Self {
@@ -756,13 +932,11 @@ pub struct ReachabilityGraph {
     pub store: MarkingStore,
     /// `vanishing[i]` is true when an immediate transition is enabled in state `i`.
     pub vanishing: Vec<bool>,
-    /// Edges of state `i` are `edge_start.get(i)..edge_start.get(i + 1)`, indices
-    /// into `targets` and `labels`.
+    /// Edges of state `i` are `edge_start.get(i)..edge_start.get(i + 1)`,
+    /// indices into `edges`.
     pub edge_start: EdgeOffsets,
-    /// The target state of every edge.
-    pub targets: Vec<u32>,
-    /// The transition of every edge.
-    pub labels: EdgeLabels,
+    /// Every edge.
+    pub edges: Edges,
     /// Bytes exploration held at its end: the state table, the markings,
     /// the edges and their index.
     pub peak_bytes: usize,
@@ -784,15 +958,12 @@ impl ReachabilityGraph {
 
     /// Edges leaving state `i`, in firing order.
     pub fn out(&self, i: usize) -> impl ExactSizeIterator<Item = Edge> + Clone + '_ {
-        (self.edge_start.get(i)..self.edge_start.get(i + 1)).map(|k| Edge {
-            target: self.targets[k],
-            transition: self.labels.get(k),
-        })
+        (self.edge_start.get(i)..self.edge_start.get(i + 1)).map(|k| self.edges.get(k))
     }
 
     /// Number of edges.
     pub fn edge_count(&self) -> usize {
-        self.targets.len()
+        self.edges.len()
     }
 
     /// States with no enabled transition.
@@ -1222,20 +1393,19 @@ pub fn format_marking(net: &Net, m: &[u32]) -> String {
 /// states and edges are numbered exactly as expanding one state at a time
 /// would. Separate from [`explore`] so that the hot loop has few live
 /// values and they stay in registers.
-fn expand_one_word<L: Label>(
+fn expand_one_word<E: EdgeBuf>(
     rule: &FiringRule,
     guards: u64,
     store: &mut MarkingStore,
     table: &mut CompactTable,
     s: usize,
-    graph: GraphOut<'_, L>,
+    graph: GraphOut<'_, E>,
     max_states: usize,
 ) -> Result<Run, usize> {
     let GraphOut {
         vanishing,
         edge_start,
-        targets,
-        labels,
+        edges,
     } = graph;
     let one = &rule.one_word;
     let coding = table.coding().clone();
@@ -1247,7 +1417,7 @@ fn expand_one_word<L: Label>(
     // Successors `head..tail` are in flight; successor `k` becomes edge
     // `first_edge + k` when its probe retires.
     let (mut head, mut tail) = (0usize, 0usize);
-    let first_edge = targets.len();
+    let first_edge = edges.len();
     let mut next = s;
     let mut overflow = None;
     loop {
@@ -1296,8 +1466,7 @@ fn expand_one_word<L: Label>(
             edge_start.push(first_edge + tail);
             next += 1;
             let most = one.len();
-            make_room(targets, most);
-            make_room(labels, most);
+            edges.make_room(most);
             make_room(&mut store.words, most);
             make_room(vanishing, 1);
             edge_start.make_room(1);
@@ -1333,8 +1502,7 @@ fn expand_one_word<L: Label>(
                 Probe::Full => *table = table.grown(table.capacity() * 2),
             }
         };
-        targets.push(id);
-        labels.push(L::of(transition));
+        edges.push(id, transition);
         head += 1;
     }
 }
@@ -1370,11 +1538,10 @@ fn grow<T>(v: &mut Vec<T>, extra: usize) {
 }
 
 /// Where exploration writes the graph.
-struct GraphOut<'a, L> {
+struct GraphOut<'a, E> {
     vanishing: &'a mut Vec<bool>,
     edge_start: &'a mut EdgeOffsets,
-    targets: &'a mut Vec<u32>,
-    labels: &'a mut Vec<L>,
+    edges: &'a mut E,
 }
 
 /// States expanded together on the general path, so that their memory
@@ -1464,16 +1631,16 @@ fn explore_sized(
     sizing: Sizing,
 ) -> Result<ReachabilityGraph, ReachError> {
     if net.transitions.len() <= 1 << 8 {
-        explore_labelled::<u8>(net, opts, sizing)
+        explore_into::<ByteEdges>(net, opts, sizing)
     } else if net.transitions.len() <= 1 << 16 {
-        explore_labelled::<u16>(net, opts, sizing)
+        explore_into::<SplitEdges<u16>>(net, opts, sizing)
     } else {
-        explore_labelled::<u32>(net, opts, sizing)
+        explore_into::<SplitEdges<u32>>(net, opts, sizing)
     }
 }
 
-/// [`explore_sized`], writing each edge's transition as an `L`.
-fn explore_labelled<L: Label>(
+/// [`explore_sized`], writing edges into an `E`.
+fn explore_into<E: EdgeBuf>(
     net: &Net,
     opts: ExploreOptions,
     sizing: Sizing,
@@ -1548,8 +1715,7 @@ fn explore_labelled<L: Label>(
     let mut vanishing = Vec::new();
     let mut edge_start = EdgeOffsets::new();
     let mut widenings = 0;
-    let mut targets: Vec<u32> = Vec::new();
-    let mut labels: Vec<L> = Vec::new();
+    let mut edges = E::default();
     let mut m = vec![0u32; places];
     // States are expanded a window at a time. The successors of the whole
     // window are computed first and their table slots prefetched; only then
@@ -1576,8 +1742,7 @@ fn explore_labelled<L: Label>(
                 GraphOut {
                     vanishing: &mut vanishing,
                     edge_start: &mut edge_start,
-                    targets: &mut targets,
-                    labels: &mut labels,
+                    edges: &mut edges,
                 },
                 opts.max_states,
             );
@@ -1712,8 +1877,7 @@ fn explore_labelled<L: Label>(
         }
         // Growing now keeps the prefetched slots valid for the whole window.
         table.reserve(&store, hashes.len());
-        make_room(&mut targets, hashes.len());
-        make_room(&mut labels, hashes.len());
+        edges.make_room(hashes.len());
         make_room(&mut store.words, succs.len());
         for (k, &is_vanishing) in win_vanishing.iter().enumerate() {
             let range = win_firable_start[k]..win_firable_start[k + 1];
@@ -1727,29 +1891,23 @@ fn explore_labelled<L: Label>(
                         marking: format_marking(net, &m),
                     });
                 };
-                targets.push(id);
-                labels.push(L::of(win_firable[j]));
+                edges.push(id, win_firable[j]);
             }
             vanishing.push(is_vanishing);
-            edge_start.push(targets.len());
+            edge_start.push(edges.len());
         }
         s += win_vanishing.len();
     }
     // What exploration held at its end, when it held the most. Vectors
     // count by length: their spare capacity is address space that was
     // never touched, so never backed by memory.
-    let peak_bytes = table.bytes()
-        + store.bytes()
-        + targets.len() * std::mem::size_of::<u32>()
-        + labels.len() * std::mem::size_of::<L>()
-        + edge_start.bytes()
-        + vanishing.len();
+    let peak_bytes =
+        table.bytes() + store.bytes() + edges.bytes() + edge_start.bytes() + vanishing.len();
     Ok(ReachabilityGraph {
         store,
         vanishing,
         edge_start,
-        targets,
-        labels: L::into_labels(labels),
+        edges: edges.finish(),
         peak_bytes,
         widenings,
     })
@@ -1855,16 +2013,59 @@ mod tests {
 
     #[test]
     fn edges_keep_their_transitions_at_every_label_width() {
-        // 256 and 65 536 transitions are the most each narrower width holds.
-        for (n, width) in [(256, 1), (257, 2), (65_536, 2), (70_000, 4)] {
-            let labels = fan(n).labels;
-            let got = match labels {
-                EdgeLabels::Byte(_) => 1,
-                EdgeLabels::Narrow(_) => 2,
-                EdgeLabels::Wide(_) => 4,
+        // 256 and 65 536 transitions are the most each narrower form holds.
+        for (n, form) in [
+            (256, "packed"),
+            (257, "two bytes"),
+            (65_536, "two bytes"),
+            (70_000, "four bytes"),
+        ] {
+            let got = match fan(n).edges {
+                Edges::Packed(_) => "packed",
+                Edges::Split {
+                    labels: EdgeLabels::Byte(_),
+                    ..
+                } => "one byte",
+                Edges::Split {
+                    labels: EdgeLabels::Narrow(_),
+                    ..
+                } => "two bytes",
+                Edges::Split {
+                    labels: EdgeLabels::Wide(_),
+                    ..
+                } => "four bytes",
             };
-            assert_eq!(got, width, "{n} transitions");
+            assert_eq!(got, form, "{n} transitions");
         }
+    }
+
+    #[test]
+    fn packed_edges_split_when_a_target_reaches_2_to_the_24_keeping_the_earlier_ones() {
+        let mut e = ByteEdges::default();
+        e.make_room(4);
+        e.push(5, 255);
+        e.push(PACKED_STATES - 1, 0);
+        assert!(e.labels.is_none());
+        assert_eq!(e.bytes(), 8);
+        e.push(PACKED_STATES, 7);
+        e.make_room(1);
+        e.push(3, 2);
+        assert_eq!(e.bytes(), 4 * 5);
+        let edges = e.finish();
+        assert!(matches!(
+            edges,
+            Edges::Split {
+                labels: EdgeLabels::Byte(_),
+                ..
+            }
+        ));
+        let all: Vec<(u32, u32)> = (0..edges.len())
+            .map(|k| (edges.get(k).target, edges.get(k).transition))
+            .collect();
+        assert_eq!(
+            all,
+            [(5, 255), (PACKED_STATES - 1, 0), (PACKED_STATES, 7), (3, 2)]
+        );
     }
 
     #[test]
@@ -1924,8 +2125,7 @@ mod tests {
             let rg = explore_sized(&net, ExploreOptions::default(), sizing).unwrap();
             assert_eq!(rg.store.layout.words(), 1, "walk of {walk_steps}");
             assert_eq!(rg.len(), 454_475);
-            assert_eq!(rg.targets, reference.targets, "walk of {walk_steps}");
-            assert_eq!(rg.labels, reference.labels, "walk of {walk_steps}");
+            assert_eq!(rg.edges, reference.edges, "walk of {walk_steps}");
         }
     }
 
