@@ -1478,12 +1478,6 @@ fn expand_one_word<E: EdgeBuf>(
             continue;
         }
         let (key, hash, transition) = ring[head & ring_mask];
-        if table.needs_room(store.words.len() + 1) {
-            // Grow before probing, so that a miss can insert where it
-            // ended; growing moves every slot, and the probes in flight
-            // only lose their prefetch.
-            *table = table.grown(grown_capacity(table.capacity(), store.words.len() + 1));
-        }
         let id = loop {
             match table.probe(hash) {
                 Probe::Found(id) => break id,
@@ -1492,6 +1486,11 @@ fn expand_one_word<E: EdgeBuf>(
                     // The state whose edge this is.
                     let edge = first_edge + head;
                     return Err(edge_start.state_of_edge(edge));
+                }
+                Probe::Vacant(_) if table.needs_room(store.words.len() + 1) => {
+                    // Growing moves every slot, so the probe starts over;
+                    // the probes in flight only lose their prefetch.
+                    *table = table.grown(grown_capacity(table.capacity(), store.words.len() + 1));
                 }
                 Probe::Vacant(at) => {
                     let id = store.words.len() as u32;

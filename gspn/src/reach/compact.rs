@@ -139,6 +139,8 @@ pub(super) struct CompactTable {
     step: u64,
     /// The longest displacement a slot records, at its place.
     last: u64,
+    /// The most states the table holds before it must grow.
+    holds: usize,
 }
 
 impl CompactTable {
@@ -160,6 +162,7 @@ impl CompactTable {
             step,
             // All ones but the lowest displacement bit: one short of FREE.
             last: (u64::MAX << displacement_shift).wrapping_sub(step),
+            holds: super::table_holds(cap),
         })
     }
 
@@ -218,7 +221,7 @@ impl CompactTable {
     /// ([`super::table_holds`]).
     #[inline(always)]
     pub(super) fn needs_room(&self, states: usize) -> bool {
-        states > super::table_holds(self.slots.len())
+        states > self.holds
     }
 
     /// The hash of the marking in slot `i`, from where it sits, how far
