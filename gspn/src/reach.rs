@@ -506,16 +506,17 @@ impl Table {
 /// bytes a marking in compact slots (Kanban N=4 takes 37, N=5 26).
 const TABLE_GROWTH: usize = 4;
 
-/// Slots below which a state table is kept at most a quarter full, not
-/// half: 16 MiB of compact slots. Up to there memory is cheap beside the
-/// edges, and the sparser table makes probes shorter still; on Kanban
-/// N=3 and N=4, whose tables spend most of the exploration below it, this
-/// explores another 15 to 20% faster.
+/// The most slots a state table has while it is kept at most a quarter
+/// full, not half: 16 MiB of compact slots. Up to there memory is cheap
+/// beside the edges, and the sparser table makes probes shorter still.
+/// Kanban N=3 to 5 explore 15 to 20% faster for it; the price is a 64 MiB
+/// table from 2^19 states on instead of from 2^20, at worst 128 bytes a
+/// marking in compact slots, where the edges alone take about 40.
 const SPARSE_SLOTS: usize = 1 << 21;
 
 /// The most states a table of `cap` slots holds before it grows.
 fn table_holds(cap: usize) -> usize {
-    if cap < SPARSE_SLOTS {
+    if cap <= SPARSE_SLOTS {
         cap / 4
     } else {
         cap / 2
@@ -1966,15 +1967,19 @@ mod tests {
         // Far past the load: fourfold steps until the states fit.
         assert_eq!(grown_capacity(1024, 1025), 16384);
         assert_eq!(grown_capacity(1 << 13, 58_400), 1 << 19);
-        // Big ones hold half.
-        assert_eq!(grown_capacity(SPARSE_SLOTS, SPARSE_SLOTS / 2), SPARSE_SLOTS);
+        // The biggest sparse table holds a quarter too, the next half.
+        assert_eq!(grown_capacity(SPARSE_SLOTS, SPARSE_SLOTS / 4), SPARSE_SLOTS);
         assert_eq!(
-            grown_capacity(SPARSE_SLOTS / 4, SPARSE_SLOTS / 2),
-            SPARSE_SLOTS
+            grown_capacity(SPARSE_SLOTS, SPARSE_SLOTS / 4 + 1),
+            SPARSE_SLOTS * 4
         );
         assert_eq!(
-            grown_capacity(SPARSE_SLOTS, SPARSE_SLOTS / 2 + 1),
+            grown_capacity(SPARSE_SLOTS / 4, 2 * SPARSE_SLOTS),
             SPARSE_SLOTS * 4
+        );
+        assert_eq!(
+            grown_capacity(SPARSE_SLOTS * 4, 2 * SPARSE_SLOTS + 1),
+            SPARSE_SLOTS * 16
         );
     }
 
