@@ -762,7 +762,8 @@ impl EdgeOffsets {
     }
 }
 
-/// How exploration writes a transition index: `u8`, `u16` or `u32`.
+/// How exploration writes a transition index when edges are split: `u16`
+/// or `u32` (the one-byte labels of [`ByteEdges`] need no trait).
 trait Label: Copy {
     fn of(t: u32) -> Self;
     fn into_labels(v: Vec<Self>) -> EdgeLabels;
@@ -888,18 +889,6 @@ impl<L: Label> EdgeBuf for SplitEdges<L> {
             targets: self.targets,
             labels: L::into_labels(self.labels),
         }
-    }
-}
-
-impl Label for u8 {
-    #[inline(always)]
-    fn of(t: u32) -> Self {
-        // Chosen only for nets whose transition indices fit.
-        t as u8
-    }
-
-    fn into_labels(v: Vec<Self>) -> EdgeLabels {
-        EdgeLabels::Byte(v)
     }
 }
 
