@@ -1038,9 +1038,14 @@ fn for_each_enabled(
     Some(count)
 }
 
-/// Successors in flight in the one-word fast path: each one's slot is
-/// prefetched when it enters and probed when it leaves, this many later.
-const IN_FLIGHT: usize = 32;
+/// Successors the one-word fast path computes before it probes them: the
+/// states expanded in one batch are those whose successors reach this
+/// many. Each successor's slot is prefetched when it is computed, so the
+/// first probe of a batch waits on the oldest prefetch and the rest follow
+/// it in the shadow of the others. 64 explores Kanban N=4 and N=5 4 to 8%
+/// faster than a ring of 32 that probes one successor per successor
+/// computed (medians of 6 alternating runs); 128 is no faster again.
+const BATCH: usize = 64;
 
 /// How a run of the one-word fast path ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -1375,14 +1380,15 @@ pub fn format_marking(net: &Net, m: &[u32]) -> String {
 
 /// Expands the states of a one-word store from `s` on, breadth first.
 ///
-/// Successors pass through a ring of [`IN_FLIGHT`]: a successor's table
-/// slot is prefetched when it is computed and probed only when the ring is
-/// full, so the cache misses of many probes overlap while no more of them
-/// are outstanding than the processor can track. Edges are written as the
-/// probes come out of the ring, in the order successors were computed, so
-/// states and edges are numbered exactly as expanding one state at a time
-/// would. Separate from [`explore`] so that the hot loop has few live
-/// values and they stay in registers.
+/// Work goes in batches of about [`BATCH`] successors, in two tight
+/// loops: the first expands states and prefetches the table slot of each
+/// successor, the second probes the slots in the order the successors were
+/// computed and writes the edges. So the cache misses of a batch overlap,
+/// and each loop keeps its few live values in registers, where one loop
+/// doing both spilled them. States and edges are numbered exactly as
+/// expanding one state at a time would: a batch's new states are stored
+/// before the next batch expands any of them. Separate from [`explore`]
+/// for the same reason: few live values.
 fn expand_one_word<E: EdgeBuf>(
     rule: &FiringRule,
     guards: u64,
@@ -1399,24 +1405,21 @@ fn expand_one_word<E: EdgeBuf>(
     } = graph;
     let one = &rule.one_word;
     let coding = table.coding().clone();
-    // Room for a full ring plus every successor of one more state.
-    let cap = (IN_FLIGHT + one.len()).next_power_of_two();
-    let ring_mask = cap - 1;
-    // (marking, hash, transition) of each successor in flight.
-    let mut ring = vec![(0u64, 0u64, 0u32); cap];
-    // Successors `head..tail` are in flight; successor `k` becomes edge
-    // `first_edge + k` when its probe retires.
-    let (mut head, mut tail) = (0usize, 0usize);
+    // (marking, hash, transition) of each successor in the batch; a batch
+    // stops at the first state that takes it to `BATCH` or past.
+    let mut batch = vec![(0u64, 0u64, 0u32); BATCH + one.len()];
+    // Edges written so far by this call.
+    let mut done = 0usize;
     let first_edge = edges.len();
     let mut next = s;
-    let mut overflow = None;
     loop {
-        // Fill the ring with the successors of the next states.
-        while tail - head < IN_FLIGHT && next < store.words.len() {
+        let mut len = 0usize;
+        let mut overflow = None;
+        while len < BATCH && next < store.words.len() {
             let cur = store.words[next];
             let code = coding.code(cur);
             let x = cur | guards;
-            let mark = tail;
+            let mark = len;
             let mut is_vanishing = false;
             let mut over = false;
             let mut push = |o: &OneWord| -> bool {
@@ -1427,8 +1430,8 @@ fn expand_one_word<E: EdgeBuf>(
                 }
                 let hash = coding.hash(code.wrapping_add(o.code_delta));
                 table.prefetch(hash);
-                ring[tail & ring_mask] = (key, hash, o.transition);
-                tail += 1;
+                batch[len] = (key, hash, o.transition);
+                len += 1;
                 true
             };
             let mut from = 0;
@@ -1447,52 +1450,50 @@ fn expand_one_word<E: EdgeBuf>(
             }
             if over {
                 // Leave this state to the general path, which widens the
-                // layout; finish the probes of the states before it.
-                tail = mark;
+                // layout; probe the successors of the states before it.
+                len = mark;
                 overflow = Some(next);
                 break;
             }
             vanishing.push(is_vanishing);
-            edge_start.push(first_edge + tail);
+            edge_start.push(first_edge + done + len);
             next += 1;
-            let most = one.len();
-            edges.make_room(most);
-            make_room(&mut store.words, most);
             make_room(vanishing, 1);
             edge_start.make_room(1);
         }
-        if head == tail {
-            if overflow.is_some() || next >= store.words.len() {
-                return Ok(overflow.map_or(Run::Done, Run::Overflow));
-            }
-            continue;
+        edges.make_room(len);
+        make_room(&mut store.words, len);
+        for (k, &(key, hash, transition)) in batch[..len].iter().enumerate() {
+            let id = loop {
+                match table.probe(hash) {
+                    Probe::Found(id) => break id,
+                    // One word per marking: the store's length needs no division.
+                    Probe::Vacant(_) if store.words.len() >= max_states => {
+                        // The state whose edge this is.
+                        return Err(edge_start.state_of_edge(first_edge + done + k));
+                    }
+                    Probe::Vacant(_) if table.needs_room(store.words.len() + 1) => {
+                        // Growing moves every slot, so the probe starts
+                        // over; the rest of the batch only loses its
+                        // prefetches.
+                        *table =
+                            table.grown(grown_capacity(table.capacity(), store.words.len() + 1));
+                    }
+                    Probe::Vacant(at) => {
+                        let id = store.words.len() as u32;
+                        table.insert(at, id);
+                        store.words.push(key);
+                        break id;
+                    }
+                    Probe::Full => *table = table.grown(table.capacity() * 2),
+                }
+            };
+            edges.push(id, transition);
         }
-        let (key, hash, transition) = ring[head & ring_mask];
-        let id = loop {
-            match table.probe(hash) {
-                Probe::Found(id) => break id,
-                // One word per marking: the store's length needs no division.
-                Probe::Vacant(_) if store.words.len() >= max_states => {
-                    // The state whose edge this is.
-                    let edge = first_edge + head;
-                    return Err(edge_start.state_of_edge(edge));
-                }
-                Probe::Vacant(_) if table.needs_room(store.words.len() + 1) => {
-                    // Growing moves every slot, so the probe starts over;
-                    // the probes in flight only lose their prefetch.
-                    *table = table.grown(grown_capacity(table.capacity(), store.words.len() + 1));
-                }
-                Probe::Vacant(at) => {
-                    let id = store.words.len() as u32;
-                    table.insert(at, id);
-                    store.words.push(key);
-                    break id;
-                }
-                Probe::Full => *table = table.grown(table.capacity() * 2),
-            }
-        };
-        edges.push(id, transition);
-        head += 1;
+        done += len;
+        if overflow.is_some() || next >= store.words.len() {
+            return Ok(overflow.map_or(Run::Done, Run::Overflow));
+        }
     }
 }
 
