@@ -993,9 +993,9 @@ struct OneWord {
     /// the rises, and no field borrows from its neighbour, since an enabled
     /// transition never takes a field below zero.
     delta: u64,
-    /// The change to the marking's code in the compact table
-    /// ([`compact::Coding::delta`]); 0 when the layout has no coding.
-    code_delta: u64,
+    /// The change to the linear part of the marking's hash in the compact
+    /// table ([`compact::Coding::delta`]); 0 when the layout has no coding.
+    hash_delta: u64,
     transition: u32,
 }
 
@@ -1231,7 +1231,7 @@ impl FiringRule {
                     neg: test[2],
                     neg_guards: test[3],
                     delta: c.add[0].wrapping_sub(c.sub[0]),
-                    code_delta: coding
+                    hash_delta: coding
                         .as_ref()
                         .map_or(0, |k| k.delta(&net_change(net, t as usize, places))),
                     transition: t,
@@ -1417,7 +1417,7 @@ fn expand_one_word<E: EdgeBuf>(
         let mut overflow = None;
         while len < BATCH && next < store.words.len() {
             let cur = store.words[next];
-            let code = coding.code(cur);
+            let linear = coding.linear(coding.code(cur));
             let x = cur | guards;
             let mark = len;
             let mut is_vanishing = false;
@@ -1428,7 +1428,7 @@ fn expand_one_word<E: EdgeBuf>(
                     over = true;
                     return false;
                 }
-                let hash = coding.hash(code.wrapping_add(o.code_delta));
+                let hash = coding.hash_from(linear.wrapping_add(o.hash_delta));
                 table.prefetch(hash);
                 batch[len] = (key, hash, o.transition);
                 len += 1;

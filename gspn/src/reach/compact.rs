@@ -2,19 +2,19 @@
 //!
 //! A one-word marking holds `K` bits of counts and one guard bit per
 //! field, and stored markings have every guard clear. Squeezing the guards
-//! out gives a `K`-bit code, which goes through a bijection of `K`-bit
-//! words to make its hash. The slot a probe starts at is given by the low
-//! `b` bits of the hash (the table has 2^b slots), so a slot need only keep
-//! the other `K − b` bits, the *remainder*, to tell markings apart: this
-//! is quotienting, as in Cleary's compact hash tables (1984). A slot keeps
-//! the remainder where it sits in the hash, bits `b..K`; the state number
-//! in the low `b` bits, which the slot's position makes free; and in the
-//! `64 − K` bits above the code (above the index, in a table of more than
-//! 2^K slots), how far the marking sits past its home slot. So a
-//! probe compares a slot with the hash under one mask, and reads the state
-//! number with another. With `K ≤ 56` the displacement has at least eight
-//! bits, and one that would not fit (a run of 255 slots, at load ½) makes
-//! the table grow.
+//! out gives a `K`-bit code, which goes through a bijection of `H`-bit
+//! words, `H` being `K` rounded up to whole bytes, to make its hash. The
+//! slot a probe starts at is given by the low `b` bits of the hash (the
+//! table has 2^b slots), so a slot need only keep the other `H − b` bits,
+//! the *remainder*, to tell markings apart: this is quotienting, as in
+//! Cleary's compact hash tables (1984). A slot keeps the remainder where it
+//! sits in the hash, bits `b..H`; the state number in the low `b` bits,
+//! which the slot's position makes free; and in the `64 − H` bits above
+//! the hash (above the index, in a table of more than 2^H slots), how far
+//! the marking sits past its home slot. So a probe compares a slot with
+//! the hash under one mask, and reads the state number with another. With
+//! `H ≤ 56` the displacement has at least eight bits, and one that would
+//! not fit (a run of 255 slots, at load ½) makes the table grow.
 //!
 //! Compared with sixteen-byte slots that hold the whole marking and a
 //! 32-bit state number, this halves the table, the largest structure
@@ -22,10 +22,13 @@
 //! per cache line, and growing needs neither the markings nor their hashes,
 //! since a slot's position, displacement and remainder give the hash back.
 //!
-//! Codes are linear in the fields: when a firing changes no field past its
-//! width, the successor's code is the code plus a per-transition constant,
-//! so the hot loop squeezes out guards once per expanded state, not once
-//! per successor.
+//! The hash is Fibonacci hashing, then a byte swap and an xor-shift: it
+//! is linear but for those last two steps. Codes are linear in the fields:
+//! when a firing changes no field past its width, the successor's code is
+//! the code plus a per-transition constant, and so is the linear part of
+//! its hash. The hot loop squeezes out guards and multiplies once per
+//! expanded state; a successor's hash costs an addition, a byte swap and
+//! an xor-shift.
 
 use super::Layout;
 
@@ -41,17 +44,20 @@ const MIN_DISPLACEMENT_BITS: u32 = 8;
 pub(super) struct Coding {
     /// Per field: `(shift in the marking, mask of its width, shift in the code)`.
     fields: Vec<(u32, u64, u32)>,
-    /// Bits of a code, `K`.
-    bits: u32,
-    /// `2^K − 1`.
-    mask: u64,
-    /// The xor-shift of the mixing bijection.
-    shift: u32,
+    /// Bits of a hash, `H`: the bits of a code, `K`, rounded up to whole
+    /// bytes.
+    hash_bits: u32,
+    /// An odd multiplier, shifted left by `64 − H`.
+    multiplier: u64,
 }
+
+/// 2^64 / φ, rounded to an odd number: Fibonacci hashing's multiplier, whose products
+/// spread consecutive codes furthest apart in their high bits.
+const FIBONACCI: u64 = 0x9E37_79B9_7F4A_7C15;
 
 impl Coding {
     /// The coding of `layout`, if its markings fit one word and their
-    /// codes leave room for eight displacement bits.
+    /// hashes leave room for eight displacement bits.
     pub(super) fn new(layout: &Layout) -> Option<Self> {
         if layout.words != 1 {
             return None;
@@ -62,13 +68,13 @@ impl Coding {
             fields.push((shift, (1u64 << width) - 1, bits));
             bits += width;
         }
-        if bits + MIN_DISPLACEMENT_BITS > 64 || bits == 0 {
+        let hash_bits = bits.next_multiple_of(8);
+        if hash_bits + MIN_DISPLACEMENT_BITS > 64 || bits == 0 {
             return None;
         }
         Some(Self {
-            bits,
-            mask: (1 << bits) - 1,
-            shift: bits.div_ceil(2),
+            hash_bits,
+            multiplier: FIBONACCI << (64 - hash_bits),
             fields,
         })
     }
@@ -81,28 +87,44 @@ impl Coding {
             .fold(0, |c, &(from, mask, to)| c | ((key >> from) & mask) << to)
     }
 
-    /// What firing adds to a code, from the transition's net change per
-    /// place: wrapping, so that falls are added as their complement.
+    /// The linear part of a code's hash: the code times an odd number
+    /// modulo 2^H, held in the top `H` bits of a word. Linear, so that a
+    /// firing adds a constant to it ([`Self::delta`]).
+    #[inline(always)]
+    pub(super) fn linear(&self, code: u64) -> u64 {
+        code.wrapping_mul(self.multiplier)
+    }
+
+    /// What firing adds to the linear part of a marking's hash, from the
+    /// transition's net change per place: wrapping, so that falls are
+    /// added as their complement.
     pub(super) fn delta(&self, change: &[i64]) -> u64 {
-        change
+        let code_delta = change
             .iter()
             .zip(&self.fields)
             .fold(0u64, |c, (&d, &(_, _, to))| {
                 c.wrapping_add((d as u64).wrapping_shl(to))
-            })
+            });
+        self.linear(code_delta)
     }
 
-    /// A bijection of `K`-bit words that mixes every bit of the code into
-    /// the low bits, where slots are chosen: MurmurHash3's finalizer, with
-    /// each step taken modulo 2^K so that each stays invertible.
+    /// The hash with linear part `linear`: its bytes reversed, which moves
+    /// the product's top `H` bits, the ones every bit of the code reaches,
+    /// to the bottom `H`, where slots are chosen; then an xor-shift by
+    /// `H/2`. Each step is a bijection of `H`-bit words, as quotienting
+    /// needs. Without the xor-shift, Kanban N=3's markings at load 0.45
+    /// sit 0.58 slots past home on average where random hashing would
+    /// leave them 0.41; with it, 0.41, at no cost in exploration rate.
+    #[inline(always)]
+    pub(super) fn hash_from(&self, linear: u64) -> u64 {
+        let h = linear.swap_bytes();
+        h ^ (h >> (self.hash_bits / 2))
+    }
+
+    /// The hash of a code: a bijection of `H`-bit words.
     #[inline(always)]
     pub(super) fn hash(&self, code: u64) -> u64 {
-        let mut h = code;
-        h ^= h >> self.shift;
-        h = h.wrapping_mul(0xFF51_AFD7_ED55_8CCD) & self.mask;
-        h ^= h >> self.shift;
-        h = h.wrapping_mul(0xC4CE_B9FE_1A85_EC53) & self.mask;
-        h ^ (h >> self.shift)
+        self.hash_from(self.linear(code))
     }
 }
 
@@ -149,7 +171,7 @@ impl CompactTable {
     /// for the displacement.
     pub(super) fn new(coding: Coding, cap: usize) -> Option<Self> {
         let cap = cap.max(1024);
-        let displacement_shift = coding.bits.max(cap.trailing_zeros());
+        let displacement_shift = coding.hash_bits.max(cap.trailing_zeros());
         if displacement_shift + MIN_DISPLACEMENT_BITS > 64 {
             return None;
         }
@@ -283,20 +305,24 @@ mod tests {
     }
 
     #[test]
-    fn the_code_hash_is_a_bijection_of_k_bit_words() {
-        let c = coding(vec![3, 4, 5]);
-        assert_eq!(c.bits, 12);
-        let mut seen = vec![false; 1 << 12];
-        for code in 0..1u64 << 12 {
+    fn the_code_hash_is_a_bijection_of_whole_byte_words() {
+        let c = coding(vec![3, 4, 5, 4]);
+        assert_eq!(c.hash_bits, 16);
+        let mut seen = vec![false; 1 << 16];
+        for code in 0..1u64 << 16 {
             let h = c.hash(code);
-            assert!(h < 1 << 12);
+            assert!(h < 1 << 16);
             assert!(!seen[h as usize], "two codes hash to {h}");
             seen[h as usize] = true;
         }
+        // Twelve bits of code round up to two bytes of hash.
+        let c = coding(vec![3, 4, 5]);
+        assert_eq!(c.hash_bits, 16);
+        assert!((0..1u64 << 12).all(|code| c.hash(code) < 1 << 16));
     }
 
     #[test]
-    fn codes_follow_firings_by_a_constant() {
+    fn a_firing_adds_a_constant_to_the_linear_part_of_the_hash() {
         let layout = Layout::new(vec![3, 2, 4]);
         let c = Coding::new(&layout).unwrap();
         let key = |m: [u32; 3]| {
@@ -304,16 +330,17 @@ mod tests {
             layout.encode(&m, &mut k);
             k[0]
         };
-        // Move two tokens out of place 0, one into place 1 and five into place 2.
         let delta = c.delta(&[-2, 1, 5]);
         for (before, after) in [([2, 0, 0], [0, 1, 5]), ([7, 2, 10], [5, 3, 15])] {
-            assert_eq!(c.code(key(before)).wrapping_add(delta), c.code(key(after)));
+            let linear = c.linear(c.code(key(before))).wrapping_add(delta);
+            assert_eq!(c.hash_from(linear), c.hash(c.code(key(after))));
         }
     }
 
     #[test]
     fn layouts_too_dense_for_displacement_bits_get_no_compact_coding() {
-        // 57 bits of counts leave seven bits for the displacement.
+        // 57 bits of counts round up to 64 bits of hash, leaving none for
+        // the displacement; 56 leave eight.
         assert!(Coding::new(&Layout::new(vec![28, 29])).is_none());
         assert!(Coding::new(&Layout::new(vec![28, 28])).is_some());
         assert!(Coding::new(&Layout::new(vec![20, 20, 20])).is_none());
