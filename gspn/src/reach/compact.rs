@@ -49,6 +49,9 @@ pub(super) struct Coding {
     hash_bits: u32,
     /// An odd multiplier, shifted left by `64 − H`.
     multiplier: u64,
+    /// Every field's bits in the marking, when the processor can gather
+    /// them with one fast instruction ([`fast_bit_gather`]).
+    gather: Option<u64>,
 }
 
 /// 2^64 / φ, rounded to an odd number: Fibonacci hashing's multiplier, whose products
@@ -72,16 +75,35 @@ impl Coding {
         if hash_bits + MIN_DISPLACEMENT_BITS > 64 || bits == 0 {
             return None;
         }
+        let gather = fast_bit_gather().then(|| {
+            fields
+                .iter()
+                .fold(0u64, |m, &(from, mask, _)| m | mask << from)
+        });
         Some(Self {
             hash_bits,
             multiplier: FIBONACCI << (64 - hash_bits),
             fields,
+            gather,
         })
     }
 
-    /// The code of a stored marking: its fields side by side, without guards.
+    /// The code of a stored marking: its fields side by side, without
+    /// guards. Fields lie in the marking in the order they lie in the code,
+    /// so gathering the bits under their masks, low to high, is the same.
     #[inline]
     pub(super) fn code(&self, key: u64) -> u64 {
+        match self.gather {
+            // SAFETY: `gather` is set only where `fast_bit_gather` found BMI2.
+            #[cfg(target_arch = "x86_64")]
+            Some(mask) => unsafe { gather_bits(key, mask) },
+            _ => self.spread_code(key),
+        }
+    }
+
+    /// [`Self::code`], a field at a time.
+    #[inline]
+    fn spread_code(&self, key: u64) -> u64 {
         self.fields
             .iter()
             .fold(0, |c, &(from, mask, to)| c | ((key >> from) & mask) << to)
@@ -126,6 +148,48 @@ impl Coding {
     pub(super) fn hash(&self, code: u64) -> u64 {
         self.hash_from(self.linear(code))
     }
+}
+
+/// True when the processor gathers masked bits (BMI2's `pext`) in a few
+/// cycles: every x86-64 processor with BMI2 but those of AMD's design
+/// before Zen 3, which
+/// take up to hundreds of cycles, data-dependent, and would lose to
+/// gathering a field at a time. On Kanban N=4 and N=5, gathering instead
+/// of a shift and a mask per field explores 3 to 4% faster (best of 6
+/// alternating in-process runs).
+fn fast_bit_gather() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::__cpuid;
+        if !std::arch::is_x86_feature_detected!("bmi2") {
+            return false;
+        }
+        // SAFETY: CPUID is available on every x86-64 processor. (Rust
+        // 1.87 made the intrinsic safe; the block is for older compilers.)
+        #[allow(unused_unsafe)]
+        let (vendor, signature) = unsafe { (__cpuid(0), __cpuid(1).eax) };
+        let vendor = (vendor.ebx, vendor.edx, vendor.ecx);
+        // "AuthenticAMD", and Hygon's "HygonGenuine", whose Dhyana is Zen.
+        let amd = vendor == (0x6874_7541, 0x6974_6E65, 0x444D_4163)
+            || vendor == (0x6F67_7948, 0x6E65_476E, 0x656E_6975);
+        // Family 0xF plus the extended family: 0x17 is Zen to Zen 2, 0x18
+        // Hygon's, 0x19 Zen 3.
+        let family = ((signature >> 8) & 0xF) + ((signature >> 20) & 0xFF);
+        !(amd && family < 0x19)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// The bits of `key` under `mask`, packed low to high.
+///
+/// # Safety
+///
+/// The processor must have BMI2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "bmi2")]
+unsafe fn gather_bits(key: u64, mask: u64) -> u64 {
+    std::arch::x86_64::_pext_u64(key, mask)
 }
 
 /// Where a marking the table lacks would go: the slot, and the slot's
@@ -319,6 +383,25 @@ mod tests {
         let c = coding(vec![3, 4, 5]);
         assert_eq!(c.hash_bits, 16);
         assert!((0..1u64 << 12).all(|code| c.hash(code) < 1 << 16));
+    }
+
+    #[test]
+    fn gathered_and_spread_codes_agree() {
+        let layout = Layout::new(vec![3, 0, 5, 1, 7]);
+        let c = Coding::new(&layout).unwrap();
+        for m in [
+            [0, 0, 0, 0, 0],
+            [7, 0, 31, 1, 127],
+            [5, 0, 17, 0, 64],
+            [1, 0, 2, 1, 3],
+        ] {
+            let mut k = [0u64];
+            layout.encode(&m, &mut k);
+            assert_eq!(c.code(k[0]), c.spread_code(k[0]), "{m:?}");
+            let expected =
+                m[0] as u64 | (m[2] as u64) << 3 | (m[3] as u64) << 8 | (m[4] as u64) << 9;
+            assert_eq!(c.spread_code(k[0]), expected, "{m:?}");
+        }
     }
 
     #[test]
