@@ -5,7 +5,7 @@
 //! every time is end to end (parse, explore, solve, measures) and every peak
 //! memory figure belongs to one case. Storm runs through
 //! `shared/peers/storm_gspn.py` on the very same file. Times are medians over
-//! `--repeat` runs.
+//! `--repeat` runs, and so are the exploration times and rates.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -173,6 +173,9 @@ fn gspn(b: &GspnBench) -> Result<()> {
     let mut rows = Vec::new();
     for c in &cases {
         let mut times = Vec::new();
+        // Per run: exploration and elimination, exploration alone, and the
+        // exploration rate; each is reported as its own median.
+        let (mut explore, mut reachability, mut rates) = (Vec::new(), Vec::new(), Vec::new());
         let mut last = Value::Null;
         for _ in 0..b.repeat.max(1) {
             let mut cmd = Command::new(&exe);
@@ -183,6 +186,10 @@ fn gspn(b: &GspnBench) -> Result<()> {
             }
             let (v, secs) = run_json(&mut cmd, "petrinav")?;
             times.push(secs);
+            let figure = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+            explore.push(figure(&v["timing_s"]["explore"]));
+            reachability.push(figure(&v["timing_s"]["reachability"]));
+            rates.push(figure(&v["markings_per_s"]));
             last = v;
         }
         let ours = last["measures"]["value"].as_f64().unwrap_or(f64::NAN) * c.scale;
@@ -192,9 +199,9 @@ fn gspn(b: &GspnBench) -> Result<()> {
             "states": last["reachable"],
             "tangible": last["tangible"],
             "petrinav_s": median(times),
-            "petrinav_explore_s": last["timing_s"]["explore"],
-            "petrinav_reachability_s": last["timing_s"]["reachability"],
-            "petrinav_markings_per_s": last["markings_per_s"],
+            "petrinav_explore_s": median(explore),
+            "petrinav_reachability_s": median(reachability),
+            "petrinav_markings_per_s": median(rates),
             "petrinav_solve_s": last["timing_s"]["solve"],
             "petrinav_peak_mb": last["peak_mb"],
             "petrinav_bytes_per_marking": last["bytes_per_marking"],
