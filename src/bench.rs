@@ -173,9 +173,13 @@ fn gspn(b: &GspnBench) -> Result<()> {
     let mut rows = Vec::new();
     for c in &cases {
         let mut times = Vec::new();
-        // Per run: exploration and elimination, exploration alone, and the
-        // exploration rate; each is reported as its own median.
+        // Per run: exploration and elimination, exploration alone, the
+        // exploration rate, the rate per second of user CPU time and the
+        // kernel's seconds; each is reported as its own median. The last
+        // two tell petrinav's own speed from the kernel's in supplying
+        // fresh pages, which on a VM swings from run to run.
         let (mut explore, mut reachability, mut rates) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut user_rates, mut system) = (Vec::new(), Vec::new());
         let mut last = Value::Null;
         for _ in 0..b.repeat.max(1) {
             let mut cmd = Command::new(&exe);
@@ -190,6 +194,9 @@ fn gspn(b: &GspnBench) -> Result<()> {
             explore.push(figure(&v["timing_s"]["explore"]));
             reachability.push(figure(&v["timing_s"]["reachability"]));
             rates.push(figure(&v["markings_per_s"]));
+            let cpu = &v["reachability_cpu_s"];
+            user_rates.push(figure(&v["reachable"]) / figure(&cpu["user"]).max(1e-9));
+            system.push(figure(&cpu["system"]));
             last = v;
         }
         let ours = last["measures"]["value"].as_f64().unwrap_or(f64::NAN) * c.scale;
@@ -202,6 +209,8 @@ fn gspn(b: &GspnBench) -> Result<()> {
             "petrinav_explore_s": median(explore),
             "petrinav_reachability_s": median(reachability),
             "petrinav_markings_per_s": median(rates),
+            "petrinav_markings_per_user_cpu_s": median(user_rates),
+            "petrinav_reachability_system_s": median(system),
             "petrinav_solve_s": last["timing_s"]["solve"],
             "petrinav_peak_mb": last["peak_mb"],
             "petrinav_bytes_per_marking": last["bytes_per_marking"],
@@ -266,12 +275,14 @@ fn print_row(r: &Value) {
             .map_or("-".to_string(), |v| format!("{v:.1e}"))
     };
     println!(
-        "{:<10} {:>9} states  petrinav {:>8}s ({} MB; explores {:.2} M markings/s, {:.0} B per marking)  Storm {:>8}s  ratio {:>6}x  error vs README: petrinav {} Storm {}  |petrinav-Storm| {}",
+        "{:<10} {:>9} states  petrinav {:>8}s ({} MB; explores {:.2} M markings/s, {:.2} M per user CPU s, {:.3} s in the kernel, {:.0} B per marking)  Storm {:>8}s  ratio {:>6}x  error vs README: petrinav {} Storm {}  |petrinav-Storm| {}",
         r["name"].as_str().unwrap_or(""),
         r["states"],
         f("petrinav_s"),
         f("petrinav_peak_mb"),
         r["petrinav_markings_per_s"].as_f64().unwrap_or(f64::NAN) / 1e6,
+        r["petrinav_markings_per_user_cpu_s"].as_f64().unwrap_or(f64::NAN) / 1e6,
+        r["petrinav_reachability_system_s"].as_f64().unwrap_or(f64::NAN),
         r["petrinav_explore_bytes_per_marking"].as_f64().unwrap_or(f64::NAN),
         f("storm_s"),
         f("ratio"),

@@ -356,6 +356,7 @@ fn analysis_json(r: &Analysis) -> Value {
         })).collect::<Vec<_>>(),
         "timing_s": { "explore": r.explore_s, "reachability": r.reachability_s, "solve": r.solve_s },
         "markings_per_s": r.reachable as f64 / r.reachability_s.max(1e-9),
+        "reachability_cpu_s": r.reachability_cpu.map(|c| json!({ "user": c.user_s, "system": c.system_s })),
         "bytes_per_marking": if r.tangible > 0 { r.marking_bytes as f64 / r.tangible as f64 } else { 0.0 },
         "exploration_bytes_per_marking": r.exploration_bytes as f64 / (r.reachable.max(1)) as f64,
         "peak_mb": peak_mb(),

@@ -58,6 +58,12 @@ fn analyze_json_has_the_stable_keys() {
     let per_marking = v["exploration_bytes_per_marking"].as_f64().unwrap();
     assert!(per_marking >= 16.0, "{per_marking}");
     assert!(v["markings_per_s"].as_f64().unwrap() > 0.0);
+    if cfg!(target_os = "linux") {
+        let cpu = &v["reachability_cpu_s"];
+        for part in ["user", "system"] {
+            assert!(cpu[part].as_f64().is_some_and(|s| s >= 0.0), "{cpu}");
+        }
+    }
 }
 
 #[test]

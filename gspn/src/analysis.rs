@@ -75,12 +75,60 @@ pub struct Analysis {
     pub explore_s: f64,
     /// Of which: seconds spent exploring the reachability graph alone.
     pub reachability_s: f64,
+    /// The processor time that exploration took, where the platform
+    /// reports it: in user code, and in the kernel, which on a fresh
+    /// process is mostly supplying zeroed pages.
+    pub reachability_cpu: Option<CpuTime>,
     /// Seconds spent solving and evaluating measures.
     pub solve_s: f64,
     /// Bytes used by the packed tangible markings.
     pub marking_bytes: usize,
     /// Bytes the exploration held at its end: state table, markings, edges.
     pub exploration_bytes: usize,
+}
+
+/// Processor time, in seconds: in user code, and in the kernel on the
+/// program's behalf.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CpuTime {
+    /// In user code.
+    pub user_s: f64,
+    /// In the kernel.
+    pub system_s: f64,
+}
+
+impl CpuTime {
+    /// The processor time of the whole process so far, on Linux; `None`
+    /// elsewhere.
+    pub fn of_process() -> Option<Self> {
+        #[cfg(target_os = "linux")]
+        {
+            let mut usage = std::mem::MaybeUninit::<libc::rusage>::uninit();
+            // SAFETY: getrusage writes the whole struct when it returns 0,
+            // and it is read only then.
+            let usage = unsafe {
+                if libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr()) != 0 {
+                    return None;
+                }
+                usage.assume_init()
+            };
+            let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+            Some(Self {
+                user_s: secs(usage.ru_utime),
+                system_s: secs(usage.ru_stime),
+            })
+        }
+        #[cfg(not(target_os = "linux"))]
+        None
+    }
+
+    /// The time spent since `earlier`.
+    pub fn since(self, earlier: Self) -> Self {
+        Self {
+            user_s: self.user_s - earlier.user_s,
+            system_s: self.system_s - earlier.system_s,
+        }
+    }
 }
 
 /// Compiles the net's declared measures and `extra`.
@@ -116,8 +164,12 @@ pub fn tangible_chain(net: &Net, opts: ExploreOptions) -> Result<TangibleChain, 
 pub fn analyze(net: &Net, opts: &AnalysisOptions) -> Result<Analysis, AnalysisError> {
     let measures = compile_measures(net, &opts.measures)?;
     let t0 = Instant::now();
+    let cpu0 = CpuTime::of_process();
     let rg = reach::explore(net, opts.explore)?;
     let reachability_s = t0.elapsed().as_secs_f64();
+    let reachability_cpu = CpuTime::of_process()
+        .zip(cpu0)
+        .map(|(now, then)| now.since(then));
     let exploration_bytes = rg.peak_bytes;
     let chain = ctmc::build(net, rg)?;
     let explore_s = t0.elapsed().as_secs_f64();
@@ -151,6 +203,7 @@ pub fn analyze(net: &Net, opts: &AnalysisOptions) -> Result<Analysis, AnalysisEr
         distribution,
         explore_s,
         reachability_s,
+        reachability_cpu,
         solve_s,
         marking_bytes: chain.markings.bytes(),
         exploration_bytes,
