@@ -982,7 +982,7 @@ struct Compiled {
 
 /// Everything the one-word fast path needs about a transition, in one
 /// cache line: the whole-word enabling tests, the packed change, and the
-/// change to the compact table's code.
+/// change to the compact table's hash.
 #[derive(Debug, Clone, Copy, Default)]
 struct OneWord {
     pos: u64,
@@ -1009,23 +1009,116 @@ impl OneWord {
     }
 }
 
-/// The entries of `tests` enabled in `x`, found as a bit set per 64
-/// entries, passed to `each` in order; how many there were, or `None` when
-/// `each` stopped early. Computing the set first keeps the enabling tests
-/// free of branches, which the processor could not predict: which
+/// The enabling tests of [`OneWord`]s again, one array per operand, for
+/// processors with AVX2, which make four tests at a time of them
+/// ([`enabled_avx2`]); empty elsewhere.
+#[derive(Debug, Clone, Default)]
+struct WideTests {
+    pos: Vec<u64>,
+    pos_guards: Vec<u64>,
+    neg: Vec<u64>,
+    neg_guards: Vec<u64>,
+}
+
+impl WideTests {
+    /// The tests of `one`, where the processor has AVX2.
+    fn of(one: &[OneWord]) -> Self {
+        if !has_avx2() {
+            return Self::default();
+        }
+        let operand = |f: fn(&OneWord) -> u64| one.iter().map(f).collect();
+        Self {
+            pos: operand(|o| o.pos),
+            pos_guards: operand(|o| o.pos_guards),
+            neg: operand(|o| o.neg),
+            neg_guards: operand(|o| o.neg_guards),
+        }
+    }
+}
+
+/// The fewest tests worth a call to [`enabled_avx2`]: a short run, such
+/// as an immediate group of a few transitions, costs less inline. FMS-9,
+/// whose immediate groups are short, would take 10% more instructions
+/// with every run through the call.
+const WIDE_RUN: usize = 8;
+
+/// Whether the processor has AVX2.
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// The tests `from..to` (at most 64) of `wide` that pass in `x`, as a bit
+/// set, when the processor makes four at a time and the run is long
+/// enough to be worth it.
+#[inline(always)]
+fn enabled_wide(wide: &WideTests, from: usize, to: usize, x: u64) -> Option<u64> {
+    #[cfg(target_arch = "x86_64")]
+    if to - from >= WIDE_RUN && !wide.pos.is_empty() {
+        // SAFETY: `wide` holds tests only where the processor has AVX2.
+        return Some(unsafe { enabled_avx2(wide, from, to, x) });
+    }
+    let _ = (wide, from, to, x, WIDE_RUN);
+    None
+}
+
+/// The tests `from..to` of `wide`, at most 64 and all present, that pass
+/// in `x`, as a bit set, four at a time. Kanban's 16 tests per state take
+/// about 117 instructions this way against about 250 one at a time, and
+/// exploration 3% less time (cachegrind, and best of 8 alternating runs of
+/// Kanban N=4).
+///
+/// # Safety
+///
+/// The processor must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn enabled_avx2(wide: &WideTests, from: usize, to: usize, x: u64) -> u64 {
+    // Slices of one length, so that the loop needs no bounds checks and
+    // the compiler vectorizes it.
+    let n = to - from;
+    let pos = &wide.pos[from..to];
+    let (pos_guards, neg, neg_guards) = (
+        &wide.pos_guards[from..from + n],
+        &wide.neg[from..from + n],
+        &wide.neg_guards[from..from + n],
+    );
+    let mut set = 0u64;
+    for k in 0..n.min(64) {
+        let at_least = (x.wrapping_sub(pos[k]) & pos_guards[k]) == pos_guards[k];
+        let below = (x.wrapping_sub(neg[k]) & neg_guards[k]) == 0;
+        set |= u64::from(at_least & below) << k;
+    }
+    set
+}
+
+/// The entries `from..to` of `one` enabled in `x`, found as a bit set per
+/// 64 entries, passed to `each` in order; how many there were, or `None`
+/// when `each` stopped early. Computing the set first keeps the enabling
+/// tests free of branches, which the processor could not predict: which
 /// transitions are enabled changes from one marking to the next.
 #[inline(always)]
 fn for_each_enabled(
-    tests: &[OneWord],
+    one: &[OneWord],
+    wide: &WideTests,
+    (from, to): (usize, usize),
     x: u64,
     mut each: impl FnMut(&OneWord) -> bool,
 ) -> Option<usize> {
     let mut count = 0;
-    for chunk in tests.chunks(64) {
-        let mut set = 0u64;
-        for (k, o) in chunk.iter().enumerate() {
-            set |= u64::from(o.enabled(x)) << k;
-        }
+    // Not `step_by`, which costs more than the tests it steps over.
+    let mut start = from;
+    while start < to {
+        let end = to.min(start + 64);
+        let chunk = &one[start..end];
+        let mut set = enabled_wide(wide, start, end, x).unwrap_or_else(|| {
+            chunk
+                .iter()
+                .enumerate()
+                .fold(0, |set, (k, o)| set | u64::from(o.enabled(x)) << k)
+        });
         count += set.count_ones() as usize;
         while set != 0 {
             let k = set.trailing_zeros() as usize;
@@ -1034,6 +1127,7 @@ fn for_each_enabled(
                 return None;
             }
         }
+        start = end;
     }
     Some(count)
 }
@@ -1089,6 +1183,8 @@ pub struct FiringRule {
     /// ones, each group in its order in [`Self::immediate_groups`] and
     /// [`Self::timed`].
     one_word: Vec<OneWord>,
+    /// Their tests again, for four at a time.
+    one_word_wide: WideTests,
     /// Where each immediate group's entries end in `one_word`; the timed
     /// ones follow the last.
     one_word_group_ends: Vec<usize>,
@@ -1170,6 +1266,7 @@ impl FiringRule {
             check_start,
             swar: Vec::new(),
             one_word: Vec::new(),
+            one_word_wide: WideTests::default(),
             one_word_group_ends: Vec::new(),
             immediate_groups: groups.into_iter().map(|(_, g)| g).collect(),
             timed,
@@ -1243,6 +1340,7 @@ impl FiringRule {
             }
             self.one_word.extend(self.timed.iter().map(|&t| entry(t)));
         }
+        self.one_word_wide = WideTests::of(&self.one_word);
     }
 
     #[inline]
@@ -1403,7 +1501,7 @@ fn expand_one_word<E: EdgeBuf>(
         edge_start,
         edges,
     } = graph;
-    let one = &rule.one_word;
+    let (one, wide) = (&rule.one_word, &rule.one_word_wide);
     let coding = table.coding().clone();
     // (marking, hash, transition) of each successor in the batch; a batch
     // stops at the first state that takes it to `BATCH` or past.
@@ -1437,7 +1535,7 @@ fn expand_one_word<E: EdgeBuf>(
             let mut from = 0;
             'rule: {
                 for &end in &rule.one_word_group_ends {
-                    match for_each_enabled(&one[from..end], x, &mut push) {
+                    match for_each_enabled(one, wide, (from, end), x, &mut push) {
                         None => break 'rule,
                         Some(0) => from = end,
                         Some(_) => {
@@ -1446,7 +1544,7 @@ fn expand_one_word<E: EdgeBuf>(
                         }
                     }
                 }
-                for_each_enabled(&one[from..], x, &mut push);
+                for_each_enabled(one, wide, (from, one.len()), x, &mut push);
             }
             if over {
                 // Leave this state to the general path, which widens the
@@ -2318,6 +2416,37 @@ mod tests {
         ));
         assert_eq!(rg.len(), 4);
         assert_eq!(packed_search(&net), plain_search(&net));
+    }
+
+    #[test]
+    fn four_tests_at_a_time_find_the_transitions_one_at_a_time_finds() {
+        // Kanban's 16 timed transitions make one run long enough for the
+        // AVX2 path; every reachable marking, and each with one token
+        // moved, must give the same enabled set both ways.
+        let net = crate::models::kanban(2).unwrap();
+        let rg = explore(&net, ExploreOptions::default()).unwrap();
+        let layout = &rg.store.layout;
+        let mut rule = FiringRule::new(&net);
+        rule.pack_deltas(&net, layout);
+        let (one, wide) = (&rule.one_word, &rule.one_word_wide);
+        assert!(one.len() >= WIDE_RUN);
+        if !has_avx2() {
+            assert!(wide.pos.is_empty());
+            return;
+        }
+        for i in 0..rg.len() {
+            let key = rg.store.key(i)[0];
+            for x in [key, key ^ 1, key.wrapping_add(1 << layout.shift[3])] {
+                let x = x | layout.guards[0];
+                let one_at_a_time = one
+                    .iter()
+                    .enumerate()
+                    .fold(0u64, |set, (k, o)| set | u64::from(o.enabled(x)) << k);
+                assert_eq!(enabled_wide(wide, 0, one.len(), x), Some(one_at_a_time));
+            }
+        }
+        // A short run stays inline.
+        assert_eq!(enabled_wide(wide, 0, WIDE_RUN - 1, 0), None);
     }
 
     #[test]
