@@ -195,7 +195,14 @@ fn gspn(b: &GspnBench) -> Result<()> {
             reachability.push(figure(&v["timing_s"]["reachability"]));
             rates.push(figure(&v["markings_per_s"]));
             let cpu = &v["reachability_cpu_s"];
-            user_rates.push(figure(&v["reachable"]) / figure(&cpu["user"]).max(1e-9));
+            // The kernel may count CPU time in scheduler ticks: below
+            // 50 ms the user time, and a rate from it, mean little.
+            let user = figure(&cpu["user"]);
+            user_rates.push(if user >= 0.05 {
+                figure(&v["reachable"]) / user
+            } else {
+                f64::NAN
+            });
             system.push(figure(&cpu["system"]));
             last = v;
         }
@@ -275,13 +282,15 @@ fn print_row(r: &Value) {
             .map_or("-".to_string(), |v| format!("{v:.1e}"))
     };
     println!(
-        "{:<10} {:>9} states  petrinav {:>8}s ({} MB; explores {:.2} M markings/s, {:.2} M per user CPU s, {:.3} s in the kernel, {:.0} B per marking)  Storm {:>8}s  ratio {:>6}x  error vs README: petrinav {} Storm {}  |petrinav-Storm| {}",
+        "{:<10} {:>9} states  petrinav {:>8}s ({} MB; explores {:.2} M markings/s, {} M per user CPU s, {:.3} s in the kernel, {:.0} B per marking)  Storm {:>8}s  ratio {:>6}x  error vs README: petrinav {} Storm {}  |petrinav-Storm| {}",
         r["name"].as_str().unwrap_or(""),
         r["states"],
         f("petrinav_s"),
         f("petrinav_peak_mb"),
         r["petrinav_markings_per_s"].as_f64().unwrap_or(f64::NAN) / 1e6,
-        r["petrinav_markings_per_user_cpu_s"].as_f64().unwrap_or(f64::NAN) / 1e6,
+        r["petrinav_markings_per_user_cpu_s"]
+            .as_f64()
+            .map_or("-".to_string(), |v| format!("{:.2}", v / 1e6)),
         r["petrinav_reachability_system_s"].as_f64().unwrap_or(f64::NAN),
         r["petrinav_explore_bytes_per_marking"].as_f64().unwrap_or(f64::NAN),
         f("storm_s"),

@@ -54,8 +54,9 @@ pub(super) struct Coding {
     gather: Option<u64>,
 }
 
-/// 2^64 / φ, rounded to an odd number: Fibonacci hashing's multiplier, whose products
-/// spread consecutive codes furthest apart in their high bits.
+/// 2^64 / φ, rounded to an odd number: Fibonacci hashing's multiplier,
+/// whose products spread consecutive codes furthest apart in their high
+/// bits.
 const FIBONACCI: u64 = 0x9E37_79B9_7F4A_7C15;
 
 impl Coding {
@@ -152,12 +153,17 @@ impl Coding {
 
 /// True when the processor gathers masked bits (BMI2's `pext`) in a few
 /// cycles: every x86-64 processor with BMI2 but those of AMD's design
-/// before Zen 3, which
-/// take up to hundreds of cycles, data-dependent, and would lose to
-/// gathering a field at a time. On Kanban N=4 and N=5, gathering instead
-/// of a shift and a mask per field explores 3 to 4% faster (best of 6
-/// alternating in-process runs).
+/// before Zen 3, which take up to hundreds of cycles, data-dependent, and
+/// would lose to gathering a field at a time. On Kanban N=4 and N=5,
+/// gathering instead of a shift and a mask per field explores 3 to 4%
+/// faster (best of 6 alternating in-process runs). Asked once: CPUID
+/// traps to the hypervisor on a VM.
 fn fast_bit_gather() -> bool {
+    static FAST: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *FAST.get_or_init(ask_fast_bit_gather)
+}
+
+fn ask_fast_bit_gather() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::__cpuid;
