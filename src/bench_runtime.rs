@@ -145,7 +145,9 @@ async fn routed(rounds: u64, capacity: usize) -> Result<RunResult> {
             (Bench::Pong(..), RouteFrom::Child(1)) => Route::Child(0),
             _ => Route::Drop,
         });
-    let sys = System::start(spec, Clock::realtime()).await;
+    let sys = System::start(spec, Clock::realtime())
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let ping = sys.addr("/bench/ping").context("no /bench/ping")?;
     ping.tell(Bench::Start)
         .await

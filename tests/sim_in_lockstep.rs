@@ -107,7 +107,7 @@ fn run_once() -> Vec<u64> {
                         last_odometry: None,
                     }
                 }));
-            let sys = System::start(spec, clock).await;
+            let sys = System::start(spec, clock).await.unwrap();
             addr_tx.send(sys.addr("/root/controller").unwrap()).unwrap();
             let _ = stop_rx.await;
             let dead = sys.dead_letters();
@@ -125,14 +125,14 @@ fn run_once() -> Vec<u64> {
             let replies = side
                 .step(
                     frames.stamp,
-                    |t| {
+                    |tick| {
                         if let Some(s) = &frames.scan {
-                            controller.blocking_tell(Msg::Scan(s.clone())).unwrap();
+                            tick.deliver(&controller, Msg::Scan(s.clone()))?;
                         }
                         if let Some(o) = &frames.odometry {
-                            controller.blocking_tell(Msg::Odom(o.clone())).unwrap();
+                            tick.deliver(&controller, Msg::Odom(o.clone()))?;
                         }
-                        controller.blocking_tell(Msg::EndOfTick(t)).unwrap();
+                        tick.deliver(&controller, Msg::EndOfTick(tick.time()))
                     },
                     1,
                 )

@@ -12,14 +12,15 @@
 //!
 //! 1. The simulator advances the lockstep clock to `t`. Timers due by `t`
 //!    fire.
-//! 2. It publishes the sensor frames stamped `t`, with
-//!    [`Addr::blocking_tell`](crate::Addr::blocking_tell) into the mailboxes
-//!    of the actors that consume them.
+//! 2. The step's wall-clock deadline starts. The simulator publishes the
+//!    sensor frames stamped `t` with [`Tick::deliver`] into the mailboxes of
+//!    the actors that consume them; a mailbox that stays full past the
+//!    deadline, or that has closed because the tree gave up, is an error,
+//!    never a hang.
 //! 3. It blocks on a crossbeam channel until every participant has sent its
 //!    reply for `t` (a velocity command, say) through its [`ReplyPort`].
-//!    Replies stamped with an earlier tick are stale and skipped. A wall-clock
-//!    deadline turns a participant that never answers into an error instead
-//!    of a hang.
+//!    Replies stamped with an earlier tick are stale and skipped. The same
+//!    deadline turns a participant that never answers into an error.
 //! 4. Only then does it integrate the world to the next step.
 //!
 //! Nothing here relies on tokio's paused clock, which would advance on its
@@ -28,8 +29,7 @@
 //! actors with a current-thread tokio runtime: with one thread and
 //! simulated time, the order in which tasks run depends only on the messages.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
+use std::collections::BTreeMap;
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -51,34 +51,28 @@ struct Lockstep {
     state: Mutex<LockstepState>,
 }
 
+/// Pending lockstep sleeps, by deadline and then by registration order so
+/// that equal deadlines wake first-come first-served. A sleep that ends
+/// early (a timeout whose future finished first) removes its own entry, so
+/// the map holds only sleeps still waiting.
 #[derive(Debug, Default)]
 struct LockstepState {
     now: Duration,
     seq: u64,
-    timers: BinaryHeap<Reverse<Timer>>,
+    timers: BTreeMap<(Duration, u64), oneshot::Sender<()>>,
 }
 
-#[derive(Debug)]
-struct Timer {
-    deadline: Duration,
-    seq: u64,
-    wake: oneshot::Sender<()>,
+/// Removes a lockstep sleep's timer if the sleep is dropped before it fires.
+struct TimerEntry<'a> {
+    lockstep: &'a Lockstep,
+    key: Option<(Duration, u64)>,
 }
 
-impl PartialEq for Timer {
-    fn eq(&self, other: &Self) -> bool {
-        (self.deadline, self.seq) == (other.deadline, other.seq)
-    }
-}
-impl Eq for Timer {}
-impl PartialOrd for Timer {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for Timer {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        (self.deadline, self.seq).cmp(&(other.deadline, other.seq))
+impl Drop for TimerEntry<'_> {
+    fn drop(&mut self) {
+        if let (Some(key), Ok(mut s)) = (self.key.take(), self.lockstep.state.lock()) {
+            s.timers.remove(&key);
+        }
     }
 }
 
@@ -110,36 +104,41 @@ impl Clock {
         }
     }
 
-    /// Waits until the clock reads at least `t`.
+    /// Waits until the clock reads at least `t`. A `t` too far ahead to be
+    /// represented (such as `Duration::MAX`) waits for ever.
     pub async fn sleep_until(&self, t: Duration) {
         match &self.0 {
-            Kind::Realtime(origin) => {
-                tokio::time::sleep_until((*origin + t).into()).await;
-            }
+            Kind::Realtime(origin) => match origin.checked_add(t) {
+                Some(at) => tokio::time::sleep_until(at.into()).await,
+                None => std::future::pending().await,
+            },
             Kind::Lockstep(l) => {
-                let rx = {
+                let (key, rx) = {
                     let Ok(mut s) = l.state.lock() else { return };
                     if s.now >= t {
                         return;
                     }
                     let (wake, rx) = oneshot::channel();
                     s.seq += 1;
-                    let seq = s.seq;
-                    s.timers.push(Reverse(Timer {
-                        deadline: t,
-                        seq,
-                        wake,
-                    }));
-                    rx
+                    let key = (t, s.seq);
+                    s.timers.insert(key, wake);
+                    (key, rx)
+                };
+                let mut entry = TimerEntry {
+                    lockstep: l,
+                    key: Some(key),
                 };
                 let _ = rx.await;
+                // Fired: `advance_to` already took the entry out.
+                entry.key = None;
             }
         }
     }
 
-    /// Waits for `d` on this clock.
+    /// Waits for `d` on this clock (saturating: `Duration::MAX` waits for
+    /// ever).
     pub async fn sleep(&self, d: Duration) {
-        self.sleep_until(self.now() + d).await;
+        self.sleep_until(self.now().saturating_add(d)).await;
     }
 
     /// Runs `fut`, giving up after `d` on this clock.
@@ -169,9 +168,9 @@ impl LockstepDriver {
             }
             let now = s.now;
             let mut due = Vec::new();
-            while s.timers.peek().is_some_and(|r| r.0.deadline <= now) {
-                if let Some(Reverse(timer)) = s.timers.pop() {
-                    due.push(timer.wake);
+            while s.timers.first_key_value().is_some_and(|(k, _)| k.0 <= now) {
+                if let Some((_, wake)) = s.timers.pop_first() {
+                    due.push(wake);
                 }
             }
             due
@@ -184,6 +183,11 @@ impl LockstepDriver {
     /// The current simulated time.
     pub fn now(&self) -> Duration {
         self.0.state.lock().map(|s| s.now).unwrap_or_default()
+    }
+
+    /// Sleeps still waiting on the clock.
+    pub fn pending_timers(&self) -> usize {
+        self.0.state.lock().map(|s| s.timers.len()).unwrap_or(0)
     }
 }
 
@@ -218,6 +222,71 @@ pub enum HandshakeError {
     /// Every reply port was dropped: the actors are gone.
     #[error("tick at {0:?}: the actors have shut down")]
     Disconnected(Duration),
+    /// A frame could not be published before the step's deadline: the
+    /// consumer's mailbox stayed full.
+    #[error("tick at {tick:?}: the mailbox of {path} stayed full for {deadline:?} of wall time")]
+    PublishTimedOut {
+        /// The tick.
+        tick: Duration,
+        /// The consumer.
+        path: String,
+        /// The wall-clock deadline.
+        deadline: Duration,
+    },
+    /// A frame could not be published at all: the consumer will not run
+    /// again (the tree gave up or shut down).
+    #[error("tick at {tick:?}: could not publish to {path}: {reason}")]
+    Undeliverable {
+        /// The tick.
+        tick: Duration,
+        /// The consumer.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// One step in progress: its simulated time, and its wall-clock deadline
+/// for publishing frames and gathering replies.
+#[derive(Debug, Clone, Copy)]
+pub struct Tick {
+    time: Duration,
+    deadline: Duration,
+    until: Option<Instant>,
+}
+
+impl Tick {
+    /// The step's simulated time.
+    pub fn time(&self) -> Duration {
+        self.time
+    }
+
+    /// The wall-clock instant the step gives up at (`None`: never).
+    pub fn until(&self) -> Option<Instant> {
+        self.until
+    }
+
+    /// Publishes `msg` into `addr`'s mailbox, waiting for room no later
+    /// than the step's deadline.
+    pub fn deliver<M: crate::Message>(
+        &self,
+        addr: &crate::Addr<M>,
+        msg: M,
+    ) -> Result<(), HandshakeError> {
+        match addr.blocking_tell_until(msg, self.until) {
+            Ok(()) => Ok(()),
+            Err(crate::TellError::Full { .. }) => Err(HandshakeError::PublishTimedOut {
+                tick: self.time,
+                path: addr.path().to_string(),
+                deadline: self.deadline,
+            }),
+            Err(e) => Err(HandshakeError::Undeliverable {
+                tick: self.time,
+                path: addr.path().to_string(),
+                reason: e.to_string(),
+            }),
+        }
+    }
 }
 
 /// The simulator thread's end of the handshake.
@@ -244,19 +313,31 @@ pub fn handshake<R>(driver: LockstepDriver, deadline: Duration) -> (SimSide<R>, 
 
 impl<R> SimSide<R> {
     /// One step at simulated time `t`: advance the clock, `publish` the
-    /// frames for `t`, then wait for `expected` replies stamped `t`.
+    /// frames for `t` (through [`Tick::deliver`]), then wait for `expected`
+    /// replies stamped `t`. Publishing and waiting share one deadline.
     pub fn step(
         &self,
         t: Duration,
-        publish: impl FnOnce(Duration),
+        publish: impl FnOnce(&Tick) -> Result<(), HandshakeError>,
         expected: usize,
     ) -> Result<Vec<R>, HandshakeError> {
         self.driver.advance_to(t);
-        publish(t);
-        let until = Instant::now() + self.deadline;
+        let tick = Tick {
+            time: t,
+            deadline: self.deadline,
+            until: Instant::now().checked_add(self.deadline),
+        };
+        publish(&tick)?;
         let mut got = Vec::with_capacity(expected);
         while got.len() < expected {
-            match self.replies.recv_deadline(until) {
+            let next = match tick.until {
+                Some(until) => self.replies.recv_deadline(until),
+                None => self
+                    .replies
+                    .recv()
+                    .map_err(|_| crossbeam_channel::RecvTimeoutError::Disconnected),
+            };
+            match next {
                 Ok((stamp, r)) if stamp == t => got.push(r),
                 Ok(_) => {}
                 Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
@@ -330,11 +411,13 @@ mod tests {
         let (_clock, driver) = Clock::lockstep();
         let (sim, port) = handshake::<u32>(driver, Duration::from_millis(50));
         port.reply(Duration::from_millis(1), 7);
-        let got = sim.step(Duration::from_millis(1), |_| {}, 1).unwrap();
+        let got = sim.step(Duration::from_millis(1), |_| Ok(()), 1).unwrap();
         assert_eq!(got, vec![7]);
         // A stale reply for the old tick does not count for the new one.
         port.reply(Duration::from_millis(1), 8);
-        let err = sim.step(Duration::from_millis(2), |_| {}, 1).unwrap_err();
+        let err = sim
+            .step(Duration::from_millis(2), |_| Ok(()), 1)
+            .unwrap_err();
         assert!(matches!(err, HandshakeError::MissingReplies { got: 0, .. }));
     }
 }

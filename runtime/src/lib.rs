@@ -81,9 +81,11 @@ mod supervisor;
 mod system;
 pub mod telemetry;
 
-pub use actor::{Actor, Context, Failure, Flow, Message};
+pub use actor::{Actor, Context, Failure, Flow, Message, Timer};
 pub use clock::Clock;
 pub use mailbox::{Addr, AskError, Reply, TellError};
-pub use supervisor::{ChildSpec, Restart, Route, RouteFrom, Strategy, SupervisorSpec};
+pub use supervisor::{
+    ChildSpec, Names, Restart, Route, RouteFrom, SpecError, Strategy, SupervisorSpec,
+};
 pub use system::{DeadLetter, System, SystemError};
 pub use telemetry::ActorStats;

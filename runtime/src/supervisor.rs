@@ -1,11 +1,24 @@
-//! Supervision trees: child specs, strategies, restart intensity, routing.
+//! Supervision trees: child specs, strategies, restart intensity, routing,
+//! and the control actor that lets a supervisor act.
 //!
 //! A [`SupervisorSpec`] is pure data plus closures built from config. When
-//! the system starts, the whole tree of routing [`Node`]s and mailboxes is
-//! built once; supervisor tasks then start, stop and restart the actor
-//! instances behind those mailboxes.
+//! the system starts, the spec is checked (names, capacities, routers by
+//! name) and the whole tree of routing [`Node`]s and mailboxes is built
+//! once; supervisor tasks then start, stop and restart the actor instances
+//! behind those mailboxes.
+//!
+//! # How a supervisor keeps track
+//!
+//! Every start of a child gets a new *generation*. An exit is acted on only
+//! if it belongs to the child's current generation, so an exit that arrives
+//! while a restart round is stopping siblings (the round's own business) is
+//! absorbed into that round instead of being replayed against the fresh
+//! instance afterwards, which is what OTP does. A child is `Running`,
+//! `Idle` (not running, but a restart round may start it: a transient child
+//! that exited normally, or one a round did not reach yet) or `Removed` (a
+//! temporary child that ended).
 
-use std::collections::VecDeque;
+use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Weak};
 use std::time::{Duration, Instant};
@@ -14,9 +27,9 @@ use tokio::sync::oneshot;
 use tokio::task::{AbortHandle, Id, JoinSet};
 use tracing::Instrument;
 
-use crate::actor::{Actor, Context, Failure, Flow, Message};
+use crate::actor::{Actor, Context, Failure, Flow, Message, Slot};
 use crate::clock::Clock;
-use crate::mailbox::{Mailbox, TellError};
+use crate::mailbox::{Mailbox, SendOpts, StopSignal, TellError};
 use crate::panic::{panic_message, CatchUnwind};
 use crate::system::SystemShared;
 use crate::telemetry::ActorStats;
@@ -48,6 +61,8 @@ pub enum Restart {
 pub enum RouteFrom {
     /// The supervisor's child with this index (in spec order).
     Child(usize),
+    /// The supervisor's own control actor.
+    Control,
     /// The supervisor's own parent, or outside the tree.
     Parent,
 }
@@ -57,13 +72,21 @@ pub enum RouteFrom {
 pub enum Route {
     /// To the child with this index; a supervisor child routes it further.
     Child(usize),
+    /// To this supervisor's control actor.
+    Control,
     /// Up to this supervisor's parent, whose router decides.
     Parent,
     /// Nowhere: the message becomes a dead letter.
     Drop,
 }
 
+/// A supervision tree that cannot be built, with the reason.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct SpecError(pub String);
+
 type Router<M> = Arc<dyn Fn(&M, RouteFrom) -> Route + Send + Sync>;
+type DeferredRouter<M> = Box<dyn FnOnce(&Names<'_>) -> Result<Router<M>, SpecError> + Send>;
 type WorkerStartFn<M> = Arc<dyn Fn(WorkerStart<M>) -> BoxedExit + Send + Sync>;
 type BoxedExit = std::pin::Pin<Box<dyn std::future::Future<Output = Exit> + Send>>;
 
@@ -78,12 +101,31 @@ pub(crate) enum Exit {
     Failed(Failure),
 }
 
+/// A child that could not be started: the innermost path, and why.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct StartFailure {
+    pub(crate) path: String,
+    pub(crate) reason: String,
+}
+
+impl StartFailure {
+    fn as_failure(&self) -> Failure {
+        Failure::new(format!("failed to start {}: {}", self.path, self.reason))
+    }
+}
+
+/// What a start waits for: `Ok` once the child runs.
+type Ready = oneshot::Sender<Result<(), StartFailure>>;
+
 /// A child of a supervisor: an actor or another supervisor.
 pub struct ChildSpec<M: Message> {
     name: String,
     restart: Restart,
     /// `None`: wait as long as it takes (the default for supervisors).
     shutdown: Option<Duration>,
+    /// `None`: wait as long as it takes (the default for supervisors, whose
+    /// children have their own).
+    start_timeout: Option<Duration>,
     kind: ChildKind<M>,
 }
 
@@ -95,33 +137,56 @@ enum ChildKind<M: Message> {
     Supervisor(SupervisorSpec<M>),
 }
 
+/// The default shutdown and start timeouts of an actor.
+const WORKER_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// After an abort, how long to wait for the task to notice before going on
+/// without it: an abort only acts at an `.await`, and a handler blocking its
+/// thread may never reach one.
+const ABORT_GRACE: Duration = Duration::from_millis(25);
+
+fn worker_start<M, A, F>(factory: F) -> WorkerStartFn<M>
+where
+    M: Message,
+    A: Actor<Routed = M>,
+    F: Fn() -> A + Send + Sync + 'static,
+{
+    let factory = Arc::new(factory);
+    Arc::new(move |ws: WorkerStart<M>| {
+        let factory = Arc::clone(&factory);
+        Box::pin(run_worker(move || (*factory)(), ws))
+    })
+}
+
 impl<M: Message> ChildSpec<M> {
     /// An actor made by `factory` on every (re)start, with a mailbox of
-    /// `capacity` messages. Permanent, with a 5 s shutdown timeout.
+    /// `capacity` messages (at least 1). Permanent, with 5 s to start and
+    /// 5 s to stop.
     pub fn worker<A, F>(name: impl Into<String>, capacity: usize, factory: F) -> Self
     where
         A: Actor<Routed = M>,
         F: Fn() -> A + Send + Sync + 'static,
     {
-        let factory = Arc::new(factory);
-        let start: WorkerStartFn<M> = Arc::new(move |ws: WorkerStart<M>| {
-            let factory = Arc::clone(&factory);
-            Box::pin(run_worker(move || (*factory)(), ws))
-        });
         Self {
             name: name.into(),
             restart: Restart::Permanent,
-            shutdown: Some(Duration::from_secs(5)),
-            kind: ChildKind::Worker { start, capacity },
+            shutdown: Some(WORKER_TIMEOUT),
+            start_timeout: Some(WORKER_TIMEOUT),
+            kind: ChildKind::Worker {
+                start: worker_start(factory),
+                capacity,
+            },
         }
     }
 
-    /// A nested supervisor. Permanent, waiting for its children to stop.
+    /// A nested supervisor. Permanent, waiting for its children to start
+    /// and to stop (each of them has its own timeouts).
     pub fn supervisor(spec: SupervisorSpec<M>) -> Self {
         Self {
             name: spec.name.clone(),
             restart: Restart::Permanent,
             shutdown: None,
+            start_timeout: None,
             kind: ChildKind::Supervisor(spec),
         }
     }
@@ -132,9 +197,18 @@ impl<M: Message> ChildSpec<M> {
         self
     }
 
-    /// Sets how long a stop may take before the child is aborted.
+    /// Sets how long a stop may take (wall time) before the child is
+    /// aborted. `Duration::MAX` waits for ever.
     pub fn shutdown(mut self, timeout: Duration) -> Self {
         self.shutdown = Some(timeout);
+        self
+    }
+
+    /// Sets how long a start (the factory, `restarted` and `started`) may
+    /// take, in wall time, before the child is aborted and the start counts
+    /// as failed. OTP has no such limit; a robot's boot needs one.
+    pub fn start_timeout(mut self, timeout: Duration) -> Self {
+        self.start_timeout = Some(timeout);
         self
     }
 
@@ -144,19 +218,68 @@ impl<M: Message> ChildSpec<M> {
     }
 }
 
-/// A supervisor: its children, strategy, restart intensity and router.
+/// The control actor of a supervisor.
+struct ControlSpec<M: Message> {
+    start: WorkerStartFn<M>,
+    capacity: usize,
+}
+
+/// The router of a supervisor: given, or built from child names when the
+/// system starts.
+enum RouterSlot<M: Message> {
+    Ready(Router<M>),
+    /// In a mutex only so that the spec is `Sync`; it is taken once.
+    ByName(std::sync::Mutex<Option<DeferredRouter<M>>>),
+}
+
+/// A supervisor: its children, strategy, restart intensity, router, and an
+/// optional control actor.
 pub struct SupervisorSpec<M: Message> {
     pub(crate) name: String,
     strategy: Strategy,
     intensity: usize,
     period: Duration,
     children: Vec<ChildSpec<M>>,
-    router: Router<M>,
+    router: RouterSlot<M>,
+    control: Option<ControlSpec<M>>,
+}
+
+/// The children of a supervisor by name, for building its router with
+/// [`SupervisorSpec::routes`]. Every name is checked when the system starts.
+pub struct Names<'a> {
+    supervisor: &'a str,
+    children: Vec<&'a str>,
+}
+
+impl Names<'_> {
+    /// The index of the child called `name`.
+    pub fn index(&self, name: &str) -> Result<usize, SpecError> {
+        self.children
+            .iter()
+            .position(|c| *c == name)
+            .ok_or_else(|| {
+                SpecError(format!(
+                    "the router of {} names `{name}`, which is not one of its children ({})",
+                    self.supervisor,
+                    self.children.join(", ")
+                ))
+            })
+    }
+
+    /// The route to the child called `name`.
+    pub fn child(&self, name: &str) -> Result<Route, SpecError> {
+        self.index(name).map(Route::Child)
+    }
+
+    /// What [`RouteFrom`] says for a message from the child called `name`.
+    pub fn from_child(&self, name: &str) -> Result<RouteFrom, SpecError> {
+        self.index(name).map(RouteFrom::Child)
+    }
 }
 
 impl<M: Message> SupervisorSpec<M> {
     /// A one-for-one supervisor allowing OTP's default of 1 restart in 5 s,
-    /// whose router drops everything until [`SupervisorSpec::router`] is set.
+    /// whose router drops everything until one is set.
     pub fn new(name: impl Into<String>) -> Self {
         Self {
             name: name.into(),
@@ -164,7 +287,8 @@ impl<M: Message> SupervisorSpec<M> {
             intensity: 1,
             period: Duration::from_secs(5),
             children: Vec::new(),
-            router: Arc::new(|_, _| Route::Drop),
+            router: RouterSlot::Ready(Arc::new(|_, _| Route::Drop)),
+            control: None,
         }
     }
 
@@ -174,15 +298,16 @@ impl<M: Message> SupervisorSpec<M> {
         self
     }
 
-    /// At most `restarts` restarts within `period` (on the system clock);
-    /// one more and the supervisor gives up.
+    /// At most `restarts` restarts within `period` (on the system clock, so
+    /// simulated time in lockstep); one more and the supervisor gives up.
     pub fn intensity(mut self, restarts: usize, period: Duration) -> Self {
         self.intensity = restarts;
         self.period = period;
         self
     }
 
-    /// Adds a child; children start in the order they are added.
+    /// Adds a child; children start in the order they are added. Names must
+    /// be unique, non-empty and free of `/`: checked when the system starts.
     pub fn child(mut self, child: ChildSpec<M>) -> Self {
         self.children.push(child);
         self
@@ -196,8 +321,185 @@ impl<M: Message> SupervisorSpec<M> {
     /// Sets the router: where each message from a child (or from above)
     /// goes. It runs in the sender's task, so keep it quick.
     pub fn router(mut self, f: impl Fn(&M, RouteFrom) -> Route + Send + Sync + 'static) -> Self {
-        self.router = Arc::new(f);
+        self.router = RouterSlot::Ready(Arc::new(f));
         self
+    }
+
+    /// Sets a router built from child names when the system starts:
+    /// `build` looks each name up once ([`Names::child`]), so a name that is
+    /// not a child fails [`System::start`](crate::System::start) with the
+    /// supervisor's path, and routing itself costs no lookups.
+    ///
+    /// ```
+    /// # use runtime::{Route, SupervisorSpec, Message};
+    /// # enum Msg { Plan, Path }
+    /// # impl Message for Msg {}
+    /// let spec = SupervisorSpec::<Msg>::new("mobile").routes(|names| {
+    ///     let planner = names.child("path_planner")?;
+    ///     let auto_move = names.child("auto_move")?;
+    ///     Ok(move |m: &Msg, _from| match m {
+    ///         Msg::Plan => planner,
+    ///         Msg::Path => auto_move,
+    ///     })
+    /// });
+    /// ```
+    pub fn routes<R>(
+        mut self,
+        build: impl FnOnce(&Names<'_>) -> Result<R, SpecError> + Send + 'static,
+    ) -> Self
+    where
+        R: Fn(&M, RouteFrom) -> Route + Send + Sync + 'static,
+    {
+        let deferred: DeferredRouter<M> =
+            Box::new(move |names| build(names).map(|r| Arc::new(r) as Router<M>));
+        self.router = RouterSlot::ByName(std::sync::Mutex::new(Some(deferred)));
+        self
+    }
+
+    /// Gives the supervisor a control actor: the place for its logic. What
+    /// children [`emit`](crate::Context::emit), and what the router sends to
+    /// [`Route::Control`], reaches it; it sends to its children through the
+    /// same router (from [`RouteFrom::Control`]) and emits to the parent
+    /// supervisor's control actor. Its path is the supervisor's, so
+    /// [`System::addr`](crate::System::addr) of the supervisor reaches it. It
+    /// starts before the children and stops after them; when it fails it
+    /// alone is restarted (counted in the intensity).
+    pub fn control<A, F>(mut self, capacity: usize, factory: F) -> Self
+    where
+        A: Actor<Routed = M>,
+        F: Fn() -> A + Send + Sync + 'static,
+    {
+        self.control = Some(ControlSpec {
+            start: worker_start(factory),
+            capacity,
+        });
+        self
+    }
+
+    /// Checks names and capacities in the whole tree, without building
+    /// routers. [`System::start`](crate::System::start) runs it too.
+    pub fn validate(&self) -> Result<(), SpecError> {
+        self.validate_at(&format!("/{}", self.name))
+    }
+
+    fn validate_at(&self, path: &str) -> Result<(), SpecError> {
+        check_name(&self.name, path)?;
+        if let Some(c) = &self.control {
+            check_capacity(c.capacity, &format!("{path} (its control actor)"))?;
+        }
+        let mut seen = HashMap::new();
+        for (i, c) in self.children.iter().enumerate() {
+            let child_path = format!("{path}/{}", c.name);
+            check_name(&c.name, &child_path)?;
+            if let Some(j) = seen.insert(c.name.as_str(), i) {
+                return Err(SpecError(format!(
+                    "{path} has two children named `{}` (number {} and {}): a path must name one actor",
+                    c.name,
+                    j + 1,
+                    i + 1
+                )));
+            }
+            match &c.kind {
+                ChildKind::Worker { capacity, .. } => check_capacity(*capacity, &child_path)?,
+                ChildKind::Supervisor(sub) => sub.validate_at(&child_path)?,
+            }
+        }
+        Ok(())
+    }
+
+    /// Validates, then builds the routers given by name, in the whole tree.
+    pub(crate) fn prepare(&mut self) -> Result<(), SpecError> {
+        self.validate()?;
+        self.build_routers(&format!("/{}", self.name))
+    }
+
+    fn build_routers(&mut self, path: &str) -> Result<(), SpecError> {
+        let slot = std::mem::replace(&mut self.router, RouterSlot::Ready(Arc::new(drop_all)));
+        self.router = match slot {
+            RouterSlot::ByName(build) => {
+                let names = Names {
+                    supervisor: path,
+                    children: self.children.iter().map(|c| c.name.as_str()).collect(),
+                };
+                let build =
+                    build.into_inner().ok().flatten().ok_or_else(|| {
+                        SpecError(format!("{path}: its router was already built"))
+                    })?;
+                RouterSlot::Ready(build(&names)?)
+            }
+            ready => ready,
+        };
+        for c in &mut self.children {
+            if let ChildKind::Supervisor(sub) = &mut c.kind {
+                let sub_path = format!("{path}/{}", c.name);
+                sub.build_routers(&sub_path)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn ready_router(&self) -> Router<M> {
+        match &self.router {
+            RouterSlot::Ready(r) => Arc::clone(r),
+            // `prepare` resolved every router before anything was built.
+            RouterSlot::ByName(_) => Arc::new(drop_all),
+        }
+    }
+
+    /// A copy that shares the closures, for restarting a nested supervisor.
+    fn share(&self) -> SupervisorSpec<M> {
+        SupervisorSpec {
+            name: self.name.clone(),
+            strategy: self.strategy,
+            intensity: self.intensity,
+            period: self.period,
+            children: self.children.iter().map(ChildSpec::share).collect(),
+            router: RouterSlot::Ready(self.ready_router()),
+            control: self.control.as_ref().map(|c| ControlSpec {
+                start: Arc::clone(&c.start),
+                capacity: c.capacity,
+            }),
+        }
+    }
+}
+
+fn drop_all<M>(_: &M, _: RouteFrom) -> Route {
+    Route::Drop
+}
+
+fn check_name(name: &str, path: &str) -> Result<(), SpecError> {
+    if name.is_empty() || name.contains('/') {
+        return Err(SpecError(format!(
+            "{path}: `{name}` is not a valid name (it must be non-empty and contain no `/`)"
+        )));
+    }
+    Ok(())
+}
+
+fn check_capacity(capacity: usize, path: &str) -> Result<(), SpecError> {
+    if capacity == 0 {
+        return Err(SpecError(format!(
+            "{path}: a mailbox of capacity 0 can hold no message; give it at least 1"
+        )));
+    }
+    Ok(())
+}
+
+impl<M: Message> ChildSpec<M> {
+    fn share(&self) -> ChildSpec<M> {
+        ChildSpec {
+            name: self.name.clone(),
+            restart: self.restart,
+            shutdown: self.shutdown,
+            start_timeout: self.start_timeout,
+            kind: match &self.kind {
+                ChildKind::Worker { start, capacity } => ChildKind::Worker {
+                    start: Arc::clone(start),
+                    capacity: *capacity,
+                },
+                ChildKind::Supervisor(s) => ChildKind::Supervisor(s.share()),
+            },
+        }
     }
 }
 
@@ -207,6 +509,7 @@ impl<M: Message> SupervisorSpec<M> {
 pub(crate) struct Node<M: Message> {
     pub(crate) path: Arc<str>,
     pub(crate) children: Vec<NodeChild<M>>,
+    pub(crate) control: Option<Arc<Mailbox<M>>>,
     router: Router<M>,
     parent: Option<(Weak<Node<M>>, usize)>,
     pub(crate) system: Arc<SystemShared>,
@@ -218,11 +521,21 @@ pub(crate) enum NodeChild<M: Message> {
 }
 
 /// Where a route ends: the node holding the mailbox (`None` for the node
-/// the route started at) and the child's index there.
-type Target<M> = (Option<Arc<Node<M>>>, usize);
+/// the route started at) and the slot there.
+type Target<M> = (Option<Arc<Node<M>>>, Slot);
 
 /// Routes never loop more than this many supervisors deep.
 const MAX_HOPS: usize = 32;
+
+fn new_mailbox<M: Message>(
+    path: Arc<str>,
+    capacity: usize,
+    system: &Arc<SystemShared>,
+) -> Arc<Mailbox<M>> {
+    let stats = Arc::new(ActorStats::new(path.clone(), capacity));
+    system.register(Arc::clone(&stats));
+    Arc::new(Mailbox::new(path, capacity, stats, Arc::clone(system)))
+}
 
 impl<M: Message> Node<M> {
     pub(crate) fn build(
@@ -232,6 +545,10 @@ impl<M: Message> Node<M> {
         system: &Arc<SystemShared>,
     ) -> Arc<Self> {
         Arc::new_cyclic(|me| {
+            let control = spec
+                .control
+                .as_ref()
+                .map(|c| new_mailbox(path.clone(), c.capacity, system));
             let children = spec
                 .children
                 .iter()
@@ -240,9 +557,7 @@ impl<M: Message> Node<M> {
                     let child_path: Arc<str> = format!("{path}/{}", c.name).into();
                     match &c.kind {
                         ChildKind::Worker { capacity, .. } => {
-                            let stats = Arc::new(ActorStats::new(child_path.clone(), *capacity));
-                            system.register(Arc::clone(&stats));
-                            NodeChild::Worker(Arc::new(Mailbox::new(child_path, *capacity, stats)))
+                            NodeChild::Worker(new_mailbox(child_path, *capacity, system))
                         }
                         ChildKind::Supervisor(sub) => NodeChild::Supervisor(Node::build(
                             sub,
@@ -256,7 +571,8 @@ impl<M: Message> Node<M> {
             Node {
                 path,
                 children,
-                router: Arc::clone(&spec.router),
+                control,
+                router: spec.ready_router(),
                 parent,
                 system: Arc::clone(system),
             }
@@ -265,7 +581,7 @@ impl<M: Message> Node<M> {
 
     /// Follows routers from this node until a mailbox is reached: the
     /// mailbox's node (`None` for this one, so the common sibling route
-    /// costs no reference counting) and the child's index there.
+    /// costs no reference counting) and the slot there.
     fn resolve(&self, msg: &M, from: RouteFrom) -> Result<Target<M>, String> {
         let mut hop: Option<Arc<Node<M>>> = None;
         let mut from = from;
@@ -273,7 +589,7 @@ impl<M: Message> Node<M> {
             let node: &Node<M> = hop.as_deref().unwrap_or(self);
             match (node.router)(msg, from) {
                 Route::Child(i) => match node.children.get(i) {
-                    Some(NodeChild::Worker(_)) => return Ok((hop, i)),
+                    Some(NodeChild::Worker(_)) => return Ok((hop, Slot::Child(i))),
                     Some(NodeChild::Supervisor(sub)) => {
                         let sub = Arc::clone(sub);
                         from = RouteFrom::Parent;
@@ -286,6 +602,15 @@ impl<M: Message> Node<M> {
                         ))
                     }
                 },
+                Route::Control => {
+                    return match node.control {
+                        Some(_) => Ok((hop, Slot::Control)),
+                        None => Err(format!(
+                            "{} routed to its control actor, and it has none",
+                            node.path
+                        )),
+                    }
+                }
                 Route::Parent => match &node.parent {
                     Some((weak, me)) => match weak.upgrade() {
                         Some(p) => {
@@ -304,11 +629,14 @@ impl<M: Message> Node<M> {
         ))
     }
 
-    /// The mailbox of worker child `i` (which [`Self::resolve`] checked).
-    fn worker(&self, i: usize) -> Option<&Mailbox<M>> {
-        match self.children.get(i) {
-            Some(NodeChild::Worker(mb)) => Some(mb),
-            _ => None,
+    /// The mailbox in `slot`, if it holds one.
+    pub(crate) fn mailbox(&self, slot: Slot) -> Option<&Arc<Mailbox<M>>> {
+        match slot {
+            Slot::Child(i) => match self.children.get(i) {
+                Some(NodeChild::Worker(mb)) => Some(mb),
+                _ => None,
+            },
+            Slot::Control => self.control.as_ref(),
         }
     }
 
@@ -318,48 +646,125 @@ impl<M: Message> Node<M> {
         TellError::Unroutable { kind, why }
     }
 
-    pub(crate) async fn route_and_send(&self, msg: M, from: RouteFrom) -> Result<(), TellError<M>> {
+    /// The target mailbox of `msg`, or the dead letter it became.
+    fn target(&self, msg: &M, from: RouteFrom) -> Result<Target<M>, String> {
+        let (node, slot) = self.resolve(msg, from)?;
+        let found = match &node {
+            None => self.mailbox(slot).is_some(),
+            Some(n) => n.mailbox(slot).is_some(),
+        };
+        if found {
+            Ok((node, slot))
+        } else {
+            Err(format!("{slot:?} is not an actor"))
+        }
+    }
+
+    pub(crate) async fn route_and_send(
+        &self,
+        msg: M,
+        from: RouteFrom,
+        opts: SendOpts<'_>,
+    ) -> Result<(), TellError<M>> {
         match self.resolve(&msg, from) {
-            Ok((None, i)) => match self.worker(i) {
-                Some(mb) => mb.send(msg).await,
-                None => Err(self.unroutable(&msg, format!("child {i} is not an actor"))),
+            Ok((None, slot)) => match self.mailbox(slot) {
+                Some(mb) => mb.send(msg, opts).await,
+                None => Err(self.unroutable(&msg, format!("{slot:?} is not an actor"))),
             },
-            Ok((Some(node), i)) => match node.worker(i) {
-                Some(mb) => mb.send(msg).await,
-                None => Err(self.unroutable(&msg, format!("child {i} is not an actor"))),
+            Ok((Some(node), slot)) => match node.mailbox(slot) {
+                Some(mb) => mb.send(msg, opts).await,
+                None => Err(self.unroutable(&msg, format!("{slot:?} is not an actor"))),
             },
             Err(why) => Err(self.unroutable(&msg, why)),
+        }
+    }
+
+    /// Like [`Node::route_and_send`], returning the path it reached.
+    pub(crate) async fn route_and_send_to(
+        &self,
+        msg: M,
+        from: RouteFrom,
+        opts: SendOpts<'_>,
+    ) -> Result<Arc<str>, TellError<M>> {
+        let (node, slot) = match self.target(&msg, from) {
+            Ok(t) => t,
+            Err(why) => return Err(self.unroutable(&msg, why)),
+        };
+        let owner: &Node<M> = node.as_deref().unwrap_or(self);
+        match owner.mailbox(slot) {
+            Some(mb) => {
+                mb.send(msg, opts).await?;
+                Ok(mb.path.clone())
+            }
+            None => Err(self.unroutable(&msg, format!("{slot:?} is not an actor"))),
         }
     }
 
     pub(crate) fn route_and_try_send(&self, msg: M, from: RouteFrom) -> Result<(), TellError<M>> {
         match self.resolve(&msg, from) {
-            Ok((None, i)) => match self.worker(i) {
+            Ok((None, slot)) => match self.mailbox(slot) {
                 Some(mb) => mb.try_send(msg),
-                None => Err(self.unroutable(&msg, format!("child {i} is not an actor"))),
+                None => Err(self.unroutable(&msg, format!("{slot:?} is not an actor"))),
             },
-            Ok((Some(node), i)) => match node.worker(i) {
+            Ok((Some(node), slot)) => match node.mailbox(slot) {
                 Some(mb) => mb.try_send(msg),
-                None => Err(self.unroutable(&msg, format!("child {i} is not an actor"))),
+                None => Err(self.unroutable(&msg, format!("{slot:?} is not an actor"))),
             },
             Err(why) => Err(self.unroutable(&msg, why)),
         }
     }
 
-    /// The mailbox at `path`, below this node.
-    pub(crate) fn find(&self, path: &str) -> Option<Arc<Mailbox<M>>> {
-        for c in &self.children {
-            match c {
-                NodeChild::Worker(mb) if &*mb.path == path => return Some(Arc::clone(mb)),
-                NodeChild::Supervisor(sub) => {
-                    if let Some(mb) = sub.find(path) {
-                        return Some(mb);
-                    }
-                }
-                NodeChild::Worker(_) => {}
+    /// Delivers an event from `slot` to the nearest control actor at or
+    /// above this supervisor (above it, for the control actor itself).
+    pub(crate) async fn emit(
+        &self,
+        event: M,
+        slot: Slot,
+        opts: SendOpts<'_>,
+    ) -> Result<(), TellError<M>> {
+        if slot != Slot::Control {
+            if let Some(c) = &self.control {
+                return c.send(event, opts).await;
             }
         }
-        None
+        let mut up = self.parent.as_ref().and_then(|(w, _)| w.upgrade());
+        while let Some(node) = up {
+            if let Some(c) = &node.control {
+                return c.send(event, opts).await;
+            }
+            up = node.parent.as_ref().and_then(|(w, _)| w.upgrade());
+        }
+        let why = format!("no control actor at or above {} to emit to", self.path);
+        Err(self.unroutable(&event, why))
+    }
+
+    /// Every mailbox in this subtree, by path.
+    pub(crate) fn collect(&self, into: &mut HashMap<Arc<str>, Arc<Mailbox<M>>>) {
+        if let Some(c) = &self.control {
+            into.insert(c.path.clone(), Arc::clone(c));
+        }
+        for c in &self.children {
+            match c {
+                NodeChild::Worker(mb) => {
+                    into.insert(mb.path.clone(), Arc::clone(mb));
+                }
+                NodeChild::Supervisor(sub) => sub.collect(into),
+            }
+        }
+    }
+
+    /// Closes every mailbox in this subtree: none of its actors will run
+    /// again.
+    pub(crate) fn close_all(&self, why: &str) {
+        if let Some(c) = &self.control {
+            c.close(why);
+        }
+        for c in &self.children {
+            match c {
+                NodeChild::Worker(mb) => mb.close(why),
+                NodeChild::Supervisor(sub) => sub.close_all(why),
+            }
+        }
     }
 }
 
@@ -367,10 +772,11 @@ impl<M: Message> Node<M> {
 pub(crate) struct WorkerStart<M: Message> {
     mailbox: Arc<Mailbox<M>>,
     node: Arc<Node<M>>,
-    index: usize,
+    slot: Slot,
     clock: Clock,
     stop: oneshot::Receiver<()>,
-    ready: oneshot::Sender<()>,
+    signal: Arc<StopSignal>,
+    ready: Ready,
     restarted: Option<Failure>,
 }
 
@@ -382,60 +788,67 @@ where
     let WorkerStart {
         mailbox,
         node,
-        index,
+        slot,
         clock,
         mut stop,
+        signal,
         ready,
         restarted,
     } = ws;
     let path = mailbox.path.clone();
     let system = Arc::clone(&node.system);
+    let fail_start = |ready: Ready, reason: String| {
+        let _ = ready.send(Err(StartFailure {
+            path: path.to_string(),
+            reason: reason.clone(),
+        }));
+        Exit::Failed(Failure::new(reason))
+    };
+    // An earlier instance that was abandoned while blocking its thread may
+    // still hold the receiver; the start timeout bounds this wait.
+    let mut rx = mailbox.take_receiver().await;
+    let mut actor = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(factory)) {
+        Ok(a) => a,
+        Err(p) => {
+            return fail_start(
+                ready,
+                format!("factory panicked: {}", panic_message(p.as_ref())),
+            )
+        }
+    };
     let mut ctx = Context {
         path: path.clone(),
         stats: Arc::clone(&mailbox.stats),
         node,
-        index,
+        slot,
         clock,
-    };
-    let Some(mut rx) = mailbox.take_receiver() else {
-        return Exit::Failed(Failure::new(format!(
-            "{path}: mailbox still held by another instance"
-        )));
-    };
-    let mut actor = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(factory)) {
-        Ok(a) => a,
-        Err(p) => {
-            return Exit::Failed(Failure::new(format!(
-                "factory panicked: {}",
-                panic_message(p.as_ref())
-            )))
-        }
+        mailbox: Arc::clone(&mailbox),
+        signal,
+        starting: true,
+        timers: Vec::new(),
     };
     if let Some(reason) = &restarted {
         let fut = std::pin::pin!(actor.restarted(reason, &mut ctx));
-        if let Some(exit) = hook_failure("restarted", CatchUnwind(fut).await) {
-            return exit;
+        if let Some(why) = hook_failure("restarted", CatchUnwind(fut).await) {
+            return fail_start(ready, why);
         }
     }
     {
         let fut = std::pin::pin!(actor.started(&mut ctx));
-        if let Some(exit) = hook_failure("started", CatchUnwind(fut).await) {
-            return exit;
+        if let Some(why) = hook_failure("started", CatchUnwind(fut).await) {
+            return fail_start(ready, why);
         }
     }
-    let _ = ready.send(());
+    ctx.starting = false;
+    let _ = ready.send(Ok(()));
     loop {
         let msg = tokio::select! {
             biased;
-            _ = &mut stop => {
-                let fut = std::pin::pin!(actor.stopping(&mut ctx));
-                let _ = CatchUnwind(fut).await;
-                return Exit::Shutdown;
-            }
+            _ = &mut stop => return finish(&mut actor, &mut ctx, Exit::Shutdown).await,
             m = rx.recv() => m,
         };
         let Some(msg) = msg else {
-            return Exit::Shutdown;
+            return finish(&mut actor, &mut ctx, Exit::Shutdown).await;
         };
         let kind = msg.kind();
         let Ok(typed) = A::Msg::try_from(msg) else {
@@ -457,31 +870,49 @@ where
         stats
             .handling_ns
             .store(ns + t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
-        match result {
-            Ok(Ok(Flow::Continue)) => {}
-            Ok(Ok(Flow::Stop)) => {
-                let fut = std::pin::pin!(actor.stopping(&mut ctx));
-                let _ = CatchUnwind(fut).await;
-                return Exit::Normal;
-            }
-            Ok(Err(f)) => return Exit::Failed(Failure::new(format!("handling `{kind}`: {f}"))),
+        let exit = match result {
+            Ok(Ok(Flow::Continue)) => continue,
+            Ok(Ok(Flow::Stop)) => Exit::Normal,
+            Ok(Err(f)) => Exit::Failed(Failure::new(format!("handling `{kind}`: {f}"))),
             Err(panic) => {
                 // The poison message is gone with the panic; it is reported,
                 // never handed to the next instance.
                 system.dead_letter(&path, kind, &format!("handler panicked: {panic}"));
-                return Exit::Failed(Failure::new(format!("panicked handling `{kind}`: {panic}")));
+                Exit::Failed(Failure::new(format!("panicked handling `{kind}`: {panic}")))
             }
-        }
+        };
+        return finish(&mut actor, &mut ctx, exit).await;
+    }
+}
+
+/// Runs `stopping` once at the end of an instance. A panic there is a
+/// failure of a normal exit, is added to a failure's reason, and is traced
+/// at `error` in every case (a stop the supervisor asked for stays a stop).
+async fn finish<A: Actor>(actor: &mut A, ctx: &mut Context<RoutedOf<A>>, exit: Exit) -> Exit {
+    let result = {
+        let fut = std::pin::pin!(actor.stopping(ctx));
+        CatchUnwind(fut).await
+    };
+    let Err(panic) = result else {
+        return exit;
+    };
+    tracing::error!(actor = %ctx.path(), reason = %panic, "stopping panicked");
+    match exit {
+        Exit::Normal => Exit::Failed(Failure::new(format!("stopping panicked: {panic}"))),
+        Exit::Failed(f) => Exit::Failed(Failure::new(format!(
+            "{f}; then stopping panicked: {panic}"
+        ))),
+        Exit::Shutdown => Exit::Shutdown,
     }
 }
 
 type RoutedOf<A> = <A as Actor>::Routed;
 
-fn hook_failure(hook: &str, r: Result<Result<(), Failure>, String>) -> Option<Exit> {
+fn hook_failure(hook: &str, r: Result<Result<(), Failure>, String>) -> Option<String> {
     match r {
         Ok(Ok(())) => None,
-        Ok(Err(f)) => Some(Exit::Failed(Failure::new(format!("{hook}: {f}")))),
-        Err(p) => Some(Exit::Failed(Failure::new(format!("{hook} panicked: {p}")))),
+        Ok(Err(f)) => Some(format!("{hook}: {f}")),
+        Err(p) => Some(format!("{hook} panicked: {p}")),
     }
 }
 
@@ -489,20 +920,34 @@ struct Running {
     id: Id,
     abort: AbortHandle,
     stop: Option<oneshot::Sender<()>>,
+    signal: Option<Arc<StopSignal>>,
+}
+
+enum State {
+    Running(Running),
+    /// Not running; a restart round may start it.
+    Idle,
+    /// A temporary child that ended: never started again by this instance
+    /// of the supervisor.
+    Removed,
 }
 
 /// A running supervisor: its children's tasks and its restart history.
+/// Slots `0..n` are the spec's children; slot `n`, if present, the control
+/// actor.
 struct Supervisor<M: Message> {
     node: Arc<Node<M>>,
     spec: Arc<SupervisorSpec<M>>,
     clock: Clock,
     set: JoinSet<Exit>,
-    running: Vec<Option<Running>>,
-    /// Children that ended and will not be restarted.
-    removed: Vec<bool>,
+    states: Vec<State>,
+    /// The generation of each slot's latest start.
+    gens: Vec<u64>,
+    /// Which slot and generation each task is.
+    tasks: HashMap<Id, (usize, u64)>,
     restarts: VecDeque<Duration>,
-    /// Exits seen while waiting for a particular child to stop.
-    pending: VecDeque<(usize, Exit)>,
+    /// Exits of current instances seen while waiting for something else.
+    pending: VecDeque<(usize, u64, Exit)>,
 }
 
 pub(crate) async fn run_supervisor<M: Message>(
@@ -510,40 +955,50 @@ pub(crate) async fn run_supervisor<M: Message>(
     spec: Arc<SupervisorSpec<M>>,
     clock: Clock,
     mut stop: oneshot::Receiver<()>,
-    ready: oneshot::Sender<()>,
+    ready: Ready,
 ) -> Exit {
-    let n = spec.children.len();
+    let n = spec.children.len() + usize::from(spec.control.is_some());
     let mut sup = Supervisor {
         node,
         spec,
         clock,
         set: JoinSet::new(),
-        running: (0..n).map(|_| None).collect(),
-        removed: vec![false; n],
+        states: (0..n).map(|_| State::Idle).collect(),
+        gens: vec![0; n],
+        tasks: HashMap::new(),
         restarts: VecDeque::new(),
         pending: VecDeque::new(),
     };
-    for i in 0..n {
-        sup.start_child(i, None).await;
+    // OTP: children start in order, and the first that fails to start
+    // fails the supervisor's own start; the ones already started stop.
+    let order = sup.control_slot().into_iter().chain(0..sup.n_children());
+    for i in order {
+        if let Err(failure) = sup.start_child(i, None).await {
+            sup.stop_all().await;
+            let exit = Exit::Failed(failure.as_failure());
+            let _ = ready.send(Err(failure));
+            return exit;
+        }
     }
-    let _ = ready.send(());
+    let _ = ready.send(Ok(()));
     loop {
-        if let Some((i, exit)) = sup.pending.pop_front() {
-            if let Some(exit) = sup.child_exited(i, exit).await {
-                return exit;
+        if let Some((i, gen, exit)) = sup.pending.pop_front() {
+            if sup.gens[i] == gen {
+                if let Some(exit) = sup.child_exited(i, exit).await {
+                    return exit;
+                }
             }
             continue;
         }
         tokio::select! {
             biased;
             _ = &mut stop => {
-                sup.stop_children(0).await;
+                sup.stop_all().await;
                 return Exit::Shutdown;
             }
             Some(res) = sup.set.join_next_with_id() => {
                 let (id, exit) = flatten(res);
-                if let Some(i) = sup.index_of(id) {
-                    sup.running[i] = None;
+                if let Some(i) = sup.current(id) {
                     if let Some(exit) = sup.child_exited(i, exit).await {
                         return exit;
                     }
@@ -569,17 +1024,90 @@ fn flatten(res: Result<(Id, Exit), tokio::task::JoinError>) -> (Id, Exit) {
 }
 
 impl<M: Message> Supervisor<M> {
-    fn index_of(&self, id: Id) -> Option<usize> {
-        self.running
-            .iter()
-            .position(|r| r.as_ref().is_some_and(|r| r.id == id))
+    fn n_children(&self) -> usize {
+        self.spec.children.len()
+    }
+
+    fn control_slot(&self) -> Option<usize> {
+        self.spec.control.as_ref().map(|_| self.n_children())
+    }
+
+    fn slot(&self, i: usize) -> Slot {
+        if i < self.n_children() {
+            Slot::Child(i)
+        } else {
+            Slot::Control
+        }
     }
 
     fn child_path(&self, i: usize) -> String {
-        format!("{}/{}", self.node.path, self.spec.children[i].name)
+        match self.spec.children.get(i) {
+            Some(c) => format!("{}/{}", self.node.path, c.name),
+            None => self.node.path.to_string(),
+        }
     }
 
-    /// Starts child `i` and waits until it is running (or has failed).
+    fn restart_of(&self, i: usize) -> Restart {
+        self.spec
+            .children
+            .get(i)
+            .map_or(Restart::Permanent, |c| c.restart)
+    }
+
+    fn shutdown_of(&self, i: usize) -> Option<Duration> {
+        self.spec
+            .children
+            .get(i)
+            .map_or(Some(WORKER_TIMEOUT), |c| c.shutdown)
+    }
+
+    fn start_timeout_of(&self, i: usize) -> Option<Duration> {
+        self.spec
+            .children
+            .get(i)
+            .map_or(Some(WORKER_TIMEOUT), |c| c.start_timeout)
+    }
+
+    /// The slot of a task that ended, if it was its slot's running instance;
+    /// the slot is then idle. Exits of stale or abandoned tasks are `None`.
+    fn current(&mut self, id: Id) -> Option<usize> {
+        let (i, gen) = self.tasks.remove(&id)?;
+        match &self.states[i] {
+            State::Running(r) if r.id == id && self.gens[i] == gen => {
+                self.states[i] = State::Idle;
+                Some(i)
+            }
+            _ => None,
+        }
+    }
+
+    /// Waits (until `deadline`, wall time) for task `target` to end, keeping
+    /// the exits of current instances that end meanwhile for later.
+    async fn wait_exit(&mut self, target: Id, deadline: Option<Instant>) -> Option<Exit> {
+        loop {
+            let next = match deadline {
+                Some(d) => {
+                    match tokio::time::timeout_at(d.into(), self.set.join_next_with_id()).await {
+                        Ok(n) => n,
+                        Err(_) => return None,
+                    }
+                }
+                None => self.set.join_next_with_id().await,
+            };
+            let (id, exit) = flatten(next?);
+            if id == target {
+                return Some(exit);
+            }
+            let gen = self.tasks.get(&id).map(|(_, g)| *g);
+            if let (Some(i), Some(gen)) = (self.current(id), gen) {
+                self.pending.push_back((i, gen, exit));
+            }
+        }
+    }
+
+    /// Starts slot `i` and waits until it runs. A child that fails to start,
+    /// or does not start within its start timeout, is left idle and its
+    /// failure returned.
     ///
     /// Boxed with an explicit `Send`: supervisors start supervisors, and the
     /// compiler cannot infer `Send` through that recursion.
@@ -587,29 +1115,61 @@ impl<M: Message> Supervisor<M> {
         &mut self,
         i: usize,
         restarted: Option<Failure>,
-    ) -> std::pin::Pin<Box<dyn std::future::Future<Output = ()> + Send + '_>> {
+    ) -> std::pin::Pin<Box<dyn std::future::Future<Output = Result<(), StartFailure>> + Send + '_>>
+    {
         Box::pin(async move {
+            if matches!(self.states[i], State::Running(_)) {
+                // Never replace a live instance without stopping it.
+                self.stop_child(i).await;
+            }
+            self.gens[i] += 1;
+            let gen = self.gens[i];
             let (stop_tx, stop_rx) = oneshot::channel();
             let (ready_tx, ready_rx) = oneshot::channel();
             let path = self.child_path(i);
             let span = tracing::info_span!("actor", path = %path);
-            let abort = match (&self.spec.children[i].kind, &self.node.children[i]) {
-                (ChildKind::Worker { start, .. }, NodeChild::Worker(mb)) => {
+            let slot = self.slot(i);
+            let worker = match slot {
+                Slot::Control => self.spec.control.as_ref().map(|c| &c.start),
+                Slot::Child(c) => match &self.spec.children[c].kind {
+                    ChildKind::Worker { start, .. } => Some(start),
+                    ChildKind::Supervisor(_) => None,
+                },
+            };
+            let (abort, signal) = match (worker, slot) {
+                (Some(start), _) => {
+                    let Some(mb) = self.node.mailbox(slot) else {
+                        return Err(StartFailure {
+                            path,
+                            reason: "no mailbox was built for it".into(),
+                        });
+                    };
+                    mb.reopen();
                     if restarted.is_some() {
                         mb.stats.restarts.fetch_add(1, Ordering::Relaxed);
                     }
+                    let signal = Arc::new(StopSignal::default());
                     let fut = start(WorkerStart {
                         mailbox: Arc::clone(mb),
                         node: Arc::clone(&self.node),
-                        index: i,
+                        slot,
                         clock: self.clock.clone(),
                         stop: stop_rx,
+                        signal: Arc::clone(&signal),
                         ready: ready_tx,
                         restarted,
                     });
-                    self.set.spawn(fut.instrument(span))
+                    (self.set.spawn(fut.instrument(span)), Some(signal))
                 }
-                (ChildKind::Supervisor(sub), NodeChild::Supervisor(sub_node)) => {
+                (None, Slot::Child(c)) => {
+                    let (ChildKind::Supervisor(sub), Some(NodeChild::Supervisor(sub_node))) =
+                        (&self.spec.children[c].kind, self.node.children.get(c))
+                    else {
+                        return Err(StartFailure {
+                            path,
+                            reason: "its node does not match its spec".into(),
+                        });
+                    };
                     let fut = run_supervisor(
                         Arc::clone(sub_node),
                         Arc::new(sub.share()),
@@ -617,82 +1177,140 @@ impl<M: Message> Supervisor<M> {
                         stop_rx,
                         ready_tx,
                     );
-                    self.set.spawn(fut.instrument(span))
+                    (self.set.spawn(fut.instrument(span)), None)
                 }
-                _ => unreachable!("nodes are built from the same spec"),
+                (None, Slot::Control) => {
+                    return Err(StartFailure {
+                        path,
+                        reason: "it has no control actor".into(),
+                    })
+                }
             };
-            self.running[i] = Some(Running {
-                id: abort.id(),
+            let id = abort.id();
+            self.tasks.insert(id, (i, gen));
+            self.states[i] = State::Running(Running {
+                id,
                 abort,
                 stop: Some(stop_tx),
+                signal,
             });
-            // A child that fails while starting drops `ready`; its exit then
-            // arrives through the join set like any other.
-            let _ = ready_rx.await;
+            let timeout = self.start_timeout_of(i);
+            let outcome = match timeout {
+                Some(d) => tokio::time::timeout(d, ready_rx).await.ok(),
+                None => Some(ready_rx.await),
+            };
+            match outcome {
+                Some(Ok(Ok(()))) => Ok(()),
+                Some(Ok(Err(failure))) => {
+                    // The instance ends by itself right after saying so.
+                    self.reap(i, id).await;
+                    Err(failure)
+                }
+                Some(Err(_)) => {
+                    let reason = match self.reap(i, id).await {
+                        Some(Exit::Failed(f)) => f.0,
+                        _ => "ended before it had started".to_string(),
+                    };
+                    Err(StartFailure { path, reason })
+                }
+                None => {
+                    let d = timeout.unwrap_or_default();
+                    tracing::error!(actor = %path, "did not start within {d:?}; aborting");
+                    self.kill(i).await;
+                    Err(StartFailure {
+                        path,
+                        reason: format!("did not start within its start timeout of {d:?}"),
+                    })
+                }
+            }
         })
     }
 
-    /// Stops the running children with index `from..`, youngest first.
-    async fn stop_children(&mut self, from: usize) {
-        for j in (from..self.running.len()).rev() {
-            self.stop_child(j).await;
+    /// Collects the exit of slot `i`'s instance `id`, which is ending by
+    /// itself; leaves the slot idle.
+    async fn reap(&mut self, i: usize, id: Id) -> Option<Exit> {
+        self.states[i] = State::Idle;
+        self.tasks.remove(&id);
+        let deadline = Instant::now().checked_add(WORKER_TIMEOUT);
+        let exit = self.wait_exit(id, deadline).await;
+        if exit.is_none() {
+            tracing::error!(actor = %self.child_path(i), "did not end after failing to start; going on without it");
+        }
+        exit
+    }
+
+    /// Aborts slot `i`'s instance and waits briefly for it; one that is
+    /// blocking its thread is left behind.
+    async fn kill(&mut self, i: usize) {
+        let State::Running(r) = std::mem::replace(&mut self.states[i], State::Idle) else {
+            return;
+        };
+        self.tasks.remove(&r.id);
+        r.abort.abort();
+        let grace = Instant::now().checked_add(ABORT_GRACE);
+        if self.wait_exit(r.id, grace).await.is_none() {
+            tracing::error!(
+                actor = %self.child_path(i),
+                "did not stop after being aborted: a handler is blocking its thread \
+                 (blocking work belongs on Context::blocking); going on without it"
+            );
         }
     }
 
+    /// Stops every child, youngest first, then the control actor.
+    async fn stop_all(&mut self) {
+        for j in (0..self.n_children()).rev() {
+            self.stop_child(j).await;
+        }
+        if let Some(c) = self.control_slot() {
+            self.stop_child(c).await;
+        }
+    }
+
+    /// Stops slot `j` within its shutdown timeout, aborting it past that.
     async fn stop_child(&mut self, j: usize) {
-        let Some(mut r) = self.running[j].take() else {
+        let State::Running(mut r) = std::mem::replace(&mut self.states[j], State::Idle) else {
             return;
         };
+        if let Some(signal) = &r.signal {
+            signal.request();
+        }
         if let Some(stop) = r.stop.take() {
             let _ = stop.send(());
         }
-        let deadline = self.spec.children[j].shutdown.map(|d| Instant::now() + d);
-        loop {
-            let next = match deadline {
-                Some(d) => {
-                    match tokio::time::timeout_at(d.into(), self.set.join_next_with_id()).await {
-                        Ok(n) => n,
-                        Err(_) => {
-                            tracing::warn!(actor = %self.child_path(j), "missed its shutdown timeout; aborting");
-                            r.abort.abort();
-                            // Wait for the aborted task without a deadline.
-                            self.wait_for(r.id).await;
-                            return;
-                        }
-                    }
+        let timeout = self.shutdown_of(j);
+        let deadline = timeout.and_then(|d| Instant::now().checked_add(d));
+        let id = r.id;
+        self.tasks.remove(&id);
+        if self.wait_exit(id, deadline).await.is_some() {
+            return;
+        }
+        tracing::warn!(actor = %self.child_path(j), "missed its shutdown timeout of {:?}; aborting", timeout.unwrap_or_default());
+        self.tasks.insert(id, (j, self.gens[j]));
+        self.states[j] = State::Running(r);
+        self.kill(j).await;
+    }
+
+    /// Closes slot `i`'s mailboxes: it will not run again.
+    fn close_child(&self, i: usize) {
+        let why = "the actor has stopped and will not run again";
+        match self.slot(i) {
+            Slot::Control => {
+                if let Some(c) = &self.node.control {
+                    c.close(why);
                 }
-                None => self.set.join_next_with_id().await,
-            };
-            let Some(res) = next else { return };
-            let (id, exit) = flatten(res);
-            if id == r.id {
-                return;
             }
-            self.note_other_exit(id, exit);
+            Slot::Child(c) => match self.node.children.get(c) {
+                Some(NodeChild::Worker(mb)) => mb.close(why),
+                Some(NodeChild::Supervisor(sub)) => sub.close_all(why),
+                None => {}
+            },
         }
     }
 
-    async fn wait_for(&mut self, target: Id) {
-        while let Some(res) = self.set.join_next_with_id().await {
-            let (id, exit) = flatten(res);
-            if id == target {
-                return;
-            }
-            self.note_other_exit(id, exit);
-        }
-    }
-
-    fn note_other_exit(&mut self, id: Id, exit: Exit) {
-        if let Some(k) = self.index_of(id) {
-            self.running[k] = None;
-            self.pending.push_back((k, exit));
-        }
-    }
-
-    /// Applies the restart type, intensity and strategy to child `i`'s exit.
+    /// Applies the restart type, intensity and strategy to slot `i`'s exit.
     /// Returns the supervisor's own exit when it gives up.
     async fn child_exited(&mut self, i: usize, exit: Exit) -> Option<Exit> {
-        let child = &self.spec.children[i];
         let path = self.child_path(i);
         let failure = match &exit {
             Exit::Failed(f) => {
@@ -701,13 +1319,19 @@ impl<M: Message> Supervisor<M> {
             }
             Exit::Normal | Exit::Shutdown => None,
         };
-        let restart = match child.restart {
+        let restart = self.restart_of(i);
+        let again = match restart {
             Restart::Permanent => true,
             Restart::Transient => failure.is_some(),
             Restart::Temporary => false,
         };
-        if !restart {
-            self.removed[i] = true;
+        if !again {
+            self.states[i] = match restart {
+                Restart::Temporary => State::Removed,
+                _ => State::Idle,
+            };
+            tracing::info!(actor = %path, "ended; not restarted");
+            self.close_child(i);
             return None;
         }
         let reason = failure.unwrap_or_else(|| Failure::new("exited normally"));
@@ -726,30 +1350,58 @@ impl<M: Message> Supervisor<M> {
                 self.node.path, self.spec.intensity, self.spec.period
             );
             tracing::error!(actor = %self.node.path, reason = %why, "giving up; escalating to parent");
-            self.stop_children(0).await;
+            self.stop_all().await;
             return Some(Exit::Failed(Failure::new(why)));
         }
-        let sibling_reason = Failure::new(format!("sibling {path} failed: {reason}"));
-        let first = match self.spec.strategy {
-            Strategy::OneForOne => {
-                tracing::warn!(actor = %path, reason = %reason, "restarting");
-                self.start_child(i, Some(reason)).await;
-                return None;
+        if self.slot(i) == Slot::Control {
+            tracing::warn!(actor = %path, reason = %reason, "restarting the control actor");
+            self.start_or_retry(i, reason).await;
+            return None;
+        }
+        self.restart_round(i, reason).await;
+        None
+    }
+
+    /// Starts slot `i` again; a failed start is a new failure of `i`,
+    /// handled next (and counted in the intensity). False if it failed.
+    async fn start_or_retry(&mut self, i: usize, why: Failure) -> bool {
+        match self.start_child(i, Some(why)).await {
+            Ok(()) => true,
+            Err(failure) => {
+                let gen = self.gens[i];
+                self.pending
+                    .push_front((i, gen, Exit::Failed(failure.as_failure())));
+                false
             }
-            Strategy::OneForAll => 0,
-            Strategy::RestForOne => i,
+        }
+    }
+
+    /// One restart round for the failure of child `i`. Exits of the children
+    /// the round stops, whatever their reason, are part of the round and are
+    /// not acted on again. If a child fails to start, the rest of the round
+    /// waits: that failure is handled next, as a round of its own.
+    async fn restart_round(&mut self, i: usize, reason: Failure) {
+        let n = self.n_children();
+        let range = match self.spec.strategy {
+            Strategy::OneForOne => i..i + 1,
+            Strategy::OneForAll => 0..n,
+            Strategy::RestForOne => i..n,
         };
-        for j in (first..self.running.len()).rev() {
+        for j in range.clone().rev() {
             if j != i {
                 self.stop_child(j).await;
             }
         }
-        for j in first..self.running.len() {
-            if self.removed[j] {
+        let sibling_reason =
+            Failure::new(format!("sibling {} failed: {reason}", self.child_path(i)));
+        for j in range {
+            if matches!(self.states[j], State::Removed) {
                 continue;
             }
-            if j != i && self.spec.children[j].restart == Restart::Temporary {
-                self.removed[j] = true;
+            if j != i && self.restart_of(j) == Restart::Temporary {
+                // OTP: a temporary child stopped by a round is removed.
+                self.states[j] = State::Removed;
+                self.close_child(j);
                 continue;
             }
             let why = if j == i {
@@ -758,39 +1410,9 @@ impl<M: Message> Supervisor<M> {
                 sibling_reason.clone()
             };
             tracing::warn!(actor = %self.child_path(j), reason = %why, "restarting");
-            self.start_child(j, Some(why)).await;
-        }
-        None
-    }
-}
-
-impl<M: Message> SupervisorSpec<M> {
-    /// A copy that shares the closures, for restarting a nested supervisor.
-    fn share(&self) -> SupervisorSpec<M> {
-        SupervisorSpec {
-            name: self.name.clone(),
-            strategy: self.strategy,
-            intensity: self.intensity,
-            period: self.period,
-            children: self.children.iter().map(ChildSpec::share).collect(),
-            router: Arc::clone(&self.router),
-        }
-    }
-}
-
-impl<M: Message> ChildSpec<M> {
-    fn share(&self) -> ChildSpec<M> {
-        ChildSpec {
-            name: self.name.clone(),
-            restart: self.restart,
-            shutdown: self.shutdown,
-            kind: match &self.kind {
-                ChildKind::Worker { start, capacity } => ChildKind::Worker {
-                    start: Arc::clone(start),
-                    capacity: *capacity,
-                },
-                ChildKind::Supervisor(s) => ChildKind::Supervisor(s.share()),
-            },
+            if !self.start_or_retry(j, why).await {
+                return;
+            }
         }
     }
 }

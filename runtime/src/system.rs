@@ -1,6 +1,7 @@
 //! A running supervision tree: start it, reach its mailboxes from outside,
 //! wait for it, stop it.
 
+use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use tokio::sync::oneshot;
@@ -9,7 +10,7 @@ use tracing::Instrument;
 
 use crate::actor::Message;
 use crate::clock::Clock;
-use crate::mailbox::Addr;
+use crate::mailbox::{Addr, Mailbox};
 use crate::supervisor::{run_supervisor, Exit, Node, SupervisorSpec};
 use crate::telemetry::ActorStats;
 
@@ -33,6 +34,20 @@ pub enum SystemError {
     /// The root supervisor's task itself went away.
     #[error("the root supervisor's task ended unexpectedly: {0}")]
     RootLost(String),
+    /// The spec cannot be built: a duplicate or malformed name, a mailbox
+    /// of capacity 0, a router naming a child that does not exist.
+    #[error("invalid supervision tree: {0}")]
+    InvalidSpec(String),
+    /// A child failed to start (its factory, `restarted` or `started`
+    /// failed, or it missed its start timeout). As in OTP, no later child
+    /// was started, and the ones already started were stopped.
+    #[error("failed to start {path}: {reason}")]
+    FailedToStart {
+        /// The child that failed, such as `/root/mobile/path_planner`.
+        path: String,
+        /// Why.
+        reason: String,
+    },
 }
 
 /// What all supervisors of one system share.
@@ -68,7 +83,7 @@ impl SystemShared {
 
 /// A running supervision tree.
 pub struct System<M: Message> {
-    node: Arc<Node<M>>,
+    mailboxes: HashMap<Arc<str>, Arc<Mailbox<M>>>,
     shared: Arc<SystemShared>,
     clock: Clock,
     root: JoinHandle<Exit>,
@@ -76,40 +91,69 @@ pub struct System<M: Message> {
 }
 
 impl<M: Message> System<M> {
-    /// Builds the tree under `root` (its path is `/<name>`), starts every
-    /// child in order, and returns once all have started.
-    pub async fn start(root: SupervisorSpec<M>, clock: Clock) -> Self {
+    /// Checks the spec, builds the tree under `root` (its path is
+    /// `/<name>`), starts every child in order, and returns once all have
+    /// started. A child that fails to start fails the whole start, as in
+    /// OTP: the children started before it are stopped, none after it is
+    /// started, and the error names it.
+    ///
+    /// The tokio runtime must have its time driver enabled: start and
+    /// shutdown timeouts are measured in wall time.
+    pub async fn start(root: SupervisorSpec<M>, clock: Clock) -> Result<Self, SystemError> {
+        let mut root = root;
+        root.prepare()
+            .map_err(|e| SystemError::InvalidSpec(e.to_string()))?;
         let shared = Arc::new(SystemShared::default());
         let path: Arc<str> = format!("/{}", root.name).into();
         let node = Node::build(&root, path.clone(), None, &shared);
+        let mut mailboxes = HashMap::new();
+        node.collect(&mut mailboxes);
         let (stop_tx, stop_rx) = oneshot::channel();
         let (ready_tx, ready_rx) = oneshot::channel();
         let span = tracing::info_span!("actor", path = %path);
+        let tree = Arc::clone(&node);
+        let run = run_supervisor(node, Arc::new(root), clock.clone(), stop_rx, ready_tx);
         let root = tokio::spawn(
-            run_supervisor(
-                Arc::clone(&node),
-                Arc::new(root),
-                clock.clone(),
-                stop_rx,
-                ready_tx,
-            )
+            async move {
+                let exit = run.await;
+                // Nothing in the tree runs again: close every mailbox, so
+                // that waiting senders finish and later sends are refused.
+                let why = match &exit {
+                    Exit::Failed(_) => "the root supervisor gave up",
+                    Exit::Normal | Exit::Shutdown => "the system has shut down",
+                };
+                tree.close_all(why);
+                exit
+            }
             .instrument(span),
         );
-        let _ = ready_rx.await;
-        Self {
-            node,
-            shared,
-            clock,
-            root,
-            stop: Some(stop_tx),
+        match ready_rx.await {
+            Ok(Ok(())) => Ok(Self {
+                mailboxes,
+                shared,
+                clock,
+                root,
+                stop: Some(stop_tx),
+            }),
+            Ok(Err(failure)) => {
+                let _ = root.await;
+                Err(SystemError::FailedToStart {
+                    path: failure.path,
+                    reason: failure.reason,
+                })
+            }
+            Err(_) => Err(match root.await {
+                Err(e) => SystemError::RootLost(e.to_string()),
+                Ok(exit) => SystemError::RootLost(format!("{exit:?} before it had started")),
+            }),
         }
     }
 
-    /// The mailbox at `path` (such as `/root/mobile/auto_move`), for code
-    /// outside the tree.
+    /// The mailbox at `path` (such as `/root/mobile/auto_move`, or a
+    /// supervisor's path for its control actor), for code outside the tree.
     pub fn addr(&self, path: &str) -> Option<Addr<M>> {
-        self.node.find(path).map(|mailbox| Addr {
-            mailbox,
+        self.mailboxes.get(path).map(|mailbox| Addr {
+            mailbox: Arc::clone(mailbox),
             clock: self.clock.clone(),
         })
     }

@@ -28,7 +28,7 @@ fn child_main() -> ! {
                 4,
                 Probe::spec("auto_move", &log),
             ));
-        let sys = System::start(spec, Clock::realtime()).await;
+        let sys = System::start(spec, Clock::realtime()).await.unwrap();
         sys.addr("/root/auto_move")
             .unwrap()
             .tell(Msg::Fail)

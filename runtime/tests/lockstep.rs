@@ -159,7 +159,7 @@ fn run(seed: u64) -> (Vec<String>, Vec<f64>) {
                     (Msg::Command(..), RouteFrom::Child(1)) => Route::Child(2),
                     _ => Route::Drop,
                 });
-            let sys = System::start(spec, clock).await;
+            let sys = System::start(spec, clock).await.unwrap();
             addr_tx.send(sys.addr("/root/sensor").unwrap()).unwrap();
             let _ = done_rx.await;
             sys.shutdown().await.unwrap();
@@ -171,7 +171,11 @@ fn run(seed: u64) -> (Vec<String>, Vec<f64>) {
         let t = Duration::from_millis(50 * k);
         let range = 1.0 + (k as f64 * 0.1).sin();
         let replies = sim
-            .step(t, |t| sensor.blocking_tell(Msg::Tick(t, range)).unwrap(), 1)
+            .step(
+                t,
+                |tick| tick.deliver(&sensor, Msg::Tick(tick.time(), range)),
+                1,
+            )
             .unwrap();
         commands.extend(replies);
     }

@@ -10,11 +10,13 @@ use runtime::{
     System, TellError,
 };
 
-fn one(capacity: usize, log: &Log, clock: Clock) -> impl std::future::Future<Output = System<Msg>> {
+async fn one(capacity: usize, log: &Log, clock: Clock) -> System<Msg> {
     System::start(
         SupervisorSpec::new("root").child(ChildSpec::worker("a", capacity, Probe::spec("a", log))),
         clock,
     )
+    .await
+    .unwrap()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -122,7 +124,7 @@ async fn routed_message_reaches_a_sibling_through_the_supervisor() {
             .map_or(Route::Drop, |(_, i)| Route::Child(*i)),
         _ => Route::Drop,
     });
-    let sys = System::start(spec, Clock::realtime()).await;
+    let sys = System::start(spec, Clock::realtime()).await.unwrap();
     // Told to `a`, which hands it to its supervisor, which routes it to `b`.
     sys.addr("/root/a")
         .unwrap()
@@ -168,7 +170,7 @@ async fn route_crosses_frameworks_through_the_parent() {
             Msg::To("auto_move", _) => Route::Child(1),
             _ => Route::Drop,
         });
-    let sys = System::start(root, Clock::realtime()).await;
+    let sys = System::start(root, Clock::realtime()).await.unwrap();
     let am = sys.addr("/root/mobile/auto_move").unwrap();
     am.tell(Msg::To("recognizer", 3)).await.unwrap();
     log.wait_for("recognizer got 3", 1).await;
@@ -233,7 +235,7 @@ async fn message_the_actor_does_not_accept_is_a_dead_letter() {
     let l = log.clone();
     let spec =
         SupervisorSpec::new("root").child(ChildSpec::worker("p", 4, move || PingOnly(l.clone())));
-    let sys = System::start(spec, Clock::realtime()).await;
+    let sys = System::start(spec, Clock::realtime()).await.unwrap();
     let p = sys.addr("/root/p").unwrap();
     p.tell(Msg::Fail).await.unwrap();
     p.tell(Msg::Ping(5)).await.unwrap();

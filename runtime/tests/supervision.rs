@@ -32,7 +32,9 @@ fn after_start(log: &Log) -> Vec<String> {
 #[tokio::test]
 async fn children_start_in_order_and_stop_in_reverse() {
     let log = Log::default();
-    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime()).await;
+    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime())
+        .await
+        .unwrap();
     assert_eq!(log.entries(), ["start a", "start b", "start c"]);
     sys.shutdown().await.unwrap();
     assert_eq!(
@@ -55,7 +57,7 @@ async fn child_missing_shutdown_timeout_is_aborted() {
             })
             .shutdown(Duration::from_millis(50)),
         );
-    let sys = System::start(spec, Clock::realtime()).await;
+    let sys = System::start(spec, Clock::realtime()).await.unwrap();
     let t0 = std::time::Instant::now();
     sys.shutdown().await.unwrap();
     assert!(t0.elapsed() < Duration::from_secs(5));
@@ -67,7 +69,9 @@ async fn child_missing_shutdown_timeout_is_aborted() {
 /// log shows after the first start-up, once `last` has started again.
 async fn after_b_fails(strategy: Strategy, last: &str) -> Vec<String> {
     let log = Log::default();
-    let sys = System::start(three(strategy, &log), Clock::realtime()).await;
+    let sys = System::start(three(strategy, &log), Clock::realtime())
+        .await
+        .unwrap();
     tell(&sys, "/root/b", Msg::Fail).await;
     log.wait_for(last, 2).await;
     let got = after_start(&log);
@@ -84,7 +88,8 @@ fn sibling_restarted(name: &str) -> String {
 #[tokio::test]
 async fn one_for_one_restarts_only_the_failed_child() {
     let got = after_b_fails(Strategy::OneForOne, "start b").await;
-    assert_eq!(got, [B_FAILED, "start b"]);
+    // The failed instance's `stopping` runs first (OTP's terminate/2).
+    assert_eq!(got, ["stop b", B_FAILED, "start b"]);
 }
 
 #[tokio::test]
@@ -93,7 +98,7 @@ async fn one_for_all_restarts_every_sibling() {
     let (a, c) = (sibling_restarted("a"), sibling_restarted("c"));
     assert_eq!(
         got,
-        ["stop c", "stop a", &a, "start a", B_FAILED, "start b", &c, "start c"]
+        ["stop b", "stop c", "stop a", &a, "start a", B_FAILED, "start b", &c, "start c"]
     );
 }
 
@@ -102,13 +107,18 @@ async fn rest_for_one_restarts_younger_siblings_only() {
     let got = after_b_fails(Strategy::RestForOne, "start c").await;
     let c = sibling_restarted("c");
     // `a`, older than `b`, is neither stopped nor started again.
-    assert_eq!(got, ["stop c", B_FAILED, "start b", &c, "start c"]);
+    assert_eq!(
+        got,
+        ["stop b", "stop c", B_FAILED, "start b", &c, "start c"]
+    );
 }
 
 #[tokio::test]
 async fn poison_message_is_dead_lettered_not_retried() {
     let log = Log::default();
-    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime()).await;
+    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime())
+        .await
+        .unwrap();
     tell(&sys, "/root/a", Msg::Panic).await;
     tell(&sys, "/root/a", Msg::Ping(1)).await;
     log.wait_for("a got 1", 1).await;
@@ -126,7 +136,9 @@ async fn poison_message_is_dead_lettered_not_retried() {
 #[tokio::test]
 async fn returned_error_is_a_failure() {
     let log = Log::default();
-    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime()).await;
+    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime())
+        .await
+        .unwrap();
     tell(&sys, "/root/c", Msg::Fail).await;
     log.wait_for("start c", 2).await;
     assert!(sys.dead_letters().is_empty());
@@ -137,7 +149,9 @@ async fn returned_error_is_a_failure() {
 #[tokio::test]
 async fn permanent_child_restarted_after_normal_exit() {
     let log = Log::default();
-    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime()).await;
+    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime())
+        .await
+        .unwrap();
     tell(&sys, "/root/a", Msg::Exit).await;
     log.wait_for("start a", 2).await;
     assert!(log
@@ -162,7 +176,8 @@ async fn transient_child_not_restarted_after_normal_exit() {
         with_restart(Restart::Transient, Strategy::OneForOne, &log),
         Clock::realtime(),
     )
-    .await;
+    .await
+    .unwrap();
     tell(&sys, "/root/t", Msg::Exit).await;
     log.wait_for("stop t", 1).await;
     // Give a wrong restart every chance to happen.
@@ -178,7 +193,8 @@ async fn transient_child_restarted_after_failure() {
         with_restart(Restart::Transient, Strategy::OneForOne, &log),
         Clock::realtime(),
     )
-    .await;
+    .await
+    .unwrap();
     tell(&sys, "/root/t", Msg::Fail).await;
     log.wait_for("start t", 2).await;
     sys.shutdown().await.unwrap();
@@ -192,7 +208,8 @@ async fn temporary_child_never_restarted() {
         with_restart(Restart::Temporary, Strategy::OneForOne, &log),
         Clock::realtime(),
     )
-    .await;
+    .await
+    .unwrap();
     tell(&sys, "/root/t", Msg::Fail).await;
     tokio::time::sleep(Duration::from_millis(50)).await;
     assert_eq!(log.count("start t"), 1);
@@ -203,7 +220,8 @@ async fn temporary_child_never_restarted() {
         with_restart(Restart::Temporary, Strategy::OneForAll, &log),
         Clock::realtime(),
     )
-    .await;
+    .await
+    .unwrap();
     tell(&sys, "/root/a", Msg::Fail).await;
     log.wait_for("start c", 2).await;
     assert_eq!(log.count("start t"), 1);
@@ -222,7 +240,7 @@ async fn intensity_exceeded_escalates_to_parent() {
         .intensity(5, Duration::from_secs(60))
         .child(ChildSpec::worker("a", 16, Probe::spec("a", &log)))
         .child(ChildSpec::supervisor(inner));
-    let sys = System::start(root, Clock::realtime()).await;
+    let sys = System::start(root, Clock::realtime()).await.unwrap();
     assert_eq!(log.entries(), ["start a", "start x", "start y"]);
     tell(&sys, "/root/mobile/y", Msg::Fail).await;
     log.wait_for("start y", 2).await;
@@ -230,10 +248,10 @@ async fn intensity_exceeded_escalates_to_parent() {
     tell(&sys, "/root/mobile/y", Msg::Fail).await;
     log.wait_for("start y", 3).await;
     log.wait_for("start x", 2).await;
-    let got: Vec<String> = log.entries().into_iter().skip(5).collect();
+    let got: Vec<String> = log.entries().into_iter().skip(6).collect();
     // mobile stopped its remaining child (x) and failed; root restarted it
     // as a whole, so both children start afresh; `a` was not touched.
-    assert_eq!(got, ["stop x", "start x", "start y"]);
+    assert_eq!(got, ["stop y", "stop x", "start x", "start y"]);
     assert_eq!(log.count("start a"), 1);
     sys.shutdown().await.unwrap();
 }
@@ -245,7 +263,7 @@ async fn restarts_outside_the_period_do_not_escalate() {
     let spec = SupervisorSpec::new("root")
         .intensity(1, Duration::from_secs(1))
         .child(ChildSpec::worker("a", 16, Probe::spec("a", &log)));
-    let sys = System::start(spec, clock).await;
+    let sys = System::start(spec, clock).await.unwrap();
     for k in 0..5u64 {
         // Each failure comes 2 s (simulated) after the last: never two in 1 s.
         driver.advance_to(Duration::from_secs(2 * k));
@@ -262,7 +280,7 @@ async fn root_giving_up_ends_the_system_with_the_reason() {
         .intensity(0, Duration::from_secs(60))
         .child(ChildSpec::worker("a", 16, Probe::spec("a", &log)))
         .child(ChildSpec::worker("b", 16, Probe::spec("b", &log)));
-    let sys = System::start(spec, Clock::realtime()).await;
+    let sys = System::start(spec, Clock::realtime()).await.unwrap();
     sys.addr("/root/b").unwrap().tell(Msg::Fail).await.unwrap();
     let err = tokio::time::timeout(Duration::from_secs(5), sys.wait())
         .await
@@ -278,7 +296,7 @@ async fn root_giving_up_ends_the_system_with_the_reason() {
         reason.contains("/root/b: handling `Fail`: asked to fail"),
         "{reason}"
     );
-    assert_eq!(log.entries(), ["start a", "start b", "stop a"]);
+    assert_eq!(log.entries(), ["start a", "start b", "stop b", "stop a"]);
 }
 
 #[tokio::test]
@@ -297,7 +315,7 @@ async fn messages_sent_during_restart_are_delivered() {
                 stop_delay: Duration::ZERO,
             }
         }));
-    let sys = System::start(spec, Clock::realtime()).await;
+    let sys = System::start(spec, Clock::realtime()).await.unwrap();
     let a = sys.addr("/root/a").unwrap();
     a.tell(Msg::Fail).await.unwrap();
     for n in 0..20 {
@@ -313,7 +331,9 @@ async fn messages_sent_during_restart_are_delivered() {
 #[tokio::test]
 async fn restarted_hook_receives_the_failure_reason() {
     let log = Log::default();
-    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime()).await;
+    let sys = System::start(three(Strategy::OneForOne, &log), Clock::realtime())
+        .await
+        .unwrap();
     tell(&sys, "/root/a", Msg::Panic).await;
     log.wait_for("start a", 2).await;
     assert!(

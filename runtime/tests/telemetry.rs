@@ -40,7 +40,7 @@ fn restarts_and_dead_letters_are_traced_with_the_actor_path() {
         let spec = SupervisorSpec::new("root")
             .intensity(5, Duration::from_secs(60))
             .child(ChildSpec::supervisor(inner));
-        let sys = System::start(spec, Clock::realtime()).await;
+        let sys = System::start(spec, Clock::realtime()).await.unwrap();
         let am = sys.addr("/root/mobile/auto_move").unwrap();
         am.tell(Msg::Ping(1)).await.unwrap();
         am.tell(Msg::Panic).await.unwrap();
