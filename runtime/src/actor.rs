@@ -257,16 +257,17 @@ impl<M: Message> Context<M> {
         self.track(task.abort_handle())
     }
 
-    /// Delivers a copy of `msg` to this actor every `period` on the clock,
-    /// first one period from now, for a control loop. Ticks stay on the
+    /// Delivers `make()` to this actor every `period` on the clock, first
+    /// one period from now, for a control loop (a message enum that holds a
+    /// [`Reply`] cannot be cloned, hence the closure). Ticks stay on the
     /// grid `start + k·period`; a tick that finds the mailbox full is
     /// skipped (counted as dropped) rather than queued behind, as is every
     /// tick that a jump of simulated time passes over. A zero period is a
     /// failure.
-    pub fn interval(
+    pub fn interval<T: Into<M>>(
         &mut self,
         period: Duration,
-        msg: impl Into<M> + Clone + Send + 'static,
+        mut make: impl FnMut() -> T + Send + 'static,
     ) -> Result<Timer, Failure> {
         if period.is_zero() {
             return Err(Failure::new(format!(
@@ -280,7 +281,7 @@ impl<M: Message> Context<M> {
             let mut next = start.saturating_add(period);
             loop {
                 clock.sleep_until(next).await;
-                if let Err(TellError::Closed { .. }) = mailbox.try_send(msg.clone().into()) {
+                if let Err(TellError::Closed { .. }) = mailbox.try_send(make().into()) {
                     return;
                 }
                 next = next_tick(start, period, clock.now());

@@ -38,28 +38,62 @@
 //!
 //! # Supervision semantics
 //!
-//! These mirror OTP's `supervisor` module; each line has a test in
-//! `tests/supervision.rs` named for it.
+//! These mirror OTP's `supervisor` module, with the few rules a robot needs
+//! that OTP does not have (marked *beyond OTP*). Each line has a test named
+//! for it, in `tests/supervision.rs`, `tests/failure_paths.rs` or
+//! `tests/component_api.rs`.
 //!
 //! | situation | what happens | test |
 //! |---|---|---|
 //! | start | children start one after another, in spec order | `children_start_in_order_and_stop_in_reverse` |
 //! | stop | children are stopped in reverse start order; each gets its `stopping` hook | `children_start_in_order_and_stop_in_reverse` |
 //! | child misses its shutdown timeout | it is aborted and the stop goes on | `child_missing_shutdown_timeout_is_aborted` |
+//! | child blocks its thread past the timeout | abort cannot reach it; after a short grace the supervisor logs it as not stopped and goes on without it (blocking work belongs on [`Context::blocking`]) | `shutdown_goes_on_without_a_child_that_blocks_its_thread`, `blocking_work_on_the_blocking_pool_keeps_the_actor_stoppable` |
+//! | a child fails to start at boot (factory, `restarted` or `started` fails or panics) | OTP's `failed_to_start_child`: no later child starts, the started ones stop in reverse order, [`System::start`] returns [`SystemError::FailedToStart`] with the innermost path | `a_child_failing_in_started_fails_the_boot_with_its_path` |
+//! | a child does not start within its start timeout (*beyond OTP*) | aborted; the start fails as above | `a_child_hanging_in_started_fails_the_boot_at_its_start_timeout` |
+//! | a restarted child fails to start | a failure of that child, counted in the intensity; the rest of the round waits for it | `a_child_failing_to_restart_counts_as_a_failure_and_escalates` |
+//! | a start hook sends to a sibling not started yet, whose mailbox is full (*beyond OTP*) | the send fails at once with [`TellError::Full`] instead of deadlocking the start | `a_start_hook_flooding_a_younger_sibling_fails_fast_instead_of_deadlocking` |
 //! | failure under `one_for_one` | only the failed child is restarted | `one_for_one_restarts_only_the_failed_child` |
 //! | failure under `one_for_all` | the others are stopped in reverse order, then all start again in order | `one_for_all_restarts_every_sibling` |
 //! | failure under `rest_for_one` | the children started after it are stopped in reverse order, then it and they start again | `rest_for_one_restarts_younger_siblings_only` |
+//! | a child in the round fails while the round stops its siblings | part of that round: one round, not one per failure | `failure_while_a_one_for_all_round_stops_siblings_is_absorbed_into_it` |
+//! | a child outside the round fails meanwhile | handled after the round, as a round of its own | `failure_of_a_child_outside_the_round_gets_a_round_of_its_own` |
 //! | a handler panics | a failure; the message is dropped as a dead letter with the path and panic text, never retried | `poison_message_is_dead_lettered_not_retried` |
 //! | a handler returns `Err` | a failure, like a panic | `returned_error_is_a_failure` |
+//! | a handler fails or panics | `stopping` runs on that instance first (OTP's `terminate/2`) | `stopping_runs_when_a_handler_fails_or_panics` |
+//! | `stopping` panics | traced at `error`; after [`Flow::Stop`] the exit is a failure (a transient child is restarted) | `a_panic_in_stopping_after_a_normal_exit_is_a_failure` |
+//! | an actor is stopped while its send waits for room | the send returns [`TellError::Stopping`], so the handler returns and `stopping` runs | `a_sender_waiting_on_a_stopped_sibling_still_runs_stopping_at_shutdown` |
 //! | `permanent` child exits normally | restarted (OTP: permanent children always are) | `permanent_child_restarted_after_normal_exit` |
-//! | `transient` child exits normally | not restarted | `transient_child_not_restarted_after_normal_exit` |
+//! | `transient` child exits normally | not restarted, but kept: a sibling's `one_for_all`/`rest_for_one` round starts it again | `transient_child_not_restarted_after_normal_exit`, `one_for_all_starts_a_normally_exited_transient_child_again` |
 //! | `transient` child fails | restarted | `transient_child_restarted_after_failure` |
 //! | `temporary` child fails | never restarted, not even by a sibling's `one_for_all` | `temporary_child_never_restarted` |
 //! | more than `intensity` restarts within `period` | all children stopped in reverse order, the supervisor fails, its parent handles that failure | `intensity_exceeded_escalates_to_parent` |
 //! | restarts spread wider than `period` | no escalation: old restarts fall out of the window | `restarts_outside_the_period_do_not_escalate` |
+//! | intensity on a lockstep clock | `period` is simulated time: a crash loop escalates however fast simulated time runs | `a_crash_loop_escalates_when_simulated_time_runs_fast` |
 //! | the root gives up | [`System::wait`] returns the reason; [`System::exit_code`] prints it and the program exits with code 1 | `root_giving_up_ends_the_system_with_the_reason`, `root_giving_up_exits_the_program_with_the_reason` |
 //! | messages sent while a child restarts | wait in its mailbox and are delivered to the new instance | `messages_sent_during_restart_are_delivered` |
+//! | a child will not run again (temporary ended, transient exited normally, subtree given up on) | its mailbox closes: queued messages and later sends are dead letters, `tell` and `ask` fail at once with `Closed`, waiting senders wake | `tell_to_a_dead_temporary_child_is_refused_as_a_dead_letter`, `sibling_routing_to_a_dead_child_gets_closed_at_once`, `ask_to_a_dead_child_fails_at_once_even_on_a_frozen_lockstep_clock` |
+//! | the system shuts down or the root gives up | every mailbox closes: waiting senders finish with `Closed`, later `tell`/`try_tell` are refused | `after_shutdown_sends_are_closed_and_waiting_senders_finish` |
 //! | a restarted child | receives the failure reason in its `restarted` hook | `restarted_hook_receives_the_failure_reason` |
+//! | a control actor fails | it alone is restarted, counted in the intensity | `a_failing_control_actor_is_restarted_alone` |
+//! | two children with one name, a `/` in a name, capacity 0, a router naming no child | [`System::start`] returns [`SystemError::InvalidSpec`] before anything starts | `duplicate_child_names_are_rejected`, `a_zero_capacity_mailbox_is_rejected`, `a_router_naming_an_unknown_child_fails_the_start` |
+//!
+//! # What components get
+//!
+//! - **Timers on the clock**: [`Context::send_after`] and
+//!   [`Context::interval`] (real or lockstep time; they end with the
+//!   instance). See `examples/timers.rs`.
+//! - **Request and reply inside the tree**: [`Context::ask`] routes a request
+//!   carrying a [`Reply`] and awaits it with a timeout on the clock. See
+//!   `examples/ask_in_tree.rs`.
+//! - **Supervisors that act**: [`SupervisorSpec::control`] gives a supervisor
+//!   a control actor; [`Context::emit`] sends an event to it in one call, and
+//!   it commands its children through the router. See
+//!   `examples/control_actor.rs`.
+//! - **Routers by name**: [`SupervisorSpec::routes`] resolves child names
+//!   once, when the system starts; an unknown name fails the start.
+//! - **Heavy work off the workers**: [`Context::blocking`] and
+//!   [`Context::blocking_within`] (a wall-clock deadline).
 //!
 //! Every restart, escalation and dead letter is a `tracing` event at `warn`
 //! or `error` with the actor path, for example `/root/mobile/auto_move`.
@@ -71,7 +105,9 @@
 //! simulator says so. See [`clock`] for the tick handshake between the
 //! simulator thread and the actors. Shutdown timeouts are the one exception:
 //! they bound how long the *process* waits, so they use the wall clock even
-//! in lockstep mode, where simulated time may never advance again.
+//! in lockstep mode, where simulated time may never advance again; start
+//! timeouts and [`Context::blocking_within`] deadlines do too. All time
+//! arithmetic saturates: `Duration::MAX` means "for ever", never a panic.
 
 mod actor;
 pub mod clock;
