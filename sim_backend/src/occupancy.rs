@@ -293,6 +293,8 @@ impl Occupancy {
             tdy: 1.0 / dy.abs(),
             tmx: 0.0,
             tmy: 0.0,
+            leaps: 0,
+            walk_only: false,
         })
     }
 
@@ -323,6 +325,14 @@ impl Occupancy {
         if l.dda {
             return self.dda_step(l, max_c);
         }
+        l.leaps += 1;
+        if l.leaps > self.leap_budget() {
+            // Leaps that make too little progress (rounding at cell
+            // boundaries can cancel one leap with the next): finish by plain
+            // traversal, which enters a new cell on every step.
+            self.walk_from_here(l, ox, oy, true);
+            return self.dda_step(l, max_c);
+        }
         let cell = self.cells[l.r as usize * self.width + l.c as usize];
         let (ta, xa) = self.exit(l, cell.row_rect, ox, oy);
         let (tb, xb) = self.exit(l, cell.col_rect, ox, oy);
@@ -343,15 +353,12 @@ impl Occupancy {
             if !(px >= 0.0 && py >= 0.0 && px < self.width as f64 && py < self.height as f64) {
                 return Some(None);
             }
-            (l.c, l.r) = (px as i64, py as i64);
+            (l.c, l.r) = l.forward(px as i64, py as i64);
             return None;
         }
         if k == SMALL_RECT {
             // Nothing here leaps beyond this cell: walk from the current point.
-            let (px, py) = (ox + l.dx * l.t, oy + l.dy * l.t);
-            l.tmx = first_crossing(px, l.c, l.dx, l.tdx);
-            l.tmy = first_crossing(py, l.r, l.dy, l.tdy);
-            l.dda = true;
+            self.walk_from_here(l, ox, oy, false);
             return self.dda_step(l, max_c);
         }
         let t = t_rect.max(l.t);
@@ -376,6 +383,7 @@ impl Occupancy {
             };
             (truncate_into(ox + l.dx * t, b[0], b[2]), r)
         };
+        let (c, r) = l.forward(c, r);
         if c < 0 || r < 0 || c >= self.width as i64 || r >= self.height as i64 {
             return Some(None);
         }
@@ -386,6 +394,27 @@ impl Occupancy {
         l.c = c;
         l.r = r;
         None
+    }
+
+    /// How many leaps a ray may take before it walks instead: far more than
+    /// any ray needs (each honest leap enters a new rectangle or jumps at
+    /// least a fraction of a cell), few enough to bound a cast.
+    #[inline(always)]
+    fn leap_budget(&self) -> u32 {
+        u32::try_from(4 * (self.width + self.height) + 64).unwrap_or(u32::MAX)
+    }
+
+    /// Switches the ray to cell-by-cell traversal from its current point;
+    /// `for_good` keeps it there to the end.
+    #[inline(always)]
+    fn walk_from_here(&self, l: &mut Lane, ox: f64, oy: f64, for_good: bool) {
+        let (px, py) = (ox + l.dx * l.t, oy + l.dy * l.t);
+        // Never behind the current point, even where rounding puts the
+        // point a hair outside its cell.
+        l.tmx = first_crossing(px, l.c, l.dx, l.tdx).max(0.0);
+        l.tmy = first_crossing(py, l.r, l.dy, l.tdy).max(0.0);
+        l.dda = true;
+        l.walk_only |= for_good;
     }
 
     /// One cell of grid traversal: `l.tmx` and `l.tmy` are the distances
@@ -416,7 +445,9 @@ impl Occupancy {
             return Some(Some(l.t + t_enter));
         }
         let cell = self.cells[i];
-        if cell.row_rect != SMALL_RECT || cell.col_rect != SMALL_RECT || cell.clearance > 4.0 {
+        if !l.walk_only
+            && (cell.row_rect != SMALL_RECT || cell.col_rect != SMALL_RECT || cell.clearance > 4.0)
+        {
             // The ray stands on this cell's boundary, so in it: leap again.
             l.t += t_enter;
             l.dda = false;
@@ -473,6 +504,36 @@ struct Lane {
     tdy: f64,
     tmx: f64,
     tmy: f64,
+    /// Leaps taken, against [`Occupancy::leap_budget`].
+    leaps: u32,
+    /// Walking to the end: the leaps ran out.
+    walk_only: bool,
+}
+
+impl Lane {
+    /// The cell `(c, r)`, but never behind the current cell on either axis.
+    /// A ray's cells advance monotonically along each axis (by the signs
+    /// of its direction); a point computed on a cell boundary can round to
+    /// the cell behind it, and stepping back there could undo the step just
+    /// made, for ever.
+    #[inline(always)]
+    fn forward(&self, c: i64, r: i64) -> (i64, i64) {
+        let c = if self.dx > 0.0 {
+            c.max(self.c)
+        } else if self.dx < 0.0 {
+            c.min(self.c)
+        } else {
+            self.c
+        };
+        let r = if self.dy > 0.0 {
+            r.max(self.r)
+        } else if self.dy < 0.0 {
+            r.min(self.r)
+        } else {
+            self.r
+        };
+        (c, r)
+    }
 }
 
 /// Covers the free cells with rectangles and appends them to `rects`: each
@@ -789,6 +850,142 @@ mod tests {
                     (Some(a), Some(b)) if (a - b).abs() < 1e-9 => {}
                     _ => {
                         panic!("density {density}, from ({x}, {y}) at {a}: {got:?}, want {want:?}")
+                    }
+                }
+            }
+        }
+    }
+
+    /// The maps this project ships or tests on: the office, and Nav2's.
+    fn shipped_maps() -> Vec<(String, GridMap)> {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let shared = std::env::var_os("PETRINAV_SHARED")
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(|| root.join("../shared"));
+        let mut yamls = vec![root.join("config/maps/office.yaml")];
+        for name in [
+            "tb3_sandbox",
+            "depot",
+            "warehouse",
+            "map_circular",
+            "100by100_10",
+        ] {
+            yamls.push(shared.join("maps/nav2").join(format!("{name}.yaml")));
+        }
+        yamls
+            .into_iter()
+            .map(|y| {
+                let (g, _) = interfaces::map_server::load(&y)
+                    .unwrap_or_else(|e| panic!("{e} (set PETRINAV_SHARED)"));
+                (y.display().to_string(), g)
+            })
+            .collect()
+    }
+
+    /// Directions that start rays exactly along, or a rounding error off,
+    /// the grid's axes, as a yaw-0 lidar sweep's first beam does.
+    fn awkward_directions() -> Vec<(f64, f64)> {
+        let mut dirs = Vec::new();
+        for (ux, uy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+            for e in [0.0, 1.2e-16, -1.2e-16, 1e-12, -1e-12, 1e-6, -1e-6] {
+                let (x, y): (f64, f64) = (ux + uy * e, uy - ux * e);
+                let n = x.hypot(y);
+                dirs.push((x / n, y / n));
+            }
+        }
+        // Every beam of 360- and 720-beam sweeps at yaw 0.
+        for beams in [360, 720] {
+            for k in 0..beams {
+                let a = -std::f64::consts::PI + k as f64 * std::f64::consts::TAU / beams as f64;
+                dirs.push((a.cos(), a.sin()));
+            }
+        }
+        dirs
+    }
+
+    #[test]
+    fn every_cast_ends_from_round_poses_on_every_shipped_map() {
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        let worker = std::thread::spawn(move || {
+            let dirs = awkward_directions();
+            let mut out = Vec::new();
+            let mut casts = 0u64;
+            for (name, grid) in shipped_maps() {
+                let occ = Occupancy::new(&grid, &[]);
+                let (w, h) = (
+                    grid.width as f64 * grid.resolution,
+                    grid.height as f64 * grid.resolution,
+                );
+                // A 0.1 m grid of poses, thinned to about 1500 per map.
+                let step = (((w * h) / 0.01 / 1500.0).sqrt().ceil()).max(1.0) * 0.1;
+                let (x0, y0) = (grid.origin.x, grid.origin.y);
+                let mut y = (y0 / 0.1).ceil() * 0.1;
+                while y < y0 + h {
+                    let mut x = (x0 / 0.1).ceil() * 0.1;
+                    while x < x0 + w {
+                        let (px, py) = ((x * 10.0).round() / 10.0, (y * 10.0).round() / 10.0);
+                        occ.rays_from(px, py, &dirs, 30.0, &mut out);
+                        for (k, &(ux, uy)) in dirs.iter().enumerate() {
+                            casts += 1;
+                            if let Some(t) = out[k] {
+                                // The hit is on a wall cell: a point just past
+                                // it (or on it) lies in one.
+                                let near_wall = [0.0, 1e-7, -1e-7].iter().any(|e| {
+                                    let (gx, gy) =
+                                        occ.to_grid(px + ux * (t + e), py + uy * (t + e));
+                                    // On a face or a corner of a wall cell.
+                                    let e = [0.0, 1e-7, -1e-7];
+                                    e.iter().any(|a| {
+                                        e.iter().any(|b| {
+                                            occ.wall(
+                                                (gx + a).floor() as i64,
+                                                (gy + b).floor() as i64,
+                                            )
+                                        })
+                                    })
+                                });
+                                assert!(
+                                    near_wall,
+                                    "{name}: from ({px}, {py}) along ({ux}, {uy}): {t} is no wall"
+                                );
+                            }
+                        }
+                        x += step;
+                    }
+                    y += step;
+                }
+            }
+            let _ = done_tx.send(casts);
+        });
+        match done_rx.recv_timeout(std::time::Duration::from_secs(60)) {
+            Ok(casts) => assert!(casts > 100_000, "{casts}"),
+            Err(_) => panic!("a ray cast never ended"),
+        }
+        worker.join().unwrap();
+    }
+
+    #[test]
+    fn casts_off_the_cell_boundaries_agree_with_grid_traversal_on_shipped_maps() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let dirs = awkward_directions();
+        for (name, grid) in shipped_maps() {
+            let occ = Occupancy::new(&grid, &[]);
+            let res = grid.resolution;
+            for _ in 0..300 {
+                let c = rng.gen_range(0.0..grid.width as f64);
+                let r = rng.gen_range(0.0..grid.height as f64);
+                let (x, y) = (grid.origin.x + c * res, grid.origin.y + r * res);
+                for &(ux, uy) in dirs.iter().step_by(7) {
+                    let (gx, gy) = occ.to_grid(x, y);
+                    let want = dda(&occ, gx, gy, ux, uy, 30.0 / res).map(|t| t * res);
+                    let got = occ.ray_dir(x, y, ux, uy, 30.0);
+                    match (want, got) {
+                        (None, None) => {}
+                        (Some(a), Some(b)) if (a - b).abs() < 1e-9 => {}
+                        _ => panic!(
+                            "{name}: from ({x}, {y}) along ({ux}, {uy}): {got:?}, want {want:?}"
+                        ),
                     }
                 }
             }
