@@ -49,9 +49,15 @@ fn scenario(map: &Path, beams: usize, people: usize) -> Scenario {
         if k % 2 == 1 {
             waypoints.reverse();
         }
+        // Further people start further along the corridor from their
+        // corner, 0.6 m apart, so that nobody starts inside a wall.
+        let ahead = LOOP[(k + 1) % 4];
+        let along = 0.6 * (k / 4) as f64;
+        let (dx, dy) = (ahead[0] - start[0], ahead[1] - start[1]);
+        let len = dx.hypot(dy);
         PersonSpec {
             id: k as u32 + 1,
-            start: [start[0] + 0.3 * (k / 4) as f64, start[1]],
+            start: [start[0] + along * dx / len, start[1] + along * dy / len],
             radius: 0.25,
             speed: 0.8 + 0.1 * (k % 3) as f64,
             waypoints: Some(waypoints),

@@ -188,6 +188,79 @@ fn sim_run_on_a_bad_scenario_exits_2_naming_the_key() {
 }
 
 #[test]
+fn sim_run_refuses_hostile_arguments_and_values_with_exit_2() {
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-hostile-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let map = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/maps/office.yaml");
+    let nan = dir.join("nan.toml");
+    std::fs::write(
+        &nan,
+        format!(
+            "map = {:?}\nseed = 1\n[robot]\nstart = [5.0, 5.0, nan]\n",
+            map.display().to_string()
+        ),
+    )
+    .unwrap();
+    let scenario = "config/scenarios/path_blocking.toml";
+    for (args, want) in [
+        (vec!["sim", "run", nan.to_str().unwrap()], "`robot.start`"),
+        (
+            vec!["sim", "run", scenario, "--seconds", "1e20"],
+            "--seconds",
+        ),
+        (
+            vec!["sim", "run", scenario, "--seconds", "nan"],
+            "--seconds",
+        ),
+        (
+            vec!["sim", "run", scenario, "--realtime", "inf"],
+            "--realtime",
+        ),
+    ] {
+        let out = petrinav(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn sim_run_without_goals_runs_the_whole_time_with_another_seed() {
+    let out = petrinav(&["sim", "run", "/dev/null"]);
+    assert_eq!(out.status.code(), Some(2));
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-nogoal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let map = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/maps/office.yaml");
+    let s = dir.join("idle.toml");
+    std::fs::write(
+        &s,
+        format!(
+            "name = \"idle\"\nmap = {:?}\nseed = 1\n[robot]\nstart = [5.0, 5.0, 0.0]\n",
+            map.display().to_string()
+        ),
+    )
+    .unwrap();
+    let out = petrinav(&[
+        "sim",
+        "run",
+        s.to_str().unwrap(),
+        "--seconds",
+        "3",
+        "--seed",
+        "9",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("idle: 3.0 s simulated"), "{text}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn sim_run_records_a_trajectory() {
     let dir = std::env::temp_dir().join(format!("petrinav-cli-rec-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -218,6 +291,7 @@ fn sim_run_records_a_trajectory() {
     assert_eq!(first.len(), 8);
     // The dead-reckoning estimate is recorded beside the truth.
     assert!(first[4].parse::<f64>().is_ok(), "{first:?}");
-    assert_eq!(lines.count(), 199);
+    // One row per tick of 10 s at 20 Hz, and the state after the last.
+    assert_eq!(lines.count(), 200);
     std::fs::remove_dir_all(&dir).unwrap();
 }

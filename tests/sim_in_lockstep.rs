@@ -146,7 +146,8 @@ fn run_once() -> Vec<u64> {
     stop_tx.send(()).unwrap();
     let dead = actors.join().unwrap();
     assert!(dead.is_empty(), "{dead:?}");
-    assert_eq!(traj.rows.len(), 600);
+    // 30 s at 20 Hz, and the state after the last step.
+    assert_eq!(traj.rows.len(), 601);
     let moved = traj
         .rows
         .last()

@@ -38,10 +38,12 @@ impl Default for Limits {
 /// `current`, given the command: clamped to the speed limits, then moved
 /// towards no faster than the acceleration limits allow.
 pub fn limited(current: Twist, command: Twist, limits: &Limits, dt: f64) -> Twist {
+    // min/max rather than clamp: they never panic, whatever comes in (the
+    // simulator refuses non-finite commands before this).
     let step = |cur: f64, cmd: f64, max: f64, acc: f64| {
-        let target = cmd.clamp(-max, max);
+        let target = cmd.min(max).max(-max);
         let d = acc * dt;
-        target.clamp(cur - d, cur + d)
+        target.min(cur + d).max(cur - d)
     };
     Twist {
         linear: step(

@@ -44,6 +44,7 @@ pub mod scenario;
 pub mod sensors;
 pub mod shapes;
 pub mod sim;
+pub mod validate;
 pub mod world;
 
 pub use scenario::{Scenario, ScenarioError};

@@ -25,8 +25,9 @@
 //! beams = 360
 //! [camera]                           # fov_deg, range_max, range_std, bearing_std, yaw_std, miss_probability
 //! fov_deg = 90
-//! [odometry]                         # bias (Stage's odom_error) and noise per metre/radian
-//! bias = [0.03, 0.03, 0.05]
+//! [odometry]                         # wheel error model (Siegwart §5.2.4)
+//! wheel_base = 0.4
+//! variance_per_metre = [1e-4, 1e-4]  # right, left wheel, m²/m
 //!
 //! [[objects]]
 //! id = 3
@@ -210,23 +211,30 @@ impl Default for CameraSpec {
     }
 }
 
-/// Odometry errors, after Stage: a fixed bias per axis drawn at start
-/// uniformly within ±`bias` (a fraction of the motion), plus Gaussian
-/// noise with standard deviation `noise` times the motion of each step.
+/// Wheel-odometry noise, by the error model of a differential drive in
+/// Siegwart, Nourbakhsh & Scaramuzza, *Introduction to Autonomous Mobile
+/// Robots* (2nd ed., §5.2.4): each wheel's measured travel has Gaussian
+/// noise whose variance grows linearly with how far the wheel turned,
+/// `k·|travel|`, independently for the two wheels. Pose, heading and their
+/// correlations follow from the wheel base. The variance being linear in
+/// the travel (a random walk per metre) makes a route's error the same at
+/// any step rate, and driving straight drifts in heading too.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OdometrySpec {
-    /// Largest bias fraction for x, y, yaw.
-    pub bias: [f64; 3],
-    /// Noise per unit of motion for x, y, yaw.
-    pub noise: [f64; 3],
+    /// Distance between the wheels, metres.
+    pub wheel_base: f64,
+    /// Variance per metre of travel of the right and the left wheel, m²/m.
+    pub variance_per_metre: [f64; 2],
 }
 
 impl Default for OdometrySpec {
     fn default() -> Self {
         Self {
-            bias: [0.03, 0.03, 0.05],
-            noise: [0.01, 0.01, 0.02],
+            wheel_base: 0.4,
+            // 1 cm per √m of wheel travel: about 2° of heading drift per √m
+            // driving straight.
+            variance_per_metre: [1e-4, 1e-4],
         }
     }
 }

@@ -1,5 +1,5 @@
 //! Sensor models: a 2D lidar, a camera that reports object detections, and
-//! wheel odometry with Stage-like errors.
+//! wheel odometry by the odometry motion model (see [`OdometrySpec`]).
 
 use std::f64::consts::{PI, TAU};
 
@@ -232,57 +232,102 @@ pub fn camera_frame(
     Detections { stamp, objects }
 }
 
-/// Wheel odometry: the true motion of each step, distorted by a fixed bias
-/// per axis (Stage's `odom_error`) and by noise proportional to the motion.
+/// Wheel odometry: the robot's motion measured through its wheels with the
+/// noise of [`OdometrySpec`], accumulated in the odometry frame (which
+/// starts at the robot's start pose, as the origin), with the covariance
+/// the robot can compute itself.
+///
+/// The covariance is propagated from the *measured* wheel travel, never the
+/// true motion, by the model's Jacobians (Siegwart et al., eqs. 5.9–5.11):
+/// what an EKF on the robot would carry. The reported velocity is the
+/// measured one too.
 #[derive(Debug, Clone)]
 pub struct OdometryModel {
-    bias: [f64; 3],
-    noise: [f64; 3],
+    wheel_base: f64,
+    k: [f64; 2],
     pose: Pose2D,
-    variance: [f64; 3],
+    covariance: Matrix3<f64>,
+    twist: Twist,
+}
+
+/// The signed travel of the right and left wheels that moves a base with
+/// this wheel base from `before` to `after` along one arc.
+fn wheel_travel(before: &Pose2D, after: &Pose2D, wheel_base: f64) -> (f64, f64) {
+    let (dx, dy) = (after.x - before.x, after.y - before.y);
+    let turn = normalize_angle(after.theta - before.theta);
+    let chord = dx.hypot(dy);
+    let half = 0.5 * turn;
+    // Arc length from the chord; backwards when the chord points behind
+    // the mid-arc heading.
+    let mut arc = if half.abs() > 1e-9 {
+        chord * half / half.sin()
+    } else {
+        chord
+    };
+    let mid = before.theta + half;
+    if dx * mid.cos() + dy * mid.sin() < 0.0 {
+        arc = -arc;
+    }
+    let spread = 0.5 * wheel_base * turn;
+    (arc + spread, arc - spread)
 }
 
 impl OdometryModel {
-    /// Draws the biases; odometry starts at the origin of its own frame.
-    pub fn new(spec: &OdometrySpec, rng: &mut ChaCha8Rng) -> Self {
-        let mut bias = [0.0; 3];
-        for (b, e) in bias.iter_mut().zip(spec.bias) {
-            *b = if e > 0.0 { rng.gen_range(-e..=e) } else { 0.0 };
-        }
+    /// Odometry at the origin of its own frame, with no uncertainty yet.
+    pub fn new(spec: &OdometrySpec) -> Self {
         Self {
-            bias,
-            noise: spec.noise,
+            wheel_base: spec.wheel_base,
+            k: spec.variance_per_metre,
             pose: Pose2D::default(),
-            variance: [0.0; 3],
+            covariance: Matrix3::zeros(),
+            twist: Twist::default(),
         }
     }
 
-    /// Accumulates the true motion from `before` to `after`.
-    pub fn integrate(&mut self, before: &Pose2D, after: &Pose2D, rng: &mut ChaCha8Rng) {
-        let d = before.inverse().compose(after);
-        let step = [d.x, d.y, d.theta];
-        let mut noisy = [0.0; 3];
-        for k in 0..3 {
-            let sd = self.noise[k] * step[k].abs();
-            noisy[k] = step[k] * (1.0 + self.bias[k]) + gauss(rng, sd);
-            self.variance[k] += sd * sd + (self.bias[k] * step[k]).powi(2);
+    /// Measures the true motion from `before` to `after`, taken in `dt`
+    /// seconds, through the wheels, with noise.
+    pub fn integrate(&mut self, before: &Pose2D, after: &Pose2D, dt: f64, rng: &mut ChaCha8Rng) {
+        let b = self.wheel_base;
+        let (right, left) = wheel_travel(before, after, b);
+        let right = right + gauss(rng, (self.k[0] * right.abs()).sqrt());
+        let left = left + gauss(rng, (self.k[1] * left.abs()).sqrt());
+        let ds = 0.5 * (right + left);
+        let dth = (right - left) / b;
+        let phi = self.pose.theta + 0.5 * dth;
+        let (s, c) = phi.sin_cos();
+        let fp = Matrix3::new(1.0, 0.0, -ds * s, 0.0, 1.0, ds * c, 0.0, 0.0, 1.0);
+        let q = ds / (2.0 * b);
+        let fw = nalgebra::Matrix3x2::new(
+            0.5 * c - q * s,
+            0.5 * c + q * s,
+            0.5 * s + q * c,
+            0.5 * s - q * c,
+            1.0 / b,
+            -1.0 / b,
+        );
+        let wheels =
+            nalgebra::Matrix2::new(self.k[0] * right.abs(), 0.0, 0.0, self.k[1] * left.abs());
+        self.covariance = fp * self.covariance * fp.transpose() + fw * wheels * fw.transpose();
+        self.pose = Pose2D::new(
+            self.pose.x + ds * c,
+            self.pose.y + ds * s,
+            self.pose.theta + dth,
+        );
+        if dt > 0.0 {
+            self.twist = Twist {
+                linear: ds / dt,
+                angular: dth / dt,
+            };
         }
-        self.pose = self
-            .pose
-            .compose(&Pose2D::new(noisy[0], noisy[1], noisy[2]));
     }
 
     /// The odometry message for now.
-    pub fn message(&self, stamp: Duration, twist: Twist) -> Odometry {
-        let mut covariance = Matrix3::zeros();
-        for k in 0..3 {
-            covariance[(k, k)] = self.variance[k];
-        }
+    pub fn message(&self, stamp: Duration) -> Odometry {
         Odometry {
             stamp,
             pose: self.pose,
-            twist,
-            covariance,
+            twist: self.twist,
+            covariance: self.covariance,
         }
     }
 }
@@ -291,6 +336,114 @@ impl OdometryModel {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    /// A route with straights, turns on the spot and arcs, sampled at `hz`,
+    /// from a start away from the origin.
+    fn route(hz: u32) -> Vec<Pose2D> {
+        let dt = 1.0 / f64::from(hz);
+        let legs = [
+            (0.8, 0.0, 4.0),
+            (0.0, 1.0, 1.6),
+            (0.5, 0.4, 5.0),
+            (0.0, -1.2, 1.0),
+            (0.7, -0.1, 4.0),
+        ];
+        let mut pose = Pose2D::new(5.0, -3.0, 0.3);
+        let mut out = vec![pose];
+        for (v, w, secs) in legs {
+            let steps = (secs * f64::from(hz)).round() as usize;
+            for _ in 0..steps {
+                pose = crate::kinematics::arc(
+                    pose,
+                    Twist {
+                        linear: v,
+                        angular: w,
+                    },
+                    dt,
+                );
+                out.push(pose);
+            }
+        }
+        out
+    }
+
+    /// The odometry's error at the end of `route` in each of `runs` seeded
+    /// runs, in the odometry frame, and the mean reported covariance.
+    fn end_errors(hz: u32, runs: u64) -> (Vec<nalgebra::Vector3<f64>>, Matrix3<f64>) {
+        let poses = route(hz);
+        let spec = OdometrySpec::default();
+        let truth = poses[0].inverse().compose(&poses[poses.len() - 1]);
+        let mut errors = Vec::new();
+        let mut reported = Matrix3::zeros();
+        for seed in 0..runs {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut odo = OdometryModel::new(&spec);
+            for w in poses.windows(2) {
+                odo.integrate(&w[0], &w[1], 1.0 / f64::from(hz), &mut rng);
+            }
+            let m = odo.message(Duration::ZERO);
+            errors.push(nalgebra::Vector3::new(
+                m.pose.x - truth.x,
+                m.pose.y - truth.y,
+                normalize_angle(m.pose.theta - truth.theta),
+            ));
+            reported += m.covariance / runs as f64;
+        }
+        (errors, reported)
+    }
+
+    fn sample_covariance(e: &[nalgebra::Vector3<f64>]) -> Matrix3<f64> {
+        let n = e.len() as f64;
+        let mean = e.iter().sum::<nalgebra::Vector3<f64>>() / n;
+        e.iter()
+            .map(|x| (x - mean) * (x - mean).transpose())
+            .sum::<Matrix3<f64>>()
+            / (n - 1.0)
+    }
+
+    #[test]
+    fn reported_odometry_covariance_matches_the_error_over_seeded_runs() {
+        let (errors, reported) = end_errors(20, 2000);
+        let sampled = sample_covariance(&errors);
+        for i in 0..3 {
+            let rel = (sampled[(i, i)] - reported[(i, i)]).abs() / reported[(i, i)];
+            assert!(
+                rel < 0.10,
+                "axis {i}: sampled {sampled}, reported {reported}"
+            );
+            for j in 0..i {
+                let scale = (reported[(i, i)] * reported[(j, j)]).sqrt();
+                let off = (sampled[(i, j)] - reported[(i, j)]).abs() / scale;
+                assert!(
+                    off < 0.10,
+                    "({i}, {j}): sampled {sampled}, reported {reported}"
+                );
+            }
+        }
+        // Straight driving has heading error too.
+        assert!(sampled[(2, 2)] > 1e-5, "{sampled}");
+    }
+
+    #[test]
+    fn odometry_error_does_not_depend_on_the_step_rate() {
+        let slow = sample_covariance(&end_errors(20, 1500).0);
+        let fast = sample_covariance(&end_errors(100, 1500).0);
+        for i in 0..3 {
+            let rel = (slow[(i, i)] - fast[(i, i)]).abs() / fast[(i, i)];
+            assert!(rel < 0.15, "axis {i}: 20 Hz {slow}, 100 Hz {fast}");
+        }
+    }
+
+    #[test]
+    fn odometry_reports_the_measured_velocity_not_the_true_one() {
+        let poses = route(20);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut odo = OdometryModel::new(&OdometrySpec::default());
+        odo.integrate(&poses[0], &poses[1], 0.05, &mut rng);
+        let m = odo.message(Duration::ZERO);
+        assert!((m.twist.linear - 0.8).abs() > 1e-9);
+        assert!((m.twist.linear - 0.8).abs() < 0.2, "{:?}", m.twist);
+    }
 
     /// Every beam that passes a candidate's cone test is among the beams
     /// `cone_beams` lists, for full sweeps and for partial ones, with

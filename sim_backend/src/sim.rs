@@ -35,6 +35,12 @@ pub enum SimEvent {
     RegionClosed(String),
     /// A region was opened.
     RegionOpened(String),
+    /// A velocity command was refused (not finite); the robot was told to
+    /// stop instead.
+    CommandRejected {
+        /// Why.
+        reason: String,
+    },
 }
 
 /// The sensor frames due at one tick.
@@ -97,6 +103,8 @@ pub struct Simulator {
     odom_rng: ChaCha8Rng,
     odometry: OdometryModel,
     stopped_by: Option<String>,
+    /// What the events at t = 0 did, before the first frame.
+    startup: Vec<SimEvent>,
 }
 
 fn invalid(path: &Path, key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
@@ -139,6 +147,7 @@ impl Simulator {
                     .skip_events
             }
         };
+        crate::validate::check_values(&scenario, path)?;
         let (map, _) =
             interfaces::map_server::load(&scenario.map).map_err(|source| ScenarioError::Map {
                 path: path.to_path_buf(),
@@ -204,13 +213,6 @@ impl Simulator {
                 return Err(invalid(path, key, "must be positive"));
             }
         }
-        if let Some(hit) = world.disc_collision(rb.start[0], rb.start[1], rb.radius) {
-            return Err(invalid(
-                path,
-                "robot.start",
-                format!("the robot would start inside a {hit}"),
-            ));
-        }
         for (i, o) in scenario.objects.iter().enumerate() {
             on_map(format!("objects[{i}].pose"), o.pose[0], o.pose[1])?;
             let footprint = match (o.disc, o.box_) {
@@ -232,6 +234,22 @@ impl Simulator {
                 ));
             }
             let pose = pose3(o.pose);
+            // An object may stand against a wall, not inside one: its
+            // centre and the disc it surely covers must be clear.
+            let inner = match footprint {
+                Footprint::Disc { radius } => radius,
+                Footprint::Box { length, width } => 0.5 * length.min(width),
+            };
+            if world.occupancy.disc_hits_wall(pose.x, pose.y, 0.5 * inner) {
+                return Err(invalid(
+                    path,
+                    format!("objects[{i}].pose"),
+                    format!(
+                        "object {} at ({}, {}) is inside a wall",
+                        o.id, pose.x, pose.y
+                    ),
+                ));
+            }
             world.objects.push(SimObject {
                 id: o.id,
                 label: o.label.clone(),
@@ -239,6 +257,14 @@ impl Simulator {
                 footprint,
                 shape: Shape::placed(footprint, pose),
             });
+        }
+        // After the objects, so that starting inside one is caught too.
+        if let Some(hit) = world.disc_collision(rb.start[0], rb.start[1], rb.radius) {
+            return Err(invalid(
+                path,
+                "robot.start",
+                format!("the robot would start inside a {hit}"),
+            ));
         }
         for (i, p) in scenario.people.iter().enumerate() {
             on_map(format!("people[{i}].start"), p.start[0], p.start[1])?;
@@ -277,6 +303,24 @@ impl Simulator {
                     path,
                     format!("people[{i}]"),
                     "`radius` must be positive and `speed` not negative",
+                ));
+            }
+            // Walls and objects: people may start in a crowd.
+            let (x, y) = (p.start[0], p.start[1]);
+            let inside = if world.occupancy.disc_hits_wall(x, y, p.radius) {
+                Some("wall".to_string())
+            } else {
+                world
+                    .objects
+                    .iter()
+                    .find(|o| o.shape.overlaps_disc(x, y, p.radius))
+                    .map(|o| format!("object {}", o.id))
+            };
+            if let Some(hit) = inside {
+                return Err(invalid(
+                    path,
+                    format!("people[{i}].start"),
+                    format!("person {} would start inside a {hit}", p.id),
                 ));
             }
             let seed = scenario.seed ^ (u64::from(p.id) << 32) ^ 0x5EED;
@@ -331,8 +375,8 @@ impl Simulator {
         }
         events.sort_by(|a, b| a.at.total_cmp(&b.at));
         let seed = scenario.seed;
-        let mut odom_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0D0);
-        let odometry = OdometryModel::new(&scenario.odometry, &mut odom_rng);
+        let odom_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0D0);
+        let odometry = OdometryModel::new(&scenario.odometry);
         let mut sim = Self {
             pose: pose3(rb.start),
             twist: Twist::default(),
@@ -348,12 +392,18 @@ impl Simulator {
             odom_rng,
             odometry,
             stopped_by: None,
+            startup: Vec::new(),
             world,
             scenario,
         };
         // Events at t = 0 shape the world before the first frame.
-        sim.apply_events();
+        sim.startup = sim.apply_events();
         Ok(sim)
+    }
+
+    /// What the events at t = 0 did (once; later calls get nothing).
+    pub fn take_startup_events(&mut self) -> Vec<SimEvent> {
+        std::mem::take(&mut self.startup)
     }
 
     /// The scenario being run.
@@ -434,10 +484,7 @@ impl Simulator {
                 &mut self.camera_rng,
             )
         });
-        let odometry = self
-            .odom
-            .due(now)
-            .then(|| self.odometry.message(stamp, self.twist));
+        let odometry = self.odom.due(now).then(|| self.odometry.message(stamp));
         Frames {
             stamp,
             scan,
@@ -447,11 +494,24 @@ impl Simulator {
     }
 
     /// Applies `command` for one step: limits, exact motion, collision
-    /// checks along the way, then people and scripted events.
+    /// checks along the way, then people and scripted events. A command
+    /// that is not finite is untrusted input: it is refused, the robot is
+    /// commanded to stop instead, and the step records why.
     pub fn advance(&mut self, command: Twist) -> Vec<SimEvent> {
         let dt = self.step_ns as f64 * 1e-9;
         let before = self.pose;
         let mut events = Vec::new();
+        let command = if command.linear.is_finite() && command.angular.is_finite() {
+            command
+        } else {
+            events.push(SimEvent::CommandRejected {
+                reason: format!(
+                    "non-finite velocity command (linear {}, angular {}); stopping",
+                    command.linear, command.angular
+                ),
+            });
+            Twist::default()
+        };
         self.twist = limited(self.twist, command, &self.scenario.robot.limits, dt);
         let radius = self.scenario.robot.radius;
         // Check the arc at points no further apart than a fifth of the
@@ -486,7 +546,7 @@ impl Simulator {
             }
         }
         self.odometry
-            .integrate(&before, &self.pose, &mut self.odom_rng);
+            .integrate(&before, &self.pose, dt, &mut self.odom_rng);
         self.now_ns += self.step_ns;
         let t = self.now_ns as f64 * 1e-9;
         for p in &mut self.world.people {
@@ -497,16 +557,18 @@ impl Simulator {
     }
 }
 
-/// One row of a recorded trajectory.
+/// One row of a recorded trajectory: one per control tick, plus one for
+/// the state after the last step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrajectoryRow {
-    /// Time.
+    /// Time of the tick.
     pub t: Duration,
-    /// Ground truth.
+    /// Ground truth at `t`.
     pub truth: Pose2D,
-    /// The robot's own estimate, when one was supplied.
+    /// The robot's own estimate at `t` (made from the frames of `t`), when
+    /// one was supplied.
     pub estimate: Option<Pose2D>,
-    /// Events of this step.
+    /// Events that happened since the previous row, up to `t`.
     pub events: Vec<SimEvent>,
 }
 
@@ -555,6 +617,7 @@ fn describe(e: &SimEvent) -> String {
         ),
         SimEvent::RegionClosed(n) => format!("region {n} closed"),
         SimEvent::RegionOpened(n) => format!("region {n} opened"),
+        SimEvent::CommandRejected { reason } => format!("command rejected: {reason}"),
     }
 }
 
@@ -594,6 +657,9 @@ pub fn run(
 ) -> Trajectory {
     let start = Instant::now();
     let mut traj = Trajectory::default();
+    // Events belong to the row of the time they happened at: those of a
+    // step to the row after it.
+    let mut happened = sim.take_startup_events();
     while sim.now() < until {
         if let Pacing::Realtime { speed } = pacing {
             let due = sim.now().as_secs_f64() / speed.max(1e-6);
@@ -604,14 +670,21 @@ pub fn run(
         }
         let frames = sim.sense();
         let Some(cmd) = control(&frames) else { break };
-        let t = sim.now();
-        let events = sim.advance(cmd.twist);
+        // The truth at the frames' time, beside the estimate made from them.
         traj.rows.push(TrajectoryRow {
-            t,
+            t: sim.now(),
             truth: sim.ground_truth(),
             estimate: cmd.estimate,
-            events,
+            events: std::mem::take(&mut happened),
         });
+        happened = sim.advance(cmd.twist);
     }
+    // Where the last step left the robot.
+    traj.rows.push(TrajectoryRow {
+        t: sim.now(),
+        truth: sim.ground_truth(),
+        estimate: None,
+        events: happened,
+    });
     traj
 }

@@ -37,8 +37,7 @@ bearing_std = 0.0
 yaw_std = 0.0
 miss_probability = 0.0
 [odometry]
-bias = [0.0, 0.0, 0.0]
-noise = [0.0, 0.0, 0.0]
+variance_per_metre = [0.0, 0.0]
 ";
 
 #[test]
@@ -136,7 +135,7 @@ fn odometry_without_error_follows_the_motion_and_with_error_drifts() {
     };
     let (truth, odom) = run(QUIET);
     assert!((truth.x - 5.0 - odom.pose.x).abs() < 1e-9 && odom.pose.y.abs() < 1e-9);
-    let (truth, odom) = run("[odometry]\nbias = [0.05, 0.05, 0.05]\nnoise = [0.02, 0.02, 0.02]\n");
+    let (truth, odom) = run("[odometry]\nvariance_per_metre = [4e-4, 4e-4]\n");
     let err = (truth.x - 5.0 - odom.pose.x).hypot(truth.y - 5.0 - odom.pose.y);
     assert!(err > 1e-3, "odometry should drift, error {err}");
     assert!(odom.covariance[(0, 0)] > 0.0);
@@ -304,7 +303,7 @@ fn shipped_scenarios_load_and_run() {
             let traj = sim_backend::run(&mut sim, Pacing::Lockstep, Duration::from_secs(5), |_| {
                 Some(Command::default())
             });
-            assert_eq!(traj.rows.len(), 100, "{file}");
+            assert_eq!(traj.rows.len(), 101, "{file}");
         }
     }
 }
@@ -416,7 +415,225 @@ fn runs_on_the_nav2_maps() {
                 estimate: None,
             })
         });
-        assert_eq!(traj.rows.len(), 200, "{name}");
+        // One row per tick, and the state after the last step.
+        assert_eq!(traj.rows.len(), 201, "{name}");
         assert!(hits > 0, "{name}: the lidar never saw a wall");
+    }
+}
+
+#[test]
+fn hostile_values_are_errors_naming_the_file_and_key() {
+    const R: &str = "[robot]\nstart = [5.0, 5.0, 0.0]\n";
+    let obj = |extra: &str| format!("{R}[[objects]]\nid = 1\nlabel = \"a\"\n{extra}\n");
+    let person = |extra: &str| format!("{R}[[people]]\nid = 1\nstart = [8.0, 5.0]\n{extra}\n");
+    let cases: Vec<(String, &str)> = vec![
+        ("[robot]\nstart = [5.0, 5.0, nan]\n".into(), "`robot.start`"),
+        ("[robot]\nstart = [5.0, 5.0, inf]\n".into(), "`robot.start`"),
+        (
+            obj("pose = [8.0, 4.5, nan]\ndisc = 0.1"),
+            "`objects[0].pose`",
+        ),
+        (
+            obj("pose = [8.0, 4.5, 0.0]\ndisc = inf"),
+            "`objects[0].disc`",
+        ),
+        (
+            obj("pose = [4.0, 5.0, 0.0]\ndisc = 0.3"),
+            "`objects[0].pose`: object 1 at (4, 5) is inside a wall",
+        ),
+        (
+            obj("pose = [5.2, 5.0, 0.0]\ndisc = 0.3"),
+            "`robot.start`: the robot would start inside a object 1",
+        ),
+        (
+            format!("{R}[[goals]]\npose = [8.0, 5.0, nan]\n"),
+            "`goals[0].pose`",
+        ),
+        (
+            format!("{R}[[goals]]\npose = [8.0, 5.0, 0.0]\ntolerance = nan\n"),
+            "`goals[0].tolerance`",
+        ),
+        (
+            format!("{R}[[goals]]\npose = [8.0, 5.0, 0.0]\ntolerance = -1.0\n"),
+            "`goals[0].tolerance`",
+        ),
+        (
+            format!(
+                "{}[[events]]\nat = 1.0\nmove_object = {{ id = 1, pose = [8.0, 4.5, nan] }}\n",
+                obj("pose = [8.0, 4.5, 0.0]\ndisc = 0.1")
+            ),
+            "`events[0].move_object.pose`",
+        ),
+        (person("radius = inf"), "`people[0].radius`"),
+        (person("speed = inf"), "`people[0].speed`"),
+        (person("waypoints = []"), "`people[0].waypoints`"),
+        (
+            format!("{}[[people]]\nid = 1\nstart = [9.0, 5.0]\n", person("")),
+            "`people[1].id`: id 1 is used twice",
+        ),
+        (
+            format!("{R}[[people]]\nid = 1\nstart = [4.0, 5.0]\n"),
+            "`people[0].start`: person 1 would start inside a wall",
+        ),
+        (format!("{R}[lidar]\nbeams = 0\n"), "`lidar.beams`"),
+        (format!("{R}[lidar]\nbeams = 100000000\n"), "`lidar.beams`"),
+        (format!("{R}[lidar]\ndropout = 2.0\n"), "`lidar.dropout`"),
+        (
+            format!("{R}[lidar]\nnoise_std = -1.0\n"),
+            "`lidar.noise_std`",
+        ),
+        (
+            format!("{R}[lidar]\nrange_min = 5.0\nrange_max = 2.0\n"),
+            "`lidar.range_min`",
+        ),
+        (
+            format!("{R}[camera]\nfov_deg = -30.0\n"),
+            "`camera.fov_deg`",
+        ),
+        (
+            format!("{R}[camera]\nmiss_probability = 1.5\n"),
+            "`camera.miss_probability`",
+        ),
+        (
+            format!("{R}[odometry]\nvariance_per_metre = [nan, 0.0]\n"),
+            "`odometry.variance_per_metre[0]`",
+        ),
+        (
+            format!("{R}[rates]\nodometry_hz = 0\n"),
+            "`rates.odometry_hz`",
+        ),
+        (
+            format!("{R}[[events]]\nat = 3.0\nopen_region = \"door\"\n"),
+            "`events[0].open_region`: no region `door`",
+        ),
+    ];
+    for (k, (body, want)) in cases.iter().enumerate() {
+        let path = scenario(&format!("hostile{k}"), body);
+        let err = Simulator::load(&path, None)
+            .err()
+            .unwrap_or_else(|| panic!("case {k} loaded: {body}"))
+            .to_string();
+        assert!(err.contains(want), "case {k}: {err}");
+        assert!(err.contains(&path.display().to_string()), "case {k}: {err}");
+    }
+}
+
+#[test]
+fn trajectory_rows_pair_each_time_with_the_pose_at_that_time() {
+    let path = scenario(
+        "timing",
+        &format!(
+            "[robot]\nstart = [5.0, 5.0, 0.0]\n{QUIET}
+[[objects]]
+id = 1
+label = \"post\"
+pose = [8.0, 6.5, 0.0]
+disc = 0.1
+[[events]]
+at = 0.0
+move_object = {{ id = 1, pose = [8.0, 6.4, 0.0] }}
+[[events]]
+at = 2.0
+move_object = {{ id = 1, pose = [8.0, 6.6, 0.0] }}
+"
+        ),
+    );
+    let mut sim = Simulator::load(&path, None).unwrap();
+    let traj = sim_backend::run(&mut sim, Pacing::Lockstep, Duration::from_secs(3), |_| {
+        Some(Command {
+            twist: Twist {
+                linear: 0.5,
+                angular: 0.0,
+            },
+            estimate: None,
+        })
+    });
+    let first = &traj.rows[0];
+    assert_eq!(first.t, Duration::ZERO);
+    assert_eq!(first.truth.x, 5.0, "the first row is the start");
+    assert!(matches!(
+        first.events[..],
+        [SimEvent::ObjectMoved { id: 1, .. }]
+    ));
+    // The event at 2.0 s is on the row of 2.0 s, not the tick before.
+    let moved: Vec<f64> = traj
+        .rows
+        .iter()
+        .filter(|r| !r.events.is_empty())
+        .map(|r| r.t.as_secs_f64())
+        .collect();
+    assert_eq!(moved, [0.0, 2.0]);
+    // Each row's pose is where the robot is at that row's time.
+    for r in &traj.rows {
+        let want = 5.0 + sim_backend_distance(r.t.as_secs_f64());
+        assert!(
+            (r.truth.x - want).abs() < 1e-9,
+            "t {:?}: {} vs {want}",
+            r.t,
+            r.truth.x
+        );
+    }
+    assert_eq!(traj.rows.last().unwrap().t, Duration::from_secs(3));
+}
+
+/// How far a robot starting at rest has come after `t` s commanded at
+/// 0.5 m/s with the default acceleration limit of 1.5 m/s², at 20 Hz
+/// steps (the speed changes once per step).
+fn sim_backend_distance(t: f64) -> f64 {
+    let (dt, mut v, mut x) = (0.05, 0.0_f64, 0.0);
+    let steps = (t / dt).round() as usize;
+    for _ in 0..steps {
+        v = (v + 1.5 * dt).min(0.5);
+        x += v * dt;
+    }
+    x
+}
+
+#[test]
+fn non_finite_commands_stop_the_robot_and_are_recorded() {
+    let path = scenario("nan", &format!("[robot]\nstart = [5.0, 5.0, 0.0]\n{QUIET}"));
+    let mut sim = Simulator::load(&path, None).unwrap();
+    let mut k = 0;
+    let traj = sim_backend::run(&mut sim, Pacing::Lockstep, Duration::from_secs(2), |_| {
+        k += 1;
+        let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+        Some(Command {
+            twist: match k {
+                1..=10 => Twist {
+                    linear: 0.5,
+                    angular: 0.0,
+                },
+                11 => Twist {
+                    linear: bad[0],
+                    angular: 0.0,
+                },
+                12 => Twist {
+                    linear: 0.0,
+                    angular: bad[0],
+                },
+                13 => Twist {
+                    linear: bad[1],
+                    angular: bad[2],
+                },
+                _ => Twist {
+                    linear: 0.0,
+                    angular: 1e300,
+                },
+            },
+            estimate: None,
+        })
+    });
+    let rejected = traj
+        .rows
+        .iter()
+        .flat_map(|r| &r.events)
+        .filter(|e| matches!(e, SimEvent::CommandRejected { .. }))
+        .count();
+    assert_eq!(rejected, 3);
+    for r in &traj.rows {
+        assert!(r.truth.x.is_finite() && r.truth.y.is_finite() && r.truth.theta.is_finite());
+        for e in &r.events {
+            assert!(!matches!(e, SimEvent::Collision { .. }), "{e:?}");
+        }
     }
 }
