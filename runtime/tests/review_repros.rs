@@ -665,3 +665,83 @@ async fn a_zero_restart_period_is_rejected_or_still_stops_a_crash_loop() {
         restarts.stats().restarts()
     );
 }
+
+#[tokio::test]
+async fn a_mailbox_capacity_too_large_for_tokio_is_rejected_not_a_panic() {
+    // Only 0 is checked; tokio's channel asserts capacity <= usize::MAX >> 3,
+    // so `System::start` panics inside `Node::build` instead of returning
+    // `InvalidSpec` (think of a capacity read from config as "unbounded").
+    let log = Log::default();
+    let spec = SupervisorSpec::new("root").child(ChildSpec::worker(
+        "a",
+        usize::MAX,
+        Probe::spec("a", &log),
+    ));
+    let started = tokio::spawn(System::start(spec, Clock::realtime())).await;
+    assert!(
+        matches!(started, Ok(Err(SystemError::InvalidSpec(_)))),
+        "System::start panicked: {:?}",
+        started.err()
+    );
+}
+
+// ---------------------------------------------------------------------------
+// F. A subtree killed at its own start (or shutdown) timeout.
+// ---------------------------------------------------------------------------
+
+/// Hangs in `started` (async), longer than its subtree's start timeout.
+struct SlowStart {
+    log: Log,
+}
+
+impl Actor for SlowStart {
+    type Routed = Msg;
+    type Msg = Msg;
+    async fn started(&mut self, _ctx: &mut Context<Msg>) -> Result<(), Failure> {
+        self.log.push("start calibrating");
+        tokio::time::sleep(Duration::from_secs(3)).await;
+        Ok(())
+    }
+    async fn handle(&mut self, _msg: Msg, _ctx: &mut Context<Msg>) -> Result<Flow, Failure> {
+        Ok(Flow::Continue)
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_subtree_missing_its_start_timeout_still_stops_the_children_it_started() {
+    // `mobile` may take 300 ms to start. Its `motors` child starts (enables
+    // the motors); `calibrating` is slower. At 300 ms the root aborts the
+    // whole `mobile` task: its JoinSet is dropped, so `motors` is aborted
+    // without `stopping` (the motors stay enabled), nobody waits for it, and
+    // the error names `/root/mobile`, not the child that was late.
+    let log = Log::default();
+    let l = log.clone();
+    let mobile = SupervisorSpec::new("mobile")
+        .child(probe("motors", &log))
+        .child(ChildSpec::worker("calibrating", 4, move || SlowStart {
+            log: l.clone(),
+        }));
+    let spec = SupervisorSpec::new("root")
+        .child(probe("driver", &log))
+        .child(ChildSpec::supervisor(mobile).start_timeout(Duration::from_millis(300)));
+    let err = tokio::time::timeout(
+        Duration::from_secs(5),
+        System::start(spec, Clock::realtime()),
+    )
+    .await
+    .expect("start returns")
+    .err()
+    .expect("the boot fails");
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert_eq!(
+        log.entries(),
+        [
+            "start driver",
+            "start motors",
+            "start calibrating",
+            "stop motors",
+            "stop driver"
+        ],
+        "{err}"
+    );
+}
