@@ -745,3 +745,73 @@ async fn a_subtree_missing_its_start_timeout_still_stops_the_children_it_started
         "{err}"
     );
 }
+
+// ---------------------------------------------------------------------------
+// G. Clean-up in `stopping` that needs to send.
+// ---------------------------------------------------------------------------
+
+/// The supervisor's control actor: takes 30 ms (async) per event.
+struct BusyControl {
+    log: Log,
+}
+
+impl Actor for BusyControl {
+    type Routed = Msg;
+    type Msg = Msg;
+    async fn handle(&mut self, msg: Msg, _ctx: &mut Context<Msg>) -> Result<Flow, Failure> {
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        if let Msg::To(what, n) = msg {
+            self.log.push(format!("control heard {what} {n}"));
+        }
+        Ok(Flow::Continue)
+    }
+}
+
+/// Reports to the control actor from `stopping` that it has stopped.
+struct ReportsOnStop {
+    log: Log,
+}
+
+impl Actor for ReportsOnStop {
+    type Routed = Msg;
+    type Msg = Msg;
+    async fn handle(&mut self, msg: Msg, ctx: &mut Context<Msg>) -> Result<Flow, Failure> {
+        if let Msg::Ping(n) = msg {
+            ctx.emit(Msg::To("busy", n)).await.map_err(Failure::new)?;
+        }
+        Ok(Flow::Continue)
+    }
+    async fn stopping(&mut self, ctx: &mut Context<Msg>) {
+        let r = ctx.emit(Msg::To("motors_off", 0)).await;
+        self.log.push(format!("reported: {}", r.map_or_else(|e| e.to_string(), |()| "ok".into())));
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_event_emitted_from_stopping_waits_for_room_in_a_running_control_actor() {
+    // The docs put crash clean-up in `stopping`. At shutdown the children
+    // stop first and the control actor last, so it is still running and
+    // draining. But `stopping` runs with the stop request already set, so a
+    // send that finds the mailbox momentarily full fails at once with
+    // `Stopping`: the "motors off" report is lost, with 5 s of shutdown
+    // timeout left to wait in.
+    let log = Log::default();
+    let (l1, l2) = (log.clone(), log.clone());
+    let spec = SupervisorSpec::new("root")
+        .control(1, move || BusyControl { log: l1.clone() })
+        .child(ChildSpec::worker("driver", 8, move || ReportsOnStop {
+            log: l2.clone(),
+        }));
+    let sys = System::start(spec, Clock::realtime()).await.unwrap();
+    let driver = sys.addr("/root/driver").unwrap();
+    for n in 0..3 {
+        driver.tell(Msg::Ping(n)).await.unwrap();
+    }
+    tokio::time::sleep(Duration::from_millis(10)).await;
+    sys.shutdown().await.unwrap();
+    assert!(
+        log.entries().contains(&"control heard motors_off 0".to_string()),
+        "{:?}",
+        log.entries()
+    );
+}
