@@ -52,7 +52,9 @@ impl Failure {
 /// reason the previous instance failed; then [`Actor::started`] (on every
 /// start); then [`Actor::handle`] once per message; and [`Actor::stopping`]
 /// once at the end of every instance that started: when the supervisor stops
-/// it, when the handler returns [`Flow::Stop`], and when the handler fails
+/// it (after the messages queued before the stop request are handled, as an
+/// OTP process that traps exits does), when the handler returns
+/// [`Flow::Stop`], and when the handler fails
 /// (returns `Err` or panics), as OTP calls `terminate/2`. A panic or an
 /// `Err` from any hook is a failure, handled by the supervisor's strategy;
 /// a panic in `stopping` is one too, and is traced at `error`.
@@ -161,6 +163,9 @@ pub struct Context<M: Message> {
     pub(crate) signal: Arc<StopSignal>,
     /// In `started` or `restarted`, which the supervisor waits for.
     pub(crate) starting: bool,
+    /// In `stopping`: sends wait for room (within the shutdown timeout)
+    /// instead of giving up at the stop request that led here.
+    pub(crate) stopping: bool,
     pub(crate) timers: Vec<AbortHandle>,
 }
 
@@ -197,7 +202,7 @@ impl<M: Message> Context<M> {
 
     fn opts(&self) -> SendOpts<'_> {
         SendOpts {
-            sender: Some((&self.path, &self.signal)),
+            sender: (!self.stopping).then_some((&self.path, &self.signal)),
             no_wait_for_idle: self.starting,
         }
     }
@@ -231,18 +236,50 @@ impl<M: Message> Context<M> {
 
     /// Sends the request `make(reply)` through the supervisor's router and
     /// waits for the typed reply, at most `timeout` on the clock.
+    ///
+    /// It fails at once, rather than wait out the timeout, where no answer
+    /// can come in time: a request routed back to the asker itself (OTP's
+    /// `calling_self`); from `started`/`restarted`, a target that has not
+    /// started (the supervisor starts it only after this hook); and when
+    /// this actor is asked to stop while it waits ([`AskError::Stopping`]).
     pub async fn ask<R>(
         &self,
         make: impl FnOnce(Reply<R>) -> M,
         timeout: Duration,
     ) -> Result<R, AskError> {
         let (reply, rx) = Reply::pair();
+        let msg = make(reply);
         let target = self
             .node
-            .route_and_send_to(make(reply), self.from(), self.opts())
+            .route_target(&msg, self.from())
+            .map_err(AskError::from_tell)?;
+        if Arc::ptr_eq(&target, &self.mailbox) {
+            return Err(AskError::NotDelivered(format!(
+                "{} asked itself: the request would wait behind the handler that waits for it",
+                self.path
+            )));
+        }
+        target
+            .send(msg, self.opts())
             .await
             .map_err(AskError::from_tell)?;
-        await_reply(&self.clock, target, rx, timeout).await
+        if self.starting && !target.is_running() {
+            return Err(AskError::NotDelivered(format!(
+                "{} has not started yet; it starts after {}'s start hook, which cannot wait for it",
+                target.path, self.path
+            )));
+        }
+        let path = target.path.clone();
+        if self.stopping {
+            return await_reply(&self.clock, path, rx, timeout).await;
+        }
+        tokio::select! {
+            biased;
+            r = await_reply(&self.clock, path, rx, timeout) => r,
+            _ = self.signal.requested() => Err(AskError::Stopping {
+                asker: self.path.clone(),
+            }),
+        }
     }
 
     /// Delivers `msg` to this actor itself after `delay` on the clock (a
@@ -250,8 +287,11 @@ impl<M: Message> Context<M> {
     /// cancelled anyway when this instance ends.
     pub fn send_after(&mut self, delay: Duration, msg: impl Into<M>) -> Timer {
         let (mailbox, clock, msg) = (Arc::clone(&self.mailbox), self.clock.clone(), msg.into());
+        // The deadline counts from now, not from when the timer task first
+        // runs (simulated time may move on before it does).
+        let at = clock.now().saturating_add(delay);
         let task = tokio::spawn(async move {
-            clock.sleep(delay).await;
+            clock.sleep_until(at).await;
             let _ = mailbox.send(msg, SendOpts::default()).await;
         });
         self.track(task.abort_handle())
@@ -284,7 +324,13 @@ impl<M: Message> Context<M> {
                 if let Err(TellError::Closed { .. }) = mailbox.try_send(make().into()) {
                     return;
                 }
-                next = next_tick(start, period, clock.now());
+                let after = next_tick(start, period, clock.now());
+                if after <= next {
+                    // Time has reached the end of what a Duration holds:
+                    // there is no later tick.
+                    return;
+                }
+                next = after;
             }
         });
         Ok(self.track(task.abort_handle()))

@@ -40,19 +40,23 @@
 //!
 //! These mirror OTP's `supervisor` module, with the few rules a robot needs
 //! that OTP does not have (marked *beyond OTP*). Each line has a test named
-//! for it, in `tests/supervision.rs`, `tests/failure_paths.rs` or
-//! `tests/component_api.rs`.
+//! for it, in `tests/supervision.rs`, `tests/failure_paths.rs`,
+//! `tests/hostile_cases.rs` or `tests/component_api.rs`.
 //!
 //! | situation | what happens | test |
 //! |---|---|---|
 //! | start | children start one after another, in spec order | `children_start_in_order_and_stop_in_reverse` |
 //! | stop | children are stopped in reverse start order; each gets its `stopping` hook | `children_start_in_order_and_stop_in_reverse` |
+//! | an actor asked to stop has messages queued | as an OTP process that traps exits, it handles those first, then `stopping` runs; sends from `stopping` wait for room (within the shutdown timeout) | `an_event_emitted_from_stopping_waits_for_room_in_a_running_control_actor` |
+//! | a stop request while failures keep coming | honoured between restart rounds: a child that fails to restart for ever cannot starve shutdown | `shutdown_is_not_starved_by_a_child_that_keeps_failing_to_restart` |
 //! | child misses its shutdown timeout | it is aborted and the stop goes on | `child_missing_shutdown_timeout_is_aborted` |
-//! | child blocks its thread past the timeout | abort cannot reach it; after a short grace the supervisor logs it as not stopped and goes on without it (blocking work belongs on [`Context::blocking`]) | `shutdown_goes_on_without_a_child_that_blocks_its_thread`, `blocking_work_on_the_blocking_pool_keeps_the_actor_stoppable` |
+//! | child blocks its thread past the timeout | abort cannot reach it; after a short grace the supervisor logs it as not stopped and goes on without it (blocking work belongs on [`Context::blocking`]); when the thread wakes it handles nothing more, and what is queued goes to the next instance or, if none will run, becomes dead letters (queued asks fail with `Dropped`) | `shutdown_goes_on_without_a_child_that_blocks_its_thread`, `blocking_work_on_the_blocking_pool_keeps_the_actor_stoppable`, `a_request_queued_for_a_child_abandoned_at_shutdown_is_dropped_not_left_waiting`, `messages_queued_for_an_abandoned_child_of_a_subtree_given_up_on_become_dead_letters` |
 //! | a child fails to start at boot (factory, `restarted` or `started` fails or panics) | OTP's `failed_to_start_child`: no later child starts, the started ones stop in reverse order, [`System::start`] returns [`SystemError::FailedToStart`] with the innermost path | `a_child_failing_in_started_fails_the_boot_with_its_path` |
-//! | a child does not start within its start timeout (*beyond OTP*) | aborted; the start fails as above | `a_child_hanging_in_started_fails_the_boot_at_its_start_timeout` |
+//! | a child does not start within its start timeout (*beyond OTP*) | an actor is aborted, a supervisor is asked to stop (so the children it started stop properly); the start fails as above | `a_child_hanging_in_started_fails_the_boot_at_its_start_timeout`, `a_subtree_missing_its_start_timeout_still_stops_the_children_it_started` |
 //! | a restarted child fails to start | a failure of that child, counted in the intensity; the rest of the round waits for it | `a_child_failing_to_restart_counts_as_a_failure_and_escalates` |
-//! | a start hook sends to a sibling not started yet, whose mailbox is full (*beyond OTP*) | the send fails at once with [`TellError::Full`] instead of deadlocking the start | `a_start_hook_flooding_a_younger_sibling_fails_fast_instead_of_deadlocking` |
+//! | a start hook sends to a sibling not started yet, whose mailbox is full, or that stops running while it waits (*beyond OTP*) | the send fails at once with [`TellError::Full`] instead of deadlocking the start | `a_start_hook_flooding_a_younger_sibling_fails_fast_instead_of_deadlocking`, `a_start_hook_waiting_on_a_sibling_that_fails_meanwhile_does_not_deadlock_the_restart` |
+//! | an ask that cannot be answered in time: to the asker itself (OTP's `calling_self`), or from a start hook to a sibling not started yet | fails at once with `NotDelivered` | `an_ask_routed_back_to_the_asker_fails_at_once`, `a_start_hook_asking_a_sibling_not_started_yet_does_not_hold_up_the_boot` |
+//! | an actor is asked to stop while it waits for a reply | the ask ends with `AskError::Stopping`, so `stopping` runs | `an_actor_waiting_for_a_reply_at_shutdown_still_runs_stopping` |
 //! | failure under `one_for_one` | only the failed child is restarted | `one_for_one_restarts_only_the_failed_child` |
 //! | failure under `one_for_all` | the others are stopped in reverse order, then all start again in order | `one_for_all_restarts_every_sibling` |
 //! | failure under `rest_for_one` | the children started after it are stopped in reverse order, then it and they start again | `rest_for_one_restarts_younger_siblings_only` |
@@ -76,7 +80,8 @@
 //! | the system shuts down or the root gives up | every mailbox closes: waiting senders finish with `Closed`, later `tell`/`try_tell` are refused | `after_shutdown_sends_are_closed_and_waiting_senders_finish` |
 //! | a restarted child | receives the failure reason in its `restarted` hook | `restarted_hook_receives_the_failure_reason` |
 //! | a control actor fails | it alone is restarted, counted in the intensity | `a_failing_control_actor_is_restarted_alone` |
-//! | two children with one name, a `/` in a name, capacity 0, a router naming no child | [`System::start`] returns [`SystemError::InvalidSpec`] before anything starts | `duplicate_child_names_are_rejected`, `a_zero_capacity_mailbox_is_rejected`, `a_router_naming_an_unknown_child_fails_the_start` |
+//! | two children with one name, a `/` in a name, capacity 0 or beyond what a channel holds, a restart period of zero, a router naming no child | [`System::start`] returns [`SystemError::InvalidSpec`] before anything starts | `duplicate_child_names_are_rejected`, `a_zero_capacity_mailbox_is_rejected`, `a_mailbox_capacity_too_large_for_tokio_is_rejected_not_a_panic`, `a_zero_restart_period_is_rejected_or_still_stops_a_crash_loop`, `a_router_naming_an_unknown_child_fails_the_start` |
+//! | timers | `send_after` counts from when it is armed; an `interval` ends rather than spin once time reaches `Duration::MAX` | `send_after_counts_its_delay_from_when_it_is_armed`, `an_interval_does_not_spin_once_lockstep_time_reaches_duration_max` |
 //!
 //! # What components get
 //!

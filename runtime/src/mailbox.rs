@@ -108,10 +108,17 @@ pub enum AskError {
         /// The target.
         path: Arc<str>,
     },
-    /// The request could not be delivered: no route, a full mailbox at
-    /// start-up, or the asker is stopping.
+    /// The request could not be delivered, or no answer could come in
+    /// time: no route, a full mailbox or a target not started yet during
+    /// start-up, a request to the asker itself.
     #[error("the request was not delivered: {0}")]
     NotDelivered(String),
+    /// The asker was asked to stop while it waited for the reply.
+    #[error("{asker} is stopping; gave up waiting for the reply")]
+    Stopping {
+        /// The asking actor.
+        asker: Arc<str>,
+    },
 }
 
 impl AskError {
@@ -159,10 +166,22 @@ pub(crate) async fn await_reply<R>(
 #[derive(Debug, Default)]
 pub(crate) struct StopSignal {
     requested: AtomicBool,
+    /// Set when the supervisor aborts the instance: an instance whose
+    /// thread was blocked must not handle anything more once it wakes.
+    killed: AtomicBool,
     notify: Notify,
 }
 
 impl StopSignal {
+    pub(crate) fn kill(&self) {
+        self.killed.store(true, Ordering::SeqCst);
+        self.request();
+    }
+
+    pub(crate) fn is_killed(&self) -> bool {
+        self.killed.load(Ordering::Relaxed)
+    }
+
     pub(crate) fn request(&self) {
         self.requested.store(true, Ordering::SeqCst);
         self.notify.notify_waiters();
@@ -266,6 +285,11 @@ impl<M: Message> Mailbox<M> {
         self.closed.load(Ordering::Acquire)
     }
 
+    /// An instance holds the receiver.
+    pub(crate) fn is_running(&self) -> bool {
+        self.running.load(Ordering::SeqCst)
+    }
+
     /// Marks the mailbox closed, wakes every waiting sender, and turns what
     /// is queued into dead letters with `why`.
     pub(crate) fn close(&self, why: &str) {
@@ -354,10 +378,15 @@ impl<M: Message> Mailbox<M> {
             let closing = self.closing.notified();
             let mut closing = pin!(closing);
             closing.as_mut().enable();
+            // A start hook must also stop waiting when the target stops
+            // running meanwhile (it crashed): registered before the check.
+            let returned = self.returned.notified();
+            let mut returned = pin!(returned);
+            returned.as_mut().enable();
             if self.is_closed() {
                 return Err(NoRoom::Closed);
             }
-            if opts.no_wait_for_idle && !self.running.load(Ordering::SeqCst) {
+            if opts.no_wait_for_idle && !self.is_running() {
                 return Err(NoRoom::Idle);
             }
             let stop = async {
@@ -366,10 +395,18 @@ impl<M: Message> Mailbox<M> {
                     None => std::future::pending().await,
                 }
             };
+            let stopped_running = async {
+                if opts.no_wait_for_idle {
+                    returned.await;
+                } else {
+                    std::future::pending::<()>().await;
+                }
+            };
             tokio::select! {
                 biased;
                 _ = &mut closing => continue,
                 _ = stop => return Err(NoRoom::Stopping),
+                _ = stopped_running => continue,
                 permit = self.tx.reserve() => return permit.map_err(|_| NoRoom::Closed),
             }
         }
@@ -411,27 +448,45 @@ impl<M: Message> Mailbox<M> {
 }
 
 /// A receiver on loan to one actor instance.
-pub(crate) struct RxGuard<M> {
+pub(crate) struct RxGuard<M: Message> {
     rx: Option<mpsc::Receiver<M>>,
     mailbox: Arc<Mailbox<M>>,
 }
 
-impl<M> RxGuard<M> {
+impl<M: Message> RxGuard<M> {
     pub(crate) async fn recv(&mut self) -> Option<M> {
         match self.rx.as_mut() {
             Some(rx) => rx.recv().await,
             None => None,
         }
     }
+
+    /// The next queued message, without waiting.
+    pub(crate) fn try_recv(&mut self) -> Option<M> {
+        self.rx.as_mut().and_then(|rx| rx.try_recv().ok())
+    }
+
+    /// Messages queued now.
+    pub(crate) fn len(&self) -> usize {
+        self.rx.as_ref().map_or(0, |rx| rx.len())
+    }
 }
 
-impl<M> Drop for RxGuard<M> {
+impl<M: Message> Drop for RxGuard<M> {
     fn drop(&mut self) {
         if let (Some(rx), Ok(mut slot)) = (self.rx.take(), self.mailbox.rx.lock()) {
             *slot = Some(rx);
         }
         self.mailbox.running.store(false, Ordering::SeqCst);
         self.mailbox.returned.notify_waiters();
+        // An instance that was left behind (blocking its thread) hands the
+        // queue back after the mailbox closed: what waits in it will never
+        // be handled, so it becomes dead letters now, and queued requests
+        // are answered by their reply ports closing.
+        if self.mailbox.is_closed() {
+            self.mailbox
+                .drain("the actor has stopped and will not run again");
+        }
     }
 }
 

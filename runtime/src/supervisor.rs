@@ -384,6 +384,11 @@ impl<M: Message> SupervisorSpec<M> {
 
     fn validate_at(&self, path: &str) -> Result<(), SpecError> {
         check_name(&self.name, path)?;
+        if self.period.is_zero() {
+            return Err(SpecError(format!(
+                "{path}: a restart period of zero counts no restarts, so a crash loop would never escalate; give it a period above zero (OTP requires one too)"
+            )));
+        }
         if let Some(c) = &self.control {
             check_capacity(c.capacity, &format!("{path} (its control actor)"))?;
         }
@@ -480,6 +485,12 @@ fn check_capacity(capacity: usize, path: &str) -> Result<(), SpecError> {
     if capacity == 0 {
         return Err(SpecError(format!(
             "{path}: a mailbox of capacity 0 can hold no message; give it at least 1"
+        )));
+    }
+    let most = tokio::sync::Semaphore::MAX_PERMITS;
+    if capacity > most {
+        return Err(SpecError(format!(
+            "{path}: a mailbox of capacity {capacity} is more than the channel holds ({most})"
         )));
     }
     Ok(())
@@ -679,25 +690,20 @@ impl<M: Message> Node<M> {
         }
     }
 
-    /// Like [`Node::route_and_send`], returning the path it reached.
-    pub(crate) async fn route_and_send_to(
+    /// The mailbox `msg` is routed to, or the dead letter it became.
+    pub(crate) fn route_target(
         &self,
-        msg: M,
+        msg: &M,
         from: RouteFrom,
-        opts: SendOpts<'_>,
-    ) -> Result<Arc<str>, TellError<M>> {
-        let (node, slot) = match self.target(&msg, from) {
-            Ok(t) => t,
-            Err(why) => return Err(self.unroutable(&msg, why)),
-        };
+    ) -> Result<Arc<Mailbox<M>>, TellError<M>> {
+        let (node, slot) = self
+            .target(msg, from)
+            .map_err(|why| self.unroutable(msg, why))?;
         let owner: &Node<M> = node.as_deref().unwrap_or(self);
-        match owner.mailbox(slot) {
-            Some(mb) => {
-                mb.send(msg, opts).await?;
-                Ok(mb.path.clone())
-            }
-            None => Err(self.unroutable(&msg, format!("{slot:?} is not an actor"))),
-        }
+        owner
+            .mailbox(slot)
+            .cloned()
+            .ok_or_else(|| self.unroutable(msg, format!("{slot:?} is not an actor")))
     }
 
     pub(crate) fn route_and_try_send(&self, msg: M, from: RouteFrom) -> Result<(), TellError<M>> {
@@ -825,27 +831,49 @@ where
         mailbox: Arc::clone(&mailbox),
         signal,
         starting: true,
+        stopping: false,
         timers: Vec::new(),
     };
-    if let Some(reason) = &restarted {
-        let fut = std::pin::pin!(actor.restarted(reason, &mut ctx));
-        if let Some(why) = hook_failure("restarted", CatchUnwind(fut).await) {
-            return fail_start(ready, why);
-        }
-    }
-    {
-        let fut = std::pin::pin!(actor.started(&mut ctx));
-        if let Some(why) = hook_failure("started", CatchUnwind(fut).await) {
-            return fail_start(ready, why);
-        }
+    // A supervisor that gives up waiting for this start asks it to stop:
+    // the start hooks are dropped there (nothing started, so no `stopping`).
+    let hooks = tokio::select! {
+        biased;
+        _ = &mut stop => None,
+        r = start_hooks(&mut actor, &mut ctx, restarted.as_ref()) => Some(r),
+    };
+    match hooks {
+        None => return Exit::Shutdown,
+        Some(Err(why)) => return fail_start(ready, why),
+        Some(Ok(())) => {}
     }
     ctx.starting = false;
     let _ = ready.send(Ok(()));
+    // After a stop request, as an OTP process that traps exits: the
+    // messages queued before it are handled first (a child's last report to
+    // its control actor, say), then `stopping` runs. The shutdown timeout
+    // bounds it all.
+    let mut backlog: Option<usize> = None;
     loop {
-        let msg = tokio::select! {
-            biased;
-            _ = &mut stop => return finish(&mut actor, &mut ctx, Exit::Shutdown).await,
-            m = rx.recv() => m,
+        if ctx.signal.is_killed() {
+            // Aborted while its thread was blocked: it takes nothing more
+            // out of the mailbox; what is queued is for the next instance,
+            // or becomes dead letters if there is none.
+            return Exit::Shutdown;
+        }
+        let msg = match &mut backlog {
+            Some(0) => None,
+            Some(left) => {
+                *left -= 1;
+                rx.try_recv()
+            }
+            None => tokio::select! {
+                biased;
+                _ = &mut stop => {
+                    backlog = Some(rx.len());
+                    continue;
+                }
+                m = rx.recv() => m,
+            },
         };
         let Some(msg) = msg else {
             return finish(&mut actor, &mut ctx, Exit::Shutdown).await;
@@ -889,6 +917,7 @@ where
 /// failure of a normal exit, is added to a failure's reason, and is traced
 /// at `error` in every case (a stop the supervisor asked for stays a stop).
 async fn finish<A: Actor>(actor: &mut A, ctx: &mut Context<RoutedOf<A>>, exit: Exit) -> Exit {
+    ctx.stopping = true;
     let result = {
         let fut = std::pin::pin!(actor.stopping(ctx));
         CatchUnwind(fut).await
@@ -907,6 +936,25 @@ async fn finish<A: Actor>(actor: &mut A, ctx: &mut Context<RoutedOf<A>>, exit: E
 }
 
 type RoutedOf<A> = <A as Actor>::Routed;
+
+/// `restarted` (after a failure) and `started`, with their failure as text.
+async fn start_hooks<A: Actor>(
+    actor: &mut A,
+    ctx: &mut Context<RoutedOf<A>>,
+    restarted: Option<&Failure>,
+) -> Result<(), String> {
+    if let Some(reason) = restarted {
+        let fut = std::pin::pin!(actor.restarted(reason, ctx));
+        if let Some(why) = hook_failure("restarted", CatchUnwind(fut).await) {
+            return Err(why);
+        }
+    }
+    let fut = std::pin::pin!(actor.started(ctx));
+    match hook_failure("started", CatchUnwind(fut).await) {
+        Some(why) => Err(why),
+        None => Ok(()),
+    }
+}
 
 fn hook_failure(hook: &str, r: Result<Result<(), Failure>, String>) -> Option<String> {
     match r {
@@ -971,17 +1019,44 @@ pub(crate) async fn run_supervisor<M: Message>(
     };
     // OTP: children start in order, and the first that fails to start
     // fails the supervisor's own start; the ones already started stop.
-    let order = sup.control_slot().into_iter().chain(0..sup.n_children());
+    // A parent that gives up waiting (its start timeout) asks it to stop:
+    // the children started so far then stop properly, youngest first.
+    let order: Vec<usize> = sup
+        .control_slot()
+        .into_iter()
+        .chain(0..sup.n_children())
+        .collect();
     for i in order {
-        if let Err(failure) = sup.start_child(i, None).await {
-            sup.stop_all().await;
-            let exit = Exit::Failed(failure.as_failure());
-            let _ = ready.send(Err(failure));
-            return exit;
+        let started = tokio::select! {
+            biased;
+            _ = &mut stop => None,
+            r = sup.start_child(i, None) => Some(r),
+        };
+        match started {
+            Some(Ok(())) => {}
+            Some(Err(failure)) => {
+                sup.stop_all().await;
+                let exit = Exit::Failed(failure.as_failure());
+                let _ = ready.send(Err(failure));
+                return exit;
+            }
+            None => {
+                sup.stop_all().await;
+                return Exit::Shutdown;
+            }
         }
     }
     let _ = ready.send(Ok(()));
     loop {
+        // A stop request comes first, even while failures keep the
+        // supervisor busy (a child failing to restart, again and again).
+        if !matches!(
+            stop.try_recv(),
+            Err(tokio::sync::oneshot::error::TryRecvError::Empty)
+        ) {
+            sup.stop_all().await;
+            return Exit::Shutdown;
+        }
         if let Some((i, gen, exit)) = sup.pending.pop_front() {
             if sup.gens[i] == gen {
                 if let Some(exit) = sup.child_exited(i, exit).await {
@@ -1038,6 +1113,13 @@ impl<M: Message> Supervisor<M> {
         } else {
             Slot::Control
         }
+    }
+
+    fn is_supervisor(&self, i: usize) -> bool {
+        self.spec
+            .children
+            .get(i)
+            .is_some_and(|c| matches!(c.kind, ChildKind::Supervisor(_)))
     }
 
     fn child_path(&self, i: usize) -> String {
@@ -1215,8 +1297,14 @@ impl<M: Message> Supervisor<M> {
                 }
                 None => {
                     let d = timeout.unwrap_or_default();
-                    tracing::error!(actor = %path, "did not start within {d:?}; aborting");
-                    self.kill(i).await;
+                    if self.is_supervisor(i) {
+                        // Asked to stop, it stops the children it started.
+                        tracing::error!(actor = %path, "did not start within {d:?}; stopping it");
+                        self.stop_child(i).await;
+                    } else {
+                        tracing::error!(actor = %path, "did not start within {d:?}; aborting");
+                        self.kill(i).await;
+                    }
                     Err(StartFailure {
                         path,
                         reason: format!("did not start within its start timeout of {d:?}"),
@@ -1246,6 +1334,9 @@ impl<M: Message> Supervisor<M> {
             return;
         };
         self.tasks.remove(&r.id);
+        if let Some(signal) = &r.signal {
+            signal.kill();
+        }
         r.abort.abort();
         let grace = Instant::now().checked_add(ABORT_GRACE);
         if self.wait_exit(r.id, grace).await.is_none() {

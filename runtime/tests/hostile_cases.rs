@@ -1,6 +1,9 @@
-//! Adversarial review of the reworked runtime (issue 13). Each test is named
-//! for the behaviour it expects and FAILS (or times out instead of hanging)
-//! on the code it was written against.
+//! Hostile cases from an adversarial review of the failure paths: restarts
+//! that never succeed, asks that could never be answered, instances left
+//! behind while blocking their thread, start and stop hooks that send,
+//! timers at the end of time, specs that tokio cannot build. Each test is
+//! named for the behaviour it pins down; each failed (or hung, under a
+//! timeout) before the fix it came with.
 
 mod common;
 
@@ -203,7 +206,11 @@ async fn an_ask_routed_back_to_the_asker_fails_at_once() {
         "me",
     );
     let sys = System::start(spec, Clock::realtime()).await.unwrap();
-    sys.addr("/root/me").unwrap().tell(Msg::Ping(1)).await.unwrap();
+    sys.addr("/root/me")
+        .unwrap()
+        .tell(Msg::Ping(1))
+        .await
+        .unwrap();
     let until = Instant::now() + Duration::from_secs(4);
     while log.entries().is_empty() && Instant::now() < until {
         tokio::time::sleep(Duration::from_millis(5)).await;
@@ -267,13 +274,19 @@ async fn an_actor_waiting_for_a_reply_at_shutdown_still_runs_stopping() {
     let l = log.clone();
     let spec = routed(
         SupervisorSpec::new("root")
-            .child(ChildSpec::worker("asker", 4, move || Asker { log: l.clone() }))
+            .child(ChildSpec::worker("asker", 4, move || Asker {
+                log: l.clone(),
+            }))
             .child(ChildSpec::worker("b", 4, || BusyAnswerer)),
         &["asker", "b"],
         "b",
     );
     let sys = System::start(spec, Clock::realtime()).await.unwrap();
-    sys.addr("/root/b").unwrap().tell(Msg::Ping(0)).await.unwrap();
+    sys.addr("/root/b")
+        .unwrap()
+        .tell(Msg::Ping(0))
+        .await
+        .unwrap();
     sys.addr("/root/asker")
         .unwrap()
         .tell(Msg::Ping(1))
@@ -321,9 +334,8 @@ async fn a_request_queued_for_a_child_abandoned_at_shutdown_is_dropped_not_left_
         blocker.try_tell(Msg::Ping(8)).ok();
         log.entries()
     };
-    let asked = asked.unwrap_or_else(|_| {
-        panic!("the ask never ended after shutdown (log: {dead:?})")
-    });
+    let asked =
+        asked.unwrap_or_else(|_| panic!("the ask never ended after shutdown (log: {dead:?})"));
     assert!(
         matches!(
             asked,
@@ -367,7 +379,11 @@ async fn messages_queued_for_an_abandoned_child_of_a_subtree_given_up_on_become_
         async move { b.ask(|r| Msg::Ask(1, r), Duration::from_secs(3600)).await }
     });
     tokio::time::sleep(Duration::from_millis(20)).await;
-    sys.addr("/root/sub/x").unwrap().tell(Msg::Fail).await.unwrap();
+    sys.addr("/root/sub/x")
+        .unwrap()
+        .tell(Msg::Fail)
+        .await
+        .unwrap();
     // The subtree is given up on; the blocked thread returns at 300 ms.
     tokio::time::sleep(Duration::from_millis(700)).await;
     assert!(matches!(
@@ -516,7 +532,9 @@ impl Actor for ArmsThenComputes {
                 // Stands for computing the reply for this tick.
                 std::thread::sleep(Duration::from_millis(50));
             }
-            Msg::Exit => self.log.push(format!("timer fired at {}", ctx.now().as_millis())),
+            Msg::Exit => self
+                .log
+                .push(format!("timer fired at {}", ctx.now().as_millis())),
             _ => {}
         }
         Ok(Flow::Continue)
@@ -538,12 +556,11 @@ fn send_after_counts_its_delay_from_when_it_is_armed() {
     let (clock, driver) = Clock::lockstep();
     let (armed_tx, armed_rx) = std::sync::mpsc::channel();
     let (l, tx) = (log.clone(), Mutex::new(armed_tx));
-    let spec = SupervisorSpec::new("root").child(ChildSpec::worker("ctl", 8, move || {
-        ArmsThenComputes {
+    let spec =
+        SupervisorSpec::new("root").child(ChildSpec::worker("ctl", 8, move || ArmsThenComputes {
             log: l.clone(),
             armed: tx.lock().unwrap().clone(),
-        }
-    }));
+        }));
     let sim = {
         let driver = driver.clone();
         std::thread::spawn(move || {
@@ -553,7 +570,11 @@ fn send_after_counts_its_delay_from_when_it_is_armed() {
     };
     rt.block_on(async {
         let sys = System::start(spec, clock).await.unwrap();
-        sys.addr("/root/ctl").unwrap().tell(Msg::Ping(0)).await.unwrap();
+        sys.addr("/root/ctl")
+            .unwrap()
+            .tell(Msg::Ping(0))
+            .await
+            .unwrap();
         while log.entries().is_empty() {
             tokio::time::sleep(Duration::from_millis(1)).await;
         }
@@ -608,8 +629,9 @@ fn an_interval_does_not_spin_once_lockstep_time_reaches_duration_max() {
         let log = Log::default();
         let (clock, driver) = Clock::lockstep();
         let l = log.clone();
-        let spec = SupervisorSpec::new("root")
-            .child(ChildSpec::worker("ticker", 4, move || Ticker { log: l.clone() }));
+        let spec = SupervisorSpec::new("root").child(ChildSpec::worker("ticker", 4, move || {
+            Ticker { log: l.clone() }
+        }));
         rt.block_on(async {
             let sys = System::start(spec, clock).await.unwrap();
             driver.advance_to(Duration::from_millis(50));
@@ -783,7 +805,10 @@ impl Actor for ReportsOnStop {
     }
     async fn stopping(&mut self, ctx: &mut Context<Msg>) {
         let r = ctx.emit(Msg::To("motors_off", 0)).await;
-        self.log.push(format!("reported: {}", r.map_or_else(|e| e.to_string(), |()| "ok".into())));
+        self.log.push(format!(
+            "reported: {}",
+            r.map_or_else(|e| e.to_string(), |()| "ok".into())
+        ));
     }
 }
 
@@ -810,7 +835,8 @@ async fn an_event_emitted_from_stopping_waits_for_room_in_a_running_control_acto
     tokio::time::sleep(Duration::from_millis(10)).await;
     sys.shutdown().await.unwrap();
     assert!(
-        log.entries().contains(&"control heard motors_off 0".to_string()),
+        log.entries()
+            .contains(&"control heard motors_off 0".to_string()),
         "{:?}",
         log.entries()
     );
