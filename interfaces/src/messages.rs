@@ -59,6 +59,9 @@ pub struct ObjectDetection {
     pub bearing: f64,
     /// The object's heading relative to the robot's, radians.
     pub relative_yaw: f64,
+    /// Variances of (range, bearing, relative yaw): the detector's own
+    /// noise model, in m², rad², rad².
+    pub variance: [f64; 3],
 }
 
 /// All detections of one camera frame.

@@ -23,7 +23,8 @@
 //!
 //! [lidar]                            # beams, fov_deg, range_min, range_max, noise_std, dropout
 //! beams = 360
-//! [camera]                           # fov_deg, range_max, range_std, bearing_std, yaw_std, miss_probability
+//! [camera]                           # fov_deg, range_max, range_std, bearing_std, yaw_std,
+//!                                    # miss_probability, false_positives_per_frame, wrong_id_probability
 //! fov_deg = 90
 //! [odometry]                         # wheel error model (Siegwart §5.2.4)
 //! wheel_base = 0.4
@@ -196,6 +197,11 @@ pub struct CameraSpec {
     pub yaw_std: f64,
     /// Probability that a visible object is missed.
     pub miss_probability: f64,
+    /// Mean number of false detections per frame (a Poisson count): a
+    /// phantom, somewhere in view, reported with the id of a random object.
+    pub false_positives_per_frame: f64,
+    /// Probability that a true detection reports another object's id.
+    pub wrong_id_probability: f64,
 }
 
 impl Default for CameraSpec {
@@ -207,6 +213,8 @@ impl Default for CameraSpec {
             bearing_std: 0.01,
             yaw_std: 0.02,
             miss_probability: 0.05,
+            false_positives_per_frame: 0.0,
+            wrong_id_probability: 0.0,
         }
     }
 }

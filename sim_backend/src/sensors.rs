@@ -191,43 +191,159 @@ pub fn lidar_scan(
     }
 }
 
-/// The objects the camera at `pose` sees: within range and field of view,
-/// not hidden behind a wall, and not missed.
+/// Where a camera ray to `(px, py)` meets `shape` first, if it does.
+fn sight_hits(shape: &Shape, x: f64, y: f64, px: f64, py: f64) -> Option<(f64, f64, f64)> {
+    let (dx, dy) = (px - x, py - y);
+    let len = dx.hypot(dy);
+    if len < 1e-9 {
+        return None;
+    }
+    let (ux, uy) = (dx / len, dy / len);
+    shape.ray(x, y, ux, uy).map(|t| (t, ux, uy))
+}
+
+/// Points of `shape` a camera at `(x, y)` may see it by: its centre, and
+/// points just inside its outline facing the camera (a box's corners and
+/// edge middles, a disc's two flanks).
+fn sight_points(shape: &Shape, x: f64, y: f64) -> Vec<(f64, f64)> {
+    match *shape {
+        Shape::Disc { x: cx, y: cy, r } => {
+            let (dx, dy) = (cx - x, cy - y);
+            let d = dx.hypot(dy).max(1e-9);
+            // Perpendicular to the line of sight, 90% of the way out.
+            let (nx, ny) = (-dy / d * 0.9 * r, dx / d * 0.9 * r);
+            vec![(cx, cy), (cx + nx, cy + ny), (cx - nx, cy - ny)]
+        }
+        Shape::Box { pose, hx, hy } => {
+            let (cx, cy) = (pose.x, pose.y);
+            let (s, c) = pose.theta.sin_cos();
+            let mut pts = vec![(cx, cy)];
+            for (a, b) in [
+                (0.95, 0.95),
+                (0.95, -0.95),
+                (-0.95, 0.95),
+                (-0.95, -0.95),
+                (0.95, 0.0),
+                (-0.95, 0.0),
+                (0.0, 0.95),
+                (0.0, -0.95),
+            ] {
+                let (lx, ly) = (a * hx, b * hy);
+                pts.push((cx + c * lx - s * ly, cy + s * lx + c * ly));
+            }
+            pts
+        }
+    }
+}
+
+/// True if some part of object `k` can be seen from `(x, y)`: along one of
+/// its sight lines, neither a wall nor another object nor a person stands
+/// in front of where the line meets it.
+fn visible(world: &World, k: usize, x: f64, y: f64) -> bool {
+    let shape = &world.objects[k].shape;
+    sight_points(shape, x, y).into_iter().any(|(px, py)| {
+        let Some((t, ux, uy)) = sight_hits(shape, x, y, px, py) else {
+            return false;
+        };
+        if world
+            .occupancy
+            .ray_dir(x, y, ux, uy, t)
+            .is_some_and(|w| w < t)
+        {
+            return false;
+        }
+        let others = world
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != k)
+            .map(|(_, o)| o.shape)
+            .chain(world.people.iter().map(|p| p.shape()));
+        others
+            .into_iter()
+            .all(|o| o.ray(x, y, ux, uy).is_none_or(|u| u >= t))
+    })
+}
+
+/// One camera frame: every object whose centre is in the field of view and
+/// in range and that is not hidden (see [`visible`]), with noise, misses,
+/// wrong ids and phantoms as `spec` says. Each object's noise comes from
+/// its own stream in `object_rngs` (aligned with `world.objects`), so that
+/// two runs that differ in one object differ in nothing else; misses,
+/// wrong ids and phantoms come from `rng`.
 pub fn camera_frame(
     spec: &CameraSpec,
     world: &World,
     pose: &Pose2D,
     stamp: Duration,
+    object_rngs: &mut [ChaCha8Rng],
     rng: &mut ChaCha8Rng,
 ) -> Detections {
     let half_fov = spec.fov_deg.to_radians() / 2.0;
+    let variance = [
+        spec.range_std.powi(2),
+        spec.bearing_std.powi(2),
+        spec.yaw_std.powi(2),
+    ];
     let mut objects = Vec::new();
-    for o in &world.objects {
+    for (k, o) in world.objects.iter().enumerate() {
         let (dx, dy) = (o.pose.x - pose.x, o.pose.y - pose.y);
         let range = dx.hypot(dy);
         let bearing = normalize_angle(dy.atan2(dx) - pose.theta);
-        if range > spec.range_max || bearing.abs() > half_fov {
+        if range > spec.range_max || bearing.abs() > half_fov || !visible(world, k, pose.x, pose.y)
+        {
             continue;
         }
-        // A wall between the camera and the object's boundary hides it.
-        let margin = bounding_radius(&o.shape).min(range);
-        let blocked = world
-            .occupancy
-            .ray(pose.x, pose.y, pose.theta + bearing, range)
-            .is_some_and(|t| t < range - margin);
-        if blocked {
+        let Some(orng) = object_rngs.get_mut(k) else {
+            continue;
+        };
+        // Every visible object draws the same numbers whether or not it is
+        // then missed, so its stream stays in step across variants.
+        let noise = [
+            gauss(orng, spec.range_std),
+            gauss(orng, spec.bearing_std),
+            gauss(orng, spec.yaw_std),
+        ];
+        let missed: f64 = orng.gen();
+        if missed < spec.miss_probability {
             continue;
         }
-        if spec.miss_probability > 0.0 && rng.gen_bool(spec.miss_probability.clamp(0.0, 1.0)) {
-            continue;
+        let mut id = o.id;
+        if spec.wrong_id_probability > 0.0
+            && world.objects.len() > 1
+            && rng.gen_bool(spec.wrong_id_probability)
+        {
+            let other = rng.gen_range(0..world.objects.len() - 1);
+            id = world.objects[if other >= k { other + 1 } else { other }].id;
         }
+        let label = world
+            .objects
+            .iter()
+            .find(|x| x.id == id)
+            .map_or_else(|| o.label.clone(), |x| x.label.clone());
         objects.push(ObjectDetection {
-            id: o.id,
-            label: o.label.clone(),
-            range: range + gauss(rng, spec.range_std),
-            bearing: normalize_angle(bearing + gauss(rng, spec.bearing_std)),
-            relative_yaw: normalize_angle(o.pose.theta - pose.theta + gauss(rng, spec.yaw_std)),
+            id,
+            label,
+            range: (range + noise[0]).max(0.0),
+            bearing: normalize_angle(bearing + noise[1]),
+            relative_yaw: normalize_angle(o.pose.theta - pose.theta + noise[2]),
+            variance,
         });
+    }
+    if spec.false_positives_per_frame > 0.0 && !world.objects.is_empty() {
+        let count = rand_distr::Poisson::new(spec.false_positives_per_frame)
+            .map_or(0.0, |p| p.sample(rng)) as usize;
+        for _ in 0..count {
+            let o = &world.objects[rng.gen_range(0..world.objects.len())];
+            objects.push(ObjectDetection {
+                id: o.id,
+                label: o.label.clone(),
+                range: rng.gen_range(0.0..spec.range_max),
+                bearing: rng.gen_range(-half_fov..=half_fov),
+                relative_yaw: rng.gen_range(-PI..PI),
+                variance,
+            });
+        }
     }
     Detections { stamp, objects }
 }

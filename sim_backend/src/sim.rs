@@ -100,6 +100,8 @@ pub struct Simulator {
     odom: Schedule,
     lidar_rng: ChaCha8Rng,
     camera_rng: ChaCha8Rng,
+    /// One noise stream per object, aligned with `world.objects`.
+    object_rngs: Vec<ChaCha8Rng>,
     odom_rng: ChaCha8Rng,
     odometry: OdometryModel,
     stopped_by: Option<String>,
@@ -389,6 +391,11 @@ impl Simulator {
             odom: Schedule::new(r.odometry_hz),
             lidar_rng: ChaCha8Rng::seed_from_u64(seed ^ 0x11DA),
             camera_rng: ChaCha8Rng::seed_from_u64(seed ^ 0xCA3),
+            object_rngs: world
+                .objects
+                .iter()
+                .map(|o| ChaCha8Rng::seed_from_u64(seed ^ 0x0B7E_C700 ^ (u64::from(o.id) << 20)))
+                .collect(),
             odom_rng,
             odometry,
             stopped_by: None,
@@ -481,6 +488,7 @@ impl Simulator {
                 &self.world,
                 &self.pose,
                 stamp,
+                &mut self.object_rngs,
                 &mut self.camera_rng,
             )
         });

@@ -14,6 +14,9 @@ use crate::scenario::{Scenario, ScenarioError};
 /// The most beams a sweep may have: a real 2D lidar has a few thousand.
 pub const MAX_BEAMS: usize = 20_000;
 
+/// The largest mean number of false detections per camera frame.
+pub const MAX_FALSE_POSITIVES: f64 = 20.0;
+
 fn invalid(path: &Path, key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
     ScenarioError::Invalid {
         path: path.to_path_buf(),
@@ -117,6 +120,17 @@ pub(crate) fn check_values(s: &Scenario, path: &Path) -> Result<(), ScenarioErro
     not_negative(path, "camera.bearing_std", c.bearing_std)?;
     not_negative(path, "camera.yaw_std", c.yaw_std)?;
     probability(path, "camera.miss_probability", c.miss_probability)?;
+    probability(path, "camera.wrong_id_probability", c.wrong_id_probability)?;
+    if !(0.0..=MAX_FALSE_POSITIVES).contains(&c.false_positives_per_frame) {
+        return Err(invalid(
+            path,
+            "camera.false_positives_per_frame",
+            format!(
+                "must be a mean count between 0 and {MAX_FALSE_POSITIVES}, got {}",
+                c.false_positives_per_frame
+            ),
+        ));
+    }
     positive(path, "odometry.wheel_base", s.odometry.wheel_base)?;
     for (k, v) in s.odometry.variance_per_metre.iter().enumerate() {
         not_negative(path, &format!("odometry.variance_per_metre[{k}]"), *v)?;

@@ -637,3 +637,131 @@ fn non_finite_commands_stop_the_robot_and_are_recorded() {
         }
     }
 }
+
+/// The detections of the first camera frame of a quiet scenario with these
+/// objects, the robot at (10, 5) facing +x.
+fn seen(objects: &str) -> Vec<u32> {
+    let path = scenario(
+        "seen",
+        &format!("[robot]\nstart = [10.0, 5.0, 0.0]\n{QUIET}\n{objects}"),
+    );
+    let mut sim = Simulator::load(&path, None).unwrap_or_else(|e| panic!("{e}"));
+    let mut ids: Vec<u32> = sim
+        .sense()
+        .detections
+        .expect("a frame at t = 0")
+        .objects
+        .iter()
+        .map(|o| o.id)
+        .collect();
+    ids.sort_unstable();
+    ids
+}
+
+#[test]
+fn an_object_right_behind_a_larger_one_is_hidden_but_one_peeking_out_is_seen() {
+    // A 1.2 m box at 12 m across the line of sight; a disc just behind it.
+    let wall_of_box =
+        "[[objects]]\nid = 1\nlabel = \"crate\"\npose = [12.0, 5.0, 0.0]\nbox = [0.4, 1.2]\n";
+    let behind = "[[objects]]\nid = 2\nlabel = \"post\"\npose = [12.6, 5.0, 0.0]\ndisc = 0.2\n";
+    assert_eq!(seen(&format!("{wall_of_box}{behind}")), [1]);
+    // Beside the box's end, it peeks out and is seen.
+    let peeking = "[[objects]]\nid = 2\nlabel = \"post\"\npose = [12.6, 5.75, 0.0]\ndisc = 0.2\n";
+    assert_eq!(seen(&format!("{wall_of_box}{peeking}")), [1, 2]);
+    // A person standing in front hides it too.
+    let person = "[[people]]\nid = 1\nstart = [11.0, 5.0]\nradius = 0.3\nspeed = 0.0\n";
+    assert_eq!(seen(&format!("{behind}{person}")), Vec::<u32>::new());
+}
+
+#[test]
+fn a_box_behind_a_wall_is_not_seen_even_when_its_corners_are_near_the_wall() {
+    // The corridor's south wall spans y 3.85..4.15 (a door at x 10.75..11.75);
+    // a long shelf just beyond it, so close that its bounding circle reaches
+    // past the wall towards the robot.
+    let hidden =
+        "[[objects]]\nid = 7\nlabel = \"shelf\"\npose = [9.2, 3.6, 0.0]\nbox = [2.0, 0.3]\n";
+    assert_eq!(seen(hidden), Vec::<u32>::new());
+    // Below the door it is in plain sight.
+    let in_sight =
+        "[[objects]]\nid = 7\nlabel = \"shelf\"\npose = [11.6, 3.6, 0.0]\nbox = [0.6, 0.3]\n";
+    assert_eq!(seen(in_sight), [7]);
+}
+
+#[test]
+fn detections_report_their_variance_and_phantoms_and_wrong_ids_come_at_their_rates() {
+    let path = scenario(
+        "rates",
+        "[robot]\nstart = [10.0, 5.0, 0.0]
+[rates]
+camera_hz = 20
+[camera]
+range_std = 0.05
+bearing_std = 0.02
+yaw_std = 0.03
+miss_probability = 0.0
+false_positives_per_frame = 0.5
+wrong_id_probability = 0.2
+[[objects]]
+id = 1
+label = \"a\"
+pose = [12.0, 5.5, 0.0]
+disc = 0.2
+[[objects]]
+id = 2
+label = \"b\"
+pose = [12.0, 4.5, 0.0]
+disc = 0.2
+",
+    );
+    let mut sim = Simulator::load(&path, None).unwrap();
+    let frames = 2000;
+    let (mut total, mut wrong) = (0usize, 0usize);
+    for _ in 0..frames {
+        let d = sim.sense().detections.expect("camera at 20 Hz");
+        for o in &d.objects {
+            assert_eq!(
+                o.variance,
+                [0.05f64.powi(2), 0.02f64.powi(2), 0.03f64.powi(2)]
+            );
+            total += 1;
+            // True detections are at bearing ±0.46; the other id's object
+            // sits on the other side.
+            if (o.id == 1) != (o.bearing > 0.0) && (o.range - 2.06).abs() < 0.3 {
+                wrong += 1;
+            }
+        }
+        sim.advance(Twist::default());
+    }
+    // Two true detections a frame plus 0.5 phantoms on average.
+    let per_frame = total as f64 / frames as f64;
+    assert!((per_frame - 2.5).abs() < 0.1, "{per_frame}");
+    let wrong_rate = wrong as f64 / (2 * frames) as f64;
+    assert!((wrong_rate - 0.2).abs() < 0.04, "{wrong_rate}");
+}
+
+#[test]
+fn the_pose_uncertainty_variants_share_every_camera_stream_but_the_moved_objects() {
+    let path = repo().join("config/scenarios/pose_uncertainty.toml");
+    let run = |variant| {
+        let mut sim = Simulator::load(&path, Some(variant)).unwrap();
+        let mut seen = Vec::new();
+        sim_backend::run(&mut sim, Pacing::Lockstep, Duration::from_secs(30), |f| {
+            if let Some(d) = &f.detections {
+                for o in d.objects.iter().filter(|o| o.id != 3) {
+                    seen.push((f.stamp, o.id, o.range.to_bits(), o.bearing.to_bits()));
+                }
+            }
+            Some(Command {
+                twist: Twist {
+                    linear: 0.6,
+                    angular: 0.0,
+                },
+                estimate: None,
+            })
+        });
+        seen
+    };
+    let (stale, matching) = (run("stale_map"), run("matching_map"));
+    assert!(stale.len() > 50, "{}", stale.len());
+    assert_eq!(stale, matching);
+}
