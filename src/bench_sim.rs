@@ -76,6 +76,7 @@ fn scenario(map: &Path, beams: usize, people: usize) -> Scenario {
         name: format!("bench-{beams}-beams-{people}-people"),
         map: map.to_path_buf(),
         seed: 5,
+        unknown: Default::default(),
         rates: Rates {
             control_hz: 20,
             lidar_hz: 10,

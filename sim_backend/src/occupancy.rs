@@ -63,11 +63,34 @@ pub struct Occupancy {
 /// A rectangle of cells, inclusive: (col0, row0, col1, row1).
 pub type CellRect = (usize, usize, usize, usize);
 
+/// What the world makes of the map's unknown cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UnknownCells {
+    /// Solid, as the unmapped surroundings of a real robot are: it can
+    /// neither drive nor see into them. The default.
+    #[default]
+    Blocked,
+    /// Open space.
+    Free,
+}
+
 impl Occupancy {
-    /// The walls of `grid`, plus the extra wall rectangles `closed`.
+    /// The walls of `grid` (its unknown cells blocked), plus the extra wall
+    /// rectangles `closed`.
     pub fn new(grid: &GridMap, closed: &[CellRect]) -> Self {
+        Self::with_unknown(grid, closed, UnknownCells::Blocked)
+    }
+
+    /// [`Occupancy::new`], with unknown cells as `unknown` says.
+    pub fn with_unknown(grid: &GridMap, closed: &[CellRect], unknown: UnknownCells) -> Self {
         let (w, h) = (grid.width, grid.height);
-        let mut walls: Vec<bool> = grid.cells.iter().map(|&v| v > WALL).collect();
+        let blocked_unknown = unknown == UnknownCells::Blocked;
+        let mut walls: Vec<bool> = grid
+            .cells
+            .iter()
+            .map(|&v| v > WALL || (v < 0 && blocked_unknown))
+            .collect();
         for &(c0, r0, c1, r1) in closed {
             for r in r0..=r1.min(h.saturating_sub(1)) {
                 for c in c0..=c1.min(w.saturating_sub(1)) {

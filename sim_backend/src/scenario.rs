@@ -5,6 +5,7 @@
 //! name = "path_blocking"
 //! map = "../maps/office.yaml"        # relative to this file
 //! seed = 7
+//! unknown = "blocked"                # the map's unknown cells: "blocked" (default) or "free"
 //!
 //! [rates]                            # Hz; sensors divide into the control rate
 //! control_hz = 20
@@ -385,6 +386,10 @@ pub struct Scenario {
     pub map: PathBuf,
     /// Seeds every random stream of the run.
     pub seed: u64,
+    /// What the map's unknown cells are in the world: `blocked` (the
+    /// default) or `free`.
+    #[serde(default)]
+    pub unknown: crate::occupancy::UnknownCells,
     /// Rates.
     #[serde(default)]
     pub rates: Rates,

@@ -155,7 +155,7 @@ impl Simulator {
                 path: path.to_path_buf(),
                 source,
             })?;
-        let mut world = World::new(map);
+        let mut world = World::with_unknown(map, scenario.unknown);
         let r = &scenario.rates;
         if r.control_hz == 0 || 1_000_000_000 % u64::from(r.control_hz) != 0 {
             return Err(invalid(

@@ -6,7 +6,7 @@ use interfaces::maps::{Footprint, GridMap};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::occupancy::{CellRect, Occupancy};
+use crate::occupancy::{CellRect, Occupancy, UnknownCells};
 use crate::shapes::Shape;
 
 /// A ground-truth object.
@@ -148,18 +148,26 @@ pub struct World {
     pub objects: Vec<SimObject>,
     /// People.
     pub people: Vec<Person>,
+    /// What unknown map cells are.
+    pub unknown: UnknownCells,
 }
 
 impl World {
-    /// A world on `map` with no objects or people.
+    /// A world on `map` with no objects or people; unknown cells are solid.
     pub fn new(map: GridMap) -> Self {
-        let occupancy = Occupancy::new(&map, &[]);
+        Self::with_unknown(map, UnknownCells::Blocked)
+    }
+
+    /// [`World::new`], with unknown cells as `unknown` says.
+    pub fn with_unknown(map: GridMap, unknown: UnknownCells) -> Self {
+        let occupancy = Occupancy::with_unknown(&map, &[], unknown);
         Self {
             map,
             occupancy,
             regions: Vec::new(),
             objects: Vec::new(),
             people: Vec::new(),
+            unknown,
         }
     }
 
@@ -188,7 +196,7 @@ impl World {
 
     fn rebuild(&mut self) {
         let rects: Vec<CellRect> = self.regions.iter().map(|(_, r)| *r).collect();
-        self.occupancy = Occupancy::new(&self.map, &rects);
+        self.occupancy = Occupancy::with_unknown(&self.map, &rects, self.unknown);
     }
 
     /// Moves object `id`. Returns false when there is no such object.

@@ -765,3 +765,49 @@ fn the_pose_uncertainty_variants_share_every_camera_stream_but_the_moved_objects
     assert!(stale.len() > 50, "{}", stale.len());
     assert_eq!(stale, matching);
 }
+
+#[test]
+fn unknown_map_cells_are_solid_unless_the_scenario_says_free() {
+    let shared = match std::env::var_os("PETRINAV_SHARED") {
+        Some(p) => PathBuf::from(p),
+        None => repo().join("../shared"),
+    };
+    let yaml = shared.join("maps/nav2/tb3_sandbox.yaml");
+    let (grid, _) = interfaces::map_server::load(&yaml).unwrap();
+    // An unknown cell with unknown cells around it.
+    let mut cell = None;
+    'find: for r in 2..grid.height - 2 {
+        for c in 2..grid.width - 2 {
+            let around = (r - 2..=r + 2).all(|rr| {
+                (c - 2..=c + 2).all(|cc| grid.get((cc, rr)) == Some(interfaces::maps::UNKNOWN))
+            });
+            if around {
+                cell = Some((c, r));
+                break 'find;
+            }
+        }
+    }
+    let (x, y) = grid.cell_to_world(cell.expect("tb3_sandbox has unknown space"));
+    let write = |unknown: &str| {
+        let dir = std::env::temp_dir().join(format!("petrinav-unknown-{}-{unknown}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("s.toml");
+        std::fs::write(
+            &p,
+            format!(
+                "map = {:?}\nseed = 1\n{unknown}[robot]\nstart = [{x}, {y}, 0.0]\nradius = 0.02\n",
+                yaml.display().to_string()
+            ),
+        )
+        .unwrap();
+        p
+    };
+    let blocked = Simulator::load(&write(""), None).err().expect("refused");
+    assert!(
+        blocked.to_string().contains("`robot.start`: the robot would start inside a wall"),
+        "{blocked}"
+    );
+    Simulator::load(&write("unknown = \"free\"\n"), None).expect("free unknown space");
+    let bad = Simulator::load(&write("unknown = \"maybe\"\n"), None).err().unwrap();
+    assert!(bad.to_string().contains("unknown variant `maybe`"), "{bad}");
+}
