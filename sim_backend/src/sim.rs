@@ -35,6 +35,14 @@ pub enum SimEvent {
     RegionClosed(String),
     /// A region was opened.
     RegionOpened(String),
+    /// A person walking into something (a wall, an object, the robot)
+    /// stopped short of it.
+    Contact {
+        /// The person.
+        person: u32,
+        /// What they met: `wall`, `object <id>` or `robot`.
+        with: String,
+    },
     /// A velocity command was refused (not finite); the robot was told to
     /// stop instead.
     CommandRejected {
@@ -557,8 +565,28 @@ impl Simulator {
             .integrate(&before, &self.pose, dt, &mut self.odom_rng);
         self.now_ns += self.step_ns;
         let t = self.now_ns as f64 * 1e-9;
-        for p in &mut self.world.people {
-            p.update(t, dt);
+        let World {
+            people,
+            occupancy,
+            objects,
+            ..
+        } = &mut self.world;
+        let (robot, robot_r) = (self.pose, radius);
+        for p in people.iter_mut() {
+            let met = p.update(t, dt, |x, y, r| {
+                if occupancy.disc_hits_wall(x, y, r) {
+                    Some("wall".to_string())
+                } else if let Some(o) = objects.iter().find(|o| o.shape.overlaps_disc(x, y, r)) {
+                    Some(format!("object {}", o.id))
+                } else if (x - robot.x).hypot(y - robot.y) < r + robot_r {
+                    Some("robot".to_string())
+                } else {
+                    None
+                }
+            });
+            if let Some(with) = met {
+                events.push(SimEvent::Contact { person: p.id, with });
+            }
         }
         events.extend(self.apply_events());
         events
@@ -626,6 +654,7 @@ fn describe(e: &SimEvent) -> String {
         SimEvent::RegionClosed(n) => format!("region {n} closed"),
         SimEvent::RegionOpened(n) => format!("region {n} opened"),
         SimEvent::CommandRejected { reason } => format!("command rejected: {reason}"),
+        SimEvent::Contact { person, with } => format!("person {person} stopped at {with}"),
     }
 }
 

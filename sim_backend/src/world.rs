@@ -24,6 +24,9 @@ pub struct SimObject {
     pub shape: Shape,
 }
 
+/// How far clear of what stopped them a person must be for a contact to end.
+const CONTACT_CLEARANCE: f64 = 0.3;
+
 /// How a person moves.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Behaviour {
@@ -53,6 +56,8 @@ pub struct Person {
     /// What they do.
     pub behaviour: Behaviour,
     rng: ChaCha8Rng,
+    /// What stopped them last step, if anything.
+    blocked_by: Option<String>,
 }
 
 impl Person {
@@ -74,6 +79,7 @@ impl Person {
             speed,
             behaviour,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            blocked_by: None,
         };
         if let Behaviour::Random(area, _) = p.behaviour {
             let t = p.random_point(area);
@@ -101,8 +107,44 @@ impl Person {
         }
     }
 
-    /// Advances the person over `dt` ending at time `t`.
-    pub fn update(&mut self, t: f64, dt: f64) {
+    /// Advances the person over `dt` ending at time `t`, unless the step
+    /// would take them into something: `blocked(x, y, r)` names what a disc
+    /// there would overlap (a wall, an object, the robot). Then they stay
+    /// where they are (a random walker picks another target), and the first
+    /// step of each such contact returns what they met.
+    pub fn update(
+        &mut self,
+        t: f64,
+        dt: f64,
+        blocked: impl Fn(f64, f64, f64) -> Option<String>,
+    ) -> Option<String> {
+        let (x0, y0, plan) = (self.x, self.y, self.behaviour.clone());
+        self.step(t, dt);
+        if (self.x, self.y) == (x0, y0) {
+            return None;
+        }
+        let Some(what) = blocked(self.x, self.y, self.radius) else {
+            // A contact ends once the person is clear of it by a margin, so
+            // that following something that slowly moves off is one contact.
+            if blocked(self.x, self.y, self.radius + CONTACT_CLEARANCE).is_none() {
+                self.blocked_by = None;
+            }
+            return None;
+        };
+        (self.x, self.y, self.behaviour) = (x0, y0, plan);
+        if let Behaviour::Random(area, _) = self.behaviour {
+            let next = self.random_point(area);
+            self.behaviour = Behaviour::Random(area, next);
+        }
+        if self.blocked_by.as_deref() == Some(what.as_str()) {
+            return None;
+        }
+        self.blocked_by = Some(what.clone());
+        Some(what)
+    }
+
+    /// The step `update` would take with nothing in the way.
+    fn step(&mut self, t: f64, dt: f64) {
         let d = self.speed * dt;
         match self.behaviour.clone() {
             Behaviour::Stand => {}
@@ -232,6 +274,26 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_walker_stops_short_of_what_blocks_it_and_reports_the_contact_once() {
+        let mut p = Person::new(1, 0.0, 0.0, 0.2, 1.0, Behaviour::GoTo(0.0, (5.0, 0.0)), 3);
+        // Something solid from x = 1 on.
+        let wall = |x: f64, _y: f64, r: f64| (x + r > 1.0).then(|| "robot".to_string());
+        let mut contacts = Vec::new();
+        for k in 0..40 {
+            if let Some(c) = p.update(f64::from(k) * 0.1, 0.1, wall) {
+                contacts.push(c);
+            }
+        }
+        assert!(p.x + p.radius <= 1.0 && p.x > 0.6, "{}", p.x);
+        assert_eq!(contacts, ["robot"]);
+        // Free again, it walks on.
+        for k in 40..100 {
+            p.update(f64::from(k) * 0.1, 0.1, |_, _, _| None);
+        }
+        assert_eq!((p.x, p.y), (5.0, 0.0));
+    }
+
+    #[test]
     fn a_loop_walker_cycles_through_its_waypoints() {
         let mut p = Person::new(
             1,
@@ -244,16 +306,16 @@ mod tests {
         );
         // Steps of 1/8 s add up exactly.
         for _ in 0..8 {
-            p.update(0.0, 0.125);
+            p.update(0.0, 0.125, |_, _, _| None);
         }
         assert_eq!((p.x, p.y), (1.0, 0.0));
         for _ in 0..8 {
-            p.update(0.0, 0.125);
+            p.update(0.0, 0.125, |_, _, _| None);
         }
         assert_eq!((p.x, p.y), (1.0, 1.0));
         // √2 m back to the start takes 12 steps of 0.125 m.
         for _ in 0..12 {
-            p.update(0.0, 0.125);
+            p.update(0.0, 0.125, |_, _, _| None);
         }
         assert!(p.x.hypot(p.y) < 1e-9, "back at the start of the loop");
     }
@@ -264,14 +326,14 @@ mod tests {
         let mut t = 0.0;
         while t < 5.0 {
             t += 0.1;
-            p.update(t, 0.1);
+            p.update(t, 0.1, |_, _, _| None);
             if t < 4.95 {
                 assert_eq!(p.x, 0.0);
             }
         }
         for _ in 0..40 {
             t += 0.1;
-            p.update(t, 0.1);
+            p.update(t, 0.1, |_, _, _| None);
         }
         assert_eq!((p.x, p.y), (2.0, 0.0));
     }
@@ -290,7 +352,7 @@ mod tests {
             );
             (0..500)
                 .map(|k| {
-                    p.update(k as f64 * 0.1, 0.1);
+                    p.update(k as f64 * 0.1, 0.1, |_, _, _| None);
                     assert!((0.0..=4.0).contains(&p.x) && (0.0..=3.0).contains(&p.y));
                     (p.x, p.y)
                 })

@@ -789,7 +789,8 @@ fn unknown_map_cells_are_solid_unless_the_scenario_says_free() {
     }
     let (x, y) = grid.cell_to_world(cell.expect("tb3_sandbox has unknown space"));
     let write = |unknown: &str| {
-        let dir = std::env::temp_dir().join(format!("petrinav-unknown-{}-{unknown}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("petrinav-unknown-{}-{unknown}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("s.toml");
         std::fs::write(
@@ -804,10 +805,63 @@ fn unknown_map_cells_are_solid_unless_the_scenario_says_free() {
     };
     let blocked = Simulator::load(&write(""), None).err().expect("refused");
     assert!(
-        blocked.to_string().contains("`robot.start`: the robot would start inside a wall"),
+        blocked
+            .to_string()
+            .contains("`robot.start`: the robot would start inside a wall"),
         "{blocked}"
     );
     Simulator::load(&write("unknown = \"free\"\n"), None).expect("free unknown space");
-    let bad = Simulator::load(&write("unknown = \"maybe\"\n"), None).err().unwrap();
+    let bad = Simulator::load(&write("unknown = \"maybe\"\n"), None)
+        .err()
+        .unwrap();
     assert!(bad.to_string().contains("unknown variant `maybe`"), "{bad}");
+}
+
+#[test]
+fn a_person_walking_into_the_standing_robot_stops_and_the_robot_can_leave() {
+    // The person's target is the robot's own spot.
+    let path = scenario(
+        "contact",
+        &format!(
+            "[robot]\nstart = [8.0, 5.0, 3.14159]\n{QUIET}
+[[people]]
+id = 4
+start = [11.0, 5.0]
+speed = 1.0
+go_to = {{ at = 0.0, target = [8.0, 5.0] }}
+"
+        ),
+    );
+    let mut sim = Simulator::load(&path, None).unwrap();
+    let mut k = 0;
+    let traj = sim_backend::run(&mut sim, Pacing::Lockstep, Duration::from_secs(10), |_| {
+        k += 1;
+        // Stand for 5 s, then drive away (west).
+        let linear = if k > 100 { 0.5 } else { 0.0 };
+        Some(Command {
+            twist: Twist {
+                linear,
+                angular: 0.0,
+            },
+            estimate: None,
+        })
+    });
+    let events: Vec<&SimEvent> = traj.rows.iter().flat_map(|r| &r.events).collect();
+    let contacts: Vec<_> = events
+        .iter()
+        .filter(|e| matches!(e, SimEvent::Contact { person: 4, with } if with == "robot"))
+        .collect();
+    assert_eq!(contacts.len(), 1, "{events:?}");
+    assert!(
+        !events
+            .iter()
+            .any(|e| matches!(e, SimEvent::Collision { .. })),
+        "{events:?}"
+    );
+    // The person stands where the robot stood, not on top of it.
+    let person = &sim.world().people[0];
+    let end = traj.rows.last().unwrap().truth;
+    assert!((person.x - end.x).hypot(person.y - end.y) >= person.radius + 0.25);
+    // The robot got away: 2 m west of where it stood.
+    assert!(end.x < 6.0, "{end:?}");
 }
