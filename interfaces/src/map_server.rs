@@ -85,7 +85,24 @@ pub enum MapError {
         /// The decoder's message.
         message: String,
     },
+    /// The image has more cells than petrinav loads.
+    #[error("{path}: the map is {width} × {height} cells; the most petrinav loads is {max} cells (10 000 × 10 000, 500 m square at 5 cm)")]
+    TooLarge {
+        /// The image file.
+        path: PathBuf,
+        /// Its width in cells.
+        width: u32,
+        /// Its height in cells.
+        height: u32,
+        /// [`MAX_MAP_CELLS`].
+        max: usize,
+    },
 }
+
+/// The most cells a map may have: 10 000 × 10 000. The simulator's world
+/// takes about 13 bytes a cell to keep (18 while it is built), so this is
+/// 1.3 GB; anything larger should be tiled.
+pub const MAX_MAP_CELLS: usize = 100_000_000;
 
 fn yaml_err(path: &Path, line: usize, message: impl Into<String>) -> MapError {
     MapError::Yaml {
@@ -342,6 +359,26 @@ pub fn cell_value(meta: &MapMetadata, shade: f64, alpha: u8) -> i8 {
 /// Loads the map a YAML file describes.
 pub fn load(yaml: &Path) -> Result<(GridMap, MapMetadata), MapError> {
     let meta = read_metadata(yaml)?;
+    // The header alone says how big it is: refuse before decoding.
+    let (width, height) = image::ImageReader::open(&meta.image)
+        .and_then(|r| r.with_guessed_format())
+        .map_err(|source| MapError::Io {
+            path: meta.image.clone(),
+            source,
+        })?
+        .into_dimensions()
+        .map_err(|e| MapError::Image {
+            path: meta.image.clone(),
+            message: e.to_string(),
+        })?;
+    if (width as usize).saturating_mul(height as usize) > MAX_MAP_CELLS {
+        return Err(MapError::TooLarge {
+            path: meta.image.clone(),
+            width,
+            height,
+            max: MAX_MAP_CELLS,
+        });
+    }
     let img = image::open(&meta.image).map_err(|e| match e {
         image::ImageError::IoError(source)
             if source.kind() == std::io::ErrorKind::UnexpectedEof =>

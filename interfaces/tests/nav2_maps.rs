@@ -175,3 +175,30 @@ fn raw_and_scale_modes_round_trip_through_files() {
     assert_eq!(back.cells, want, "trinary keeps unknown cells unknown");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_map_larger_than_the_limit_is_refused_from_its_header() {
+    let dir = std::env::temp_dir().join(format!("petrinav-huge-map-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A header claiming 20 000 × 20 000 cells, and almost no pixels.
+    std::fs::write(dir.join("huge.pgm"), b"P5\n20000 20000\n255\n\x00\x00").unwrap();
+    let yaml = dir.join("huge.yaml");
+    std::fs::write(
+        &yaml,
+        "image: huge.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+    )
+    .unwrap();
+    let Err(err) = interfaces::map_server::load(&yaml) else {
+        panic!("a 20 000 × 20 000 map was loaded");
+    };
+    let msg = err.to_string();
+    assert!(
+        msg.contains("huge.pgm") && msg.contains("20000 × 20000"),
+        "{msg}"
+    );
+    assert!(matches!(
+        err,
+        interfaces::map_server::MapError::TooLarge { .. }
+    ));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

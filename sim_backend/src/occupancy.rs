@@ -58,6 +58,19 @@ pub struct Occupancy {
     /// Free rectangles as cell-boundary coordinates `[x0, y0, x1, y1]`: the
     /// cells `x0 ≤ c < x1`, `y0 ≤ r < y1`.
     rects: Vec<[f32; 4]>,
+    /// Closed regions, as cell-boundary coordinates `[x0, y0, x1, y1]`.
+    regions: Vec<[f64; 4]>,
+}
+
+/// Where a ray `p + t·d` is between the two lines `lo` and `hi` of one
+/// axis: the parameter interval, or `None` when it never is. A ray along
+/// the axis is between them when `lo ≤ p < hi` (cells are half-open).
+fn slab(p: f64, d: f64, lo: f64, hi: f64) -> Option<(f64, f64)> {
+    if d == 0.0 {
+        return (lo <= p && p < hi).then_some((f64::NEG_INFINITY, f64::INFINITY));
+    }
+    let (a, b) = ((lo - p) / d, (hi - p) / d);
+    Some((a.min(b), a.max(b)))
 }
 
 /// A rectangle of cells, inclusive: (col0, row0, col1, row1).
@@ -83,37 +96,37 @@ impl Occupancy {
     }
 
     /// [`Occupancy::new`], with unknown cells as `unknown` says.
+    ///
+    /// Memory: 12 bytes per cell to keep (the rectangles and clearance of
+    /// [`Cell`]) and one bit for the wall mask; building needs about 10
+    /// bytes per cell more, briefly. Closed regions are not baked in but
+    /// kept beside the grid (see [`Occupancy::set_regions`]), so closing
+    /// and opening one costs nothing like a rebuild.
     pub fn with_unknown(grid: &GridMap, closed: &[CellRect], unknown: UnknownCells) -> Self {
         let (w, h) = (grid.width, grid.height);
         let blocked_unknown = unknown == UnknownCells::Blocked;
-        let mut walls: Vec<bool> = grid
+        let walls: Vec<bool> = grid
             .cells
             .iter()
             .map(|&v| v > WALL || (v < 0 && blocked_unknown))
             .collect();
-        for &(c0, r0, c1, r1) in closed {
-            for r in r0..=r1.min(h.saturating_sub(1)) {
-                for c in c0..=c1.min(w.saturating_sub(1)) {
-                    walls[r * w + c] = true;
-                }
-            }
-        }
-        let dist = distance_transform(&walls, w, h);
+        let mut cells = vec![
+            Cell {
+                row_rect: NO_RECT,
+                col_rect: NO_RECT,
+                clearance: 0.0,
+            };
+            w * h
+        ];
+        distance_transform_into(&walls, w, h, &mut cells);
         let mut rects = vec![NOWHERE];
-        let row_rect = free_rectangles(&walls, w, h, false, &mut rects);
-        let col_rect = free_rectangles(&walls, w, h, true, &mut rects);
+        free_rectangles(&walls, w, h, false, &mut rects, &mut cells);
+        free_rectangles(&walls, w, h, true, &mut rects, &mut cells);
         let mut wall_bits = vec![0u64; (w * h).div_ceil(64)];
         for (i, _) in walls.iter().enumerate().filter(|(_, &b)| b) {
             wall_bits[i / 64] |= 1 << (i % 64);
         }
-        let cells = (0..w * h)
-            .map(|i| Cell {
-                row_rect: row_rect[i],
-                col_rect: col_rect[i],
-                clearance: dist[i],
-            })
-            .collect();
-        Self {
+        let mut occ = Self {
             width: w,
             height: h,
             resolution: grid.resolution,
@@ -126,7 +139,71 @@ impl Occupancy {
             cells,
             wall_bits,
             rects,
+            regions: Vec::new(),
+        };
+        occ.set_regions(closed);
+        occ
+    }
+
+    /// Replaces the closed regions: rectangles of cells that count as walls
+    /// on top of the map's own. Rays and discs test them exactly, beside
+    /// the grid, so this is as cheap as the list is short.
+    pub fn set_regions(&mut self, closed: &[CellRect]) {
+        self.regions = closed
+            .iter()
+            .map(|&(c0, r0, c1, r1)| {
+                let (c1, r1) = (
+                    c1.min(self.width.saturating_sub(1)),
+                    r1.min(self.height.saturating_sub(1)),
+                );
+                [c0 as f64, r0 as f64, (c1 + 1) as f64, (r1 + 1) as f64]
+            })
+            .collect();
+    }
+
+    /// The first entry (in cells along the ray from grid point `o` along
+    /// `d`) into a closed region, if one comes within `max_c`.
+    fn region_hit(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_c: f64) -> Option<f64> {
+        let mut best: Option<f64> = None;
+        for b in &self.regions {
+            let Some((t0, t1)) = slab(ox, dx, b[0], b[2]).and_then(|(a0, a1)| {
+                slab(oy, dy, b[1], b[3]).map(|(c0, c1)| (a0.max(c0), a1.min(c1)))
+            }) else {
+                continue;
+            };
+            let t = t0.max(0.0);
+            if t < t1 && t <= max_c && best.is_none_or(|x| t < x) {
+                best = Some(t);
+            }
         }
+        best
+    }
+
+    /// The nearer of a grid result and a closed region's.
+    #[inline]
+    fn with_regions(
+        &self,
+        grid: Option<f64>,
+        ox: f64,
+        oy: f64,
+        dx: f64,
+        dy: f64,
+        max_c: f64,
+    ) -> Option<f64> {
+        if self.regions.is_empty() {
+            return grid;
+        }
+        match (grid, self.region_hit(ox, oy, dx, dy, max_c)) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
+    fn in_region(&self, c: i64, r: i64) -> bool {
+        let (x, y) = (c as f64 + 0.5, r as f64 + 0.5);
+        self.regions
+            .iter()
+            .any(|b| x > b[0] && x < b[2] && y > b[1] && y < b[3])
     }
 
     /// True when the cell at index `i` (row-major) is a wall.
@@ -163,7 +240,7 @@ impl Occupancy {
             && r >= 0
             && (c as usize) < self.width
             && (r as usize) < self.height
-            && self.is_wall(r as usize * self.width + c as usize)
+            && (self.is_wall(r as usize * self.width + c as usize) || self.in_region(c, r))
     }
 
     /// The cell rectangle covering the map-frame axis-aligned box, clipped
@@ -194,6 +271,14 @@ impl Occupancy {
             || gy + rc > self.height as f64
         {
             return true;
+        }
+        // A closed region: the distance from the centre to its rectangle.
+        for b in &self.regions {
+            let ex = (b[0] - gx).max(gx - b[2]).max(0.0);
+            let ey = (b[1] - gy).max(gy - b[3]).max(0.0);
+            if ex.hypot(ey) < rc {
+                return true;
+            }
         }
         let (c, row) = (gx.floor() as usize, gy.floor() as usize);
         // Every wall cell is at least clearance − √2 cells from any point of this cell.
@@ -228,15 +313,17 @@ impl Occupancy {
         let (ox, oy) = self.to_grid(x, y);
         let (_, _, c, s) = self.frame;
         let max_c = max / self.resolution;
-        let mut lane = match self.start_lane(c * ux + s * uy, -s * ux + c * uy, ox, oy) {
-            Ok(lane) => lane,
-            Err(done) => return done.map(|t| t * self.resolution),
+        let (dx, dy) = (c * ux + s * uy, -s * ux + c * uy);
+        let grid = match self.start_lane(dx, dy, ox, oy) {
+            Ok(mut lane) => loop {
+                if let Some(hit) = self.lane_step(&mut lane, ox, oy, max_c) {
+                    break hit;
+                }
+            },
+            Err(done) => done,
         };
-        loop {
-            if let Some(hit) = self.lane_step(&mut lane, ox, oy, max_c) {
-                return hit.map(|t| t * self.resolution);
-            }
-        }
+        self.with_regions(grid, ox, oy, dx, dy, max_c)
+            .map(|t| t * self.resolution)
     }
 
     /// [`Occupancy::ray_dir`] for many directions from one point at once,
@@ -266,7 +353,7 @@ impl Occupancy {
                         lanes[k] = lane;
                         active |= 1 << k;
                     }
-                    Err(done) => out[chunk_no * LANES + k] = done.map(|t| t * self.resolution),
+                    Err(done) => out[chunk_no * LANES + k] = done,
                 }
             }
             while active != 0 {
@@ -275,11 +362,18 @@ impl Occupancy {
                     let k = bits.trailing_zeros() as usize;
                     bits &= bits - 1;
                     if let Some(result) = self.lane_step(&mut lanes[k], ox, oy, max_c) {
-                        out[chunk_no * LANES + k] = result.map(|t| t * self.resolution);
+                        out[chunk_no * LANES + k] = result;
                         active &= !(1 << k);
                     }
                 }
             }
+        }
+        // Results are in cells so far; closed regions, then metres.
+        for (k, &(ux, uy)) in dirs.iter().enumerate() {
+            let (dx, dy) = (c * ux + s * uy, -s * ux + c * uy);
+            out[k] = self
+                .with_regions(out[k], ox, oy, dx, dy, max_c)
+                .map(|t| t * self.resolution);
         }
     }
 
@@ -570,7 +664,8 @@ fn free_rectangles(
     h: usize,
     by_column: bool,
     rects: &mut Vec<[f32; 4]>,
-) -> Vec<u32> {
+    cells: &mut [Cell],
+) {
     // Lines are rows, or columns when `by_column`; `at(line, pos)` reads a cell.
     let (lines, len) = if by_column { (w, h) } else { (h, w) };
     let at = |line: usize, pos: usize| {
@@ -592,7 +687,6 @@ fn free_rectangles(
         let row = &prefix[line * (len + 1)..(line + 1) * (len + 1)];
         row[b + 1] == row[a]
     };
-    let mut of = vec![NO_RECT; w * h];
     for line in 0..lines {
         let mut pos = 0;
         while pos < len {
@@ -626,23 +720,43 @@ fn free_rectangles(
                 });
             }
             for p in a..=b {
-                of[if by_column {
+                let cell = &mut cells[if by_column {
                     p * w + line
                 } else {
                     line * w + p
-                }] = k;
+                }];
+                if by_column {
+                    cell.col_rect = k;
+                } else {
+                    cell.row_rect = k;
+                }
             }
         }
     }
-    of
 }
 
 /// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher): for
 /// every cell, the distance between its centre and the nearest wall cell's,
 /// in cells. Without walls every distance is effectively infinite.
+#[cfg(test)]
 fn distance_transform(walls: &[bool], w: usize, h: usize) -> Vec<f32> {
+    let mut cells = vec![
+        Cell {
+            row_rect: NO_RECT,
+            col_rect: NO_RECT,
+            clearance: 0.0,
+        };
+        w * h
+    ];
+    distance_transform_into(walls, w, h, &mut cells);
+    cells.iter().map(|c| c.clearance).collect()
+}
+
+/// [`distance_transform`], written into the cells' clearance. Between the
+/// two passes the squared distances are kept in the clearance fields
+/// themselves (f32, exact to well under a cell), so no f64 grid is needed.
+fn distance_transform_into(walls: &[bool], w: usize, h: usize, cells: &mut [Cell]) {
     const INF: f64 = 1e20;
-    let mut f: Vec<f64> = walls.iter().map(|&b| if b { 0.0 } else { INF }).collect();
     let mut buf_in = vec![0.0; w.max(h)];
     let mut buf_out = vec![0.0; w.max(h)];
     let mut v = vec![0usize; w.max(h)];
@@ -650,19 +764,22 @@ fn distance_transform(walls: &[bool], w: usize, h: usize) -> Vec<f32> {
     // Columns, then rows.
     for c in 0..w {
         for r in 0..h {
-            buf_in[r] = f[r * w + c];
+            buf_in[r] = if walls[r * w + c] { 0.0 } else { INF };
         }
         edt_1d(&buf_in[..h], &mut buf_out[..h], &mut v, &mut z);
         for r in 0..h {
-            f[r * w + c] = buf_out[r];
+            cells[r * w + c].clearance = buf_out[r].min(f64::from(f32::MAX)) as f32;
         }
     }
     for r in 0..h {
-        buf_in[..w].copy_from_slice(&f[r * w..(r + 1) * w]);
+        for c in 0..w {
+            buf_in[c] = f64::from(cells[r * w + c].clearance);
+        }
         edt_1d(&buf_in[..w], &mut buf_out[..w], &mut v, &mut z);
-        f[r * w..(r + 1) * w].copy_from_slice(&buf_out[..w]);
+        for c in 0..w {
+            cells[r * w + c].clearance = buf_out[c].sqrt() as f32;
+        }
     }
-    f.iter().map(|&d| d.sqrt() as f32).collect()
 }
 
 /// Lower envelope of parabolas: `out[q] = min_p (q − p)² + f[p]`.
@@ -1011,6 +1128,54 @@ mod tests {
                         ),
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn a_closed_region_beside_the_grid_acts_as_the_same_cells_baked_in() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let g = room();
+        for _ in 0..20 {
+            let (c0, r0) = (rng.gen_range(1..150), rng.gen_range(1..100));
+            let rect = (c0, r0, c0 + rng.gen_range(0..40), r0 + rng.gen_range(0..15));
+            let overlay = Occupancy::new(&g, &[rect]);
+            let mut baked_grid = g.clone();
+            for r in rect.1..=rect.3.min(119) {
+                for c in rect.0..=rect.2.min(199) {
+                    baked_grid.set((c, r), OCCUPIED);
+                }
+            }
+            let baked = Occupancy::new(&baked_grid, &[]);
+            let dirs: Vec<(f64, f64)> = (0..64)
+                .map(|k| {
+                    let a = k as f64 * 0.0982 + rng.gen_range(0.0..0.01);
+                    (a.cos(), a.sin())
+                })
+                .chain([(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)])
+                .collect();
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for _ in 0..30 {
+                let (x, y) = (rng.gen_range(-0.9..8.9), rng.gen_range(-1.9..3.9));
+                overlay.rays_from(x, y, &dirs, 15.0, &mut a);
+                baked.rays_from(x, y, &dirs, 15.0, &mut b);
+                for k in 0..dirs.len() {
+                    match (a[k], b[k]) {
+                        (None, None) => {}
+                        (Some(p), Some(q)) if (p - q).abs() < 1e-9 => {}
+                        other => {
+                            panic!("rect {rect:?} from ({x}, {y}) dir {:?}: {other:?}", dirs[k])
+                        }
+                    }
+                    assert_eq!(a[k], overlay.ray_dir(x, y, dirs[k].0, dirs[k].1, 15.0));
+                }
+                let r = rng.gen_range(0.05..0.5);
+                assert_eq!(
+                    overlay.disc_hits_wall(x, y, r),
+                    baked.disc_hits_wall(x, y, r),
+                    "disc at ({x}, {y}) r {r}"
+                );
             }
         }
     }

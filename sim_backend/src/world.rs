@@ -236,9 +236,11 @@ impl World {
         changed
     }
 
+    /// Closed regions are kept beside the grid, not baked into it: only
+    /// the short list changes.
     fn rebuild(&mut self) {
         let rects: Vec<CellRect> = self.regions.iter().map(|(_, r)| *r).collect();
-        self.occupancy = Occupancy::with_unknown(&self.map, &rects, self.unknown);
+        self.occupancy.set_regions(&rects);
     }
 
     /// Moves object `id`. Returns false when there is no such object.
