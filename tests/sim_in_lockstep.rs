@@ -1,21 +1,29 @@
 //! The simulator on its own OS thread drives an actor system in lockstep
-//! through the runtime's tick handshake: frames go into a controller's
-//! mailbox, its command comes back over crossbeam, and only then does the
-//! simulator integrate. Run twice, the trajectory is bit-identical.
+//! through the launcher's bridge: frames go into the mailboxes of the
+//! actors that consume them, each says when it is done with the tick, the
+//! controller's command comes back, and only then does the simulator
+//! integrate. Run twice on a multi-threaded runtime, the trajectory is
+//! bit-identical.
 
 use std::sync::mpsc;
 use std::time::Duration;
 
 use interfaces::geometry::Twist;
-use interfaces::messages::{LaserScan, Odometry};
-use runtime::clock::{handshake, ReplyPort};
-use runtime::{Actor, ChildSpec, Clock, Context, Failure, Flow, Message, SupervisorSpec, System};
-use sim_backend::{Command, Pacing, Simulator};
+use interfaces::messages::{Detections, LaserScan, Odometry};
+use petrinav::bridge::{Consumes, LockstepBridge, SensorMessages, TickPort};
+use runtime::{
+    Actor, ChildSpec, Clock, Context, Failure, Flow, Message, Route, RouteFrom, SupervisorSpec,
+    System,
+};
+use sim_backend::{Command, Simulator};
 
 #[derive(Debug)]
 enum Msg {
     Scan(LaserScan),
     Odom(Odometry),
+    Seen(Detections),
+    /// How many objects the camera saw this tick, from the counter.
+    Count(Duration, usize),
     /// Every frame for this tick has been sent.
     EndOfTick(Duration),
 }
@@ -25,17 +33,89 @@ impl Message for Msg {
         match self {
             Msg::Scan(_) => "Scan",
             Msg::Odom(_) => "Odom",
+            Msg::Seen(_) => "Seen",
+            Msg::Count(..) => "Count",
             Msg::EndOfTick(_) => "EndOfTick",
         }
+    }
+}
+
+impl SensorMessages for Msg {
+    fn scan(scan: LaserScan) -> Self {
+        Msg::Scan(scan)
+    }
+    fn odometry(odometry: Odometry) -> Self {
+        Msg::Odom(odometry)
+    }
+    fn detections(detections: Detections) -> Self {
+        Msg::Seen(detections)
+    }
+    fn end_of_tick(t: Duration) -> Self {
+        Msg::EndOfTick(t)
+    }
+}
+
+/// Counts what the camera sees and tells the controller, then says it is
+/// done: a second participant, on another worker thread.
+struct Counter {
+    port: TickPort,
+    seen: usize,
+}
+
+impl Actor for Counter {
+    type Routed = Msg;
+    type Msg = Msg;
+    async fn handle(&mut self, msg: Msg, ctx: &mut Context<Msg>) -> Result<Flow, Failure> {
+        match msg {
+            Msg::Seen(d) => self.seen = d.objects.len(),
+            Msg::EndOfTick(t) => {
+                ctx.send(Msg::Count(t, self.seen))
+                    .await
+                    .map_err(Failure::new)?;
+                self.port.done(t);
+            }
+            _ => {}
+        }
+        Ok(Flow::Continue)
     }
 }
 
 /// Drives forward and turns away from what the lidar sees ahead. Knows
 /// nothing of the simulator: it sees scans and odometry, as on a robot.
 struct Reactive {
-    port: ReplyPort<Twist>,
+    port: TickPort,
     twist: Twist,
     last_odometry: Option<Duration>,
+    /// The counter's count, and the tick it is for.
+    objects: Option<(Duration, usize)>,
+    /// The tick whose end has come, waiting for its count.
+    ended: Option<Duration>,
+}
+
+impl Reactive {
+    /// Commands tick `t` once both its end and its count are in, in
+    /// whichever order the two threads delivered them.
+    fn command_when_ready(&mut self) {
+        let (Some(t), Some((counted, n))) = (self.ended, self.objects) else {
+            return;
+        };
+        if counted != t {
+            return;
+        }
+        // Slower where the camera sees landmarks.
+        let mut twist = self.twist;
+        if n > 0 {
+            twist.linear *= 0.8;
+        }
+        self.port.command(
+            t,
+            Command {
+                twist,
+                estimate: None,
+            },
+        );
+        self.ended = None;
+    }
 }
 
 impl Actor for Reactive {
@@ -63,6 +143,11 @@ impl Actor for Reactive {
                 };
             }
             Msg::Odom(o) => self.last_odometry = Some(o.stamp),
+            Msg::Count(t, n) => {
+                self.objects = Some((t, n));
+                self.command_when_ready();
+            }
+            Msg::Seen(_) => {}
             Msg::EndOfTick(t) => {
                 // The actor's clock is the simulator's.
                 if ctx.now() != t {
@@ -78,7 +163,8 @@ impl Actor for Reactive {
                         self.last_odometry
                     )));
                 }
-                self.port.reply(t, self.twist);
+                self.ended = Some(t);
+                self.command_when_ready();
             }
         }
         Ok(Flow::Continue)
@@ -90,63 +176,76 @@ fn run_once() -> Vec<u64> {
         .join("config/scenarios/path_blocking.toml");
     let mut sim = Simulator::load(&scenario, None).unwrap();
     let (clock, driver) = Clock::lockstep();
-    let (side, port) = handshake::<Twist>(driver, Duration::from_secs(10));
+    let mut bridge = LockstepBridge::<Msg>::new(driver, Duration::from_secs(10));
+    let (controller_port, counter_port) = (
+        bridge.port_for("/root/controller"),
+        bridge.port_for("/root/counter"),
+    );
     let (addr_tx, addr_rx) = mpsc::channel();
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let actors = std::thread::spawn(move || {
-        let rt = tokio::runtime::Builder::new_current_thread()
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
             .enable_time()
             .build()
             .unwrap();
         rt.block_on(async move {
-            let spec =
-                SupervisorSpec::new("root").child(ChildSpec::worker("controller", 16, move || {
-                    Reactive {
-                        port: port.clone(),
-                        twist: Twist::default(),
-                        last_odometry: None,
-                    }
-                }));
+            let spec = SupervisorSpec::new("root")
+                .child(ChildSpec::worker("controller", 16, move || Reactive {
+                    port: controller_port.clone(),
+                    twist: Twist::default(),
+                    last_odometry: None,
+                    objects: None,
+                    ended: None,
+                }))
+                .child(ChildSpec::worker("counter", 16, move || Counter {
+                    port: counter_port.clone(),
+                    seen: 0,
+                }))
+                .routes(|names| {
+                    let controller = names.child("controller")?;
+                    Ok(move |m: &Msg, _from: RouteFrom| match m {
+                        Msg::Count(..) => controller,
+                        _ => Route::Drop,
+                    })
+                });
             let sys = System::start(spec, clock).await.unwrap();
-            addr_tx.send(sys.addr("/root/controller").unwrap()).unwrap();
+            let addrs = (
+                sys.addr("/root/controller").unwrap(),
+                sys.addr("/root/counter").unwrap(),
+            );
+            addr_tx.send(addrs).unwrap();
             let _ = stop_rx.await;
             let dead = sys.dead_letters();
             sys.shutdown().await.unwrap();
             dead
         })
     });
-    let controller = addr_rx.recv().unwrap();
-    // This thread is the simulator's own.
-    let traj = sim_backend::run(
-        &mut sim,
-        Pacing::Lockstep,
-        Duration::from_secs(30),
-        |frames| {
-            let replies = side
-                .step(
-                    frames.stamp,
-                    |tick| {
-                        if let Some(s) = &frames.scan {
-                            tick.deliver(&controller, Msg::Scan(s.clone()))?;
-                        }
-                        if let Some(o) = &frames.odometry {
-                            tick.deliver(&controller, Msg::Odom(o.clone()))?;
-                        }
-                        tick.deliver(&controller, Msg::EndOfTick(tick.time()))
-                    },
-                    1,
-                )
-                .unwrap();
-            Some(Command {
-                twist: replies[0],
-                estimate: None,
-            })
+    let (controller, counter) = addr_rx.recv().unwrap();
+    // Two participants on two worker threads: the tick ends only when both
+    // are done, and the controller waits for the count of its own tick, so
+    // the run does not depend on which thread runs first.
+    bridge.participant(
+        counter,
+        Consumes {
+            detections: true,
+            ..Consumes::default()
         },
     );
+    bridge.participant(
+        controller,
+        Consumes {
+            scan: true,
+            odometry: true,
+            ..Consumes::default()
+        },
+    );
+    // This thread is the simulator's own.
+    let (traj, failure) = bridge.run(&mut sim, Duration::from_secs(30));
+    assert!(failure.is_none(), "{failure:?}");
     stop_tx.send(()).unwrap();
     let dead = actors.join().unwrap();
     assert!(dead.is_empty(), "{dead:?}");
-    // 30 s at 20 Hz, and the state after the last step.
     assert_eq!(traj.rows.len(), 601);
     let moved = traj
         .rows
@@ -172,4 +271,62 @@ fn simulator_thread_drives_actors_in_lockstep_and_repeats_exactly() {
     let a = run_once();
     let b = run_once();
     assert_eq!(a, b);
+}
+
+/// Takes frames and never says it is done.
+struct Silent;
+
+impl Actor for Silent {
+    type Routed = Msg;
+    type Msg = Msg;
+    async fn handle(&mut self, _msg: Msg, _ctx: &mut Context<Msg>) -> Result<Flow, Failure> {
+        Ok(Flow::Continue)
+    }
+}
+
+#[test]
+fn a_participant_that_never_finishes_a_tick_is_named_not_waited_for() {
+    let scenario = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("config/scenarios/path_blocking.toml");
+    let mut sim = Simulator::load(&scenario, None).unwrap();
+    let (clock, driver) = Clock::lockstep();
+    let mut bridge = LockstepBridge::<Msg>::new(driver, Duration::from_millis(200));
+    let port = bridge.port_for("/root/controller");
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_time()
+        .build()
+        .unwrap();
+    let sys = rt.block_on(async {
+        let spec = SupervisorSpec::new("root")
+            .child(ChildSpec::worker("controller", 16, move || Reactive {
+                port: port.clone(),
+                twist: Twist::default(),
+                last_odometry: None,
+                // No counter here: the controller has its count already.
+                objects: Some((Duration::ZERO, 0)),
+                ended: None,
+            }))
+            .child(ChildSpec::worker("silent", 16, || Silent));
+        System::start(spec, clock).await.unwrap()
+    });
+    for path in ["/root/controller", "/root/silent"] {
+        bridge.participant(
+            sys.addr(path).unwrap(),
+            Consumes {
+                scan: true,
+                odometry: true,
+                ..Consumes::default()
+            },
+        );
+    }
+    let t0 = std::time::Instant::now();
+    let (_, failure) = bridge.run(&mut sim, Duration::from_secs(30));
+    assert!(t0.elapsed() < Duration::from_secs(2));
+    let failure = failure.expect("the first tick cannot complete");
+    assert!(
+        failure.to_string().contains("[\"/root/silent\"]"),
+        "{failure}"
+    );
+    rt.block_on(sys.shutdown()).unwrap();
 }

@@ -356,6 +356,56 @@ impl<R> SimSide<R> {
         Ok(got)
     }
 
+    /// One step at simulated time `t`, like [`SimSide::step`], but the
+    /// caller decides when the tick is complete: every reply stamped `t` is
+    /// handed to `accept`, which returns true once it has all it waits for
+    /// (a reply from each participant, say). `Err(MissingReplies)` reports
+    /// how many replies came.
+    pub fn step_until(
+        &self,
+        t: Duration,
+        publish: impl FnOnce(&Tick) -> Result<(), HandshakeError>,
+        mut accept: impl FnMut(R) -> bool,
+    ) -> Result<(), HandshakeError> {
+        self.driver.advance_to(t);
+        let tick = Tick {
+            time: t,
+            deadline: self.deadline,
+            until: Instant::now().checked_add(self.deadline),
+        };
+        publish(&tick)?;
+        let mut got = 0;
+        loop {
+            let next = match tick.until {
+                Some(until) => self.replies.recv_deadline(until),
+                None => self
+                    .replies
+                    .recv()
+                    .map_err(|_| crossbeam_channel::RecvTimeoutError::Disconnected),
+            };
+            match next {
+                Ok((stamp, r)) if stamp == t => {
+                    got += 1;
+                    if accept(r) {
+                        return Ok(());
+                    }
+                }
+                Ok(_) => {}
+                Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
+                    return Err(HandshakeError::MissingReplies {
+                        tick: t,
+                        got,
+                        expected: got + 1,
+                        deadline: self.deadline,
+                    })
+                }
+                Err(crossbeam_channel::RecvTimeoutError::Disconnected) => {
+                    return Err(HandshakeError::Disconnected(t))
+                }
+            }
+        }
+    }
+
     /// The clock driver, for stepping time without a handshake.
     pub fn driver(&self) -> &LockstepDriver {
         &self.driver

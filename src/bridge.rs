@@ -1,0 +1,223 @@
+//! The lockstep bridge between the simulator thread and the actor tree:
+//! the sensor drivers of Fig. 3 for a simulated robot.
+//!
+//! Each tick the bridge advances the lockstep clock, hands each sensor
+//! frame to the participants that consume it, then an end-of-tick marker to
+//! every participant, and waits until *each* participant has said it is done
+//! with the tick (the controller says so by sending the tick's velocity
+//! command). Only then does the simulator integrate. Because the wait is
+//! for every named participant, not for a count of replies, a tick ends
+//! when all its consumers have finished with it, however many worker
+//! threads the runtime has: determinism does not rest on a current-thread
+//! runtime.
+//!
+//! It sits in the launcher because it joins two crates that must not know
+//! each other: `sim_backend` (free of the runtime) and `runtime` (free of
+//! robots). A real robot replaces the simulator side; the participants'
+//! side stays as it is.
+
+use std::collections::BTreeSet;
+use std::time::Duration;
+
+use interfaces::messages::{Detections, LaserScan, Odometry};
+use runtime::clock::{handshake, HandshakeError, LockstepDriver, ReplyPort, SimSide};
+use runtime::{Addr, Message};
+use sim_backend::{Command, Frames, Pacing, Simulator, Trajectory};
+
+/// The tree's messages for what the simulator publishes.
+pub trait SensorMessages: Message + Sized {
+    /// A lidar sweep.
+    fn scan(scan: LaserScan) -> Self;
+    /// An odometry reading.
+    fn odometry(odometry: Odometry) -> Self;
+    /// A camera frame's detections.
+    fn detections(detections: Detections) -> Self;
+    /// Every frame of the tick at this time has been sent.
+    fn end_of_tick(t: Duration) -> Self;
+}
+
+/// Which frames a participant consumes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Consumes {
+    /// Lidar sweeps.
+    pub scan: bool,
+    /// Odometry.
+    pub odometry: bool,
+    /// Camera detections.
+    pub detections: bool,
+}
+
+/// An actor that takes part in every tick.
+pub struct Participant<M> {
+    /// Its mailbox.
+    pub addr: Addr<M>,
+    /// What it is sent.
+    pub consumes: Consumes,
+}
+
+/// What a participant tells the bridge about a tick.
+#[derive(Debug, Clone)]
+pub enum TickReply {
+    /// This participant is done with the tick.
+    Done {
+        /// Its path.
+        who: String,
+    },
+    /// The tick's velocity command; the controller is done with the tick.
+    Command {
+        /// The controller's path.
+        who: String,
+        /// The command.
+        command: Command,
+    },
+}
+
+/// A participant's end of the handshake: cloneable, handed to the actor
+/// through its configuration.
+#[derive(Debug, Clone)]
+pub struct TickPort {
+    port: ReplyPort<TickReply>,
+    who: String,
+}
+
+impl TickPort {
+    /// This participant is done with tick `t`.
+    pub fn done(&self, t: Duration) {
+        self.port.reply(
+            t,
+            TickReply::Done {
+                who: self.who.clone(),
+            },
+        );
+    }
+
+    /// The controller's command for tick `t` (it is done with the tick too).
+    pub fn command(&self, t: Duration, command: Command) {
+        self.port.reply(
+            t,
+            TickReply::Command {
+                who: self.who.clone(),
+                command,
+            },
+        );
+    }
+}
+
+/// Why a tick could not be completed.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// Publishing failed, or the actors are gone.
+    #[error(transparent)]
+    Handshake(#[from] HandshakeError),
+    /// Some participants did not finish the tick within the deadline.
+    #[error("tick at {tick:?}: no word within the deadline from {missing:?}")]
+    Missing {
+        /// The tick.
+        tick: Duration,
+        /// Who never said it was done.
+        missing: Vec<String>,
+    },
+    /// Every participant finished the tick, but none sent a command.
+    #[error("tick at {0:?}: every participant was done, but none sent a velocity command")]
+    NoCommand(Duration),
+}
+
+/// The simulator's end of the bridge.
+pub struct LockstepBridge<M> {
+    side: SimSide<TickReply>,
+    port: ReplyPort<TickReply>,
+    participants: Vec<Participant<M>>,
+}
+
+impl<M: SensorMessages> LockstepBridge<M> {
+    /// A bridge on the lockstep clock `driver`; a tick may take `deadline`
+    /// of wall time before it is an error.
+    pub fn new(driver: LockstepDriver, deadline: Duration) -> Self {
+        let (side, port) = handshake(driver, deadline);
+        Self {
+            side,
+            port,
+            participants: Vec::new(),
+        }
+    }
+
+    /// The port for the participant at `path`, to put in its configuration
+    /// before the tree starts.
+    pub fn port_for(&self, path: &str) -> TickPort {
+        TickPort {
+            port: self.port.clone(),
+            who: path.to_string(),
+        }
+    }
+
+    /// Adds a participant (once the tree runs and its address exists).
+    pub fn participant(&mut self, addr: Addr<M>, consumes: Consumes) {
+        self.participants.push(Participant { addr, consumes });
+    }
+
+    /// One tick: publish `frames`, wait for every participant, return the
+    /// command.
+    pub fn step(&self, frames: &Frames) -> Result<Command, BridgeError> {
+        let t = frames.stamp;
+        let mut waiting: BTreeSet<&str> = self.participants.iter().map(|p| p.addr.path()).collect();
+        let mut command = None;
+        let publish = |tick: &runtime::clock::Tick| {
+            for p in &self.participants {
+                if p.consumes.odometry {
+                    if let Some(o) = &frames.odometry {
+                        tick.deliver(&p.addr, M::odometry(o.clone()))?;
+                    }
+                }
+                if p.consumes.scan {
+                    if let Some(s) = &frames.scan {
+                        tick.deliver(&p.addr, M::scan(s.clone()))?;
+                    }
+                }
+                if p.consumes.detections {
+                    if let Some(d) = &frames.detections {
+                        tick.deliver(&p.addr, M::detections(d.clone()))?;
+                    }
+                }
+            }
+            for p in &self.participants {
+                tick.deliver(&p.addr, M::end_of_tick(t))?;
+            }
+            Ok(())
+        };
+        let result = self.side.step_until(t, publish, |reply| {
+            let who = match reply {
+                TickReply::Done { who } => who,
+                TickReply::Command { who, command: c } => {
+                    command = Some(c);
+                    who
+                }
+            };
+            waiting.remove(who.as_str());
+            waiting.is_empty()
+        });
+        match result {
+            Ok(()) => command.ok_or(BridgeError::NoCommand(t)),
+            Err(HandshakeError::MissingReplies { .. }) => Err(BridgeError::Missing {
+                tick: t,
+                missing: waiting.iter().map(|s| s.to_string()).collect(),
+            }),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// Runs `sim` in lockstep with the tree until `until` (simulated), or
+    /// until a tick fails; returns the trajectory so far and the error.
+    pub fn run(&self, sim: &mut Simulator, until: Duration) -> (Trajectory, Option<BridgeError>) {
+        let mut failure = None;
+        let traj = sim_backend::run(sim, Pacing::Lockstep, until, |frames| {
+            match self.step(frames) {
+                Ok(c) => Some(c),
+                Err(e) => {
+                    failure = Some(e);
+                    None
+                }
+            }
+        });
+        (traj, failure)
+    }
+}
