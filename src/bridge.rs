@@ -32,6 +32,9 @@ pub trait SensorMessages: Message + Sized {
     fn odometry(odometry: Odometry) -> Self;
     /// A camera frame's detections.
     fn detections(detections: Detections) -> Self;
+    /// The bumper: the robot is pressed against this (`wall`,
+    /// `object <id>`, `person <id>`).
+    fn bumper(what: String) -> Self;
     /// Every frame of the tick at this time has been sent.
     fn end_of_tick(t: Duration) -> Self;
 }
@@ -45,6 +48,8 @@ pub struct Consumes {
     pub odometry: bool,
     /// Camera detections.
     pub detections: bool,
+    /// The bumper, on the ticks it is pressed.
+    pub bumper: bool,
 }
 
 /// An actor that takes part in every tick.
@@ -176,6 +181,11 @@ impl<M: SensorMessages> LockstepBridge<M> {
                 if p.consumes.detections {
                     if let Some(d) = &frames.detections {
                         tick.deliver(&p.addr, M::detections(d.clone()))?;
+                    }
+                }
+                if p.consumes.bumper {
+                    if let Some(what) = &frames.bumped {
+                        tick.deliver(&p.addr, M::bumper(what.clone()))?;
                     }
                 }
             }

@@ -24,6 +24,8 @@ enum Msg {
     Seen(Detections),
     /// How many objects the camera saw this tick, from the counter.
     Count(Duration, usize),
+    /// The bumper is pressed.
+    Bumped(String),
     /// Every frame for this tick has been sent.
     EndOfTick(Duration),
 }
@@ -35,6 +37,7 @@ impl Message for Msg {
             Msg::Odom(_) => "Odom",
             Msg::Seen(_) => "Seen",
             Msg::Count(..) => "Count",
+            Msg::Bumped(_) => "Bumped",
             Msg::EndOfTick(_) => "EndOfTick",
         }
     }
@@ -52,6 +55,9 @@ impl SensorMessages for Msg {
     }
     fn end_of_tick(t: Duration) -> Self {
         Msg::EndOfTick(t)
+    }
+    fn bumper(what: String) -> Self {
+        Msg::Bumped(what)
     }
 }
 
@@ -148,6 +154,17 @@ impl Actor for Reactive {
                 self.command_when_ready();
             }
             Msg::Seen(_) => {}
+            // Back off what the bumper touched; people get more room.
+            Msg::Bumped(what) => {
+                self.twist = Twist {
+                    linear: if what.starts_with("person") {
+                        -0.3
+                    } else {
+                        -0.2
+                    },
+                    angular: 0.5,
+                }
+            }
             Msg::EndOfTick(t) => {
                 // The actor's clock is the simulator's.
                 if ctx.now() != t {
@@ -237,6 +254,7 @@ fn run_once() -> Vec<u64> {
         Consumes {
             scan: true,
             odometry: true,
+            bumper: true,
             ..Consumes::default()
         },
     );

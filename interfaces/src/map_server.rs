@@ -457,7 +457,9 @@ fn pixel_for(v: i8, mode: MapMode, free: i8, occupied: i8) -> u8 {
 /// Writes `grid` as `<stem>.yaml` and an image, as ROS's map_saver does
 /// (thresholds 0.65 and 0.196, so that the unknown shade 205 reads back as
 /// unknown). Trinary and raw maps are PGM; scale maps are PNG with unknown
-/// cells transparent, since a PGM shade cannot tell them from known ones.
+/// cells transparent, since a PGM shade cannot tell them from known ones,
+/// and with thresholds 1 and 0, so that every value in between reads back
+/// as itself: a scale map round-trips exactly.
 /// Each file goes through a temporary file and a rename, so a failed save
 /// leaves the old map intact.
 pub fn save(grid: &GridMap, yaml: &Path, mode: MapMode) -> Result<(), MapError> {
@@ -466,7 +468,11 @@ pub fn save(grid: &GridMap, yaml: &Path, mode: MapMode) -> Result<(), MapError> 
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "map.pgm".into());
-    let (occ, free) = (0.65, 0.196);
+    let (occ, free) = if mode == MapMode::Scale {
+        (1.0, 0.0)
+    } else {
+        (0.65, 0.196)
+    };
     let (free_pct, occ_pct) = ((free * 100.0) as i8, (occ * 100.0) as i8);
     let rows = || {
         (0..grid.height)

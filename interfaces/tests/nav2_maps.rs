@@ -133,7 +133,10 @@ fn raw_and_scale_modes_round_trip_through_files() {
     use interfaces::geometry::Pose2D;
     use interfaces::maps::GridMap;
     let mut grid = GridMap::unknown(5, 3, 0.1, Pose2D::new(1.0, -2.0, 0.0));
-    for (k, v) in [0i8, 10, 40, 60, 90, 100, UNKNOWN].iter().enumerate() {
+    for (k, v) in [0i8, 10, 40, 60, 90, 100, UNKNOWN, 1, 99, 50, 33, 67]
+        .iter()
+        .enumerate()
+    {
         grid.set((k % 5, k / 5), *v);
     }
     let dir = std::env::temp_dir().join(format!("petrinav-modes-{}", std::process::id()));
@@ -147,18 +150,7 @@ fn raw_and_scale_modes_round_trip_through_files() {
     map_server::save(&grid, &yaml, MapMode::Scale).unwrap();
     let (back, meta) = map_server::load(&yaml).unwrap();
     assert_eq!(meta.mode, MapMode::Scale);
-    for (a, b) in grid.cells.iter().zip(&back.cells) {
-        match *a {
-            // Shades above occupied_thresh or below free_thresh saturate.
-            v if v == UNKNOWN => assert_eq!(*b, UNKNOWN),
-            v if v >= 66 => assert_eq!(*b, 100),
-            v if v <= 19 => assert_eq!(*b, 0),
-            v => {
-                let want = (f64::from(v) - 19.6) / (65.0 - 19.6) * 100.0;
-                assert!((f64::from(*b) - want).abs() <= 2.0, "{v} came back as {b}");
-            }
-        }
-    }
+    assert_eq!(back, grid, "scale mode keeps every value");
     let yaml = dir.join("trinary.yaml");
     map_server::save(&grid, &yaml, MapMode::Trinary).unwrap();
     let (back, _) = map_server::load(&yaml).unwrap();

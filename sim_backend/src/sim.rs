@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use interfaces::geometry::{Pose2D, Twist};
-use interfaces::maps::Footprint;
+use interfaces::maps::{Footprint, MapObject, ObjectMap};
 use interfaces::messages::{Detections, LaserScan, Odometry};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -62,6 +62,9 @@ pub struct Frames {
     pub detections: Option<Detections>,
     /// Odometry, when due.
     pub odometry: Option<Odometry>,
+    /// The bumper: what the robot is pressed against, if anything (every
+    /// tick; a collision stopped it and it has not moved off since).
+    pub bumped: Option<String>,
 }
 
 /// A sensor's schedule in integer nanoseconds, so rates never drift.
@@ -416,6 +419,35 @@ impl Simulator {
         Ok(sim)
     }
 
+    /// Where the robot starts: the prior a localizer starts from.
+    pub fn start_pose(&self) -> Pose2D {
+        pose3(self.scenario.robot.start)
+    }
+
+    /// The object map the robot carries: the scenario's objects as the file
+    /// lists them, before any scripted event (at t = 0 or later) moved one.
+    /// This is what a stale map is made of; it never reads the live world.
+    /// Each pose has the uncertainty of a surveyed map, 1 cm and 0.01 rad.
+    pub fn prior_object_map(&self) -> ObjectMap {
+        let mut map = ObjectMap::default();
+        let sd: f64 = 0.01;
+        for o in &self.scenario.objects {
+            let footprint = match (o.disc, o.box_) {
+                (Some(radius), _) => Some(Footprint::Disc { radius }),
+                (None, Some([length, width])) => Some(Footprint::Box { length, width }),
+                (None, None) => None,
+            };
+            map.upsert(MapObject {
+                id: o.id,
+                label: o.label.clone(),
+                pose: pose3(o.pose),
+                covariance: nalgebra::Matrix3::identity() * sd * sd,
+                footprint,
+            });
+        }
+        map
+    }
+
     /// What the events at t = 0 did (once; later calls get nothing).
     pub fn take_startup_events(&mut self) -> Vec<SimEvent> {
         std::mem::take(&mut self.startup)
@@ -506,6 +538,7 @@ impl Simulator {
             scan,
             detections,
             odometry,
+            bumped: self.stopped_by.clone(),
         }
     }
 
@@ -606,6 +639,24 @@ pub struct TrajectoryRow {
     pub estimate: Option<Pose2D>,
     /// Events that happened since the previous row, up to `t`.
     pub events: Vec<SimEvent>,
+    /// Where each person is at `t`: id, x, y.
+    pub people: Vec<(u32, f64, f64)>,
+    /// Where each object is at `t`.
+    pub objects: Vec<(u32, Pose2D)>,
+}
+
+impl TrajectoryRow {
+    fn at(sim: &Simulator, estimate: Option<Pose2D>, events: Vec<SimEvent>) -> Self {
+        let w = sim.world();
+        Self {
+            t: sim.now(),
+            truth: sim.ground_truth(),
+            estimate,
+            events,
+            people: w.people.iter().map(|p| (p.id, p.x, p.y)).collect(),
+            objects: w.objects.iter().map(|o| (o.id, o.pose)).collect(),
+        }
+    }
 }
 
 /// A recorded run: ground truth, estimates and events, step by step.
@@ -616,25 +667,62 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    /// Writes CSV (`t,x,y,theta,est_x,est_y,est_theta,events`) through a
-    /// temporary file and a rename.
+    /// Writes CSV through a temporary file and a rename: the columns
+    /// `t,x,y,theta,est_x,est_y,est_theta,events`, then `p<id>_x,p<id>_y`
+    /// for each person and `o<id>_x,o<id>_y,o<id>_theta` for each object
+    /// (as in the first row), for plots like the paper's Fig. 10.
     pub fn write_csv(&self, path: &Path) -> std::io::Result<()> {
         use std::fmt::Write as _;
-        let mut s = String::from("t,x,y,theta,est_x,est_y,est_theta,events\n");
+        let mut s = String::from("t,x,y,theta,est_x,est_y,est_theta,events");
+        let (people, objects) = self
+            .rows
+            .first()
+            .map(|r| {
+                (
+                    r.people.iter().map(|p| p.0).collect::<Vec<_>>(),
+                    r.objects.iter().map(|o| o.0).collect::<Vec<_>>(),
+                )
+            })
+            .unwrap_or_default();
+        for id in &people {
+            let _ = write!(s, ",p{id}_x,p{id}_y");
+        }
+        for id in &objects {
+            let _ = write!(s, ",o{id}_x,o{id}_y,o{id}_theta");
+        }
+        s.push('\n');
         for r in &self.rows {
             let est = r.estimate.map_or(",,".to_string(), |e| {
                 format!("{:.6},{:.6},{:.6}", e.x, e.y, e.theta)
             });
             let events: Vec<String> = r.events.iter().map(describe).collect();
-            let _ = writeln!(
+            let _ = write!(
                 s,
                 "{:.3},{:.6},{:.6},{:.6},{est},{}",
                 r.t.as_secs_f64(),
                 r.truth.x,
                 r.truth.y,
                 r.truth.theta,
-                events.join(";")
+                // Commas would split the column.
+                events.join(";").replace(',', " ")
             );
+            for id in &people {
+                match r.people.iter().find(|p| p.0 == *id) {
+                    Some(p) => {
+                        let _ = write!(s, ",{:.4},{:.4}", p.1, p.2);
+                    }
+                    None => s.push_str(",,"),
+                }
+            }
+            for id in &objects {
+                match r.objects.iter().find(|o| o.0 == *id) {
+                    Some((_, p)) => {
+                        let _ = write!(s, ",{:.4},{:.4},{:.4}", p.x, p.y, p.theta);
+                    }
+                    None => s.push_str(",,,"),
+                }
+            }
+            s.push('\n');
         }
         let mut tmp = path.as_os_str().to_owned();
         tmp.push(".tmp~");
@@ -708,20 +796,11 @@ pub fn run(
         let frames = sim.sense();
         let Some(cmd) = control(&frames) else { break };
         // The truth at the frames' time, beside the estimate made from them.
-        traj.rows.push(TrajectoryRow {
-            t: sim.now(),
-            truth: sim.ground_truth(),
-            estimate: cmd.estimate,
-            events: std::mem::take(&mut happened),
-        });
+        let events = std::mem::take(&mut happened);
+        traj.rows.push(TrajectoryRow::at(sim, cmd.estimate, events));
         happened = sim.advance(cmd.twist);
     }
     // Where the last step left the robot.
-    traj.rows.push(TrajectoryRow {
-        t: sim.now(),
-        truth: sim.ground_truth(),
-        estimate: None,
-        events: happened,
-    });
+    traj.rows.push(TrajectoryRow::at(sim, None, happened));
     traj
 }

@@ -865,3 +865,27 @@ go_to = {{ at = 0.0, target = [8.0, 5.0] }}
     // The robot got away: 2 m west of where it stood.
     assert!(end.x < 6.0, "{end:?}");
 }
+
+#[test]
+fn the_prior_object_map_is_the_file_before_any_event_moved_an_object() {
+    let path = repo().join("config/scenarios/pose_uncertainty.toml");
+    let stale = Simulator::load(&path, Some("stale_map")).unwrap();
+    let prior = stale.prior_object_map();
+    // Object 3 moved at t = 0 in the world, not in the map the robot has.
+    let truth = stale
+        .world()
+        .objects
+        .iter()
+        .find(|o| o.id == 3)
+        .unwrap()
+        .pose;
+    let believed = prior.get(3).unwrap().pose;
+    assert!(truth.distance(&believed) > 1.0, "{truth:?} vs {believed:?}");
+    assert_eq!(prior.objects.len(), 4);
+    assert_eq!(
+        stale.start_pose(),
+        sim_backend::scenario::pose3(stale.scenario().robot.start)
+    );
+    let matching = Simulator::load(&path, Some("matching_map")).unwrap();
+    assert_eq!(matching.prior_object_map(), prior);
+}

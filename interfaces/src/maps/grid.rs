@@ -12,6 +12,37 @@ pub const OCCUPIED: i8 = 100;
 /// A cell index: column, row (row 0 at the bottom, as in ROS).
 pub type Cell = (usize, usize);
 
+/// Why a [`GridMap`] is not a grid.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GridError {
+    /// The cells do not fill the grid.
+    #[error("{cells} cells for a {width} × {height} grid, which has {expected}")]
+    CellCount {
+        /// Cells given.
+        cells: usize,
+        /// Width.
+        width: usize,
+        /// Height.
+        height: usize,
+        /// width × height.
+        expected: usize,
+    },
+    /// The resolution is not a positive number.
+    #[error("resolution must be a positive number of metres per cell, got {0}")]
+    Resolution(f64),
+    /// The origin is not finite.
+    #[error("origin must be finite, got ({0}, {1}, {2})")]
+    Origin(f64, f64, f64),
+    /// A cell holds a value outside −1 and 0..=100.
+    #[error("cell {index} holds {value}; cells are −1 (unknown) or 0..=100")]
+    Value {
+        /// Its row-major index.
+        index: usize,
+        /// Its value.
+        value: i8,
+    },
+}
+
 /// An occupancy grid, laid out like ROS `nav_msgs/OccupancyGrid`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GridMap {
@@ -28,6 +59,194 @@ pub struct GridMap {
 }
 
 impl GridMap {
+    /// A grid from its parts, checked ([`GridMap::validate`]).
+    pub fn new(
+        width: usize,
+        height: usize,
+        resolution: f64,
+        origin: Pose2D,
+        cells: Vec<i8>,
+    ) -> Result<Self, GridError> {
+        let g = Self {
+            width,
+            height,
+            resolution,
+            origin,
+            cells,
+        };
+        g.validate()?;
+        Ok(g)
+    }
+
+    /// Checks what the public fields allow to go wrong: the cell count, the
+    /// resolution, the origin and the cell values.
+    pub fn validate(&self) -> Result<(), GridError> {
+        let expected = self.width.saturating_mul(self.height);
+        if self.cells.len() != expected {
+            return Err(GridError::CellCount {
+                cells: self.cells.len(),
+                width: self.width,
+                height: self.height,
+                expected,
+            });
+        }
+        if !(self.resolution > 0.0 && self.resolution.is_finite()) {
+            return Err(GridError::Resolution(self.resolution));
+        }
+        let o = self.origin;
+        if !(o.x.is_finite() && o.y.is_finite() && o.theta.is_finite()) {
+            return Err(GridError::Origin(o.x, o.y, o.theta));
+        }
+        if let Some((index, &value)) = self
+            .cells
+            .iter()
+            .enumerate()
+            .find(|(_, &v)| !(v == UNKNOWN || (0..=100).contains(&v)))
+        {
+            return Err(GridError::Value { index, value });
+        }
+        Ok(())
+    }
+
+    /// The map-frame point in cell units of the grid (fractional).
+    fn to_grid(&self, x: f64, y: f64) -> (f64, f64) {
+        let (lx, ly) = self.origin.inverse().transform_point(x, y);
+        (lx / self.resolution, ly / self.resolution)
+    }
+
+    /// The cells the segment from `from` to `to` (map frame) passes
+    /// through, in order from its start, on the map: grid traversal
+    /// (Amanatides & Woo). The Mapper traces free space along a beam with
+    /// it. It takes at most `width + height + 2` steps, whatever the input.
+    pub fn cells_on_segment(&self, from: (f64, f64), to: (f64, f64)) -> Vec<Cell> {
+        let (ox, oy) = self.to_grid(from.0, from.1);
+        let (ex, ey) = self.to_grid(to.0, to.1);
+        let mut out = Vec::new();
+        if !(ox.is_finite() && oy.is_finite() && ex.is_finite() && ey.is_finite()) {
+            return out;
+        }
+        let (dx, dy) = (ex - ox, ey - oy);
+        let len = dx.hypot(dy);
+        self.traverse(ox, oy, dx, dy, len, |cell, _| {
+            out.push(cell);
+            false
+        });
+        out
+    }
+
+    /// How far (metres) from the map-frame point `(x, y)` along heading
+    /// `theta` the first blocked cell ([`GridMap::is_blocked`] at
+    /// `threshold`) begins, if within `max`: a ray cast on the map, as a
+    /// Localizer's likelihood model or a collision check needs. Starting in
+    /// a blocked cell is distance 0; leaving the map is a hit (it blocks).
+    pub fn raycast(&self, x: f64, y: f64, theta: f64, max: f64, threshold: i8) -> Option<f64> {
+        let (ox, oy) = self.to_grid(x, y);
+        if !(ox.is_finite() && oy.is_finite() && theta.is_finite() && max >= 0.0) {
+            return None;
+        }
+        let (s, c) = (theta - self.origin.theta).sin_cos();
+        let mut hit = None;
+        self.traverse(ox, oy, c, s, max / self.resolution, |cell, t| {
+            if self.is_blocked(cell, threshold) {
+                hit = Some(t * self.resolution);
+                true
+            } else {
+                false
+            }
+        });
+        if hit.is_none() {
+            // Past the map's edge within range: the edge blocks.
+            let (lx, ly) = (
+                ox + c * max / self.resolution,
+                oy + s * max / self.resolution,
+            );
+            if !(lx >= 0.0 && ly >= 0.0 && lx < self.width as f64 && ly < self.height as f64) {
+                let t_edge = edge_distance(ox, oy, c, s, self.width as f64, self.height as f64);
+                if t_edge * self.resolution <= max {
+                    hit = Some(t_edge * self.resolution);
+                }
+            }
+        }
+        hit
+    }
+
+    /// Walks the cells of the ray `o + t·d` (grid units, `d` of any length,
+    /// `t` in cells along the unit direction) for `len` cells, calling
+    /// `visit(cell, t_enter)` for each on the map until it returns true.
+    fn traverse(
+        &self,
+        ox: f64,
+        oy: f64,
+        dx: f64,
+        dy: f64,
+        len: f64,
+        mut visit: impl FnMut(Cell, f64) -> bool,
+    ) {
+        let norm = dx.hypot(dy);
+        let (ux, uy) = if norm > 0.0 {
+            (dx / norm, dy / norm)
+        } else {
+            (0.0, 0.0)
+        };
+        let (mut c, mut r) = (ox.floor(), oy.floor());
+        let on = |c: f64, r: f64| {
+            c >= 0.0 && r >= 0.0 && c < self.width as f64 && r < self.height as f64
+        };
+        if on(c, r) && visit((c as usize, r as usize), 0.0) {
+            return;
+        }
+        if norm == 0.0 {
+            return;
+        }
+        let step = |u: f64| if u > 0.0 { 1.0 } else { -1.0 };
+        let (sx, sy) = (step(ux), step(uy));
+        let inv = |u: f64| {
+            if u == 0.0 {
+                f64::INFINITY
+            } else {
+                1.0 / u.abs()
+            }
+        };
+        let (tdx, tdy) = (inv(ux), inv(uy));
+        let first = |p: f64, cell: f64, u: f64, td: f64| {
+            if u > 0.0 {
+                (cell + 1.0 - p) * td
+            } else if u < 0.0 {
+                (p - cell) * td
+            } else {
+                f64::INFINITY
+            }
+        };
+        let (mut tmx, mut tmy) = (first(ox, c, ux, tdx), first(oy, r, uy, tdy));
+        // Every step enters a new cell, and a segment crosses at most
+        // width + height cell boundaries while on the map.
+        for _ in 0..self.width + self.height + 2 {
+            let t = if tmx < tmy {
+                c += sx;
+                tmx += tdx;
+                tmx - tdx
+            } else {
+                r += sy;
+                tmy += tdy;
+                tmy - tdy
+            };
+            if t > len {
+                return;
+            }
+            if on(c, r) {
+                if visit((c as usize, r as usize), t) {
+                    return;
+                }
+            } else if (sx > 0.0 && c >= self.width as f64)
+                || (sx < 0.0 && c < 0.0)
+                || (sy > 0.0 && r >= self.height as f64)
+                || (sy < 0.0 && r < 0.0)
+            {
+                return;
+            }
+        }
+    }
+
     /// A map of unknown cells.
     pub fn unknown(width: usize, height: usize, resolution: f64, origin: Pose2D) -> Self {
         Self {
@@ -100,9 +319,100 @@ impl GridMap {
     }
 }
 
+/// Where the ray `o + t·(c, s)` from inside the `w × h` grid leaves it.
+fn edge_distance(ox: f64, oy: f64, c: f64, s: f64, w: f64, h: f64) -> f64 {
+    let along = |p: f64, u: f64, hi: f64| {
+        if u > 0.0 {
+            (hi - p) / u
+        } else if u < 0.0 {
+            -p / u
+        } else {
+            f64::INFINITY
+        }
+    };
+    along(ox, c, w).min(along(oy, s, h)).max(0.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn corridor() -> GridMap {
+        // 10 × 5 cells of 0.5 m: free, with a wall column at c = 7.
+        let mut g = GridMap::unknown(10, 5, 0.5, Pose2D::new(-1.0, 0.0, 0.0));
+        for r in 0..5 {
+            for c in 0..10 {
+                g.set((c, r), if c == 7 { OCCUPIED } else { FREE });
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn a_ray_cast_on_the_map_stops_at_the_first_blocked_cell() {
+        let g = corridor();
+        // From x = 0 (cell 2) east: the wall cell 7 begins at x = -1 + 3.5.
+        let t = g.raycast(0.0, 1.2, 0.0, 20.0, 50).unwrap();
+        assert!((t - 2.5).abs() < 1e-12, "{t}");
+        assert_eq!(g.raycast(0.0, 1.2, 0.0, 2.0, 50), None);
+        // West: the map's edge at x = -1 blocks.
+        let t = g.raycast(0.0, 1.2, std::f64::consts::PI, 20.0, 50).unwrap();
+        assert!((t - 1.0).abs() < 1e-9, "{t}");
+        // Inside the wall: 0. NaN: nothing, never a panic.
+        assert_eq!(g.raycast(2.7, 1.2, 0.0, 5.0, 50), Some(0.0));
+        assert_eq!(g.raycast(f64::NAN, 1.2, 0.0, 5.0, 50), None);
+    }
+
+    #[test]
+    fn a_segment_visits_the_cells_it_crosses_in_order() {
+        let g = corridor();
+        let cells = g.cells_on_segment((-0.9, 0.1), (0.4, 0.1));
+        assert_eq!(cells, [(0, 0), (1, 0), (2, 0)]);
+        let diag = g.cells_on_segment((-0.9, 0.1), (0.9, 1.9));
+        assert_eq!(diag.first(), Some(&(0, 0)));
+        assert_eq!(diag.last(), Some(&(3, 3)));
+        // Consecutive cells are neighbours.
+        for w in diag.windows(2) {
+            let d = (w[0].0 as i64 - w[1].0 as i64).abs() + (w[0].1 as i64 - w[1].1 as i64).abs();
+            assert_eq!(d, 1, "{diag:?}");
+        }
+        // Off the map entirely: nothing.
+        assert!(g.cells_on_segment((50.0, 50.0), (60.0, 60.0)).is_empty());
+    }
+
+    #[test]
+    fn a_grid_that_is_not_one_is_refused() {
+        let o = Pose2D::default();
+        assert!(matches!(
+            GridMap::new(3, 2, 0.05, o, vec![0; 5]),
+            Err(GridError::CellCount { expected: 6, .. })
+        ));
+        assert!(matches!(
+            GridMap::new(1, 1, -0.05, o, vec![0]),
+            Err(GridError::Resolution(_))
+        ));
+        assert!(matches!(
+            GridMap::new(1, 1, f64::NAN, o, vec![0]),
+            Err(GridError::Resolution(_))
+        ));
+        let nan = Pose2D {
+            x: f64::NAN,
+            y: 0.0,
+            theta: 0.0,
+        };
+        assert!(matches!(
+            GridMap::new(1, 1, 0.05, nan, vec![0]),
+            Err(GridError::Origin(..))
+        ));
+        assert!(matches!(
+            GridMap::new(1, 1, 0.05, o, vec![101]),
+            Err(GridError::Value {
+                index: 0,
+                value: 101
+            })
+        ));
+        assert!(GridMap::new(2, 1, 0.05, o, vec![UNKNOWN, 100]).is_ok());
+    }
 
     #[test]
     fn world_and_cell_coordinates_round_trip() {

@@ -12,7 +12,7 @@ mod hybrid;
 mod object;
 mod probability;
 
-pub use grid::{Cell, GridMap, FREE, OCCUPIED, UNKNOWN};
+pub use grid::{Cell, GridError, GridMap, FREE, OCCUPIED, UNKNOWN};
 pub use hybrid::HybridMap;
-pub use object::{Footprint, MapObject, ObjectMap};
+pub use object::{Footprint, JointCovariance, MapObject, ObjectMap, ObjectMapError};
 pub use probability::ProbabilityMap;

@@ -84,6 +84,29 @@ impl ProbabilityMap {
     pub fn p_static(&self, cell: Cell) -> f64 {
         self.p_occupied(cell) * (1.0 - self.p_dynamic(cell))
     }
+
+    /// The map as an occupancy grid over the same cells, for a planner's
+    /// costmap or for saving with map_server: each cell's probability of an
+    /// obstacle as 0..=100, or of a static one when `static_only`; cells
+    /// never observed are unknown.
+    pub fn to_grid(&self, static_only: bool) -> GridMap {
+        let mut g = GridMap::unknown(self.width, self.height, self.resolution, self.origin);
+        for r in 0..self.height {
+            for c in 0..self.width {
+                let i = r * self.width + c;
+                if self.seen[i] == 0 {
+                    continue;
+                }
+                let p = if static_only {
+                    self.p_static((c, r))
+                } else {
+                    self.p_occupied((c, r))
+                };
+                g.cells[i] = (p * 100.0).round().clamp(0.0, 100.0) as i8;
+            }
+        }
+        g
+    }
 }
 
 #[cfg(test)]
@@ -102,5 +125,28 @@ mod tests {
         assert!(p.p_dynamic((0, 0)) < 1e-12);
         assert!(p.p_dynamic((1, 0)) > 0.3);
         assert!(p.p_static((1, 0)) < 0.3);
+    }
+
+    #[test]
+    fn exported_as_a_grid_it_keeps_the_probabilities_and_the_unknown() {
+        let grid = GridMap::unknown(3, 1, 0.05, Pose2D::new(1.0, 2.0, 0.0));
+        let mut p = ProbabilityMap::like(&grid);
+        for k in 0..20 {
+            p.observe((0, 0), true);
+            p.observe((1, 0), k % 2 == 0);
+        }
+        let all = p.to_grid(false);
+        assert_eq!((all.width, all.height, all.origin), (3, 1, grid.origin));
+        assert_eq!(all.cells[0], (p.p_occupied((0, 0)) * 100.0).round() as i8);
+        assert_eq!(all.cells[2], crate::maps::UNKNOWN);
+        // The flickering cell is occupied half the time, but not static.
+        let statics = p.to_grid(true);
+        assert!(
+            statics.cells[1] < 10 && all.cells[1] >= 45,
+            "{:?} {:?}",
+            statics.cells,
+            all.cells
+        );
+        assert!(all.validate().is_ok());
     }
 }
