@@ -284,13 +284,13 @@ fn sim_run_records_a_trajectory() {
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap();
-    // The robot, then the four objects' poses (the scenario has no people).
+    // The robot, then the five objects' poses (the scenario has no people).
     assert!(
         header.starts_with("t,x,y,theta,est_x,est_y,est_theta,events,o1_x,o1_y,o1_theta,o2_x"),
         "{header}"
     );
     let first: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(first.len(), 8 + 4 * 3, "{first:?}");
+    assert_eq!(first.len(), 8 + 5 * 3, "{first:?}");
     assert_eq!(first[8], "8.0000", "object 1's x: {first:?}");
     // The dead-reckoning estimate is recorded beside the truth.
     assert!(first[4].parse::<f64>().is_ok(), "{first:?}");

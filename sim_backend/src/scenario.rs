@@ -43,7 +43,7 @@
 //! speed = 1.0
 //! waypoints = [[10.0, 5.0], [20.0, 5.0]]          # a loop; or
 //! # random = { area = [x0, y0, x1, y1] }          # a seeded random walk; or
-//! # go_to = { at = 12.0, target = [15.0, 5.0] }   # walk there at t and stay
+//! # go_to = { at = 12.0, target = [15.0, 5.0], via = [[12.0, 6.0]] }   # walk there at t, by way of `via`, and stay
 //!
 //! [[events]]
 //! at = 0.0
@@ -273,7 +273,7 @@ pub struct RandomWalk {
     pub area: [f64; 4],
 }
 
-/// Walk to a place at a time and stay there.
+/// Walk to a place at a time (by way of some points) and stay there.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GoTo {
@@ -281,6 +281,9 @@ pub struct GoTo {
     pub at: f64,
     /// Where to stand.
     pub target: [f64; 2],
+    /// Points to walk through on the way, in order (through a door, say).
+    #[serde(default)]
+    pub via: Vec<[f64; 2]>,
 }
 
 /// A person: a disc that moves by one behaviour (or stands).

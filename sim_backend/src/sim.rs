@@ -296,12 +296,21 @@ impl Simulator {
                     Behaviour::Random((x0.min(x1), y0.min(y1), x0.max(x1), y0.max(y1)), (0.0, 0.0))
                 }
                 (None, None, Some(g)) => {
+                    for (k, v) in g.via.iter().enumerate() {
+                        on_map(format!("people[{i}].go_to.via[{k}]"), v[0], v[1])?;
+                    }
                     on_map(
                         format!("people[{i}].go_to.target"),
                         g.target[0],
                         g.target[1],
                     )?;
-                    Behaviour::GoTo(g.at, (g.target[0], g.target[1]))
+                    let path = g
+                        .via
+                        .iter()
+                        .chain([&g.target])
+                        .map(|p| (p[0], p[1]))
+                        .collect();
+                    Behaviour::GoTo(g.at, path, 0)
                 }
                 _ => {
                     return Err(invalid(

@@ -36,8 +36,9 @@ pub enum Behaviour {
     Loop(Vec<(f64, f64)>, usize),
     /// Walks to random points of the area (x0, y0, x1, y1).
     Random((f64, f64, f64, f64), (f64, f64)),
-    /// Sets off for the target at the time, then stands there.
-    GoTo(f64, (f64, f64)),
+    /// Sets off at the time through the points in order, and stands at the
+    /// last; the index is the next point.
+    GoTo(f64, Vec<(f64, f64)>, usize),
 }
 
 /// A person: a disc with a behaviour.
@@ -159,9 +160,10 @@ impl Person {
                     self.behaviour = Behaviour::Random(area, next);
                 }
             }
-            Behaviour::GoTo(at, target) => {
-                if t >= at {
-                    self.walk(target, d);
+            Behaviour::GoTo(at, path, next) => {
+                if t >= at && next < path.len() && self.walk(path[next], d) && next + 1 < path.len()
+                {
+                    self.behaviour = Behaviour::GoTo(at, path.clone(), next + 1);
                 }
             }
         }
@@ -277,7 +279,15 @@ mod tests {
 
     #[test]
     fn a_walker_stops_short_of_what_blocks_it_and_reports_the_contact_once() {
-        let mut p = Person::new(1, 0.0, 0.0, 0.2, 1.0, Behaviour::GoTo(0.0, (5.0, 0.0)), 3);
+        let mut p = Person::new(
+            1,
+            0.0,
+            0.0,
+            0.2,
+            1.0,
+            Behaviour::GoTo(0.0, vec![(5.0, 0.0)], 0),
+            3,
+        );
         // Something solid from x = 1 on.
         let wall = |x: f64, _y: f64, r: f64| (x + r > 1.0).then(|| "robot".to_string());
         let mut contacts = Vec::new();
@@ -324,7 +334,15 @@ mod tests {
 
     #[test]
     fn a_go_to_person_waits_then_walks_and_stays() {
-        let mut p = Person::new(2, 0.0, 0.0, 0.2, 1.0, Behaviour::GoTo(5.0, (2.0, 0.0)), 1);
+        let mut p = Person::new(
+            2,
+            0.0,
+            0.0,
+            0.2,
+            1.0,
+            Behaviour::GoTo(5.0, vec![(2.0, 0.0)], 0),
+            1,
+        );
         let mut t = 0.0;
         while t < 5.0 {
             t += 0.1;

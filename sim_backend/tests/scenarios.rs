@@ -290,6 +290,7 @@ fn the_same_seed_gives_a_bit_identical_run() {
 fn shipped_scenarios_load_and_run() {
     for (file, variants) in [
         ("path_blocking.toml", vec![None]),
+        ("path_blocking_detour.toml", vec![None]),
         ("map_update.toml", vec![None]),
         (
             "pose_uncertainty.toml",
@@ -881,7 +882,7 @@ fn the_prior_object_map_is_the_file_before_any_event_moved_an_object() {
         .pose;
     let believed = prior.get(3).unwrap().pose;
     assert!(truth.distance(&believed) > 1.0, "{truth:?} vs {believed:?}");
-    assert_eq!(prior.objects.len(), 4);
+    assert_eq!(prior.objects.len(), 5);
     assert_eq!(
         stale.start_pose(),
         sim_backend::scenario::pose3(stale.scenario().robot.start)
