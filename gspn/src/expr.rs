@@ -164,23 +164,49 @@ enum Tok {
     RParen,
 }
 
+/// The deepest an expression may nest: parentheses, calls, `!` and unary
+/// `-`, each a level of the recursive-descent parser.
+pub const MAX_NESTING: usize = 200;
+
+/// The deepest an expression tree may be: a chain of binary operators such
+/// as a sum of many terms adds a level per operator. Every walk over the
+/// tree (compiling, evaluating, dropping it) recurses this deep, so the
+/// limit keeps them all far from the end of a thread's stack.
+pub const MAX_DEPTH: usize = 1000;
+
+/// The 1-based column of byte offset `at`, counted in characters.
+fn column_of(text: &str, at: usize) -> usize {
+    text.get(..at).map_or(at, |s| s.chars().count()) + 1
+}
+
+/// True for a character that may start a name: a letter of any script, or `_`.
+fn starts_name(c: char) -> bool {
+    c.is_alphabetic() || c == '_'
+}
+
+/// True for a character that may continue a name.
+fn continues_name(c: char) -> bool {
+    c.is_alphanumeric() || c == '_'
+}
+
 fn tokenize(text: &str) -> Result<Vec<(Tok, usize)>, ExprError> {
     let bytes = text.as_bytes();
     let mut out = Vec::new();
     let mut i = 0;
-    let syntax = |column: usize, message: &str| ExprError::Syntax {
+    let syntax = |at: usize, message: &str| ExprError::Syntax {
         text: text.to_string(),
-        column: column + 1,
+        column: column_of(text, at),
         message: message.to_string(),
     };
-    while i < bytes.len() {
-        let c = bytes[i];
-        if c.is_ascii_whitespace() {
-            i += 1;
+    // `i` always sits on a character boundary: it moves by whole
+    // characters, or by bytes only over ASCII.
+    while let Some(c) = text.get(i..).and_then(|rest| rest.chars().next()) {
+        if c.is_whitespace() {
+            i += c.len_utf8();
             continue;
         }
         let start = i;
-        if c.is_ascii_digit() || (c == b'.' && bytes.get(i + 1).is_some_and(u8::is_ascii_digit)) {
+        if c.is_ascii_digit() || (c == '.' && bytes.get(i + 1).is_some_and(u8::is_ascii_digit)) {
             while i < bytes.len() && (bytes[i].is_ascii_digit() || bytes[i] == b'.') {
                 i += 1;
             }
@@ -201,42 +227,41 @@ fn tokenize(text: &str) -> Result<Vec<(Tok, usize)>, ExprError> {
             out.push((Tok::Num(v), start));
             continue;
         }
-        if c.is_ascii_alphabetic() || c == b'_' {
-            while i < bytes.len() && (bytes[i].is_ascii_alphanumeric() || bytes[i] == b'_') {
-                i += 1;
-            }
+        if starts_name(c) {
+            let len = text[start..]
+                .char_indices()
+                .find(|&(_, c)| !continues_name(c))
+                .map_or(text.len() - start, |(k, _)| k);
+            i = start + len;
             out.push((Tok::Ident(text[start..i].to_string()), start));
             continue;
         }
-        let two = if i + 1 < bytes.len() {
-            &text[i..i + 2]
-        } else {
-            ""
-        };
+        // Two-character operators are ASCII, so comparing bytes is enough.
+        let two: &[u8] = bytes.get(i..i + 2).unwrap_or(&[]);
         let op: &'static str = match two {
-            "<=" => "<=",
-            ">=" => ">=",
-            "!=" => "!=",
-            "==" => "=",
-            "&&" => "&",
-            "||" => "|",
+            b"<=" => "<=",
+            b">=" => ">=",
+            b"!=" => "!=",
+            b"==" => "=",
+            b"&&" => "&",
+            b"||" => "|",
             _ => match c {
-                b'+' => "+",
-                b'-' => "-",
-                b'*' => "*",
-                b'/' => "/",
-                b'<' => "<",
-                b'>' => ">",
-                b'=' => "=",
-                b'&' => "&",
-                b'|' => "|",
-                b'!' => "!",
-                b'(' => {
+                '+' => "+",
+                '-' => "-",
+                '*' => "*",
+                '/' => "/",
+                '<' => "<",
+                '>' => ">",
+                '=' => "=",
+                '&' => "&",
+                '|' => "|",
+                '!' => "!",
+                '(' => {
                     out.push((Tok::LParen, start));
                     i += 1;
                     continue;
                 }
-                b')' => {
+                ')' => {
                     out.push((Tok::RParen, start));
                     i += 1;
                     continue;
@@ -244,12 +269,12 @@ fn tokenize(text: &str) -> Result<Vec<(Tok, usize)>, ExprError> {
                 _ => {
                     return Err(syntax(
                         start,
-                        &format!("unexpected character `{}`", c as char),
+                        &format!("unexpected character `{}`", c.escape_debug()),
                     ))
                 }
             },
         };
-        i += if matches!(two, "<=" | ">=" | "!=" | "==" | "&&" | "||") {
+        i += if matches!(two, b"<=" | b">=" | b"!=" | b"==" | b"&&" | b"||") {
             2
         } else {
             1
@@ -259,10 +284,15 @@ fn tokenize(text: &str) -> Result<Vec<(Tok, usize)>, ExprError> {
     Ok(out)
 }
 
+/// An expression and the depth of its tree.
+type Parsed = (Expr, usize);
+
 struct Parser<'a> {
     text: &'a str,
     toks: Vec<(Tok, usize)>,
     pos: usize,
+    /// Levels of recursion entered, at most [`MAX_NESTING`].
+    nesting: usize,
 }
 
 impl Parser<'_> {
@@ -271,7 +301,10 @@ impl Parser<'_> {
     }
 
     fn column(&self) -> usize {
-        self.toks.get(self.pos).map_or(self.text.len(), |(_, c)| *c) + 1
+        column_of(
+            self.text,
+            self.toks.get(self.pos).map_or(self.text.len(), |(_, c)| *c),
+        )
     }
 
     fn error(&self, message: &str) -> ExprError {
@@ -293,30 +326,63 @@ impl Parser<'_> {
         None
     }
 
-    fn or(&mut self) -> Result<Expr, ExprError> {
+    /// Runs `f` one level of nesting deeper, refusing to go past [`MAX_NESTING`].
+    fn nested(
+        &mut self,
+        f: impl FnOnce(&mut Self) -> Result<Parsed, ExprError>,
+    ) -> Result<Parsed, ExprError> {
+        if self.nesting >= MAX_NESTING {
+            return Err(self.error(&format!(
+                "the expression nests more than {MAX_NESTING} levels deep (parentheses, calls, `!` and unary `-`)"
+            )));
+        }
+        self.nesting += 1;
+        let r = f(self);
+        self.nesting -= 1;
+        r
+    }
+
+    /// A node over children of depth `depth`, refused past [`MAX_DEPTH`].
+    fn node(&self, e: Expr, depth: usize) -> Result<Parsed, ExprError> {
+        if depth + 1 > MAX_DEPTH {
+            return Err(self.error(&format!(
+                "the expression is more than {MAX_DEPTH} operators deep (each operator of a long chain such as a sum counts)"
+            )));
+        }
+        Ok((e, depth + 1))
+    }
+
+    fn bin(&self, op: BinOp, (a, da): Parsed, (b, db): Parsed) -> Result<Parsed, ExprError> {
+        self.node(Expr::Bin(op, Box::new(a), Box::new(b)), da.max(db))
+    }
+
+    fn or(&mut self) -> Result<Parsed, ExprError> {
         let mut lhs = self.and()?;
         while self.eat_op(&["|"]).is_some() {
-            lhs = Expr::Bin(BinOp::Or, Box::new(lhs), Box::new(self.and()?));
+            let rhs = self.and()?;
+            lhs = self.bin(BinOp::Or, lhs, rhs)?;
         }
         Ok(lhs)
     }
 
-    fn and(&mut self) -> Result<Expr, ExprError> {
+    fn and(&mut self) -> Result<Parsed, ExprError> {
         let mut lhs = self.not()?;
         while self.eat_op(&["&"]).is_some() {
-            lhs = Expr::Bin(BinOp::And, Box::new(lhs), Box::new(self.not()?));
+            let rhs = self.not()?;
+            lhs = self.bin(BinOp::And, lhs, rhs)?;
         }
         Ok(lhs)
     }
 
-    fn not(&mut self) -> Result<Expr, ExprError> {
+    fn not(&mut self) -> Result<Parsed, ExprError> {
         if self.eat_op(&["!"]).is_some() {
-            return Ok(Expr::Not(Box::new(self.not()?)));
+            let (a, d) = self.nested(Self::not)?;
+            return self.node(Expr::Not(Box::new(a)), d);
         }
         self.cmp()
     }
 
-    fn cmp(&mut self) -> Result<Expr, ExprError> {
+    fn cmp(&mut self) -> Result<Parsed, ExprError> {
         let lhs = self.sum()?;
         let op = match self.eat_op(&["=", "!=", "<", "<=", ">", ">="]) {
             Some("=") => BinOp::Eq,
@@ -327,57 +393,61 @@ impl Parser<'_> {
             Some(">=") => BinOp::Ge,
             _ => return Ok(lhs),
         };
-        Ok(Expr::Bin(op, Box::new(lhs), Box::new(self.sum()?)))
+        let rhs = self.sum()?;
+        self.bin(op, lhs, rhs)
     }
 
-    fn sum(&mut self) -> Result<Expr, ExprError> {
+    fn sum(&mut self) -> Result<Parsed, ExprError> {
         let mut lhs = self.prod()?;
         while let Some(o) = self.eat_op(&["+", "-"]) {
             let op = if o == "+" { BinOp::Add } else { BinOp::Sub };
-            lhs = Expr::Bin(op, Box::new(lhs), Box::new(self.prod()?));
+            let rhs = self.prod()?;
+            lhs = self.bin(op, lhs, rhs)?;
         }
         Ok(lhs)
     }
 
-    fn prod(&mut self) -> Result<Expr, ExprError> {
+    fn prod(&mut self) -> Result<Parsed, ExprError> {
         let mut lhs = self.unary()?;
         while let Some(o) = self.eat_op(&["*", "/"]) {
             let op = if o == "*" { BinOp::Mul } else { BinOp::Div };
-            lhs = Expr::Bin(op, Box::new(lhs), Box::new(self.unary()?));
+            let rhs = self.unary()?;
+            lhs = self.bin(op, lhs, rhs)?;
         }
         Ok(lhs)
     }
 
-    fn unary(&mut self) -> Result<Expr, ExprError> {
+    fn unary(&mut self) -> Result<Parsed, ExprError> {
         if self.eat_op(&["-"]).is_some() {
-            return Ok(Expr::Neg(Box::new(self.unary()?)));
+            let (a, d) = self.nested(Self::unary)?;
+            return self.node(Expr::Neg(Box::new(a)), d);
         }
         if self.eat_op(&["+"]).is_some() {
-            return self.unary();
+            return self.nested(Self::unary);
         }
         self.primary()
     }
 
-    fn primary(&mut self) -> Result<Expr, ExprError> {
+    fn primary(&mut self) -> Result<Parsed, ExprError> {
         match self.peek().cloned() {
             Some(Tok::Num(v)) => {
                 self.pos += 1;
-                Ok(Expr::Num(v))
+                Ok((Expr::Num(v), 1))
             }
             Some(Tok::Ident(name)) => {
                 self.pos += 1;
                 if self.peek() == Some(&Tok::LParen) {
                     self.pos += 1;
-                    let arg = self.or()?;
+                    let (arg, d) = self.nested(Self::or)?;
                     self.expect_rparen()?;
-                    Ok(Expr::Call(name, Box::new(arg)))
+                    self.node(Expr::Call(name, Box::new(arg)), d)
                 } else {
-                    Ok(Expr::Name(name))
+                    Ok((Expr::Name(name), 1))
                 }
             }
             Some(Tok::LParen) => {
                 self.pos += 1;
-                let e = self.or()?;
+                let e = self.nested(Self::or)?;
                 self.expect_rparen()?;
                 Ok(e)
             }
@@ -399,8 +469,13 @@ impl Parser<'_> {
 /// Parses an expression.
 pub fn parse(text: &str) -> Result<Expr, ExprError> {
     let toks = tokenize(text)?;
-    let mut p = Parser { text, toks, pos: 0 };
-    let e = p.or()?;
+    let mut p = Parser {
+        text,
+        toks,
+        pos: 0,
+        nesting: 0,
+    };
+    let (e, _) = p.or()?;
     if p.pos != p.toks.len() {
         return Err(p.error("unexpected token after the end of the expression"));
     }
@@ -783,5 +858,110 @@ mod tests {
         let mut c = CompiledMeasures::default();
         let err = c.add("a", "P(nope > 0)", &places, &|_| None).unwrap_err();
         assert!(err.to_string().contains("nope"));
+    }
+
+    #[test]
+    fn non_ascii_measure_is_a_clear_error() {
+        for text in ["€", "m=€", "P(x > 0) €", "x <€", "1 +€", "a !€", "(x)€€"] {
+            let err = parse(text).unwrap_err();
+            let ExprError::Syntax {
+                column, message, ..
+            } = &err
+            else {
+                panic!("{text}: {err:?}");
+            };
+            assert!(message.contains('€'), "{text}: {message}");
+            // Columns count characters, not bytes.
+            let at = text.chars().position(|c| c == '€').unwrap() + 1;
+            assert_eq!(*column, at, "{text}");
+        }
+        // Every other non-ASCII character after every ASCII one, too.
+        for c in ['Ä', 'é', '∑', '😀', '\u{a0}', '\u{300}', '\u{200b}'] {
+            for before in ["", "x", "<", "!", "&", "|", "=", "1", "(", "P(", ".5"] {
+                let text = format!("{before}{c}{c}");
+                let _ = parse(&text);
+                let _ = eval_const(&text, &|_| Some(1.0), "");
+            }
+        }
+    }
+
+    #[test]
+    fn names_in_any_script_are_names() {
+        let places = |n: &str| ["Ä", "λ_2", "日本"].iter().position(|p| *p == n);
+        let mut c = CompiledMeasures::default();
+        c.add("m", "P(Ä > 0) + E(λ_2) + E(日本)", &places, &|_| None)
+            .unwrap();
+        assert_eq!(c.atoms.len(), 3);
+        assert_eq!(
+            c.atoms[0],
+            MarkingExpr::Bin(
+                BinOp::Gt,
+                Box::new(MarkingExpr::Tokens(0)),
+                Box::new(MarkingExpr::Num(0.0))
+            )
+        );
+    }
+
+    /// Runs `f` on a thread with a small stack, as a test harness or a
+    /// runtime worker might give: what is refused must be refused before
+    /// it recurses deep enough to overflow it.
+    fn on_a_small_stack<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> T {
+        std::thread::Builder::new()
+            .stack_size(1024 * 1024)
+            .spawn(f)
+            .unwrap()
+            .join()
+            .unwrap()
+    }
+
+    #[test]
+    fn deep_or_long_expressions_are_refused_without_overflowing_the_stack() {
+        let n = 30_000;
+        let cases = [
+            format!("{}x{}", "(".repeat(6000), ")".repeat(6000)),
+            format!("{}x", "!".repeat(n)),
+            format!("{}x", "-".repeat(n)),
+            format!("{}x", "+".repeat(n)),
+            format!("{}1{}", "P(".repeat(6000), ")".repeat(6000)),
+            vec!["x"; n].join(" + "),
+            vec!["x"; n].join(" * "),
+            vec!["x > 0"; n].join(" & "),
+            vec!["x"; n].join(" - "),
+            format!("{}x", "x * (".repeat(3000)) + &")".repeat(3000),
+        ];
+        for text in cases {
+            let shown: String = text.chars().take(20).collect();
+            let err = on_a_small_stack({
+                let text = text.clone();
+                move || parse(&text).unwrap_err()
+            });
+            assert!(
+                matches!(&err, ExprError::Syntax { message, .. } if message.contains("deep")),
+                "{shown}...: {err}"
+            );
+            let err = on_a_small_stack(move || {
+                let mut c = CompiledMeasures::default();
+                c.add("m", &text, &places, &|_| None).unwrap_err()
+            });
+            assert!(err.to_string().contains("deep"), "{shown}...: {err}");
+        }
+    }
+
+    #[test]
+    fn expressions_at_the_depth_limits_still_compile_and_evaluate() {
+        on_a_small_stack(|| {
+            let sum = vec!["x"; MAX_DEPTH].join(" + ");
+            let mut c = CompiledMeasures::default();
+            c.add("s", &sum, &places, &|_| None).unwrap();
+            assert_eq!(c.atoms[0].eval(&[0, 0, 2]), 2.0 * MAX_DEPTH as f64);
+            assert!(parse(&vec!["x"; MAX_DEPTH + 1].join(" + ")).is_err());
+            let nested = format!("{}1{}", "(".repeat(MAX_NESTING), ")".repeat(MAX_NESTING));
+            assert_eq!(eval_const(&nested, &|_| None, "").unwrap(), 1.0);
+            let deeper = format!("({nested})");
+            assert!(eval_const(&deeper, &|_| None, "").is_err());
+            // Printing walks the tree too.
+            let e = parse(&vec!["x"; MAX_DEPTH].join(" * ")).unwrap();
+            assert!(e.to_string().len() > MAX_DEPTH);
+        });
     }
 }
