@@ -284,3 +284,204 @@ pub fn evaluate(
         measures: values,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{NetBuilder, Timing};
+    use crate::solve::Method;
+
+    fn immediate(weight: f64) -> Timing {
+        Timing::Immediate {
+            weight,
+            priority: 1,
+        }
+    }
+
+    /// P0 (n tokens) → P1 by `fast` (3) and `slow` (1), P1 → P2 by the
+    /// immediate `hop`, P2 → P0 by `back` (2): a birth–death chain on the
+    /// tokens j in P2 with π_j ∝ 2^j, so its probabilities span 2^n.
+    fn zero_pivot_net(n: u32) -> Net {
+        let mut b = NetBuilder::new("zero_pivot");
+        let p0 = b.place("P0", n);
+        let p1 = b.place("P1", 0);
+        let p2 = b.place("P2", 0);
+        let fast = b.timed("fast", 3.0);
+        b.input(fast, p0, 1).output(fast, p1, 1);
+        let slow = b.timed("slow", 1.0);
+        b.input(slow, p0, 1).output(slow, p1, 1);
+        let hop = b.transition("hop", immediate(1.0));
+        b.input(hop, p1, 1).output(hop, p2, 1);
+        let back = b.timed("back", 2.0);
+        b.input(back, p2, 1).output(back, p0, 1);
+        b.build().unwrap()
+    }
+
+    fn with(method: Method, measures: &[(&str, &str)]) -> AnalysisOptions {
+        AnalysisOptions {
+            solve: SolveOptions {
+                method,
+                ..SolveOptions::default()
+            },
+            measures: measures
+                .iter()
+                .map(|(n, e)| (n.to_string(), e.to_string()))
+                .collect(),
+            ..AnalysisOptions::default()
+        }
+    }
+
+    fn measure(r: &Analysis, name: &str) -> f64 {
+        r.measures.iter().find(|(n, _)| n == name).unwrap().1
+    }
+
+    #[test]
+    fn direct_solver_pivots_past_an_exact_zero() {
+        for n in [40u32, 55, 60, 63, 64, 65, 100, 200] {
+            let net = zero_pivot_net(n);
+            // π_j = 2^j / (2^(n+1) − 1): all tokens in P0 is the rarest marking.
+            let all_in_p0 = 1.0 / (2f64.powi(n as i32 + 1) - 1.0);
+            let mean_p2 = (0..=n)
+                .map(|j| f64::from(j) * 2f64.powi(j as i32))
+                .sum::<f64>()
+                * all_in_p0;
+            for method in [Method::Auto, Method::Direct, Method::Emc, Method::Iterative] {
+                let r = analyze(
+                    &net,
+                    &with(
+                        method,
+                        &[
+                            ("rare", "P(P0 = N)".replace('N', &n.to_string()).as_str()),
+                            ("p2", "E(P2)"),
+                        ],
+                    ),
+                )
+                .unwrap_or_else(|e| panic!("{n} tokens, {method:?}: {e}"));
+                assert_eq!(r.tangible, n as usize + 1);
+                let p2 = measure(&r, "p2");
+                assert!(
+                    (p2 - mean_p2).abs() < 1e-9 * mean_p2,
+                    "{n}, {method:?}: {p2} vs {mean_p2}"
+                );
+                // The rarest probability, to within rounding of the largest.
+                let rare = measure(&r, "rare");
+                assert!(
+                    (rare - all_in_p0).abs() < 1e-14,
+                    "{n}, {method:?}: {rare:e} vs {all_in_p0:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn immediate_weights_whose_sum_overflows_still_split_evenly() {
+        // t moves the token to a vanishing marking where `a` and `b`, of
+        // weight 1e308 or f64::MAX each, share it; `ra`, `rb` bring it back.
+        for w in [1e308, f64::MAX, 1e-308, 5e-324] {
+            let mut bld = NetBuilder::new("heavy");
+            let p = bld.place("p", 1);
+            let q = bld.place("q", 0);
+            let x = bld.place("x", 0);
+            let y = bld.place("y", 0);
+            let t = bld.timed("t", 1.0);
+            bld.input(t, p, 1).output(t, q, 1);
+            let a = bld.transition("a", immediate(w));
+            bld.input(a, q, 1).output(a, x, 1);
+            let b = bld.transition("b", immediate(w));
+            bld.input(b, q, 1).output(b, y, 1);
+            let ra = bld.timed("ra", 1.0);
+            bld.input(ra, x, 1).output(ra, p, 1);
+            let rb = bld.timed("rb", 1.0);
+            bld.input(rb, y, 1).output(rb, p, 1);
+            let net = bld.build().unwrap();
+            let r = analyze(&net, &with(Method::Auto, &[("x", "E(x)"), ("y", "E(y)")]))
+                .unwrap_or_else(|e| panic!("{w:e}: {e}"));
+            let (ex, ey) = (measure(&r, "x"), measure(&r, "y"));
+            assert!(
+                (ex - 0.25).abs() < 1e-12 && (ey - 0.25).abs() < 1e-12,
+                "{w:e}: {ex} {ey}"
+            );
+            let xa = r.throughput.iter().find(|(n, _)| n == "a").unwrap().1;
+            assert!((xa - 0.25).abs() < 1e-12, "{w:e}: X(a) = {xa}");
+        }
+    }
+
+    #[test]
+    fn rates_whose_sum_overflows_are_a_clear_error() {
+        let mut b = NetBuilder::new("fast");
+        let p = b.place("p", 1);
+        let q = b.place("q", 0);
+        for name in ["t1", "t2"] {
+            let t = b.timed(name, f64::MAX);
+            b.input(t, p, 1).output(t, q, 1);
+        }
+        let back = b.timed("back", 1.0);
+        b.input(back, q, 1).output(back, p, 1);
+        let err = analyze(&b.build().unwrap(), &AnalysisOptions::default()).unwrap_err();
+        assert!(err.to_string().contains("add up to more than"), "{err}");
+    }
+
+    /// R0 (n tokens) → R1 → R2 → R0, all immediate, with an optional timed
+    /// way out of R0 at a lower... no: an immediate `out` of priority
+    /// `exit_priority`, when given, moves a token from R0 to a tangible sink.
+    fn ring(n: u32, exit: bool) -> Net {
+        let mut b = NetBuilder::new("ring");
+        let r: Vec<usize> = (0..3)
+            .map(|i| b.place(format!("R{i}"), if i == 0 { n } else { 0 }))
+            .collect();
+        for i in 0..3 {
+            let t = b.transition(format!("t{i}"), immediate(1.0));
+            b.input(t, r[i], 1).output(t, r[(i + 1) % 3], 1);
+        }
+        if exit {
+            let out = b.place("out", 0);
+            let t = b.transition("leave", immediate(0.5));
+            b.input(t, r[0], 1).output(t, out, 1);
+            let back = b.timed("back", 1.0);
+            b.input(back, out, n).output(back, r[0], n);
+        }
+        b.build().unwrap()
+    }
+
+    #[test]
+    fn a_large_timeless_trap_is_found_before_anything_dense_is_allocated() {
+        let started = Instant::now();
+        let err = analyze(&ring(300, false), &AnalysisOptions::default()).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                AnalysisError::Ctmc(CtmcError::TimelessTrap { count: 45_451, .. })
+            ),
+            "{err}"
+        );
+        assert!(started.elapsed().as_secs() < 30);
+    }
+
+    #[test]
+    fn a_large_vanishing_loop_that_can_be_left_is_eliminated_sparsely() {
+        // Every marking with tokens in the ring is vanishing; each count of
+        // ring tokens is a loop of (k+1)(k+2)/2 markings that `leave`
+        // drains into the next, until all n are in `out`, the one
+        // tangible marking. 120 tokens: a loop of 7 381 markings, which a
+        // dense solve would give 436 MB.
+        let n = 120;
+        let r = analyze(&ring(n, true), &with(Method::Auto, &[("out", "E(out)")])).unwrap();
+        assert_eq!(r.tangible, 1);
+        assert_eq!(
+            r.vanishing,
+            (0..=n as usize)
+                .map(|k| (k + 1) * (k + 2) / 2)
+                .sum::<usize>()
+                - 1
+        );
+        assert!((measure(&r, "out") - f64::from(n)).abs() < 1e-9);
+        // Every firing of `back` is followed by n of `leave`.
+        let x = |t: &str| r.throughput.iter().find(|(n, _)| n == t).unwrap().1;
+        assert!(
+            (x("leave") - f64::from(n) * x("back")).abs() < 1e-6 * x("leave"),
+            "{} {}",
+            x("leave"),
+            x("back")
+        );
+    }
+}

@@ -7,20 +7,27 @@
 //!
 //! - an acyclic vanishing marking mixes the distributions of its successors;
 //! - a vanishing loop that can be left is solved exactly, as (I − C)⁻¹·D, where
-//!   C holds the probabilities inside the loop and D those of leaving it;
-//! - a component that cannot be left at all is a *timeless trap*, an error.
+//!   C holds the probabilities inside the loop and D those of leaving it,
+//!   by sparse LU (and Gauss–Seidel if that answer is not accurate): a loop
+//!   of many thousand markings must not need a dense matrix;
+//! - a component that cannot be left at all is a *timeless trap*, an error,
+//!   found before anything is solved.
+//!
+//! The probability of each immediate firing is its weight over the sum of
+//! the weights enabled with it, computed on weights divided by the largest
+//! of them, so that no sum of valid weights overflows.
 //!
 //! The CTMC is kept by *incoming* transitions, the layout Gauss–Seidel reads;
 //! self-loops are kept aside because the generator ignores them while the
 //! paper's embedded-chain method counts them in the sojourn time.
 
-use faer::linalg::solvers::Solve;
 use faer::Mat;
 use thiserror::Error;
 
 use crate::graph::tarjan;
 use crate::model::{Net, Timing};
 use crate::reach::{firing_value, format_marking, MarkingStore, ReachabilityGraph};
+use crate::sparse::{System, TRUSTED_RESIDUAL};
 
 /// Why the CTMC could not be built.
 #[derive(Debug, Error, PartialEq)]
@@ -33,6 +40,105 @@ pub enum CtmcError {
         /// Up to five of them.
         shown: String,
     },
+    /// The rates out of a tangible marking add up past the largest float.
+    #[error("the rates out of marking {marking} add up to more than 1.8e308; scale the net's rates down")]
+    RateOverflow {
+        /// The marking.
+        marking: String,
+    },
+    /// A vanishing loop whose exit probabilities neither sparse LU nor
+    /// Gauss–Seidel could find accurately.
+    #[error("a loop of {count} vanishing markings could not be solved accurately, e.g. {shown}")]
+    Unsolvable {
+        /// Markings in the loop.
+        count: usize,
+        /// Up to five of them.
+        shown: String,
+    },
+}
+
+/// Columns of a vanishing loop's exit probabilities solved at once: at
+/// most this many entries, 128 MB, whatever the loop's size.
+const BLOCK_ENTRIES: usize = 1 << 24;
+
+/// Sweeps of the Gauss–Seidel fallback for a vanishing loop.
+const LOOP_SWEEPS: usize = 100_000;
+
+/// Solves `(I − C) X = B` (or `(I − C)ᵀ X = B` when `transpose`), where
+/// `C` holds the probabilities `(row, col, p)` of moving inside a
+/// vanishing loop that can be left, so that `I − C` is a nonsingular
+/// M-matrix. Sparse LU first; a column whose residual is not small is
+/// solved again by Gauss–Seidel, which converges on such a matrix.
+/// `None` when neither gets an accurate answer.
+fn solve_loop(
+    k: usize,
+    inside: &[(usize, usize, f64)],
+    transpose: bool,
+    b: &mut Mat<f64>,
+) -> Option<()> {
+    let at = |r: usize, c: usize| if transpose { (c, r) } else { (r, c) };
+    let mut entries: Vec<(usize, usize, f64)> = (0..k).map(|r| (r, r, 1.0)).collect();
+    entries.extend(inside.iter().map(|&(r, c, p)| {
+        let (r, c) = at(r, c);
+        (r, c, -p)
+    }));
+    let system = System::new(k, entries);
+    let rhs = b.clone();
+    let lu_ok = system.solve_in_place(b).is_ok();
+    // Rows of I − C as (row, [(col, p)]) for Gauss–Seidel: x_r = b_r + Σ p x_c.
+    let mut rows: Vec<Vec<(usize, f64)>> = Vec::new();
+    for col in 0..b.ncols() {
+        if lu_ok && system.residual(b, &rhs, col) <= TRUSTED_RESIDUAL {
+            continue;
+        }
+        if rows.is_empty() {
+            rows = vec![Vec::new(); k];
+            for &(r, c, p) in inside {
+                let (r, c) = at(r, c);
+                if r == c {
+                    // A self-loop: x_r (1 − p) = b_r + ...
+                    rows[r].push((usize::MAX, p));
+                } else {
+                    rows[r].push((c, p));
+                }
+            }
+        }
+        let mut x: Vec<f64> = (0..k).map(|r| rhs[(r, col)]).collect();
+        let mut converged = false;
+        for _ in 0..LOOP_SWEEPS {
+            let mut change: f64 = 0.0;
+            let mut size: f64 = 0.0;
+            for r in 0..k {
+                let mut s = rhs[(r, col)];
+                let mut stay = 0.0;
+                for &(c, p) in &rows[r] {
+                    if c == usize::MAX {
+                        stay += p;
+                    } else {
+                        s += p * x[c];
+                    }
+                }
+                let new = s / (1.0 - stay);
+                change = change.max((new - x[r]).abs());
+                size = size.max(new.abs());
+                x[r] = new;
+            }
+            if !change.is_finite() {
+                break;
+            }
+            if change <= 1e-15 * size.max(f64::MIN_POSITIVE) {
+                converged = true;
+                break;
+            }
+        }
+        if !converged {
+            return None;
+        }
+        for r in 0..k {
+            b[(r, col)] = x[r];
+        }
+    }
+    Some(())
 }
 
 /// A continuous-time Markov chain, stored by incoming transitions.
@@ -158,39 +264,49 @@ impl VanishingFlow {
             return x;
         }
         let mut visits = vec![0.0; nv];
+        let mut local = vec![u32::MAX; nv];
         for &(i, v, r) in &self.entries {
             visits[v as usize] += pi[i as usize] * r;
         }
         for comp in &self.order {
             if comp.len() > 1 || self.has_self_loop(comp[0]) {
                 let k = comp.len();
-                let local = |v: u32| comp.iter().position(|&c| c == v);
+                for (r, &v) in comp.iter().enumerate() {
+                    local[v as usize] = r as u32;
+                }
+                let inside_of = |t: u32| {
+                    (t & TANGIBLE_BIT == 0 && local[t as usize] != u32::MAX)
+                        .then(|| local[t as usize] as usize)
+                };
                 // visits_C · (I − C) = inflow_C, solved as (I − C)ᵀ x = inflow.
-                let mut a = Mat::<f64>::zeros(k, k);
+                let mut inside = Vec::new();
                 let mut b = Mat::<f64>::zeros(k, 1);
                 for (r, &v) in comp.iter().enumerate() {
-                    a[(r, r)] += 1.0;
                     b[(r, 0)] = visits[v as usize];
                     for &(t, _, p) in self.edges(v) {
-                        if t & TANGIBLE_BIT == 0 {
-                            if let Some(c) = local(t) {
-                                a[(c, r)] -= p;
-                            }
+                        if let Some(c) = inside_of(t) {
+                            inside.push((r, c, p));
                         }
                     }
                 }
-                let lu = a.partial_piv_lu();
-                lu.solve_in_place(b.as_mut());
+                if solve_loop(k, &inside, true, &mut b).is_none() {
+                    // Left as NaN, which the measures report, rather than a
+                    // wrong number; build() solved this loop once already.
+                    b.fill(f64::NAN);
+                }
                 for (r, &v) in comp.iter().enumerate() {
                     visits[v as usize] = b[(r, 0)];
                 }
                 for &v in comp {
                     for &(t, tr, p) in self.edges(v) {
                         x[tr as usize] += visits[v as usize] * p;
-                        if t & TANGIBLE_BIT == 0 && local(t).is_none() {
+                        if t & TANGIBLE_BIT == 0 && inside_of(t).is_none() {
                             visits[t as usize] += visits[v as usize] * p;
                         }
                     }
+                }
+                for &v in comp {
+                    local[v as usize] = u32::MAX;
                 }
             } else {
                 let v = comp[0];
@@ -263,12 +379,17 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
     for &s in &vstates {
         rg.store.decode_into(s as usize, &mut m);
         let edges = rg.out(s as usize);
-        let total: f64 = edges
+        // Weights over the largest, so that their sum cannot overflow.
+        let largest = edges
             .clone()
             .map(|e| firing_value(net, e.transition as usize, &m))
+            .fold(0.0, f64::max);
+        let total: f64 = edges
+            .clone()
+            .map(|e| firing_value(net, e.transition as usize, &m) / largest)
             .sum();
         for e in edges {
-            let p = firing_value(net, e.transition as usize, &m) / total;
+            let p = firing_value(net, e.transition as usize, &m) / largest / total;
             let t = e.target as usize;
             let target = if rg.vanishing[t] {
                 vid[t]
@@ -289,6 +410,8 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
         )
     });
     let mut dist: Vec<Vec<(u32, f64)>> = vec![Vec::new(); nv as usize];
+    // Each vanishing marking's index in the loop being solved.
+    let mut local = vec![u32::MAX; nv as usize];
     for comp in &sccs.members {
         let cyclic = comp.len() > 1 || flow.has_self_loop(comp[0]);
         if !cyclic {
@@ -304,19 +427,45 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
             dist[v as usize] = merge(d);
             continue;
         }
-        let local = |v: u32| comp.iter().position(|&c| c == v);
         let k = comp.len();
+        for (r, &v) in comp.iter().enumerate() {
+            local[v as usize] = r as u32;
+        }
+        let inside_of = |t: u32| {
+            (t & TANGIBLE_BIT == 0 && local[t as usize] != u32::MAX)
+                .then(|| local[t as usize] as usize)
+        };
+        let shown = || -> String {
+            let shown: Vec<String> = comp
+                .iter()
+                .take(5)
+                .map(|&v| format_marking(net, &rg.store.get(vstates[v as usize] as usize)))
+                .collect();
+            shown.join(" ")
+        };
+        // A loop that cannot be left is a trap, whatever its size: found
+        // before anything is allocated for solving it.
+        let leaves = comp.iter().any(|&v| {
+            flow.edges(v)
+                .iter()
+                .any(|&(t, _, _)| inside_of(t).is_none())
+        });
+        if !leaves {
+            return Err(CtmcError::TimelessTrap {
+                count: comp.len(),
+                shown: shown(),
+            });
+        }
         let mut exits: Vec<Vec<(u32, f64)>> = Vec::with_capacity(k);
         let mut cols: Vec<u32> = Vec::new();
-        let mut a = Mat::<f64>::zeros(k, k);
+        let mut inside = Vec::new();
         for (r, &v) in comp.iter().enumerate() {
-            a[(r, r)] += 1.0;
             let mut d = Vec::new();
             for &(t, _, p) in flow.edges(v) {
                 if t & TANGIBLE_BIT != 0 {
                     d.push((t & !TANGIBLE_BIT, p));
-                } else if let Some(c) = local(t) {
-                    a[(r, c)] -= p;
+                } else if let Some(c) = inside_of(t) {
+                    inside.push((r, c, p));
                 } else {
                     d.extend(dist[t as usize].iter().map(|&(j, q)| (j, p * q)));
                 }
@@ -327,33 +476,36 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
         }
         cols.sort_unstable();
         cols.dedup();
-        if cols.is_empty() {
-            let shown: Vec<String> = comp
-                .iter()
-                .take(5)
-                .map(|&v| format_marking(net, &rg.store.get(vstates[v as usize] as usize)))
-                .collect();
-            return Err(CtmcError::TimelessTrap {
-                count: comp.len(),
-                shown: shown.join(" "),
-            });
-        }
-        let mut b = Mat::<f64>::zeros(k, cols.len());
-        for (r, d) in exits.iter().enumerate() {
-            for &(j, p) in d {
-                let c = cols.binary_search(&j).unwrap_or(0);
-                b[(r, c)] += p;
+        // The exit distributions, a block of columns at a time.
+        let block = (BLOCK_ENTRIES / k).clamp(1, cols.len().max(1));
+        let mut solved: Vec<Vec<(u32, f64)>> = vec![Vec::new(); k];
+        for first in (0..cols.len()).step_by(block) {
+            let width = block.min(cols.len() - first);
+            let mut b = Mat::<f64>::zeros(k, width);
+            for (r, d) in exits.iter().enumerate() {
+                for &(j, p) in d {
+                    if let Ok(c) = cols[first..first + width].binary_search(&j) {
+                        b[(r, c)] += p;
+                    }
+                }
+            }
+            if solve_loop(k, &inside, false, &mut b).is_none() {
+                return Err(CtmcError::Unsolvable {
+                    count: k,
+                    shown: shown(),
+                });
+            }
+            for (r, out) in solved.iter_mut().enumerate() {
+                out.extend(
+                    (0..width)
+                        .map(|c| (cols[first + c], b[(r, c)]))
+                        .filter(|&(_, p)| p > 0.0),
+                );
             }
         }
-        let lu = a.partial_piv_lu();
-        lu.solve_in_place(b.as_mut());
         for (r, &v) in comp.iter().enumerate() {
-            dist[v as usize] = cols
-                .iter()
-                .enumerate()
-                .map(|(c, &j)| (j, b[(r, c)]))
-                .filter(|&(_, p)| p > 0.0)
-                .collect();
+            dist[v as usize] = std::mem::take(&mut solved[r]);
+            local[v as usize] = u32::MAX;
         }
     }
     flow.order = sccs.members.into_iter().rev().collect();
@@ -448,6 +600,12 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
                 put(tid[t], i, r);
             }
         }
+    }
+    if let Some(i) = (0..ntu).position(|i| !(exit_rate[i] + self_rate[i]).is_finite()) {
+        let s = (0..n).filter(|&s| !rg.vanishing[s]).nth(i).unwrap_or(0);
+        return Err(CtmcError::RateOverflow {
+            marking: format_marking(net, &rg.store.get(s)),
+        });
     }
     let initial = if rg.vanishing[0] {
         dist[0].clone()

@@ -47,6 +47,7 @@ pub mod models;
 pub mod reach;
 pub mod simulate;
 pub mod solve;
+mod sparse;
 pub mod transient;
 
 pub use analysis::{analyze, Analysis, AnalysisError, AnalysisOptions};

@@ -14,13 +14,12 @@
 //! distribution from the initial marking. When every class is a single
 //! absorbing state, the mean time to absorption is reported as well.
 
-use faer::linalg::solvers::Solve;
-use faer::sparse::{SparseColMat, Triplet};
 use faer::Mat;
 use thiserror::Error;
 
 use crate::ctmc::Ctmc;
 use crate::graph::tarjan;
+use crate::sparse::{System, TRUSTED_RESIDUAL};
 
 /// Which steady-state solver to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -33,6 +32,11 @@ pub enum Method {
     Direct,
     /// Gauss–Seidel / SOR.
     Iterative,
+    /// Dense Grassmann–Taksar–Heyman elimination, which subtracts nothing
+    /// and so loses no accuracy on chains whose probabilities span many
+    /// orders of magnitude; what `direct` falls back to on small chains
+    /// its sparse LU cannot solve accurately.
+    Gth,
 }
 
 impl Method {
@@ -43,6 +47,7 @@ impl Method {
             Method::Emc => "emc",
             Method::Direct => "direct",
             Method::Iterative => "iterative",
+            Method::Gth => "gth",
         }
     }
 }
@@ -55,9 +60,10 @@ impl std::str::FromStr for Method {
             "emc" => Method::Emc,
             "direct" => Method::Direct,
             "iterative" | "gauss-seidel" | "sor" => Method::Iterative,
+            "gth" => Method::Gth,
             _ => {
                 return Err(format!(
-                    "unknown method `{s}`; expected auto, emc, direct or iterative"
+                    "unknown method `{s}`; expected auto, emc, direct, iterative or gth"
                 ))
             }
         })
@@ -114,6 +120,35 @@ pub enum SolveError {
         "the linear system is singular or ill-conditioned: the solution is not a distribution"
     )]
     Singular,
+    /// Settings no solver can honour.
+    #[error("{0}")]
+    BadOptions(String),
+}
+
+impl SolveOptions {
+    /// Checks the settings: a tolerance that is a positive finite number,
+    /// at least one sweep, and a relaxation factor in (0, 2).
+    pub fn validate(&self) -> Result<(), SolveError> {
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(SolveError::BadOptions(format!(
+                "the tolerance must be a finite number > 0, got {}",
+                self.tolerance
+            )));
+        }
+        if self.max_iterations == 0 {
+            return Err(SolveError::BadOptions(
+                "the iterative solver needs at least one sweep".into(),
+            ));
+        }
+        if let Some(w) = self.omega {
+            if !(w > 0.0 && w < 2.0) {
+                return Err(SolveError::BadOptions(format!(
+                    "the relaxation factor omega must lie in (0, 2), got {w}"
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// One recurrent class of the chain.
@@ -144,6 +179,7 @@ pub struct SteadyState {
 
 /// Solves the long-run distribution of `ctmc` from its initial distribution.
 pub fn steady_state(ctmc: &Ctmc, opts: &SolveOptions) -> Result<SteadyState, SolveError> {
+    opts.validate()?;
     let n = ctmc.len();
     let method = match opts.method {
         Method::Auto if n <= opts.direct_limit => Method::Direct,
@@ -152,7 +188,7 @@ pub fn steady_state(ctmc: &Ctmc, opts: &SolveOptions) -> Result<SteadyState, Sol
     };
     let (bottoms, in_bottom) = bottom_classes(ctmc);
     if bottoms.len() == 1 {
-        let (pi, iterations) = solve_class(ctmc, bottoms[0][0] as usize, method, opts)?;
+        let (pi, iterations, method) = solve_class(ctmc, bottoms[0][0] as usize, method, opts)?;
         let residual = residual(ctmc, &pi);
         let absorbing = bottoms[0].len() == 1 && n > 1;
         let mtta = if absorbing {
@@ -200,6 +236,7 @@ pub fn steady_state(ctmc: &Ctmc, opts: &SolveOptions) -> Result<SteadyState, Sol
     }
     let mut pi = vec![0.0; n];
     let mut iterations = 0;
+    let mut used = method;
     for (c, states) in bottoms.iter().enumerate() {
         if reach[c] == 0.0 {
             continue;
@@ -207,7 +244,11 @@ pub fn steady_state(ctmc: &Ctmc, opts: &SolveOptions) -> Result<SteadyState, Sol
         let (local, its) = if states.len() == 1 {
             (vec![1.0], 0)
         } else {
-            solve_class(&ctmc.restrict(states), 0, method, opts)?
+            let (local, its, m) = solve_class(&ctmc.restrict(states), 0, method, opts)?;
+            if m != method {
+                used = m;
+            }
+            (local, its)
         };
         iterations += its;
         for (k, &s) in states.iter().enumerate() {
@@ -218,7 +259,7 @@ pub fn steady_state(ctmc: &Ctmc, opts: &SolveOptions) -> Result<SteadyState, Sol
     let residual = residual(ctmc, &pi);
     Ok(SteadyState {
         pi,
-        method,
+        method: used,
         residual,
         iterations,
         classes: bottoms
@@ -265,21 +306,114 @@ fn bottom_classes(ctmc: &Ctmc) -> (Vec<Vec<u32>>, Vec<bool>) {
     (bottoms, in_bottom)
 }
 
-/// Solves a chain with one recurrent class, which contains state `pin`.
+/// The most states [`gth`] solves: its dense matrix takes 8·n² bytes
+/// (32 MB here) and n³/3 multiply-adds (about a second).
+pub const GTH_LIMIT: usize = 2_000;
+
+/// Solves a chain with one recurrent class, which contains state `pin`,
+/// and says which method's answer it is.
+///
+/// A direct method's answer is checked: a distribution whose residual is
+/// within [`TRUSTED_RESIDUAL`] (or the tolerance, if looser). One that is
+/// not, or a factorization that breaks down, hands over to the next
+/// method in turn, GTH on small chains and then Gauss–Seidel, so that a
+/// solvable chain is never reported singular because one algorithm lost
+/// its accuracy on it.
 fn solve_class(
     ctmc: &Ctmc,
     pin: usize,
     method: Method,
     opts: &SolveOptions,
-) -> Result<(Vec<f64>, usize), SolveError> {
+) -> Result<(Vec<f64>, usize, Method), SolveError> {
     if ctmc.len() == 1 {
-        return Ok((vec![1.0], 0));
+        return Ok((vec![1.0], 0, method));
     }
-    match method {
-        Method::Emc => Ok((emc(ctmc, pin)?, 0)),
-        Method::Direct | Method::Auto => Ok((direct(ctmc, pin)?, 0)),
-        Method::Iterative => gauss_seidel(ctmc, opts),
+    let trusted = TRUSTED_RESIDUAL.max(opts.tolerance);
+    let attempt = |m: Method| -> Result<(Vec<f64>, usize), SolveError> {
+        let (pi, its) = match m {
+            Method::Emc => (emc(ctmc, pin)?, 0),
+            Method::Direct | Method::Auto => (direct(ctmc, pin)?, 0),
+            Method::Gth => (gth(ctmc)?, 0),
+            Method::Iterative => return gauss_seidel(ctmc, opts),
+        };
+        if residual(ctmc, &pi) <= trusted {
+            Ok((pi, its))
+        } else {
+            Err(SolveError::Singular)
+        }
+    };
+    let first = match attempt(method) {
+        Ok((pi, its)) => return Ok((pi, its, method)),
+        // The iterative solver's verdict stands: it says how far it got.
+        Err(e @ SolveError::NotConverged { .. }) if method == Method::Iterative => return Err(e),
+        Err(e) => e,
+    };
+    let mut fallbacks = Vec::new();
+    if ctmc.len() <= GTH_LIMIT {
+        fallbacks.push(Method::Gth);
     }
+    fallbacks.extend([Method::Iterative, Method::Direct, Method::Emc]);
+    for m in fallbacks {
+        if m == method || (m == Method::Direct && method == Method::Auto) {
+            continue;
+        }
+        if let Ok((pi, its)) = attempt(m) {
+            return Ok((pi, its, m));
+        }
+    }
+    Err(first)
+}
+
+/// The steady state of an irreducible chain by the Grassmann–Taksar–Heyman
+/// algorithm: states are eliminated from the last, each one's rates
+/// redistributed over the rest by the probability of where it goes next.
+/// Only additions, multiplications and divisions of non-negative numbers
+/// occur, so no accuracy is lost to cancellation. Dense: at most
+/// [`GTH_LIMIT`] states.
+pub fn gth(ctmc: &Ctmc) -> Result<Vec<f64>, SolveError> {
+    let n = ctmc.len();
+    if n > GTH_LIMIT {
+        return Err(SolveError::BadOptions(format!(
+            "GTH is dense and solves at most {GTH_LIMIT} states; this class has {n}"
+        )));
+    }
+    // a[i * n + j]: the rate from i to j, i ≠ j.
+    let mut a = vec![0.0f64; n * n];
+    for j in 0..n {
+        for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
+            let i = ctmc.in_src[e] as usize;
+            if i != j {
+                a[i * n + j] += ctmc.in_rate[e];
+            }
+        }
+    }
+    for k in (1..n).rev() {
+        let s: f64 = a[k * n..k * n + k].iter().sum();
+        if !(s > 0.0 && s.is_finite()) {
+            return Err(SolveError::Singular);
+        }
+        for i in 0..k {
+            let f = a[i * n + k] / s;
+            if f == 0.0 {
+                continue;
+            }
+            let (head, tail) = a.split_at_mut(k * n);
+            let row_k = &tail[..k];
+            let row_i = &mut head[i * n..i * n + k];
+            for (x, &y) in row_i.iter_mut().zip(row_k) {
+                *x += f * y;
+            }
+        }
+        for i in 0..k {
+            a[i * n + k] /= s;
+        }
+    }
+    let mut pi = vec![0.0; n];
+    pi[0] = 1.0;
+    for j in 1..n {
+        pi[j] = (0..j).map(|i| pi[i] * a[i * n + j]).sum();
+    }
+    clean_distribution(pi)
 }
 
 /// `‖πQ‖∞ / max_i q_i`.
@@ -318,7 +452,6 @@ pub fn gauss_seidel(ctmc: &Ctmc, opts: &SolveOptions) -> Result<(Vec<f64>, usize
     let mut omega = opts.omega.unwrap_or(1.0);
     let mut snapshot: Option<Vec<f64>> = None;
     let mut switch_delta = f64::INFINITY;
-    let mut last = f64::INFINITY;
     let mut prev_delta = f64::INFINITY;
     for it in 1..=opts.max_iterations {
         let mut delta: f64 = 0.0;
@@ -370,15 +503,15 @@ pub fn gauss_seidel(ctmc: &Ctmc, opts: &SolveOptions) -> Result<(Vec<f64>, usize
         let rho = (delta / prev_delta).min(0.999_999);
         prev_delta = delta;
         let error_estimate = delta * rho / (1.0 - rho);
-        if error_estimate <= opts.tolerance && (it % 5 == 0 || it == opts.max_iterations) {
-            last = residual(ctmc, &pi);
-            if last <= opts.tolerance {
-                return Ok((pi, it));
-            }
+        if error_estimate <= opts.tolerance
+            && (it % 5 == 0 || it == opts.max_iterations)
+            && residual(ctmc, &pi) <= opts.tolerance
+        {
+            return Ok((pi, it));
         }
     }
     Err(SolveError::NotConverged {
-        residual: last,
+        residual: residual(ctmc, &pi),
         iterations: opts.max_iterations,
         tolerance: opts.tolerance,
     })
@@ -389,32 +522,18 @@ pub fn gauss_seidel(ctmc: &Ctmc, opts: &SolveOptions) -> Result<(Vec<f64>, usize
 ///
 /// Pinning one recurrent state keeps the system as sparse as the chain; the
 /// textbook `Σπ = 1` row is dense and makes sparse LU fill in completely.
-fn sparse_solve(
-    n: usize,
-    pin: usize,
-    mut t: Vec<(usize, usize, f64)>,
-) -> Result<Vec<f64>, SolveError> {
-    t.sort_unstable_by_key(|&(r, c, _)| (c, r));
-    let mut merged: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(t.len());
-    for (r, c, v) in t {
-        match merged.last_mut() {
-            Some(last) if last.row == r && last.col == c => last.val += v,
-            _ => merged.push(Triplet::new(r, c, v)),
-        }
-    }
-    let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &merged)
-        .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
-    let lu = a
-        .sp_lu()
-        .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
+fn sparse_solve(n: usize, pin: usize, t: Vec<(usize, usize, f64)>) -> Result<Vec<f64>, SolveError> {
+    let system = System::new(n, t);
     let mut b = Mat::<f64>::zeros(n, 1);
     b[(pin, 0)] = 1.0;
-    lu.solve_in_place(b.as_mut());
-    let x: Vec<f64> = (0..n).map(|i| b[(i, 0)]).collect();
-    if x.iter().any(|v| !v.is_finite()) {
+    let rhs = b.clone();
+    system
+        .solve_in_place(&mut b)
+        .map_err(SolveError::Factorization)?;
+    if system.residual(&b, &rhs, 0) > TRUSTED_RESIDUAL {
         return Err(SolveError::Singular);
     }
-    Ok(x)
+    Ok((0..n).map(|i| b[(i, 0)]).collect())
 }
 
 fn clean_distribution(mut x: Vec<f64>) -> Result<Vec<f64>, SolveError> {
@@ -471,6 +590,43 @@ pub fn emc(ctmc: &Ctmc, pin: usize) -> Result<Vec<f64>, SolveError> {
     clean_distribution(weighted)
 }
 
+/// [`transient_times`] by sparse LU, or `None` when the answer it gets is
+/// not accurate.
+fn transient_times_direct(ctmc: &Ctmc, transient: &[u32], alpha: &[f64]) -> Option<Vec<f64>> {
+    let n = ctmc.len();
+    let mut local = vec![usize::MAX; n];
+    for (k, &s) in transient.iter().enumerate() {
+        local[s as usize] = k;
+    }
+    let mut t = Vec::new();
+    for (k, &j) in transient.iter().enumerate() {
+        let j = j as usize;
+        t.push((k, k, ctmc.exit_rate[j]));
+        for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
+            let i = local[ctmc.in_src[e] as usize];
+            if i != usize::MAX {
+                t.push((k, i, -ctmc.in_rate[e]));
+            }
+        }
+    }
+    let m = transient.len();
+    let system = System::new(m, t);
+    let mut b = Mat::<f64>::zeros(m, 1);
+    for (k, &s) in transient.iter().enumerate() {
+        b[(k, 0)] = alpha[s as usize];
+    }
+    let rhs = b.clone();
+    system.solve_in_place(&mut b).ok()?;
+    if system.residual(&b, &rhs, 0) > TRUSTED_RESIDUAL {
+        return None;
+    }
+    let mut tau = vec![0.0; n];
+    for (k, &s) in transient.iter().enumerate() {
+        tau[s as usize] = b[(k, 0)].max(0.0);
+    }
+    Some(tau)
+}
+
 /// Expected time spent in each transient state (0 for recurrent states)
 /// before reaching a recurrent class, from the initial distribution:
 /// `τ_j·q_j = α_j + Σ_{i transient} τ_i·q_ij`.
@@ -492,50 +648,13 @@ fn transient_times(
     let direct = match opts.method {
         Method::Auto => transient.len() <= opts.direct_limit,
         Method::Iterative => false,
-        Method::Emc | Method::Direct => true,
+        Method::Emc | Method::Direct | Method::Gth => true,
     };
     if direct {
-        let mut local = vec![usize::MAX; n];
-        for (k, &s) in transient.iter().enumerate() {
-            local[s as usize] = k;
+        if let Some(tau) = transient_times_direct(ctmc, &transient, &alpha) {
+            return Ok(tau);
         }
-        let mut t: Vec<Triplet<usize, usize, f64>> = Vec::new();
-        for (k, &j) in transient.iter().enumerate() {
-            let j = j as usize;
-            t.push(Triplet::new(k, k, ctmc.exit_rate[j]));
-            for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
-                let i = local[ctmc.in_src[e] as usize];
-                if i != usize::MAX {
-                    t.push(Triplet::new(k, i, -ctmc.in_rate[e]));
-                }
-            }
-        }
-        let m = transient.len();
-        t.sort_unstable_by_key(|x| (x.col, x.row));
-        let mut merged: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(t.len());
-        for x in t {
-            match merged.last_mut() {
-                Some(l) if l.row == x.row && l.col == x.col => l.val += x.val,
-                _ => merged.push(x),
-            }
-        }
-        let a = SparseColMat::<usize, f64>::try_new_from_triplets(m, m, &merged)
-            .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
-        let lu = a
-            .sp_lu()
-            .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
-        let mut b = Mat::<f64>::zeros(m, 1);
-        for (k, &s) in transient.iter().enumerate() {
-            b[(k, 0)] = alpha[s as usize];
-        }
-        lu.solve_in_place(b.as_mut());
-        for (k, &s) in transient.iter().enumerate() {
-            tau[s as usize] = b[(k, 0)];
-        }
-        if tau.iter().any(|v| !v.is_finite()) {
-            return Err(SolveError::Singular);
-        }
-        return Ok(tau);
+        // Not accurate enough: Gauss–Seidel below, which always converges here.
     }
     // Gauss–Seidel on the transient block; it converges because every
     // transient state leaks probability towards the recurrent classes.
