@@ -53,6 +53,9 @@ pub(crate) struct SimulateArgs {
     /// Fraction of the horizon discarded as warm-up.
     #[arg(long, default_value_t = 0.05)]
     warmup: f64,
+    /// Stop with an error after this many firings short of the horizon.
+    #[arg(long, default_value_t = 100_000_000)]
+    max_firings: u64,
 }
 
 #[derive(Debug, Args)]
@@ -182,6 +185,7 @@ fn simulate(a: &SimulateArgs) -> Result<()> {
         seed: a.seed,
         warmup_fraction: a.warmup,
         batches: a.batches,
+        max_firings: a.max_firings,
     };
     let s = gspn::simulate::simulate(&net, &measures, &opts)?;
     let est = |pairs: &[(String, gspn::simulate::Estimate)]| {
@@ -291,8 +295,11 @@ pub(crate) fn load(path: &Path, consts: &[String]) -> Result<Net> {
 
 fn analyze(a: &AnalyzeArgs) -> Result<()> {
     let net = load(&a.net.net, &a.net.consts)?;
-    if !(a.tolerance.is_finite() && a.tolerance >= 0.0) {
-        bail!("--tolerance must be a finite number >= 0");
+    if !(a.tolerance.is_finite() && a.tolerance > 0.0) {
+        bail!(
+            "--tolerance must be a finite number > 0, got {}",
+            a.tolerance
+        );
     }
     if a.omega.is_some_and(|w| !(w > 0.0 && w < 2.0)) {
         bail!("--omega must lie in (0, 2)");

@@ -8,6 +8,12 @@ use std::collections::HashSet;
 
 use thiserror::Error;
 
+/// The most tokens a place may hold. Exploration packs a place's count in
+/// at most 31 bits, and every reader and the token game hold to the same
+/// limit, so that a net either analyses or is refused the same way
+/// whichever command reads it.
+pub const MAX_TOKENS: u32 = (1 << 31) - 1;
+
 /// A place: a name, an initial marking, an optional capacity.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Place {
@@ -198,6 +204,26 @@ pub enum ModelError {
     /// An empty name.
     #[error("an element has an empty name")]
     EmptyName,
+    /// An initial marking or a capacity above [`MAX_TOKENS`].
+    #[error("place `{place}`: {what} {value} exceeds the limit of 2^31 - 1 tokens")]
+    TooManyTokens {
+        /// The place.
+        place: String,
+        /// `initial marking` or `capacity`.
+        what: &'static str,
+        /// The value.
+        value: u32,
+    },
+    /// An arc multiplicity above [`MAX_TOKENS`].
+    #[error("transition `{transition}`: arc to place `{place}` has multiplicity {multiplicity}, above the limit of 2^31 - 1 tokens")]
+    ArcTooHeavy {
+        /// The transition.
+        transition: String,
+        /// The place.
+        place: String,
+        /// The multiplicity.
+        multiplicity: u32,
+    },
 }
 
 impl Net {
@@ -225,6 +251,18 @@ impl Net {
             }
             if !places.insert(p.name.as_str()) {
                 return Err(ModelError::DuplicatePlace(p.name.clone()));
+            }
+            for (what, value) in [
+                ("initial marking", Some(p.initial)),
+                ("capacity", p.capacity),
+            ] {
+                if let Some(value) = value.filter(|&v| v > MAX_TOKENS) {
+                    return Err(ModelError::TooManyTokens {
+                        place: p.name.clone(),
+                        what,
+                        value,
+                    });
+                }
             }
             if let Some(c) = p.capacity {
                 if p.initial > c {
@@ -279,6 +317,13 @@ impl Net {
                     return Err(ModelError::ZeroMultiplicity {
                         transition: t.name.clone(),
                         place: place.name.clone(),
+                    });
+                }
+                if a.multiplicity > MAX_TOKENS {
+                    return Err(ModelError::ArcTooHeavy {
+                        transition: t.name.clone(),
+                        place: place.name.clone(),
+                        multiplicity: a.multiplicity,
                     });
                 }
             }
@@ -441,6 +486,38 @@ mod tests {
             b.build(),
             Err(ModelError::CapacityViolated { .. })
         ));
+    }
+
+    #[test]
+    fn markings_capacities_and_arcs_past_2_to_the_31_are_rejected_naming_the_place() {
+        for v in [MAX_TOKENS + 1, u32::MAX] {
+            let mut b = two_place_net();
+            b.net.places[1].initial = v;
+            let err = b.build().unwrap_err();
+            assert!(
+                matches!(err, ModelError::TooManyTokens { ref place, what: "initial marking", .. } if place == "q"),
+                "{err}"
+            );
+            let mut b = two_place_net();
+            b.net.places[0].capacity = Some(v);
+            assert!(matches!(
+                b.build(),
+                Err(ModelError::TooManyTokens {
+                    what: "capacity",
+                    ..
+                })
+            ));
+            let mut b = two_place_net();
+            b.output(0, 1, v);
+            let err = b.build().unwrap_err();
+            assert!(
+                matches!(err, ModelError::ArcTooHeavy { ref place, .. } if place == "q"),
+                "{err}"
+            );
+        }
+        let mut b = two_place_net();
+        b.net.places[1].initial = MAX_TOKENS;
+        assert!(b.build().is_ok());
     }
 
     #[test]

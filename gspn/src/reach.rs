@@ -28,7 +28,7 @@
 
 use thiserror::Error;
 
-use crate::model::{Net, Servers, Timing};
+use crate::model::{Net, Servers, Timing, MAX_TOKENS};
 
 mod compact;
 
@@ -45,9 +45,19 @@ pub enum ReachError {
         /// A marking near the frontier, for diagnosis.
         marking: String,
     },
-    /// A place would hold more tokens than the encoding allows (2^31).
-    #[error("place `{0}` would exceed 2^31 tokens: the net is unbounded")]
+    /// A place would hold more tokens than the encoding allows (2^31 − 1).
+    #[error("place `{0}` would exceed 2^31 - 1 tokens: the net is unbounded or its counts are too large")]
     Unbounded(String),
+    /// A bug: the encoding disagrees with itself.
+    #[error("internal error in exploration: {0}")]
+    Internal(String),
+}
+
+/// A firing would take a place past [`MAX_TOKENS`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TokenOverflow {
+    /// The place.
+    pub place: usize,
 }
 
 /// Options for [`explore`].
@@ -435,15 +445,24 @@ impl Table {
         }
     }
 
-    /// Grows the table so that it holds `extra` more states.
-    fn reserve(&mut self, store: &MarkingStore, extra: usize) {
+    /// Grows the table so that it holds `extra` more states; true when
+    /// that changed the hash of a marking ([`CompactTable::grown`]), so
+    /// that hashes computed before must be computed again.
+    #[must_use]
+    fn reserve(&mut self, store: &MarkingStore, extra: usize) -> bool {
         match self {
-            Self::Tagged(t) => t.reserve(store, extra),
+            Self::Tagged(t) => {
+                t.reserve(store, extra);
+                false
+            }
             Self::Compact(t) => {
                 let cap = grown_capacity(t.capacity(), store.len() + extra);
-                if cap != t.capacity() {
-                    *t = t.grown(cap);
+                if cap == t.capacity() {
+                    return false;
                 }
+                let strong = t.coding().is_strong();
+                *t = t.grown(cap);
+                t.coding().is_strong() != strong
             }
         }
     }
@@ -465,6 +484,8 @@ impl Table {
                 Err(slot) => Some(t.insert_at(store, key, hash, slot)),
             },
             Self::Compact(t) => loop {
+                // Growing may change the hash ([`CompactTable::grown`]).
+                let hash = t.coding().hash(t.coding().code(key[0]));
                 match t.probe(hash) {
                     Probe::Found(id) => return Some(id),
                     Probe::Vacant(_) if store.len() >= limit => return None,
@@ -1149,6 +1170,10 @@ enum Run {
     /// A successor of this state overflows a field; every state before it
     /// is expanded.
     Overflow(usize),
+    /// The table switched to its strong hash; every state before this one
+    /// is expanded, and expansion goes on from it with the hot loop
+    /// compiled for that hash.
+    Rehashed(usize),
 }
 
 /// One test of the enabling rule: `(m[place] >= threshold) == want`.
@@ -1409,15 +1434,25 @@ impl FiringRule {
         false
     }
 
-    /// Fires `t` in the unpacked marking `m`.
-    pub fn fire(&self, net: &Net, t: u32, m: &mut [u32]) {
+    /// Fires `t`, which must be enabled, in the unpacked marking `m`; or
+    /// leaves `m` as it was and names the place that would hold more than
+    /// [`MAX_TOKENS`].
+    pub fn fire(&self, net: &Net, t: u32, m: &mut [u32]) -> Result<(), TokenOverflow> {
         let tr = &net.transitions[t as usize];
+        let change = &self.compiled[t as usize].rises;
+        if let Some(&(place, _)) = change
+            .iter()
+            .find(|&&(p, d)| u64::from(m[p]) + u64::from(d) > u64::from(MAX_TOKENS))
+        {
+            return Err(TokenOverflow { place });
+        }
         for a in &tr.inputs {
             m[a.place] -= a.multiplicity;
         }
         for a in &tr.outputs {
             m[a.place] += a.multiplicity;
         }
+        Ok(())
     }
 }
 
@@ -1487,7 +1522,7 @@ pub fn format_marking(net: &Net, m: &[u32]) -> String {
 /// expanding one state at a time would: a batch's new states are stored
 /// before the next batch expands any of them. Separate from [`explore`]
 /// for the same reason: few live values.
-fn expand_one_word<E: EdgeBuf>(
+fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
     rule: &FiringRule,
     guards: u64,
     store: &mut MarkingStore,
@@ -1502,7 +1537,7 @@ fn expand_one_word<E: EdgeBuf>(
         edges,
     } = graph;
     let (one, wide) = (&rule.one_word, &rule.one_word_wide);
-    let coding = table.coding().clone();
+    let mut coding = table.coding().clone();
     // (marking, hash, transition) of each successor in the batch; a batch
     // stops at the first state that takes it to `BATCH` or past.
     let mut batch = vec![(0u64, 0u64, 0u32); BATCH + one.len()];
@@ -1526,7 +1561,7 @@ fn expand_one_word<E: EdgeBuf>(
                     over = true;
                     return false;
                 }
-                let hash = coding.hash_from(linear.wrapping_add(o.hash_delta));
+                let hash = coding.hash_as::<STRONG>(linear.wrapping_add(o.hash_delta));
                 table.prefetch(hash);
                 batch[len] = (key, hash, o.transition);
                 len += 1;
@@ -1561,7 +1596,10 @@ fn expand_one_word<E: EdgeBuf>(
         }
         edges.make_room(len);
         make_room(&mut store.words, len);
-        for (k, &(key, hash, transition)) in batch[..len].iter().enumerate() {
+        let mut rehashed = false;
+        let batch = &mut batch[..len];
+        for k in 0..batch.len() {
+            let (key, mut hash, transition) = batch[k];
             let id = loop {
                 match table.probe(hash) {
                     Probe::Found(id) => break id,
@@ -1570,23 +1608,35 @@ fn expand_one_word<E: EdgeBuf>(
                         // The state whose edge this is.
                         return Err(edge_start.state_of_edge(first_edge + done + k));
                     }
-                    Probe::Vacant(_) if table.needs_room(store.words.len() + 1) => {
-                        // Growing moves every slot, so the probe starts
-                        // over; the rest of the batch only loses its
-                        // prefetches.
-                        *table =
-                            table.grown(grown_capacity(table.capacity(), store.words.len() + 1));
-                    }
-                    Probe::Vacant(at) => {
+                    Probe::Vacant(at) if !table.needs_room(store.words.len() + 1) => {
                         let id = store.words.len() as u32;
                         table.insert(at, id);
                         store.words.push(key);
                         break id;
                     }
+                    // Growing moves every slot, so the probe starts over;
+                    // the rest of the batch only loses its prefetches, or
+                    // its hashes too when the table switched to the strong
+                    // one ([`CompactTable::grown`]).
+                    Probe::Vacant(_) => {
+                        *table =
+                            table.grown(grown_capacity(table.capacity(), store.words.len() + 1));
+                    }
                     Probe::Full => *table = table.grown(table.capacity() * 2),
+                }
+                if table.coding().is_strong() != coding.is_strong() {
+                    coding = table.coding().clone();
+                    for e in &mut batch[k..] {
+                        e.1 = coding.hash(coding.code(e.0));
+                    }
+                    hash = batch[k].1;
+                    rehashed = true;
                 }
             };
             edges.push(id, transition);
+        }
+        if rehashed && next < store.words.len() && overflow.is_none() {
+            return Ok(Run::Rehashed(next));
         }
         done += len;
         if overflow.is_some() || next >= store.words.len() {
@@ -1727,6 +1777,80 @@ fn explore_sized(
     }
 }
 
+/// The layout to re-encode into when a successor of state `s` overflows
+/// a field: one that every successor of `s` fits, as well as every marking
+/// stored so far.
+///
+/// Each field a successor outgrows is widened with room to grow (twice
+/// as wide), so that one place does not widen again and again. When that
+/// room would cost a whole extra word, which every later probe pays for,
+/// every field is instead fitted as tightly as the stored markings and the
+/// successors of `s` allow, if that takes fewer words. Either way all of
+/// `s`'s successors fit, so `s` is expanded next: exploration moves on
+/// after every widening, and so reaches `--max-states` on an unbounded
+/// net. (Fitting only the one place that overflowed once let a tight
+/// re-fit shrink the field of another successor of the same state, which
+/// then overflowed in turn, for ever.)
+fn widened(
+    net: &Net,
+    rule: &FiringRule,
+    layout: &Layout,
+    store: &MarkingStore,
+    s: usize,
+    rise_bits: &[u32],
+) -> Result<Layout, ReachError> {
+    let places = net.places.len();
+    let mut m = vec![0u32; places];
+    store.decode_into(s, &mut m);
+    let mut firable = Vec::new();
+    rule.firable(&m, &mut firable);
+    // The most tokens each place holds in `s` or any of its successors.
+    let mut need: Vec<u32> = m.clone();
+    for &t in &firable {
+        for &(p, d) in &rule.compiled[t as usize].rises {
+            let v = u64::from(m[p]) + u64::from(d);
+            if v > u64::from(MAX_TOKENS) {
+                return Err(ReachError::Unbounded(net.places[p].name.clone()));
+            }
+            need[p] = need[p].max(v as u32);
+        }
+    }
+    let mut widths = layout.width.clone();
+    for p in 0..places {
+        if need[p] > layout.max(p) {
+            widths[p] = (bits_for(need[p]) + 1).max(widths[p] * 2).min(31);
+        }
+    }
+    if widths == layout.width {
+        return Err(ReachError::Internal(format!(
+            "a successor of {} overflowed no field",
+            format_marking(net, &m)
+        )));
+    }
+    let roomy = Layout::new(widths);
+    if roomy.words <= layout.words {
+        return Ok(roomy);
+    }
+    let mut most = need;
+    for i in 0..store.len() {
+        store.decode_into(i, &mut m);
+        for (a, &v) in most.iter_mut().zip(&m) {
+            *a = (*a).max(v);
+        }
+    }
+    let tight = Layout::new(
+        most.iter()
+            .zip(rise_bits)
+            .map(|(&v, &r)| bits_for(v).max(r).max(1))
+            .collect(),
+    );
+    Ok(if tight.words < roomy.words {
+        tight
+    } else {
+        roomy
+    })
+}
+
 /// [`explore_sized`], writing edges into an `E`.
 fn explore_into<E: EdgeBuf>(
     net: &Net,
@@ -1821,7 +1945,12 @@ fn explore_into<E: EdgeBuf>(
         let w = layout.words;
         let end = store.len().min(s + WINDOW);
         if let Table::Compact(compact) = &mut table {
-            let outcome = expand_one_word(
+            let expand = if compact.coding().is_strong() {
+                expand_one_word::<E, true>
+            } else {
+                expand_one_word::<E, false>
+            };
+            let outcome = expand(
                 &rule,
                 layout.guards[0],
                 &mut store,
@@ -1836,10 +1965,11 @@ fn explore_into<E: EdgeBuf>(
             );
             match outcome {
                 Ok(Run::Done) => break 'window,
-                Ok(Run::Overflow(state)) if state > s => {
+                Ok(Run::Overflow(state) | Run::Rehashed(state)) if state > s => {
                     s = state;
                     continue 'window;
                 }
+                Ok(Run::Rehashed(_)) => continue 'window,
                 Ok(Run::Overflow(_)) => {
                     // Fall through: the general path below finds the field
                     // and widens the layout.
@@ -1865,14 +1995,14 @@ fn explore_into<E: EdgeBuf>(
             let is_vanishing = rule.firable_packed(cur, &layout.guards, &mut win_firable);
             let (succ_mark, hash_mark) = (succs.len(), hashes.len());
             // A successor whose field outgrew its width shows a guard bit.
-            let mut overflow = None;
+            let mut overflow = false;
             for &t in &win_firable[fire_mark..] {
                 let c = &rule.compiled[t as usize];
                 let h = if w == 1 {
                     // One-word markings (most nets): no slice iteration.
                     let k = cur[0].wrapping_sub(c.sub[0]).wrapping_add(c.add[0]);
                     if k & layout.guards[0] != 0 {
-                        overflow = Some(t);
+                        overflow = true;
                         break;
                     }
                     succs.push(k);
@@ -1887,7 +2017,7 @@ fn explore_into<E: EdgeBuf>(
                         .zip(&layout.guards)
                         .any(|(k, g)| k & g != 0)
                     {
-                        overflow = Some(t);
+                        overflow = true;
                         break;
                     }
                     table.hash(&succs[at..])
@@ -1895,7 +2025,7 @@ fn explore_into<E: EdgeBuf>(
                 table.prefetch(h);
                 hashes.push(h);
             }
-            if let Some(t) = overflow {
+            if overflow {
                 succs.truncate(succ_mark);
                 hashes.truncate(hash_mark);
                 win_firable.truncate(fire_mark);
@@ -1903,44 +2033,7 @@ fn explore_into<E: EdgeBuf>(
                     // Expand the states before it first.
                     break;
                 }
-                store.decode_into(s, &mut m);
-                let rises = &rule.compiled[t as usize].rises;
-                let Some(&(p, d)) = rises.iter().find(|&&(p, d)| m[p] + d > layout.max(p)) else {
-                    return Err(ReachError::Unbounded(format!(
-                        "{} (inconsistent encoding)",
-                        net.transitions[t as usize].name
-                    )));
-                };
-                let needed = m[p].checked_add(d).filter(|v| *v < (1 << 31));
-                let Some(needed) = needed else {
-                    return Err(ReachError::Unbounded(net.places[p].name.clone()));
-                };
-                // Room to grow, so that one place does not widen again and
-                // again. When that room would cost a whole extra word, which
-                // every later probe pays for, first try every field as
-                // tight as the markings stored so far allow.
-                let mut widths = layout.width.clone();
-                widths[p] = (bits_for(needed) + 1).max(widths[p] * 2).min(31);
-                let mut new_layout = Layout::new(widths);
-                if new_layout.words > layout.words {
-                    let mut most = vec![0u32; places];
-                    for i in 0..store.len() {
-                        store.decode_into(i, &mut m);
-                        for (a, &v) in most.iter_mut().zip(&m) {
-                            *a = (*a).max(v);
-                        }
-                    }
-                    most[p] = most[p].max(needed);
-                    let tight: Vec<u32> = most
-                        .iter()
-                        .zip(&rise_bits)
-                        .map(|(&v, &r)| bits_for(v).max(r).max(1))
-                        .collect();
-                    let tight = Layout::new(tight);
-                    if tight.words < new_layout.words {
-                        new_layout = tight;
-                    }
-                }
+                let new_layout = widened(net, &rule, &layout, &store, s, &rise_bits)?;
                 let mut new_store = MarkingStore::new(new_layout.clone(), places);
                 new_store.words.reserve(store.len() * new_layout.words);
                 let moves = layout.moves_to(&new_layout);
@@ -1964,7 +2057,11 @@ fn explore_into<E: EdgeBuf>(
             win_vanishing.push(is_vanishing);
         }
         // Growing now keeps the prefetched slots valid for the whole window.
-        table.reserve(&store, hashes.len());
+        if table.reserve(&store, hashes.len()) {
+            for (j, h) in hashes.iter_mut().enumerate() {
+                *h = table.hash(&succs[j * w..(j + 1) * w]);
+            }
+        }
         edges.make_room(hashes.len());
         make_room(&mut store.words, succs.len());
         for (k, &is_vanishing) in win_vanishing.iter().enumerate() {
@@ -2249,6 +2346,61 @@ mod tests {
     }
 
     #[test]
+    fn widening_moves_on_and_an_unbounded_net_reaches_max_states() {
+        // One source feeding A, B and C: every successor outgrows all three
+        // fields at once. Widening one field with room once cost a word, the
+        // tight re-fit then shrank another, and the same state overflowed
+        // again for ever, whatever --max-states said.
+        let mut b = NetBuilder::new("abc");
+        let t = b.timed("src", 1.0);
+        for name in ["A", "B", "C"] {
+            let p = b.place(name, 0);
+            b.output(t, p, 1);
+        }
+        let net = b.build().unwrap();
+        for sizing in [SIZING, NARROW] {
+            for limit in [8192, 100_000, 3_000_000] {
+                let err =
+                    explore_sized(&net, ExploreOptions { max_states: limit }, sizing).unwrap_err();
+                assert!(
+                    matches!(err, ReachError::TooManyStates { limit: l, .. } if l == limit),
+                    "{err}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_long_chain_of_vanishing_markings_explores_in_linear_time() {
+        // buf (2) and idle (1) feed `start` (priority 2) once; then `skip`
+        // (priority 1, no inputs) counts `done` up for ever. The markings
+        // differ only in their last field, which the fast hash spread over
+        // a sixteenth of a big table's homes: 320 000 markings took 15 s.
+        let mut b = NetBuilder::new("chain");
+        let buf = b.place("buf", 2);
+        let busy = b.place("busy", 0);
+        let idle = b.place("idle", 1);
+        let done = b.place("done", 0);
+        let imm = |priority| Timing::Immediate {
+            weight: 1.0,
+            priority,
+        };
+        let start = b.transition("start", imm(2));
+        b.input(start, buf, 2)
+            .input(start, idle, 1)
+            .output(start, busy, 1);
+        let skip = b.transition("skip", imm(1));
+        b.output(skip, done, 1);
+        let net = b.build().unwrap();
+        let t0 = std::time::Instant::now();
+        let limit = 140_000;
+        let err = explore(&net, ExploreOptions { max_states: limit }).unwrap_err();
+        assert!(matches!(err, ReachError::TooManyStates { .. }), "{err}");
+        let secs = t0.elapsed().as_secs_f64();
+        assert!(secs < 10.0, "{limit} markings took {secs} s");
+    }
+
+    #[test]
     fn unbounded_net_hits_max_states_with_clear_error() {
         let mut b = NetBuilder::new("unbounded");
         let p = b.place("p", 0);
@@ -2332,7 +2484,7 @@ mod tests {
             rule.firable(&m, &mut firable);
             for &t in &firable {
                 let mut n = m.clone();
-                rule.fire(net, t, &mut n);
+                rule.fire(net, t, &mut n).unwrap();
                 if !seen.contains(&n) {
                     seen.push(n);
                 }

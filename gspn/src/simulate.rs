@@ -12,7 +12,7 @@ use thiserror::Error;
 
 use crate::expr::CompiledMeasures;
 use crate::model::Net;
-use crate::reach::{firing_value, format_marking, FiringRule};
+use crate::reach::{firing_value, format_marking, FiringRule, TokenOverflow};
 
 /// Why a simulation stopped.
 #[derive(Debug, Error, PartialEq)]
@@ -25,7 +25,28 @@ pub enum SimulateError {
     /// A bad horizon or batch count.
     #[error("{0}")]
     BadOptions(String),
+    /// A firing would take a place past 2^31 − 1 tokens, the limit
+    /// exploration holds to as well.
+    #[error("place `{place}` would exceed 2^31 - 1 tokens at time {time}: the net is unbounded or its counts are too large")]
+    Unbounded {
+        /// The place.
+        place: String,
+        /// When.
+        time: f64,
+    },
+    /// More firings than [`SimulateOptions::max_firings`] before the horizon.
+    #[error("the run needs more than {0} firings to reach the horizon; ask for a shorter --horizon or raise --max-firings")]
+    TooManyFirings(u64),
+    /// The rates enabled in a marking add up past the largest float.
+    #[error(
+        "the rates out of marking {0} add up to more than 1.8e308; scale the net's rates down"
+    )]
+    RateOverflow(String),
 }
+
+/// The most batches a run may have: each holds a sum per atom and a count
+/// per transition, and the confidence intervals gain nothing from more.
+pub const MAX_BATCHES: usize = 10_000;
 
 /// Simulation settings.
 #[derive(Debug, Clone, Copy)]
@@ -36,8 +57,11 @@ pub struct SimulateOptions {
     pub seed: u64,
     /// Fraction of the horizon discarded before measuring.
     pub warmup_fraction: f64,
-    /// Number of batches for the confidence intervals (at least 2).
+    /// Number of batches for the confidence intervals (2 to [`MAX_BATCHES`]).
     pub batches: usize,
+    /// Firings after which the run stops with an error rather than go on
+    /// towards a horizon it would take hours to reach.
+    pub max_firings: u64,
 }
 
 impl Default for SimulateOptions {
@@ -47,6 +71,7 @@ impl Default for SimulateOptions {
             seed: 1,
             warmup_fraction: 0.05,
             batches: 20,
+            max_firings: 100_000_000,
         }
     }
 }
@@ -93,6 +118,70 @@ fn estimate(samples: &[f64]) -> Estimate {
     }
 }
 
+/// How the window `[start, horizon]` is cut into batches.
+struct Batches {
+    /// Where batch `k` begins, for `k` in `0..=count`; the last entry is
+    /// the horizon, so the last batch ends exactly there.
+    bounds: Vec<f64>,
+    len: f64,
+}
+
+impl Batches {
+    fn new(opts: &SimulateOptions) -> Self {
+        let start = opts.horizon * opts.warmup_fraction;
+        let len = (opts.horizon - start) / opts.batches as f64;
+        let mut bounds: Vec<f64> = (0..opts.batches).map(|k| start + k as f64 * len).collect();
+        bounds.push(opts.horizon);
+        Self { bounds, len }
+    }
+
+    fn count(&self) -> usize {
+        self.bounds.len() - 1
+    }
+
+    /// The batch that time `t` falls in, or `None` during the warm-up:
+    /// the last `k` with `bounds[k] <= t`, found from the division's
+    /// guess and corrected against the bounds themselves, which rounding
+    /// in the division can put on either side of `t`.
+    fn of(&self, t: f64) -> Option<usize> {
+        if t.is_nan() || t < self.bounds[0] {
+            return None;
+        }
+        let last = self.count() - 1;
+        let guess = ((t - self.bounds[0]) / self.len) as usize;
+        let mut k = guess.min(last);
+        while k < last && self.bounds[k + 1] <= t {
+            k += 1;
+        }
+        while k > 0 && self.bounds[k] > t {
+            k -= 1;
+        }
+        Some(k)
+    }
+
+    /// Adds atom values held over `[a, b)` to the batches the interval
+    /// spans. Each step moves on to the next batch, so the loop ends
+    /// however the bounds round.
+    fn accrue(&self, atom_int: &mut [Vec<f64>], a: f64, b: f64, vals: &[f64]) {
+        let mut a = a.max(self.bounds[0]);
+        let Some(mut k) = self.of(a) else {
+            return;
+        };
+        while a < b {
+            let end = if k + 1 >= self.count() {
+                b
+            } else {
+                self.bounds[k + 1].min(b)
+            };
+            for (x, v) in atom_int[k].iter_mut().zip(vals) {
+                *x += v * (end - a);
+            }
+            a = end;
+            k += 1;
+        }
+    }
+}
+
 /// Runs the token game on `net` and estimates `measures` and every throughput.
 pub fn simulate(
     net: &Net,
@@ -105,63 +194,54 @@ pub fn simulate(
             opts.horizon
         )));
     }
-    if opts.batches < 2 || !(0.0..1.0).contains(&opts.warmup_fraction) {
-        return Err(SimulateError::BadOptions(
-            "need at least 2 batches and a warm-up fraction in [0, 1)".into(),
-        ));
+    if !(2..=MAX_BATCHES).contains(&opts.batches) || !(0.0..1.0).contains(&opts.warmup_fraction) {
+        return Err(SimulateError::BadOptions(format!(
+            "need 2 to {MAX_BATCHES} batches and a warm-up fraction in [0, 1), got {} and {}",
+            opts.batches, opts.warmup_fraction
+        )));
     }
     let rule = FiringRule::new(net);
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let nt = net.transitions.len();
     let na = measures.atoms.len();
-    let start = opts.horizon * opts.warmup_fraction;
-    let batch_len = (opts.horizon - start) / opts.batches as f64;
+    let batches = Batches::new(opts);
+    let batch_len = batches.len;
     // Per batch: time integral of each atom, and firing counts.
     let mut atom_int = vec![vec![0.0; na]; opts.batches];
     let mut fired = vec![vec![0u64; nt]; opts.batches];
     let mut m = net.initial_marking();
     let mut now = 0.0;
     let mut firable = Vec::new();
+    let mut weights = Vec::new();
     let mut values = Vec::new();
     let mut firings = 0u64;
     let mut dead_at = None;
     let mut in_a_row = 0usize;
-    let batch_of = |t: f64| -> Option<usize> {
-        (t >= start).then(|| (((t - start) / batch_len) as usize).min(opts.batches - 1))
-    };
-    // Adds atom values over [a, b) to the batches it spans.
-    let accrue = |atom_int: &mut Vec<Vec<f64>>, a: f64, b: f64, vals: &[f64]| {
-        let mut a = a.max(start);
-        while a < b {
-            let k = ((a - start) / batch_len) as usize;
-            let k = k.min(opts.batches - 1);
-            let end = (start + (k + 1) as f64 * batch_len).min(b);
-            let end = if k == opts.batches - 1 { b } else { end };
-            for (x, v) in atom_int[k].iter_mut().zip(vals) {
-                *x += v * (end - a);
-            }
-            a = end;
-        }
-    };
     while now < opts.horizon {
         let vanishing = rule.firable(&m, &mut firable);
-        let weights: Vec<f64> = firable
-            .iter()
-            .map(|&t| firing_value(net, t as usize, &m))
-            .collect();
+        // Weights and rates over the largest, so that their sum cannot
+        // overflow; the total rate is scaled back for the sojourn time.
+        weights.clear();
+        weights.extend(firable.iter().map(|&t| firing_value(net, t as usize, &m)));
+        let largest = weights.iter().copied().fold(0.0, f64::max);
+        weights.iter_mut().for_each(|w| *w /= largest);
         let total: f64 = weights.iter().sum();
         if !vanishing {
             in_a_row = 0;
             values.clear();
             values.extend(measures.atoms.iter().map(|a| a.eval(&m)));
             if firable.is_empty() {
-                accrue(&mut atom_int, now, opts.horizon, &values);
+                batches.accrue(&mut atom_int, now, opts.horizon, &values);
                 dead_at = Some(now);
                 break;
             }
-            let dt = -(1.0 - rng.gen::<f64>()).ln() / total;
+            let rate = total * largest;
+            if !rate.is_finite() {
+                return Err(SimulateError::RateOverflow(format_marking(net, &m)));
+            }
+            let dt = -(1.0 - rng.gen::<f64>()).ln() / rate;
             let until = (now + dt).min(opts.horizon);
-            accrue(&mut atom_int, now, until, &values);
+            batches.accrue(&mut atom_int, now, until, &values);
             now += dt;
             if now >= opts.horizon {
                 break;
@@ -175,6 +255,9 @@ pub fn simulate(
                 ));
             }
         }
+        if firings >= opts.max_firings {
+            return Err(SimulateError::TooManyFirings(opts.max_firings));
+        }
         let mut pick = rng.gen::<f64>() * total;
         let mut chosen = firable[firable.len() - 1];
         for (&t, &w) in firable.iter().zip(&weights) {
@@ -184,9 +267,13 @@ pub fn simulate(
             }
             pick -= w;
         }
-        rule.fire(net, chosen, &mut m);
+        rule.fire(net, chosen, &mut m)
+            .map_err(|TokenOverflow { place }| SimulateError::Unbounded {
+                place: net.places[place].name.clone(),
+                time: now,
+            })?;
         firings += 1;
-        if let Some(k) = batch_of(now) {
+        if let Some(k) = batches.of(now) {
             fired[k][chosen as usize] += 1;
         }
     }
@@ -218,4 +305,161 @@ pub fn simulate(
         firings,
         dead_at,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{NetBuilder, MAX_TOKENS};
+
+    /// One token that moves p → q at rate 1 and back at rate 3.
+    fn flip_flop() -> Net {
+        let mut b = NetBuilder::new("flip_flop");
+        let p = b.place("p", 1);
+        let q = b.place("q", 0);
+        let t = b.timed("t", 1.0);
+        b.input(t, p, 1).output(t, q, 1);
+        let u = b.timed("u", 3.0);
+        b.input(u, q, 1).output(u, p, 1);
+        b.build().unwrap()
+    }
+
+    fn measures(net: &Net) -> CompiledMeasures {
+        let mut c = CompiledMeasures::default();
+        c.add("q", "E(q)", &|n| net.place_index(n), &|n| {
+            net.transition_index(n)
+        })
+        .unwrap();
+        c
+    }
+
+    #[test]
+    fn a_time_that_rounds_onto_a_batch_bound_moves_on_to_the_next_batch() {
+        // Horizon 10, warm-up 5%, 20 batches: (a - 0.5) / 0.475 rounds to
+        // 2.9999999999999996 at a = 1.9249999999999998, where batch 2's
+        // computed end is a itself.
+        let opts = SimulateOptions {
+            horizon: 10.0,
+            ..SimulateOptions::default()
+        };
+        let b = Batches::new(&opts);
+        let a = 1.924_999_999_999_999_8;
+        let mut sums = vec![vec![0.0]; 20];
+        b.accrue(&mut sums, a, 2.5, &[1.0]);
+        let total: f64 = sums.iter().map(|s| s[0]).sum();
+        assert!((total - (2.5 - a)).abs() < 1e-15, "{total}");
+        assert_eq!(b.of(b.bounds[3]), Some(3));
+        assert_eq!(b.of(0.1), None);
+        assert_eq!(b.of(10.0), Some(19));
+    }
+
+    #[test]
+    fn simulate_horizon_ten_terminates() {
+        let net = flip_flop();
+        let m = measures(&net);
+        // The README's own call, and a sweep of horizons and batch counts
+        // whose bounds round every which way.
+        for horizon in [5.0, 10.0, 20.0, 0.3, 1e-3, 7.7, 123.456] {
+            for batches in [2, 3, 7, 20, 100] {
+                let opts = SimulateOptions {
+                    horizon,
+                    batches,
+                    seed: 7,
+                    ..SimulateOptions::default()
+                };
+                let s = simulate(&net, &m, &opts).unwrap();
+                assert!(s.measures[0].1.mean.is_finite(), "{horizon} {batches}");
+            }
+        }
+        // And the long-run answer: E(q) = 1/4.
+        let opts = SimulateOptions {
+            horizon: 20_000.0,
+            ..SimulateOptions::default()
+        };
+        let e = simulate(&net, &m, &opts).unwrap().measures[0].1;
+        assert!(
+            (e.mean - 0.25).abs() < 3.0 * e.half_width.max(1e-3),
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn the_token_game_refuses_to_wrap_a_count_past_2_to_the_31() {
+        let mut b = NetBuilder::new("wrap");
+        let a = b.place("A", MAX_TOKENS);
+        let t = b.timed("src", 1.0);
+        b.output(t, a, 1);
+        let net = b.build().unwrap();
+        let err = simulate(&net, &measures_none(), &SimulateOptions::default()).unwrap_err();
+        assert!(
+            matches!(err, SimulateError::Unbounded { ref place, .. } if place == "A"),
+            "{err}"
+        );
+    }
+
+    fn measures_none() -> CompiledMeasures {
+        CompiledMeasures::default()
+    }
+
+    #[test]
+    fn endless_runs_stop_at_the_firing_limit_and_huge_batch_counts_are_refused() {
+        let net = flip_flop();
+        let opts = SimulateOptions {
+            horizon: 1e300,
+            max_firings: 10_000,
+            ..SimulateOptions::default()
+        };
+        let err = simulate(&net, &measures_none(), &opts).unwrap_err();
+        assert_eq!(err, SimulateError::TooManyFirings(10_000));
+        for batches in [0, 1, MAX_BATCHES + 1, 100_000_000] {
+            let opts = SimulateOptions {
+                batches,
+                ..SimulateOptions::default()
+            };
+            let err = simulate(&net, &measures_none(), &opts).unwrap_err();
+            assert!(matches!(err, SimulateError::BadOptions(_)), "{batches}");
+        }
+        for warmup_fraction in [f64::NAN, -0.1, 1.0] {
+            let opts = SimulateOptions {
+                warmup_fraction,
+                ..SimulateOptions::default()
+            };
+            assert!(simulate(&net, &measures_none(), &opts).is_err());
+        }
+    }
+
+    #[test]
+    fn immediate_weights_whose_sum_overflows_still_split_evenly_in_the_token_game() {
+        let mut b = NetBuilder::new("heavy");
+        let p = b.place("p", 1);
+        let x = b.place("x", 0);
+        let y = b.place("y", 0);
+        for (name, to) in [("a", x), ("b", y)] {
+            let t = b.transition(
+                name,
+                crate::model::Timing::Immediate {
+                    weight: f64::MAX,
+                    priority: 1,
+                },
+            );
+            b.input(t, p, 1).output(t, to, 1);
+        }
+        for (name, from) in [("ra", x), ("rb", y)] {
+            let t = b.timed(name, 1.0);
+            b.input(t, from, 1).output(t, p, 1);
+        }
+        let net = b.build().unwrap();
+        let opts = SimulateOptions {
+            horizon: 20_000.0,
+            ..SimulateOptions::default()
+        };
+        let s = simulate(&net, &measures_none(), &opts).unwrap();
+        let x = |n: &str| s.throughput.iter().find(|(t, _)| t == n).unwrap().1.mean;
+        assert!(
+            (x("a") - 0.5).abs() < 0.05 && (x("b") - 0.5).abs() < 0.05,
+            "{} {}",
+            x("a"),
+            x("b")
+        );
+    }
 }

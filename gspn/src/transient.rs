@@ -16,6 +16,9 @@ pub enum TransientError {
     /// A negative or non-finite time.
     #[error("time must be finite and >= 0, got {0}")]
     BadTime(f64),
+    /// A truncation error that is not a number in (0, 1).
+    #[error("the truncation error --epsilon must lie in (0, 1), got {0}")]
+    BadEpsilon(f64),
     /// The truncation point is too far out to be computed.
     #[error("q·t = {0:e} needs more than 10^9 matrix-vector products; ask for a shorter time or use steady state")]
     TooLong(f64),
@@ -32,14 +35,16 @@ pub struct Transient {
     pub terms: (usize, usize),
 }
 
-/// Poisson(k; λ) for k in `left..=right`, with the tails beyond them below `epsilon`.
+/// Poisson(k; λ) for k in `left..=right`, with the tails beyond them below
+/// `epsilon`. An `epsilon` that is 0, negative or NaN is taken as the
+/// smallest cut a float can make, 1e-300, so that the tails always end.
 pub fn poisson_weights(lambda: f64, epsilon: f64) -> (usize, Vec<f64>) {
     if lambda == 0.0 {
         return (0, vec![1.0]);
     }
     let mode = lambda.floor() as usize;
     // Unnormalized: w(mode) = 1; ratios w(k+1)/w(k) = λ/(k+1).
-    let cut = epsilon * 1e-3;
+    let cut = (epsilon * 1e-3).max(1e-300);
     let mut right = vec![1.0];
     let mut k = mode;
     loop {
@@ -74,6 +79,9 @@ pub fn poisson_weights(lambda: f64, epsilon: f64) -> (usize, Vec<f64>) {
 pub fn transient(ctmc: &Ctmc, t: f64, epsilon: f64) -> Result<Transient, TransientError> {
     if !(t.is_finite() && t >= 0.0) {
         return Err(TransientError::BadTime(t));
+    }
+    if !(epsilon > 0.0 && epsilon < 1.0) {
+        return Err(TransientError::BadEpsilon(epsilon));
     }
     let n = ctmc.len();
     let mut v = vec![0.0; n];
@@ -155,6 +163,19 @@ mod tests {
                 "t={t}: {} vs {exact}",
                 r.pi[0]
             );
+        }
+    }
+
+    #[test]
+    fn a_zero_negative_or_nan_epsilon_is_refused_and_the_poisson_tails_still_end() {
+        let c = Ctmc::from_triples(2, &[(0, 1, 1.0), (1, 0, 1.0)], vec![(0, 1.0)]);
+        for eps in [0.0, -1.0, f64::NAN, 1.0, f64::INFINITY] {
+            assert!(matches!(
+                transient(&c, 1.0, eps),
+                Err(TransientError::BadEpsilon(_))
+            ));
+            let (_, w) = poisson_weights(50.0, eps);
+            assert!(w.len() < 10_000 && (w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         }
     }
 

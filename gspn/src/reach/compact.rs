@@ -22,13 +22,13 @@
 //! per cache line, and growing needs neither the markings nor their hashes,
 //! since a slot's position, displacement and remainder give the hash back.
 //!
-//! The hash is Fibonacci hashing, then a byte swap and an xor-shift: it
-//! is linear but for those last two steps. Codes are linear in the fields:
+//! The hash is Fibonacci hashing, then a byte swap and two xor-shifts: it
+//! is linear but for those last steps. Codes are linear in the fields:
 //! when a firing changes no field past its width, the successor's code is
 //! the code plus a per-transition constant, and so is the linear part of
 //! its hash. The hot loop squeezes out guards and multiplies once per
 //! expanded state; a successor's hash costs an addition, a byte swap and
-//! an xor-shift.
+//! two xor-shifts.
 
 use super::Layout;
 
@@ -49,10 +49,33 @@ pub(super) struct Coding {
     hash_bits: u32,
     /// An odd multiplier, shifted left by `64 − H`.
     multiplier: u64,
+    /// `2^H − 1`.
+    hash_mask: u64,
+    /// Whether [`Self::hash_from`] mixes strongly.
+    strong: bool,
     /// Every field's bits in the marking, when the processor can gather
     /// them with one fast instruction ([`fast_bit_gather`]).
     gather: Option<u64>,
 }
+
+/// The odd multipliers of the strong hash (MurmurHash3's).
+const MIX: u64 = 0xFF51_AFD7_ED55_8CCD;
+const MIX2: u64 = 0xC4CE_B9FE_1A85_EC53;
+
+/// The inverse of an odd number modulo 2^64, by Newton's iteration
+/// (each step doubles the correct low bits, from 3 to 96).
+const fn inverse(a: u64) -> u64 {
+    let mut x = a;
+    let mut i = 0;
+    while i < 5 {
+        x = x.wrapping_mul(2u64.wrapping_sub(a.wrapping_mul(x)));
+        i += 1;
+    }
+    x
+}
+
+/// Fewest markings whose mean displacement says something about the hash.
+const CLUSTER_SAMPLE: usize = 1024;
 
 /// 2^64 / φ, rounded to an odd number: Fibonacci hashing's multiplier,
 /// whose products spread consecutive codes furthest apart in their high
@@ -84,6 +107,8 @@ impl Coding {
         Some(Self {
             hash_bits,
             multiplier: FIBONACCI << (64 - hash_bits),
+            hash_mask: (1u64 << hash_bits) - 1,
+            strong: false,
             fields,
             gather,
         })
@@ -131,17 +156,97 @@ impl Coding {
         self.linear(code_delta)
     }
 
-    /// The hash with linear part `linear`: its bytes reversed, which moves
-    /// the product's top `H` bits, the ones every bit of the code reaches,
-    /// to the bottom `H`, where slots are chosen; then an xor-shift by
-    /// `H/2`. Each step is a bijection of `H`-bit words, as quotienting
-    /// needs. Without the xor-shift, Kanban N=3's markings at load 0.45
-    /// sit 0.58 slots past home on average where random hashing would
-    /// leave them 0.41; with it, 0.41, at no cost in exploration rate.
+    /// The hash with linear part `linear`.
+    ///
+    /// Fast, as tables start: its bytes reversed, which moves the
+    /// product's top `H` bits, the ones every bit of the code reaches, to
+    /// the bottom `H`, where slots are chosen; then an xor-shift by `H/2`.
+    /// Each step is a bijection of `H`-bit words, as quotienting needs.
+    /// Without the xor-shift, Kanban N=3's markings at load 0.45 sit 0.58
+    /// slots past home on average where random hashing would leave them
+    /// 0.41; with it, 0.41, at no cost in exploration rate.
+    ///
+    /// Strong, once a table has grown badly loaded ([`CompactTable::grown`]):
+    /// two rounds of xor-shift and multiply within the `H` bits, which
+    /// spread any set of codes like random hashing, for about ten percent
+    /// of the exploration rate. The fast hash's top byte is the product's
+    /// bottom byte, and a product's low bits see only the code's low bits:
+    /// markings that differ only in their last fields (a chain of
+    /// vanishing markings counting up one place) agree there, and a table
+    /// whose index reaches that byte put them all in a sixteenth of its
+    /// homes, with probes quadratically long.
     #[inline(always)]
     pub(super) fn hash_from(&self, linear: u64) -> u64 {
+        if self.strong {
+            self.hash_strong(linear)
+        } else {
+            self.hash_fast(linear)
+        }
+    }
+
+    /// [`Self::hash_from`] when the hash is known to be `STRONG` or not,
+    /// for the hot loop, which is compiled once for each.
+    #[inline(always)]
+    pub(super) fn hash_as<const STRONG: bool>(&self, linear: u64) -> u64 {
+        if STRONG {
+            self.hash_strong(linear)
+        } else {
+            self.hash_fast(linear)
+        }
+    }
+
+    /// The fast hash of [`Self::hash_from`].
+    #[inline(always)]
+    fn hash_fast(&self, linear: u64) -> u64 {
         let h = linear.swap_bytes();
         h ^ (h >> (self.hash_bits / 2))
+    }
+
+    /// The strong hash of [`Self::hash_from`].
+    #[inline(always)]
+    fn hash_strong(&self, linear: u64) -> u64 {
+        self.strong_hash(linear >> (64 - self.hash_bits))
+    }
+
+    /// The strong hash of the product `p` (in the low `H` bits).
+    #[inline]
+    fn strong_hash(&self, mut h: u64) -> u64 {
+        let half = self.hash_bits / 2;
+        h ^= h >> half;
+        h = h.wrapping_mul(MIX) & self.hash_mask;
+        h ^= h >> half;
+        h = h.wrapping_mul(MIX2) & self.hash_mask;
+        h ^ (h >> half)
+    }
+
+    /// The code whose hash is `hash`.
+    fn unhash(&self, hash: u64) -> u64 {
+        let half = self.hash_bits / 2;
+        // An xor-shift by half of `H` bits is its own inverse.
+        let unshift = |h: u64| h ^ (h >> half);
+        let product = if self.strong {
+            let h = unshift(hash);
+            let h = h.wrapping_mul(inverse(MIX2)) & self.hash_mask;
+            let h = unshift(h);
+            let h = h.wrapping_mul(inverse(MIX)) & self.hash_mask;
+            unshift(h)
+        } else {
+            unshift(hash).swap_bytes() >> (64 - self.hash_bits)
+        };
+        product.wrapping_mul(inverse(FIBONACCI)) & self.hash_mask
+    }
+
+    /// This coding with the strong hash.
+    fn strengthened(&self) -> Self {
+        Self {
+            strong: true,
+            ..self.clone()
+        }
+    }
+
+    /// Whether the hash is the strong one.
+    pub(super) fn is_strong(&self) -> bool {
+        self.strong
     }
 
     /// The hash of a code: a bijection of `H`-bit words.
@@ -325,10 +430,21 @@ impl CompactTable {
     }
 
     /// A table of at least `cap` slots with the same markings: bigger
-    /// still if some run is too long for the displacement bits.
-    pub(super) fn grown(&self, mut cap: usize) -> Self {
+    /// still if some run is too long for the displacement bits. If the
+    /// markings sit badly far from home ([`BAD_DISPLACEMENT`]), or a run
+    /// outgrew the displacement bits, the new table hashes them with the
+    /// strong hash ([`Coding::hash_from`]): so its coding may differ from
+    /// this one's, and hashes computed before growing must be computed
+    /// again when it does.
+    pub(super) fn grown(&self, cap: usize) -> Self {
+        let mut coding = self.coding.clone();
+        let mut cap = cap;
+        let mut full = false;
+        if !coding.strong && self.looks_clustered() {
+            coding = coding.strengthened();
+        }
         'size: loop {
-            let Some(mut bigger) = Self::new(self.coding.clone(), cap) else {
+            let Some(mut bigger) = Self::new(coding.clone(), cap) else {
                 unreachable!("tables of up to 2^56 slots leave eight displacement bits");
             };
             // Slot order is home order, but for wrapped runs: the writes
@@ -338,22 +454,47 @@ impl CompactTable {
                     continue;
                 }
                 let id = (s & self.mask as u64) as u32;
-                match bigger.probe(self.hash_at(i, s)) {
+                let mut hash = self.hash_at(i, s);
+                if coding.strong != self.coding.strong {
+                    hash = coding.hash(self.coding.unhash(hash));
+                }
+                match bigger.probe(hash) {
                     Probe::Vacant(at) => bigger.insert(at, id),
                     Probe::Full => {
-                        cap *= 2;
+                        if !coding.strong && full {
+                            coding = coding.strengthened();
+                        } else {
+                            cap *= 2;
+                        }
+                        full = true;
                         continue 'size;
                     }
                     Probe::Found(_) => unreachable!("stored markings are distinct"),
                 }
             }
+            if !coding.strong && bigger.looks_clustered() {
+                coding = coding.strengthened();
+                continue 'size;
+            }
             return bigger;
         }
     }
 
+    /// True when the markings sit more than four times as far past home
+    /// as random hashing would leave them at this load, α/(2(1 − α)) on
+    /// average for linear probing: the fast hash is clustering them.
+    fn looks_clustered(&self) -> bool {
+        let n = self.slots.iter().filter(|&&s| s != FREE).count();
+        if n < CLUSTER_SAMPLE {
+            return false;
+        }
+        let load = n as f64 / self.slots.len() as f64;
+        let random = load / (2.0 * (1.0 - load));
+        self.mean_displacement() > 4.0 * random + 0.1
+    }
+
     /// Mean displacement of the stored markings: how many slots past the
     /// first a successful probe reads.
-    #[cfg(test)]
     pub(super) fn mean_displacement(&self) -> f64 {
         let (sum, n) = self
             .slots
@@ -457,6 +598,73 @@ mod tests {
     }
 
     #[test]
+    fn markings_that_differ_only_in_their_last_field_spread_over_the_table() {
+        // A chain of vanishing markings that counts up one place while the
+        // others stay put: codes in steps of 2^s. Multiplying keeps those
+        // s low zero bits at the bottom of the product, and the byte swap
+        // brought the product's bottom byte into the slot index of a table
+        // of more than 2^(H - 8) slots, so that a sixteenth of the homes
+        // took every marking and probes ran quadratically long.
+        for widths in [
+            vec![2, 1, 1, 20],
+            vec![3, 3, 18],
+            vec![1, 1, 1, 1, 1, 1, 1, 1, 18],
+            vec![9, 18],
+            vec![12, 4, 20],
+        ] {
+            let c = coding(widths.clone());
+            let s = widths[..widths.len() - 1].iter().sum::<u32>();
+            for states in [1 << 16, 160_000, 1 << 14] {
+                // Grown from a small table as exploration grows it.
+                let mut t = CompactTable::new(c.clone(), 1024).unwrap();
+                for k in 0..states as u64 {
+                    loop {
+                        if t.needs_room(k as usize + 1) {
+                            t = t.grown(super::super::grown_capacity(t.capacity(), k as usize + 1));
+                        }
+                        match t.probe(t.coding().hash(k << s)) {
+                            Probe::Vacant(at) => break t.insert(at, k as u32),
+                            Probe::Full => t = t.grown(t.capacity() * 2),
+                            Probe::Found(_) => panic!("{widths:?}: {k} found twice"),
+                        }
+                    }
+                }
+                // The next growth, due at the next marking, sees them
+                // sitting far from home, and hashes strongly from then on.
+                let t = t.grown(t.capacity());
+                let d = t.mean_displacement();
+                assert!(d < 1.0, "{widths:?}, {states}: mean displacement {d}");
+                for k in (0..states as u64).step_by(97) {
+                    assert!(
+                        matches!(t.probe(t.coding().hash(k << s)), Probe::Found(i) if i == k as u32)
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn both_hashes_are_bijections_that_unhash_gives_back() {
+        for widths in [vec![3, 4, 5, 4], vec![2, 1, 1, 20], vec![7; 6]] {
+            let c = coding(widths);
+            for c in [c.clone(), c.strengthened()] {
+                for code in (0..1u64 << c.hash_bits.min(20)).step_by(7) {
+                    let h = c.hash(code);
+                    assert!(h <= c.hash_mask);
+                    assert_eq!(c.unhash(h), code, "strong: {}", c.strong);
+                }
+            }
+        }
+        let c = coding(vec![3, 4, 5, 4]).strengthened();
+        let mut seen = vec![false; 1 << 16];
+        for code in 0..1u64 << 16 {
+            let h = c.hash(code) as usize;
+            assert!(!seen[h], "two codes hash to {h}");
+            seen[h] = true;
+        }
+    }
+
+    #[test]
     fn a_run_longer_than_the_displacement_bits_asks_for_growth() {
         // 56 bits of counts leave exactly eight bits: runs up to 254.
         let c = coding(vec![18, 19, 19]);
@@ -473,9 +681,11 @@ mod tests {
         }
         assert!(matches!(t.probe(hashes[255]), Probe::Full));
         assert!(matches!(t.probe(hashes[254]), Probe::Found(254)));
-        // Growing spreads them over two homes; every one is still there.
+        // Growing spreads them over two homes (hashed strongly if they
+        // cluster); every one is still there.
         let g = t.grown(2048);
         for (id, &h) in hashes.iter().take(255).enumerate() {
+            let h = g.coding().hash(c.unhash(h));
             assert!(matches!(g.probe(h), Probe::Found(i) if i == id as u32));
         }
     }
