@@ -221,3 +221,178 @@ fn sim_run_records_a_trajectory() {
     assert_eq!(lines.count(), 199);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Runs petrinav, killing it after `secs` seconds: a hang is a failure,
+/// not a test that never ends.
+fn petrinav_within(secs: u64, args: &[&str]) -> (Option<i32>, String, String) {
+    use std::time::{Duration, Instant};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_petrinav"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    let t0 = Instant::now();
+    loop {
+        if let Some(_status) = child.try_wait().expect("wait") {
+            let out = child.wait_with_output().expect("output");
+            return (
+                out.status.code(),
+                String::from_utf8_lossy(&out.stdout).into_owned(),
+                String::from_utf8_lossy(&out.stderr).into_owned(),
+            );
+        }
+        if t0.elapsed() > Duration::from_secs(secs) {
+            child.kill().ok();
+            panic!("{args:?} did not finish within {secs} s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn hostile_input_ends_within_seconds_with_an_answer_or_exit_2_and_a_clear_message() {
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-hostile-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let zero_pivot = write(
+        "zero_pivot.toml",
+        "name = \"zp\"\n[[place]]\nname = \"P0\"\ninitial = 64\n[[place]]\nname = \"P1\"\n[[place]]\nname = \"P2\"\n\
+         [[transition]]\nname = \"fast\"\nrate = 3.0\ninputs = [\"P0\"]\noutputs = [\"P1\"]\n\
+         [[transition]]\nname = \"slow\"\nrate = 1.0\ninputs = [\"P0\"]\noutputs = [\"P1\"]\n\
+         [[transition]]\nname = \"hop\"\nkind = \"immediate\"\ninputs = [\"P1\"]\noutputs = [\"P2\"]\n\
+         [[transition]]\nname = \"back\"\nrate = 2.0\ninputs = [\"P2\"]\noutputs = [\"P0\"]\n",
+    );
+    let trap = write(
+        "trap.toml",
+        "name = \"trap\"\n[[place]]\nname = \"R0\"\ninitial = 300\n[[place]]\nname = \"R1\"\n[[place]]\nname = \"R2\"\n\
+         [[transition]]\nname = \"a\"\nkind = \"immediate\"\ninputs = [\"R0\"]\noutputs = [\"R1\"]\n\
+         [[transition]]\nname = \"b\"\nkind = \"immediate\"\ninputs = [\"R1\"]\noutputs = [\"R2\"]\n\
+         [[transition]]\nname = \"c\"\nkind = \"immediate\"\ninputs = [\"R2\"]\noutputs = [\"R0\"]\n",
+    );
+    let abc = write(
+        "abc.toml",
+        "name = \"abc\"\n[[place]]\nname = \"A\"\n[[place]]\nname = \"B\"\n[[place]]\nname = \"C\"\n\
+         [[transition]]\nname = \"src\"\nrate = 1.0\noutputs = [\"A\", \"B\", \"C\"]\n",
+    );
+    let wrap = write(
+        "wrap.toml",
+        "name = \"wrap\"\n[[place]]\nname = \"A\"\ninitial = 4294967295\n\
+         [[transition]]\nname = \"src\"\nrate = 1.0\noutputs = [\"A\"]\n",
+    );
+    let net = "config/nets/error_recoverer.toml";
+    let deep = format!("m={}P0{}", "(".repeat(6000), ")".repeat(6000));
+    // (args, expected exit code, what stderr must contain)
+    let cases: Vec<(Vec<&str>, i32, Vec<&str>)> = vec![
+        (
+            vec!["gspn", "analyze", net, "--measure", "m=€"],
+            2,
+            vec!["`m`", "€", "column 1"],
+        ),
+        (
+            vec!["gspn", "analyze", net, "--measure", "m=P(Ä > 0)"],
+            2,
+            vec!["`Ä`"],
+        ),
+        (
+            vec!["gspn", "analyze", net, "--measure", &deep],
+            2,
+            vec!["`m`", "deep"],
+        ),
+        (vec!["gspn", "analyze", &zero_pivot], 0, vec![]),
+        (
+            vec!["gspn", "analyze", &zero_pivot, "--method", "direct"],
+            0,
+            vec![],
+        ),
+        (
+            vec!["gspn", "analyze", &trap],
+            2,
+            vec!["trap.toml", "timeless trap", "45451"],
+        ),
+        (vec!["gspn", "simulate", net, "--horizon", "10"], 0, vec![]),
+        (vec!["gspn", "simulate", net, "--horizon", "5"], 0, vec![]),
+        (
+            vec![
+                "gspn",
+                "simulate",
+                net,
+                "--horizon",
+                "1e300",
+                "--max-firings",
+                "100000",
+            ],
+            2,
+            vec!["--max-firings"],
+        ),
+        (
+            vec![
+                "gspn",
+                "simulate",
+                net,
+                "--horizon",
+                "10",
+                "--batches",
+                "100000000",
+            ],
+            2,
+            vec!["batches"],
+        ),
+        (
+            vec!["gspn", "analyze", &abc, "--max-states", "10000"],
+            2,
+            vec!["exceeds --max-states 10000"],
+        ),
+        (
+            vec!["gspn", "analyze", &wrap],
+            2,
+            vec!["wrap.toml", "`A`", "2^31"],
+        ),
+        (
+            vec!["gspn", "simulate", &wrap, "--horizon", "10"],
+            2,
+            vec!["`A`", "2^31"],
+        ),
+        (
+            vec![
+                "gspn",
+                "analyze",
+                net,
+                "--tolerance",
+                "0",
+                "--method",
+                "iterative",
+            ],
+            2,
+            vec!["--tolerance"],
+        ),
+        (
+            vec!["gspn", "transient", net, "--time", "1", "--epsilon", "0"],
+            2,
+            vec!["epsilon"],
+        ),
+        (
+            vec!["gspn", "transient", net, "--time", "1", "--epsilon", "NaN"],
+            2,
+            vec!["epsilon"],
+        ),
+    ];
+    for (args, code, needles) in cases {
+        let shown: Vec<String> = args.iter().map(|a| a.chars().take(40).collect()).collect();
+        let (got, _, err) = petrinav_within(30, &args);
+        assert_eq!(got, Some(code), "{shown:?}: {err}");
+        assert!(!err.contains("panicked"), "{shown:?}: {err}");
+        if code == 2 {
+            assert!(err.starts_with("error: "), "{shown:?}: {err}");
+        }
+        for n in needles {
+            assert!(err.contains(n), "{shown:?}: `{n}` not in {err}");
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

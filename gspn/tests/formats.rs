@@ -242,3 +242,69 @@ fn dot_marks_vanishing_markings_differently() {
     let drawn = format::write(&net, Format::Dot);
     assert!(drawn.starts_with("digraph") && drawn.contains("fillcolor=black"));
 }
+
+/// A PIPE PNML net of one place and one transition, with `marking`,
+/// `inscription` and `priority` spliced in.
+fn pnml(marking: &str, inscription: &str, priority: &str) -> String {
+    format!(
+        r#"<pnml><net id="n">
+<place id="p"><initialMarking><value>Default,{marking}</value></initialMarking></place>
+<transition id="t"><timed><value>false</value></timed><priority><value>{priority}</value></priority></transition>
+<arc id="a" source="p" target="t"><inscription><value>Default,{inscription}</value></inscription></arc>
+</net></pnml>"#
+    )
+}
+
+#[test]
+fn pnml_values_past_32_bits_are_errors_not_clamped() {
+    for (m, i, p) in [
+        ("9223372036854775808", "1", "1"),
+        ("1", "9223372036854775808", "1"),
+        ("1", "1", "1e30"),
+        ("1", "1", "NaN"),
+        ("4294967296", "1", "1"),
+        ("1", "1e19", "1"),
+    ] {
+        let e = parse_err(&pnml(m, i, p), Format::Pnml);
+        assert!(e.message.contains("line "), "{m} {i} {p}: {e}");
+    }
+    assert!(format::parse(&pnml("3", "2", "4"), Format::Pnml, "ok", &Vec::new()).is_ok());
+}
+
+#[test]
+fn markings_past_the_engines_2_to_the_31_limit_are_refused_by_every_reader_naming_the_place() {
+    let big = "2147483648";
+    let toml = format!("name = \"n\"\n[[place]]\nname = \"p\"\ninitial = {big}\n");
+    let pnpro = format!(
+        r#"<project><gspn><nodes><place name="p" marking="{big}"/></nodes></gspn></project>"#
+    );
+    for (text, f) in [
+        (toml, Format::Toml),
+        (pnpro, Format::Pnpro),
+        (pnml(big, "1", "1"), Format::Pnml),
+    ] {
+        let e = parse_err(&text, f);
+        assert!(
+            e.message.contains("`p`") && e.message.contains("2^31"),
+            "{f:?}: {e}"
+        );
+    }
+}
+
+#[test]
+fn an_endless_or_huge_input_file_is_refused_after_the_size_limit() {
+    if std::path::Path::new("/dev/zero").exists() {
+        // /dev/zero has no extension: give it one through a symlink.
+        let dir = std::env::temp_dir().join(format!("gspn-zero-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let link = dir.join("zero.pnml");
+        let _ = std::fs::remove_file(&link);
+        #[cfg(unix)]
+        std::os::unix::fs::symlink("/dev/zero", &link).unwrap();
+        let t0 = std::time::Instant::now();
+        let e = format::read_file(&link, &Vec::new()).unwrap_err();
+        assert!(e.message.contains("larger than 64 MiB"), "{e}");
+        assert!(t0.elapsed().as_secs() < 10);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -100,13 +100,38 @@ pub fn parse(
     }
 }
 
+/// The largest net file read: 64 MiB, far past any real net (the
+/// largest benchmark here is 60 kB), and a bound on what a hostile one
+/// (`/dev/zero`) can make the reader hold.
+pub const MAX_INPUT_BYTES: u64 = 64 << 20;
+
 /// Reads a net from a file, choosing the reader by extension.
 pub fn read_file(path: &Path, consts: &Constants) -> Result<Net, FormatError> {
+    use std::io::Read;
     let shown = path.display().to_string();
     let format = Format::from_path(path).ok_or_else(|| {
         FormatError::at(&shown, "unknown extension; expected .toml, .pnpro or .pnml")
     })?;
-    let text = std::fs::read_to_string(path).map_err(|e| FormatError::at(&shown, e.to_string()))?;
+    let file = std::fs::File::open(path).map_err(|e| FormatError::at(&shown, e.to_string()))?;
+    let mut bytes = Vec::new();
+    file.take(MAX_INPUT_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| FormatError::at(&shown, e.to_string()))?;
+    if bytes.len() as u64 > MAX_INPUT_BYTES {
+        return Err(FormatError::at(
+            &shown,
+            format!("larger than {} MiB: not a net file", MAX_INPUT_BYTES >> 20),
+        ));
+    }
+    let text = String::from_utf8(bytes).map_err(|e| {
+        FormatError::at(
+            &shown,
+            format!(
+                "not UTF-8 text (invalid byte at offset {})",
+                e.utf8_error().valid_up_to()
+            ),
+        )
+    })?;
     parse(&text, format, &shown, consts)
 }
 

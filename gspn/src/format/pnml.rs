@@ -49,20 +49,22 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
             .or_else(|| el.child("name").and_then(value_of))
             .ok_or_else(|| err(el, format!("<{}> without an id", el.name)))
     };
+    // Integers too large for 32 bits are errors, as in TOML and PNPRO,
+    // never clamped.
     let uint = |el: &Element, what: &str, raw: &str| -> Result<u32, FormatError> {
         let s = strip_token_class(raw);
         s.parse::<u32>()
             .or_else(|_| {
                 s.parse::<f64>()
                     .ok()
-                    .filter(|v| v.fract() == 0.0 && *v >= 0.0)
+                    .filter(|v| v.fract() == 0.0 && *v >= 0.0 && *v <= f64::from(u32::MAX))
                     .map(|v| v as u32)
                     .ok_or(())
             })
             .map_err(|_| {
                 err(
                     el,
-                    format!("{what}: expected a non-negative integer, got `{raw}`"),
+                    format!("{what}: expected a non-negative integer below 2^32, got `{raw}`"),
                 )
             })
     };
@@ -122,10 +124,10 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
             }
         } else {
             let priority = num("priority")?.unwrap_or(1.0);
-            if priority < 0.0 || priority.fract() != 0.0 {
+            if !(priority >= 0.0 && priority.fract() == 0.0 && priority <= f64::from(u32::MAX)) {
                 return Err(err(
                     el,
-                    format!("transition `{name}`: priority must be a non-negative integer"),
+                    format!("transition `{name}`: priority must be a non-negative integer below 2^32, got {priority}"),
                 ));
             }
             Timing::Immediate {

@@ -54,16 +54,37 @@ impl Element {
     }
 }
 
-fn line_of(text: &str, pos: usize) -> usize {
-    text.as_bytes()[..pos.min(text.len())]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
+/// The deepest elements may nest. PNML and PNPRO files nest a handful
+/// deep; a limit keeps the walks over the tree (and dropping it) from
+/// overflowing the stack on a hostile file.
+pub(crate) const MAX_DEPTH: usize = 256;
+
+/// Line numbers of byte offsets that only move forward, counted
+/// incrementally: counting from the start of the file for every element
+/// made reading quadratic (a 2 MB file took 30 s).
+struct Lines<'a> {
+    text: &'a [u8],
+    pos: usize,
+    line: usize,
 }
 
-fn open(e: &BytesStart<'_>, text: &str, pos: usize, path: &str) -> Result<Element, FormatError> {
-    let line = line_of(text, pos);
+impl Lines<'_> {
+    /// The 1-based line of byte `pos`; `pos` must not go backwards (an
+    /// earlier one is answered with the current line).
+    fn at(&mut self, pos: usize) -> usize {
+        let pos = pos.min(self.text.len());
+        if pos > self.pos {
+            self.line += self.text[self.pos..pos]
+                .iter()
+                .filter(|&&b| b == b'\n')
+                .count();
+            self.pos = pos;
+        }
+        self.line
+    }
+}
+
+fn open(e: &BytesStart<'_>, line: usize, path: &str) -> Result<Element, FormatError> {
     let mut el = Element {
         name: String::from_utf8_lossy(e.local_name().as_ref()).into_owned(),
         line,
@@ -86,25 +107,40 @@ fn open(e: &BytesStart<'_>, text: &str, pos: usize, path: &str) -> Result<Elemen
 /// Parses a whole document into its root element.
 pub(crate) fn parse(text: &str, path: &str) -> Result<Element, FormatError> {
     let mut reader = Reader::from_str(text);
+    let mut lines = Lines {
+        text: text.as_bytes(),
+        pos: 0,
+        line: 1,
+    };
     let mut stack: Vec<Element> = vec![Element {
         name: "#document".into(),
         ..Element::default()
     }];
     loop {
         let pos = reader.buffer_position() as usize;
-        let ev = reader.read_event().map_err(|e| {
-            FormatError::at(
-                path,
-                format!(
-                    "line {}: malformed XML: {e}",
-                    line_of(text, reader.buffer_position() as usize)
-                ),
-            )
-        })?;
+        let ev = match reader.read_event() {
+            Ok(ev) => ev,
+            Err(e) => {
+                let line = lines.at(reader.buffer_position() as usize);
+                return Err(FormatError::at(
+                    path,
+                    format!("line {line}: malformed XML: {e}"),
+                ));
+            }
+        };
+        let line = lines.at(pos);
         match ev {
-            Event::Start(e) => stack.push(open(&e, text, pos, path)?),
+            Event::Start(e) => {
+                if stack.len() > MAX_DEPTH {
+                    return Err(FormatError::at(
+                        path,
+                        format!("line {line}: elements nest more than {MAX_DEPTH} deep"),
+                    ));
+                }
+                stack.push(open(&e, line, path)?)
+            }
             Event::Empty(e) => {
-                let el = open(&e, text, pos, path)?;
+                let el = open(&e, line, path)?;
                 if let Some(top) = stack.last_mut() {
                     top.children.push(el);
                 }
@@ -116,7 +152,7 @@ pub(crate) fn parse(text: &str, path: &str) -> Result<Element, FormatError> {
                     _ => {
                         return Err(FormatError::at(
                             path,
-                            format!("line {}: unbalanced closing tag", line_of(text, pos)),
+                            format!("line {line}: unbalanced closing tag"),
                         ))
                     }
                 }
@@ -124,7 +160,7 @@ pub(crate) fn parse(text: &str, path: &str) -> Result<Element, FormatError> {
             Event::Text(t) => {
                 if let Some(top) = stack.last_mut() {
                     let s = t.unescape().map_err(|e| {
-                        FormatError::at(path, format!("line {}: bad text: {e}", line_of(text, pos)))
+                        FormatError::at(path, format!("line {line}: bad text: {e}"))
                     })?;
                     top.text.push_str(&s);
                 }
@@ -151,4 +187,35 @@ pub(crate) fn parse(text: &str, path: &str) -> Result<Element, FormatError> {
 /// Escapes text for an attribute value or element content.
 pub(crate) fn escape(s: &str) -> String {
     quick_xml::escape::escape(s).into_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn xml_line_numbers_are_counted_once_and_stay_right() {
+        let text = "<a>\n<b/>\n\n<c x=\"1\"/>\n</a>";
+        let doc = parse(text, "t").unwrap();
+        let a = &doc.children[0];
+        assert_eq!((a.line, a.children[0].line, a.children[1].line), (1, 2, 4));
+        let err = parse("<a>\n\n</b>", "t").unwrap_err();
+        assert!(err.message.starts_with("line 3:"), "{err}");
+        // 2 MB of elements on many lines: linear, well under a second.
+        let big: String = (0..100_000).map(|i| format!("<p id=\"{i}\"/>\n")).collect();
+        let t0 = std::time::Instant::now();
+        let doc = parse(&format!("<net>\n{big}</net>"), "t").unwrap();
+        assert_eq!(doc.children[0].children[99_999].line, 100_001);
+        assert!(t0.elapsed().as_secs_f64() < 2.0);
+    }
+
+    #[test]
+    fn deeply_nested_elements_are_refused_not_a_stack_overflow() {
+        let n = 1_000_000;
+        let text = format!("{}{}", "<a>".repeat(n), "</a>".repeat(n));
+        let err = parse(&text, "deep.pnml").unwrap_err();
+        assert!(err.to_string().contains("nest more than"), "{err}");
+        let ok = format!("{}{}", "<a>".repeat(MAX_DEPTH), "</a>".repeat(MAX_DEPTH));
+        assert!(parse(&ok, "t").is_ok());
+    }
 }
