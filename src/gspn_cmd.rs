@@ -144,6 +144,7 @@ fn transient(a: &TransientArgs) -> Result<()> {
     .with_context(|| format!("exploring {}", a.net.net.display()))?;
     let r = gspn::transient::transient(&chain.ctmc, a.time, a.epsilon)?;
     let e = gspn::analysis::evaluate(&net, &chain, &r.pi, &measures);
+    gspn::analysis::check_finite(&e.measures)?;
     let secs = t0.elapsed().as_secs_f64();
     if a.net.json {
         let v = json!({

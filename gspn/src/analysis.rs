@@ -31,6 +31,26 @@ pub enum AnalysisError {
         /// Why.
         error: ExprError,
     },
+    /// A measure's value is infinite or NaN: it divides by zero (or by a
+    /// probability or mean that is 0), or overflows.
+    #[error("measure `{name}` evaluates to {value}: it divides by zero or overflows")]
+    NotFinite {
+        /// The measure.
+        name: String,
+        /// Its value.
+        value: f64,
+    },
+}
+
+/// Refuses measure values that are not finite, naming the first.
+pub fn check_finite(measures: &[(String, f64)]) -> Result<(), AnalysisError> {
+    match measures.iter().find(|(_, v)| !v.is_finite()) {
+        Some((name, value)) => Err(AnalysisError::NotFinite {
+            name: name.clone(),
+            value: *value,
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Options for [`analyze`].
@@ -176,6 +196,7 @@ pub fn analyze(net: &Net, opts: &AnalysisOptions) -> Result<Analysis, AnalysisEr
     let t1 = Instant::now();
     let steady = solve::steady_state(&chain.ctmc, &opts.solve)?;
     let r = evaluate(net, &chain, &steady.pi, &measures);
+    check_finite(&r.measures)?;
     let solve_s = t1.elapsed().as_secs_f64();
     let distribution = if chain.ctmc.len() <= 10_000 {
         (0..chain.ctmc.len())
@@ -333,6 +354,25 @@ mod tests {
 
     fn measure(r: &Analysis, name: &str) -> f64 {
         r.measures.iter().find(|(n, _)| n == name).unwrap().1
+    }
+
+    #[test]
+    fn a_measure_that_divides_by_zero_is_a_clear_error() {
+        let net = zero_pivot_net(3);
+        for expr in [
+            "1/0",
+            "P(P0 > 0) / P(P1 > 0)",
+            "E(P0 / P1)",
+            "0/0",
+            "1e308 * 1e308",
+        ] {
+            let err = analyze(&net, &with(Method::Auto, &[("ratio", expr)])).unwrap_err();
+            assert!(
+                matches!(err, AnalysisError::NotFinite { ref name, .. } if name == "ratio"),
+                "{expr}: {err}"
+            );
+        }
+        assert!(analyze(&net, &with(Method::Auto, &[("ok", "P(P0 > 0) / 2")])).is_ok());
     }
 
     #[test]

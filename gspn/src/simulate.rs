@@ -37,6 +37,9 @@ pub enum SimulateError {
     /// More firings than [`SimulateOptions::max_firings`] before the horizon.
     #[error("the run needs more than {0} firings to reach the horizon; ask for a shorter --horizon or raise --max-firings")]
     TooManyFirings(u64),
+    /// A measure's estimate is infinite or NaN.
+    #[error("measure `{0}` evaluates to {1}: it divides by zero or overflows")]
+    NotFinite(String, f64),
     /// The rates enabled in a marking add up past the largest float.
     #[error(
         "the rates out of marking {0} add up to more than 1.8e308; scale the net's rates down"
@@ -285,7 +288,7 @@ pub fn simulate(
         .iter()
         .map(|b| b.iter().map(|&c| c as f64 / batch_len).collect())
         .collect();
-    let measures_out = (0..measures.measures.len())
+    let measures_out: Vec<(String, Estimate)> = (0..measures.measures.len())
         .map(|i| {
             let samples: Vec<f64> = (0..opts.batches)
                 .map(|k| measures.eval(i, &per_batch_atoms[k], &|t| per_batch_x[k][t]))
@@ -293,6 +296,12 @@ pub fn simulate(
             (measures.measures[i].0.clone(), estimate(&samples))
         })
         .collect();
+    if let Some((name, e)) = measures_out
+        .iter()
+        .find(|(_, e): &&(String, Estimate)| !e.mean.is_finite())
+    {
+        return Err(SimulateError::NotFinite(name.clone(), e.mean));
+    }
     let throughput = (0..nt)
         .map(|t| {
             let samples: Vec<f64> = per_batch_x.iter().map(|b| b[t]).collect();

@@ -308,3 +308,25 @@ fn an_endless_or_huge_input_file_is_refused_after_the_size_limit() {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+
+#[test]
+fn a_constant_the_net_does_not_have_is_an_error_naming_it() {
+    let toml = "name = \"n\"\n[[place]]\nname = \"p\"\n";
+    let pnpro = r#"<project><gspn><nodes><template name="N" type="INTEGER"/><place name="p" marking="N"/></nodes></gspn></project>"#;
+    let consts = vec![("NOPE".to_string(), 1.0)];
+    for (text, f) in [
+        (toml, Format::Toml),
+        (pnpro, Format::Pnpro),
+        (&pnml("1", "1", "1")[..], Format::Pnml),
+    ] {
+        let e = format::parse(text, f, "n", &consts).unwrap_err();
+        assert!(e.message.contains("--const NOPE"), "{f:?}: {e}");
+    }
+    let ok = vec![("N".to_string(), 3.0)];
+    assert_eq!(
+        format::parse(pnpro, Format::Pnpro, "n", &ok)
+            .unwrap()
+            .initial_marking(),
+        vec![3]
+    );
+}

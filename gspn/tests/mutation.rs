@@ -149,15 +149,20 @@ fn mutate(text: &str, rng: &mut ChaCha8Rng) -> String {
     String::from_utf8_lossy(&bytes).into_owned()
 }
 
+/// The template values the seed file `text` needs, of N = 2 and K = 2.
+fn constants_for(text: &str, f: Format) -> format::Constants {
+    let options: [&[&str]; 4] = [&[], &["N"], &["K"], &["N", "K"]];
+    options
+        .iter()
+        .map(|names| names.iter().map(|n| (n.to_string(), 2.0)).collect())
+        .find(|c: &format::Constants| format::parse(text, f, "seed", c).is_ok())
+        .unwrap_or_default()
+}
+
 /// Reads a mutant and, when it is a net, runs it through every stage with
 /// small limits.
-fn exercise(text: &str, f: Format) {
-    let Ok(net) = format::parse(
-        text,
-        f,
-        "mutant",
-        &vec![("N".into(), 2.0), ("K".into(), 2.0)],
-    ) else {
+fn exercise(text: &str, f: Format, consts: &format::Constants) {
+    let Ok(net) = format::parse(text, f, "mutant", consts) else {
         return;
     };
     let Ok(measures) = compile_measures(&net, &[]) else {
@@ -186,9 +191,10 @@ fn mutants_of_the_shipped_nets_never_panic_a_reader_or_the_engine() {
     assert!(seeds.len() >= 4, "seed files missing");
     for (k, (path, f, text)) in seeds.iter().enumerate() {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (k as u64) << 32);
+        let consts = constants_for(text, *f);
         for i in 0..per_seed {
             let mutant = mutate(text, &mut rng);
-            let r = catch_unwind(AssertUnwindSafe(|| exercise(&mutant, *f)));
+            let r = catch_unwind(AssertUnwindSafe(|| exercise(&mutant, *f, &consts)));
             if r.is_err() {
                 let out = std::env::temp_dir().join(format!("gspn-mutant-{k}-{i}"));
                 std::fs::write(&out, &mutant).ok();

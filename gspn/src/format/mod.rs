@@ -89,10 +89,23 @@ pub fn parse(
     path: &str,
     consts: &Constants,
 ) -> Result<Net, FormatError> {
+    let no_constants = |what: &str| match consts.first() {
+        Some((name, _)) => Err(FormatError::at(
+            path,
+            format!("--const {name}: {what} nets have no constants or templates"),
+        )),
+        None => Ok(()),
+    };
     match format {
-        Format::Toml => toml_net::read(text, path),
+        Format::Toml => {
+            no_constants("TOML")?;
+            toml_net::read(text, path)
+        }
         Format::Pnpro => pnpro::read(text, path, consts),
-        Format::Pnml | Format::PnmlStorm => pnml::read(text, path),
+        Format::Pnml | Format::PnmlStorm => {
+            no_constants("PNML")?;
+            pnml::read(text, path)
+        }
         Format::Dot => Err(FormatError::at(
             path,
             "DOT is an output format; it cannot be read",

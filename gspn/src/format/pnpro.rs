@@ -32,6 +32,18 @@ pub fn read(text: &str, path: &str, consts: &Constants) -> Result<Net, FormatErr
 
     // Constants may refer to each other and to templates; resolve in passes.
     let given: HashMap<&str, f64> = consts.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+    // A value given for a name the net does not have is a typo, not a no-op.
+    for (name, _) in consts {
+        let known = nodes.children.iter().any(|el| {
+            matches!(el.name.as_str(), "template" | "constant") && el.attr("name") == Some(name)
+        });
+        if !known {
+            return Err(FormatError::at(
+                path,
+                format!("--const {name}: the net has no template or constant `{name}`"),
+            ));
+        }
+    }
     let mut values: HashMap<String, f64> = HashMap::new();
     let mut pending: Vec<&Element> = Vec::new();
     for el in &nodes.children {
