@@ -1537,7 +1537,7 @@ fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
         edges,
     } = graph;
     let (one, wide) = (&rule.one_word, &rule.one_word_wide);
-    let mut coding = table.coding().clone();
+    let coding = table.coding().clone();
     // (marking, hash, transition) of each successor in the batch; a batch
     // stops at the first state that takes it to `BATCH` or past.
     let mut batch = vec![(0u64, 0u64, 0u32); BATCH + one.len()];
@@ -1596,10 +1596,16 @@ fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
         }
         edges.make_room(len);
         make_room(&mut store.words, len);
+        // Set when the table switched to its strong hash: the hashes of the
+        // rest of the batch are then computed again.
         let mut rehashed = false;
-        let batch = &mut batch[..len];
-        for k in 0..batch.len() {
-            let (key, mut hash, transition) = batch[k];
+        for (k, &(key, hash, transition)) in batch[..len].iter().enumerate() {
+            let mut hash = if rehashed {
+                let c = table.coding();
+                c.hash(c.code(key))
+            } else {
+                hash
+            };
             let id = loop {
                 match table.probe(hash) {
                     Probe::Found(id) => break id,
@@ -1608,28 +1614,25 @@ fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
                         // The state whose edge this is.
                         return Err(edge_start.state_of_edge(first_edge + done + k));
                     }
-                    Probe::Vacant(at) if !table.needs_room(store.words.len() + 1) => {
+                    Probe::Vacant(_) if table.needs_room(store.words.len() + 1) => {
+                        // Growing moves every slot, so the probe starts
+                        // over; the rest of the batch only loses its
+                        // prefetches, or its hashes too when the table
+                        // switched to the strong one ([`CompactTable::grown`]).
+                        *table =
+                            table.grown(grown_capacity(table.capacity(), store.words.len() + 1));
+                    }
+                    Probe::Vacant(at) => {
                         let id = store.words.len() as u32;
                         table.insert(at, id);
                         store.words.push(key);
                         break id;
                     }
-                    // Growing moves every slot, so the probe starts over;
-                    // the rest of the batch only loses its prefetches, or
-                    // its hashes too when the table switched to the strong
-                    // one ([`CompactTable::grown`]).
-                    Probe::Vacant(_) => {
-                        *table =
-                            table.grown(grown_capacity(table.capacity(), store.words.len() + 1));
-                    }
                     Probe::Full => *table = table.grown(table.capacity() * 2),
                 }
-                if table.coding().is_strong() != coding.is_strong() {
-                    coding = table.coding().clone();
-                    for e in &mut batch[k..] {
-                        e.1 = coding.hash(coding.code(e.0));
-                    }
-                    hash = batch[k].1;
+                if table.coding().is_strong() != STRONG {
+                    let c = table.coding();
+                    hash = c.hash(c.code(key));
                     rehashed = true;
                 }
             };
@@ -1945,24 +1948,36 @@ fn explore_into<E: EdgeBuf>(
         let w = layout.words;
         let end = store.len().min(s + WINDOW);
         if let Table::Compact(compact) = &mut table {
-            let expand = if compact.coding().is_strong() {
-                expand_one_word::<E, true>
+            // The hot loop, compiled once for each hash.
+            let outcome = if compact.coding().is_strong() {
+                expand_one_word::<E, true>(
+                    &rule,
+                    layout.guards[0],
+                    &mut store,
+                    compact,
+                    s,
+                    GraphOut {
+                        vanishing: &mut vanishing,
+                        edge_start: &mut edge_start,
+                        edges: &mut edges,
+                    },
+                    opts.max_states,
+                )
             } else {
-                expand_one_word::<E, false>
+                expand_one_word::<E, false>(
+                    &rule,
+                    layout.guards[0],
+                    &mut store,
+                    compact,
+                    s,
+                    GraphOut {
+                        vanishing: &mut vanishing,
+                        edge_start: &mut edge_start,
+                        edges: &mut edges,
+                    },
+                    opts.max_states,
+                )
             };
-            let outcome = expand(
-                &rule,
-                layout.guards[0],
-                &mut store,
-                compact,
-                s,
-                GraphOut {
-                    vanishing: &mut vanishing,
-                    edge_start: &mut edge_start,
-                    edges: &mut edges,
-                },
-                opts.max_states,
-            );
             match outcome {
                 Ok(Run::Done) => break 'window,
                 Ok(Run::Overflow(state) | Run::Rehashed(state)) if state > s => {

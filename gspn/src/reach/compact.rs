@@ -77,6 +77,19 @@ const fn inverse(a: u64) -> u64 {
 /// Fewest markings whose mean displacement says something about the hash.
 const CLUSTER_SAMPLE: usize = 1024;
 
+/// True when `stored` markings in `slots` slots, `displaced` slots past
+/// home in all, sit more than four times as far as random hashing would
+/// leave them at this load (α/(2(1 − α)) on average for linear probing):
+/// the fast hash is clustering them.
+fn clustered(stored: usize, displaced: u64, slots: usize) -> bool {
+    if stored < CLUSTER_SAMPLE {
+        return false;
+    }
+    let load = stored as f64 / slots as f64;
+    let random = load / (2.0 * (1.0 - load));
+    displaced as f64 / stored as f64 > 4.0 * random + 0.1
+}
+
 /// 2^64 / φ, rounded to an odd number: Fibonacci hashing's multiplier,
 /// whose products spread consecutive codes furthest apart in their high
 /// bits.
@@ -440,13 +453,25 @@ impl CompactTable {
         let mut coding = self.coding.clone();
         let mut cap = cap;
         let mut full = false;
-        if !coding.strong && self.looks_clustered() {
+        // The stored markings and how far they sit from home, in one pass.
+        let (stored, displaced) = self
+            .slots
+            .iter()
+            .filter(|&&s| s != FREE)
+            .fold((0usize, 0u64), |(n, d), &s| {
+                (n + 1, d + (s >> self.displacement_shift))
+            });
+        if !coding.strong && clustered(stored, displaced, self.slots.len()) {
             coding = coding.strengthened();
         }
         'size: loop {
             let Some(mut bigger) = Self::new(coding.clone(), cap) else {
                 unreachable!("tables of up to 2^56 slots leave eight displacement bits");
             };
+            // How many markings there are, and how far they sit from home
+            // here and in the new table.
+            let (mut stored, mut displaced, mut was_displaced) = (0usize, 0u64, 0u64);
+            let rehash = coding.strong != self.coding.strong;
             // Slot order is home order, but for wrapped runs: the writes
             // sweep the new table instead of landing at random.
             for (i, &s) in self.slots.iter().enumerate() {
@@ -454,12 +479,17 @@ impl CompactTable {
                     continue;
                 }
                 let id = (s & self.mask as u64) as u32;
+                stored += 1;
+                was_displaced += s >> self.displacement_shift;
                 let mut hash = self.hash_at(i, s);
-                if coding.strong != self.coding.strong {
+                if rehash {
                     hash = coding.hash(self.coding.unhash(hash));
                 }
                 match bigger.probe(hash) {
-                    Probe::Vacant(at) => bigger.insert(at, id),
+                    Probe::Vacant(at) => {
+                        displaced += at.entry >> bigger.displacement_shift;
+                        bigger.insert(at, id);
+                    }
                     Probe::Full => {
                         if !coding.strong && full {
                             coding = coding.strengthened();
@@ -472,7 +502,10 @@ impl CompactTable {
                     Probe::Found(_) => unreachable!("stored markings are distinct"),
                 }
             }
-            if !coding.strong && bigger.looks_clustered() {
+            if !coding.strong
+                && (clustered(stored, was_displaced, self.slots.len())
+                    || clustered(stored, displaced, bigger.slots.len()))
+            {
                 coding = coding.strengthened();
                 continue 'size;
             }
@@ -480,21 +513,9 @@ impl CompactTable {
         }
     }
 
-    /// True when the markings sit more than four times as far past home
-    /// as random hashing would leave them at this load, α/(2(1 − α)) on
-    /// average for linear probing: the fast hash is clustering them.
-    fn looks_clustered(&self) -> bool {
-        let n = self.slots.iter().filter(|&&s| s != FREE).count();
-        if n < CLUSTER_SAMPLE {
-            return false;
-        }
-        let load = n as f64 / self.slots.len() as f64;
-        let random = load / (2.0 * (1.0 - load));
-        self.mean_displacement() > 4.0 * random + 0.1
-    }
-
     /// Mean displacement of the stored markings: how many slots past the
     /// first a successful probe reads.
+    #[cfg(test)]
     pub(super) fn mean_displacement(&self) -> f64 {
         let (sum, n) = self
             .slots
