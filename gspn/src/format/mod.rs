@@ -89,10 +89,23 @@ pub fn parse(
     path: &str,
     consts: &Constants,
 ) -> Result<Net, FormatError> {
+    let no_constants = |what: &str| match consts.first() {
+        Some((name, _)) => Err(FormatError::at(
+            path,
+            format!("--const {name}: {what} nets have no constants or templates"),
+        )),
+        None => Ok(()),
+    };
     match format {
-        Format::Toml => toml_net::read(text, path),
+        Format::Toml => {
+            no_constants("TOML")?;
+            toml_net::read(text, path)
+        }
         Format::Pnpro => pnpro::read(text, path, consts),
-        Format::Pnml | Format::PnmlStorm => pnml::read(text, path),
+        Format::Pnml | Format::PnmlStorm => {
+            no_constants("PNML")?;
+            pnml::read(text, path)
+        }
         Format::Dot => Err(FormatError::at(
             path,
             "DOT is an output format; it cannot be read",
@@ -100,13 +113,38 @@ pub fn parse(
     }
 }
 
+/// The largest net file read: 64 MiB, far past any real net (the
+/// largest benchmark here is 60 kB), and a bound on what a hostile one
+/// (`/dev/zero`) can make the reader hold.
+pub const MAX_INPUT_BYTES: u64 = 64 << 20;
+
 /// Reads a net from a file, choosing the reader by extension.
 pub fn read_file(path: &Path, consts: &Constants) -> Result<Net, FormatError> {
+    use std::io::Read;
     let shown = path.display().to_string();
     let format = Format::from_path(path).ok_or_else(|| {
         FormatError::at(&shown, "unknown extension; expected .toml, .pnpro or .pnml")
     })?;
-    let text = std::fs::read_to_string(path).map_err(|e| FormatError::at(&shown, e.to_string()))?;
+    let file = std::fs::File::open(path).map_err(|e| FormatError::at(&shown, e.to_string()))?;
+    let mut bytes = Vec::new();
+    file.take(MAX_INPUT_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| FormatError::at(&shown, e.to_string()))?;
+    if bytes.len() as u64 > MAX_INPUT_BYTES {
+        return Err(FormatError::at(
+            &shown,
+            format!("larger than {} MiB: not a net file", MAX_INPUT_BYTES >> 20),
+        ));
+    }
+    let text = String::from_utf8(bytes).map_err(|e| {
+        FormatError::at(
+            &shown,
+            format!(
+                "not UTF-8 text (invalid byte at offset {})",
+                e.utf8_error().valid_up_to()
+            ),
+        )
+    })?;
     parse(&text, format, &shown, consts)
 }
 
