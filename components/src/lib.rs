@@ -1,0 +1,19 @@
+//! The paper's primitive modules and general components (Fig. 1 and
+//! Fig. 3): what moves the robot, maps, recognises and localises.
+//!
+//! # Where this sits
+//!
+//! Each component is an actor under a control component (a supervisor of
+//! Fig. 3, in the `supervisors` crate), built on `runtime`; what components
+//! share (messages, maps, geometry) lives in `interfaces`. This crate
+//! depends on `runtime`, `interfaces` and `nalgebra` only: never on
+//! `sim_backend` (a real robot must be able to replace the simulator), and
+//! no component module imports another.
+//!
+//! In every component the algorithm is a plain library type with no actor
+//! in it, tested on its own; the actor is a thin shell around it.
+//!
+//! Built so far: the [`path_planner`] (grid A* and Dijkstra on a Nav2-style
+//! inflated costmap, with smoothing and the reasons a plan fails).
+
+pub mod path_planner;

@@ -1,0 +1,334 @@
+//! The planner's costmap: the grid map, plus what the Mapper's probability
+//! map says is an obstacle, inflated the way Nav2's inflation layer does.
+//!
+//! Every cell gets a cost from 0 to 255:
+//!
+//! - [`LETHAL`] (254): an obstacle;
+//! - [`INSCRIBED`] (253): the robot's centre here would put its footprint
+//!   on an obstacle (within the robot radius);
+//! - 1..=252: within the inflation radius, `252·exp(−k·(d − r))` for a cell
+//!   `d` metres from the nearest obstacle, with `r` the robot radius and `k`
+//!   the cost scaling factor: the planner prefers to keep its distance;
+//! - 0: free and clear;
+//! - [`UNKNOWN_COST`] (255): unknown, when unknown space is not to be
+//!   entered.
+//!
+//! Distances come from an exact Euclidean distance transform (Felzenszwalb
+//! & Huttenlocher), so the inflation is a true circle at every scale.
+//!
+//! The grid is stored with a one-cell lethal border, so the search never
+//! needs a bounds check.
+
+use interfaces::maps::{Cell, GridMap, ProbabilityMap, UNKNOWN};
+
+/// An obstacle.
+pub const LETHAL: u8 = 254;
+/// Within the robot radius of an obstacle.
+pub const INSCRIBED: u8 = 253;
+/// Unknown space that is not to be entered.
+pub const UNKNOWN_COST: u8 = 255;
+/// The highest cost a cell the robot may cross can have.
+pub const MAX_TRAVERSABLE: u8 = 252;
+
+/// How the costmap is made from the maps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Inflation {
+    /// The robot's radius, metres: cells this close to an obstacle are
+    /// [`INSCRIBED`].
+    pub robot_radius: f64,
+    /// How far cost spreads from obstacles, metres.
+    pub inflation_radius: f64,
+    /// How fast the cost falls off beyond the robot radius, 1/m.
+    pub cost_scaling_factor: f64,
+    /// Grid cells above this occupancy (0..=100) are obstacles.
+    pub occupied_threshold: i8,
+    /// Unknown cells are not to be entered (else they count as free).
+    pub unknown_is_obstacle: bool,
+    /// Probability-map cells whose obstacle probability is above this are
+    /// obstacles too.
+    pub probability_threshold: f64,
+}
+
+impl Default for Inflation {
+    fn default() -> Self {
+        Self {
+            robot_radius: 0.25,
+            inflation_radius: 0.55,
+            cost_scaling_factor: 10.0,
+            occupied_threshold: 50,
+            unknown_is_obstacle: true,
+            probability_threshold: 0.65,
+        }
+    }
+}
+
+/// A costmap over a grid map's cells.
+#[derive(Debug, Clone)]
+pub struct Costmap {
+    /// Cells per row, without the border.
+    pub width: usize,
+    /// Rows, without the border.
+    pub height: usize,
+    /// Metres per cell.
+    pub resolution: f64,
+    /// Lower-left corner of cell (0, 0), as in the grid map.
+    pub origin: interfaces::geometry::Pose2D,
+    /// Costs with a one-cell [`LETHAL`] border: row-major, `(width + 2)`
+    /// per row.
+    pub(crate) cost: Vec<u8>,
+}
+
+impl Costmap {
+    /// The costmap of `grid`, with the obstacles of `probability` (the
+    /// Mapper's, of the same cells) added when given.
+    pub fn build(
+        grid: &GridMap,
+        probability: Option<&ProbabilityMap>,
+        inflation: &Inflation,
+    ) -> Self {
+        let (w, h) = (grid.width, grid.height);
+        let mut obstacle = vec![false; w * h];
+        let mut unknown = vec![false; w * h];
+        for (i, &v) in grid.cells.iter().enumerate().take(w * h) {
+            if v == UNKNOWN {
+                unknown[i] = true;
+            } else if v > inflation.occupied_threshold {
+                obstacle[i] = true;
+            }
+        }
+        if let Some(p) = probability.filter(|p| p.width == w && p.height == h) {
+            for r in 0..h {
+                for c in 0..w {
+                    if p.p_occupied((c, r)) > inflation.probability_threshold {
+                        obstacle[r * w + c] = true;
+                        unknown[r * w + c] = false;
+                    }
+                }
+            }
+        }
+        let dist = distance_transform(&obstacle, w, h);
+        let res = grid.resolution;
+        let (robot, infl, k) = (
+            inflation.robot_radius,
+            inflation.inflation_radius.max(inflation.robot_radius),
+            inflation.cost_scaling_factor,
+        );
+        let stride = w + 2;
+        let mut cost = vec![LETHAL; stride * (h + 2)];
+        for r in 0..h {
+            for c in 0..w {
+                let i = r * w + c;
+                let d = f64::from(dist[i]) * res;
+                let v = if obstacle[i] {
+                    LETHAL
+                } else if unknown[i] && inflation.unknown_is_obstacle {
+                    UNKNOWN_COST
+                } else if d <= robot {
+                    INSCRIBED
+                } else if d <= infl {
+                    let v = f64::from(MAX_TRAVERSABLE) * (-k * (d - robot)).exp();
+                    v.round().clamp(0.0, f64::from(MAX_TRAVERSABLE)) as u8
+                } else {
+                    0
+                };
+                cost[(r + 1) * stride + c + 1] = v;
+            }
+        }
+        Self {
+            width: w,
+            height: h,
+            resolution: res,
+            origin: grid.origin,
+            cost,
+        }
+    }
+
+    /// The cost of a cell, or `None` off the map.
+    pub fn get(&self, (c, r): Cell) -> Option<u8> {
+        (c < self.width && r < self.height).then(|| self.cost[self.index((c, r))])
+    }
+
+    /// True when the robot's centre may be in the cell.
+    pub fn traversable(&self, cell: Cell) -> bool {
+        self.get(cell).is_some_and(|v| v <= MAX_TRAVERSABLE)
+    }
+
+    /// The padded index of a cell on the map.
+    #[inline]
+    pub(crate) fn index(&self, (c, r): Cell) -> usize {
+        (r + 1) * (self.width + 2) + c + 1
+    }
+
+    /// The cell of a padded index.
+    #[inline]
+    pub(crate) fn cell(&self, i: usize) -> Cell {
+        let stride = self.width + 2;
+        (i % stride - 1, i / stride - 1)
+    }
+
+    /// The cell containing the map-frame point, if on the map.
+    pub fn world_to_cell(&self, x: f64, y: f64) -> Option<Cell> {
+        let (lx, ly) = self.origin.inverse().transform_point(x, y);
+        let (c, r) = (
+            (lx / self.resolution).floor(),
+            (ly / self.resolution).floor(),
+        );
+        (c >= 0.0 && r >= 0.0 && (c as usize) < self.width && (r as usize) < self.height)
+            .then_some((c as usize, r as usize))
+    }
+
+    /// The map-frame centre of a cell.
+    pub fn cell_to_world(&self, (c, r): Cell) -> (f64, f64) {
+        self.origin.transform_point(
+            (c as f64 + 0.5) * self.resolution,
+            (r as f64 + 0.5) * self.resolution,
+        )
+    }
+}
+
+/// Distance (in cells) from each cell centre to the nearest obstacle cell's
+/// centre; without obstacles, effectively infinite.
+pub(crate) fn distance_transform(obstacle: &[bool], w: usize, h: usize) -> Vec<f32> {
+    const INF: f64 = 1e20;
+    let mut f = vec![0f32; w * h];
+    let n = w.max(h);
+    let (mut inp, mut out, mut v, mut z) = (
+        vec![0.0; n],
+        vec![0.0; n],
+        vec![0usize; n],
+        vec![0.0; n + 1],
+    );
+    for c in 0..w {
+        for r in 0..h {
+            inp[r] = if obstacle[r * w + c] { 0.0 } else { INF };
+        }
+        edt_1d(&inp[..h], &mut out[..h], &mut v, &mut z);
+        for r in 0..h {
+            f[r * w + c] = out[r].min(f64::from(f32::MAX)) as f32;
+        }
+    }
+    for r in 0..h {
+        for c in 0..w {
+            inp[c] = f64::from(f[r * w + c]);
+        }
+        edt_1d(&inp[..w], &mut out[..w], &mut v, &mut z);
+        for c in 0..w {
+            f[r * w + c] = out[c].sqrt() as f32;
+        }
+    }
+    f
+}
+
+/// Lower envelope of parabolas: `out[q] = min_p (q − p)² + f[p]`.
+fn edt_1d(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
+    let n = f.len();
+    if n == 0 {
+        return;
+    }
+    let mut k = 0;
+    v[0] = 0;
+    z[0] = f64::NEG_INFINITY;
+    z[1] = f64::INFINITY;
+    for q in 1..n {
+        loop {
+            let p = v[k];
+            let s =
+                ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64));
+            // z[0] is −∞ and s is finite, so this never steps below 0.
+            if s <= z[k] {
+                k -= 1;
+                continue;
+            }
+            k += 1;
+            v[k] = q;
+            z[k] = s;
+            z[k + 1] = f64::INFINITY;
+            break;
+        }
+    }
+    k = 0;
+    for (q, o) in out.iter_mut().enumerate() {
+        while z[k + 1] < q as f64 {
+            k += 1;
+        }
+        let p = v[k];
+        *o = (q as f64 - p as f64).powi(2) + f[p];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use interfaces::geometry::Pose2D;
+    use interfaces::maps::{FREE, OCCUPIED};
+
+    #[test]
+    fn distances_match_brute_force() {
+        let (w, h) = (19, 13);
+        let mut obs = vec![false; w * h];
+        for &(c, r) in &[(2, 3), (18, 0), (9, 12), (9, 11), (0, 0)] {
+            obs[r * w + c] = true;
+        }
+        let d = distance_transform(&obs, w, h);
+        for r in 0..h {
+            for c in 0..w {
+                let best = obs
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &b)| b)
+                    .map(|(i, _)| {
+                        let (oc, or) = ((i % w) as f64, (i / w) as f64);
+                        (c as f64 - oc).hypot(r as f64 - or)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                assert!((f64::from(d[r * w + c]) - best).abs() < 1e-4, "({c}, {r})");
+            }
+        }
+    }
+
+    #[test]
+    fn inflation_is_lethal_inscribed_then_decays_with_distance() {
+        let mut g = GridMap::unknown(41, 21, 0.05, Pose2D::default());
+        g.cells.fill(FREE);
+        g.set((20, 10), OCCUPIED);
+        let cm = Costmap::build(&g, None, &Inflation::default());
+        assert_eq!(cm.get((20, 10)), Some(LETHAL));
+        // 0.25 m = 5 cells: inscribed up to there.
+        assert_eq!(cm.get((25, 10)), Some(INSCRIBED));
+        let near = cm.get((27, 10)).unwrap();
+        let far = cm.get((30, 10)).unwrap();
+        assert!(near > far && far > 0 && near < INSCRIBED, "{near} {far}");
+        // Past the 0.55 m inflation radius: free.
+        assert_eq!(cm.get((32, 10)), Some(0));
+        assert_eq!(cm.get((41, 10)), None);
+    }
+
+    #[test]
+    fn the_probability_map_adds_obstacles_and_unknown_blocks_by_choice() {
+        let mut g = GridMap::unknown(10, 1, 0.05, Pose2D::default());
+        for c in 0..8 {
+            g.set((c, 0), FREE);
+        }
+        let mut p = ProbabilityMap::like(&g);
+        for _ in 0..10 {
+            p.observe((3, 0), true);
+        }
+        let tight = Inflation {
+            robot_radius: 0.0,
+            inflation_radius: 0.0,
+            ..Inflation::default()
+        };
+        let cm = Costmap::build(&g, Some(&p), &tight);
+        assert_eq!(cm.get((3, 0)), Some(LETHAL));
+        assert_eq!(cm.get((9, 0)), Some(UNKNOWN_COST));
+        let open = Costmap::build(
+            &g,
+            None,
+            &Inflation {
+                unknown_is_obstacle: false,
+                ..tight
+            },
+        );
+        assert!(open.traversable((9, 0)));
+    }
+}

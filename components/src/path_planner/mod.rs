@@ -1,0 +1,342 @@
+//! PathPlanner, the primitive module that AutoMove plans with: a global
+//! planner on a grid costmap, like Nav2's Smac 2D or NavFn.
+//!
+//! - [`costmap`]: the grid map plus the probability map's obstacles,
+//!   inflated as Nav2's inflation layer does.
+//! - [`search`]: A* (8-connected, octile heuristic) and Dijkstra, chosen in
+//!   config (`kind = "astar"` or `"dijkstra"`), with the same integer costs.
+//! - Smoothing by shortcuts that never enter a cell costlier than the
+//!   stretch of plan they replace, so never an inflated cell the plan
+//!   avoided.
+//! - A plan that cannot be made says why ([`NoPath`]): the start or the
+//!   goal is in an obstacle, is off the map, or the goal is cut off. That is
+//!   the event for t11, and for t13 after a replan.
+
+pub mod costmap;
+pub mod search;
+
+use std::path::Path as FsPath;
+
+use interfaces::geometry::Pose2D;
+use interfaces::maps::Cell;
+use interfaces::messages::Path;
+use serde::Deserialize;
+
+pub use costmap::{Costmap, Inflation, INSCRIBED, LETHAL, MAX_TRAVERSABLE, UNKNOWN_COST};
+use search::Search;
+
+/// Which search.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlannerKind {
+    /// A* with the octile heuristic.
+    Astar,
+    /// Dijkstra (no heuristic): the same paths, more cells expanded.
+    Dijkstra,
+}
+
+/// The `[mobile.path_planner]` section of a config.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// The search.
+    pub kind: PlannerKind,
+    /// Robot radius, metres.
+    pub robot_radius: f64,
+    /// How far obstacle cost spreads, metres.
+    pub inflation_radius: f64,
+    /// How fast it falls off, 1/m.
+    pub cost_scaling_factor: f64,
+    /// How much a cell's cost adds to crossing it (Nav2's cost penalty):
+    /// a move into a cell of cost 252 costs `1 + cost_weight` times its
+    /// length.
+    pub cost_weight: f64,
+    /// Whether unknown cells are obstacles.
+    pub unknown_is_obstacle: bool,
+    /// Smooth the path by shortcuts.
+    pub smooth: bool,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            kind: PlannerKind::Astar,
+            robot_radius: 0.25,
+            inflation_radius: 0.55,
+            cost_scaling_factor: 10.0,
+            cost_weight: 2.0,
+            unknown_is_obstacle: true,
+            smooth: true,
+        }
+    }
+}
+
+/// A config that cannot be used, naming the file, the line and the key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct ConfigError {
+    /// The file.
+    pub path: String,
+    /// What was wrong, with line and key.
+    pub message: String,
+}
+
+impl PlannerConfig {
+    /// Parses a `[mobile.path_planner]` table given as TOML text (the
+    /// section's own keys), read from `path` for errors.
+    pub fn from_toml(text: &str, path: &FsPath) -> Result<Self, ConfigError> {
+        let err = |message: String| ConfigError {
+            path: path.display().to_string(),
+            message,
+        };
+        let c: PlannerConfig = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        c.check().map_err(err)?;
+        Ok(c)
+    }
+
+    /// Checks the values.
+    pub fn check(&self) -> Result<(), String> {
+        for (key, v, min) in [
+            ("robot_radius", self.robot_radius, 0.0),
+            ("inflation_radius", self.inflation_radius, 0.0),
+            ("cost_scaling_factor", self.cost_scaling_factor, 0.0),
+            ("cost_weight", self.cost_weight, 0.0),
+        ] {
+            if !(v.is_finite() && v >= min) {
+                return Err(format!("`{key}` must be a finite number ≥ {min}, got {v}"));
+            }
+        }
+        if self.cost_weight > 1000.0 {
+            return Err(format!(
+                "`cost_weight` must be at most 1000, got {}",
+                self.cost_weight
+            ));
+        }
+        Ok(())
+    }
+
+    /// The costmap settings.
+    pub fn inflation(&self) -> Inflation {
+        Inflation {
+            robot_radius: self.robot_radius,
+            inflation_radius: self.inflation_radius,
+            cost_scaling_factor: self.cost_scaling_factor,
+            unknown_is_obstacle: self.unknown_is_obstacle,
+            ..Inflation::default()
+        }
+    }
+}
+
+/// Why there is no path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum NoPath {
+    /// The start is off the map.
+    #[error("the start is off the map")]
+    StartOffMap,
+    /// The goal is off the map.
+    #[error("the goal is off the map")]
+    GoalOffMap,
+    /// The robot at the start would overlap an obstacle (or stands in
+    /// unknown space).
+    #[error("the start is in an obstacle or too close to one (cost {0})")]
+    StartOccupied(u8),
+    /// The robot at the goal would overlap an obstacle.
+    #[error("the goal is in an obstacle or too close to one (cost {0})")]
+    GoalOccupied(u8),
+    /// No traversable cells join them.
+    #[error("the goal cannot be reached from the start: no way through")]
+    Disconnected,
+}
+
+/// A plan: the path, its cost in search units, and what it took.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Waypoints in the map frame, from start to goal; the last has the
+    /// goal's heading.
+    pub path: Path,
+    /// The search's integer cost of the unsmoothed path.
+    pub cost: u32,
+    /// The cells of the unsmoothed path.
+    pub cells: Vec<Cell>,
+    /// Cells the search expanded.
+    pub expanded: usize,
+}
+
+/// The planner: a search with its reusable state.
+#[derive(Debug)]
+pub struct PathPlanner {
+    config: PlannerConfig,
+    search: Search,
+}
+
+impl PathPlanner {
+    /// A planner with these settings (checked by [`PlannerConfig::check`]).
+    pub fn new(config: PlannerConfig) -> Self {
+        Self {
+            config,
+            search: Search::default(),
+        }
+    }
+
+    /// Its settings.
+    pub fn config(&self) -> &PlannerConfig {
+        &self.config
+    }
+
+    /// The cheapest path from `start` to `goal` on `map`, or why there is
+    /// none.
+    pub fn plan(&mut self, map: &Costmap, start: Pose2D, goal: Pose2D) -> Result<Plan, NoPath> {
+        let s = map
+            .world_to_cell(start.x, start.y)
+            .ok_or(NoPath::StartOffMap)?;
+        let g = map
+            .world_to_cell(goal.x, goal.y)
+            .ok_or(NoPath::GoalOffMap)?;
+        let cost = |c| map.get(c).unwrap_or(LETHAL);
+        if !map.traversable(s) {
+            return Err(NoPath::StartOccupied(cost(s)));
+        }
+        if !map.traversable(g) {
+            return Err(NoPath::GoalOccupied(cost(g)));
+        }
+        let weight = (self.config.cost_weight * 1000.0).round() as u32;
+        let astar = self.config.kind == PlannerKind::Astar;
+        let (path, total) = self
+            .search
+            .run(map, map.index(s), map.index(g), weight, astar)
+            .ok_or(NoPath::Disconnected)?;
+        let cells: Vec<Cell> = path.iter().map(|&i| map.cell(i)).collect();
+        let kept = if self.config.smooth {
+            shortcut(map, &cells)
+        } else {
+            cells.clone()
+        };
+        let mut poses: Vec<Pose2D> = kept
+            .iter()
+            .map(|&c| {
+                let (x, y) = map.cell_to_world(c);
+                Pose2D::new(x, y, 0.0)
+            })
+            .collect();
+        // Exact ends, and headings along the path.
+        if let Some(first) = poses.first_mut() {
+            *first = start;
+        }
+        if let Some(last) = poses.last_mut() {
+            *last = goal;
+        }
+        for k in 1..poses.len().saturating_sub(1) {
+            let (a, b) = (poses[k], poses[k + 1]);
+            poses[k].theta = (b.y - a.y).atan2(b.x - a.x);
+        }
+        Ok(Plan {
+            path: Path { poses },
+            cost: total,
+            cells,
+            expanded: self.search.expanded,
+        })
+    }
+}
+
+/// The cells a straight segment between two cell centres crosses
+/// (supercover: every cell the segment touches).
+fn segment_cells(a: Cell, b: Cell) -> Vec<Cell> {
+    let (x0, y0, x1, y1) = (a.0 as i64, a.1 as i64, b.0 as i64, b.1 as i64);
+    let (dx, dy) = ((x1 - x0).abs(), (y1 - y0).abs());
+    let (sx, sy) = ((x1 - x0).signum(), (y1 - y0).signum());
+    let (mut x, mut y) = (x0, y0);
+    let mut out = vec![a];
+    // Walk in units of the doubled grid so that corner crossings visit both
+    // neighbours.
+    let (mut ix, mut iy) = (0, 0);
+    while ix < dx || iy < dy {
+        let decision = (1 + 2 * ix) * dy - (1 + 2 * iy) * dx;
+        if decision == 0 {
+            // Through a corner: both side cells are touched.
+            out.push(((x + sx) as usize, y as usize));
+            out.push((x as usize, (y + sy) as usize));
+            x += sx;
+            y += sy;
+            ix += 1;
+            iy += 1;
+        } else if decision < 0 {
+            x += sx;
+            ix += 1;
+        } else {
+            y += sy;
+            iy += 1;
+        }
+        out.push((x as usize, y as usize));
+    }
+    out
+}
+
+/// Shortcuts the path: from each kept cell, jumps to the farthest later
+/// cell whose straight segment enters no cell costlier than the costliest
+/// cell of the stretch it replaces. A smoothed path never crosses an
+/// inflated cell the plan kept away from, and never a lethal one.
+fn shortcut(map: &Costmap, cells: &[Cell]) -> Vec<Cell> {
+    if cells.len() <= 2 {
+        return cells.to_vec();
+    }
+    let cost = |c: Cell| map.get(c).unwrap_or(LETHAL);
+    let mut out = vec![cells[0]];
+    let mut i = 0;
+    while i + 1 < cells.len() {
+        let mut best = i + 1;
+        let mut worst_on_path = cost(cells[i]).max(cost(cells[i + 1]));
+        // Try farther and farther, a bounded window so smoothing stays
+        // linear in the path length.
+        let mut j = i + 2;
+        while j < cells.len() && j <= i + 200 {
+            worst_on_path = worst_on_path.max(cost(cells[j]));
+            let ok = segment_cells(cells[i], cells[j])
+                .into_iter()
+                .all(|c| cost(c) <= worst_on_path);
+            if ok {
+                best = j;
+            }
+            j += 1;
+        }
+        out.push(cells[best]);
+        i = best;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_segment_touches_both_cells_beside_a_corner_it_passes_through() {
+        let cells = segment_cells((0, 0), (2, 2));
+        for c in [(0, 0), (1, 0), (0, 1), (1, 1), (2, 1), (1, 2), (2, 2)] {
+            assert!(cells.contains(&c), "{c:?} missing from {cells:?}");
+        }
+        assert_eq!(
+            segment_cells((3, 1), (0, 1)),
+            [(3, 1), (2, 1), (1, 1), (0, 1)]
+        );
+    }
+
+    #[test]
+    fn a_config_with_an_unknown_kind_or_key_is_an_error_naming_file_and_key() {
+        let p = FsPath::new("config/default.toml");
+        let e = PlannerConfig::from_toml("kind = \"rrt\"\n", p).unwrap_err();
+        assert!(
+            e.to_string().contains("config/default.toml")
+                && e.to_string().contains("unknown variant `rrt`"),
+            "{e}"
+        );
+        let e = PlannerConfig::from_toml("kind = \"astar\"\nradius = 0.3\n", p).unwrap_err();
+        assert!(
+            e.to_string().contains("unknown field `radius`") && e.to_string().contains("line 2"),
+            "{e}"
+        );
+        let e = PlannerConfig::from_toml("cost_weight = -1.0\n", p).unwrap_err();
+        assert!(e.to_string().contains("`cost_weight`"), "{e}");
+        let c = PlannerConfig::from_toml("kind = \"dijkstra\"\nsmooth = false\n", p).unwrap();
+        assert_eq!((c.kind, c.smooth), (PlannerKind::Dijkstra, false));
+    }
+}

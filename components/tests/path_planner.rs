@@ -1,0 +1,298 @@
+//! PathPlanner on random maps and on Nav2's real ones: optimal costs
+//! (against Dijkstra and against the `pathfinding` crate, an independent
+//! implementation of the same costs), no path through inflated cells, and
+//! "no path" with its reason.
+
+use std::path::PathBuf;
+
+use components::path_planner::search::{move_cost, DIAGONAL, STRAIGHT};
+use components::path_planner::{
+    Costmap, NoPath, PathPlanner, PlannerConfig, PlannerKind, INSCRIBED, MAX_TRAVERSABLE,
+};
+use interfaces::geometry::Pose2D;
+use interfaces::maps::{Cell, GridMap, FREE, OCCUPIED};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn random_map(rng: &mut ChaCha8Rng, w: usize, h: usize, density: f64) -> GridMap {
+    let mut g = GridMap::unknown(w, h, 0.05, Pose2D::new(-1.0, 2.0, 0.0));
+    for r in 0..h {
+        for c in 0..w {
+            g.set(
+                (c, r),
+                if rng.gen_bool(density) {
+                    OCCUPIED
+                } else {
+                    FREE
+                },
+            );
+        }
+    }
+    // Walls with gaps, as in buildings.
+    for _ in 0..4 {
+        let c = rng.gen_range(0..w);
+        let gap = rng.gen_range(0..h);
+        for r in 0..h {
+            if r.abs_diff(gap) > 6 {
+                g.set((c, r), OCCUPIED);
+            }
+        }
+    }
+    g
+}
+
+fn planner(kind: PlannerKind, smooth: bool) -> PathPlanner {
+    PathPlanner::new(PlannerConfig {
+        kind,
+        smooth,
+        inflation_radius: 0.3,
+        robot_radius: 0.1,
+        ..PlannerConfig::default()
+    })
+}
+
+fn random_free(rng: &mut ChaCha8Rng, map: &Costmap) -> Option<Pose2D> {
+    for _ in 0..1000 {
+        let cell = (rng.gen_range(0..map.width), rng.gen_range(0..map.height));
+        if map.traversable(cell) {
+            let (x, y) = map.cell_to_world(cell);
+            return Some(Pose2D::new(x, y, 0.0));
+        }
+    }
+    None
+}
+
+/// The same search problem for the `pathfinding` crate: its own A*.
+fn peer_cost(map: &Costmap, from: Cell, to: Cell, weight_milli: u32) -> Option<u32> {
+    let ok = |c: i64, r: i64| {
+        c >= 0
+            && r >= 0
+            && map
+                .get((c as usize, r as usize))
+                .is_some_and(|v| v <= MAX_TRAVERSABLE)
+    };
+    pathfinding::prelude::astar(
+        &from,
+        |&(c, r)| {
+            let (c, r) = (c as i64, r as i64);
+            let mut out = Vec::with_capacity(8);
+            for (dc, dr) in [
+                (1, 0),
+                (-1, 0),
+                (0, 1),
+                (0, -1),
+                (1, 1),
+                (-1, 1),
+                (1, -1),
+                (-1, -1),
+            ] {
+                let (nc, nr) = (c + dc, r + dr);
+                if !ok(nc, nr) {
+                    continue;
+                }
+                let diagonal = dc != 0 && dr != 0;
+                if diagonal && !(ok(c + dc, r) && ok(c, r + dr)) {
+                    continue;
+                }
+                let v = map.get((nc as usize, nr as usize)).unwrap_or(0);
+                let base = if diagonal { DIAGONAL } else { STRAIGHT };
+                out.push(((nc as usize, nr as usize), move_cost(base, v, weight_milli)));
+            }
+            out
+        },
+        |&(c, r)| {
+            let (dx, dy) = (
+                (c as i64 - to.0 as i64).unsigned_abs() as u32,
+                (r as i64 - to.1 as i64).unsigned_abs() as u32,
+            );
+            let (a, b) = (dx.max(dy), dx.min(dy));
+            STRAIGHT * (a - b) + DIAGONAL * b
+        },
+        |&c| c == to,
+    )
+    .map(|(_, cost)| cost)
+}
+
+#[test]
+fn astar_finds_the_optimal_cost_that_dijkstra_and_the_pathfinding_crate_find() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let (mut astar, mut dijkstra) = (
+        planner(PlannerKind::Astar, false),
+        planner(PlannerKind::Dijkstra, false),
+    );
+    let mut compared = 0;
+    for density in [0.0, 0.05, 0.15, 0.25] {
+        let g = random_map(&mut rng, 120, 80, density);
+        let map = Costmap::build(&g, None, &astar.config().inflation());
+        for _ in 0..50 {
+            let (Some(s), Some(t)) = (random_free(&mut rng, &map), random_free(&mut rng, &map))
+            else {
+                continue;
+            };
+            let a = astar.plan(&map, s, t);
+            let d = dijkstra.plan(&map, s, t);
+            let peer = peer_cost(
+                &map,
+                map.world_to_cell(s.x, s.y).unwrap(),
+                map.world_to_cell(t.x, t.y).unwrap(),
+                2000,
+            );
+            match (&a, &d) {
+                (Ok(a), Ok(d)) => {
+                    assert_eq!(a.cost, d.cost, "A* and Dijkstra disagree");
+                    assert_eq!(Some(a.cost), peer, "the pathfinding crate disagrees");
+                    assert!(a.expanded <= d.expanded);
+                    compared += 1;
+                }
+                (Err(NoPath::Disconnected), Err(NoPath::Disconnected)) => assert_eq!(peer, None),
+                other => panic!("{other:?}"),
+            }
+        }
+    }
+    assert!(compared > 60, "{compared}");
+}
+
+#[test]
+fn paths_stay_out_of_inscribed_cells_and_smoothing_adds_no_cost_exposure() {
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut p = planner(PlannerKind::Astar, true);
+    for _ in 0..5 {
+        let g = random_map(&mut rng, 100, 70, 0.08);
+        let map = Costmap::build(&g, None, &p.config().inflation());
+        for _ in 0..20 {
+            let (Some(s), Some(t)) = (random_free(&mut rng, &map), random_free(&mut rng, &map))
+            else {
+                continue;
+            };
+            let Ok(plan) = p.plan(&map, s, t) else {
+                continue;
+            };
+            for c in &plan.cells {
+                assert!(map.get(*c).unwrap() < INSCRIBED, "{c:?}");
+            }
+            // Each smoothed waypoint lies on the plan, and the straight legs
+            // between them cross no cell costlier than the plan's worst on
+            // that stretch.
+            let worst = plan
+                .cells
+                .iter()
+                .map(|c| map.get(*c).unwrap())
+                .max()
+                .unwrap();
+            for leg in plan.path.poses.windows(2) {
+                let steps = (leg[0].distance(&leg[1]) / 0.01).ceil() as usize + 1;
+                for k in 0..=steps {
+                    let f = k as f64 / steps as f64;
+                    let (x, y) = (
+                        leg[0].x + f * (leg[1].x - leg[0].x),
+                        leg[0].y + f * (leg[1].y - leg[0].y),
+                    );
+                    let c = map.world_to_cell(x, y).unwrap();
+                    assert!(
+                        map.get(c).unwrap() <= worst.max(map.get(plan.cells[0]).unwrap()),
+                        "leg {leg:?} at {c:?}"
+                    );
+                }
+            }
+            assert!(plan.path.length() <= plan.cells.len() as f64 * 0.05 * 1.5);
+        }
+    }
+}
+
+fn corridor_with_a_gap(gap_open: bool) -> GridMap {
+    // Two rooms joined by a door in a wall at column 40.
+    let mut g = GridMap::unknown(80, 40, 0.05, Pose2D::default());
+    g.cells.fill(FREE);
+    for r in 0..40 {
+        if gap_open && (15..25).contains(&r) {
+            continue;
+        }
+        g.set((40, r), OCCUPIED);
+    }
+    g
+}
+
+#[test]
+fn no_path_says_why_start_goal_or_disconnected() {
+    let mut p = planner(PlannerKind::Astar, true);
+    let open = Costmap::build(&corridor_with_a_gap(true), None, &p.config().inflation());
+    let closed = Costmap::build(&corridor_with_a_gap(false), None, &p.config().inflation());
+    let (s, t) = (Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(3.5, 1.0, 0.0));
+    assert!(p.plan(&open, s, t).is_ok());
+    assert_eq!(p.plan(&closed, s, t).unwrap_err(), NoPath::Disconnected);
+    // A goal in the wall, or so close that the robot would touch it.
+    assert!(matches!(
+        p.plan(&open, s, Pose2D::new(2.025, 0.2, 0.0)),
+        Err(NoPath::GoalOccupied(254))
+    ));
+    assert!(matches!(
+        p.plan(&open, s, Pose2D::new(2.1, 0.2, 0.0)),
+        Err(NoPath::GoalOccupied(253))
+    ));
+    assert!(matches!(
+        p.plan(&open, Pose2D::new(2.025, 0.2, 0.0), t),
+        Err(NoPath::StartOccupied(_))
+    ));
+    assert_eq!(
+        p.plan(&open, s, Pose2D::new(9.0, 1.0, 0.0)).unwrap_err(),
+        NoPath::GoalOffMap
+    );
+    assert_eq!(
+        p.plan(&open, Pose2D::new(f64::NAN, 0.0, 0.0), t)
+            .unwrap_err(),
+        NoPath::StartOffMap
+    );
+}
+
+#[test]
+fn the_door_is_too_narrow_once_inflated_for_a_wide_robot() {
+    let g = corridor_with_a_gap(true);
+    // The door is 0.5 m wide: a robot of radius 0.3 does not fit.
+    let mut wide = PathPlanner::new(PlannerConfig {
+        robot_radius: 0.3,
+        ..PlannerConfig::default()
+    });
+    let map = Costmap::build(&g, None, &wide.config().inflation());
+    let r = wide.plan(&map, Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(3.5, 1.0, 0.0));
+    assert_eq!(r.unwrap_err(), NoPath::Disconnected);
+}
+
+fn nav2(name: &str) -> PathBuf {
+    let shared = std::env::var_os("PETRINAV_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared"));
+    shared.join("maps/nav2").join(format!("{name}.yaml"))
+}
+
+#[test]
+fn plans_on_nav2_maps_match_the_pathfinding_crate() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    for name in ["tb3_sandbox", "depot", "warehouse"] {
+        let (g, _) = interfaces::map_server::load(&nav2(name))
+            .unwrap_or_else(|e| panic!("{e} (set PETRINAV_SHARED)"));
+        let mut p = planner(PlannerKind::Astar, true);
+        let map = Costmap::build(&g, None, &p.config().inflation());
+        let mut planned = 0;
+        for _ in 0..10 {
+            let (Some(s), Some(t)) = (random_free(&mut rng, &map), random_free(&mut rng, &map))
+            else {
+                continue;
+            };
+            let peer = peer_cost(
+                &map,
+                map.world_to_cell(s.x, s.y).unwrap(),
+                map.world_to_cell(t.x, t.y).unwrap(),
+                2000,
+            );
+            match p.plan(&map, s, t) {
+                Ok(plan) => {
+                    assert_eq!(Some(plan.cost), peer, "{name}");
+                    planned += 1;
+                }
+                Err(NoPath::Disconnected) => assert_eq!(peer, None, "{name}"),
+                Err(e) => panic!("{name}: {e}"),
+            }
+        }
+        assert!(planned >= 3, "{name}: {planned}");
+    }
+}
