@@ -4,16 +4,9 @@
 //! `bench` runs the benchmarks that compare petrinav with its peers. Every
 //! error is printed as one message and exits with code 2.
 
-mod bench;
-mod bench_runtime;
-mod bench_sim;
-mod gspn_cmd;
-mod sim_cmd;
+mod cmd;
 
-use std::path::Path;
 use std::process::ExitCode;
-
-use anyhow::{Context, Result};
 
 use clap::{Parser, Subcommand};
 
@@ -36,17 +29,17 @@ enum Command {
     /// Analyse, convert and simulate generalized stochastic Petri nets.
     Gspn {
         #[command(subcommand)]
-        command: gspn_cmd::GspnCommand,
+        command: cmd::gspn::GspnCommand,
     },
     /// The simulated backend: the office map, and scenario runs.
     Sim {
         #[command(subcommand)]
-        command: sim_cmd::SimCommand,
+        command: cmd::sim::SimCommand,
     },
     /// Benchmarks against the named peers, in one run.
     Bench {
         #[command(subcommand)]
-        command: bench::BenchCommand,
+        command: cmd::bench::BenchCommand,
     },
 }
 
@@ -68,9 +61,9 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        Command::Gspn { command } => gspn_cmd::run(command),
-        Command::Sim { command } => sim_cmd::run(command),
-        Command::Bench { command } => bench::run(command),
+        Command::Gspn { command } => cmd::gspn::run(command),
+        Command::Sim { command } => cmd::sim::run(command),
+        Command::Bench { command } => cmd::bench::run(command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -79,12 +72,4 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
-}
-
-/// Writes `text` to `path` through a temporary file and a rename.
-pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension("tmp~");
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
 }

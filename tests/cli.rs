@@ -189,7 +189,7 @@ fn sim_run_on_a_bad_scenario_exits_2_naming_the_key() {
 
 #[test]
 fn sim_run_refuses_hostile_arguments_and_values_with_exit_2() {
-    let dir = std::env::temp_dir().join(format!("petrinav-cli-hostile-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-sim-hostile-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let map = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/maps/office.yaml");
     let nan = dir.join("nan.toml");

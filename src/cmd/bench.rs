@@ -20,9 +20,9 @@ pub(crate) enum BenchCommand {
     /// petrinav against Storm on Kanban and FMS.
     Gspn(GspnBench),
     /// A ping-pong routed through a supervisor against bare tokio mpsc.
-    Runtime(crate::bench_runtime::RuntimeBench),
+    Runtime(super::bench_runtime::RuntimeBench),
     /// The simulator alone, in lockstep: times faster than real time.
-    Sim(crate::bench_sim::SimBench),
+    Sim(super::bench_sim::SimBench),
 }
 
 #[derive(Debug, Args)]
@@ -50,8 +50,8 @@ pub(crate) struct GspnBench {
 pub(crate) fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Gspn(b) => gspn(&b),
-        BenchCommand::Runtime(b) => crate::bench_runtime::run(&b),
-        BenchCommand::Sim(b) => crate::bench_sim::run(&b),
+        BenchCommand::Runtime(b) => super::bench_runtime::run(&b),
+        BenchCommand::Sim(b) => super::bench_sim::run(&b),
     }
 }
 
@@ -121,7 +121,7 @@ fn gspn(b: &GspnBench) -> Result<()> {
     let kanban = |n: u32, exact: f64, disputed: Option<&'static str>| -> Result<Case> {
         let net = gspn::models::kanban(n)?;
         let file = tmp.join(format!("kanban{n}.pnpro"));
-        crate::write_atomic(
+        super::write_atomic(
             &file,
             &gspn::format::write(&net, gspn::format::Format::Pnpro),
         )?;

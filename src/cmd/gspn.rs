@@ -230,7 +230,7 @@ fn simulate(a: &SimulateArgs) -> Result<()> {
 
 fn emit(text: &str, output: Option<&Path>) -> Result<()> {
     match output {
-        Some(path) => crate::write_atomic(path, text),
+        Some(path) => super::write_atomic(path, text),
         None => {
             print!("{text}");
             Ok(())
