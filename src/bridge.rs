@@ -125,6 +125,9 @@ pub enum BridgeError {
     /// Every participant finished the tick, but none sent a command.
     #[error("tick at {0:?}: every participant was done, but none sent a velocity command")]
     NoCommand(Duration),
+    /// The bridge has no participants: nobody could ever send a command.
+    #[error("the bridge has no participants")]
+    NoParticipants,
 }
 
 /// The simulator's end of the bridge.
@@ -162,7 +165,13 @@ impl<M: SensorMessages> LockstepBridge<M> {
 
     /// One tick: publish `frames`, wait for every participant, return the
     /// command.
+    ///
+    /// A tick waits at most the bridge's deadline (`Duration::MAX`: for
+    /// ever, for debugging); with no participants it fails at once.
     pub fn step(&self, frames: &Frames) -> Result<Command, BridgeError> {
+        if self.participants.is_empty() {
+            return Err(BridgeError::NoParticipants);
+        }
         let t = frames.stamp;
         let mut waiting: BTreeSet<&str> = self.participants.iter().map(|p| p.addr.path()).collect();
         let mut command = None;

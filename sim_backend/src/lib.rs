@@ -48,4 +48,7 @@ pub mod validate;
 pub mod world;
 
 pub use scenario::{Scenario, ScenarioError};
-pub use sim::{run, Command, Frames, Pacing, SimEvent, Simulator, Trajectory};
+pub use sim::{
+    run, run_with, Command, Frames, Pacing, SimEvent, Simulator, Trajectory, TrajectoryCsv,
+    TrajectoryRow,
+};

@@ -25,6 +25,10 @@ const NO_RECT: u32 = u32::MAX;
 const SMALL_RECT: u32 = 0;
 const LEAP_CELLS: usize = 16;
 
+/// How far a free rectangle grows from its seed run, in lines: far enough
+/// that corridors and rooms are one leap, bounded so building stays linear.
+const MAX_GROWTH: usize = 512;
+
 /// Bounds that every ray "leaves" far behind its start, so that the other
 /// rectangle or the clearance always wins over a small rectangle.
 const NOWHERE: [f32; 4] = [f32::MAX, f32::MAX, f32::MIN, f32::MIN];
@@ -244,19 +248,37 @@ impl Occupancy {
     }
 
     /// The cell rectangle covering the map-frame axis-aligned box, clipped
-    /// to the map; `None` when it misses the map entirely.
+    /// to the map; `None` when it misses the map entirely. On a map whose
+    /// origin is turned, all four corners are taken into the grid frame, so
+    /// the rectangle covers the box (exactly, for quarter turns).
     pub fn cell_rect(&self, x0: f64, y0: f64, x1: f64, y1: f64) -> Option<CellRect> {
-        let (a, b) = self.to_grid(x0.min(x1), y0.min(y1));
-        let (c, d) = self.to_grid(x0.max(x1), y0.max(y1));
+        let corners = [(x0, y0), (x0, y1), (x1, y0), (x1, y1)].map(|(x, y)| self.to_grid(x, y));
+        let a = corners.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
+        let b = corners.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
+        let c = corners
+            .iter()
+            .map(|c| c.0)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let d = corners
+            .iter()
+            .map(|c| c.1)
+            .fold(f64::NEG_INFINITY, f64::max);
+        // Rounding a quarter turn's corner by 1e-15 must not add a cell.
+        let eps = 1e-9;
         let clamp = |v: f64, n: usize| v.floor().clamp(0.0, n as f64 - 1.0) as usize;
-        if c < 0.0 || d < 0.0 || a >= self.width as f64 || b >= self.height as f64 {
+        if !(a.is_finite() && b.is_finite() && c.is_finite() && d.is_finite())
+            || c < 0.0
+            || d < 0.0
+            || a >= self.width as f64
+            || b >= self.height as f64
+        {
             return None;
         }
         Some((
-            clamp(a, self.width),
-            clamp(b, self.height),
-            clamp(c, self.width),
-            clamp(d, self.height),
+            clamp(a + eps, self.width),
+            clamp(b + eps, self.height),
+            clamp(c - eps, self.width),
+            clamp(d - eps, self.height),
         ))
     }
 
@@ -699,12 +721,15 @@ fn free_rectangles(
                 pos += 1;
             }
             let b = pos - 1;
+            // Grown at most MAX_GROWTH lines each way: on a long narrow
+            // map every short run could otherwise grow across all the
+            // others, quadratic in the long side.
             let mut lo = line;
-            while lo > 0 && span_free(lo - 1, a, b) {
+            while lo > 0 && line - lo < MAX_GROWTH && span_free(lo - 1, a, b) {
                 lo -= 1;
             }
             let mut hi = line;
-            while hi + 1 < lines && span_free(hi + 1, a, b) {
+            while hi + 1 < lines && hi - line < MAX_GROWTH && span_free(hi + 1, a, b) {
                 hi += 1;
             }
             let k = if (b + 1 - a) * (hi + 1 - lo) < LEAP_CELLS {

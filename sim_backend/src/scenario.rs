@@ -73,12 +73,13 @@ use crate::kinematics::Limits;
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     /// The file could not be read.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The scenario file.
         path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (shown in the message, so not a `source` that a
+        /// report would print again).
+        cause: std::io::Error,
     },
     /// The TOML does not parse or does not fit the format.
     #[error("{path}: {message}")]
@@ -99,12 +100,12 @@ pub enum ScenarioError {
         message: String,
     },
     /// The map could not be loaded.
-    #[error("{path}: `map`: {source}")]
+    #[error("{path}: `map`: {cause}")]
     Map {
         /// The scenario file.
         path: PathBuf,
-        /// The map error.
-        source: interfaces::map_server::MapError,
+        /// The map error (in the message, not a `source` printed twice).
+        cause: interfaces::map_server::MapError,
     },
 }
 
@@ -428,9 +429,9 @@ impl Scenario {
     /// Reads and parses a scenario file. The map path is resolved against
     /// the file's folder; [`crate::Simulator::new`] validates the rest.
     pub fn read(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let text = std::fs::read_to_string(path).map_err(|cause| ScenarioError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         let mut s: Scenario = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
             path: path.to_path_buf(),

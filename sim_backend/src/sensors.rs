@@ -236,15 +236,20 @@ fn sight_points(shape: &Shape, x: f64, y: f64) -> Vec<(f64, f64)> {
     }
 }
 
-/// True if some part of object `k` can be seen from `(x, y)`: along one of
-/// its sight lines, neither a wall nor another object nor a person stands
+/// True if some part of object `k` can be seen from the camera at `pose`
+/// with half field of view `half_fov`: along one of its sight lines inside
+/// the field of view, neither a wall nor another object nor a person stands
 /// in front of where the line meets it.
-fn visible(world: &World, k: usize, x: f64, y: f64) -> bool {
+fn visible(world: &World, k: usize, pose: &Pose2D, half_fov: f64) -> bool {
+    let (x, y) = (pose.x, pose.y);
     let shape = &world.objects[k].shape;
     sight_points(shape, x, y).into_iter().any(|(px, py)| {
         let Some((t, ux, uy)) = sight_hits(shape, x, y, px, py) else {
             return false;
         };
+        if normalize_angle(uy.atan2(ux) - pose.theta).abs() > half_fov {
+            return false;
+        }
         if world
             .occupancy
             .ray_dir(x, y, ux, uy, t)
@@ -290,7 +295,7 @@ pub fn camera_frame(
         let (dx, dy) = (o.pose.x - pose.x, o.pose.y - pose.y);
         let range = dx.hypot(dy);
         let bearing = normalize_angle(dy.atan2(dx) - pose.theta);
-        if range > spec.range_max || bearing.abs() > half_fov || !visible(world, k, pose.x, pose.y)
+        if range > spec.range_max || bearing.abs() > half_fov || !visible(world, k, pose, half_fov)
         {
             continue;
         }

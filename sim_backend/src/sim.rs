@@ -43,6 +43,9 @@ pub enum SimEvent {
         /// What they met: `wall`, `object <id>` or `robot`.
         with: String,
     },
+    /// A scripted event is due but waits: it would put an object or a wall
+    /// on the robot or a person (recorded once, when it starts waiting).
+    Deferred(String),
     /// A velocity command was refused (not finite); the robot was told to
     /// stop instead.
     CommandRejected {
@@ -118,6 +121,9 @@ pub struct Simulator {
     stopped_by: Option<String>,
     /// What the events at t = 0 did, before the first frame.
     startup: Vec<SimEvent>,
+    /// Events that are due but wait for their spot to clear, and whether
+    /// that was recorded.
+    waiting: Vec<(EventSpec, bool)>,
 }
 
 fn invalid(path: &Path, key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
@@ -162,9 +168,9 @@ impl Simulator {
         };
         crate::validate::check_values(&scenario, path)?;
         let (map, _) =
-            interfaces::map_server::load(&scenario.map).map_err(|source| ScenarioError::Map {
+            interfaces::map_server::load(&scenario.map).map_err(|cause| ScenarioError::Map {
                 path: path.to_path_buf(),
-                source,
+                cause,
             })?;
         let mut world = World::with_unknown(map, scenario.unknown);
         let r = &scenario.rates;
@@ -271,14 +277,6 @@ impl Simulator {
                 shape: Shape::placed(footprint, pose),
             });
         }
-        // After the objects, so that starting inside one is caught too.
-        if let Some(hit) = world.disc_collision(rb.start[0], rb.start[1], rb.radius) {
-            return Err(invalid(
-                path,
-                "robot.start",
-                format!("the robot would start inside a {hit}"),
-            ));
-        }
         for (i, p) in scenario.people.iter().enumerate() {
             on_map(format!("people[{i}].start"), p.start[0], p.start[1])?;
             let behaviour = match (&p.waypoints, &p.random, &p.go_to) {
@@ -350,6 +348,15 @@ impl Simulator {
                 p.id, p.start[0], p.start[1], p.radius, p.speed, behaviour, seed,
             ));
         }
+        // After the objects and people, so that starting inside one is
+        // caught too.
+        if let Some(hit) = world.disc_collision(rb.start[0], rb.start[1], rb.radius) {
+            return Err(invalid(
+                path,
+                "robot.start",
+                format!("the robot would start inside a {hit}"),
+            ));
+        }
         for (i, g) in scenario.goals.iter().enumerate() {
             on_map(format!("goals[{i}].pose"), g.pose[0], g.pose[1])?;
         }
@@ -389,6 +396,25 @@ impl Simulator {
                     m.pose[0],
                     m.pose[1],
                 )?;
+                if let Some(o) = world.objects.iter().find(|o| o.id == m.id) {
+                    let inner = match o.footprint {
+                        Footprint::Disc { radius } => radius,
+                        Footprint::Box { length, width } => 0.5 * length.min(width),
+                    };
+                    if world
+                        .occupancy
+                        .disc_hits_wall(m.pose[0], m.pose[1], 0.5 * inner)
+                    {
+                        return Err(invalid(
+                            path,
+                            format!("events[{i}].move_object.pose"),
+                            format!(
+                                "moves object {} to ({}, {}), inside a wall",
+                                m.id, m.pose[0], m.pose[1]
+                            ),
+                        ));
+                    }
+                }
             }
             if let Some(r) = &e.close_region {
                 on_map(format!("events[{i}].close_region.min"), r.min[0], r.min[1])?;
@@ -420,6 +446,7 @@ impl Simulator {
             odometry,
             stopped_by: None,
             startup: Vec::new(),
+            waiting: Vec::new(),
             world,
             scenario,
         };
@@ -493,13 +520,27 @@ impl Simulator {
         self.twist
     }
 
+    /// Applies the events that are due. A move or a closing that would put
+    /// an object or a wall on the robot or a person waits until the spot is
+    /// clear (someone holding a door), rather than trap them in it.
     fn apply_events(&mut self) -> Vec<SimEvent> {
         let now = self.now_ns as f64 * 1e-9;
         let mut out = Vec::new();
         while self.next_event < self.events.len() && self.events[self.next_event].at <= now + 1e-12
         {
-            let e = self.events[self.next_event].clone();
+            self.waiting
+                .push((self.events[self.next_event].clone(), false));
             self.next_event += 1;
+        }
+        let waiting = std::mem::take(&mut self.waiting);
+        for (e, told) in waiting {
+            if self.would_trap(&e) {
+                if !told {
+                    out.push(SimEvent::Deferred(describe_event(&e)));
+                }
+                self.waiting.push((e, true));
+                continue;
+            }
             if let Some(m) = e.move_object {
                 let pose = pose3(m.pose);
                 self.world.move_object(m.id, pose);
@@ -516,6 +557,35 @@ impl Simulator {
             }
         }
         out
+    }
+
+    /// True if the event would put an object or a wall where the robot or a
+    /// person is.
+    fn would_trap(&self, e: &EventSpec) -> bool {
+        let r = self.scenario.robot.radius;
+        let bodies = std::iter::once((self.pose.x, self.pose.y, r))
+            .chain(self.world.people.iter().map(|p| (p.x, p.y, p.radius)));
+        let bodies: Vec<(f64, f64, f64)> = bodies.collect();
+        if let Some(m) = &e.move_object {
+            if let Some(o) = self.world.objects.iter().find(|o| o.id == m.id) {
+                let shape = Shape::placed(o.footprint, pose3(m.pose));
+                if bodies.iter().any(|&(x, y, r)| shape.overlaps_disc(x, y, r)) {
+                    return true;
+                }
+            }
+        }
+        if let Some(reg) = &e.close_region {
+            let (x0, x1) = (reg.min[0].min(reg.max[0]), reg.min[0].max(reg.max[0]));
+            let (y0, y1) = (reg.min[1].min(reg.max[1]), reg.min[1].max(reg.max[1]));
+            if bodies.iter().any(|&(x, y, r)| {
+                let ex = (x0 - x).max(x - x1).max(0.0);
+                let ey = (y0 - y).max(y - y1).max(0.0);
+                ex.hypot(ey) < r
+            }) {
+                return true;
+            }
+        }
+        false
     }
 
     /// The sensor frames for the current time.
@@ -575,7 +645,11 @@ impl Simulator {
         // Check the arc at points no further apart than a fifth of the
         // robot's radius or one cell, so nothing is tunnelled through.
         let spacing = (radius / 5.0).min(self.world.occupancy.resolution());
-        let n = ((self.twist.linear.abs() * dt) / spacing).ceil().max(1.0) as usize;
+        // Radii are at least 1 cm (validated), so this stays small; the cap
+        // holds whatever comes in.
+        let n = ((self.twist.linear.abs() * dt) / spacing)
+            .ceil()
+            .clamp(1.0, 10_000.0) as usize;
         let mut hit = None;
         if self.twist.linear != 0.0 {
             for k in 1..=n {
@@ -676,68 +750,135 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    /// Writes CSV through a temporary file and a rename: the columns
-    /// `t,x,y,theta,est_x,est_y,est_theta,events`, then `p<id>_x,p<id>_y`
-    /// for each person and `o<id>_x,o<id>_y,o<id>_theta` for each object
-    /// (as in the first row), for plots like the paper's Fig. 10.
+    /// Writes CSV through a temporary file and a rename (see
+    /// [`TrajectoryCsv`] for the columns).
     pub fn write_csv(&self, path: &Path) -> std::io::Result<()> {
-        use std::fmt::Write as _;
-        let mut s = String::from("t,x,y,theta,est_x,est_y,est_theta,events");
-        let (people, objects) = self
-            .rows
-            .first()
-            .map(|r| {
-                (
-                    r.people.iter().map(|p| p.0).collect::<Vec<_>>(),
-                    r.objects.iter().map(|o| o.0).collect::<Vec<_>>(),
-                )
-            })
-            .unwrap_or_default();
-        for id in &people {
-            let _ = write!(s, ",p{id}_x,p{id}_y");
-        }
-        for id in &objects {
-            let _ = write!(s, ",o{id}_x,o{id}_y,o{id}_theta");
-        }
-        s.push('\n');
+        let mut out = TrajectoryCsv::create(path)?;
         for r in &self.rows {
-            let est = r.estimate.map_or(",,".to_string(), |e| {
-                format!("{:.6},{:.6},{:.6}", e.x, e.y, e.theta)
-            });
-            let events: Vec<String> = r.events.iter().map(describe).collect();
-            let _ = write!(
-                s,
-                "{:.3},{:.6},{:.6},{:.6},{est},{}",
-                r.t.as_secs_f64(),
-                r.truth.x,
-                r.truth.y,
-                r.truth.theta,
-                // Commas would split the column.
-                events.join(";").replace(',', " ")
-            );
-            for id in &people {
-                match r.people.iter().find(|p| p.0 == *id) {
-                    Some(p) => {
-                        let _ = write!(s, ",{:.4},{:.4}", p.1, p.2);
-                    }
-                    None => s.push_str(",,"),
-                }
-            }
-            for id in &objects {
-                match r.objects.iter().find(|o| o.0 == *id) {
-                    Some((_, p)) => {
-                        let _ = write!(s, ",{:.4},{:.4},{:.4}", p.x, p.y, p.theta);
-                    }
-                    None => s.push_str(",,,"),
-                }
-            }
-            s.push('\n');
+            out.push(r)?;
         }
+        out.finish()
+    }
+}
+
+/// A trajectory CSV written row by row, so that a long run needs no memory
+/// for its rows: into a temporary file, renamed into place by
+/// [`TrajectoryCsv::finish`] (a run that fails leaves any old file whole).
+///
+/// Columns: `t,x,y,theta,est_x,est_y,est_theta,events`, then
+/// `p<id>_x,p<id>_y` for each person and `o<id>_x,o<id>_y,o<id>_theta` for
+/// each object of the first row, for plots like the paper's Fig. 10.
+pub struct TrajectoryCsv {
+    path: PathBuf,
+    tmp: PathBuf,
+    out: std::io::BufWriter<std::fs::File>,
+    columns: Option<(Vec<u32>, Vec<u32>)>,
+}
+
+impl TrajectoryCsv {
+    /// Starts writing to `path`.
+    pub fn create(path: &Path) -> std::io::Result<Self> {
         let mut tmp = path.as_os_str().to_owned();
         tmp.push(".tmp~");
         let tmp = PathBuf::from(tmp);
-        std::fs::write(&tmp, s)?;
-        std::fs::rename(&tmp, path)
+        let out = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
+        Ok(Self {
+            path: path.to_path_buf(),
+            tmp,
+            out,
+            columns: None,
+        })
+    }
+
+    /// Appends a row (the first also fixes the people and object columns).
+    pub fn push(&mut self, r: &TrajectoryRow) -> std::io::Result<()> {
+        use std::fmt::Write as _;
+        use std::io::Write as _;
+        let mut s = String::new();
+        if self.columns.is_none() {
+            let people: Vec<u32> = r.people.iter().map(|p| p.0).collect();
+            let objects: Vec<u32> = r.objects.iter().map(|o| o.0).collect();
+            s.push_str("t,x,y,theta,est_x,est_y,est_theta,events");
+            for id in &people {
+                let _ = write!(s, ",p{id}_x,p{id}_y");
+            }
+            for id in &objects {
+                let _ = write!(s, ",o{id}_x,o{id}_y,o{id}_theta");
+            }
+            s.push('\n');
+            self.columns = Some((people, objects));
+        }
+        let (people, objects) = self
+            .columns
+            .as_ref()
+            .map_or((&[][..], &[][..]), |(p, o)| (&p[..], &o[..]));
+        let est = r.estimate.map_or(",,".to_string(), |e| {
+            format!("{:.6},{:.6},{:.6}", e.x, e.y, e.theta)
+        });
+        let events: Vec<String> = r.events.iter().map(describe).collect();
+        let _ = write!(
+            s,
+            "{:.3},{:.6},{:.6},{:.6},{est},{}",
+            r.t.as_secs_f64(),
+            r.truth.x,
+            r.truth.y,
+            r.truth.theta,
+            csv_field(&events.join("; "))
+        );
+        for id in people {
+            match r.people.iter().find(|p| p.0 == *id) {
+                Some(p) => {
+                    let _ = write!(s, ",{:.4},{:.4}", p.1, p.2);
+                }
+                None => s.push_str(",,"),
+            }
+        }
+        for id in objects {
+            match r.objects.iter().find(|o| o.0 == *id) {
+                Some((_, p)) => {
+                    let _ = write!(s, ",{:.4},{:.4},{:.4}", p.x, p.y, p.theta);
+                }
+                None => s.push_str(",,,"),
+            }
+        }
+        s.push('\n');
+        self.out.write_all(s.as_bytes())
+    }
+
+    /// Flushes and renames the file into place.
+    pub fn finish(mut self) -> std::io::Result<()> {
+        use std::io::Write as _;
+        self.out.flush()?;
+        std::fs::rename(&self.tmp, &self.path)
+    }
+}
+
+/// A CSV field: quoted when it holds a comma, a quote or a line break (RFC
+/// 4180), with quotes doubled, so that any name keeps its row whole.
+fn csv_field(s: &str) -> String {
+    // Line breaks and other control characters would split a row for
+    // tools that read line by line: they become spaces.
+    let s: String = s
+        .chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect();
+    if s.contains([',', '"']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s
+    }
+}
+
+/// A scripted event, for the record.
+fn describe_event(e: &EventSpec) -> String {
+    if let Some(m) = &e.move_object {
+        format!("moving object {}", m.id)
+    } else if let Some(r) = &e.close_region {
+        format!("closing region {}", r.name)
+    } else if let Some(n) = &e.open_region {
+        format!("opening region {n}")
+    } else {
+        "an event".to_string()
     }
 }
 
@@ -751,6 +892,7 @@ fn describe(e: &SimEvent) -> String {
         SimEvent::RegionClosed(n) => format!("region {n} closed"),
         SimEvent::RegionOpened(n) => format!("region {n} opened"),
         SimEvent::CommandRejected { reason } => format!("command rejected: {reason}"),
+        SimEvent::Deferred(what) => format!("{what} waits: someone is in the way"),
         SimEvent::Contact { person, with } => format!("person {person} stopped at {with}"),
     }
 }
@@ -787,10 +929,23 @@ pub fn run(
     sim: &mut Simulator,
     pacing: Pacing,
     until: Duration,
-    mut control: impl FnMut(&Frames) -> Option<Command>,
+    control: impl FnMut(&Frames) -> Option<Command>,
 ) -> Trajectory {
-    let start = Instant::now();
     let mut traj = Trajectory::default();
+    run_with(sim, pacing, until, control, |row| traj.rows.push(row));
+    traj
+}
+
+/// [`run`], handing each row to `on_row` instead of keeping it: a long run
+/// then needs no memory for its trajectory.
+pub fn run_with(
+    sim: &mut Simulator,
+    pacing: Pacing,
+    until: Duration,
+    mut control: impl FnMut(&Frames) -> Option<Command>,
+    mut on_row: impl FnMut(TrajectoryRow),
+) {
+    let start = Instant::now();
     // Events belong to the row of the time they happened at: those of a
     // step to the row after it.
     let mut happened = sim.take_startup_events();
@@ -806,10 +961,9 @@ pub fn run(
         let Some(cmd) = control(&frames) else { break };
         // The truth at the frames' time, beside the estimate made from them.
         let events = std::mem::take(&mut happened);
-        traj.rows.push(TrajectoryRow::at(sim, cmd.estimate, events));
+        on_row(TrajectoryRow::at(sim, cmd.estimate, events));
         happened = sim.advance(cmd.twist);
     }
     // Where the last step left the robot.
-    traj.rows.push(TrajectoryRow::at(sim, None, happened));
-    traj
+    on_row(TrajectoryRow::at(sim, None, happened));
 }

@@ -17,6 +17,35 @@ pub const MAX_BEAMS: usize = 20_000;
 /// The largest mean number of false detections per camera frame.
 pub const MAX_FALSE_POSITIVES: f64 = 20.0;
 
+/// The fastest control rate: a real base takes commands at tens of Hz.
+pub const MAX_CONTROL_HZ: u32 = 1000;
+
+/// Robot and people sizes, metres: a body smaller than a centimetre or
+/// larger than a lorry is a typo, and one too small makes collision checks
+/// along a step unbounded.
+pub const SIZE_RANGE: (f64, f64) = (0.01, 10.0);
+
+/// The fastest a person walks or runs, m/s.
+pub const MAX_PERSON_SPEED: f64 = 10.0;
+
+fn within(
+    path: &Path,
+    key: &str,
+    v: f64,
+    (lo, hi): (f64, f64),
+    unit: &str,
+) -> Result<(), ScenarioError> {
+    if v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(invalid(
+            path,
+            key,
+            format!("must be between {lo} and {hi} {unit}, got {v}"),
+        ))
+    }
+}
+
 fn invalid(path: &Path, key: impl Into<String>, message: impl Into<String>) -> ScenarioError {
     ScenarioError::Invalid {
         path: path.to_path_buf(),
@@ -89,7 +118,33 @@ pub(crate) fn check_values(s: &Scenario, path: &Path) -> Result<(), ScenarioErro
             return Err(invalid(path, key, "must be at least 1 Hz"));
         }
     }
+    if s.rates.control_hz > MAX_CONTROL_HZ {
+        return Err(invalid(
+            path,
+            "rates.control_hz",
+            format!(
+                "must be at most {MAX_CONTROL_HZ} Hz, got {}",
+                s.rates.control_hz
+            ),
+        ));
+    }
     finite(path, "robot.start", s.robot.start[2])?;
+    within(path, "robot.radius", s.robot.radius, SIZE_RANGE, "m")?;
+    // A step must turn less than a quarter turn, or the base's motion over
+    // the step is ambiguous (and odometry folds it back).
+    if s.rates.control_hz > 0 {
+        let turn = s.robot.limits.max_angular / f64::from(s.rates.control_hz);
+        if turn > std::f64::consts::FRAC_PI_2 {
+            return Err(invalid(
+                path,
+                "robot.limits.max_angular",
+                format!(
+                    "turns {turn:.2} rad in one control step at {} Hz; at most π/2 (raise rates.control_hz or lower the limit)",
+                    s.rates.control_hz
+                ),
+            ));
+        }
+    }
     let l = &s.lidar;
     if !(1..=MAX_BEAMS).contains(&l.beams) {
         return Err(invalid(
@@ -131,18 +186,30 @@ pub(crate) fn check_values(s: &Scenario, path: &Path) -> Result<(), ScenarioErro
             ),
         ));
     }
-    positive(path, "odometry.wheel_base", s.odometry.wheel_base)?;
+    within(
+        path,
+        "odometry.wheel_base",
+        s.odometry.wheel_base,
+        SIZE_RANGE,
+        "m",
+    )?;
     for (k, v) in s.odometry.variance_per_metre.iter().enumerate() {
-        not_negative(path, &format!("odometry.variance_per_metre[{k}]"), *v)?;
+        within(
+            path,
+            &format!("odometry.variance_per_metre[{k}]"),
+            *v,
+            (0.0, 1.0),
+            "m²/m",
+        )?;
     }
     for (i, o) in s.objects.iter().enumerate() {
         finite(path, &format!("objects[{i}].pose"), o.pose[2])?;
         if let Some(r) = o.disc {
-            positive(path, &format!("objects[{i}].disc"), r)?;
+            within(path, &format!("objects[{i}].disc"), r, SIZE_RANGE, "m")?;
         }
         if let Some([len, w]) = o.box_ {
-            positive(path, &format!("objects[{i}].box"), len)?;
-            positive(path, &format!("objects[{i}].box"), w)?;
+            within(path, &format!("objects[{i}].box"), len, SIZE_RANGE, "m")?;
+            within(path, &format!("objects[{i}].box"), w, SIZE_RANGE, "m")?;
         }
     }
     let mut ids = HashSet::new();
@@ -154,8 +221,20 @@ pub(crate) fn check_values(s: &Scenario, path: &Path) -> Result<(), ScenarioErro
                 format!("id {} is used twice", p.id),
             ));
         }
-        positive(path, &format!("people[{i}].radius"), p.radius)?;
-        not_negative(path, &format!("people[{i}].speed"), p.speed)?;
+        within(
+            path,
+            &format!("people[{i}].radius"),
+            p.radius,
+            SIZE_RANGE,
+            "m",
+        )?;
+        within(
+            path,
+            &format!("people[{i}].speed"),
+            p.speed,
+            (0.0, MAX_PERSON_SPEED),
+            "m/s",
+        )?;
         if p.waypoints.as_ref().is_some_and(|w| w.is_empty()) {
             return Err(invalid(
                 path,
@@ -195,6 +274,13 @@ fn check_events(s: &Scenario, path: &Path) -> Result<(), ScenarioError> {
             finite(path, &format!("events[{i}].move_object.pose"), m.pose[2])?;
         }
         if let Some(r) = &e.close_region {
+            if r.name.is_empty() || r.name.chars().any(char::is_control) {
+                return Err(invalid(
+                    path,
+                    format!("events[{i}].close_region.name"),
+                    "must be a non-empty name without control characters",
+                ));
+            }
             if !(r.min[0] < r.max[0] && r.min[1] < r.max[1]) {
                 return Err(invalid(
                     path,

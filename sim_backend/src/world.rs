@@ -124,7 +124,17 @@ impl Person {
         if (self.x, self.y) == (x0, y0) {
             return None;
         }
-        let Some(what) = blocked(self.x, self.y, self.radius) else {
+        // Along the step, not only at its end, so a fast walker cannot pass
+        // through a thin wall: points no further apart than half a radius.
+        let (dx, dy) = (self.x - x0, self.y - y0);
+        let n = (dx.hypot(dy) / (0.5 * self.radius))
+            .ceil()
+            .clamp(1.0, 1000.0) as usize;
+        let hit = (1..=n).find_map(|k| {
+            let f = k as f64 / n as f64;
+            blocked(x0 + f * dx, y0 + f * dy, self.radius)
+        });
+        let Some(what) = hit else {
             // A contact ends once the person is clear of it by a margin, so
             // that following something that slowly moves off is one contact.
             if blocked(self.x, self.y, self.radius + CONTACT_CLEARANCE).is_none() {

@@ -50,9 +50,10 @@ fn scenario(map: &Path, beams: usize, people: usize) -> Scenario {
             waypoints.reverse();
         }
         // Further people start further along the corridor from their
-        // corner, 0.6 m apart, so that nobody starts inside a wall.
+        // corner, 0.5 m apart, so that nobody starts inside a wall (nor on
+        // the robot, which starts at y = 9 in the west corridor).
         let ahead = LOOP[(k + 1) % 4];
-        let along = 0.6 * (k / 4) as f64;
+        let along = 0.5 * (k / 4) as f64;
         let (dx, dy) = (ahead[0] - start[0], ahead[1] - start[1]);
         let len = dx.hypot(dy);
         PersonSpec {
@@ -84,7 +85,7 @@ fn scenario(map: &Path, beams: usize, people: usize) -> Scenario {
             odometry_hz: 20,
         },
         robot: RobotSpec {
-            start: [5.0, 10.0, std::f64::consts::FRAC_PI_2],
+            start: [5.0, 9.0, std::f64::consts::FRAC_PI_2],
             radius: 0.25,
             limits: Default::default(),
         },

@@ -98,8 +98,9 @@ fn run_scenario(a: &RunArgs) -> Result<()> {
         Some(speed) => anyhow::bail!("--realtime must be a positive number, got {speed}"),
         None => Pacing::Lockstep,
     };
-    let mut next = 0usize;
-    let mut reached = Vec::new();
+    // Shared by the controller and the row sink, which run in turn.
+    let next = std::cell::Cell::new(0usize);
+    let reached = std::cell::RefCell::new(Vec::new());
     let mut estimate = start;
     // Dead reckoning from the known start pose: this command has no
     // localizer, and the simulator's ground truth is for the record only.
@@ -107,7 +108,7 @@ fn run_scenario(a: &RunArgs) -> Result<()> {
         if let Some(odom) = &frames.odometry {
             estimate = start.compose(&odom.pose);
         }
-        let Some(goal) = goals.get(next) else {
+        let Some(goal) = goals.get(next.get()) else {
             // Every goal reached: stop. No goals at all: stand and let the
             // world run for the whole time.
             if !goals.is_empty() {
@@ -120,8 +121,8 @@ fn run_scenario(a: &RunArgs) -> Result<()> {
         };
         let (dx, dy) = (goal.pose[0] - estimate.x, goal.pose[1] - estimate.y);
         if dx.hypot(dy) < goal.tolerance {
-            reached.push((next, frames.stamp));
-            next += 1;
+            reached.borrow_mut().push((next.get(), frames.stamp));
+            next.set(next.get() + 1);
             return Some(Command {
                 twist: Twist::default(),
                 estimate: Some(estimate),
@@ -136,13 +137,41 @@ fn run_scenario(a: &RunArgs) -> Result<()> {
             estimate: Some(estimate),
         })
     };
-    let traj = sim_backend::run(&mut sim, pacing, until, control);
-    let collisions = traj
-        .rows
-        .iter()
-        .flat_map(|r| &r.events)
-        .filter(|e| matches!(e, sim_backend::SimEvent::Collision { .. }))
-        .count();
+    // Rows stream to the CSV and through the checks below: a long run
+    // keeps none of them in memory.
+    let mut csv = match &a.record {
+        Some(path) => Some(
+            sim_backend::TrajectoryCsv::create(path)
+                .with_context(|| format!("writing {}", path.display()))?,
+        ),
+        None => None,
+    };
+    let mut write_error = None;
+    let (mut rows, mut collisions) = (0usize, 0usize);
+    let mut stuck = Stuck::default();
+    sim_backend::run_with(&mut sim, pacing, until, control, |row| {
+        rows += 1;
+        for e in &row.events {
+            match e {
+                sim_backend::SimEvent::Collision { .. } => collisions += 1,
+                sim_backend::SimEvent::CommandRejected { reason } => {
+                    eprintln!("warning: {:.2} s: {reason}", row.t.as_secs_f64());
+                }
+                _ => {}
+            }
+        }
+        if next.get() < goals.len() {
+            stuck.see(row.t.as_secs_f64(), row.truth);
+        } else {
+            stuck.reset();
+        }
+        if let (Some(out), None) = (csv.as_mut(), &write_error) {
+            if let Err(e) = out.push(&row) {
+                write_error = Some(e);
+            }
+        }
+    });
+    let reached = reached.into_inner();
     println!(
         "{}: {:.1} s simulated, {} of {} goals reached by dead reckoning, {} collisions",
         sim.scenario().name,
@@ -154,57 +183,46 @@ fn run_scenario(a: &RunArgs) -> Result<()> {
     for (i, t) in &reached {
         println!("  goal {i} reached at {:.2} s", t.as_secs_f64());
     }
-    let done_at = (reached.len() == goals.len())
-        .then(|| reached.last().map(|(_, t)| t.as_secs_f64()))
-        .flatten();
-    if let Some((t, x, y)) = stuck(&traj, done_at, goals.is_empty()) {
+    if let Some((t, x, y)) = stuck.found {
         println!(
             "  stuck: from {t:.1} s the robot moved less than {STUCK_MOVE_M} m in {STUCK_WINDOW_S} s, at ({x:.2}, {y:.2})"
         );
     }
-    for r in &traj.rows {
-        for e in &r.events {
-            if let sim_backend::SimEvent::CommandRejected { reason } = e {
-                eprintln!("warning: {:.2} s: {reason}", r.t.as_secs_f64());
-            }
+    if let (Some(path), Some(out)) = (&a.record, csv) {
+        if let Some(e) = write_error {
+            return Err(e).with_context(|| format!("writing {}", path.display()));
         }
-    }
-    if let Some(path) = &a.record {
-        traj.write_csv(path)
+        out.finish()
             .with_context(|| format!("writing {}", path.display()))?;
-        println!("trajectory: {} rows in {}", traj.rows.len(), path.display());
+        println!("trajectory: {rows} rows in {}", path.display());
     }
     Ok(())
 }
 
-/// The first time the robot, with a goal still to reach, stayed within
-/// [`STUCK_MOVE_M`] of one spot for [`STUCK_WINDOW_S`], and where.
-fn stuck(
-    traj: &sim_backend::Trajectory,
-    done_at: Option<f64>,
-    no_goals: bool,
-) -> Option<(f64, f64, f64)> {
-    if no_goals {
-        return None;
-    }
-    let rows = &traj.rows;
-    for (i, r) in rows.iter().enumerate() {
-        let t0 = r.t.as_secs_f64();
-        if done_at.is_some_and(|d| t0 >= d) {
-            return None;
+/// Finds, online, the first time the robot stayed within [`STUCK_MOVE_M`]
+/// of one spot for [`STUCK_WINDOW_S`] while a goal was still to reach.
+#[derive(Default)]
+struct Stuck {
+    anchor: Option<(f64, interfaces::geometry::Pose2D)>,
+    found: Option<(f64, f64, f64)>,
+}
+
+impl Stuck {
+    fn see(&mut self, t: f64, pose: interfaces::geometry::Pose2D) {
+        if self.found.is_some() {
+            return;
         }
-        // Rows of the window that starts here; stuck if it is complete
-        // and none left the spot.
-        let mut window = rows[i..]
-            .iter()
-            .take_while(|q| q.t.as_secs_f64() - t0 <= STUCK_WINDOW_S);
-        let stayed = window.all(|q| q.truth.distance(&r.truth) <= STUCK_MOVE_M);
-        let complete = rows
-            .last()
-            .is_some_and(|q| q.t.as_secs_f64() - t0 >= STUCK_WINDOW_S);
-        if stayed && complete {
-            return Some((t0, r.truth.x, r.truth.y));
+        match self.anchor {
+            Some((t0, p0)) if pose.distance(&p0) <= STUCK_MOVE_M => {
+                if t - t0 >= STUCK_WINDOW_S {
+                    self.found = Some((t0, p0.x, p0.y));
+                }
+            }
+            _ => self.anchor = Some((t, pose)),
         }
     }
-    None
+
+    fn reset(&mut self) {
+        self.anchor = None;
+    }
 }

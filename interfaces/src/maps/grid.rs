@@ -126,8 +126,14 @@ impl GridMap {
             return out;
         }
         let (dx, dy) = (ex - ox, ey - oy);
-        let len = dx.hypot(dy);
-        self.traverse(ox, oy, dx, dy, len, |cell, _| {
+        // Clip to the map first (Liang–Barsky), so that the steps the
+        // traversal may take are all spent on the map.
+        let Some((t0, t1)) = clip(ox, oy, dx, dy, self.width as f64, self.height as f64) else {
+            return out;
+        };
+        let (sx, sy) = (ox + t0 * dx, oy + t0 * dy);
+        let len = (t1 - t0) * dx.hypot(dy);
+        self.traverse(sx, sy, dx, dy, len, |cell, _| {
             out.push(cell);
             false
         });
@@ -317,6 +323,27 @@ impl GridMap {
         }
         n
     }
+}
+
+/// The part `t0..t1` (within 0..1) of the segment `o + t·d` inside the
+/// rectangle `[0, w] × [0, h]`, if any.
+fn clip(ox: f64, oy: f64, dx: f64, dy: f64, w: f64, h: f64) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [(-dx, ox), (dx, w - ox), (-dy, oy), (dy, h - oy)] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return None;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    (t0 <= t1).then_some((t0, t1))
 }
 
 /// Where the ray `o + t·(c, s)` from inside the `w × h` grid leaves it.

@@ -1,6 +1,6 @@
-//! Hostile review (issue 14), launcher side: `petrinav sim run` and the
-//! lockstep bridge. Each test states the expected behaviour and fails on
-//! the code as reviewed.
+//! Hostile cases for `petrinav sim run` and the lockstep bridge: a
+//! gigahertz control rate, memory over a long run, a map error printed
+//! once, a bridge nobody can answer. Each failed before its fix.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -54,7 +54,7 @@ fn peak_kb(path: &Path, args: &[&str]) -> u64 {
     let err = String::from_utf8_lossy(&out.stderr);
     err.lines()
         .filter_map(|l| l.strip_prefix("PEAK "))
-        .last()
+        .next_back()
         .and_then(|v| v.trim().parse().ok())
         .unwrap_or_else(|| panic!("no peak in {err}"))
 }
