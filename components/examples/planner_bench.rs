@@ -9,57 +9,17 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use components::path_planner::search::{move_cost, DIAGONAL, STRAIGHT};
-use components::path_planner::{Costmap, PathPlanner, PlannerConfig, MAX_TRAVERSABLE};
+use components::path_planner::search::{neighbours, octile_between};
+use components::path_planner::{Costmap, PathPlanner, PlannerConfig};
 use interfaces::geometry::Pose2D;
 use interfaces::maps::Cell;
 use rand::{Rng, SeedableRng};
 
-fn peer(map: &Costmap, from: Cell, to: Cell, weight: u32) -> Option<u32> {
-    let ok = |c: i64, r: i64| {
-        c >= 0
-            && r >= 0
-            && map
-                .get((c as usize, r as usize))
-                .is_some_and(|v| v <= MAX_TRAVERSABLE)
-    };
+fn peer(map: &Costmap, from: Cell, to: Cell, weight_milli: u32) -> Option<u32> {
     pathfinding::prelude::astar(
         &from,
-        |&(c, r)| {
-            let (c, r) = (c as i64, r as i64);
-            let mut out = Vec::with_capacity(8);
-            for (dc, dr) in [
-                (1, 0),
-                (-1, 0),
-                (0, 1),
-                (0, -1),
-                (1, 1),
-                (-1, 1),
-                (1, -1),
-                (-1, -1),
-            ] {
-                let (nc, nr) = (c + dc, r + dr);
-                if !ok(nc, nr) {
-                    continue;
-                }
-                let diagonal = dc != 0 && dr != 0;
-                if diagonal && !(ok(c + dc, r) && ok(c, r + dr)) {
-                    continue;
-                }
-                let v = map.get((nc as usize, nr as usize)).unwrap_or(0);
-                out.push((
-                    (nc as usize, nr as usize),
-                    move_cost(if diagonal { DIAGONAL } else { STRAIGHT }, v, weight),
-                ));
-            }
-            out
-        },
-        |&(c, r)| {
-            let dx = (c as i64 - to.0 as i64).unsigned_abs() as u32;
-            let dy = (r as i64 - to.1 as i64).unsigned_abs() as u32;
-            let (a, b) = (dx.max(dy), dx.min(dy));
-            STRAIGHT * (a - b) + DIAGONAL * b
-        },
+        |&c| neighbours(map, c, weight_milli),
+        |&c| octile_between(c, to),
         |&c| c == to,
     )
     .map(|(_, cost)| cost)

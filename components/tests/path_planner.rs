@@ -5,9 +5,9 @@
 
 use std::path::PathBuf;
 
-use components::path_planner::search::{move_cost, DIAGONAL, STRAIGHT};
+use components::path_planner::search::{neighbours, octile_between};
 use components::path_planner::{
-    Costmap, NoPath, PathPlanner, PlannerConfig, PlannerKind, INSCRIBED, MAX_TRAVERSABLE,
+    Costmap, NoPath, PathPlanner, PlannerConfig, PlannerKind, INSCRIBED,
 };
 use interfaces::geometry::Pose2D;
 use interfaces::maps::{Cell, GridMap, FREE, OCCUPIED};
@@ -64,50 +64,10 @@ fn random_free(rng: &mut ChaCha8Rng, map: &Costmap) -> Option<Pose2D> {
 
 /// The same search problem for the `pathfinding` crate: its own A*.
 fn peer_cost(map: &Costmap, from: Cell, to: Cell, weight_milli: u32) -> Option<u32> {
-    let ok = |c: i64, r: i64| {
-        c >= 0
-            && r >= 0
-            && map
-                .get((c as usize, r as usize))
-                .is_some_and(|v| v <= MAX_TRAVERSABLE)
-    };
     pathfinding::prelude::astar(
         &from,
-        |&(c, r)| {
-            let (c, r) = (c as i64, r as i64);
-            let mut out = Vec::with_capacity(8);
-            for (dc, dr) in [
-                (1, 0),
-                (-1, 0),
-                (0, 1),
-                (0, -1),
-                (1, 1),
-                (-1, 1),
-                (1, -1),
-                (-1, -1),
-            ] {
-                let (nc, nr) = (c + dc, r + dr);
-                if !ok(nc, nr) {
-                    continue;
-                }
-                let diagonal = dc != 0 && dr != 0;
-                if diagonal && !(ok(c + dc, r) && ok(c, r + dr)) {
-                    continue;
-                }
-                let v = map.get((nc as usize, nr as usize)).unwrap_or(0);
-                let base = if diagonal { DIAGONAL } else { STRAIGHT };
-                out.push(((nc as usize, nr as usize), move_cost(base, v, weight_milli)));
-            }
-            out
-        },
-        |&(c, r)| {
-            let (dx, dy) = (
-                (c as i64 - to.0 as i64).unsigned_abs() as u32,
-                (r as i64 - to.1 as i64).unsigned_abs() as u32,
-            );
-            let (a, b) = (dx.max(dy), dx.min(dy));
-            STRAIGHT * (a - b) + DIAGONAL * b
-        },
+        |&c| neighbours(map, c, weight_milli),
+        |&c| octile_between(c, to),
         |&c| c == to,
     )
     .map(|(_, cost)| cost)

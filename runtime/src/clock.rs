@@ -321,39 +321,32 @@ impl<R> SimSide<R> {
         publish: impl FnOnce(&Tick) -> Result<(), HandshakeError>,
         expected: usize,
     ) -> Result<Vec<R>, HandshakeError> {
-        self.driver.advance_to(t);
-        let tick = Tick {
-            time: t,
-            deadline: self.deadline,
-            until: Instant::now().checked_add(self.deadline),
-        };
-        publish(&tick)?;
         let mut got = Vec::with_capacity(expected);
-        while got.len() < expected {
-            let next = match tick.until {
-                Some(until) => self.replies.recv_deadline(until),
-                None => self
-                    .replies
-                    .recv()
-                    .map_err(|_| crossbeam_channel::RecvTimeoutError::Disconnected),
+        if expected == 0 {
+            self.driver.advance_to(t);
+            let tick = Tick {
+                time: t,
+                deadline: self.deadline,
+                until: Instant::now().checked_add(self.deadline),
             };
-            match next {
-                Ok((stamp, r)) if stamp == t => got.push(r),
-                Ok(_) => {}
-                Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
-                    return Err(HandshakeError::MissingReplies {
-                        tick: t,
-                        got: got.len(),
-                        expected,
-                        deadline: self.deadline,
-                    })
-                }
-                Err(crossbeam_channel::RecvTimeoutError::Disconnected) => {
-                    return Err(HandshakeError::Disconnected(t))
-                }
-            }
+            publish(&tick)?;
+            return Ok(got);
         }
-        Ok(got)
+        match self.step_until(t, publish, |r| {
+            got.push(r);
+            got.len() >= expected
+        }) {
+            Ok(()) => Ok(got),
+            Err(HandshakeError::MissingReplies { tick, deadline, .. }) => {
+                Err(HandshakeError::MissingReplies {
+                    tick,
+                    got: got.len(),
+                    expected,
+                    deadline,
+                })
+            }
+            Err(e) => Err(e),
+        }
     }
 
     /// One step at simulated time `t`, like [`SimSide::step`], but the

@@ -29,6 +29,55 @@ pub fn move_cost(base: u32, c: u8, weight_milli: u32) -> u32 {
     base + base * weight_milli / 1000 * u32::from(c) / u32::from(MAX_TRAVERSABLE)
 }
 
+/// The moves out of `cell` and their costs, by the same rules as the
+/// search (8-connected, no squeezing diagonally between two blocked
+/// cells): the successor function for a generic graph search, such as the
+/// `pathfinding` crate's, over the same problem.
+pub fn neighbours(
+    map: &Costmap,
+    (c, r): (usize, usize),
+    weight_milli: u32,
+) -> Vec<((usize, usize), u32)> {
+    let ok = |c: i64, r: i64| {
+        c >= 0
+            && r >= 0
+            && map
+                .get((c as usize, r as usize))
+                .is_some_and(|v| v <= MAX_TRAVERSABLE)
+    };
+    let (c, r) = (c as i64, r as i64);
+    let mut out = Vec::with_capacity(8);
+    for (dc, dr) in [
+        (1, 0),
+        (-1, 0),
+        (0, 1),
+        (0, -1),
+        (1, 1),
+        (-1, 1),
+        (1, -1),
+        (-1, -1),
+    ] {
+        let (nc, nr) = (c + dc, r + dr);
+        if !ok(nc, nr) {
+            continue;
+        }
+        let diagonal = dc != 0 && dr != 0;
+        if diagonal && !(ok(c + dc, r) && ok(c, r + dr)) {
+            continue;
+        }
+        let v = map.get((nc as usize, nr as usize)).unwrap_or(0);
+        let base = if diagonal { DIAGONAL } else { STRAIGHT };
+        out.push(((nc as usize, nr as usize), move_cost(base, v, weight_milli)));
+    }
+    out
+}
+
+/// The search's heuristic between two cells: the octile distance in
+/// move-cost units.
+pub fn octile_between(a: (usize, usize), b: (usize, usize)) -> u32 {
+    octile(a.0.abs_diff(b.0) as u32, a.1.abs_diff(b.1) as u32)
+}
+
 /// Octile distance in move-cost units.
 #[inline]
 fn octile(dx: u32, dy: u32) -> u32 {
