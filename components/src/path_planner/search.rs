@@ -85,15 +85,26 @@ fn octile(dx: u32, dy: u32) -> u32 {
     STRAIGHT * (a - b) + DIAGONAL * b
 }
 
+/// What the search knows of one cell, in one cache-friendly record.
+#[derive(Debug, Clone, Copy, Default)]
+struct Node {
+    g: u32,
+    parent: u32,
+    /// The plan whose g-value this is.
+    stamp: u32,
+    /// The plan that closed this cell.
+    closed: u32,
+}
+
 /// Reusable search state.
 #[derive(Debug, Default)]
 pub struct Search {
-    g: Vec<u32>,
-    parent: Vec<u32>,
-    stamp: Vec<u32>,
-    closed: Vec<u32>,
+    nodes: Vec<Node>,
     generation: u32,
-    heap: BinaryHeap<Reverse<u64>>,
+    /// Open list: (f, h) packed in the key, then the cell; ties on f go
+    /// to the smaller h (nearer the goal), which expands far fewer cells
+    /// across open space and leaves the cost optimal.
+    heap: BinaryHeap<Reverse<(u64, u32)>>,
     /// Cells expanded by the last plan.
     pub expanded: usize,
 }
@@ -111,89 +122,96 @@ impl Search {
         astar: bool,
     ) -> Option<(Vec<usize>, u32)> {
         let n = map.cost.len();
-        if self.g.len() != n {
-            self.g = vec![u32::MAX; n];
-            self.parent = vec![u32::MAX; n];
-            self.stamp = vec![0; n];
-            self.closed = vec![0; n];
+        if self.nodes.len() != n {
+            self.nodes = vec![Node::default(); n];
             self.generation = 0;
         }
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
-            self.stamp.fill(0);
-            self.closed.fill(0);
+            self.nodes.fill(Node::default());
             self.generation = 1;
         }
         let gen = self.generation;
         let stride = map.width + 2;
-        let (gc, gr) = ((goal % stride) as u32, (goal / stride) as u32);
-        let h = |i: usize| -> u32 {
-            if !astar {
-                return 0;
+        let (gc, gr) = ((goal % stride) as i64, (goal / stride) as i64);
+        let h = |c: i64, r: i64| -> u32 {
+            if astar {
+                octile(c.abs_diff(gc) as u32, r.abs_diff(gr) as u32)
+            } else {
+                0
             }
-            let (c, r) = ((i % stride) as u32, (i / stride) as u32);
-            octile(c.abs_diff(gc), r.abs_diff(gr))
         };
+        let key = |f: u32, h: u32| (u64::from(f) << 32) | u64::from(h);
         self.heap.clear();
         self.expanded = 0;
-        self.g[start] = 0;
-        self.stamp[start] = gen;
-        self.parent[start] = u32::MAX;
-        self.heap
-            .push(Reverse((u64::from(h(start)) << 32) | start as u64));
+        let (sc, sr) = ((start % stride) as i64, (start / stride) as i64);
+        self.nodes[start] = Node {
+            g: 0,
+            parent: u32::MAX,
+            stamp: gen,
+            closed: 0,
+        };
+        let h0 = h(sc, sr);
+        self.heap.push(Reverse((key(h0, h0), start as u32)));
         let s = stride as isize;
-        let steps: [(isize, u32); 8] = [
-            (1, STRAIGHT),
-            (-1, STRAIGHT),
-            (s, STRAIGHT),
-            (-s, STRAIGHT),
-            (s + 1, DIAGONAL),
-            (s - 1, DIAGONAL),
-            (-s + 1, DIAGONAL),
-            (-s - 1, DIAGONAL),
+        // (index offset, column step, row step, base cost)
+        let steps: [(isize, i64, i64, u32); 8] = [
+            (1, 1, 0, STRAIGHT),
+            (-1, -1, 0, STRAIGHT),
+            (s, 0, 1, STRAIGHT),
+            (-s, 0, -1, STRAIGHT),
+            (s + 1, 1, 1, DIAGONAL),
+            (s - 1, -1, 1, DIAGONAL),
+            (-s + 1, 1, -1, DIAGONAL),
+            (-s - 1, -1, -1, DIAGONAL),
         ];
         let cost = &map.cost;
-        while let Some(Reverse(top)) = self.heap.pop() {
-            let i = (top & 0xFFFF_FFFF) as usize;
-            if self.closed[i] == gen {
+        let nodes = &mut self.nodes;
+        while let Some(Reverse((_, top))) = self.heap.pop() {
+            let i = top as usize;
+            if nodes[i].closed == gen {
                 continue;
             }
-            self.closed[i] = gen;
+            nodes[i].closed = gen;
             self.expanded += 1;
             if i == goal {
                 let mut path = vec![goal];
                 let mut at = goal;
-                while self.parent[at] != u32::MAX {
-                    at = self.parent[at] as usize;
+                while nodes[at].parent != u32::MAX {
+                    at = nodes[at].parent as usize;
                     path.push(at);
                 }
                 path.reverse();
-                return Some((path, self.g[goal]));
+                return Some((path, nodes[goal].g));
             }
-            let gi = self.g[i];
-            for (k, &(off, base)) in steps.iter().enumerate() {
+            let gi = nodes[i].g;
+            let (c, r) = ((i % stride) as i64, (i / stride) as i64);
+            for &(off, dc, dr, base) in &steps {
                 let j = (i as isize + off) as usize;
                 let cj = cost[j];
-                if cj > MAX_TRAVERSABLE || self.closed[j] == gen {
+                if cj > MAX_TRAVERSABLE {
                     continue;
                 }
-                if k >= 4 {
-                    // No squeezing diagonally between two blocked cells.
-                    let dx = if off == s + 1 || off == -s + 1 { 1 } else { -1 };
-                    let dy = if off > 0 { s } else { -s };
-                    if cost[(i as isize + dx) as usize] > MAX_TRAVERSABLE
-                        || cost[(i as isize + dy) as usize] > MAX_TRAVERSABLE
-                    {
-                        continue;
-                    }
+                // No squeezing diagonally between two blocked cells.
+                if dc != 0
+                    && dr != 0
+                    && (cost[(i as isize + dc as isize) as usize] > MAX_TRAVERSABLE
+                        || cost[(i as isize + dr as isize * s) as usize] > MAX_TRAVERSABLE)
+                {
+                    continue;
+                }
+                let node = &mut nodes[j];
+                if node.closed == gen {
+                    continue;
                 }
                 let ng = gi + move_cost(base, cj, weight_milli);
-                if self.stamp[j] != gen || ng < self.g[j] {
-                    self.stamp[j] = gen;
-                    self.g[j] = ng;
-                    self.parent[j] = i as u32;
-                    let f = ng.saturating_add(h(j));
-                    self.heap.push(Reverse((u64::from(f) << 32) | j as u64));
+                if node.stamp != gen || ng < node.g {
+                    node.stamp = gen;
+                    node.g = ng;
+                    node.parent = i as u32;
+                    let hj = h(c + dc, r + dr);
+                    self.heap
+                        .push(Reverse((key(ng.saturating_add(hj), hj), j as u32)));
                 }
             }
         }
