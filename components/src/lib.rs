@@ -14,6 +14,9 @@
 //! in it, tested on its own; the actor is a thin shell around it.
 //!
 //! Built so far: the [`path_planner`] (grid A* and Dijkstra on a Nav2-style
-//! inflated costmap, with smoothing and the reasons a plan fails).
+//! inflated costmap, with smoothing and the reasons a plan fails) and the
+//! [`mapper`] (log-odds occupancy from the lidar, with dynamic obstacles
+//! that fade).
 
+pub mod mapper;
 pub mod path_planner;

@@ -1,0 +1,313 @@
+//! Mapper, the primitive module that builds the probability map of Fig. 2d
+//! during AutoMove, from the lidar and the estimated pose.
+//!
+//! - **Log-odds occupancy with ray tracing**: each beam lowers the log-odds
+//!   of the cells it crosses (free space) and raises the one it ends in
+//!   (a hit), as in *Probabilistic Robotics* §9.2; values are clamped so
+//!   that the map can change its mind.
+//! - **Static and dynamic**: a cell the grid map has as free but that the
+//!   lidar sees occupied is a *dynamic* obstacle (a person, a moved
+//!   object); one the grid map also has occupied is *static*.
+//! - **Decay**: dynamic evidence fades with a half-life
+//!   ([`MapperConfig::dynamic_half_life_s`], 2 s by default), so a person
+//!   who walks away stops blocking the planner within a few half-lives even
+//!   where the lidar no longer sees the cell. From a log-odds of at most
+//!   [`MapperConfig::clamp`] it falls below the obstacle threshold after
+//!   `half_life · log2(clamp / occupied_log_odds)` seconds: 4 s with the
+//!   defaults.
+//!
+//! For the planner, [`Mapper::overlay`] gives the grid map with the
+//! dynamic obstacles of now added.
+
+use interfaces::geometry::Pose2D;
+use interfaces::maps::{Cell, GridMap, FREE, OCCUPIED};
+use interfaces::messages::LaserScan;
+
+/// How evidence adds up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapperConfig {
+    /// Log-odds added to the cell a beam ends in.
+    pub hit: f32,
+    /// Log-odds added to each cell a beam crosses.
+    pub miss: f32,
+    /// Log-odds stay within ±this.
+    pub clamp: f32,
+    /// Above this log-odds a cell is an obstacle.
+    pub occupied_log_odds: f32,
+    /// Half-life of the evidence for a dynamic obstacle, seconds.
+    pub dynamic_half_life_s: f64,
+}
+
+impl Default for MapperConfig {
+    fn default() -> Self {
+        Self {
+            hit: 0.85,
+            miss: -0.4,
+            clamp: 4.0,
+            occupied_log_odds: 1.0,
+            dynamic_half_life_s: 2.0,
+        }
+    }
+}
+
+/// The Mapper: log-odds over the grid map's cells.
+#[derive(Debug, Clone)]
+pub struct Mapper {
+    config: MapperConfig,
+    grid: GridMap,
+    log_odds: Vec<f32>,
+    /// When each cell was last updated, seconds.
+    updated: Vec<f64>,
+    /// The grid map has the cell free: evidence there is dynamic.
+    dynamic: Vec<bool>,
+}
+
+impl Mapper {
+    /// A mapper over `grid`'s cells, with no evidence yet.
+    pub fn new(grid: &GridMap, config: MapperConfig) -> Self {
+        let n = grid.width * grid.height;
+        Self {
+            config,
+            dynamic: grid
+                .cells
+                .iter()
+                .map(|&v| v == FREE || (0..=19).contains(&v))
+                .collect(),
+            grid: grid.clone(),
+            log_odds: vec![0.0; n],
+            updated: vec![0.0; n],
+        }
+    }
+
+    fn index(&self, (c, r): Cell) -> Option<usize> {
+        (c < self.grid.width && r < self.grid.height).then(|| r * self.grid.width + c)
+    }
+
+    /// The log-odds of cell `i` at time `t`, decayed if it is dynamic.
+    fn value(&self, i: usize, t: f64) -> f32 {
+        let l = self.log_odds[i];
+        if self.dynamic[i] && l > 0.0 && self.config.dynamic_half_life_s > 0.0 {
+            let age = (t - self.updated[i]).max(0.0);
+            l * (0.5f64).powf(age / self.config.dynamic_half_life_s) as f32
+        } else {
+            l
+        }
+    }
+
+    fn add(&mut self, i: usize, delta: f32, t: f64) {
+        let now = self.value(i, t);
+        let c = self.config.clamp;
+        self.log_odds[i] = (now + delta).clamp(-c, c);
+        self.updated[i] = t;
+    }
+
+    /// Adds a sweep taken at time `t` (seconds) from the robot at `pose`
+    /// (map frame). Beams that returned nothing clear space to the range
+    /// limit; dropouts (NaN) and ranges below the minimum add nothing.
+    pub fn integrate(&mut self, scan: &LaserScan, pose: Pose2D, t: f64) {
+        if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite() && t.is_finite()) {
+            return;
+        }
+        for (k, &range) in scan.ranges.iter().enumerate() {
+            if range.is_nan() || range < scan.range_min {
+                continue;
+            }
+            let hit = range.is_finite() && range < scan.range_max;
+            let reach = if hit { range } else { scan.range_max };
+            let a = pose.theta + scan.bearing(k);
+            let (ux, uy) = (a.cos(), a.sin());
+            let end = (pose.x + reach * ux, pose.y + reach * uy);
+            let cells = self.grid.cells_on_segment((pose.x, pose.y), end);
+            // A return is where the surface begins: the cell it hit lies
+            // just beyond, so look half a cell further along the beam.
+            let past = reach + 0.5 * self.grid.resolution;
+            let end_cell = self
+                .grid
+                .world_to_cell(pose.x + past * ux, pose.y + past * uy);
+            for c in &cells {
+                if hit && Some(*c) == end_cell {
+                    continue;
+                }
+                if let Some(i) = self.index(*c) {
+                    self.add(i, self.config.miss, t);
+                }
+            }
+            if hit {
+                if let Some(i) = end_cell.and_then(|c| self.index(c)) {
+                    self.add(i, self.config.hit, t);
+                }
+            }
+        }
+    }
+
+    /// Probability that the cell is occupied at time `t` (0.5: no
+    /// evidence).
+    pub fn p_occupied(&self, cell: Cell, t: f64) -> f64 {
+        self.index(cell).map_or(0.5, |i| {
+            let l = f64::from(self.value(i, t));
+            1.0 - 1.0 / (1.0 + l.exp())
+        })
+    }
+
+    /// An obstacle the grid map does not have, at time `t`.
+    pub fn is_dynamic_obstacle(&self, cell: Cell, t: f64) -> bool {
+        self.index(cell)
+            .is_some_and(|i| self.dynamic[i] && self.value(i, t) > self.config.occupied_log_odds)
+    }
+
+    /// An obstacle the grid map has too.
+    pub fn is_static_obstacle(&self, cell: Cell, t: f64) -> bool {
+        self.index(cell)
+            .is_some_and(|i| !self.dynamic[i] && self.value(i, t) > self.config.occupied_log_odds)
+    }
+
+    /// The grid map with the dynamic obstacles of time `t` added, for the
+    /// planner's costmap.
+    pub fn overlay(&self, t: f64) -> GridMap {
+        let mut g = self.grid.clone();
+        for i in 0..self.log_odds.len() {
+            if self.dynamic[i] && self.value(i, t) > self.config.occupied_log_odds {
+                g.cells[i] = OCCUPIED;
+            }
+        }
+        g
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    /// A 10 m × 6 m room of 5 cm cells with walls all round.
+    fn room() -> GridMap {
+        let mut g = GridMap::unknown(200, 120, 0.05, Pose2D::default());
+        for r in 0..120 {
+            for c in 0..200 {
+                let edge = r == 0 || c == 0 || r == 119 || c == 199;
+                g.set((c, r), if edge { OCCUPIED } else { FREE });
+            }
+        }
+        g
+    }
+
+    /// A noise-free sweep of `world` from `pose`, 360 beams, 8 m range,
+    /// with discs `(x, y, r)` standing in it.
+    fn sweep(world: &GridMap, pose: Pose2D, discs: &[(f64, f64, f64)]) -> LaserScan {
+        let n = 360;
+        let inc = std::f64::consts::TAU / n as f64;
+        let ranges = (0..n)
+            .map(|k| {
+                let a = pose.theta - std::f64::consts::PI + inc * k as f64;
+                let wall = world
+                    .raycast(pose.x, pose.y, a, 8.0, 50)
+                    .unwrap_or(f64::INFINITY);
+                let disc = discs
+                    .iter()
+                    .filter_map(|&(x, y, r)| {
+                        // Ray-disc intersection.
+                        let (dx, dy) = (pose.x - x, pose.y - y);
+                        let (ux, uy) = (a.cos(), a.sin());
+                        let b = dx * ux + dy * uy;
+                        let c = dx * dx + dy * dy - r * r;
+                        let disc = b * b - c;
+                        (disc >= 0.0).then(|| -b - disc.sqrt()).filter(|t| *t > 0.0)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                wall.min(disc)
+            })
+            .collect();
+        LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: inc,
+            range_min: 0.05,
+            range_max: 8.0,
+            ranges,
+        }
+    }
+
+    #[test]
+    fn scans_of_a_known_world_converge_to_its_occupancy() {
+        let world = room();
+        // The mapper starts from an empty (all-free) map, as when mapping.
+        let mut blank = room();
+        for v in blank.cells.iter_mut() {
+            *v = FREE;
+        }
+        let mut m = Mapper::new(&blank, MapperConfig::default());
+        // Sweeps from a loop round the room.
+        for k in 0..12 {
+            let a = f64::from(k) * std::f64::consts::TAU / 12.0;
+            let pose = Pose2D::new(5.0 + 3.0 * a.cos(), 3.0 + 1.8 * a.sin(), 0.3 * f64::from(k));
+            m.integrate(&sweep(&world, pose, &[]), pose, 0.0);
+        }
+        // Every wall cell seen is occupied; free cells seen are free.
+        let (mut walls, mut right) = (0, 0);
+        for r in 1..119 {
+            for c in [0usize, 199] {
+                walls += 1;
+                if m.p_occupied((c, r), 0.0) > 0.6 {
+                    right += 1;
+                }
+            }
+        }
+        assert!(right as f64 / walls as f64 > 0.95, "{right} of {walls}");
+        for (c, r) in [(40, 40), (100, 60), (160, 80)] {
+            assert!(m.p_occupied((c, r), 0.0) < 0.2, "({c}, {r})");
+        }
+    }
+
+    #[test]
+    fn a_person_who_stands_and_leaves_is_marked_then_cleared() {
+        let world = room();
+        let mut m = Mapper::new(&world, MapperConfig::default());
+        let pose = Pose2D::new(2.0, 3.0, 0.0);
+        let person = (5.0, 3.0, 0.25);
+        for k in 0..10 {
+            m.integrate(&sweep(&world, pose, &[person]), pose, 0.1 * f64::from(k));
+        }
+        let cell = world.world_to_cell(4.76, 3.0).unwrap();
+        assert!(m.is_dynamic_obstacle(cell, 1.0), "the person is marked");
+        assert!(!m.is_static_obstacle(cell, 1.0));
+        assert_eq!(m.overlay(1.0).get(cell), Some(OCCUPIED));
+        // The person leaves; the robot keeps looking: cleared by the beams.
+        for k in 0..10 {
+            m.integrate(&sweep(&world, pose, &[]), pose, 1.0 + 0.1 * f64::from(k));
+        }
+        assert!(!m.is_dynamic_obstacle(cell, 2.0), "seen free again");
+        // Not looked at again: the evidence fades within the documented 4 s.
+        let mut n = Mapper::new(&world, MapperConfig::default());
+        for k in 0..10 {
+            n.integrate(&sweep(&world, pose, &[person]), pose, 0.1 * f64::from(k));
+        }
+        assert!(n.is_dynamic_obstacle(cell, 1.0));
+        assert!(!n.is_dynamic_obstacle(cell, 1.0 + 4.01), "faded");
+        // The walls are static and do not fade (the west wall: the person
+        // stands between the robot and the east one).
+        let wall = (0, 60);
+        assert!(n.is_static_obstacle(wall, 100.0));
+    }
+
+    #[test]
+    fn hostile_scans_and_poses_change_nothing_and_never_panic() {
+        let world = room();
+        let mut m = Mapper::new(&world, MapperConfig::default());
+        let mut s = sweep(&world, Pose2D::new(2.0, 3.0, 0.0), &[]);
+        s.ranges.iter_mut().for_each(|r| *r = f64::NAN);
+        m.integrate(&s, Pose2D::new(2.0, 3.0, 0.0), 0.0);
+        let before = m.overlay(0.0);
+        m.integrate(
+            &sweep(&world, Pose2D::new(2.0, 3.0, 0.0), &[]),
+            Pose2D::new(f64::NAN, 3.0, 0.0),
+            0.0,
+        );
+        m.integrate(
+            &sweep(&world, Pose2D::new(2.0, 3.0, 0.0), &[]),
+            Pose2D::new(500.0, -300.0, 0.0),
+            f64::INFINITY,
+        );
+        assert_eq!(m.overlay(0.0), before);
+        assert_eq!(m.p_occupied((1000, 1000), 0.0), 0.5);
+    }
+}
