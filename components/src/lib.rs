@@ -16,9 +16,12 @@
 //! Built so far: the [`path_planner`] (grid A* and Dijkstra on a Nav2-style
 //! inflated costmap, with smoothing and the reasons a plan fails) and the
 //! [`mapper`] (log-odds occupancy from the lidar, with dynamic obstacles
-//! that fade) and the [`object_recognizer`] (detections in the map frame,
-//! Mahalanobis gating and a sequential test per object).
+//! that fade), the [`object_recognizer`] (detections in the map frame,
+//! Mahalanobis gating and a sequential test per object) and the EKF
+//! [`localizer`] (odometry prediction, landmark corrections with an
+//! innovation gate).
 
+pub mod localizer;
 pub mod mapper;
 pub mod object_recognizer;
 pub mod path_planner;
