@@ -19,8 +19,10 @@
 //! that fade), the [`object_recognizer`] (detections in the map frame,
 //! Mahalanobis gating and a sequential test per object) and the EKF
 //! [`localizer`] (odometry prediction, landmark corrections with an
-//! innovation gate).
+//! innovation gate), and [`auto_move`]'s controller (regulated pure pursuit
+//! with path and lidar checks).
 
+pub mod auto_move;
 pub mod localizer;
 pub mod mapper;
 pub mod object_recognizer;

@@ -1,0 +1,403 @@
+//! AutoMove's controller: follows a global path to the goal with regulated
+//! pure pursuit, and keeps clear of what the plan did not know.
+//!
+//! Each control tick, from the pose estimate:
+//!
+//! 1. **Goal**: within the goal's tolerance, stop: [`Status::GoalReached`].
+//! 2. **Path check**: if a cell of the path ahead (up to `check_ahead_m`) is
+//!    no longer traversable in the current costmap (the Mapper saw a person
+//!    there), stop: [`Status::Blocked`], so the caller replans.
+//! 3. **Local check**: if the lidar sees anything closer than
+//!    `stop_distance_m` within ±`stop_half_angle` of the heading, stop:
+//!    [`Status::Blocked`] too.
+//! 4. **Pure pursuit** towards the point `lookahead_m` along the path from
+//!    the nearest one: curvature `κ = 2·y/L²` in the robot frame; the speed
+//!    is regulated down on tight curvature and near the goal (Macenski et
+//!    al., *Regulated Pure Pursuit*, 2023); a target more than
+//!    `rotate_first` off the heading is turned to on the spot.
+
+use interfaces::geometry::{normalize_angle, Pose2D, Twist};
+use interfaces::messages::{LaserScan, NavGoal, Path};
+
+use crate::path_planner::Costmap;
+
+/// Tuning.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutoMoveConfig {
+    /// Lookahead distance, metres.
+    pub lookahead_m: f64,
+    /// Top speed, m/s.
+    pub max_linear: f64,
+    /// Top turn rate, rad/s.
+    pub max_angular: f64,
+    /// Below this radius of curvature the speed is scaled down, metres.
+    pub regulate_radius_m: f64,
+    /// Within this distance of the goal the speed is scaled down, metres.
+    pub approach_m: f64,
+    /// Turn on the spot when the target is further off than this, rad.
+    pub rotate_first: f64,
+    /// Stop for anything the lidar sees closer than this ahead, metres.
+    pub stop_distance_m: f64,
+    /// Half the angle of "ahead", rad.
+    pub stop_half_angle: f64,
+    /// How far along the path the costmap check looks, metres.
+    pub check_ahead_m: f64,
+}
+
+impl Default for AutoMoveConfig {
+    fn default() -> Self {
+        Self {
+            lookahead_m: 0.6,
+            max_linear: 0.6,
+            max_angular: 1.5,
+            regulate_radius_m: 0.9,
+            approach_m: 0.8,
+            rotate_first: 0.9,
+            stop_distance_m: 0.45,
+            stop_half_angle: 0.5,
+            check_ahead_m: 3.0,
+        }
+    }
+}
+
+/// What the tick concluded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// Driving along the path.
+    Following,
+    /// Within the goal's tolerance; stopped.
+    GoalReached,
+    /// The way ahead is blocked (costmap or lidar); stopped, replan.
+    Blocked,
+    /// No path to follow; stopped.
+    NoPath,
+}
+
+/// The controller.
+#[derive(Debug, Clone)]
+pub struct AutoMove {
+    config: AutoMoveConfig,
+    goal: NavGoal,
+    path: Vec<Pose2D>,
+    /// The path segment nearest the robot (never going back), and how far
+    /// along it the robot's projection lies, metres.
+    progress: usize,
+    along: f64,
+}
+
+impl AutoMove {
+    /// A controller for `goal`, with no path yet.
+    pub fn new(goal: NavGoal, config: AutoMoveConfig) -> Self {
+        Self {
+            config,
+            goal,
+            path: Vec::new(),
+            progress: 0,
+            along: 0.0,
+        }
+    }
+
+    /// Follows `path` from now on (a plan or a replan).
+    pub fn set_path(&mut self, path: &Path) {
+        self.path = path.poses.clone();
+        self.progress = 0;
+        self.along = 0.0;
+    }
+
+    /// One control tick: the velocity command and the status.
+    pub fn step(
+        &mut self,
+        pose: Pose2D,
+        scan: Option<&LaserScan>,
+        costmap: Option<&Costmap>,
+    ) -> (Twist, Status) {
+        let stop = Twist::default();
+        if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
+            return (stop, Status::Blocked);
+        }
+        let to_goal = (self.goal.pose.x - pose.x).hypot(self.goal.pose.y - pose.y);
+        if to_goal <= self.goal.tolerance {
+            return (stop, Status::GoalReached);
+        }
+        if self.path.is_empty() {
+            return (stop, Status::NoPath);
+        }
+        self.advance_progress(pose);
+        if let Some(map) = costmap {
+            if self.path_blocked(map) {
+                return (stop, Status::Blocked);
+            }
+        }
+        let target = self.lookahead_point();
+        let (dx, dy) = (target.x - pose.x, target.y - pose.y);
+        let (s, c) = pose.theta.sin_cos();
+        let (lx, ly) = (c * dx + s * dy, -s * dx + c * dy);
+        let bearing = ly.atan2(lx);
+        let cfg = &self.config;
+        if bearing.abs() > cfg.rotate_first {
+            let w = bearing.signum() * cfg.max_angular.min(2.0 * bearing.abs());
+            return (
+                Twist {
+                    linear: 0.0,
+                    angular: w,
+                },
+                Status::Following,
+            );
+        }
+        if let Some(scan) = scan {
+            if obstacle_ahead(scan, cfg.stop_distance_m, cfg.stop_half_angle) {
+                return (stop, Status::Blocked);
+            }
+        }
+        let l2 = (lx * lx + ly * ly).max(1e-9);
+        let curvature = 2.0 * ly / l2;
+        let mut v = cfg.max_linear;
+        let radius = 1.0 / curvature.abs().max(1e-9);
+        if radius < cfg.regulate_radius_m {
+            v *= radius / cfg.regulate_radius_m;
+        }
+        if to_goal < cfg.approach_m {
+            v *= (to_goal / cfg.approach_m).max(0.2);
+        }
+        let mut w = curvature * v;
+        if w.abs() > cfg.max_angular {
+            // Keep the curvature: slow down rather than cut the corner.
+            v *= cfg.max_angular / w.abs();
+            w = w.signum() * cfg.max_angular;
+        }
+        (
+            Twist {
+                linear: v,
+                angular: w,
+            },
+            Status::Following,
+        )
+    }
+
+    fn advance_progress(&mut self, pose: Pose2D) {
+        // The nearest point on the segments of a window ahead, so that a
+        // path that loops back on itself cannot pull progress backwards.
+        let segments = self.path.len().saturating_sub(1);
+        let mut best = (f64::INFINITY, self.progress, self.along);
+        for k in self.progress..(self.progress + 50).min(segments) {
+            let (a, b) = (self.path[k], self.path[k + 1]);
+            let (vx, vy) = (b.x - a.x, b.y - a.y);
+            let len2 = vx * vx + vy * vy;
+            let f = if len2 > 0.0 {
+                (((pose.x - a.x) * vx + (pose.y - a.y) * vy) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            // Not behind where the robot already was on this segment.
+            let len = len2.sqrt();
+            let along = if k == self.progress {
+                (f * len).max(self.along)
+            } else {
+                f * len
+            };
+            let (px, py) = (
+                a.x + vx * along / len.max(1e-12),
+                a.y + vy * along / len.max(1e-12),
+            );
+            let d = (px - pose.x).hypot(py - pose.y);
+            if d < best.0 {
+                best = (d, k, along);
+            }
+        }
+        (self.progress, self.along) = (best.1, best.2);
+    }
+
+    /// The point `lookahead_m` along the path from the robot's projection.
+    fn lookahead_point(&self) -> Pose2D {
+        let mut left = self.config.lookahead_m + self.along;
+        for k in self.progress..self.path.len().saturating_sub(1) {
+            let (a, b) = (self.path[k], self.path[k + 1]);
+            let seg = (b.x - a.x).hypot(b.y - a.y);
+            if seg >= left && seg > 0.0 {
+                let f = left / seg;
+                return Pose2D::new(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), 0.0);
+            }
+            left -= seg;
+        }
+        self.path[self.path.len() - 1]
+    }
+
+    /// True if a cell of the path ahead is no longer traversable.
+    fn path_blocked(&self, map: &Costmap) -> bool {
+        let mut travelled = 0.0;
+        for k in self.progress..self.path.len().saturating_sub(1) {
+            let (a, b) = (self.path[k], self.path[k + 1]);
+            let seg = (b.x - a.x).hypot(b.y - a.y);
+            let n = (seg / (0.5 * map.resolution)).ceil().max(1.0) as usize;
+            for i in 0..=n {
+                let f = i as f64 / n as f64;
+                let (x, y) = (a.x + f * (b.x - a.x), a.y + f * (b.y - a.y));
+                if let Some(cell) = map.world_to_cell(x, y) {
+                    if !map.traversable(cell) {
+                        return true;
+                    }
+                }
+            }
+            travelled += seg;
+            if travelled > self.config.check_ahead_m {
+                break;
+            }
+        }
+        false
+    }
+}
+
+/// True if a lidar return lies closer than `distance` within `half_angle`
+/// of straight ahead.
+fn obstacle_ahead(scan: &LaserScan, distance: f64, half_angle: f64) -> bool {
+    scan.ranges.iter().enumerate().any(|(k, &r)| {
+        r.is_finite()
+            && r >= scan.range_min
+            && r < distance
+            && normalize_angle(scan.bearing(k)).abs() <= half_angle
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::path_planner::{PathPlanner, PlannerConfig};
+    use interfaces::maps::{GridMap, FREE, OCCUPIED};
+
+    /// An L-shaped corridor world: 12 m × 8 m, walls round a block.
+    fn world() -> GridMap {
+        let mut g = GridMap::unknown(240, 160, 0.05, Pose2D::default());
+        for r in 0..160 {
+            for c in 0..240 {
+                let edge = r == 0 || c == 0 || r == 159 || c == 239;
+                let block = (40..200).contains(&c) && (40..160).contains(&r);
+                g.set((c, r), if edge || block { OCCUPIED } else { FREE });
+            }
+        }
+        g
+    }
+
+    fn drive(
+        grid: &GridMap,
+        start: Pose2D,
+        goal: Pose2D,
+        blocked: Option<(usize, usize)>,
+    ) -> (Pose2D, Status, usize) {
+        let mut planner = PathPlanner::new(PlannerConfig::default());
+        let map = Costmap::build(grid, None, &planner.config().inflation());
+        let plan = planner.plan(&map, start, goal).expect("a plan");
+        let after = blocked.map(|cell| {
+            let mut g = grid.clone();
+            for r in cell.1..cell.1 + 20 {
+                for c in cell.0..cell.0 + 20 {
+                    g.set((c, r), OCCUPIED);
+                }
+            }
+            Costmap::build(&g, None, &planner.config().inflation())
+        });
+        let mut am = AutoMove::new(
+            NavGoal {
+                id: 1,
+                pose: goal,
+                tolerance: 0.2,
+            },
+            AutoMoveConfig::default(),
+        );
+        am.set_path(&plan.path);
+        let (mut pose, dt) = (start, 0.05);
+        for k in 0..4000 {
+            let cm = if k > 40 { after.as_ref() } else { Some(&map) };
+            let (tw, status) = am.step(pose, None, cm);
+            if status != Status::Following {
+                return (pose, status, k);
+            }
+            // Unicycle, exact over the tick.
+            pose = if tw.angular.abs() < 1e-9 {
+                Pose2D::new(
+                    pose.x + tw.linear * dt * pose.theta.cos(),
+                    pose.y + tw.linear * dt * pose.theta.sin(),
+                    pose.theta,
+                )
+            } else {
+                let th = pose.theta + tw.angular * dt;
+                Pose2D::new(
+                    pose.x + tw.linear / tw.angular * (th.sin() - pose.theta.sin()),
+                    pose.y - tw.linear / tw.angular * (th.cos() - pose.theta.cos()),
+                    th,
+                )
+            };
+            assert!(
+                map.traversable(map.world_to_cell(pose.x, pose.y).unwrap()),
+                "drove into an obstacle at {pose:?}"
+            );
+        }
+        (pose, Status::Following, 4000)
+    }
+
+    #[test]
+    fn it_follows_the_plan_round_a_corner_to_the_goal() {
+        let (pose, status, ticks) = drive(
+            &world(),
+            Pose2D::new(1.0, 1.0, 0.0),
+            Pose2D::new(11.0, 7.0, 0.0),
+            None,
+        );
+        assert_eq!(status, Status::GoalReached, "at {pose:?}");
+        // 16 m of corridor at up to 0.6 m/s: well under a minute.
+        assert!(ticks < 1200, "{ticks} ticks");
+    }
+
+    #[test]
+    fn a_path_blocked_in_the_costmap_stops_it_for_a_replan() {
+        let (_, status, ticks) = drive(
+            &world(),
+            Pose2D::new(1.0, 1.0, 0.0),
+            Pose2D::new(11.0, 1.0, 0.0),
+            Some((150, 10)),
+        );
+        assert_eq!(status, Status::Blocked);
+        assert!(ticks > 40);
+    }
+
+    #[test]
+    fn the_lidar_stops_it_for_what_the_plan_did_not_know() {
+        let mut am = AutoMove::new(
+            NavGoal {
+                id: 1,
+                pose: Pose2D::new(5.0, 0.0, 0.0),
+                tolerance: 0.2,
+            },
+            AutoMoveConfig::default(),
+        );
+        am.set_path(&Path {
+            poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(5.0, 0.0, 0.0)],
+        });
+        let scan = LaserScan {
+            stamp: std::time::Duration::ZERO,
+            angle_min: -0.1,
+            angle_increment: 0.1,
+            range_min: 0.05,
+            range_max: 8.0,
+            ranges: vec![f64::INFINITY, 0.3, f64::NAN],
+        };
+        assert_eq!(
+            am.step(Pose2D::default(), Some(&scan), None).1,
+            Status::Blocked
+        );
+        let clear = LaserScan {
+            ranges: vec![f64::INFINITY, 2.0, f64::NAN],
+            ..scan
+        };
+        let (tw, st) = am.step(Pose2D::default(), Some(&clear), None);
+        assert_eq!(st, Status::Following);
+        assert!(tw.linear > 0.0);
+        assert_eq!(
+            am.step(Pose2D::new(4.9, 0.0, 0.0), None, None).1,
+            Status::GoalReached
+        );
+        assert_eq!(
+            am.step(Pose2D::new(f64::NAN, 0.0, 0.0), None, None).1,
+            Status::Blocked
+        );
+    }
+}
