@@ -473,3 +473,35 @@ fn hostile_input_ends_within_seconds_with_an_answer_or_exit_2_and_a_clear_messag
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn thirty_source_fed_places_stop_at_max_memory_with_exit_2_within_seconds() {
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-mem-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut toml = String::from("name = \"thirty\"\n");
+    for i in 0..30 {
+        toml += &format!("[[place]]\nname = \"p{i}\"\n");
+    }
+    for i in 0..30 {
+        toml += &format!("[[transition]]\nname = \"src{i}\"\nrate = 1.0\noutputs = [\"p{i}\"]\n");
+    }
+    let net = dir.join("thirty.toml");
+    std::fs::write(&net, toml).unwrap();
+    let net = net.to_str().unwrap();
+    for (budget, shown) in [("64M", "67108864"), ("67108864", "67108864")] {
+        let (code, _, err) = petrinav_within(30, &["gspn", "analyze", net, "--max-memory", budget]);
+        assert_eq!(code, Some(2), "{err}");
+        assert!(err.starts_with("error: "), "{err}");
+        assert!(
+            err.contains(&format!("exceeds --max-memory {shown} bytes")),
+            "{err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    for bad in ["0", "lots", "64X", "99999999999T"] {
+        let (code, _, err) = petrinav_within(30, &["gspn", "analyze", net, "--max-memory", bad]);
+        assert_eq!(code, Some(2), "{bad}: {err}");
+        assert!(err.contains("--max-memory"), "{bad}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -30,8 +30,11 @@ use thiserror::Error;
 
 use crate::model::{Net, Servers, Timing, MAX_TOKENS};
 
+mod budget;
 mod compact;
 
+pub use budget::{default_budget, MemoryLimits, BUDGET_FRACTION};
+use budget::{Budget, Growth};
 use compact::{CompactTable, Probe};
 
 /// Why exploration stopped.
@@ -42,6 +45,17 @@ pub enum ReachError {
     TooManyStates {
         /// The limit.
         limit: usize,
+        /// A marking near the frontier, for diagnosis.
+        marking: String,
+    },
+    /// Exploration would hold more bytes than its budget
+    /// ([`ExploreOptions::max_bytes`]), for example on an unbounded net.
+    #[error("the state space exceeds --max-memory {limit} bytes after {states} markings (the net may be unbounded); last marking explored: {marking}")]
+    TooMuchMemory {
+        /// The budget, in bytes.
+        limit: usize,
+        /// Markings stored when exploration stopped.
+        states: usize,
         /// A marking near the frontier, for diagnosis.
         marking: String,
     },
@@ -65,12 +79,19 @@ pub struct TokenOverflow {
 pub struct ExploreOptions {
     /// Stop with [`ReachError::TooManyStates`] beyond this many markings.
     pub max_states: usize,
+    /// Stop with [`ReachError::TooMuchMemory`] before the state table,
+    /// the markings and the edges would hold more than this many bytes;
+    /// `None` takes [`default_budget`] when exploration starts (half the
+    /// tightest of available memory, `ulimit -v` and the cgroup's limit),
+    /// or no budget where none of those can be read.
+    pub max_bytes: Option<usize>,
 }
 
 impl Default for ExploreOptions {
     fn default() -> Self {
         Self {
             max_states: 50_000_000,
+            max_bytes: None,
         }
     }
 }
@@ -514,6 +535,21 @@ impl Table {
             Self::Compact(t) => t.bytes(),
         }
     }
+
+    /// How growing to `cap` slots would change the bytes held: the old
+    /// table lives on while the new one is filled.
+    fn growth(&self, cap: usize) -> Growth {
+        table_growth(self.bytes(), self.capacity(), cap)
+    }
+}
+
+/// How a table of `bytes` in `slots` slots changes when it grows to `cap`.
+fn table_growth(bytes: usize, slots: usize, cap: usize) -> Growth {
+    Growth {
+        old: bytes,
+        new: bytes / slots.max(1) * cap,
+        copied: cap != slots,
+    }
 }
 
 /// How many times over a state table grows when it is full
@@ -781,6 +817,32 @@ impl EdgeOffsets {
             Self::Wide(v) => v.len() * 8,
         }
     }
+
+    /// Bytes asked for: the capacity.
+    fn capacity_bytes(&self) -> usize {
+        match self {
+            Self::Narrow(v) => v.capacity() * 4,
+            Self::Wide(v) => v.capacity() * 8,
+        }
+    }
+
+    /// True when there is room for `extra` more offsets without growing.
+    #[inline(always)]
+    fn has_room(&self, extra: usize) -> bool {
+        match self {
+            Self::Narrow(v) => has_room(v, extra),
+            Self::Wide(v) => has_room(v, extra),
+        }
+    }
+
+    /// How [`Self::make_room`] for `extra` more offsets would change the
+    /// bytes held.
+    fn growth(&self, extra: usize) -> Growth {
+        match self {
+            Self::Narrow(v) => vec_growth(v, extra),
+            Self::Wide(v) => vec_growth(v, extra),
+        }
+    }
 }
 
 /// How exploration writes a transition index when edges are split: `u16`
@@ -798,6 +860,13 @@ trait EdgeBuf: Default {
     fn push(&mut self, target: u32, transition: u32);
     /// Bytes the edges take.
     fn bytes(&self) -> usize;
+    /// Bytes asked for: the capacity.
+    fn capacity_bytes(&self) -> usize;
+    /// True when there is room for `extra` more edges without growing.
+    fn has_room(&self, extra: usize) -> bool;
+    /// How [`Self::make_room`] for `extra` more edges would change the
+    /// bytes held (their capacity).
+    fn growth(&self, extra: usize) -> Growth;
     fn finish(self) -> Edges;
 }
 
@@ -856,6 +925,37 @@ impl EdgeBuf for ByteEdges {
         self.words.len() * 4 + self.labels.as_ref().map_or(0, Vec::len)
     }
 
+    fn capacity_bytes(&self) -> usize {
+        // While the edges are packed, the labels that splitting them would
+        // make (a byte an edge) count already: see `growth`.
+        self.words.capacity() * 4
+            + self
+                .labels
+                .as_ref()
+                .map_or(self.words.capacity(), Vec::capacity)
+    }
+
+    #[inline(always)]
+    fn has_room(&self, extra: usize) -> bool {
+        has_room(&self.words, extra) && self.labels.as_ref().is_none_or(|l| has_room(l, extra))
+    }
+
+    fn growth(&self, extra: usize) -> Growth {
+        // Splitting the edges makes the labels, a byte an edge, as long as
+        // the words' capacity: counted from the start, while the edges are
+        // packed, so that the split never passes the budget.
+        let words = vec_growth(&self.words, extra);
+        let labels = match &self.labels {
+            Some(l) => vec_growth(l, extra),
+            None => Growth {
+                old: self.words.capacity(),
+                new: words.new / 4,
+                copied: false,
+            },
+        };
+        words.and(labels)
+    }
+
     fn finish(self) -> Edges {
         match self.labels {
             None => Edges::Packed(self.words),
@@ -903,6 +1003,19 @@ impl<L: Label> EdgeBuf for SplitEdges<L> {
 
     fn bytes(&self) -> usize {
         self.targets.len() * 4 + self.labels.len() * std::mem::size_of::<L>()
+    }
+
+    fn capacity_bytes(&self) -> usize {
+        self.targets.capacity() * 4 + self.labels.capacity() * std::mem::size_of::<L>()
+    }
+
+    #[inline(always)]
+    fn has_room(&self, extra: usize) -> bool {
+        has_room(&self.targets, extra) && has_room(&self.labels, extra)
+    }
+
+    fn growth(&self, extra: usize) -> Growth {
+        vec_growth(&self.targets, extra).and(vec_growth(&self.labels, extra))
     }
 
     fn finish(self) -> Edges {
@@ -1529,8 +1642,9 @@ fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
     table: &mut CompactTable,
     s: usize,
     graph: GraphOut<'_, E>,
-    max_states: usize,
-) -> Result<Run, usize> {
+    limits: Limits,
+) -> Result<Run, Stop> {
+    let Limits { max_states, budget } = limits;
     let GraphOut {
         vanishing,
         edge_start,
@@ -1591,8 +1705,32 @@ fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
             vanishing.push(is_vanishing);
             edge_start.push(first_edge + done + len);
             next += 1;
-            make_room(vanishing, 1);
-            edge_start.make_room(1);
+            if !(has_room(vanishing, 1) && edge_start.has_room(1)) {
+                let held = Held {
+                    table: table.bytes(),
+                    store,
+                    vanishing,
+                    edge_start,
+                    edges,
+                };
+                if !held.admits_room(budget, (1, 0, 0)) {
+                    return Err(Stop::Memory(next - 1));
+                }
+                make_room(vanishing, 1);
+                edge_start.make_room(1);
+            }
+        }
+        if !(edges.has_room(len) && has_room(&store.words, len)) {
+            let held = Held {
+                table: table.bytes(),
+                store,
+                vanishing,
+                edge_start,
+                edges,
+            };
+            if !held.admits_room(budget, (0, len, len)) {
+                return Err(Stop::Memory(next - 1));
+            }
         }
         edges.make_room(len);
         make_room(&mut store.words, len);
@@ -1612,15 +1750,22 @@ fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
                     // One word per marking: the store's length needs no division.
                     Probe::Vacant(_) if store.words.len() >= max_states => {
                         // The state whose edge this is.
-                        return Err(edge_start.state_of_edge(first_edge + done + k));
+                        return Err(Stop::States(
+                            edge_start.state_of_edge(first_edge + done + k),
+                        ));
                     }
                     Probe::Vacant(_) if table.needs_room(store.words.len() + 1) => {
                         // Growing moves every slot, so the probe starts
                         // over; the rest of the batch only loses its
                         // prefetches, or its hashes too when the table
                         // switched to the strong one ([`CompactTable::grown`]).
-                        *table =
-                            table.grown(grown_capacity(table.capacity(), store.words.len() + 1));
+                        let cap = grown_capacity(table.capacity(), store.words.len() + 1);
+                        if !admits_table(budget, table, cap, store, vanishing, edge_start, edges) {
+                            return Err(Stop::Memory(
+                                edge_start.state_of_edge(first_edge + done + k),
+                            ));
+                        }
+                        *table = table.grown(cap);
                     }
                     Probe::Vacant(at) => {
                         let id = store.words.len() as u32;
@@ -1628,7 +1773,15 @@ fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
                         store.words.push(key);
                         break id;
                     }
-                    Probe::Full => *table = table.grown(table.capacity() * 2),
+                    Probe::Full => {
+                        let cap = table.capacity() * 2;
+                        if !admits_table(budget, table, cap, store, vanishing, edge_start, edges) {
+                            return Err(Stop::Memory(
+                                edge_start.state_of_edge(first_edge + done + k),
+                            ));
+                        }
+                        *table = table.grown(cap);
+                    }
                 }
                 if table.coding().is_strong() != STRONG {
                     let c = table.coding();
@@ -1670,12 +1823,119 @@ fn make_room<T>(v: &mut Vec<T>, extra: usize) {
 
 #[cold]
 fn grow<T>(v: &mut Vec<T>, extra: usize) {
-    let size = std::mem::size_of::<T>().max(1);
-    let mut want = (v.len() + extra).max(v.capacity() * 2);
+    let want = grown_len(v.len(), v.capacity(), extra, std::mem::size_of::<T>());
+    v.reserve_exact(want - v.len());
+}
+
+/// The capacity [`make_room`] gives an array of `len` items of `size`
+/// bytes and capacity `cap` that needs room for `extra` more.
+fn grown_len(len: usize, cap: usize, extra: usize, size: usize) -> usize {
+    let size = size.max(1);
+    let mut want = (len + extra).max(cap * 2);
     if want * size > SMALL_BYTES {
         want = want.max(MAPPED_BYTES / size);
     }
-    v.reserve_exact(want - v.len());
+    want
+}
+
+/// How [`make_room`] for `extra` more items would change the bytes `v`
+/// holds. An array smaller than [`MAPPED_BYTES`] is copied as it grows.
+fn vec_growth<T>(v: &Vec<T>, extra: usize) -> Growth {
+    let size = std::mem::size_of::<T>();
+    let old = v.capacity() * size;
+    let new = if v.capacity() - v.len() >= extra {
+        old
+    } else {
+        grown_len(v.len(), v.capacity(), extra, size) * size
+    };
+    Growth {
+        old,
+        new,
+        copied: new != old && old < MAPPED_BYTES,
+    }
+}
+
+/// True when `v` has room for `extra` more items without growing.
+#[inline(always)]
+fn has_room<T>(v: &Vec<T>, extra: usize) -> bool {
+    v.capacity() - v.len() >= extra
+}
+
+/// What stops exploration, and at which state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stop {
+    /// `--max-states` is reached while expanding this state.
+    States(usize),
+    /// Growing would pass the memory budget while expanding this state.
+    Memory(usize),
+}
+
+/// The limits exploration keeps to.
+#[derive(Debug, Clone, Copy)]
+struct Limits {
+    max_states: usize,
+    budget: Budget,
+}
+
+/// What exploration holds, to weigh a growth against the budget.
+struct Held<'a, E> {
+    /// The state table's bytes.
+    table: usize,
+    store: &'a MarkingStore,
+    vanishing: &'a Vec<bool>,
+    edge_start: &'a EdgeOffsets,
+    edges: &'a E,
+}
+
+impl<E: EdgeBuf> Held<'_, E> {
+    /// Bytes asked for: the capacities of the state table, the markings,
+    /// the vanishing flags, the edges and their offsets.
+    fn bytes(&self) -> usize {
+        self.table
+            + self.store.words.capacity() * 8
+            + self.vanishing.capacity()
+            + self.edge_start.capacity_bytes()
+            + self.edges.capacity_bytes()
+    }
+
+    /// Whether making room for `states` more states, `edges` more edges
+    /// and `words` more words of markings keeps within `budget`.
+    #[cold]
+    #[inline(never)]
+    fn admits_room(&self, budget: Budget, (states, edges, words): (usize, usize, usize)) -> bool {
+        budget.admits(
+            self.bytes(),
+            &[
+                vec_growth(&self.store.words, words),
+                vec_growth(self.vanishing, states),
+                self.edge_start.growth(states),
+                self.edges.growth(edges),
+            ],
+        )
+    }
+}
+
+/// Whether growing the compact `table` to `cap` slots keeps within `budget`.
+#[cold]
+#[inline(never)]
+fn admits_table<E: EdgeBuf>(
+    budget: Budget,
+    table: &CompactTable,
+    cap: usize,
+    store: &MarkingStore,
+    vanishing: &Vec<bool>,
+    edge_start: &EdgeOffsets,
+    edges: &E,
+) -> bool {
+    let held = Held {
+        table: table.bytes(),
+        store,
+        vanishing,
+        edge_start,
+        edges,
+    };
+    let growth = table_growth(table.bytes(), table.capacity(), cap);
+    budget.admits(held.bytes(), &[growth])
 }
 
 /// Where exploration writes the graph.
@@ -1854,6 +2114,24 @@ fn widened(
     })
 }
 
+/// The error that `stop` means: the limit passed, and the marking being
+/// expanded.
+fn stopped(net: &Net, store: &MarkingStore, stop: Stop, limits: Limits) -> ReachError {
+    let (Stop::States(state) | Stop::Memory(state)) = stop;
+    let marking = format_marking(net, &store.get(state));
+    match stop {
+        Stop::States(_) => ReachError::TooManyStates {
+            limit: limits.max_states,
+            marking,
+        },
+        Stop::Memory(_) => ReachError::TooMuchMemory {
+            limit: limits.budget.limit,
+            states: store.len(),
+            marking,
+        },
+    }
+}
+
 /// [`explore_sized`], writing edges into an `E`.
 fn explore_into<E: EdgeBuf>(
     net: &Net,
@@ -1862,6 +2140,12 @@ fn explore_into<E: EdgeBuf>(
 ) -> Result<ReachabilityGraph, ReachError> {
     let places = net.places.len();
     let init = net.initial_marking();
+    let limits = Limits {
+        max_states: opts.max_states,
+        budget: Budget {
+            limit: opts.max_bytes.or_else(default_budget).unwrap_or(usize::MAX),
+        },
+    };
     let mut rule = FiringRule::new(net);
     // A place a semiflow bounds gets exactly the width of its bound, so
     // that on a conservative net no field ever widens; the walk sizes the
@@ -1931,7 +2215,6 @@ fn explore_into<E: EdgeBuf>(
     let mut edge_start = EdgeOffsets::new();
     let mut widenings = 0;
     let mut edges = E::default();
-    let mut m = vec![0u32; places];
     // States are expanded a window at a time. The successors of the whole
     // window are computed first and their table slots prefetched; only then
     // are the probes made, in order. On big nets nearly every probe misses
@@ -1961,7 +2244,7 @@ fn explore_into<E: EdgeBuf>(
                         edge_start: &mut edge_start,
                         edges: &mut edges,
                     },
-                    opts.max_states,
+                    limits,
                 )
             } else {
                 expand_one_word::<E, false>(
@@ -1975,7 +2258,7 @@ fn explore_into<E: EdgeBuf>(
                         edge_start: &mut edge_start,
                         edges: &mut edges,
                     },
-                    opts.max_states,
+                    limits,
                 )
             };
             match outcome {
@@ -1989,13 +2272,7 @@ fn explore_into<E: EdgeBuf>(
                     // Fall through: the general path below finds the field
                     // and widens the layout.
                 }
-                Err(state) => {
-                    store.decode_into(state, &mut m);
-                    return Err(ReachError::TooManyStates {
-                        limit: opts.max_states,
-                        marking: format_marking(net, &m),
-                    });
-                }
+                Err(stop) => return Err(stopped(net, &store, stop, limits)),
             }
         }
         win_firable.clear();
@@ -2049,6 +2326,23 @@ fn explore_into<E: EdgeBuf>(
                     break;
                 }
                 let new_layout = widened(net, &rule, &layout, &store, s, &rise_bits)?;
+                // The new markings and table are filled while the old live.
+                let held = Held {
+                    table: table.bytes(),
+                    store: &store,
+                    vanishing: &vanishing,
+                    edge_start: &edge_start,
+                    edges: &edges,
+                };
+                let fresh = Growth {
+                    old: 0,
+                    new: store.len() * new_layout.words * 8
+                        + table.capacity() * std::mem::size_of::<Slot>(),
+                    copied: true,
+                };
+                if !limits.budget.admits(held.bytes(), &[fresh]) {
+                    return Err(stopped(net, &store, Stop::Memory(s), limits));
+                }
                 let mut new_store = MarkingStore::new(new_layout.clone(), places);
                 new_store.words.reserve(store.len() * new_layout.words);
                 let moves = layout.moves_to(&new_layout);
@@ -2072,6 +2366,28 @@ fn explore_into<E: EdgeBuf>(
             win_vanishing.push(is_vanishing);
         }
         // Growing now keeps the prefetched slots valid for the whole window.
+        let states = win_vanishing.len();
+        let cap = grown_capacity(table.capacity(), store.len() + hashes.len());
+        if cap != table.capacity()
+            || !(edges.has_room(hashes.len())
+                && has_room(&store.words, succs.len())
+                && has_room(&vanishing, states)
+                && edge_start.has_room(states))
+        {
+            let held = Held {
+                table: table.bytes(),
+                store: &store,
+                vanishing: &vanishing,
+                edge_start: &edge_start,
+                edges: &edges,
+            };
+            let room = (states, hashes.len(), succs.len());
+            if !(limits.budget.admits(held.bytes(), &[table.growth(cap)])
+                && held.admits_room(limits.budget, room))
+            {
+                return Err(stopped(net, &store, Stop::Memory(s), limits));
+            }
+        }
         if table.reserve(&store, hashes.len()) {
             for (j, h) in hashes.iter_mut().enumerate() {
                 *h = table.hash(&succs[j * w..(j + 1) * w]);
@@ -2079,17 +2395,15 @@ fn explore_into<E: EdgeBuf>(
         }
         edges.make_room(hashes.len());
         make_room(&mut store.words, succs.len());
+        make_room(&mut vanishing, states);
+        edge_start.make_room(states);
         for (k, &is_vanishing) in win_vanishing.iter().enumerate() {
             let range = win_firable_start[k]..win_firable_start[k + 1];
             for j in range {
                 let succ = &succs[j * w..(j + 1) * w];
                 let hash = hashes[j];
                 let Some(id) = table.get_or_insert(&mut store, succ, hash, opts.max_states) else {
-                    store.decode_into(s + k, &mut m);
-                    return Err(ReachError::TooManyStates {
-                        limit: opts.max_states,
-                        marking: format_marking(net, &m),
-                    });
+                    return Err(stopped(net, &store, Stop::States(s + k), limits));
                 };
                 edges.push(id, win_firable[j]);
             }
@@ -2375,13 +2689,82 @@ mod tests {
         let net = b.build().unwrap();
         for sizing in [SIZING, NARROW] {
             for limit in [8192, 100_000, 3_000_000] {
-                let err =
-                    explore_sized(&net, ExploreOptions { max_states: limit }, sizing).unwrap_err();
+                let err = explore_sized(
+                    &net,
+                    ExploreOptions {
+                        max_states: limit,
+                        ..ExploreOptions::default()
+                    },
+                    sizing,
+                )
+                .unwrap_err();
                 assert!(
                     matches!(err, ReachError::TooManyStates { limit: l, .. } if l == limit),
                     "{err}"
                 );
             }
+        }
+    }
+
+    /// Thirty places fed by sources: one transition feeding them all
+    /// (`shared`), or one transition each.
+    fn thirty_sources(shared: bool) -> Net {
+        let mut b = NetBuilder::new("thirty");
+        let one = b.timed("src", 1.0);
+        for i in 0..30 {
+            let p = b.place(format!("p{i}"), 0);
+            let t = if shared || i == 0 {
+                one
+            } else {
+                b.timed(format!("src{i}"), 1.0)
+            };
+            b.output(t, p, 1);
+        }
+        b.build().unwrap()
+    }
+
+    #[test]
+    fn thirty_source_fed_places_stop_at_a_small_memory_budget_within_seconds() {
+        // With the default --max-states these once grew to 3.6 GB and
+        // aborted under a 4 GB cap.
+        let budget = 64 << 20;
+        for shared in [true, false] {
+            let t0 = std::time::Instant::now();
+            let opts = ExploreOptions {
+                max_bytes: Some(budget),
+                ..ExploreOptions::default()
+            };
+            let err = explore(&thirty_sources(shared), opts).unwrap_err();
+            let ReachError::TooMuchMemory { limit, states, .. } = &err else {
+                panic!("{err:?}");
+            };
+            assert_eq!(*limit, budget);
+            assert!(*states > 1000, "{err}");
+            assert!(err
+                .to_string()
+                .contains("exceeds --max-memory 67108864 bytes"));
+            let secs = t0.elapsed().as_secs_f64();
+            assert!(secs < 10.0, "shared {shared}: {secs} s");
+        }
+    }
+
+    #[test]
+    fn a_budget_the_graph_fits_in_changes_nothing() {
+        let net = crate::models::kanban(2).unwrap();
+        let free = explore(&net, ExploreOptions::default()).unwrap();
+        let opts = ExploreOptions {
+            max_bytes: Some(free.peak_bytes * 8 + (64 << 20)),
+            ..ExploreOptions::default()
+        };
+        assert_same_graph(&free, &explore(&net, opts).unwrap());
+        // And one it does not fit in stops it, on the general path too.
+        for sizing in [SIZING, NARROW] {
+            let tight = ExploreOptions {
+                max_bytes: Some(1 << 16),
+                ..ExploreOptions::default()
+            };
+            let err = explore_sized(&net, tight, sizing).unwrap_err();
+            assert!(matches!(err, ReachError::TooMuchMemory { .. }), "{err}");
         }
     }
 
@@ -2409,7 +2792,14 @@ mod tests {
         let net = b.build().unwrap();
         let t0 = std::time::Instant::now();
         let limit = 140_000;
-        let err = explore(&net, ExploreOptions { max_states: limit }).unwrap_err();
+        let err = explore(
+            &net,
+            ExploreOptions {
+                max_states: limit,
+                ..ExploreOptions::default()
+            },
+        )
+        .unwrap_err();
         assert!(matches!(err, ReachError::TooManyStates { .. }), "{err}");
         let secs = t0.elapsed().as_secs_f64();
         assert!(secs < 10.0, "{limit} markings took {secs} s");
@@ -2422,7 +2812,14 @@ mod tests {
         let t = b.timed("t", 1.0);
         b.output(t, p, 1);
         let net = b.build().unwrap();
-        let err = explore(&net, ExploreOptions { max_states: 1000 }).unwrap_err();
+        let err = explore(
+            &net,
+            ExploreOptions {
+                max_states: 1000,
+                ..ExploreOptions::default()
+            },
+        )
+        .unwrap_err();
         assert!(matches!(err, ReachError::TooManyStates { limit: 1000, .. }));
     }
 
@@ -2430,7 +2827,14 @@ mod tests {
     fn bounded_net_beyond_max_states_names_a_marking_it_reached() {
         // Kanban N=3 fits one word, so this stops inside the fast path.
         let net = crate::models::kanban(3).unwrap();
-        let err = explore(&net, ExploreOptions { max_states: 5000 }).unwrap_err();
+        let err = explore(
+            &net,
+            ExploreOptions {
+                max_states: 5000,
+                ..ExploreOptions::default()
+            },
+        )
+        .unwrap_err();
         let ReachError::TooManyStates { limit, marking } = err else {
             panic!("{err:?}");
         };

@@ -177,7 +177,13 @@ fn exercise(text: &str, f: Format, consts: &format::Constants) {
             ..SimulateOptions::default()
         },
     );
-    if let Ok(chain) = tangible_chain(&net, ExploreOptions { max_states: 3_000 }) {
+    if let Ok(chain) = tangible_chain(
+        &net,
+        ExploreOptions {
+            max_states: 3_000,
+            ..ExploreOptions::default()
+        },
+    ) {
         let _ = steady_state(&chain.ctmc, &SolveOptions::default());
     }
     let _ = format::write(&net, Format::Dot);

@@ -86,6 +86,11 @@ pub(crate) struct GraphArgs {
     /// Refuse graphs with more markings than this (DOT is for looking at).
     #[arg(long, default_value_t = 10_000)]
     max_states: usize,
+    /// Stop exploring before it holds more than this, in bytes or with a
+    /// suffix K, M, G or T (powers of 1024); default: half the least of
+    /// available memory, `ulimit -v` and the cgroup's limit.
+    #[arg(long, value_name = "BYTES", value_parser = parse_bytes)]
+    max_memory: Option<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -98,6 +103,11 @@ pub(crate) struct NetArgs {
     /// Stop with an error beyond this many markings.
     #[arg(long, default_value_t = 50_000_000)]
     pub(crate) max_states: usize,
+    /// Stop exploring before it holds more than this, in bytes or with a
+    /// suffix K, M, G or T (powers of 1024); default: half the least of
+    /// available memory, `ulimit -v` and the cgroup's limit.
+    #[arg(long, value_name = "BYTES", value_parser = parse_bytes)]
+    pub(crate) max_memory: Option<usize>,
     /// An extra measure, `NAME=EXPR` (repeatable), e.g. `busy=P(M3on > 0)`.
     #[arg(long = "measure", value_name = "NAME=EXPR")]
     pub(crate) measures: Vec<String>,
@@ -139,6 +149,7 @@ fn transient(a: &TransientArgs) -> Result<()> {
         &net,
         ExploreOptions {
             max_states: a.net.max_states,
+            max_bytes: a.net.max_memory,
         },
     )
     .with_context(|| format!("exploring {}", a.net.net.display()))?;
@@ -250,10 +261,38 @@ fn graph(g: &GraphArgs) -> Result<()> {
         &net,
         ExploreOptions {
             max_states: g.max_states,
+            max_bytes: g.max_memory,
         },
     )
     .with_context(|| format!("exploring {}", g.net.display()))?;
     emit(&format::dot::reachability_graph(&net, &rg), Some(&g.output))
+}
+
+/// Parses a byte count: digits, optionally followed by K, M, G or T
+/// (powers of 1024, with or without `iB`/`B`).
+fn parse_bytes(text: &str) -> std::result::Result<usize, String> {
+    let t = text.trim();
+    let digits = t.find(|c: char| !c.is_ascii_digit()).unwrap_or(t.len());
+    let (number, unit) = t.split_at(digits);
+    let shift = match unit.trim().to_ascii_uppercase().as_str() {
+        "" | "B" => 0,
+        "K" | "KB" | "KIB" => 10,
+        "M" | "MB" | "MIB" => 20,
+        "G" | "GB" | "GIB" => 30,
+        "T" | "TB" | "TIB" => 40,
+        _ => return Err(format!("`{text}`: expected bytes, e.g. 67108864 or 64M")),
+    };
+    let n: usize = number
+        .parse()
+        .map_err(|_| format!("`{text}`: expected bytes, e.g. 67108864 or 64M"))?;
+    n.checked_mul(1usize << shift)
+        .filter(|&b| b > 0)
+        .ok_or_else(|| {
+            format!(
+                "`{text}`: must be more than 0 and fit in {} bits",
+                usize::BITS
+            )
+        })
 }
 
 /// Parses `NAME=VALUE` pairs given with `--const`.
@@ -308,6 +347,7 @@ fn analyze(a: &AnalyzeArgs) -> Result<()> {
     let opts = AnalysisOptions {
         explore: ExploreOptions {
             max_states: a.net.max_states,
+            max_bytes: a.net.max_memory,
         },
         solve: SolveOptions {
             method: a.method.parse::<Method>().map_err(anyhow::Error::msg)?,
