@@ -7,8 +7,9 @@ use thiserror::Error;
 
 use crate::ctmc::{self, CtmcError, TangibleChain};
 use crate::expr::{CompiledMeasures, ExprError};
+use crate::firing::{firing_value, format_marking, FiringRule};
 use crate::model::Net;
-use crate::reach::{self, firing_value, format_marking, ExploreOptions, FiringRule, ReachError};
+use crate::reach::{self, ExploreOptions, ReachError};
 use crate::solve::{self, SolveError, SolveOptions, SteadyState};
 
 /// Anything that can go wrong between a valid net and its measures.

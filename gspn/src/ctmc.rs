@@ -24,9 +24,10 @@
 use faer::Mat;
 use thiserror::Error;
 
+use crate::firing::{firing_value, format_marking};
 use crate::graph::tarjan;
 use crate::model::{Net, Timing};
-use crate::reach::{firing_value, format_marking, MarkingStore, ReachabilityGraph};
+use crate::reach::{MarkingStore, ReachabilityGraph};
 use crate::sparse::{System, TRUSTED_RESIDUAL};
 
 /// Why the CTMC could not be built.

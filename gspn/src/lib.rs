@@ -38,6 +38,7 @@
 pub mod analysis;
 pub mod ctmc;
 pub mod expr;
+pub mod firing;
 pub mod format;
 pub mod graph;
 pub mod invariants;

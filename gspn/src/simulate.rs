@@ -11,8 +11,8 @@ use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
 use crate::expr::CompiledMeasures;
+use crate::firing::{firing_value, format_marking, FiringRule, TokenOverflow};
 use crate::model::Net;
-use crate::reach::{firing_value, format_marking, FiringRule, TokenOverflow};
 
 /// Why a simulation stopped.
 #[derive(Debug, Error, PartialEq)]

@@ -7,8 +7,9 @@
 
 use std::fmt::Write;
 
+use crate::firing::format_marking;
 use crate::model::{Net, Timing};
-use crate::reach::{format_marking, ReachabilityGraph};
+use crate::reach::ReachabilityGraph;
 
 /// Quotes a DOT id or label already escaped with [`esc`]; `\n` inside
 /// stays a DOT line break.

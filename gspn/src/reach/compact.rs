@@ -30,7 +30,7 @@
 //! expanded state; a successor's hash costs an addition, a byte swap and
 //! two xor-shifts.
 
-use super::Layout;
+use super::store::Layout;
 
 /// An empty slot. No stored slot equals it: displacements stop one short
 /// of all ones.
@@ -365,14 +365,14 @@ impl CompactTable {
         }
         let step = 1u64 << displacement_shift;
         Some(Self {
-            slots: super::empty_slots(cap, FREE),
+            slots: super::table::empty_slots(cap, FREE),
             mask: cap - 1,
             coding,
             displacement_shift,
             step,
             // All ones but the lowest displacement bit: one short of FREE.
             last: (u64::MAX << displacement_shift).wrapping_sub(step),
-            holds: super::table_holds(cap),
+            holds: super::table::table_holds(cap),
         })
     }
 
@@ -391,7 +391,7 @@ impl CompactTable {
     /// Asks the CPU to start loading the slot where a probe for `hash` begins.
     #[inline(always)]
     pub(super) fn prefetch(&self, hash: u64) {
-        super::prefetch(self.slots.as_ptr().wrapping_add(hash as usize & self.mask));
+        super::table::prefetch(self.slots.as_ptr().wrapping_add(hash as usize & self.mask));
     }
 
     /// Looks up the marking whose hash is `hash`.
@@ -428,7 +428,7 @@ impl CompactTable {
     }
 
     /// True when `states` states are more than the table holds
-    /// ([`super::table_holds`]).
+    /// ([`super::table::table_holds`]).
     #[inline(always)]
     pub(super) fn needs_room(&self, states: usize) -> bool {
         states > self.holds

@@ -1,0 +1,229 @@
+//! The hot loop: the one-word fast path of exploration.
+//!
+//! Successors are computed on the packed form: firing a transition adds a
+//! precomputed per-word delta, so the loop never re-encodes a marking.
+//! States are numbered in discovery order, which is the breadth-first
+//! queue itself. The loop expands states in batches of 64 successors,
+//! prefetching each one's slot, then probes them in order; a successor's
+//! hash is its parent's plus a per-transition constant (Fibonacci hashing
+//! is linear), finished by a byte swap and an xor-shift; and where the
+//! processor has them, BMI2 gathers a marking's fields
+//! ([`super::compact`]) and AVX2 makes the enabling tests four at a time
+//! ([`super::enabling`]). Kanban N=4 explores in about 85 bytes per
+//! marking, N=5 in about 78. On the 2-core VM this was measured on
+//! (`bench gspn --large --repeat 5`, in the same run as Storm), Kanban N=3
+//! and N=4 explore at 7.0 and 6.0 M markings per second, FMS-9 at 8.1, and
+//! N=5 at 7.2 per second of user CPU time.
+//!
+//! The loop is its own function, with few live values, so that they stay
+//! in registers; growth and the memory budget are checked only on the
+//! cold paths where an array or the table is about to grow.
+
+use super::compact::{CompactTable, Probe};
+use super::edges::EdgeBuf;
+use super::enabling::{for_each_enabled, OneWord};
+use super::explore::{admits_table, GraphOut, Held, Limits, Stop};
+use super::growth::{has_room, make_room};
+use super::store::MarkingStore;
+use super::table::grown_capacity;
+use crate::firing::FiringRule;
+
+/// Successors the one-word fast path computes before it probes them: the
+/// states expanded in one batch are those whose successors reach this
+/// many. Each successor's slot is prefetched when it is computed, so the
+/// first probe of a batch waits on the oldest prefetch and the rest follow
+/// it in the shadow of the others. 64 explores Kanban N=4 and N=5 4 to 8%
+/// faster than a ring of 32 that probes one successor per successor
+/// computed (medians of 6 alternating runs); 128 is no faster again.
+pub(super) const BATCH: usize = 64;
+
+/// How a run of the one-word fast path ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Run {
+    /// Every state was expanded: exploration is complete.
+    Done,
+    /// A successor of this state overflows a field; every state before it
+    /// is expanded.
+    Overflow(usize),
+    /// The table switched to its strong hash; every state before this one
+    /// is expanded, and expansion goes on from it with the hot loop
+    /// compiled for that hash.
+    Rehashed(usize),
+}
+
+/// Expands the states of a one-word store from `s` on, breadth first.
+///
+/// Work goes in batches of about [`BATCH`] successors, in two tight
+/// loops: the first expands states and prefetches the table slot of each
+/// successor, the second probes the slots in the order the successors were
+/// computed and writes the edges. So the cache misses of a batch overlap,
+/// and each loop keeps its few live values in registers, where one loop
+/// doing both spilled them. States and edges are numbered exactly as
+/// expanding one state at a time would: a batch's new states are stored
+/// before the next batch expands any of them. Separate from [`explore`]
+/// for the same reason: few live values.
+pub(super) fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
+    rule: &FiringRule,
+    guards: u64,
+    store: &mut MarkingStore,
+    table: &mut CompactTable,
+    s: usize,
+    graph: GraphOut<'_, E>,
+    limits: Limits,
+) -> Result<Run, Stop> {
+    let Limits { max_states, budget } = limits;
+    let GraphOut {
+        vanishing,
+        edge_start,
+        edges,
+    } = graph;
+    let (one, wide) = (&rule.one_word, &rule.one_word_wide);
+    let coding = table.coding().clone();
+    // (marking, hash, transition) of each successor in the batch; a batch
+    // stops at the first state that takes it to `BATCH` or past.
+    let mut batch = vec![(0u64, 0u64, 0u32); BATCH + one.len()];
+    // Edges written so far by this call.
+    let mut done = 0usize;
+    let first_edge = edges.len();
+    let mut next = s;
+    loop {
+        let mut len = 0usize;
+        let mut overflow = None;
+        while len < BATCH && next < store.words.len() {
+            let cur = store.words[next];
+            let linear = coding.linear(coding.code(cur));
+            let x = cur | guards;
+            let mark = len;
+            let mut is_vanishing = false;
+            let mut over = false;
+            let mut push = |o: &OneWord| -> bool {
+                let key = cur.wrapping_add(o.delta);
+                if key & guards != 0 {
+                    over = true;
+                    return false;
+                }
+                let hash = coding.hash_as::<STRONG>(linear.wrapping_add(o.hash_delta));
+                table.prefetch(hash);
+                batch[len] = (key, hash, o.transition);
+                len += 1;
+                true
+            };
+            let mut from = 0;
+            'rule: {
+                for &end in &rule.one_word_group_ends {
+                    match for_each_enabled(one, wide, (from, end), x, &mut push) {
+                        None => break 'rule,
+                        Some(0) => from = end,
+                        Some(_) => {
+                            is_vanishing = true;
+                            break 'rule;
+                        }
+                    }
+                }
+                for_each_enabled(one, wide, (from, one.len()), x, &mut push);
+            }
+            if over {
+                // Leave this state to the general path, which widens the
+                // layout; probe the successors of the states before it.
+                len = mark;
+                overflow = Some(next);
+                break;
+            }
+            vanishing.push(is_vanishing);
+            edge_start.push(first_edge + done + len);
+            next += 1;
+            if !(has_room(vanishing, 1) && edge_start.has_room(1)) {
+                let held = Held {
+                    table: table.bytes(),
+                    store,
+                    vanishing,
+                    edge_start,
+                    edges,
+                };
+                if !held.admits_room(budget, (1, 0, 0)) {
+                    return Err(Stop::Memory(next - 1));
+                }
+                make_room(vanishing, 1);
+                edge_start.make_room(1);
+            }
+        }
+        if !(edges.has_room(len) && has_room(&store.words, len)) {
+            let held = Held {
+                table: table.bytes(),
+                store,
+                vanishing,
+                edge_start,
+                edges,
+            };
+            if !held.admits_room(budget, (0, len, len)) {
+                return Err(Stop::Memory(next - 1));
+            }
+        }
+        edges.make_room(len);
+        make_room(&mut store.words, len);
+        // Set when the table switched to its strong hash: the hashes of the
+        // rest of the batch are then computed again.
+        let mut rehashed = false;
+        for (k, &(key, hash, transition)) in batch[..len].iter().enumerate() {
+            let mut hash = if rehashed {
+                let c = table.coding();
+                c.hash(c.code(key))
+            } else {
+                hash
+            };
+            let id = loop {
+                match table.probe(hash) {
+                    Probe::Found(id) => break id,
+                    // One word per marking: the store's length needs no division.
+                    Probe::Vacant(_) if store.words.len() >= max_states => {
+                        // The state whose edge this is.
+                        return Err(Stop::States(
+                            edge_start.state_of_edge(first_edge + done + k),
+                        ));
+                    }
+                    Probe::Vacant(_) if table.needs_room(store.words.len() + 1) => {
+                        // Growing moves every slot, so the probe starts
+                        // over; the rest of the batch only loses its
+                        // prefetches, or its hashes too when the table
+                        // switched to the strong one ([`CompactTable::grown`]).
+                        let cap = grown_capacity(table.capacity(), store.words.len() + 1);
+                        if !admits_table(budget, table, cap, store, vanishing, edge_start, edges) {
+                            return Err(Stop::Memory(
+                                edge_start.state_of_edge(first_edge + done + k),
+                            ));
+                        }
+                        *table = table.grown(cap);
+                    }
+                    Probe::Vacant(at) => {
+                        let id = store.words.len() as u32;
+                        table.insert(at, id);
+                        store.words.push(key);
+                        break id;
+                    }
+                    Probe::Full => {
+                        let cap = table.capacity() * 2;
+                        if !admits_table(budget, table, cap, store, vanishing, edge_start, edges) {
+                            return Err(Stop::Memory(
+                                edge_start.state_of_edge(first_edge + done + k),
+                            ));
+                        }
+                        *table = table.grown(cap);
+                    }
+                }
+                if table.coding().is_strong() != STRONG {
+                    let c = table.coding();
+                    hash = c.hash(c.code(key));
+                    rehashed = true;
+                }
+            };
+            edges.push(id, transition);
+        }
+        if rehashed && next < store.words.len() && overflow.is_none() {
+            return Ok(Run::Rehashed(next));
+        }
+        done += len;
+        if overflow.is_some() || next >= store.words.len() {
+            return Ok(overflow.map_or(Run::Done, Run::Overflow));
+        }
+    }
+}
