@@ -17,11 +17,11 @@ use super::compact::CompactTable;
 use super::edges::{ByteEdges, EdgeBuf, EdgeOffsets, SplitEdges};
 use super::growth::{has_room, make_room, vec_growth};
 use super::hot_loop::{expand_one_word, Run};
-use super::sizing::{bits_for, tokens_seen_on_a_walk, widened, Sizing, SEMIFLOW_ROWS, SIZING};
+use super::sizing::{initial_widths, widened, Sizing, SIZING};
 use super::store::{Layout, MarkingStore};
 use super::table::{grown_capacity, table_growth, Slot, Table};
 use super::{ExploreOptions, ReachError, ReachabilityGraph};
-use crate::firing::{format_marking, net_change, FiringRule};
+use crate::firing::{format_marking, FiringRule};
 use crate::model::Net;
 
 /// What stops exploration, and at which state.
@@ -170,60 +170,7 @@ pub(super) fn explore_into<E: EdgeBuf>(
         },
     };
     let mut rule = FiringRule::new(net);
-    // A place a semiflow bounds gets exactly the width of its bound, so
-    // that on a conservative net no field ever widens; the walk sizes the
-    // others, and is not needed when there are none.
-    let bounds: Vec<Option<u32>> = if sizing.semiflows {
-        crate::invariants::place_bounds(net, SEMIFLOW_ROWS)
-            .into_iter()
-            .map(|b| b.filter(|&b| b < 1 << 31).map(|b| b as u32))
-            .collect()
-    } else {
-        vec![None; places]
-    };
-    let walk_steps = if bounds.iter().all(Option::is_some) {
-        0
-    } else {
-        sizing.walk_steps
-    };
-    let seen = tokens_seen_on_a_walk(net, &rule, walk_steps);
-    let widths: Vec<u32> = net
-        .places
-        .iter()
-        .zip(&seen)
-        .zip(&bounds)
-        .map(|((p, &seen), &bound)| {
-            let hint = match bound {
-                Some(b) => p.capacity.map_or(b, |c| c.min(b)),
-                // Room for the capacity (within reason), and always for the
-                // initial marking, which is encoded before any widening;
-                // and for what a short walk met, which saves most
-                // widenings.
-                None => p
-                    .capacity
-                    .map_or(1, |c| c.min(1 << 20))
-                    .max(p.initial)
-                    .max(seen),
-            };
-            bits_for(hint).max(1)
-        })
-        .collect();
-    // A rise of d must satisfy d ≤ 2^width, so that a field plus its rise
-    // never carries past its guard bit into the next field.
-    let mut rise_bits = vec![0u32; places];
-    for t in 0..net.transitions.len() {
-        for (p, d) in net_change(net, t, places).into_iter().enumerate() {
-            if d > 0 {
-                let need = bits_for((d - 1).min(i64::from(u32::MAX)) as u32);
-                rise_bits[p] = rise_bits[p].max(need).min(31);
-            }
-        }
-    }
-    let widths: Vec<u32> = widths
-        .iter()
-        .zip(&rise_bits)
-        .map(|(&w, &r)| w.max(r))
-        .collect();
+    let (widths, rise_bits) = initial_widths(net, &rule, sizing);
     let mut layout = Layout::new(widths);
     rule.pack_deltas(net, &layout);
     let mut store = MarkingStore::new(layout.clone(), places);

@@ -10,7 +10,7 @@
 
 use super::store::{Layout, MarkingStore};
 use super::ReachError;
-use crate::firing::{format_marking, FiringRule};
+use crate::firing::{format_marking, net_change, FiringRule};
 use crate::model::{Net, MAX_TOKENS};
 
 pub(super) fn bits_for(v: u32) -> u32 {
@@ -155,4 +155,65 @@ pub(super) fn widened(
     } else {
         roomy
     })
+}
+
+/// The width each place's field starts with, as `sizing` says, and the
+/// fewest bits each field needs for the largest rise of a firing.
+pub(super) fn initial_widths(net: &Net, rule: &FiringRule, sizing: Sizing) -> (Vec<u32>, Vec<u32>) {
+    let places = net.places.len();
+    // A place a semiflow bounds gets exactly the width of its bound, so
+    // that on a conservative net no field ever widens; the walk sizes the
+    // others, and is not needed when there are none.
+    let bounds: Vec<Option<u32>> = if sizing.semiflows {
+        crate::invariants::place_bounds(net, SEMIFLOW_ROWS)
+            .into_iter()
+            .map(|b| b.filter(|&b| b < 1 << 31).map(|b| b as u32))
+            .collect()
+    } else {
+        vec![None; places]
+    };
+    let walk_steps = if bounds.iter().all(Option::is_some) {
+        0
+    } else {
+        sizing.walk_steps
+    };
+    let seen = tokens_seen_on_a_walk(net, rule, walk_steps);
+    let widths: Vec<u32> = net
+        .places
+        .iter()
+        .zip(&seen)
+        .zip(&bounds)
+        .map(|((p, &seen), &bound)| {
+            let hint = match bound {
+                Some(b) => p.capacity.map_or(b, |c| c.min(b)),
+                // Room for the capacity (within reason), and always for the
+                // initial marking, which is encoded before any widening;
+                // and for what a short walk met, which saves most
+                // widenings.
+                None => p
+                    .capacity
+                    .map_or(1, |c| c.min(1 << 20))
+                    .max(p.initial)
+                    .max(seen),
+            };
+            bits_for(hint).max(1)
+        })
+        .collect();
+    // A rise of d must satisfy d ≤ 2^width, so that a field plus its rise
+    // never carries past its guard bit into the next field.
+    let mut rise_bits = vec![0u32; places];
+    for t in 0..net.transitions.len() {
+        for (p, d) in net_change(net, t, places).into_iter().enumerate() {
+            if d > 0 {
+                let need = bits_for((d - 1).min(i64::from(u32::MAX)) as u32);
+                rise_bits[p] = rise_bits[p].max(need).min(31);
+            }
+        }
+    }
+    let widths: Vec<u32> = widths
+        .iter()
+        .zip(&rise_bits)
+        .map(|(&w, &r)| w.max(r))
+        .collect();
+    (widths, rise_bits)
 }
