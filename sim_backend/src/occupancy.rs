@@ -10,6 +10,14 @@
 //! step instead of 240. Where walls are irregular and rectangles small, the
 //! ray instead jumps by the clearance of an exact Euclidean distance
 //! transform, whichever goes further; neither can skip a wall.
+//!
+//! One case is not exact: a ray that runs along a cell boundary, its
+//! direction within rounding (1e-16) of an axis, may be counted on either
+//! side of that boundary, and so hit the wall face it grazes where plain
+//! traversal passes beside it (54 of 40 000 such casts in
+//! `tests/hostile_cases.rs`, ignored there as open). Every cast ends: cells
+//! only advance along each axis, and a ray whose leaps make too little
+//! progress finishes by plain traversal.
 
 use interfaces::maps::GridMap;
 
