@@ -1,0 +1,176 @@
+//! How fast each component handles its sensor message on the office map,
+//! against the sensor's rate: the goal is at least 20× faster than the
+//! sensor (a 10 Hz lidar leaves 100 ms, so a sweep must take ≤ 5 ms).
+//!
+//! `cargo run --release -p components --example components_bench -- [--json]`
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use components::auto_move::{AutoMove, AutoMoveConfig};
+use components::localizer::{EkfConfig, EkfLocalizer};
+use components::mapper::{Mapper, MapperConfig};
+use components::object_recognizer::{ObjectRecognizer, RecognizerConfig};
+use components::path_planner::{Costmap, PathPlanner, PlannerConfig};
+use interfaces::geometry::Pose2D;
+use interfaces::maps::{MapObject, ObjectMap};
+use interfaces::messages::{LaserScan, NavGoal, ObjectDetection};
+use nalgebra::Matrix3;
+
+/// Median time of `runs` calls of `f`.
+fn time(runs: usize, mut f: impl FnMut(usize)) -> Duration {
+    let mut t: Vec<Duration> = (0..runs)
+        .map(|k| {
+            let t0 = Instant::now();
+            f(k);
+            t0.elapsed()
+        })
+        .collect();
+    t.sort();
+    t[t.len() / 2]
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let json = std::env::args().any(|a| a == "--json");
+    let yaml = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/maps/office.yaml");
+    let (grid, _) = interfaces::map_server::load(&yaml)?;
+    // A 360-beam sweep from the south corridor, cast on the map itself.
+    let pose = Pose2D::new(8.0, 5.0, 0.3);
+    let n = 360;
+    let inc = std::f64::consts::TAU / n as f64;
+    let scan = LaserScan {
+        stamp: Duration::ZERO,
+        angle_min: -std::f64::consts::PI,
+        angle_increment: inc,
+        range_min: 0.05,
+        range_max: 12.0,
+        ranges: (0..n)
+            .map(|k| {
+                let a = pose.theta - std::f64::consts::PI + inc * k as f64;
+                grid.raycast(pose.x, pose.y, a, 12.0, 50)
+                    .unwrap_or(f64::INFINITY)
+            })
+            .collect(),
+    };
+    let mut mapper = Mapper::new(&grid, MapperConfig::default());
+    let mapper_t = time(200, |k| mapper.integrate(&scan, pose, k as f64 * 0.1));
+
+    let mut map = ObjectMap::default();
+    for (id, x, y) in [
+        (1, 8.0, 4.25),
+        (2, 12.0, 5.7),
+        (3, 17.0, 4.3),
+        (4, 22.0, 5.75),
+    ] {
+        map.upsert(MapObject {
+            id,
+            label: "landmark".into(),
+            pose: Pose2D::new(x, y, 0.0),
+            covariance: Matrix3::identity() * 1e-4,
+            footprint: None,
+        });
+    }
+    let detections: Vec<ObjectDetection> = map
+        .objects
+        .iter()
+        .map(|o| {
+            let (dx, dy) = (o.pose.x - pose.x, o.pose.y - pose.y);
+            ObjectDetection {
+                id: o.id,
+                label: o.label.clone(),
+                range: dx.hypot(dy),
+                bearing: dy.atan2(dx) - pose.theta,
+                relative_yaw: -pose.theta,
+                variance: [4e-4, 1e-4, 4e-4],
+            }
+        })
+        .collect();
+    let mut ekf = EkfLocalizer::new(
+        pose,
+        Matrix3::identity() * 1e-3,
+        map.clone(),
+        EkfConfig::default(),
+    );
+    let ekf_odom_t = time(10_000, |_| ekf.predict(Pose2D::new(0.02, 0.0, 0.001)));
+    let ekf_frame_t = time(10_000, |_| {
+        for d in &detections {
+            ekf.correct(d);
+        }
+    });
+    let mut rec = ObjectRecognizer::new(map, RecognizerConfig::default());
+    let rec_t = time(10_000, |_| {
+        for d in &detections {
+            rec.observe(d, pose, &(Matrix3::identity() * 1e-3));
+        }
+    });
+    let mut planner = PathPlanner::new(PlannerConfig::default());
+    let costmap = Costmap::build(&grid, None, &planner.config().inflation());
+    let goal = Pose2D::new(25.0, 5.0, 0.0);
+    let plan = planner.plan(&costmap, Pose2D::new(5.0, 5.0, 0.0), goal)?;
+    let mut am = AutoMove::new(
+        NavGoal {
+            id: 1,
+            pose: goal,
+            tolerance: 0.3,
+        },
+        AutoMoveConfig::default(),
+    );
+    am.set_path(&plan.path);
+    let am_t = time(10_000, |_| {
+        am.step(pose, Some(&scan), Some(&costmap));
+    });
+    // (name, median, the sensor's period)
+    let rows = [
+        (
+            "mapper: one 360-beam sweep",
+            mapper_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "ekf: one odometry message",
+            ekf_odom_t,
+            Duration::from_millis(50),
+        ),
+        (
+            "ekf: one camera frame (4 landmarks)",
+            ekf_frame_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "recognizer: one camera frame (4 objects)",
+            rec_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "auto_move: one control tick",
+            am_t,
+            Duration::from_millis(50),
+        ),
+    ];
+    if json {
+        let items: Vec<String> = rows
+            .iter()
+            .map(|(n, t, p)| {
+                format!(
+                    "{{\"what\": {n:?}, \"median_us\": {:.2}, \"times_faster_than_sensor\": {:.0}}}",
+                    t.as_secs_f64() * 1e6,
+                    p.as_secs_f64() / t.as_secs_f64().max(1e-12)
+                )
+            })
+            .collect();
+        println!("[{}]", items.join(", "));
+    } else {
+        println!(
+            "office map ({} × {} cells), medians:",
+            grid.width, grid.height
+        );
+        for (n, t, p) in rows {
+            println!(
+                "  {n:<42} {:>9.2} µs   {:>8.0}× faster than its sensor (goal ≥ 20×)",
+                t.as_secs_f64() * 1e6,
+                p.as_secs_f64() / t.as_secs_f64().max(1e-12)
+            );
+        }
+    }
+    Ok(())
+}
