@@ -177,6 +177,8 @@ fn kanban_4_long_simulation_sides_with_the_computed_throughput() {
     let opts = gspn::simulate::SimulateOptions {
         horizon: 4e7,
         seed: 7,
+        // A long run on purpose: past the default guard of 10^8 firings.
+        max_firings: 2_000_000_000,
         ..Default::default()
     };
     let sim = gspn::simulate::simulate(&net, &measures, &opts).unwrap();
