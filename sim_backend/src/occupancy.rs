@@ -768,94 +768,18 @@ fn free_rectangles(
     }
 }
 
-/// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher): for
-/// every cell, the distance between its centre and the nearest wall cell's,
-/// in cells. Without walls every distance is effectively infinite.
-#[cfg(test)]
-fn distance_transform(walls: &[bool], w: usize, h: usize) -> Vec<f32> {
-    let mut cells = vec![
-        Cell {
-            row_rect: NO_RECT,
-            col_rect: NO_RECT,
-            clearance: 0.0,
-        };
-        w * h
-    ];
-    distance_transform_into(walls, w, h, &mut cells);
-    cells.iter().map(|c| c.clearance).collect()
-}
-
-/// [`distance_transform`], written into the cells' clearance. Between the
-/// two passes the squared distances are kept in the clearance fields
-/// themselves (f32, exact to well under a cell), so no f64 grid is needed.
+/// The cells' clearance: the exact Euclidean distance transform, written
+/// straight into the cells (the squared distances wait in the same fields
+/// between its passes).
 fn distance_transform_into(walls: &[bool], w: usize, h: usize, cells: &mut [Cell]) {
-    const INF: f64 = 1e20;
-    let mut buf_in = vec![0.0; w.max(h)];
-    let mut buf_out = vec![0.0; w.max(h)];
-    let mut v = vec![0usize; w.max(h)];
-    let mut z = vec![0.0f64; w.max(h) + 1];
-    // Columns, then rows.
-    for c in 0..w {
-        for r in 0..h {
-            buf_in[r] = if walls[r * w + c] { 0.0 } else { INF };
-        }
-        edt_1d(&buf_in[..h], &mut buf_out[..h], &mut v, &mut z);
-        for r in 0..h {
-            cells[r * w + c].clearance = buf_out[r].min(f64::from(f32::MAX)) as f32;
-        }
-    }
-    for r in 0..h {
-        for c in 0..w {
-            buf_in[c] = f64::from(cells[r * w + c].clearance);
-        }
-        edt_1d(&buf_in[..w], &mut buf_out[..w], &mut v, &mut z);
-        for c in 0..w {
-            cells[r * w + c].clearance = buf_out[c].sqrt() as f32;
-        }
-    }
-}
-
-/// Lower envelope of parabolas: `out[q] = min_p (q − p)² + f[p]`.
-fn edt_1d(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
-    let n = f.len();
-    if n == 0 {
-        return;
-    }
-    let mut k = 0usize;
-    v[0] = 0;
-    z[0] = f64::NEG_INFINITY;
-    z[1] = f64::INFINITY;
-    for q in 1..n {
-        loop {
-            let p = v[k];
-            let s =
-                ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64));
-            if s <= z[k] && k > 0 {
-                k -= 1;
-                continue;
-            }
-            if s <= z[k] {
-                // k == 0 and the new parabola dominates everywhere.
-                v[0] = q;
-                z[0] = f64::NEG_INFINITY;
-                z[1] = f64::INFINITY;
-                break;
-            }
-            k += 1;
-            v[k] = q;
-            z[k] = s;
-            z[k + 1] = f64::INFINITY;
-            break;
-        }
-    }
-    k = 0;
-    for q in 0..n {
-        while z[k + 1] < q as f64 {
-            k += 1;
-        }
-        let p = v[k];
-        out[q] = (q as f64 - p as f64).powi(2) + f[p];
-    }
+    interfaces::maps::distance::distance_transform_in(
+        walls,
+        w,
+        h,
+        cells,
+        |c| c.clearance,
+        |c, d| c.clearance = d,
+    );
 }
 
 #[cfg(test)]
@@ -874,32 +798,6 @@ mod tests {
             }
         }
         g
-    }
-
-    #[test]
-    fn distance_transform_matches_brute_force() {
-        let (w, h) = (23, 17);
-        let mut walls = vec![false; w * h];
-        for &(c, r) in &[(3, 4), (20, 1), (11, 15), (11, 14), (0, 0)] {
-            walls[r * w + c] = true;
-        }
-        let d = distance_transform(&walls, w, h);
-        for r in 0..h {
-            for c in 0..w {
-                let mut best = f64::INFINITY;
-                for rr in 0..h {
-                    for cc in 0..w {
-                        if walls[rr * w + cc] {
-                            best = best.min(
-                                ((c as f64 - cc as f64).powi(2) + (r as f64 - rr as f64).powi(2))
-                                    .sqrt(),
-                            );
-                        }
-                    }
-                }
-                assert!((f64::from(d[r * w + c]) - best).abs() < 1e-4, "({c}, {r})");
-            }
-        }
     }
 
     #[test]

@@ -106,7 +106,7 @@ impl Costmap {
                 }
             }
         }
-        let dist = distance_transform(&obstacle, w, h);
+        let dist = interfaces::maps::distance::distance_transform(&obstacle, w, h);
         let res = grid.resolution;
         let (robot, infl, k) = (
             inflation.robot_radius,
@@ -186,105 +186,11 @@ impl Costmap {
     }
 }
 
-/// Distance (in cells) from each cell centre to the nearest obstacle cell's
-/// centre; without obstacles, effectively infinite.
-pub(crate) fn distance_transform(obstacle: &[bool], w: usize, h: usize) -> Vec<f32> {
-    const INF: f64 = 1e20;
-    let mut f = vec![0f32; w * h];
-    let n = w.max(h);
-    let (mut inp, mut out, mut v, mut z) = (
-        vec![0.0; n],
-        vec![0.0; n],
-        vec![0usize; n],
-        vec![0.0; n + 1],
-    );
-    for c in 0..w {
-        for r in 0..h {
-            inp[r] = if obstacle[r * w + c] { 0.0 } else { INF };
-        }
-        edt_1d(&inp[..h], &mut out[..h], &mut v, &mut z);
-        for r in 0..h {
-            f[r * w + c] = out[r].min(f64::from(f32::MAX)) as f32;
-        }
-    }
-    for r in 0..h {
-        for c in 0..w {
-            inp[c] = f64::from(f[r * w + c]);
-        }
-        edt_1d(&inp[..w], &mut out[..w], &mut v, &mut z);
-        for c in 0..w {
-            f[r * w + c] = out[c].sqrt() as f32;
-        }
-    }
-    f
-}
-
-/// Lower envelope of parabolas: `out[q] = min_p (q − p)² + f[p]`.
-fn edt_1d(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
-    let n = f.len();
-    if n == 0 {
-        return;
-    }
-    let mut k = 0;
-    v[0] = 0;
-    z[0] = f64::NEG_INFINITY;
-    z[1] = f64::INFINITY;
-    for q in 1..n {
-        loop {
-            let p = v[k];
-            let s =
-                ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64));
-            // z[0] is −∞ and s is finite, so this never steps below 0.
-            if s <= z[k] {
-                k -= 1;
-                continue;
-            }
-            k += 1;
-            v[k] = q;
-            z[k] = s;
-            z[k + 1] = f64::INFINITY;
-            break;
-        }
-    }
-    k = 0;
-    for (q, o) in out.iter_mut().enumerate() {
-        while z[k + 1] < q as f64 {
-            k += 1;
-        }
-        let p = v[k];
-        *o = (q as f64 - p as f64).powi(2) + f[p];
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use interfaces::geometry::Pose2D;
     use interfaces::maps::{FREE, OCCUPIED};
-
-    #[test]
-    fn distances_match_brute_force() {
-        let (w, h) = (19, 13);
-        let mut obs = vec![false; w * h];
-        for &(c, r) in &[(2, 3), (18, 0), (9, 12), (9, 11), (0, 0)] {
-            obs[r * w + c] = true;
-        }
-        let d = distance_transform(&obs, w, h);
-        for r in 0..h {
-            for c in 0..w {
-                let best = obs
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, &b)| b)
-                    .map(|(i, _)| {
-                        let (oc, or) = ((i % w) as f64, (i / w) as f64);
-                        (c as f64 - oc).hypot(r as f64 - or)
-                    })
-                    .fold(f64::INFINITY, f64::min);
-                assert!((f64::from(d[r * w + c]) - best).abs() < 1e-4, "({c}, {r})");
-            }
-        }
-    }
 
     #[test]
     fn inflation_is_lethal_inscribed_then_decays_with_distance() {

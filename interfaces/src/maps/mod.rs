@@ -7,6 +7,7 @@
 //! - [`ProbabilityMap`]: per-cell probability of a static and of a dynamic
 //!   obstacle, which the Mapper builds during AutoMove.
 
+pub mod distance;
 mod grid;
 mod hybrid;
 mod object;
