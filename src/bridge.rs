@@ -17,11 +17,14 @@
 //! side stays as it is.
 
 use std::collections::BTreeSet;
+use std::sync::Arc;
 use std::time::Duration;
 
+use interfaces::geometry::{Pose2D, Twist};
 use interfaces::messages::{Detections, LaserScan, Odometry};
+use interfaces::tree::TreeMsg;
 use runtime::clock::{handshake, HandshakeError, LockstepDriver, ReplyPort, SimSide};
-use runtime::{Addr, Message};
+use runtime::{Actor, Addr, Context, Failure, Flow, Message};
 use sim_backend::{Command, Frames, Pacing, Simulator, Trajectory};
 
 /// The tree's messages for what the simulator publishes.
@@ -58,6 +61,9 @@ pub struct Participant<M> {
     pub addr: Addr<M>,
     /// What it is sent.
     pub consumes: Consumes,
+    /// Its stage: it is sent the end of the tick once every participant of
+    /// the earlier stages is done with the tick.
+    pub stage: usize,
 }
 
 /// What a participant tells the bridge about a tick.
@@ -158,9 +164,24 @@ impl<M: SensorMessages> LockstepBridge<M> {
         }
     }
 
-    /// Adds a participant (once the tree runs and its address exists).
+    /// Adds a participant in the first stage (once the tree runs and its
+    /// address exists).
     pub fn participant(&mut self, addr: Addr<M>, consumes: Consumes) {
-        self.participants.push(Participant { addr, consumes });
+        self.participant_in_stage(addr, consumes, 0);
+    }
+
+    /// Adds a participant in `stage`. Frames go to every participant at the
+    /// start of the tick; the end of the tick goes to stage 0, then, once
+    /// all of stage 0 is done, to stage 1, and so on. What a participant
+    /// sends before saying it is done is therefore in a later stage's
+    /// mailbox before that stage's end of tick: the Mapper, in stage 1,
+    /// integrates a scan with the Localizer's pose of the same tick.
+    pub fn participant_in_stage(&mut self, addr: Addr<M>, consumes: Consumes, stage: usize) {
+        self.participants.push(Participant {
+            addr,
+            consumes,
+            stage,
+        });
     }
 
     /// One tick: publish `frames`, wait for every participant, return the
@@ -173,55 +194,82 @@ impl<M: SensorMessages> LockstepBridge<M> {
             return Err(BridgeError::NoParticipants);
         }
         let t = frames.stamp;
-        let mut waiting: BTreeSet<&str> = self.participants.iter().map(|p| p.addr.path()).collect();
+        let last_stage = self.participants.iter().map(|p| p.stage).max().unwrap_or(0);
         let mut command = None;
-        let publish = |tick: &runtime::clock::Tick| {
-            for p in &self.participants {
-                if p.consumes.odometry {
-                    if let Some(o) = &frames.odometry {
-                        tick.deliver(&p.addr, M::odometry(o.clone()))?;
-                    }
-                }
-                if p.consumes.scan {
-                    if let Some(s) = &frames.scan {
-                        tick.deliver(&p.addr, M::scan(s.clone()))?;
-                    }
-                }
-                if p.consumes.detections {
-                    if let Some(d) = &frames.detections {
-                        tick.deliver(&p.addr, M::detections(d.clone()))?;
-                    }
-                }
-                if p.consumes.bumper {
-                    if let Some(what) = &frames.bumped {
-                        tick.deliver(&p.addr, M::bumper(what.clone()))?;
-                    }
-                }
+        let tick = self.side.begin(t);
+        for stage in 0..=last_stage {
+            let mut waiting: BTreeSet<&str> = self
+                .participants
+                .iter()
+                .filter(|p| p.stage == stage)
+                .map(|p| p.addr.path())
+                .collect();
+            if waiting.is_empty() {
+                continue;
             }
-            for p in &self.participants {
-                tick.deliver(&p.addr, M::end_of_tick(t))?;
-            }
-            Ok(())
-        };
-        let result = self.side.step_until(t, publish, |reply| {
-            let who = match reply {
-                TickReply::Done { who } => who,
-                TickReply::Command { who, command: c } => {
-                    command = Some(c);
-                    who
+            let publish = |tick: &runtime::clock::Tick| {
+                if stage == 0 {
+                    self.publish_frames(tick, frames)?;
                 }
+                for p in self.participants.iter().filter(|p| p.stage == stage) {
+                    tick.deliver(&p.addr, M::end_of_tick(t))?;
+                }
+                Ok(())
             };
-            waiting.remove(who.as_str());
-            waiting.is_empty()
-        });
-        match result {
-            Ok(()) => command.ok_or(BridgeError::NoCommand(t)),
-            Err(HandshakeError::MissingReplies { .. }) => Err(BridgeError::Missing {
-                tick: t,
-                missing: waiting.iter().map(|s| s.to_string()).collect(),
-            }),
-            Err(e) => Err(e.into()),
+            let result = self.side.phase(&tick, publish, |reply| {
+                let who = match reply {
+                    TickReply::Done { who } => who,
+                    TickReply::Command { who, command: c } => {
+                        command = Some(c);
+                        who
+                    }
+                };
+                waiting.remove(who.as_str());
+                waiting.is_empty()
+            });
+            match result {
+                Ok(()) => {}
+                Err(HandshakeError::MissingReplies { .. }) => {
+                    return Err(BridgeError::Missing {
+                        tick: t,
+                        missing: waiting.iter().map(|s| s.to_string()).collect(),
+                    })
+                }
+                Err(e) => return Err(e.into()),
+            }
         }
+        command.ok_or(BridgeError::NoCommand(t))
+    }
+
+    /// Sends each participant the frames it consumes.
+    fn publish_frames(
+        &self,
+        tick: &runtime::clock::Tick,
+        frames: &Frames,
+    ) -> Result<(), HandshakeError> {
+        for p in &self.participants {
+            if p.consumes.odometry {
+                if let Some(o) = &frames.odometry {
+                    tick.deliver(&p.addr, M::odometry(o.clone()))?;
+                }
+            }
+            if p.consumes.scan {
+                if let Some(s) = &frames.scan {
+                    tick.deliver(&p.addr, M::scan(s.clone()))?;
+                }
+            }
+            if p.consumes.detections {
+                if let Some(d) = &frames.detections {
+                    tick.deliver(&p.addr, M::detections(d.clone()))?;
+                }
+            }
+            if p.consumes.bumper {
+                if let Some(what) = &frames.bumped {
+                    tick.deliver(&p.addr, M::bumper(what.clone()))?;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Runs `sim` in lockstep with the tree until `until` (simulated), or
@@ -238,5 +286,85 @@ impl<M: SensorMessages> LockstepBridge<M> {
             }
         });
         (traj, failure)
+    }
+}
+
+impl interfaces::tree::TickSink for TickPort {
+    fn done(&self, t: Duration) {
+        TickPort::done(self, t);
+    }
+
+    fn command(&self, t: Duration, twist: Twist, estimate: Option<Pose2D>) {
+        TickPort::command(self, t, Command { twist, estimate });
+    }
+}
+
+impl SensorMessages for TreeMsg {
+    fn scan(scan: LaserScan) -> Self {
+        TreeMsg::Scan(Arc::new(scan))
+    }
+    fn odometry(odometry: Odometry) -> Self {
+        TreeMsg::Odometry(odometry)
+    }
+    fn detections(detections: Detections) -> Self {
+        TreeMsg::Detections(Arc::new(detections))
+    }
+    fn bumper(what: String) -> Self {
+        TreeMsg::Bumper(what)
+    }
+    fn end_of_tick(t: Duration) -> Self {
+        TreeMsg::EndOfTick(t)
+    }
+}
+
+/// The base of a simulated robot: the last stage of every tick. It takes
+/// the velocity commands the controllers route to it and hands the tick's
+/// command to the simulator, with the localizer's estimate for the record.
+///
+/// Like a real base's command timeout (Nav2's velocity smoother, a motor
+/// driver's watchdog), a tick whose controllers sent nothing stops the
+/// robot: a command is never carried over from an earlier tick.
+#[derive(Debug)]
+pub struct Base {
+    port: TickPort,
+    twist: Option<(Duration, Twist)>,
+    estimate: Option<Pose2D>,
+}
+
+impl Base {
+    /// A base that answers the bridge on `port`.
+    pub fn new(port: TickPort) -> Self {
+        Self {
+            port,
+            twist: None,
+            estimate: None,
+        }
+    }
+}
+
+impl Actor for Base {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+
+    async fn handle(&mut self, msg: TreeMsg, _ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        match msg {
+            TreeMsg::Velocity(v) => self.twist = Some((v.stamp, v.twist)),
+            TreeMsg::Pose(p) => self.estimate = Some(p.pose),
+            TreeMsg::EndOfTick(t) => {
+                let twist = match self.twist {
+                    Some((stamp, twist)) if stamp == t => twist,
+                    _ => Twist::default(),
+                };
+                self.port.command(
+                    t,
+                    Command {
+                        twist,
+                        estimate: self.estimate,
+                    },
+                );
+            }
+            _ => {}
+        }
+        Ok(Flow::Continue)
     }
 }

@@ -117,7 +117,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     am.set_path(&plan.path);
     let am_t = time(10_000, |_| {
-        am.step(pose, Some(&scan), Some(&costmap));
+        am.step(
+            pose,
+            Some(&scan),
+            Some(&|x: f64, y: f64| {
+                costmap
+                    .world_to_cell(x, y)
+                    .is_some_and(|c| !costmap.traversable(c))
+            }),
+        );
     });
     // (name, median, the sensor's period)
     let rows = [

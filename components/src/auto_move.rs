@@ -4,9 +4,9 @@
 //! Each control tick, from the pose estimate:
 //!
 //! 1. **Goal**: within the goal's tolerance, stop: [`Status::GoalReached`].
-//! 2. **Path check**: if a cell of the path ahead (up to `check_ahead_m`) is
-//!    no longer traversable in the current costmap (the Mapper saw a person
-//!    there), stop: [`Status::Blocked`], so the caller replans.
+//! 2. **Path check**: if a point of the path ahead (up to `check_ahead_m`)
+//!    is now [`Blocked`] (the Mapper saw a person there), stop:
+//!    [`Status::Blocked`], so the caller replans.
 //! 3. **Local check**: if the lidar sees anything closer than
 //!    `stop_distance_m` within ±`stop_half_angle` of the heading, stop:
 //!    [`Status::Blocked`] too.
@@ -19,11 +19,33 @@
 use interfaces::geometry::{normalize_angle, Pose2D, Twist};
 use interfaces::messages::{LaserScan, NavGoal, Path};
 
-use crate::path_planner::Costmap;
+/// Where the robot's centre may not go now: the map-frame point is too
+/// close to an obstacle (the caller's costmap or dynamic obstacles).
+pub type Blocked<'a> = &'a dyn Fn(f64, f64) -> bool;
 
-/// Tuning.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// How finely the path ahead is checked, metres.
+const CHECK_STEP_M: f64 = 0.025;
+
+/// AutoMove's controllers, chosen in config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoMoveKind {
+    /// Regulated pure pursuit with path and lidar checks.
+    #[default]
+    RegulatedPurePursuit,
+}
+
+/// Tuning: the `[mobile.auto_move]` table.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct AutoMoveConfig {
+    /// The controller.
+    pub kind: AutoMoveKind,
+    /// While blocked, replan at most this often, seconds.
+    pub replan_period_s: f64,
+    /// Path points closer than this to a dynamic obstacle block the path,
+    /// metres.
+    pub clearance_m: f64,
     /// Lookahead distance, metres.
     pub lookahead_m: f64,
     /// Top speed, m/s.
@@ -47,6 +69,9 @@ pub struct AutoMoveConfig {
 impl Default for AutoMoveConfig {
     fn default() -> Self {
         Self {
+            kind: AutoMoveKind::RegulatedPurePursuit,
+            replan_period_s: 1.0,
+            clearance_m: 0.3,
             lookahead_m: 0.6,
             max_linear: 0.6,
             max_angular: 1.5,
@@ -109,7 +134,7 @@ impl AutoMove {
         &mut self,
         pose: Pose2D,
         scan: Option<&LaserScan>,
-        costmap: Option<&Costmap>,
+        blocked: Option<Blocked<'_>>,
     ) -> (Twist, Status) {
         let stop = Twist::default();
         if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
@@ -123,8 +148,8 @@ impl AutoMove {
             return (stop, Status::NoPath);
         }
         self.advance_progress(pose);
-        if let Some(map) = costmap {
-            if self.path_blocked(map) {
+        if let Some(blocked) = blocked {
+            if self.path_blocked(blocked) {
                 return (stop, Status::Blocked);
             }
         }
@@ -222,20 +247,18 @@ impl AutoMove {
         self.path[self.path.len() - 1]
     }
 
-    /// True if a cell of the path ahead is no longer traversable.
-    fn path_blocked(&self, map: &Costmap) -> bool {
+    /// True if a point of the path ahead is blocked.
+    fn path_blocked(&self, blocked: Blocked<'_>) -> bool {
         let mut travelled = 0.0;
         for k in self.progress..self.path.len().saturating_sub(1) {
             let (a, b) = (self.path[k], self.path[k + 1]);
             let seg = (b.x - a.x).hypot(b.y - a.y);
-            let n = (seg / (0.5 * map.resolution)).ceil().max(1.0) as usize;
+            let n = (seg / CHECK_STEP_M).ceil().max(1.0) as usize;
             for i in 0..=n {
                 let f = i as f64 / n as f64;
                 let (x, y) = (a.x + f * (b.x - a.x), a.y + f * (b.y - a.y));
-                if let Some(cell) = map.world_to_cell(x, y) {
-                    if !map.traversable(cell) {
-                        return true;
-                    }
+                if blocked(x, y) {
+                    return true;
                 }
             }
             travelled += seg;
@@ -261,7 +284,7 @@ fn obstacle_ahead(scan: &LaserScan, distance: f64, half_angle: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::path_planner::{PathPlanner, PlannerConfig};
+    use crate::path_planner::{Costmap, PathPlanner, PlannerConfig};
     use interfaces::maps::{GridMap, FREE, OCCUPIED};
 
     /// An L-shaped corridor world: 12 m × 8 m, walls round a block.
@@ -307,7 +330,11 @@ mod tests {
         let (mut pose, dt) = (start, 0.05);
         for k in 0..4000 {
             let cm = if k > 40 { after.as_ref() } else { Some(&map) };
-            let (tw, status) = am.step(pose, None, cm);
+            let check = |x: f64, y: f64| {
+                cm.and_then(|m| m.world_to_cell(x, y))
+                    .is_some_and(|c| !cm.is_some_and(|m| m.traversable(c)))
+            };
+            let (tw, status) = am.step(pose, None, Some(&check));
             if status != Status::Following {
                 return (pose, status, k);
             }

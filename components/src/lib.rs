@@ -23,6 +23,8 @@
 //! with path and lidar checks).
 
 pub mod auto_move;
+pub mod config;
+pub mod contour_tracking;
 pub mod localizer;
 pub mod mapper;
 pub mod object_recognizer;

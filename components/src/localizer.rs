@@ -22,8 +22,9 @@ use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2};
 /// χ² with 2 degrees of freedom at 0.99.
 pub const GATE_99: f64 = 9.21;
 
-/// The motion noise the filter assumes.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The motion noise the filter assumes: `[localization.localizer.ekf]`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct EkfConfig {
     /// Variance per metre of travel, along and across the motion, m²/m.
     pub translation_var_per_m: f64,

@@ -23,9 +23,25 @@ use interfaces::geometry::Pose2D;
 use interfaces::maps::{Cell, GridMap, FREE, OCCUPIED};
 use interfaces::messages::LaserScan;
 
-/// How evidence adds up.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The Mapper's implementations, chosen in config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MapperKind {
+    /// Log-odds occupancy with ray tracing.
+    #[default]
+    LogOdds,
+}
+
+/// How evidence adds up: the `[mobile.mapper]` table.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct MapperConfig {
+    /// The implementation.
+    pub kind: MapperKind,
+    /// Cells this close to an obstacle of the grid map are not dynamic
+    /// obstacles: a hit there is the wall seen from a slightly wrong pose
+    /// estimate, not a person, metres.
+    pub static_margin_m: f64,
     /// Log-odds added to the cell a beam ends in.
     pub hit: f32,
     /// Log-odds added to each cell a beam crosses.
@@ -41,6 +57,8 @@ pub struct MapperConfig {
 impl Default for MapperConfig {
     fn default() -> Self {
         Self {
+            kind: MapperKind::LogOdds,
+            static_margin_m: 0.1,
             hit: 0.85,
             miss: -0.4,
             clamp: 4.0,
@@ -60,6 +78,10 @@ pub struct Mapper {
     updated: Vec<f64>,
     /// The grid map has the cell free: evidence there is dynamic.
     dynamic: Vec<bool>,
+    /// Dynamic cells that have had a hit and may still be obstacles, so
+    /// that listing them does not scan the whole map.
+    candidates: Vec<usize>,
+    is_candidate: Vec<bool>,
 }
 
 impl Mapper {
@@ -68,14 +90,12 @@ impl Mapper {
         let n = grid.width * grid.height;
         Self {
             config,
-            dynamic: grid
-                .cells
-                .iter()
-                .map(|&v| v == FREE || (0..=19).contains(&v))
-                .collect(),
+            dynamic: dynamic_cells(grid, config.static_margin_m),
             grid: grid.clone(),
             log_odds: vec![0.0; n],
             updated: vec![0.0; n],
+            candidates: Vec::new(),
+            is_candidate: vec![false; n],
         }
     }
 
@@ -135,6 +155,10 @@ impl Mapper {
             if hit {
                 if let Some(i) = end_cell.and_then(|c| self.index(c)) {
                     self.add(i, self.config.hit, t);
+                    if self.dynamic[i] && !self.is_candidate[i] {
+                        self.is_candidate[i] = true;
+                        self.candidates.push(i);
+                    }
                 }
             }
         }
@@ -161,6 +185,30 @@ impl Mapper {
             .is_some_and(|i| !self.dynamic[i] && self.value(i, t) > self.config.occupied_log_odds)
     }
 
+    /// The obstacles at time `t` that the grid map does not have, for the
+    /// planner's costmap and AutoMove's path check. Costs the number of
+    /// cells that ever had dynamic evidence, not the map's size.
+    pub fn dynamic_obstacles(&mut self, t: f64) -> Vec<Cell> {
+        let mut out = Vec::new();
+        let mut k = 0;
+        while k < self.candidates.len() {
+            let i = self.candidates[k];
+            let v = self.value(i, t);
+            if v > self.config.occupied_log_odds {
+                out.push((i % self.grid.width, i / self.grid.width));
+            }
+            if v > 0.0 {
+                k += 1;
+            } else {
+                // No evidence left: drop it until a new hit.
+                self.is_candidate[i] = false;
+                self.candidates.swap_remove(k);
+            }
+        }
+        out.sort_unstable_by_key(|&(c, r)| (r, c));
+        out
+    }
+
     /// The grid map with the dynamic obstacles of time `t` added, for the
     /// planner's costmap.
     pub fn overlay(&self, t: f64) -> GridMap {
@@ -172,6 +220,26 @@ impl Mapper {
         }
         g
     }
+}
+
+/// The cells where evidence is dynamic: free in the grid map, and further
+/// than `margin` metres from its obstacles.
+fn dynamic_cells(grid: &GridMap, margin: f64) -> Vec<bool> {
+    let free: Vec<bool> = grid
+        .cells
+        .iter()
+        .map(|&v| v == FREE || (0..=19).contains(&v))
+        .collect();
+    if !(margin > 0.0) {
+        return free;
+    }
+    let walls: Vec<bool> = grid.cells.iter().map(|&v| v > 50).collect();
+    let dist = interfaces::maps::distance::distance_transform(&walls, grid.width, grid.height);
+    let cells = margin / grid.resolution;
+    free.iter()
+        .zip(&dist)
+        .map(|(&f, &d)| f && f64::from(d) > cells)
+        .collect()
 }
 
 #[cfg(test)]
@@ -271,11 +339,18 @@ mod tests {
         assert!(m.is_dynamic_obstacle(cell, 1.0), "the person is marked");
         assert!(!m.is_static_obstacle(cell, 1.0));
         assert_eq!(m.overlay(1.0).get(cell), Some(OCCUPIED));
+        let listed = m.dynamic_obstacles(1.0);
+        assert!(listed.contains(&cell), "listed for the planner");
+        assert!(
+            listed.iter().all(|&c| world.get(c) == Some(FREE)),
+            "only cells free in the map"
+        );
         // The person leaves; the robot keeps looking: cleared by the beams.
         for k in 0..10 {
             m.integrate(&sweep(&world, pose, &[]), pose, 1.0 + 0.1 * f64::from(k));
         }
         assert!(!m.is_dynamic_obstacle(cell, 2.0), "seen free again");
+        assert!(m.dynamic_obstacles(2.0).is_empty(), "and no longer listed");
         // Not looked at again: the evidence fades within the documented 4 s.
         let mut n = Mapper::new(&world, MapperConfig::default());
         for k in 0..10 {
@@ -283,6 +358,10 @@ mod tests {
         }
         assert!(n.is_dynamic_obstacle(cell, 1.0));
         assert!(!n.is_dynamic_obstacle(cell, 1.0 + 4.01), "faded");
+        assert!(
+            n.dynamic_obstacles(1.0 + 4.01).is_empty(),
+            "faded from the list"
+        );
         // The walls are static and do not fade (the west wall: the person
         // stands between the robot and the east one).
         let wall = (0, 60);

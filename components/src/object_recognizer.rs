@@ -23,9 +23,21 @@ use interfaces::maps::ObjectMap;
 use interfaces::messages::ObjectDetection;
 use nalgebra::{Matrix3, Vector3};
 
-/// How sure the test must be.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The recognizer's implementations, chosen in config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecognizerKind {
+    /// Mahalanobis gating and Wald's sequential test per object.
+    #[default]
+    Sprt,
+}
+
+/// How sure the test must be: the `[vision.object_recognizer]` table.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct RecognizerConfig {
+    /// The implementation.
+    pub kind: RecognizerKind,
     /// Probability of calling an unchanged object changed (Wald's α).
     pub false_alarm: f64,
     /// Probability of missing a change (Wald's β).
@@ -39,6 +51,7 @@ pub struct RecognizerConfig {
 impl Default for RecognizerConfig {
     fn default() -> Self {
         Self {
+            kind: RecognizerKind::Sprt,
             false_alarm: 0.01,
             miss: 0.01,
             changed_spread: 25.0,

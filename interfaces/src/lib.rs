@@ -5,7 +5,8 @@
 //! At the bottom of the architecture (Fig. 3 of the paper): the components,
 //! the supervisors and the simulated backend all speak these types, and none
 //! of them may depend on another for a type. This crate depends on no crate
-//! of ours; it uses nalgebra for covariances and `image` for map images.
+//! of ours (with the `tree` feature, on `runtime` for its `Message` trait
+//! alone, so that [`tree::TreeMsg`] can travel through an actor tree); it uses nalgebra for covariances and `image` for map images.
 //!
 //! - [`geometry`]: poses and velocities in SI units, REP-103 frames.
 //! - [`messages`]: odometry, laser scans, object detections, paths,
@@ -13,6 +14,8 @@
 //!   recovery supervisor turns into GSPN transitions.
 //! - [`maps`]: the four maps of Fig. 2 ([`GridMap`], [`ObjectMap`],
 //!   [`HybridMap`], [`ProbabilityMap`]).
+//! - [`tree`]: the actor tree's one message type, the requests and replies
+//!   between components, and the lockstep tick sink.
 //! - [`map_server`]: ROS `map_server` YAML + image loading and saving, so
 //!   Nav2 users' maps work unchanged.
 
@@ -20,6 +23,7 @@ pub mod geometry;
 pub mod map_server;
 pub mod maps;
 pub mod messages;
+pub mod tree;
 
 pub use geometry::{Pose2D, Twist};
 pub use maps::{GridMap, HybridMap, MapObject, ObjectMap, ProbabilityMap};

@@ -358,15 +358,35 @@ impl<R> SimSide<R> {
         &self,
         t: Duration,
         publish: impl FnOnce(&Tick) -> Result<(), HandshakeError>,
-        mut accept: impl FnMut(R) -> bool,
+        accept: impl FnMut(R) -> bool,
     ) -> Result<(), HandshakeError> {
+        let tick = self.begin(t);
+        self.phase(&tick, publish, accept)
+    }
+
+    /// Starts the step at simulated time `t`: advances the clock and starts
+    /// the step's deadline. Then run its phases with [`SimSide::phase`].
+    pub fn begin(&self, t: Duration) -> Tick {
         self.driver.advance_to(t);
-        let tick = Tick {
+        Tick {
             time: t,
             deadline: self.deadline,
             until: Instant::now().checked_add(self.deadline),
-        };
-        publish(&tick)?;
+        }
+    }
+
+    /// One phase of a step begun with [`SimSide::begin`]: `publish`, then
+    /// hand every reply stamped with the tick's time to `accept` until it
+    /// returns true. A step may have several phases (a pipeline whose later
+    /// stages consume the earlier ones' output); all share its deadline.
+    pub fn phase(
+        &self,
+        tick: &Tick,
+        publish: impl FnOnce(&Tick) -> Result<(), HandshakeError>,
+        mut accept: impl FnMut(R) -> bool,
+    ) -> Result<(), HandshakeError> {
+        let t = tick.time;
+        publish(tick)?;
         let mut got = 0;
         loop {
             let next = match tick.until {

@@ -62,6 +62,20 @@ impl Default for Inflation {
     }
 }
 
+/// Nav2's inflation cost of a free cell `d` metres from the nearest
+/// obstacle, for a robot of radius `robot`, inflation radius `infl` and
+/// cost scaling factor `k`.
+fn inflated_cost(d: f64, robot: f64, infl: f64, k: f64) -> u8 {
+    if d <= robot {
+        INSCRIBED
+    } else if d <= infl {
+        let v = f64::from(MAX_TRAVERSABLE) * (-k * (d - robot)).exp();
+        v.round().clamp(0.0, f64::from(MAX_TRAVERSABLE)) as u8
+    } else {
+        0
+    }
+}
+
 /// A costmap over a grid map's cells.
 #[derive(Debug, Clone)]
 pub struct Costmap {
@@ -123,13 +137,8 @@ impl Costmap {
                     LETHAL
                 } else if unknown[i] && inflation.unknown_is_obstacle {
                     UNKNOWN_COST
-                } else if d <= robot {
-                    INSCRIBED
-                } else if d <= infl {
-                    let v = f64::from(MAX_TRAVERSABLE) * (-k * (d - robot)).exp();
-                    v.round().clamp(0.0, f64::from(MAX_TRAVERSABLE)) as u8
                 } else {
-                    0
+                    inflated_cost(d, robot, infl, k)
                 };
                 cost[(r + 1) * stride + c + 1] = v;
             }
@@ -141,6 +150,57 @@ impl Costmap {
             origin: grid.origin,
             cost,
         }
+    }
+
+    /// This costmap with obstacles added at `cells` (the Mapper's dynamic
+    /// obstacles), inflated as [`Costmap::build`] would have. Nav2's
+    /// inflation cost falls with the distance to the *nearest* obstacle, so
+    /// stamping each new obstacle's disc and keeping the higher cost gives
+    /// exactly the costmap built from scratch with those obstacles, in time
+    /// proportional to the obstacles rather than the map.
+    pub fn with_obstacles(&self, cells: &[Cell], inflation: &Inflation) -> Costmap {
+        let mut out = self.clone();
+        if cells.is_empty() {
+            return out;
+        }
+        let robot = inflation.robot_radius;
+        let infl = inflation.inflation_radius.max(robot);
+        let reach = (infl / self.resolution).floor() as isize;
+        let mut kernel = Vec::new();
+        for dr in -reach..=reach {
+            for dc in -reach..=reach {
+                let d = ((dr * dr + dc * dc) as f64).sqrt() * self.resolution;
+                if d <= infl {
+                    let v = if dr == 0 && dc == 0 {
+                        LETHAL
+                    } else {
+                        inflated_cost(d, robot, infl, inflation.cost_scaling_factor)
+                    };
+                    kernel.push((dc, dr, v));
+                }
+            }
+        }
+        for &(c, r) in cells {
+            if c >= self.width || r >= self.height {
+                continue;
+            }
+            for &(dc, dr, v) in &kernel {
+                let (cc, rr) = (c as isize + dc, r as isize + dr);
+                if cc < 0 || rr < 0 || cc as usize >= self.width || rr as usize >= self.height {
+                    continue;
+                }
+                let i = self.index((cc as usize, rr as usize));
+                let old = out.cost[i];
+                // Unknown space stays unknown unless an obstacle is seen in it.
+                if old == UNKNOWN_COST && v != LETHAL {
+                    continue;
+                }
+                if old == UNKNOWN_COST || v > old {
+                    out.cost[i] = v;
+                }
+            }
+        }
+        out
     }
 
     /// The cost of a cell, or `None` off the map.
@@ -207,6 +267,29 @@ mod tests {
         // Past the 0.55 m inflation radius: free.
         assert_eq!(cm.get((32, 10)), Some(0));
         assert_eq!(cm.get((41, 10)), None);
+    }
+
+    #[test]
+    fn stamping_obstacles_equals_building_with_them() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut g = GridMap::unknown(60, 40, 0.05, Pose2D::default());
+        g.cells.fill(FREE);
+        for _ in 0..30 {
+            g.set((rng.gen_range(0..60), rng.gen_range(0..40)), OCCUPIED);
+        }
+        let inflation = Inflation::default();
+        let base = Costmap::build(&g, None, &inflation);
+        let extra: Vec<Cell> = (0..20)
+            .map(|_| (rng.gen_range(0..60), rng.gen_range(0..40)))
+            .collect();
+        let mut with = g.clone();
+        for &c in &extra {
+            with.set(c, OCCUPIED);
+        }
+        let rebuilt = Costmap::build(&with, None, &inflation);
+        let stamped = base.with_obstacles(&extra, &inflation);
+        assert_eq!(stamped.cost, rebuilt.cost);
     }
 
     #[test]

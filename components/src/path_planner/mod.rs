@@ -23,6 +23,7 @@ use interfaces::messages::Path;
 use serde::Deserialize;
 
 pub use costmap::{Costmap, Inflation, INSCRIBED, LETHAL, MAX_TRAVERSABLE, UNKNOWN_COST};
+pub use interfaces::tree::NoPath;
 use search::Search;
 
 /// Which search.
@@ -55,6 +56,9 @@ pub struct PlannerConfig {
     pub unknown_is_obstacle: bool,
     /// Smooth the path by shortcuts.
     pub smooth: bool,
+    /// Wall-clock time a plan may take before it is abandoned as timed
+    /// out, ms.
+    pub deadline_ms: u64,
 }
 
 impl Default for PlannerConfig {
@@ -67,6 +71,7 @@ impl Default for PlannerConfig {
             cost_weight: 2.0,
             unknown_is_obstacle: true,
             smooth: true,
+            deadline_ms: 2000,
         }
     }
 }
@@ -106,6 +111,9 @@ impl PlannerConfig {
                 return Err(format!("`{key}` must be a finite number ≥ {min}, got {v}"));
             }
         }
+        if self.deadline_ms == 0 {
+            return Err("`deadline_ms` must be at least 1".into());
+        }
         if self.cost_weight > 1000.0 {
             return Err(format!(
                 "`cost_weight` must be at most 1000, got {}",
@@ -125,27 +133,6 @@ impl PlannerConfig {
             ..Inflation::default()
         }
     }
-}
-
-/// Why there is no path.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-pub enum NoPath {
-    /// The start is off the map.
-    #[error("the start is off the map")]
-    StartOffMap,
-    /// The goal is off the map.
-    #[error("the goal is off the map")]
-    GoalOffMap,
-    /// The robot at the start would overlap an obstacle (or stands in
-    /// unknown space).
-    #[error("the start is in an obstacle or too close to one (cost {0})")]
-    StartOccupied(u8),
-    /// The robot at the goal would overlap an obstacle.
-    #[error("the goal is in an obstacle or too close to one (cost {0})")]
-    GoalOccupied(u8),
-    /// No traversable cells join them.
-    #[error("the goal cannot be reached from the start: no way through")]
-    Disconnected,
 }
 
 /// A plan: the path, its cost in search units, and what it took.

@@ -1,0 +1,521 @@
+//! ContourTracking: moves to the goal *without* a path planner, along walls
+//! and obstacle contours, with Bug2 (Lumelsky & Stepanov, 1987) on the
+//! current lidar sweep and the pose estimate alone.
+//!
+//! No map is consulted, so a map that is wrong (a person the planner cannot
+//! get past, a door it believes closed) cannot stop it: if the goal can be
+//! reached in the real world, Bug2 reaches it.
+//!
+//! - **Motion to goal**: turn towards the goal and drive along the *m-line*
+//!   (the segment from where the task started to the goal).
+//! - **Hit point**: something closer than `hit_distance_m` ahead; remember
+//!   the point and its distance to the goal, and follow the contour. The
+//!   side is chosen once per task, as Bug2 requires: the side whose free
+//!   direction leads nearer the goal.
+//! - **Contour following**: keep the nearest obstacle on that side at
+//!   `follow_distance_m` and perpendicular to the heading (a proportional
+//!   law on distance and bearing), centring in gaps narrower than twice
+//!   that, turning on the spot when something is ahead.
+//! - **Leave point**: the robot crosses the m-line nearer the goal than the
+//!   hit point (by `leave_margin_m`) with the way to the goal free: back to
+//!   motion to goal.
+//! - **Unreachable**: back at the hit point after going round (at least
+//!   `min_loop_m` of contour since it), or more than `max_follow_m` of
+//!   contour in one task: the robot has circled the obstacle, and the goal
+//!   is reported unreachable instead of circling for ever.
+
+use interfaces::geometry::{normalize_angle, Pose2D, Twist};
+use interfaces::messages::{LaserScan, NavGoal};
+use serde::Deserialize;
+
+/// ContourTracking's implementations, chosen in config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContourKind {
+    /// Bug2.
+    #[default]
+    Bug2,
+}
+
+/// Tuning: the `[mobile.contour_tracking]` table.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContourConfig {
+    /// The algorithm.
+    pub kind: ContourKind,
+    /// Top speed, m/s.
+    pub max_linear: f64,
+    /// Top turn rate, rad/s.
+    pub max_angular: f64,
+    /// An obstacle this close ahead (centre to surface) is a hit point,
+    /// metres.
+    pub hit_distance_m: f64,
+    /// Distance kept from the contour (centre to surface), metres.
+    pub follow_distance_m: f64,
+    /// Half the angle counted as "ahead", rad.
+    pub front_half_angle: f64,
+    /// A leave point must be this much nearer the goal than the hit point.
+    pub leave_margin_m: f64,
+    /// Back within this of the hit point counts as round the obstacle.
+    pub loop_radius_m: f64,
+    /// ... once at least this much contour has been followed since it.
+    pub min_loop_m: f64,
+    /// The most contour one task may follow before giving up, metres.
+    pub max_follow_m: f64,
+}
+
+impl Default for ContourConfig {
+    fn default() -> Self {
+        Self {
+            kind: ContourKind::Bug2,
+            max_linear: 0.4,
+            max_angular: 1.2,
+            hit_distance_m: 0.55,
+            follow_distance_m: 0.42,
+            front_half_angle: 0.45,
+            leave_margin_m: 0.3,
+            loop_radius_m: 0.45,
+            min_loop_m: 3.0,
+            max_follow_m: 400.0,
+        }
+    }
+}
+
+impl ContourConfig {
+    /// Checks the values.
+    pub fn check(&self) -> Result<(), String> {
+        for (key, v) in [
+            ("max_linear", self.max_linear),
+            ("max_angular", self.max_angular),
+            ("hit_distance_m", self.hit_distance_m),
+            ("follow_distance_m", self.follow_distance_m),
+            ("front_half_angle", self.front_half_angle),
+            ("leave_margin_m", self.leave_margin_m),
+            ("loop_radius_m", self.loop_radius_m),
+            ("min_loop_m", self.min_loop_m),
+            ("max_follow_m", self.max_follow_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("`{key}` must be a finite number above 0, got {v}"));
+            }
+        }
+        if self.follow_distance_m > self.hit_distance_m {
+            return Err(format!(
+                "`follow_distance_m` ({}) must not exceed `hit_distance_m` ({})",
+                self.follow_distance_m, self.hit_distance_m
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What the tick concluded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// Heading for the goal along the m-line.
+    MotionToGoal,
+    /// Following a contour.
+    Following,
+    /// Within the goal's tolerance; stopped.
+    GoalReached,
+    /// Gone all the way round without a leave point: the goal cannot be
+    /// reached. Stopped.
+    Unreachable,
+}
+
+/// Which hand the contour is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    Right,
+    Left,
+}
+
+impl Side {
+    /// +1 with the contour on the right (turning left keeps clear).
+    fn sign(self) -> f64 {
+        match self {
+            Side::Right => 1.0,
+            Side::Left => -1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Hit {
+    x: f64,
+    y: f64,
+    to_goal: f64,
+    /// Contour followed since this hit, metres.
+    followed: f64,
+}
+
+/// The Bug2 controller for one goal.
+#[derive(Debug, Clone)]
+pub struct ContourTracking {
+    config: ContourConfig,
+    goal: NavGoal,
+    /// Where the m-line starts.
+    start: (f64, f64),
+    side: Option<Side>,
+    hit: Option<Hit>,
+    last: Option<Pose2D>,
+    /// Contour followed in this task, metres.
+    followed_total: f64,
+    done: Option<Status>,
+}
+
+impl ContourTracking {
+    /// A controller taking the robot from `start` to `goal`.
+    pub fn new(goal: NavGoal, start: Pose2D, config: ContourConfig) -> Self {
+        Self {
+            config,
+            goal,
+            start: (start.x, start.y),
+            side: None,
+            hit: None,
+            last: None,
+            followed_total: 0.0,
+            done: None,
+        }
+    }
+
+    /// The goal.
+    pub fn goal(&self) -> &NavGoal {
+        &self.goal
+    }
+
+    /// True while following a contour.
+    pub fn following(&self) -> bool {
+        self.hit.is_some()
+    }
+
+    /// One control tick from the pose estimate and the latest sweep.
+    pub fn step(&mut self, pose: Pose2D, scan: &LaserScan) -> (Twist, Status) {
+        let stop = Twist::default();
+        if let Some(done) = self.done {
+            return (stop, done);
+        }
+        if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
+            return (stop, self.status());
+        }
+        let (gx, gy) = (self.goal.pose.x, self.goal.pose.y);
+        let to_goal = (gx - pose.x).hypot(gy - pose.y);
+        if to_goal <= self.goal.tolerance {
+            self.done = Some(Status::GoalReached);
+            return (stop, Status::GoalReached);
+        }
+        let previous = self.last.replace(pose);
+        let goal_bearing = normalize_angle((gy - pose.y).atan2(gx - pose.x) - pose.theta);
+        let cfg = self.config;
+        if let Some(mut hit) = self.hit {
+            if let Some(prev) = previous {
+                let moved = prev.distance(&pose);
+                hit.followed += moved;
+                self.followed_total += moved;
+            }
+            let back = (pose.x - hit.x).hypot(pose.y - hit.y) < cfg.loop_radius_m;
+            if (back && hit.followed > cfg.min_loop_m) || self.followed_total > cfg.max_follow_m {
+                self.done = Some(Status::Unreachable);
+                return (stop, Status::Unreachable);
+            }
+            let crossed = previous.is_some_and(|p| self.crosses_m_line(p, pose));
+            let clear = min_range(scan, goal_bearing, cfg.front_half_angle)
+                > cfg.hit_distance_m + cfg.leave_margin_m;
+            if crossed && to_goal < hit.to_goal - cfg.leave_margin_m && clear {
+                self.hit = None;
+            } else {
+                self.hit = Some(hit);
+                return (self.follow(scan), Status::Following);
+            }
+        }
+        let ahead = min_range(scan, 0.0, cfg.front_half_angle);
+        let toward = min_range(scan, goal_bearing, cfg.front_half_angle);
+        if toward < cfg.hit_distance_m || (goal_bearing.abs() < 0.3 && ahead < cfg.hit_distance_m) {
+            if self.side.is_none() {
+                self.side = Some(choose_side(scan, pose, (gx, gy)));
+            }
+            self.hit = Some(Hit {
+                x: pose.x,
+                y: pose.y,
+                to_goal,
+                followed: 0.0,
+            });
+            return (self.follow(scan), Status::Following);
+        }
+        // Turn towards the goal, then drive; slow near it.
+        let w = (2.0 * goal_bearing).clamp(-cfg.max_angular, cfg.max_angular);
+        let v = if goal_bearing.abs() > 0.6 {
+            0.0
+        } else {
+            let room = ((ahead - cfg.hit_distance_m) / 0.5).clamp(0.3, 1.0);
+            cfg.max_linear * room * (to_goal / 0.6).clamp(0.3, 1.0)
+        };
+        (
+            Twist {
+                linear: v,
+                angular: w,
+            },
+            Status::MotionToGoal,
+        )
+    }
+
+    fn status(&self) -> Status {
+        if self.hit.is_some() {
+            Status::Following
+        } else {
+            Status::MotionToGoal
+        }
+    }
+
+    /// True if the step from `a` to `b` crosses the m-line.
+    fn crosses_m_line(&self, a: Pose2D, b: Pose2D) -> bool {
+        let (sx, sy) = self.start;
+        let (gx, gy) = (self.goal.pose.x, self.goal.pose.y);
+        let side = |p: Pose2D| (gx - sx) * (p.y - sy) - (gy - sy) * (p.x - sx);
+        let (da, db) = (side(a), side(b));
+        let len = (gx - sx).hypot(gy - sy).max(1e-9);
+        // On the line within 2 cm also counts: the step may end on it.
+        da * db <= 0.0 || db.abs() / len < 0.02
+    }
+
+    /// The contour-following law.
+    fn follow(&self, scan: &LaserScan) -> Twist {
+        let cfg = &self.config;
+        let s = self.side.unwrap_or(Side::Right).sign();
+        let front = min_range(scan, 0.0, cfg.front_half_angle);
+        if front < cfg.follow_distance_m {
+            // Something ahead: turn away from the contour's side on the spot.
+            return Twist {
+                linear: 0.0,
+                angular: s * cfg.max_angular,
+            };
+        }
+        // Nearest point on the contour's side, from just ahead to behind.
+        let desired = -s * std::f64::consts::FRAC_PI_2;
+        let (near, bearing) = nearest_in(scan, desired, 1.35);
+        let (other, _) = nearest_in(scan, -desired, 1.2);
+        let d = cfg.follow_distance_m;
+        let mut w = if near.is_finite() {
+            // Squeezed between two contours: keep to the middle.
+            let dist_err = if other < d {
+                0.5 * (other - near)
+            } else {
+                d - near
+            };
+            1.5 * normalize_angle(bearing - desired) + s * 3.0 * dist_err
+        } else {
+            // Lost the contour (round an outside corner): arc towards it.
+            -s * cfg.max_linear / d
+        };
+        w = w.clamp(-cfg.max_angular, cfg.max_angular);
+        let room = ((front - cfg.follow_distance_m) / 0.4).clamp(0.25, 1.0);
+        let v = cfg.max_linear * room * (1.0 - 0.6 * w.abs() / cfg.max_angular);
+        Twist {
+            linear: v,
+            angular: w,
+        }
+    }
+}
+
+/// The shortest valid return within `half` of `bearing` (robot frame).
+fn min_range(scan: &LaserScan, bearing: f64, half: f64) -> f64 {
+    nearest_in(scan, bearing, half).0
+}
+
+/// The shortest valid return within `half` of `bearing`, and its bearing.
+fn nearest_in(scan: &LaserScan, bearing: f64, half: f64) -> (f64, f64) {
+    let mut best = (f64::INFINITY, bearing);
+    for (k, &r) in scan.ranges.iter().enumerate() {
+        if !(r.is_finite() && r >= scan.range_min && r < scan.range_max) {
+            continue;
+        }
+        let b = normalize_angle(scan.bearing(k));
+        if normalize_angle(b - bearing).abs() <= half && r < best.0 {
+            best = (r, b);
+        }
+    }
+    best
+}
+
+/// The side whose way along the obstacle leads nearer the goal: look along
+/// each tangent direction (±90° from the nearest point ahead) as far as the
+/// lidar sees free, and compare how near the goal each end is.
+fn choose_side(scan: &LaserScan, pose: Pose2D, goal: (f64, f64)) -> Side {
+    let (_, b) = nearest_in(scan, 0.0, std::f64::consts::FRAC_PI_2);
+    let end = |turn: f64| {
+        let dir = normalize_angle(b + turn);
+        let free = min_range(scan, dir, 0.15).min(scan.range_max).min(5.0);
+        let a = pose.theta + dir;
+        let (x, y) = (pose.x + free * a.cos(), pose.y + free * a.sin());
+        (goal.0 - x).hypot(goal.1 - y)
+    };
+    // Turning left (+90°) keeps the contour on the right.
+    if end(std::f64::consts::FRAC_PI_2) <= end(-std::f64::consts::FRAC_PI_2) {
+        Side::Right
+    } else {
+        Side::Left
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use interfaces::maps::{GridMap, FREE, OCCUPIED};
+    use std::time::Duration;
+
+    /// A grid of `w × h` metres at 5 cm, walled round, with `blocks`
+    /// (x0, y0, x1, y1) filled.
+    fn world(w: f64, h: f64, blocks: &[(f64, f64, f64, f64)]) -> GridMap {
+        let (cw, ch) = ((w / 0.05) as usize, (h / 0.05) as usize);
+        let mut g = GridMap::unknown(cw, ch, 0.05, Pose2D::default());
+        for r in 0..ch {
+            for c in 0..cw {
+                let (x, y) = ((c as f64 + 0.5) * 0.05, (r as f64 + 0.5) * 0.05);
+                let edge = r == 0 || c == 0 || r == ch - 1 || c == cw - 1;
+                let block = blocks
+                    .iter()
+                    .any(|&(x0, y0, x1, y1)| x >= x0 && x <= x1 && y >= y0 && y <= y1);
+                g.set((c, r), if edge || block { OCCUPIED } else { FREE });
+            }
+        }
+        g
+    }
+
+    fn sweep(g: &GridMap, p: Pose2D) -> LaserScan {
+        let n = 360;
+        let inc = std::f64::consts::TAU / n as f64;
+        LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: inc,
+            range_min: 0.05,
+            range_max: 10.0,
+            ranges: (0..n)
+                .map(|k| {
+                    g.raycast(
+                        p.x,
+                        p.y,
+                        p.theta - std::f64::consts::PI + inc * k as f64,
+                        10.0,
+                        50,
+                    )
+                    .unwrap_or(f64::INFINITY)
+                })
+                .collect(),
+        }
+    }
+
+    /// Drives a 0.25 m disc robot with the controller; fails on contact.
+    fn drive(g: &GridMap, start: Pose2D, goal: (f64, f64), max_s: f64) -> (Status, Pose2D, f64) {
+        let goal = NavGoal {
+            id: 1,
+            pose: Pose2D::new(goal.0, goal.1, 0.0),
+            tolerance: 0.25,
+        };
+        let mut ct = ContourTracking::new(goal, start, ContourConfig::default());
+        let (mut p, dt) = (start, 0.05);
+        let ticks = (max_s / dt) as usize;
+        for k in 0..ticks {
+            let (tw, st) = ct.step(p, &sweep(g, p));
+            if matches!(st, Status::GoalReached | Status::Unreachable) {
+                return (st, p, k as f64 * dt);
+            }
+            let th = p.theta + tw.angular * dt;
+            let mid = p.theta + 0.5 * tw.angular * dt;
+            p = Pose2D::new(
+                p.x + tw.linear * dt * mid.cos(),
+                p.y + tw.linear * dt * mid.sin(),
+                normalize_angle(th),
+            );
+            // The disc must never touch a wall.
+            for i in 0..16 {
+                let a = i as f64 * std::f64::consts::TAU / 16.0;
+                let (x, y) = (p.x + 0.25 * a.cos(), p.y + 0.25 * a.sin());
+                let cell = g.world_to_cell(x, y).expect("on the map");
+                assert_ne!(g.get(cell), Some(OCCUPIED), "touched a wall at {p:?}");
+            }
+        }
+        (ct.status(), p, max_s)
+    }
+
+    #[test]
+    fn it_goes_round_a_wall_across_the_m_line_to_the_goal() {
+        // A wall across the room between start and goal, open at one end.
+        let g = world(10.0, 8.0, &[(4.8, 1.5, 5.2, 8.0)]);
+        let (st, p, t) = drive(&g, Pose2D::new(1.5, 5.0, 0.0), (8.5, 5.0), 200.0);
+        assert_eq!(st, Status::GoalReached, "at {p:?} after {t} s");
+    }
+
+    #[test]
+    fn it_solves_a_maze_with_a_dead_end_pocket() {
+        // A U-shaped trap opening towards the start (the classic case that
+        // defeats "drive at the goal"), then a second wall.
+        let g = world(
+            14.0,
+            10.0,
+            &[
+                (5.0, 3.0, 5.4, 7.0),
+                (3.0, 6.6, 5.4, 7.0),
+                (3.0, 3.0, 5.4, 3.4),
+                (9.0, 0.0, 9.4, 6.0),
+            ],
+        );
+        let (st, p, t) = drive(&g, Pose2D::new(1.0, 5.0, 0.0), (12.5, 2.0), 400.0);
+        assert_eq!(st, Status::GoalReached, "at {p:?} after {t} s");
+    }
+
+    #[test]
+    fn it_squeezes_through_a_gap_a_planner_would_call_closed() {
+        // A 1.8 m corridor with an obstacle leaving a 0.75 m gap: a planner
+        // inflating by 0.4 m sees no way; a 0.5 m robot fits.
+        let g = world(14.0, 1.9, &[(6.0, 0.0, 6.6, 1.1)]);
+        let (st, p, t) = drive(&g, Pose2D::new(1.0, 0.9, 0.0), (12.0, 0.9), 200.0);
+        assert_eq!(st, Status::GoalReached, "at {p:?} after {t} s");
+    }
+
+    #[test]
+    fn a_goal_walled_in_is_reported_unreachable_not_circled_for_ever() {
+        // The goal sits inside a closed box.
+        let g = world(
+            12.0,
+            10.0,
+            &[
+                (7.0, 3.0, 10.0, 3.4),
+                (7.0, 6.6, 10.0, 7.0),
+                (7.0, 3.0, 7.4, 7.0),
+                (9.6, 3.0, 10.0, 7.0),
+            ],
+        );
+        let (st, p, t) = drive(&g, Pose2D::new(2.0, 5.0, 0.0), (8.5, 5.0), 600.0);
+        assert_eq!(st, Status::Unreachable, "at {p:?} after {t} s");
+    }
+
+    #[test]
+    fn bad_input_stops_the_robot_and_never_panics() {
+        let goal = NavGoal {
+            id: 1,
+            pose: Pose2D::new(5.0, 0.0, 0.0),
+            tolerance: 0.2,
+        };
+        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default());
+        let empty = LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: 0.0,
+            angle_increment: 0.0,
+            range_min: 0.0,
+            range_max: 0.0,
+            ranges: vec![f64::NAN; 4],
+        };
+        let (tw, _) = ct.step(Pose2D::new(f64::NAN, 0.0, 0.0), &empty);
+        assert_eq!(tw, Twist::default());
+        let (tw, st) = ct.step(Pose2D::default(), &empty);
+        assert_eq!(st, Status::MotionToGoal);
+        assert!(tw.linear.is_finite() && tw.angular.is_finite());
+        assert!(ContourConfig {
+            follow_distance_m: 1.0,
+            ..ContourConfig::default()
+        }
+        .check()
+        .is_err());
+    }
+}
