@@ -71,7 +71,7 @@ impl Default for AutoMoveConfig {
         Self {
             kind: AutoMoveKind::RegulatedPurePursuit,
             replan_period_s: 1.0,
-            clearance_m: 0.3,
+            clearance_m: 0.22,
             lookahead_m: 0.6,
             max_linear: 0.6,
             max_angular: 1.5,

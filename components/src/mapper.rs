@@ -99,6 +99,11 @@ impl Mapper {
         }
     }
 
+    /// Its settings.
+    pub fn config(&self) -> &MapperConfig {
+        &self.config
+    }
+
     fn index(&self, (c, r): Cell) -> Option<usize> {
         (c < self.grid.width && r < self.grid.height).then(|| r * self.grid.width + c)
     }

@@ -193,6 +193,10 @@ fn no_path_says_why_start_goal_or_disconnected() {
         p.plan(&open, Pose2D::new(2.025, 0.2, 0.0), t),
         Err(NoPath::StartOccupied(_))
     ));
+    // A start inside the inflation but clear of the wall: the robot may
+    // drive out, so it gets a path that begins where it stands.
+    let out = p.plan(&open, Pose2D::new(2.1, 0.2, 0.0), t).unwrap();
+    assert_eq!(out.path.poses[0], Pose2D::new(2.1, 0.2, 0.0));
     assert_eq!(
         p.plan(&open, s, Pose2D::new(9.0, 1.0, 0.0)).unwrap_err(),
         NoPath::GoalOffMap

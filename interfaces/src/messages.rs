@@ -162,6 +162,12 @@ pub enum ComponentEvent {
         /// The goal.
         goal: u32,
     },
+    /// ContourTracking went all the way round without a way to the goal:
+    /// it cannot be reached.
+    GoalUnreachable {
+        /// The goal.
+        goal: u32,
+    },
     /// AutoMapping finished updating the object map.
     AutoMappingDone,
     /// Something failed inside a component, for the record.

@@ -96,6 +96,26 @@ pub struct PlanReply {
     pub result: Result<Path, NoPath>,
 }
 
+/// The components a supervisor commands, so that its router can deliver a
+/// command to the one it is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Component {
+    /// AutoMove.
+    AutoMove,
+    /// ContourTracking.
+    ContourTracking,
+    /// AutoMapping.
+    AutoMapping,
+    /// The PathPlanner.
+    PathPlanner,
+    /// The Mapper.
+    Mapper,
+    /// The Localizer.
+    Localizer,
+    /// The ObjectRecognizer.
+    ObjectRecognizer,
+}
+
 /// What a supervisor tells a component to do.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Command {
@@ -157,7 +177,7 @@ pub enum TreeMsg {
     /// A plan, from the PathPlanner.
     PlanReply(Arc<PlanReply>),
     /// A supervisor's command to a component.
-    Command(Command),
+    Command(Component, Command),
     /// New maps, from AutoMapping.
     MapsUpdated(MapsUpdated),
     /// A component's report to its supervisor.
@@ -179,7 +199,7 @@ impl TreeMsg {
             TreeMsg::Obstacles(_) => "Obstacles",
             TreeMsg::PlanRequest(_) => "PlanRequest",
             TreeMsg::PlanReply(_) => "PlanReply",
-            TreeMsg::Command(_) => "Command",
+            TreeMsg::Command(..) => "Command",
             TreeMsg::MapsUpdated(_) => "MapsUpdated",
             TreeMsg::Event(_) => "Event",
             TreeMsg::Velocity(_) => "Velocity",
@@ -191,6 +211,12 @@ impl TreeMsg {
 impl runtime::Message for TreeMsg {
     fn kind(&self) -> &'static str {
         TreeMsg::kind(self)
+    }
+
+    /// Every message can be shared: a pose, a scan or the obstacles go to
+    /// several components at once (the big payloads are behind an `Arc`).
+    fn duplicate(&self) -> Option<Self> {
+        Some(self.clone())
     }
 }
 

@@ -23,6 +23,16 @@ pub trait Message: Send + 'static {
     fn kind(&self) -> &'static str {
         std::any::type_name::<Self>()
     }
+
+    /// A copy, for a router that fans a message out to several actors
+    /// ([`Route::Many`](crate::Route::Many)). `None` (the default) makes a
+    /// fan-out of this message a dead letter.
+    fn duplicate(&self) -> Option<Self>
+    where
+        Self: Sized,
+    {
+        None
+    }
 }
 
 /// What the actor wants after handling a message.

@@ -78,6 +78,11 @@ pub enum Route {
     Parent,
     /// Nowhere: the message becomes a dead letter.
     Drop,
+    /// To each of these children (bit `i` for child `i`, at most 64), in
+    /// index order: a topic with several subscribers. Each copy is made with
+    /// [`Message::duplicate`]; a supervisor child routes its copy further.
+    /// Delivery stops at the first copy that cannot be delivered.
+    Many(u64),
 }
 
 /// A supervision tree that cannot be built, with the reason.
@@ -269,6 +274,26 @@ impl Names<'_> {
     /// The route to the child called `name`.
     pub fn child(&self, name: &str) -> Result<Route, SpecError> {
         self.index(name).map(Route::Child)
+    }
+
+    /// The route to every child named, in index order ([`Route::Many`]).
+    pub fn children(&self, names: &[&str]) -> Result<Route, SpecError> {
+        let mut mask = 0u64;
+        for name in names {
+            let i = self.index(name)?;
+            if i >= 64 {
+                return Err(SpecError(format!(
+                    "the router of {} fans out to `{name}`, child {i}: only the first 64 children can share a message",
+                    self.supervisor
+                )));
+            }
+            mask |= 1 << i;
+        }
+        Ok(if mask.count_ones() == 1 {
+            Route::Child(mask.trailing_zeros() as usize)
+        } else {
+            Route::Many(mask)
+        })
     }
 
     /// What [`RouteFrom`] says for a message from the child called `name`.
@@ -538,6 +563,10 @@ type Target<M> = (Option<Arc<Node<M>>>, Slot);
 /// Routes never loop more than this many supervisors deep.
 const MAX_HOPS: usize = 32;
 
+/// `resolve`'s word for "this route fans out": the caller follows it with
+/// `resolve_all`. A request (an ask) cannot fan out, and says so.
+const FAN_OUT: &str = "a request cannot be fanned out to several actors (Route::Many)";
+
 fn new_mailbox<M: Message>(
     path: Arc<str>,
     capacity: usize,
@@ -633,11 +662,126 @@ impl<M: Message> Node<M> {
                     None => return Err(format!("{} is the root and has no parent", node.path)),
                 },
                 Route::Drop => return Err(format!("dropped by the router of {}", node.path)),
+                Route::Many(_) => return Err(FAN_OUT.to_string()),
             }
         }
         Err(format!(
             "more than {MAX_HOPS} supervisors on the route: a routing loop"
         ))
+    }
+
+    /// Every mailbox a fanned-out message goes to, in order. Rare enough
+    /// (one topic, a few subscribers) to follow the routers again rather
+    /// than slow the single-target path.
+    fn resolve_all(
+        self: &Arc<Self>,
+        msg: &M,
+        from: RouteFrom,
+        out: &mut Vec<Arc<Mailbox<M>>>,
+        depth: usize,
+    ) -> Result<(), String> {
+        if depth > MAX_HOPS {
+            return Err(format!(
+                "more than {MAX_HOPS} supervisors on the route: a routing loop"
+            ));
+        }
+        let children: Vec<usize> = match (self.router)(msg, from) {
+            Route::Many(mask) => (0..64).filter(|i| mask & (1 << i) != 0).collect(),
+            Route::Child(i) => vec![i],
+            Route::Control => {
+                return match &self.control {
+                    Some(mb) => {
+                        out.push(Arc::clone(mb));
+                        Ok(())
+                    }
+                    None => Err(format!(
+                        "{} routed to its control actor, and it has none",
+                        self.path
+                    )),
+                }
+            }
+            Route::Parent => {
+                return match &self.parent {
+                    Some((weak, me)) => match weak.upgrade() {
+                        Some(p) => p.resolve_all(msg, RouteFrom::Child(*me), out, depth + 1),
+                        None => Err(format!("{} has shut down", self.path)),
+                    },
+                    None => Err(format!("{} is the root and has no parent", self.path)),
+                }
+            }
+            Route::Drop => return Err(format!("dropped by the router of {}", self.path)),
+        };
+        for i in children {
+            match self.children.get(i) {
+                Some(NodeChild::Worker(mb)) => out.push(Arc::clone(mb)),
+                Some(NodeChild::Supervisor(sub)) => {
+                    sub.resolve_all(msg, RouteFrom::Parent, out, depth + 1)?
+                }
+                None => {
+                    return Err(format!(
+                        "{} routed to child {i}, which does not exist",
+                        self.path
+                    ))
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The mailboxes of a fanned-out message, from this node.
+    fn fan_out_targets(
+        self: &Arc<Self>,
+        msg: &M,
+        from: RouteFrom,
+    ) -> Result<Vec<Arc<Mailbox<M>>>, String> {
+        let mut out = Vec::new();
+        self.resolve_all(msg, from, &mut out, 0)?;
+        Ok(out)
+    }
+
+    async fn fan_out(
+        self: &Arc<Self>,
+        msg: M,
+        from: RouteFrom,
+        opts: SendOpts<'_>,
+    ) -> Result<(), TellError<M>> {
+        let targets = match self.fan_out_targets(&msg, from) {
+            Ok(t) => t,
+            Err(why) => return Err(self.unroutable(&msg, why)),
+        };
+        let Some((last, rest)) = targets.split_last() else {
+            return Err(self.unroutable(&msg, "a fan-out to no one".into()));
+        };
+        for mb in rest {
+            let Some(copy) = msg.duplicate() else {
+                return Err(self.unroutable(
+                    &msg,
+                    "a fan-out needs `Message::duplicate`, and this message has none".into(),
+                ));
+            };
+            mb.send(copy, opts).await?;
+        }
+        last.send(msg, opts).await
+    }
+
+    fn try_fan_out(self: &Arc<Self>, msg: M, from: RouteFrom) -> Result<(), TellError<M>> {
+        let targets = match self.fan_out_targets(&msg, from) {
+            Ok(t) => t,
+            Err(why) => return Err(self.unroutable(&msg, why)),
+        };
+        let Some((last, rest)) = targets.split_last() else {
+            return Err(self.unroutable(&msg, "a fan-out to no one".into()));
+        };
+        for mb in rest {
+            let Some(copy) = msg.duplicate() else {
+                return Err(self.unroutable(
+                    &msg,
+                    "a fan-out needs `Message::duplicate`, and this message has none".into(),
+                ));
+            };
+            mb.try_send(copy)?;
+        }
+        last.try_send(msg)
     }
 
     /// The mailbox in `slot`, if it holds one.
@@ -672,7 +816,7 @@ impl<M: Message> Node<M> {
     }
 
     pub(crate) async fn route_and_send(
-        &self,
+        self: &Arc<Self>,
         msg: M,
         from: RouteFrom,
         opts: SendOpts<'_>,
@@ -686,6 +830,7 @@ impl<M: Message> Node<M> {
                 Some(mb) => mb.send(msg, opts).await,
                 None => Err(self.unroutable(&msg, format!("{slot:?} is not an actor"))),
             },
+            Err(why) if why == FAN_OUT => self.fan_out(msg, from, opts).await,
             Err(why) => Err(self.unroutable(&msg, why)),
         }
     }
@@ -706,7 +851,11 @@ impl<M: Message> Node<M> {
             .ok_or_else(|| self.unroutable(msg, format!("{slot:?} is not an actor")))
     }
 
-    pub(crate) fn route_and_try_send(&self, msg: M, from: RouteFrom) -> Result<(), TellError<M>> {
+    pub(crate) fn route_and_try_send(
+        self: &Arc<Self>,
+        msg: M,
+        from: RouteFrom,
+    ) -> Result<(), TellError<M>> {
         match self.resolve(&msg, from) {
             Ok((None, slot)) => match self.mailbox(slot) {
                 Some(mb) => mb.try_send(msg),
@@ -716,6 +865,7 @@ impl<M: Message> Node<M> {
                 Some(mb) => mb.try_send(msg),
                 None => Err(self.unroutable(&msg, format!("{slot:?} is not an actor"))),
             },
+            Err(why) if why == FAN_OUT => self.try_fan_out(msg, from),
             Err(why) => Err(self.unroutable(&msg, why)),
         }
     }

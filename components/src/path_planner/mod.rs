@@ -149,6 +149,30 @@ pub struct Plan {
     pub expanded: usize,
 }
 
+/// The traversable cell nearest `from` within `reach` cells, if any.
+fn nearest_traversable(map: &Costmap, from: Cell, reach: usize) -> Option<Cell> {
+    let (c0, r0) = (from.0 as i64, from.1 as i64);
+    let reach = reach as i64;
+    let mut best: Option<(i64, Cell)> = None;
+    for dr in -reach..=reach {
+        for dc in -reach..=reach {
+            let d2 = dc * dc + dr * dr;
+            if d2 > reach * reach || best.is_some_and(|(b, _)| b <= d2) {
+                continue;
+            }
+            let (c, r) = (c0 + dc, r0 + dr);
+            if c < 0 || r < 0 {
+                continue;
+            }
+            let cell = (c as usize, r as usize);
+            if map.traversable(cell) {
+                best = Some((d2, cell));
+            }
+        }
+    }
+    best.map(|(_, c)| c)
+}
+
 /// The planner: a search with its reusable state.
 #[derive(Debug)]
 pub struct PathPlanner {
@@ -180,9 +204,17 @@ impl PathPlanner {
             .world_to_cell(goal.x, goal.y)
             .ok_or(NoPath::GoalOffMap)?;
         let cost = |c| map.get(c).unwrap_or(LETHAL);
-        if !map.traversable(s) {
+        // A robot a little too close to an obstacle (a person stepped up to
+        // it) may still drive away: start from the nearest cell it may be in,
+        // within its radius. In an obstacle or in unknown space, it may not.
+        let s = if map.traversable(s) {
+            s
+        } else if cost(s) == INSCRIBED {
+            let reach = (self.config.robot_radius / map.resolution).ceil() as usize;
+            nearest_traversable(map, s, reach).ok_or(NoPath::StartOccupied(cost(s)))?
+        } else {
             return Err(NoPath::StartOccupied(cost(s)));
-        }
+        };
         if !map.traversable(g) {
             return Err(NoPath::GoalOccupied(cost(g)));
         }

@@ -1,0 +1,297 @@
+//! AutoMove's shell. Stage 2: it steers from the Localizer's pose and the
+//! Mapper's obstacles of the same tick.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use interfaces::geometry::Twist;
+use interfaces::maps::GridMap;
+use interfaces::messages::{ComponentEvent, LaserScan, NavGoal};
+use interfaces::tree::{
+    Command, DynamicObstacles, PlanReply, PlanRequest, PoseEstimate, Tick, TreeMsg, Velocity,
+};
+use runtime::{Actor, Context, Failure, Flow};
+
+use crate::auto_move::{AutoMove, AutoMoveConfig, Status};
+
+/// What AutoMove is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// No goal.
+    Idle,
+    /// Driving (or planning) towards the goal.
+    Active,
+    /// Suspended by the supervisor; the goal is kept.
+    Suspended,
+    /// The planner found no path; stopped until the supervisor decides.
+    AwaitingDecision,
+}
+
+/// Why a plan was asked for: it decides which event its failure is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Why {
+    /// A new goal, a resume, or the path ran out: failure is `NoPath` (t11).
+    Fresh,
+    /// The path ahead became blocked: failure is `NoPath` too.
+    Blocked,
+    /// The supervisor asked for a replan: success is `PathFound` (t12),
+    /// failure `ReplanFailed` (t13).
+    Decision,
+}
+
+/// AutoMove as an actor: plans through the PathPlanner, follows the path,
+/// replans when it is blocked, and reports to its supervisor.
+///
+/// - `Go` starts a goal; `Suspend`, `Resume`, `Replan` and `Cancel` are the
+///   supervisor's decisions.
+/// - A failed plan stops the robot and emits `NoPath` (or `ReplanFailed`
+///   after a `Replan`); AutoMove then waits for the supervisor.
+/// - While blocked it replans at most once per `replan_period_s`.
+/// - In lockstep, a tick in which a plan is asked for is held until the
+///   reply, so the run does not depend on how fast the planner's thread is.
+#[derive(Debug)]
+pub struct AutoMoveActor {
+    config: AutoMoveConfig,
+    grid: Arc<GridMap>,
+    tick: Tick,
+    goal: Option<NavGoal>,
+    controller: Option<AutoMove>,
+    mode: Mode,
+    pose: Option<PoseEstimate>,
+    scan: Option<Arc<LaserScan>>,
+    /// Dynamic obstacles, map-frame cell centres.
+    obstacles: Vec<(f64, f64)>,
+    next_id: u64,
+    pending: Option<(u64, Why)>,
+    held: Option<Duration>,
+    last_plan: Option<Duration>,
+}
+
+impl AutoMoveActor {
+    /// AutoMove with `config`, on `grid` (for the obstacles' cells).
+    pub fn new(config: AutoMoveConfig, grid: Arc<GridMap>, tick: Tick) -> Self {
+        Self {
+            config,
+            grid,
+            tick,
+            goal: None,
+            controller: None,
+            mode: Mode::Idle,
+            pose: None,
+            scan: None,
+            obstacles: Vec::new(),
+            next_id: 0,
+            pending: None,
+            held: None,
+            last_plan: None,
+        }
+    }
+
+    async fn velocity(
+        &self,
+        ctx: &Context<TreeMsg>,
+        stamp: Duration,
+        twist: Twist,
+    ) -> Result<(), Failure> {
+        super::send(
+            ctx,
+            TreeMsg::Velocity(Velocity {
+                stamp,
+                twist,
+                from: "auto_move",
+            }),
+        )
+        .await
+    }
+
+    async fn request_plan(&mut self, ctx: &Context<TreeMsg>, why: Why) -> Result<(), Failure> {
+        let (Some(goal), Some(pose)) = (&self.goal, self.pose) else {
+            return Ok(());
+        };
+        self.next_id += 1;
+        self.pending = Some((self.next_id, why));
+        self.last_plan = Some(ctx.now());
+        super::send(
+            ctx,
+            TreeMsg::PlanRequest(PlanRequest {
+                id: self.next_id,
+                start: pose.pose,
+                goal: goal.pose,
+            }),
+        )
+        .await
+    }
+
+    async fn on_reply(&mut self, reply: &PlanReply, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let Some((id, why)) = self.pending else {
+            return Ok(());
+        };
+        if reply.id != id {
+            return Ok(());
+        }
+        self.pending = None;
+        let Some(goal) = self.goal.as_ref().map(|g| g.id) else {
+            return Ok(());
+        };
+        if self.mode != Mode::Active {
+            return Ok(());
+        }
+        match &reply.result {
+            Ok(path) => {
+                if let Some(c) = self.controller.as_mut() {
+                    c.set_path(path);
+                }
+                if why == Why::Decision {
+                    super::emit(ctx, ComponentEvent::PathFound { goal }).await?;
+                }
+            }
+            Err(_) => {
+                self.mode = Mode::AwaitingDecision;
+                let event = if why == Why::Decision {
+                    ComponentEvent::ReplanFailed { goal }
+                } else {
+                    ComponentEvent::NoPath { goal }
+                };
+                self.velocity(ctx, ctx.now(), Twist::default()).await?;
+                super::emit(ctx, event).await?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One control step for time `t`.
+    async fn control(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        if self.mode != Mode::Active || self.pending.is_some() {
+            return Ok(());
+        }
+        let (Some(pose), Some(controller)) = (self.pose, self.controller.as_mut()) else {
+            return self.velocity(ctx, t, Twist::default()).await;
+        };
+        let r2 = self.config.clearance_m * self.config.clearance_m;
+        let obstacles = &self.obstacles;
+        let blocked = |x: f64, y: f64| {
+            obstacles
+                .iter()
+                .any(|&(ox, oy)| (ox - x) * (ox - x) + (oy - y) * (oy - y) < r2)
+        };
+        let (twist, status) = controller.step(pose.pose, self.scan.as_deref(), Some(&blocked));
+        self.velocity(ctx, t, twist).await?;
+        let period = Duration::from_secs_f64(self.config.replan_period_s);
+        let may_replan = self
+            .last_plan
+            .is_none_or(|at| t.saturating_sub(at) >= period);
+        match status {
+            Status::Following => {}
+            Status::GoalReached => {
+                let goal = self.goal.take().map_or(0, |g| g.id);
+                self.mode = Mode::Idle;
+                self.controller = None;
+                super::emit(ctx, ComponentEvent::GoalReached { goal }).await?;
+            }
+            Status::Blocked if may_replan => self.request_plan(ctx, Why::Blocked).await?,
+            Status::NoPath if may_replan => self.request_plan(ctx, Why::Fresh).await?,
+            Status::Blocked | Status::NoPath => {}
+        }
+        Ok(())
+    }
+
+    /// Ends tick `t`: held while a plan is awaited, else done.
+    fn end_tick(&mut self, t: Duration) {
+        if self.pending.is_some() && self.mode == Mode::Active {
+            self.held = Some(t);
+        } else {
+            super::done(&self.tick, t);
+        }
+    }
+
+    async fn command(&mut self, c: Command, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let now = ctx.now();
+        match c {
+            Command::Go(goal) => {
+                self.controller = Some(AutoMove::new(goal.clone(), self.config));
+                let id = goal.id;
+                self.goal = Some(goal);
+                self.mode = Mode::Active;
+                self.last_plan = None;
+                super::emit(ctx, ComponentEvent::AutoMoveStarted { goal: id }).await?;
+                self.request_plan(ctx, Why::Fresh).await?;
+            }
+            Command::Suspend => {
+                if self.goal.is_some() {
+                    self.mode = Mode::Suspended;
+                    self.pending = None;
+                    self.velocity(ctx, now, Twist::default()).await?;
+                }
+            }
+            Command::Resume | Command::Replan => {
+                if self.goal.is_some() {
+                    self.mode = Mode::Active;
+                    let why = if c == Command::Replan {
+                        Why::Decision
+                    } else {
+                        Why::Fresh
+                    };
+                    self.request_plan(ctx, why).await?;
+                }
+            }
+            Command::Cancel => {
+                self.goal = None;
+                self.controller = None;
+                self.pending = None;
+                self.mode = Mode::Idle;
+                self.velocity(ctx, now, Twist::default()).await?;
+            }
+            Command::StartMapping | Command::FinishMapping => {}
+        }
+        Ok(())
+    }
+}
+
+impl Actor for AutoMoveActor {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+
+    async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        match msg {
+            TreeMsg::Command(_, c) => {
+                self.command(c, ctx).await?;
+                // A decision that leaves nothing to wait for frees a held tick.
+                if self.pending.is_none() || self.mode != Mode::Active {
+                    if let Some(t) = self.held.take() {
+                        super::done(&self.tick, t);
+                    }
+                }
+            }
+            TreeMsg::Pose(p) => {
+                self.pose = Some(p);
+                if self.tick.is_none() {
+                    self.control(p.stamp, ctx).await?;
+                }
+            }
+            TreeMsg::Scan(s) => self.scan = Some(s),
+            TreeMsg::Obstacles(o) => self.obstacles = cell_centres(&self.grid, &o),
+            TreeMsg::PlanReply(r) => {
+                self.on_reply(&r, ctx).await?;
+                if let Some(t) = self.held.take() {
+                    self.control(t, ctx).await?;
+                    self.end_tick(t);
+                }
+            }
+            TreeMsg::EndOfTick(t) => {
+                self.control(t, ctx).await?;
+                self.end_tick(t);
+            }
+            _ => {}
+        }
+        Ok(Flow::Continue)
+    }
+}
+
+/// The map-frame centres of the obstacles' cells.
+fn cell_centres(grid: &GridMap, o: &DynamicObstacles) -> Vec<(f64, f64)> {
+    o.cells
+        .iter()
+        .filter(|&&(c, r)| c < grid.width && r < grid.height)
+        .map(|&c| grid.cell_to_world(c))
+        .collect()
+}

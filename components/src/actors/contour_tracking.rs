@@ -1,0 +1,106 @@
+//! ContourTracking's shell. Stage 2, like AutoMove: it steers from the
+//! Localizer's pose of the same tick.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use interfaces::geometry::Twist;
+use interfaces::messages::{ComponentEvent, LaserScan};
+use interfaces::tree::{Command, PoseEstimate, Tick, TreeMsg, Velocity};
+use runtime::{Actor, Context, Failure, Flow};
+
+use crate::contour_tracking::{ContourConfig, ContourTracking, Status};
+
+/// ContourTracking as an actor: idle until its supervisor switches to it
+/// with `Go`; then Bug2 on every tick until the goal is reached (emits
+/// `GoalReached`) or found unreachable (emits `GoalUnreachable`).
+/// `Suspend` and `Cancel` stop it.
+#[derive(Debug)]
+pub struct ContourTrackingActor {
+    config: ContourConfig,
+    tick: Tick,
+    bug: Option<ContourTracking>,
+    pose: Option<PoseEstimate>,
+    scan: Option<Arc<LaserScan>>,
+}
+
+impl ContourTrackingActor {
+    /// ContourTracking with `config`.
+    pub fn new(config: ContourConfig, tick: Tick) -> Self {
+        Self {
+            config,
+            tick,
+            bug: None,
+            pose: None,
+            scan: None,
+        }
+    }
+
+    async fn velocity(
+        &self,
+        ctx: &Context<TreeMsg>,
+        stamp: Duration,
+        twist: Twist,
+    ) -> Result<(), Failure> {
+        super::send(
+            ctx,
+            TreeMsg::Velocity(Velocity {
+                stamp,
+                twist,
+                from: "contour_tracking",
+            }),
+        )
+        .await
+    }
+
+    async fn control(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let Some(bug) = self.bug.as_mut() else {
+            return Ok(());
+        };
+        let (Some(pose), Some(scan)) = (self.pose, self.scan.as_ref()) else {
+            return self.velocity(ctx, t, Twist::default()).await;
+        };
+        let (twist, status) = bug.step(pose.pose, scan);
+        let goal = bug.goal().id;
+        self.velocity(ctx, t, twist).await?;
+        let event = match status {
+            Status::GoalReached => ComponentEvent::GoalReached { goal },
+            Status::Unreachable => ComponentEvent::GoalUnreachable { goal },
+            Status::MotionToGoal | Status::Following => return Ok(()),
+        };
+        self.bug = None;
+        super::emit(ctx, event).await
+    }
+}
+
+impl Actor for ContourTrackingActor {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+
+    async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        match msg {
+            TreeMsg::Command(_, Command::Go(goal)) => {
+                let start = self.pose.map(|p| p.pose).unwrap_or(goal.pose);
+                self.bug = Some(ContourTracking::new(goal, start, self.config));
+            }
+            TreeMsg::Command(_, Command::Suspend | Command::Cancel) => {
+                if self.bug.take().is_some() {
+                    self.velocity(ctx, ctx.now(), Twist::default()).await?;
+                }
+            }
+            TreeMsg::Pose(p) => {
+                self.pose = Some(p);
+                if self.tick.is_none() {
+                    self.control(p.stamp, ctx).await?;
+                }
+            }
+            TreeMsg::Scan(s) => self.scan = Some(s),
+            TreeMsg::EndOfTick(t) => {
+                self.control(t, ctx).await?;
+                super::done(&self.tick, t);
+            }
+            _ => {}
+        }
+        Ok(Flow::Continue)
+    }
+}

@@ -1,0 +1,76 @@
+//! The actor shells: each component's algorithm (a plain type in this
+//! crate) wrapped as a runtime [`Actor`](runtime::Actor) that speaks the
+//! tree's vocabulary ([`TreeMsg`]).
+//!
+//! A shell does three things only: it feeds its algorithm the messages its
+//! supervisor routes to it, it sends the algorithm's output back through
+//! the supervisor (data with `send`, which the router delivers; events with
+//! `emit`, which reach the supervisor's control actor), and in lockstep it
+//! says when it is done with a tick ([`TickSink`]). Where a shell sits in a
+//! tick's stages is in its doc: a shell that uses another's output of the
+//! same tick is in a later stage.
+//!
+//! | shell | consumes | sends | emits | stage |
+//! |---|---|---|---|---|
+//! | [`LocalizerActor`] | odometry, detections | `Pose` | | 0 |
+//! | [`MapperActor`] | scan, `Pose` | `Obstacles` | | 1 |
+//! | [`ObjectRecognizerActor`] | detections, `Pose` | | `PoseChanged`, `PoseUnchanged` | 1 |
+//! | [`PathPlannerActor`] | `PlanRequest`, `Obstacles`, `MapsUpdated` | `PlanReply` | | none (asked) |
+//! | [`AutoMoveActor`] | commands, `Pose`, scan, `Obstacles`, `PlanReply` | `PlanRequest`, `Velocity` | `NoPath`, `PathFound`, `ReplanFailed`, `GoalReached` | 2 |
+//! | [`ContourTrackingActor`] | commands, `Pose`, scan | `Velocity` | `GoalReached`, `Fault` (unreachable) | 2 |
+
+mod auto_move;
+mod contour_tracking;
+mod localizer;
+mod mapper;
+mod object_recognizer;
+mod path_planner;
+
+pub use auto_move::AutoMoveActor;
+pub use contour_tracking::ContourTrackingActor;
+pub use localizer::LocalizerActor;
+pub use mapper::MapperActor;
+pub use object_recognizer::ObjectRecognizerActor;
+pub use path_planner::PathPlannerActor;
+
+use std::time::Duration;
+
+use interfaces::tree::{Tick, TreeMsg};
+use runtime::{Context, Failure, TellError};
+
+/// Says the shell is done with tick `t`, in lockstep.
+fn done(tick: &Tick, t: Duration) {
+    if let Some(sink) = tick {
+        sink.done(t);
+    }
+}
+
+/// Sends through the supervisor. A target that will not run again, or a
+/// router with no target, loses this message (the runtime records it as a
+/// dead letter) but is no reason for this component to fail; the shell's
+/// own shutdown ends it anyway.
+async fn send(ctx: &Context<TreeMsg>, msg: TreeMsg) -> Result<(), Failure> {
+    match ctx.send(msg).await {
+        Ok(()) => Ok(()),
+        Err(
+            TellError::Closed { .. } | TellError::Unroutable { .. } | TellError::Stopping { .. },
+        ) => Ok(()),
+        Err(e) => Err(Failure::new(e)),
+    }
+}
+
+/// Emits an event to the supervisor's control actor.
+async fn emit(ctx: &Context<TreeMsg>, event: interfaces::ComponentEvent) -> Result<(), Failure> {
+    match ctx.emit(TreeMsg::Event(event)).await {
+        Ok(()) => Ok(()),
+        Err(
+            TellError::Closed { .. } | TellError::Unroutable { .. } | TellError::Stopping { .. },
+        ) => Ok(()),
+        Err(e) => Err(Failure::new(e)),
+    }
+}
+
+/// Simulated or wall time in seconds, for the algorithms' clocks.
+fn seconds(t: Duration) -> f64 {
+    t.as_secs_f64()
+}
