@@ -13,11 +13,16 @@
 //!   exceeds χ²₂(0.99) = 9.21 disagrees with the map and is rejected. A
 //!   stale map therefore corrects less, and the pose uncertainty grows:
 //!   §5.1 of the paper.
+//!
+//! The second implementation, [`mcl::MclLocalizer`], localises with the
+//! lidar on the grid map instead, with the same outputs.
 
 use interfaces::geometry::{normalize_angle, Pose2D};
 use interfaces::maps::ObjectMap;
 use interfaces::messages::ObjectDetection;
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2};
+
+pub mod mcl;
 
 /// χ² with 2 degrees of freedom at 0.99.
 pub const GATE_99: f64 = 9.21;

@@ -1,0 +1,1036 @@
+//! Monte Carlo localisation: a particle filter over the robot's pose,
+//! predicted with odometry and corrected with the lidar against the grid
+//! map (*Probabilistic Robotics* §8.3, with the likelihood field of §6.4).
+//! It is the Localizer's second implementation, with the EKF's outputs: a
+//! pose and its covariance.
+//!
+//! - **Prediction** moves every particle by the odometry increment with
+//!   noise drawn from the EKF's model: variance `translation_var_per_m·|d|`
+//!   along and across, `heading_var_per_m·|d| + heading_var_per_rad·|Δθ|`
+//!   in heading. The defaults are wider than the odometry's true noise: a
+//!   particle filter must spread at least as fast as the truth can drift.
+//! - **Likelihood field.** The distance from every cell to the nearest
+//!   obstacle surface is computed once, with interfaces' exact distance
+//!   transform, and turned into a table of per-beam log-likelihoods: a
+//!   beam whose end point lies `d` from the nearest obstacle has likelihood
+//!   `z_hit·N(d; 0, σ_hit) + z_rand/range_max`. Scoring a particle is then
+//!   one table look-up per beam, with no ray casting.
+//! - **Beams.** Every `beam_step`-th beam is used; beams with no return
+//!   (infinite, or at the range limit), dropouts (NaN) and ranges below the
+//!   minimum carry no end point and are skipped. Neighbouring beams are not
+//!   independent (they see the same wall, through the same map errors), so
+//!   a scan's log-likelihood is scaled to count as at most
+//!   `effective_beams` independent ones. Without this, one scan would
+//!   collapse the particles far tighter than the map's accuracy warrants,
+//!   and the covariance would understate the error.
+//! - **Updates** need motion: as in AMCL, a scan is integrated only after
+//!   the robot has moved `update_min_d` or turned `update_min_a` since the
+//!   last one, so that a robot standing still does not resample its
+//!   particles down to one.
+//! - **Resampling** is low-variance (systematic) and happens only when the
+//!   effective sample size `1/Σw²` falls below `resample_threshold·N`.
+//! - **Augmented MCL** (§8.3.5), off by default as in AMCL: short- and
+//!   long-term averages of the scan likelihood (`alpha_fast`,
+//!   `alpha_slow`); when the short one falls below the long one, a fraction
+//!   `1 − w_fast/w_slow` of the particles is replaced at resampling by poses
+//!   drawn uniformly on the map's free cells, so that a filter that has lost
+//!   the robot can find it again. The average is taken per beam, so the
+//!   fraction does not depend on how many beams a scan has.
+//!
+//! The filter owns a seeded ChaCha generator: the same seed, map and inputs
+//! give the same estimates.
+
+use interfaces::geometry::{normalize_angle, Pose2D};
+use interfaces::maps::distance::distance_transform;
+use interfaces::maps::{GridError, GridMap, UNKNOWN};
+use interfaces::messages::LaserScan;
+use nalgebra::{Matrix3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The filter's parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MclConfig {
+    /// Number of particles.
+    pub particles: usize,
+    /// Motion noise: variance per metre of travel, along and across, m²/m.
+    pub translation_var_per_m: f64,
+    /// Motion noise: heading variance per metre of travel, rad²/m.
+    pub heading_var_per_m: f64,
+    /// Motion noise: heading variance per radian turned, rad²/rad.
+    pub heading_var_per_rad: f64,
+    /// Standard deviation of a beam end point about the nearest obstacle, m.
+    pub sigma_hit: f64,
+    /// Weight of the Gaussian "hit" part of the beam model.
+    pub z_hit: f64,
+    /// Weight of the uniform "random" part (a person, a map error).
+    pub z_rand: f64,
+    /// Use every `beam_step`-th beam of a scan (1: all of them).
+    pub beam_step: usize,
+    /// A scan counts as at most this many independent beams.
+    pub effective_beams: f64,
+    /// The likelihood field is flat beyond this distance from obstacles, m.
+    pub max_distance: f64,
+    /// Cells with occupancy above this are obstacles.
+    pub occupied_threshold: i8,
+    /// Resample when the effective sample size falls below this fraction
+    /// of the particles.
+    pub resample_threshold: f64,
+    /// Integrate a scan only after this much travel since the last, m.
+    pub update_min_d: f64,
+    /// ... or this much turning, rad.
+    pub update_min_a: f64,
+    /// Rate of the long-term likelihood average (0: no random injection).
+    pub alpha_slow: f64,
+    /// Rate of the short-term likelihood average (0: no random injection).
+    pub alpha_fast: f64,
+}
+
+impl Default for MclConfig {
+    fn default() -> Self {
+        Self {
+            particles: 2000,
+            translation_var_per_m: 3e-4,
+            heading_var_per_m: 2e-3,
+            heading_var_per_rad: 2e-3,
+            sigma_hit: 0.1,
+            z_hit: 0.9,
+            z_rand: 0.1,
+            beam_step: 6,
+            effective_beams: 40.0,
+            max_distance: 1.0,
+            occupied_threshold: 50,
+            resample_threshold: 0.5,
+            update_min_d: 0.05,
+            update_min_a: 0.05,
+            alpha_slow: 0.0,
+            alpha_fast: 0.0,
+        }
+    }
+}
+
+/// Why a filter could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MclError {
+    /// The grid map is malformed.
+    #[error("the grid map: {0}")]
+    Grid(#[from] GridError),
+    /// The initial pose or covariance is not finite.
+    #[error("the initial pose and covariance must be finite")]
+    Initial,
+    /// A parameter is out of its range.
+    #[error("MCL parameter `{0}` is out of range")]
+    Config(&'static str),
+    /// The grid map has more cells than the likelihood field indexes.
+    #[error("the grid map is {0} × {1} cells; MCL takes at most 2³¹ cells")]
+    TooLarge(usize, usize),
+}
+
+/// What a scan correction did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ScanCorrection {
+    /// Weighed the particles with this many beams; `n_eff` is the effective
+    /// sample size after weighing, and `injected` the number of random
+    /// particles resampling put in (when it ran).
+    Applied {
+        /// Beams used.
+        beams: usize,
+        /// Effective sample size after weighing, before any resampling.
+        n_eff: f64,
+        /// Whether the particles were resampled.
+        resampled: bool,
+        /// Particles replaced by random ones (augmented MCL).
+        injected: usize,
+    },
+    /// Not integrated: the robot has not moved enough since the last one.
+    Skipped,
+    /// No usable beam (all without a return, dropouts, or a malformed scan).
+    Ignored,
+}
+
+/// The likelihood field of a grid map.
+#[derive(Debug, Clone)]
+struct Field {
+    width: usize,
+    height: usize,
+    inv_resolution: f64,
+    resolution: f64,
+    /// Map frame to the grid's own frame.
+    to_grid: Pose2D,
+    /// The origin, for the way back.
+    origin: Pose2D,
+    /// Metres from each cell to the nearest obstacle surface, at most
+    /// `max_distance`.
+    distance: Vec<f32>,
+    /// Per-beam log-likelihood of an end point in each cell, in a grid one
+    /// cell larger all round whose border holds the value off the map: a
+    /// point clamped into it needs no bounds test.
+    table: Vec<f32>,
+    /// ... the value off the map.
+    off_map: f32,
+    /// The `range_max` the table was made for.
+    table_range_max: f64,
+    /// Free cells, for random particles.
+    free: Vec<u32>,
+}
+
+impl Field {
+    fn new(grid: &GridMap, config: &MclConfig) -> Result<Self, MclError> {
+        grid.validate()?;
+        let padded = (grid.width + 2).checked_mul(grid.height + 2);
+        if padded.is_none_or(|n| n > i32::MAX as usize) {
+            return Err(MclError::TooLarge(grid.width, grid.height));
+        }
+        let walls: Vec<bool> = grid
+            .cells
+            .iter()
+            .map(|&v| v != UNKNOWN && v > config.occupied_threshold)
+            .collect();
+        let cells = distance_transform(&walls, grid.width, grid.height);
+        // Centre-to-centre distance in cells; a wall's surface is half a
+        // cell nearer than its centre.
+        let max = config.max_distance as f32;
+        let res = grid.resolution as f32;
+        let distance = cells
+            .iter()
+            .map(|&d| ((d - 0.5).max(0.0) * res).min(max))
+            .collect();
+        let free = grid
+            .cells
+            .iter()
+            .enumerate()
+            // map_server's free_thresh of 0.196: below 20 is free.
+            .filter(|(_, &v)| (0..20).contains(&v))
+            .filter_map(|(i, _)| u32::try_from(i).ok())
+            .collect();
+        let mut f = Self {
+            width: grid.width,
+            height: grid.height,
+            inv_resolution: 1.0 / grid.resolution,
+            resolution: grid.resolution,
+            to_grid: grid.origin.inverse(),
+            origin: grid.origin,
+            distance,
+            table: Vec::new(),
+            off_map: 0.0,
+            table_range_max: f64::NAN,
+            free,
+        };
+        f.tabulate(config, 10.0);
+        Ok(f)
+    }
+
+    /// The per-beam log-likelihood of an end point `d` from an obstacle.
+    fn log_likelihood(config: &MclConfig, range_max: f64, d: f64) -> f32 {
+        let s = config.sigma_hit;
+        let hit = (-0.5 * d * d / (s * s)).exp() / (s * (std::f64::consts::TAU).sqrt());
+        (config.z_hit * hit + config.z_rand / range_max).ln() as f32
+    }
+
+    fn tabulate(&mut self, config: &MclConfig, range_max: f64) {
+        self.off_map = Self::log_likelihood(config, range_max, config.max_distance);
+        let pw = self.width + 2;
+        self.table = vec![self.off_map; pw * (self.height + 2)];
+        for r in 0..self.height {
+            for c in 0..self.width {
+                let d = f64::from(self.distance[r * self.width + c]);
+                self.table[(r + 1) * pw + c + 1] = Self::log_likelihood(config, range_max, d);
+            }
+        }
+        self.table_range_max = range_max;
+    }
+}
+
+/// Two independent standard normal draws (Box–Muller).
+fn normal_pair(rng: &mut ChaCha8Rng) -> (f64, f64) {
+    let u: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
+    let v: f64 = rng.gen();
+    let r = (-2.0 * u.ln()).sqrt();
+    let (s, c) = (std::f64::consts::TAU * v).sin_cos();
+    (r * c, r * s)
+}
+
+/// The Monte Carlo localizer.
+#[derive(Debug, Clone)]
+pub struct MclLocalizer {
+    config: MclConfig,
+    field: Field,
+    rng: ChaCha8Rng,
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    thetas: Vec<f64>,
+    /// Normalised weights.
+    weights: Vec<f64>,
+    /// Scratch: per-particle log-likelihoods, then new weights.
+    scratch: Vec<f64>,
+    /// Scratch: the used beams' end points in the robot frame.
+    beams: Vec<(f64, f64)>,
+    /// Scratch: each particle's frame in grid cells (x, y, cos, sin).
+    frames: Vec<[f32; 4]>,
+    /// Scratch: each particle's summed beam log-likelihoods.
+    sums: Vec<f32>,
+    /// Travel and turning since the last integrated scan.
+    moved: (f64, f64),
+    /// No scan integrated yet.
+    first: bool,
+    w_slow: f64,
+    w_fast: f64,
+}
+
+impl MclLocalizer {
+    /// Particles drawn from a Gaussian about `pose` with `covariance`, to
+    /// localise on `grid`, with their own generator seeded by `seed`.
+    pub fn new(
+        grid: &GridMap,
+        pose: Pose2D,
+        covariance: Matrix3<f64>,
+        config: MclConfig,
+        seed: u64,
+    ) -> Result<Self, MclError> {
+        let checks: [(&'static str, bool); 8] = [
+            ("particles", config.particles >= 1),
+            (
+                "sigma_hit",
+                config.sigma_hit > 0.0 && config.sigma_hit.is_finite(),
+            ),
+            ("z_hit", config.z_hit >= 0.0 && config.z_hit.is_finite()),
+            ("z_rand", config.z_rand > 0.0 && config.z_rand.is_finite()),
+            ("beam_step", config.beam_step >= 1),
+            (
+                "effective_beams",
+                config.effective_beams > 0.0 && config.effective_beams.is_finite(),
+            ),
+            (
+                "max_distance",
+                config.max_distance > 0.0 && config.max_distance.is_finite(),
+            ),
+            (
+                "resample_threshold",
+                (0.0..=1.0).contains(&config.resample_threshold),
+            ),
+        ];
+        if let Some((name, _)) = checks.iter().find(|(_, ok)| !ok) {
+            return Err(MclError::Config(name));
+        }
+        let rates = [
+            ("translation_var_per_m", config.translation_var_per_m),
+            ("heading_var_per_m", config.heading_var_per_m),
+            ("heading_var_per_rad", config.heading_var_per_rad),
+            ("update_min_d", config.update_min_d),
+            ("update_min_a", config.update_min_a),
+        ];
+        if let Some((name, _)) = rates.iter().find(|(_, v)| !(*v >= 0.0 && v.is_finite())) {
+            return Err(MclError::Config(name));
+        }
+        if !(0.0..=1.0).contains(&config.alpha_slow) {
+            return Err(MclError::Config("alpha_slow"));
+        }
+        if !(0.0..=1.0).contains(&config.alpha_fast) {
+            return Err(MclError::Config("alpha_fast"));
+        }
+        let field = Field::new(grid, &config)?;
+        let n = config.particles;
+        let mut mcl = Self {
+            config,
+            field,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            xs: vec![0.0; n],
+            ys: vec![0.0; n],
+            thetas: vec![0.0; n],
+            weights: vec![1.0 / n as f64; n],
+            scratch: vec![0.0; n],
+            beams: Vec::new(),
+            frames: Vec::new(),
+            sums: Vec::new(),
+            moved: (0.0, 0.0),
+            first: true,
+            w_slow: 0.0,
+            w_fast: 0.0,
+        };
+        mcl.reset(pose, covariance)?;
+        Ok(mcl)
+    }
+
+    /// Draws the particles afresh about `pose` with `covariance` (a new
+    /// initial guess, as from RViz's "2D Pose Estimate").
+    pub fn reset(&mut self, pose: Pose2D, covariance: Matrix3<f64>) -> Result<(), MclError> {
+        let finite = [pose.x, pose.y, pose.theta]
+            .iter()
+            .chain(covariance.iter())
+            .all(|v| v.is_finite());
+        if !finite {
+            return Err(MclError::Initial);
+        }
+        let sym = (covariance + covariance.transpose()) * 0.5;
+        // A covariance that is not positive definite (a zero variance, say)
+        // falls back to its diagonal.
+        let l = sym.cholesky().map(|c| c.l()).unwrap_or_else(|| {
+            Matrix3::from_diagonal(&Vector3::new(
+                sym[(0, 0)].max(0.0).sqrt(),
+                sym[(1, 1)].max(0.0).sqrt(),
+                sym[(2, 2)].max(0.0).sqrt(),
+            ))
+        });
+        let n = self.xs.len();
+        for i in 0..n {
+            let (a, b) = normal_pair(&mut self.rng);
+            let (c, _) = normal_pair(&mut self.rng);
+            let e = l * Vector3::new(a, b, c);
+            self.xs[i] = pose.x + e[0];
+            self.ys[i] = pose.y + e[1];
+            self.thetas[i] = normalize_angle(pose.theta + e[2]);
+        }
+        self.weights.fill(1.0 / n as f64);
+        self.moved = (0.0, 0.0);
+        self.first = true;
+        self.w_slow = 0.0;
+        self.w_fast = 0.0;
+        Ok(())
+    }
+
+    /// Replaces the grid map (after AutoMapping updated it).
+    pub fn set_map(&mut self, grid: &GridMap) -> Result<(), MclError> {
+        self.field = Field::new(grid, &self.config)?;
+        Ok(())
+    }
+
+    /// The parameters.
+    pub fn config(&self) -> &MclConfig {
+        &self.config
+    }
+
+    /// Moves every particle by the odometry increment `delta` (robot frame:
+    /// forward, left, turn), with sampled noise. Non-finite increments are
+    /// ignored.
+    pub fn predict(&mut self, delta: Pose2D) {
+        if !(delta.x.is_finite() && delta.y.is_finite() && delta.theta.is_finite()) {
+            return;
+        }
+        let d = delta.x.hypot(delta.y);
+        let cfg = &self.config;
+        let sd_t = (cfg.translation_var_per_m * d).sqrt();
+        let sd_h = (cfg.heading_var_per_m * d + cfg.heading_var_per_rad * delta.theta.abs()).sqrt();
+        for i in 0..self.xs.len() {
+            let (a, b) = normal_pair(&mut self.rng);
+            let (c, _) = normal_pair(&mut self.rng);
+            let (dx, dy, dt) = (
+                delta.x + sd_t * a,
+                delta.y + sd_t * b,
+                delta.theta + sd_h * c,
+            );
+            let (s, co) = self.thetas[i].sin_cos();
+            self.xs[i] += co * dx - s * dy;
+            self.ys[i] += s * dx + co * dy;
+            self.thetas[i] = normalize_angle(self.thetas[i] + dt);
+        }
+        self.moved.0 += d;
+        self.moved.1 += delta.theta.abs();
+    }
+
+    /// Weighs the particles by how well `scan` fits the map from each, and
+    /// resamples when the weights have degenerated (or random particles are
+    /// due). The first scan is always integrated; later ones only after
+    /// enough motion.
+    pub fn correct_scan(&mut self, scan: &LaserScan) -> ScanCorrection {
+        let cfg = self.config;
+        if !self.first && self.moved.0 < cfg.update_min_d && self.moved.1 < cfg.update_min_a {
+            return ScanCorrection::Skipped;
+        }
+        let sane = scan.angle_min.is_finite()
+            && scan.angle_increment.is_finite()
+            && scan.range_max.is_finite()
+            && scan.range_max > 0.0
+            && scan.range_min.is_finite();
+        if !sane {
+            return ScanCorrection::Ignored;
+        }
+        self.beams.clear();
+        for k in (0..scan.ranges.len()).step_by(cfg.beam_step) {
+            let r = scan.ranges[k];
+            // NaN fails every comparison; ∞ and the range limit are "no
+            // return".
+            if r >= scan.range_min && r < scan.range_max {
+                let (s, c) = scan.bearing(k).sin_cos();
+                self.beams.push((r * c, r * s));
+            }
+        }
+        if self.beams.is_empty() {
+            return ScanCorrection::Ignored;
+        }
+        if self.field.table_range_max != scan.range_max {
+            self.field.tabulate(&cfg, scan.range_max);
+        }
+        let used = self.beams.len();
+        let scale = (cfg.effective_beams / used as f64).min(1.0);
+        let f = &self.field;
+        let n = self.xs.len();
+        // Each particle's frame in grid cells: position, and the rotation
+        // scaled by cells per metre.
+        self.frames.clear();
+        for i in 0..n {
+            let (gx, gy) = f.to_grid.transform_point(self.xs[i], self.ys[i]);
+            let (s, c) = (self.thetas[i] + f.to_grid.theta).sin_cos();
+            let k = f.inv_resolution;
+            self.frames.push([
+                (gx * k) as f32,
+                (gy * k) as f32,
+                (c * k) as f32,
+                (s * k) as f32,
+            ]);
+        }
+        // Beam by beam over all particles: an inner loop with no dependency
+        // from one particle to the next, and consecutive look-ups in nearby
+        // cells, since the particles are near one another.
+        self.sums.clear();
+        self.sums.resize(n, 0.0);
+        // `Field::new` checked that the padded index fits an i32, whose
+        // conversion from f32 is cheaper than usize's (measured: 2.1 ms
+        // against 3.3 ms for 360 beams and 2000 particles).
+        let (w, h, pw) = (f.width as f32, f.height as f32, (f.width + 2) as i32);
+        for &(ex, ey) in &self.beams {
+            let (ex, ey) = (ex as f32, ey as f32);
+            for (sum, &[gx, gy, c, s]) in self.sums.iter_mut().zip(&self.frames) {
+                // Clamped into the padded table: −1 and the far side are
+                // its border, off the map; NaN becomes 0, a border cell.
+                let px = (gx + c * ex - s * ey).clamp(-1.0, w) + 1.0;
+                let py = (gy + s * ex + c * ey).clamp(-1.0, h) + 1.0;
+                *sum += f.table[(py as i32 * pw + px as i32) as usize];
+            }
+        }
+        let mut best = f64::NEG_INFINITY;
+        for i in 0..n {
+            let ll = scale * f64::from(self.sums[i]);
+            self.scratch[i] = ll;
+            best = best.max(ll);
+        }
+        // w ← w·exp(ll), scaled by exp(−best) to stay in range.
+        let mut total = 0.0;
+        for i in 0..self.xs.len() {
+            let v = self.weights[i] * (self.scratch[i] - best).exp();
+            self.scratch[i] = v;
+            total += v;
+        }
+        if !(total > 0.0 && total.is_finite()) {
+            // Every particle scored −∞ or NaN: the scan says nothing usable.
+            return ScanCorrection::Ignored;
+        }
+        // The scan's likelihood given the past, per beam, for augmented MCL.
+        let per_beam = ((best + total.ln()) / (scale * used as f64)).exp();
+        let mut sum_sq = 0.0;
+        for i in 0..self.xs.len() {
+            let v = self.scratch[i] / total;
+            self.weights[i] = v;
+            sum_sq += v * v;
+        }
+        let n_eff = 1.0 / sum_sq;
+        let mut inject = 0.0;
+        if cfg.alpha_slow > 0.0 && cfg.alpha_fast > 0.0 {
+            if self.w_slow == 0.0 {
+                // Both averages start at the first scan's likelihood, not
+                // at 0: from 0 the slow one would take 1/alpha_slow scans
+                // to catch up, and inject nothing meanwhile.
+                (self.w_slow, self.w_fast) = (per_beam, per_beam);
+            }
+            self.w_slow += cfg.alpha_slow * (per_beam - self.w_slow);
+            self.w_fast += cfg.alpha_fast * (per_beam - self.w_fast);
+            if self.w_slow > 0.0 {
+                inject = (1.0 - self.w_fast / self.w_slow).max(0.0);
+            }
+        }
+        let n = self.xs.len();
+        let injected = if self.field.free.is_empty() {
+            0
+        } else {
+            ((inject * n as f64).round() as usize).min(n)
+        };
+        let resampled = n_eff < cfg.resample_threshold * n as f64 || injected > 0;
+        if resampled {
+            self.resample(injected);
+        }
+        self.moved = (0.0, 0.0);
+        self.first = false;
+        ScanCorrection::Applied {
+            beams: used,
+            n_eff,
+            resampled,
+            injected: if resampled { injected } else { 0 },
+        }
+    }
+
+    /// Low-variance resampling of `n − injected` particles, and `injected`
+    /// uniform ones on free cells.
+    fn resample(&mut self, injected: usize) {
+        let n = self.xs.len();
+        let keep = n - injected;
+        let (mut xs, mut ys, mut ts) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        if keep > 0 {
+            let step = 1.0 / keep as f64;
+            let mut u = self.rng.gen::<f64>() * step;
+            let (mut i, mut c) = (0, self.weights[0]);
+            for _ in 0..keep {
+                while u > c && i + 1 < n {
+                    i += 1;
+                    c += self.weights[i];
+                }
+                xs.push(self.xs[i]);
+                ys.push(self.ys[i]);
+                ts.push(self.thetas[i]);
+                u += step;
+            }
+        }
+        let f = &self.field;
+        for _ in 0..injected {
+            let cell = f.free[self.rng.gen_range(0..f.free.len())] as usize;
+            let (col, row) = (cell % f.width, cell / f.width);
+            let lx = (col as f64 + self.rng.gen::<f64>()) * f.resolution;
+            let ly = (row as f64 + self.rng.gen::<f64>()) * f.resolution;
+            let (x, y) = f.origin.transform_point(lx, ly);
+            xs.push(x);
+            ys.push(y);
+            ts.push(
+                self.rng
+                    .gen_range(-std::f64::consts::PI..std::f64::consts::PI),
+            );
+        }
+        self.xs = xs;
+        self.ys = ys;
+        self.thetas = ts;
+        self.weights.fill(1.0 / n as f64);
+    }
+
+    /// The weighted mean pose, with the circular mean of the headings.
+    pub fn pose(&self) -> Pose2D {
+        let (mut x, mut y, mut s, mut c) = (0.0, 0.0, 0.0, 0.0);
+        for i in 0..self.xs.len() {
+            let w = self.weights[i];
+            x += w * self.xs[i];
+            y += w * self.ys[i];
+            let (si, ci) = self.thetas[i].sin_cos();
+            s += w * si;
+            c += w * ci;
+        }
+        Pose2D::new(x, y, s.atan2(c))
+    }
+
+    /// The weighted sample covariance of (x, y, θ) about [`Self::pose`],
+    /// with heading differences wrapped.
+    pub fn covariance(&self) -> Matrix3<f64> {
+        let m = self.pose();
+        let mut cov = Matrix3::zeros();
+        for i in 0..self.xs.len() {
+            let e = Vector3::new(
+                self.xs[i] - m.x,
+                self.ys[i] - m.y,
+                normalize_angle(self.thetas[i] - m.theta),
+            );
+            cov += self.weights[i] * e * e.transpose();
+        }
+        cov
+    }
+
+    /// The particles and their weights.
+    pub fn particles(&self) -> impl Iterator<Item = (Pose2D, f64)> + '_ {
+        (0..self.xs.len()).map(|i| {
+            (
+                Pose2D::new(self.xs[i], self.ys[i], self.thetas[i]),
+                self.weights[i],
+            )
+        })
+    }
+
+    /// The effective sample size, `1/Σw²`.
+    pub fn effective_sample_size(&self) -> f64 {
+        1.0 / self.weights.iter().map(|w| w * w).sum::<f64>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+    use std::time::Duration;
+
+    fn office() -> GridMap {
+        let yaml = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/maps/office.yaml");
+        interfaces::map_server::load(&yaml)
+            .expect("the office map loads")
+            .0
+    }
+
+    fn gauss(rng: &mut ChaCha8Rng, sd: f64) -> f64 {
+        sd * normal_pair(rng).0
+    }
+
+    /// A 360-beam, 12 m sweep of `grid` from `pose`, with 1 cm of noise.
+    fn sweep(grid: &GridMap, pose: Pose2D, rng: &mut ChaCha8Rng) -> LaserScan {
+        let n = 360;
+        let inc = std::f64::consts::TAU / n as f64;
+        let ranges = (0..n)
+            .map(|k| {
+                let a = pose.theta - std::f64::consts::PI + inc * k as f64;
+                grid.raycast(pose.x, pose.y, a, 12.0, 50)
+                    .map_or(f64::INFINITY, |r| r + gauss(rng, 0.01))
+            })
+            .collect();
+        LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: inc,
+            range_min: 0.05,
+            range_max: 12.0,
+            ranges,
+        }
+    }
+
+    /// Odometry as the simulator's default wheels report it: the true
+    /// increment with noise of the EKF's (true) model.
+    fn odometry(step: Pose2D, rng: &mut ChaCha8Rng) -> Pose2D {
+        let d = step.x.hypot(step.y);
+        let tv = (5e-5 * d).sqrt();
+        let hv = (1.25e-3 * d + 1e-3 * step.theta.abs()).sqrt();
+        Pose2D::new(
+            step.x + gauss(rng, tv),
+            step.y + gauss(rng, tv),
+            step.theta + gauss(rng, hv),
+        )
+    }
+
+    /// 3 cm a step east along the south corridor from (6, 5), a quarter
+    /// turn on the spot at (25, 5), then north up the east corridor.
+    fn corridor_route() -> (Pose2D, Vec<Pose2D>) {
+        let mut steps = vec![Pose2D::new(0.03, 0.0, 0.0); 633];
+        steps.extend(vec![Pose2D::new(0.0, 0.0, 0.05); 31]);
+        steps.push(Pose2D::new(
+            0.0,
+            0.0,
+            std::f64::consts::FRAC_PI_2 - 31.0 * 0.05,
+        ));
+        steps.extend(vec![Pose2D::new(0.03, 0.0, 0.0); 300]);
+        (Pose2D::new(6.0, 5.0, 0.0), steps)
+    }
+
+    struct Run {
+        /// Per step: position error, heading error, position NEES.
+        steps: Vec<(f64, f64, f64)>,
+    }
+
+    fn run(seed: u64, start_error: Pose2D, start_sd: (f64, f64), steps: usize) -> Run {
+        let grid = office();
+        let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
+        let (mut truth, route) = corridor_route();
+        let guess = truth.compose(&start_error);
+        let p0 = Matrix3::from_diagonal(&Vector3::new(
+            start_sd.0 * start_sd.0,
+            start_sd.0 * start_sd.0,
+            start_sd.1 * start_sd.1,
+        ));
+        let cfg = MclConfig::default();
+        let mut mcl = MclLocalizer::new(&grid, guess, p0, cfg, seed).expect("a valid filter");
+        let mut out = Vec::new();
+        for step in route.into_iter().take(steps) {
+            truth = truth.compose(&step);
+            mcl.predict(odometry(step, &mut rng));
+            mcl.correct_scan(&sweep(&grid, truth, &mut rng));
+            let p = mcl.pose();
+            let c = mcl.covariance();
+            let e = nalgebra::Vector2::new(p.x - truth.x, p.y - truth.y);
+            let cxy = c.fixed_view::<2, 2>(0, 0).into_owned();
+            let nees = cxy
+                .try_inverse()
+                .map_or(f64::INFINITY, |i| (e.transpose() * i * e)[(0, 0)]);
+            out.push((e.norm(), normalize_angle(p.theta - truth.theta).abs(), nees));
+        }
+        Run { steps: out }
+    }
+
+    #[test]
+    fn converges_in_the_office_corridor_from_a_spread_initial_guess() {
+        // σ = 0.5 m and 0.3 rad about a guess 0.46 m and 0.2 rad off.
+        for seed in 0..10 {
+            let r = run(seed, Pose2D::new(0.35, -0.3, 0.2), (0.5, 0.3), 250);
+            let (e, h, _) = r.steps[r.steps.len() - 1];
+            assert!(e < 0.15 && h < 0.05, "seed {seed}: {e:.3} m, {h:.3} rad");
+            // After 5 m of driving (160 steps) it has converged and stays
+            // converged. Measured: at most 0.15 m after the first scan,
+            // about 1 cm at the end.
+            let worst = r.steps[160..].iter().map(|s| s.0).fold(0.0, f64::max);
+            assert!(worst < 0.1, "seed {seed}: {worst:.3} m after converging");
+        }
+    }
+
+    #[test]
+    fn stays_consistent_along_a_route_with_a_turn() {
+        let (mut inside, mut total, mut nees_sum) = (0, 0, 0.0);
+        for seed in 0..5 {
+            let r = run(
+                seed,
+                Pose2D::new(0.05, -0.05, 0.02),
+                (0.1, 0.05),
+                usize::MAX,
+            );
+            for (k, &(e, h, nees)) in r.steps.iter().enumerate() {
+                assert!(
+                    e < 0.1 && h < 0.05,
+                    "seed {seed} step {k}: {e:.3} m {h:.3} rad"
+                );
+                total += 1;
+                nees_sum += nees.min(100.0);
+                // χ²₂ at 0.99.
+                if nees <= 9.21 {
+                    inside += 1;
+                }
+            }
+        }
+        let frac = inside as f64 / total as f64;
+        assert!(frac > 0.97, "within its 99% ellipse {frac:.3} of the time");
+        // The position NEES is χ²₂, of mean 2, if the covariance is right.
+        // Measured: about 0.95, on the cautious side (the motion noise is
+        // wider than the odometry's, on purpose).
+        let mean = nees_sum / total as f64;
+        assert!((0.25..=4.0).contains(&mean), "mean NEES {mean:.2}");
+    }
+
+    fn filter(grid: &GridMap, pose: Pose2D, config: MclConfig, seed: u64) -> MclLocalizer {
+        let p0 = Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.0025));
+        MclLocalizer::new(grid, pose, p0, config, seed).expect("a valid filter")
+    }
+
+    #[test]
+    fn a_scan_without_returns_or_with_dropouts_changes_nothing() {
+        let grid = office();
+        let pose = Pose2D::new(8.0, 5.0, 0.3);
+        let mut mcl = filter(&grid, pose, MclConfig::default(), 7);
+        let (p, c) = (mcl.pose(), mcl.covariance());
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut scan = sweep(&grid, pose, &mut rng);
+        scan.ranges.iter_mut().for_each(|r| *r = f64::INFINITY);
+        assert_eq!(mcl.correct_scan(&scan), ScanCorrection::Ignored);
+        scan.ranges.iter_mut().for_each(|r| *r = f64::NAN);
+        assert_eq!(mcl.correct_scan(&scan), ScanCorrection::Ignored);
+        scan.ranges.clear();
+        assert_eq!(mcl.correct_scan(&scan), ScanCorrection::Ignored);
+        let mut bad = sweep(&grid, pose, &mut rng);
+        bad.angle_increment = f64::NAN;
+        assert_eq!(mcl.correct_scan(&bad), ScanCorrection::Ignored);
+        bad.angle_increment = scan.angle_increment;
+        bad.range_max = 0.0;
+        assert_eq!(mcl.correct_scan(&bad), ScanCorrection::Ignored);
+        mcl.predict(Pose2D {
+            x: f64::NAN,
+            y: 0.0,
+            theta: 0.0,
+        });
+        mcl.predict(Pose2D::new(f64::INFINITY, 0.0, 0.0));
+        assert_eq!((mcl.pose(), mcl.covariance()), (p, c));
+        // Far off the map, every beam ends off it: finite, never a panic.
+        let mut lost = filter(
+            &grid,
+            Pose2D::new(500.0, -300.0, 0.0),
+            MclConfig::default(),
+            7,
+        );
+        let scan = sweep(&grid, pose, &mut rng);
+        assert!(matches!(
+            lost.correct_scan(&scan),
+            ScanCorrection::Applied { .. }
+        ));
+        let (p, c) = (lost.pose(), lost.covariance());
+        assert!([p.x, p.y, p.theta]
+            .iter()
+            .chain(c.iter())
+            .all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn a_robot_standing_still_keeps_its_particles_spread() {
+        let grid = office();
+        let pose = Pose2D::new(8.0, 5.0, 0.3);
+        let mut mcl = filter(&grid, pose, MclConfig::default(), 3);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        assert!(matches!(
+            mcl.correct_scan(&sweep(&grid, pose, &mut rng)),
+            ScanCorrection::Applied { .. }
+        ));
+        let c = mcl.covariance();
+        for _ in 0..100 {
+            mcl.predict(Pose2D::default());
+            assert_eq!(
+                mcl.correct_scan(&sweep(&grid, pose, &mut rng)),
+                ScanCorrection::Skipped
+            );
+        }
+        assert_eq!(mcl.covariance(), c);
+        // Moving on integrates again.
+        mcl.predict(Pose2D::new(0.06, 0.0, 0.0));
+        assert!(matches!(
+            mcl.correct_scan(&sweep(
+                &grid,
+                pose.compose(&Pose2D::new(0.06, 0.0, 0.0)),
+                &mut rng
+            )),
+            ScanCorrection::Applied { .. }
+        ));
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_estimates() {
+        let a = run(4, Pose2D::new(0.3, 0.2, -0.1), (0.5, 0.3), 60);
+        let b = run(4, Pose2D::new(0.3, 0.2, -0.1), (0.5, 0.3), 60);
+        assert_eq!(a.steps, b.steps);
+    }
+
+    #[test]
+    fn a_bad_configuration_or_initial_guess_is_refused() {
+        let grid = office();
+        let p0 = Matrix3::identity() * 0.01;
+        let pose = Pose2D::new(8.0, 5.0, 0.0);
+        for (cfg, key) in [
+            (
+                MclConfig {
+                    particles: 0,
+                    ..MclConfig::default()
+                },
+                "particles",
+            ),
+            (
+                MclConfig {
+                    sigma_hit: 0.0,
+                    ..MclConfig::default()
+                },
+                "sigma_hit",
+            ),
+            (
+                MclConfig {
+                    z_rand: 0.0,
+                    ..MclConfig::default()
+                },
+                "z_rand",
+            ),
+            (
+                MclConfig {
+                    beam_step: 0,
+                    ..MclConfig::default()
+                },
+                "beam_step",
+            ),
+            (
+                MclConfig {
+                    translation_var_per_m: f64::NAN,
+                    ..MclConfig::default()
+                },
+                "translation_var_per_m",
+            ),
+            (
+                MclConfig {
+                    alpha_fast: 2.0,
+                    ..MclConfig::default()
+                },
+                "alpha_fast",
+            ),
+        ] {
+            assert_eq!(
+                MclLocalizer::new(&grid, pose, p0, cfg, 0).err(),
+                Some(MclError::Config(key))
+            );
+        }
+        let nan = Pose2D {
+            x: f64::NAN,
+            y: 0.0,
+            theta: 0.0,
+        };
+        assert_eq!(
+            MclLocalizer::new(&grid, nan, p0, MclConfig::default(), 0).err(),
+            Some(MclError::Initial)
+        );
+        let mut broken = grid.clone();
+        broken.cells.pop();
+        assert!(matches!(
+            MclLocalizer::new(&broken, pose, p0, MclConfig::default(), 0),
+            Err(MclError::Grid(_))
+        ));
+        // A singular covariance (a known heading) still spreads the rest.
+        let singular = Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.0));
+        let m = MclLocalizer::new(&grid, pose, singular, MclConfig::default(), 0)
+            .expect("a valid filter");
+        assert!(m.covariance()[(0, 0)] > 0.005 && m.covariance()[(2, 2)] == 0.0);
+    }
+
+    /// The office is mirror-symmetric about x = 15 m and nearly so about
+    /// y = 10 m (only some doors differ): a pose and its mirror images look
+    /// alike to the lidar.
+    fn twins(p: Pose2D) -> [Pose2D; 4] {
+        use std::f64::consts::PI;
+        [
+            p,
+            Pose2D::new(30.0 - p.x, p.y, PI - p.theta),
+            Pose2D::new(p.x, 20.0 - p.y, -p.theta),
+            Pose2D::new(30.0 - p.x, 20.0 - p.y, p.theta + PI),
+        ]
+    }
+
+    #[test]
+    fn augmented_mcl_finds_a_kidnapped_robot_again() {
+        let grid = office();
+        let cfg = MclConfig {
+            alpha_slow: 0.001,
+            alpha_fast: 0.1,
+            ..MclConfig::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut truth = Pose2D::new(8.0, 5.0, 0.0);
+        let mut mcl = filter(&grid, truth, cfg, 11);
+        let step = Pose2D::new(0.03, 0.0, 0.0);
+        let mut injected_tracking = 0;
+        for _ in 0..100 {
+            truth = truth.compose(&step);
+            mcl.predict(odometry(step, &mut rng));
+            if let ScanCorrection::Applied { injected, .. } =
+                mcl.correct_scan(&sweep(&grid, truth, &mut rng))
+            {
+                injected_tracking += injected;
+            }
+        }
+        assert!(mcl.pose().distance(&truth) < 0.1);
+        // While the scans fit, (almost) nothing is injected.
+        assert!(injected_tracking < 2000, "{injected_tracking}");
+        // Carried off to the north-west room, unseen by the filter; it
+        // drives 1.5 m to and fro.
+        truth = Pose2D::new(3.0, 18.0, 0.0);
+        let mut injected_lost = 0;
+        let mut found = None;
+        for k in 0..600 {
+            let step = if k % 100 < 50 {
+                step
+            } else {
+                Pose2D::new(-0.03, 0.0, 0.0)
+            };
+            truth = truth.compose(&step);
+            mcl.predict(odometry(step, &mut rng));
+            if let ScanCorrection::Applied { injected, .. } =
+                mcl.correct_scan(&sweep(&grid, truth, &mut rng))
+            {
+                injected_lost += injected;
+            }
+            let near = |t: &Pose2D| {
+                mcl.pose().distance(t) < 0.15
+                    && normalize_angle(mcl.pose().theta - t.theta).abs() < 0.1
+            };
+            if twins(truth).iter().any(near) {
+                found.get_or_insert(k);
+            } else {
+                found = None;
+            }
+        }
+        assert!(injected_lost > 2000, "{injected_lost}");
+        // Found (the true pose or one of its twins) and kept since. Measured:
+        // within 100 steps, at the south-east room, the north-west one's
+        // point image.
+        assert!(found.is_some_and(|k| k < 300), "{found:?}");
+        let c = mcl.covariance();
+        assert!(c[(0, 0)] + c[(1, 1)] < 0.01, "{c}");
+    }
+}
