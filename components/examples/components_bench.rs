@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use components::auto_move::{AutoMove, AutoMoveConfig};
+use components::localizer::mcl::{MclConfig, MclLocalizer};
 use components::localizer::{EkfConfig, EkfLocalizer};
 use components::mapper::{Mapper, MapperConfig};
 use components::object_recognizer::{ObjectRecognizer, RecognizerConfig};
@@ -97,6 +98,38 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ekf.correct(d);
         }
     });
+    // MCL: 2000 particles about the pose; every sweep is integrated (no
+    // motion gate), after a small odometry step so that the particles
+    // keep their spread as when driving.
+    let mcl_cfg = MclConfig {
+        update_min_d: 0.0,
+        update_min_a: 0.0,
+        ..MclConfig::default()
+    };
+    let mcl_sweep = |cfg: MclConfig| -> Result<(Duration, Duration), Box<dyn std::error::Error>> {
+        let mut mcl = MclLocalizer::new(&grid, pose, Matrix3::identity() * 1e-2, cfg, 1)?;
+        let step = Pose2D::new(0.01, 0.0, 0.0);
+        let (mut odom, mut sweeps) = (Vec::new(), Vec::new());
+        for _ in 0..200 {
+            let t0 = Instant::now();
+            mcl.predict(step);
+            odom.push(t0.elapsed());
+            // Back where the scan was taken: the motion only keeps the
+            // particles spread.
+            mcl.predict(step.inverse());
+            let t0 = Instant::now();
+            mcl.correct_scan(&scan);
+            sweeps.push(t0.elapsed());
+        }
+        odom.sort();
+        sweeps.sort();
+        Ok((odom[odom.len() / 2], sweeps[sweeps.len() / 2]))
+    };
+    let (mcl_odom_t, mcl_t) = mcl_sweep(mcl_cfg)?;
+    let (_, mcl_all_t) = mcl_sweep(MclConfig {
+        beam_step: 1,
+        ..mcl_cfg
+    })?;
     let mut rec = ObjectRecognizer::new(map, RecognizerConfig::default());
     let rec_t = time(10_000, |_| {
         for d in &detections {
@@ -137,6 +170,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Duration::from_millis(100),
         ),
         (
+            "mcl: one 360-beam sweep (2000 particles, 60 beams used)",
+            mcl_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "mcl: one 360-beam sweep (2000 particles, all 360 used)",
+            mcl_all_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "mcl: one odometry message (2000 particles)",
+            mcl_odom_t,
+            Duration::from_millis(50),
+        ),
+        (
             "recognizer: one camera frame (4 objects)",
             rec_t,
             Duration::from_millis(100),
@@ -166,7 +214,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         for (n, t, p) in rows {
             println!(
-                "  {n:<42} {:>9.2} µs   {:>8.0}× faster than its sensor (goal ≥ 20×)",
+                "  {n:<58} {:>9.2} µs   {:>8.0}× faster than its sensor (goal ≥ 20×)",
                 t.as_secs_f64() * 1e6,
                 p.as_secs_f64() / t.as_secs_f64().max(1e-12)
             );
