@@ -22,6 +22,7 @@
 //! innovation gate), and [`auto_move`]'s controller (regulated pure pursuit
 //! with path and lidar checks).
 
+pub mod auto_mapping;
 pub mod auto_move;
 pub mod localizer;
 pub mod mapper;

@@ -1,0 +1,1253 @@
+//! AutoMapping, the general component that builds and updates the maps
+//! (the paper's t3, "start AutoMapping"): EKF-SLAM over the object
+//! landmarks jointly with the robot's pose, and occupancy mapping of the
+//! grid map from the corrected poses (*Probabilistic Robotics* §10.2 and
+//! §9.2).
+//!
+//! - **State**: the robot's pose and every landmark's pose,
+//!   `[x, y, θ, l₁x, l₁y, l₁θ, …]`, with their joint covariance. The
+//!   landmark heading comes from the detection's relative yaw.
+//! - **Prior**: the object map the run starts from: its poses, and its
+//!   joint covariance when it has one (a map AutoMapping saved), otherwise
+//!   the objects' own covariances. The robot starts uncorrelated with them.
+//! - **Prediction** composes the odometry increment onto the pose, with the
+//!   EKF localizer's motion noise; landmarks do not move.
+//! - **Correction** uses a detection's range, bearing and relative yaw,
+//!   with the detection's own variances. Data association is known: the
+//!   recognizer's ids. A detection whose squared Mahalanobis distance
+//!   exceeds the gate (χ²₃(0.99) = 11.34) is rejected, so a wrong id or a
+//!   phantom does not pull the map. Non-finite or degenerate detections are
+//!   ignored.
+//! - **A moved landmark** must be re-estimated, not pulled back towards its
+//!   old pose: [`AutoMapping::forget`] drops what the filter knew of it (its
+//!   mean, variance and correlations), and the next detection initialises
+//!   it afresh by the inverse observation model, correlated with the robot
+//!   as it should be. Without being told, a landmark whose detections are
+//!   gated [`AutoMappingConfig::relocate_after`] times in a row, at places
+//!   that agree with one another within
+//!   [`AutoMappingConfig::relocate_radius`], is taken to have moved and is
+//!   forgotten the same way. (That inference trusts the robot's pose: if
+//!   every landmark is gated at once, the robot is lost, not the map.)
+//! - **Unknown ids** become new landmarks, initialised the same way.
+//! - **Grid map**: log-odds occupancy from each lidar sweep at the current
+//!   (corrected) pose; the prior grid map's cells start at ±
+//!   [`AutoMappingConfig::prior_log_odds`], so a wall that is no longer
+//!   there, or an object that moved, is overturned by a few sweeps.
+//!
+//! [`AutoMapping::save`] writes the grid map (map_server YAML + PGM) and the
+//! object map with its joint covariance (JSON), each atomically;
+//! [`AutoMapping::load`] starts the next run from them.
+
+use std::collections::{HashMap, VecDeque};
+use std::path::Path;
+
+use interfaces::geometry::{normalize_angle, Pose2D};
+use interfaces::map_server::{self, MapError, MapMode};
+use interfaces::maps::{
+    Footprint, GridError, GridMap, JointCovariance, MapObject, ObjectMap, ObjectMapError, FREE,
+    OCCUPIED, UNKNOWN,
+};
+use interfaces::messages::{LaserScan, ObjectDetection};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x6, Vector3};
+
+/// χ² with 3 degrees of freedom at 0.99.
+pub const GATE_99_3: f64 = 11.34;
+
+/// The grid map's file in a map folder (its image sits beside it).
+pub const GRID_FILE: &str = "map.yaml";
+/// The object map's file in a map folder.
+pub const OBJECTS_FILE: &str = "objects.json";
+
+/// The variance an entry is written with while it is forgotten and not
+/// seen again: 10 m standard deviation, which any gate or filter reading
+/// the map treats as "anywhere".
+pub const FORGOTTEN_VARIANCE: f64 = 100.0;
+
+/// The filter's and the occupancy mapping's parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutoMappingConfig {
+    /// Motion noise: variance per metre of travel, along and across, m²/m.
+    pub translation_var_per_m: f64,
+    /// Motion noise: heading variance per metre of travel, rad²/m.
+    pub heading_var_per_m: f64,
+    /// Motion noise: heading variance per radian turned, rad²/rad.
+    pub heading_var_per_rad: f64,
+    /// The gate on a detection's squared Mahalanobis distance.
+    pub gate: f64,
+    /// Forget a landmark after this many gated detections in a row that
+    /// agree with one another (0: never; only [`AutoMapping::forget`]).
+    pub relocate_after: usize,
+    /// How close (m) those detections must be to their mean.
+    pub relocate_radius: f64,
+    /// Ids the map does not have become new landmarks.
+    pub add_new_landmarks: bool,
+    /// Log-odds added to the cell a beam ends in.
+    pub hit: f32,
+    /// Log-odds added to each cell a beam crosses.
+    pub miss: f32,
+    /// Log-odds stay within ±this.
+    pub clamp: f32,
+    /// Log-odds the prior grid map's free and occupied cells start at.
+    pub prior_log_odds: f32,
+    /// Above this log-odds a cell is written occupied (0.62: map_saver's
+    /// 0.65).
+    pub occupied_log_odds: f32,
+    /// Below this it is written free (−1.41: map_saver's 0.196); between
+    /// the two, unknown.
+    pub free_log_odds: f32,
+}
+
+impl Default for AutoMappingConfig {
+    fn default() -> Self {
+        Self {
+            translation_var_per_m: 5e-5,
+            heading_var_per_m: 1.25e-3,
+            heading_var_per_rad: 1e-3,
+            gate: GATE_99_3,
+            relocate_after: 5,
+            relocate_radius: 0.3,
+            add_new_landmarks: true,
+            hit: 0.85,
+            miss: -0.4,
+            clamp: 4.0,
+            prior_log_odds: 2.0,
+            occupied_log_odds: 0.62,
+            free_log_odds: -1.41,
+        }
+    }
+}
+
+/// Why a map could not be built, saved or loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum AutoMappingError {
+    /// The prior grid map is malformed.
+    #[error("the grid map: {0}")]
+    Grid(#[from] GridError),
+    /// The grid map could not be read or written.
+    #[error(transparent)]
+    GridFile(#[from] MapError),
+    /// The object map could not be read or written.
+    #[error(transparent)]
+    ObjectFile(#[from] ObjectMapError),
+    /// The map folder could not be made.
+    #[error("{path}: {source}")]
+    Folder {
+        /// The folder.
+        path: std::path::PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The start pose, its covariance or a prior object is not finite.
+    #[error("the start pose, its covariance and the prior objects must be finite")]
+    NotFinite,
+}
+
+/// What a detection did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Observation {
+    /// Used, with this squared Mahalanobis distance.
+    Applied(f64),
+    /// Rejected by the gate.
+    Gated(f64),
+    /// Initialised (or re-initialised) the landmark from this detection: a
+    /// new id, a forgotten landmark, or one found to have moved.
+    Initialised,
+    /// Not finite, or degenerate (zero range, non-positive variance), or an
+    /// unknown id when new landmarks are not added.
+    Ignored,
+}
+
+#[derive(Debug, Clone)]
+struct Landmark {
+    id: u32,
+    label: String,
+    footprint: Option<Footprint>,
+    /// Its x is at this index of the state.
+    slot: usize,
+    /// Forgotten and not seen since: its state holds no information.
+    forgotten: bool,
+    /// Map-frame positions of the gated detections in a row, latest last.
+    gated: VecDeque<(f64, f64)>,
+}
+
+/// The EKF-SLAM filter and the occupancy grid.
+#[derive(Debug, Clone)]
+pub struct AutoMapping {
+    config: AutoMappingConfig,
+    mean: DVector<f64>,
+    cov: DMatrix<f64>,
+    landmarks: Vec<Landmark>,
+    index: HashMap<u32, usize>,
+    grid: GridMap,
+    log_odds: Vec<f32>,
+}
+
+fn finite(values: &[f64]) -> bool {
+    values.iter().all(|v| v.is_finite())
+}
+
+impl AutoMapping {
+    /// Starts at `pose` with `covariance`, from the prior `objects` and the
+    /// prior `grid` (a map of unknown cells to map from scratch; its size
+    /// and resolution are the mapped area's).
+    pub fn new(
+        pose: Pose2D,
+        covariance: Matrix3<f64>,
+        objects: &ObjectMap,
+        grid: &GridMap,
+        config: AutoMappingConfig,
+    ) -> Result<Self, AutoMappingError> {
+        grid.validate()?;
+        let ok = finite(&[pose.x, pose.y, pose.theta])
+            && finite(covariance.as_slice())
+            && objects.objects.iter().all(|o| {
+                finite(&[o.pose.x, o.pose.y, o.pose.theta]) && finite(o.covariance.as_slice())
+            });
+        if !ok {
+            return Err(AutoMappingError::NotFinite);
+        }
+        let n = 3 + 3 * objects.objects.len();
+        let mut mean = DVector::zeros(n);
+        let mut cov = DMatrix::zeros(n, n);
+        mean[0] = pose.x;
+        mean[1] = pose.y;
+        mean[2] = normalize_angle(pose.theta);
+        cov.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&((covariance + covariance.transpose()) * 0.5));
+        let mut landmarks = Vec::new();
+        let mut index = HashMap::new();
+        for o in &objects.objects {
+            if index.contains_key(&o.id) {
+                continue;
+            }
+            let slot = 3 + 3 * landmarks.len();
+            mean[slot] = o.pose.x;
+            mean[slot + 1] = o.pose.y;
+            mean[slot + 2] = normalize_angle(o.pose.theta);
+            cov.fixed_view_mut::<3, 3>(slot, slot)
+                .copy_from(&((o.covariance + o.covariance.transpose()) * 0.5));
+            index.insert(o.id, landmarks.len());
+            landmarks.push(Landmark {
+                id: o.id,
+                label: o.label.clone(),
+                footprint: o.footprint,
+                slot,
+                forgotten: false,
+                gated: VecDeque::new(),
+            });
+        }
+        let n = 3 + 3 * landmarks.len();
+        let mean = mean.rows(0, n).into_owned();
+        let mut cov = cov.view((0, 0), (n, n)).into_owned();
+        // A joint covariance over exactly these objects replaces the
+        // per-object blocks, with the correlations a previous run found.
+        if let Some(j) = &objects.joint {
+            let unique: std::collections::HashSet<&u32> = j.ids.iter().collect();
+            let same = j.ids.len() == landmarks.len()
+                && unique.len() == j.ids.len()
+                && j.matrix.nrows() == 3 * j.ids.len()
+                && j.matrix.ncols() == 3 * j.ids.len()
+                && finite(j.matrix.as_slice())
+                && j.ids.iter().all(|id| index.contains_key(id));
+            if same {
+                for (a, ida) in j.ids.iter().enumerate() {
+                    for (b, idb) in j.ids.iter().enumerate() {
+                        let (sa, sb) = (landmarks[index[ida]].slot, landmarks[index[idb]].slot);
+                        let block = j.matrix.fixed_view::<3, 3>(3 * a, 3 * b).into_owned();
+                        cov.fixed_view_mut::<3, 3>(sa, sb).copy_from(&block);
+                    }
+                }
+            }
+        }
+        let log_odds = grid
+            .cells
+            .iter()
+            .map(|&v| prior_log_odds(v, config.prior_log_odds))
+            .collect();
+        Ok(Self {
+            config,
+            mean,
+            cov,
+            landmarks,
+            index,
+            grid: grid.clone(),
+            log_odds,
+        })
+    }
+
+    /// Starts from the maps a previous run saved in `dir`.
+    pub fn load(
+        dir: &Path,
+        pose: Pose2D,
+        covariance: Matrix3<f64>,
+        config: AutoMappingConfig,
+    ) -> Result<Self, AutoMappingError> {
+        let (grid, objects) = load_maps(dir)?;
+        Self::new(pose, covariance, &objects, &grid, config)
+    }
+
+    /// The robot's pose estimate.
+    pub fn pose(&self) -> Pose2D {
+        Pose2D::new(self.mean[0], self.mean[1], self.mean[2])
+    }
+
+    /// Its covariance.
+    pub fn covariance(&self) -> Matrix3<f64> {
+        self.cov.fixed_view::<3, 3>(0, 0).into_owned()
+    }
+
+    /// A landmark's pose estimate and covariance (the forgotten-variance
+    /// diagonal while it is forgotten and not seen again).
+    pub fn landmark(&self, id: u32) -> Option<(Pose2D, Matrix3<f64>)> {
+        let l = &self.landmarks[*self.index.get(&id)?];
+        let s = l.slot;
+        let pose = Pose2D::new(self.mean[s], self.mean[s + 1], self.mean[s + 2]);
+        Some((pose, self.cov.fixed_view::<3, 3>(s, s).into_owned()))
+    }
+
+    /// Drops what the filter knows of landmark `id` (it is known to have
+    /// moved): its next detection initialises it afresh. False if unknown.
+    pub fn forget(&mut self, id: u32) -> bool {
+        let Some(&k) = self.index.get(&id) else {
+            return false;
+        };
+        let s = self.landmarks[k].slot;
+        let n = self.mean.len();
+        for i in 0..n {
+            for j in s..s + 3 {
+                self.cov[(i, j)] = 0.0;
+                self.cov[(j, i)] = 0.0;
+            }
+        }
+        for j in s..s + 3 {
+            self.cov[(j, j)] = FORGOTTEN_VARIANCE;
+        }
+        let l = &mut self.landmarks[k];
+        l.forgotten = true;
+        l.gated.clear();
+        true
+    }
+
+    /// Moves by the odometry increment `delta` (robot frame: forward, left,
+    /// turn). Non-finite increments are ignored.
+    pub fn predict(&mut self, delta: Pose2D) {
+        if !finite(&[delta.x, delta.y, delta.theta]) {
+            return;
+        }
+        let (s, c) = self.mean[2].sin_cos();
+        let d = delta.x.hypot(delta.y);
+        let f = Matrix3::new(
+            1.0,
+            0.0,
+            -s * delta.x - c * delta.y,
+            0.0,
+            1.0,
+            c * delta.x - s * delta.y,
+            0.0,
+            0.0,
+            1.0,
+        );
+        let g = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+        let cfg = &self.config;
+        let q = Matrix3::from_diagonal(&Vector3::new(
+            cfg.translation_var_per_m * d,
+            cfg.translation_var_per_m * d,
+            cfg.heading_var_per_m * d + cfg.heading_var_per_rad * delta.theta.abs(),
+        ));
+        let n = self.mean.len();
+        let prr = self.cov.fixed_view::<3, 3>(0, 0).into_owned();
+        let new_rr = f * prr * f.transpose() + g * q * g.transpose();
+        if n > 3 {
+            let prl = f * self.cov.view((0, 3), (3, n - 3));
+            self.cov.view_mut((0, 3), (3, n - 3)).copy_from(&prl);
+            self.cov
+                .view_mut((3, 0), (n - 3, 3))
+                .copy_from(&prl.transpose());
+        }
+        self.cov.fixed_view_mut::<3, 3>(0, 0).copy_from(&new_rr);
+        let p = self.pose().compose(&delta);
+        self.mean[0] = p.x;
+        self.mean[1] = p.y;
+        self.mean[2] = p.theta;
+    }
+
+    /// Corrects with one detection.
+    pub fn observe(&mut self, d: &ObjectDetection) -> Observation {
+        let ok = finite(&[d.range, d.bearing, d.relative_yaw])
+            && d.range > 1e-3
+            && d.variance.iter().all(|v| *v > 0.0 && v.is_finite());
+        if !ok {
+            return Observation::Ignored;
+        }
+        let r_noise =
+            Matrix3::from_diagonal(&Vector3::new(d.variance[0], d.variance[1], d.variance[2]));
+        let Some(&k) = self.index.get(&d.id) else {
+            if !self.config.add_new_landmarks {
+                return Observation::Ignored;
+            }
+            self.add_landmark(d);
+            return self.initialise(self.landmarks.len() - 1, d, &r_noise);
+        };
+        if self.landmarks[k].forgotten {
+            return self.initialise(k, d, &r_noise);
+        }
+        let s = self.landmarks[k].slot;
+        let (x, y, th) = (self.mean[0], self.mean[1], self.mean[2]);
+        let (dx, dy) = (self.mean[s] - x, self.mean[s + 1] - y);
+        let q = dx * dx + dy * dy;
+        if q < 1e-12 {
+            return Observation::Ignored;
+        }
+        let r = q.sqrt();
+        let nu = Vector3::new(
+            d.range - r,
+            normalize_angle(d.bearing - (dy.atan2(dx) - th)),
+            normalize_angle(d.relative_yaw - (self.mean[s + 2] - th)),
+        );
+        // ∂h/∂(robot x, y, θ, landmark x, y, θ).
+        #[rustfmt::skip]
+        let h = Matrix3x6::new(
+            -dx / r, -dy / r, 0.0, dx / r, dy / r, 0.0,
+            dy / q, -dx / q, -1.0, -dy / q, dx / q, 0.0,
+            0.0, 0.0, -1.0, 0.0, 0.0, 1.0,
+        );
+        let idx = [0, 1, 2, s, s + 1, s + 2];
+        let n = self.mean.len();
+        // Σ·Hᵀ touches only six columns of Σ.
+        let mut pht = DMatrix::zeros(n, 3);
+        for i in 0..n {
+            for a in 0..3 {
+                let mut v = 0.0;
+                for (b, &j) in idx.iter().enumerate() {
+                    v += self.cov[(i, j)] * h[(a, b)];
+                }
+                pht[(i, a)] = v;
+            }
+        }
+        let mut hpht = Matrix3::zeros();
+        for a in 0..3 {
+            for c in 0..3 {
+                let mut v = 0.0;
+                for (b, &j) in idx.iter().enumerate() {
+                    v += h[(a, b)] * pht[(j, c)];
+                }
+                hpht[(a, c)] = v;
+            }
+        }
+        let sm = hpht + r_noise;
+        let Some(s_inv) = sm.try_inverse() else {
+            return Observation::Ignored;
+        };
+        let d2 = (nu.transpose() * s_inv * nu)[(0, 0)];
+        if !d2.is_finite() {
+            return Observation::Ignored;
+        }
+        if d2 > self.config.gate {
+            return self.gated(k, d, &r_noise, d2);
+        }
+        self.landmarks[k].gated.clear();
+        let s_inv = DMatrix::from_column_slice(3, 3, s_inv.as_slice());
+        let gain = &pht * &s_inv;
+        let nu_d = DVector::from_column_slice(nu.as_slice());
+        self.mean += &gain * nu_d;
+        self.wrap_angles();
+        // Σ − K·S·Kᵀ = Σ − K·(Σ·Hᵀ)ᵀ, then symmetrised.
+        self.cov -= &gain * pht.transpose();
+        let sym = (&self.cov + self.cov.transpose()) * 0.5;
+        self.cov = sym;
+        Observation::Applied(d2)
+    }
+
+    /// A gated detection of landmark `k`: counted, and after enough in a
+    /// row at one place the landmark is taken to have moved there.
+    fn gated(&mut self, k: usize, d: &ObjectDetection, r: &Matrix3<f64>, d2: f64) -> Observation {
+        let cfg = self.config;
+        if cfg.relocate_after == 0 {
+            return Observation::Gated(d2);
+        }
+        let a = self.mean[2] + d.bearing;
+        let seen = (
+            self.mean[0] + d.range * a.cos(),
+            self.mean[1] + d.range * a.sin(),
+        );
+        let l = &mut self.landmarks[k];
+        l.gated.push_back(seen);
+        while l.gated.len() > cfg.relocate_after {
+            l.gated.pop_front();
+        }
+        if l.gated.len() < cfg.relocate_after {
+            return Observation::Gated(d2);
+        }
+        let m = l.gated.len() as f64;
+        let (mx, my) = l
+            .gated
+            .iter()
+            .fold((0.0, 0.0), |(sx, sy), (x, y)| (sx + x / m, sy + y / m));
+        let agree = l
+            .gated
+            .iter()
+            .all(|(x, y)| (x - mx).hypot(y - my) <= cfg.relocate_radius);
+        if !agree {
+            return Observation::Gated(d2);
+        }
+        let id = l.id;
+        self.forget(id);
+        self.initialise(k, d, r)
+    }
+
+    /// Appends a landmark for a new id, forgotten until initialised.
+    fn add_landmark(&mut self, d: &ObjectDetection) {
+        let n = self.mean.len();
+        let mut mean = DVector::zeros(n + 3);
+        mean.rows_mut(0, n).copy_from(&self.mean);
+        let mut cov = DMatrix::zeros(n + 3, n + 3);
+        cov.view_mut((0, 0), (n, n)).copy_from(&self.cov);
+        self.mean = mean;
+        self.cov = cov;
+        self.index.insert(d.id, self.landmarks.len());
+        self.landmarks.push(Landmark {
+            id: d.id,
+            label: d.label.clone(),
+            footprint: None,
+            slot: n,
+            forgotten: true,
+            gated: VecDeque::new(),
+        });
+    }
+
+    /// Sets landmark `k` from detection `d` by the inverse observation
+    /// model: its mean where the detection puts it, its covariance from the
+    /// robot's and the detection's, and its correlation with everything
+    /// else through the robot's.
+    fn initialise(&mut self, k: usize, d: &ObjectDetection, r: &Matrix3<f64>) -> Observation {
+        let s = self.landmarks[k].slot;
+        let th = self.mean[2];
+        let a = th + d.bearing;
+        let (sa, ca) = a.sin_cos();
+        self.mean[s] = self.mean[0] + d.range * ca;
+        self.mean[s + 1] = self.mean[1] + d.range * sa;
+        self.mean[s + 2] = normalize_angle(th + d.relative_yaw);
+        let gr = Matrix3::new(
+            1.0,
+            0.0,
+            -d.range * sa,
+            0.0,
+            1.0,
+            d.range * ca,
+            0.0,
+            0.0,
+            1.0,
+        );
+        let gz = Matrix3::new(ca, -d.range * sa, 0.0, sa, d.range * ca, 0.0, 0.0, 0.0, 1.0);
+        let n = self.mean.len();
+        let grd = DMatrix::from_column_slice(3, 3, gr.as_slice());
+        // Rows of the landmark: G_r · Σ(robot, ·).
+        let mut rows = &grd * self.cov.view((0, 0), (3, n));
+        let prr = self.cov.fixed_view::<3, 3>(0, 0).into_owned();
+        let pll = gr * prr * gr.transpose() + gz * r * gz.transpose();
+        rows.view_mut((0, s), (3, 3))
+            .copy_from(&DMatrix::from_column_slice(3, 3, pll.as_slice()));
+        self.cov.view_mut((s, 0), (3, n)).copy_from(&rows);
+        self.cov
+            .view_mut((0, s), (n, 3))
+            .copy_from(&rows.transpose());
+        let l = &mut self.landmarks[k];
+        l.forgotten = false;
+        l.gated.clear();
+        Observation::Initialised
+    }
+
+    fn wrap_angles(&mut self) {
+        self.mean[2] = normalize_angle(self.mean[2]);
+        for l in &self.landmarks {
+            self.mean[l.slot + 2] = normalize_angle(self.mean[l.slot + 2]);
+        }
+    }
+
+    /// Adds a lidar sweep taken at the current pose estimate to the grid
+    /// map. Beams that returned nothing clear space to the range limit;
+    /// dropouts (NaN) and ranges below the minimum add nothing.
+    pub fn integrate_scan(&mut self, scan: &LaserScan) {
+        let pose = self.pose();
+        let sane = finite(&[
+            pose.x,
+            pose.y,
+            pose.theta,
+            scan.angle_min,
+            scan.angle_increment,
+            scan.range_min,
+            scan.range_max,
+        ]);
+        if !sane {
+            return;
+        }
+        let cfg = self.config;
+        let res = self.grid.resolution;
+        for (k, &range) in scan.ranges.iter().enumerate() {
+            if range.is_nan() || range < scan.range_min {
+                continue;
+            }
+            let hit = range < scan.range_max;
+            let reach = if hit { range } else { scan.range_max };
+            let a = pose.theta + scan.bearing(k);
+            let (uy, ux) = a.sin_cos();
+            let end = (pose.x + reach * ux, pose.y + reach * uy);
+            // A return is where a surface begins: the cell hit lies just
+            // beyond it along the beam.
+            let end_cell = if hit {
+                let past = reach + 0.5 * res;
+                self.grid
+                    .world_to_cell(pose.x + past * ux, pose.y + past * uy)
+            } else {
+                None
+            };
+            for cell in self.grid.cells_on_segment((pose.x, pose.y), end) {
+                if Some(cell) != end_cell {
+                    self.add(cell, cfg.miss);
+                }
+            }
+            if let Some(cell) = end_cell {
+                self.add(cell, cfg.hit);
+            }
+        }
+    }
+
+    fn add(&mut self, (c, r): (usize, usize), delta: f32) {
+        if c < self.grid.width && r < self.grid.height {
+            let i = r * self.grid.width + c;
+            let cl = self.config.clamp;
+            self.log_odds[i] = (self.log_odds[i] + delta).clamp(-cl, cl);
+        }
+    }
+
+    /// The object map: every landmark's pose and covariance, and their
+    /// joint covariance.
+    pub fn object_map(&self) -> ObjectMap {
+        let mut objects = Vec::with_capacity(self.landmarks.len());
+        let m = 3 * self.landmarks.len();
+        let mut joint = DMatrix::zeros(m, m);
+        for (a, la) in self.landmarks.iter().enumerate() {
+            let s = la.slot;
+            objects.push(MapObject {
+                id: la.id,
+                label: la.label.clone(),
+                pose: Pose2D::new(self.mean[s], self.mean[s + 1], self.mean[s + 2]),
+                covariance: self.cov.fixed_view::<3, 3>(s, s).into_owned(),
+                footprint: la.footprint,
+            });
+            for (b, lb) in self.landmarks.iter().enumerate() {
+                joint
+                    .view_mut((3 * a, 3 * b), (3, 3))
+                    .copy_from(&self.cov.view((s, lb.slot), (3, 3)));
+            }
+        }
+        ObjectMap {
+            objects,
+            joint: Some(JointCovariance {
+                ids: self.landmarks.iter().map(|l| l.id).collect(),
+                matrix: joint,
+            }),
+        }
+    }
+
+    /// The grid map: occupied above
+    /// [`AutoMappingConfig::occupied_log_odds`], free below
+    /// [`AutoMappingConfig::free_log_odds`], unknown between.
+    pub fn grid_map(&self) -> GridMap {
+        let mut g = self.grid.clone();
+        for (v, &l) in g.cells.iter_mut().zip(&self.log_odds) {
+            *v = if l > self.config.occupied_log_odds {
+                OCCUPIED
+            } else if l < self.config.free_log_odds {
+                FREE
+            } else {
+                UNKNOWN
+            };
+        }
+        g
+    }
+
+    /// Writes the grid map (`map.yaml` and `map.pgm`, trinary) and the
+    /// object map (`objects.json`) into `dir`, made if need be. Each file
+    /// is replaced atomically.
+    pub fn save(&self, dir: &Path) -> Result<(), AutoMappingError> {
+        std::fs::create_dir_all(dir).map_err(|source| AutoMappingError::Folder {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        map_server::save(&self.grid_map(), &dir.join(GRID_FILE), MapMode::Trinary)?;
+        self.object_map().save(&dir.join(OBJECTS_FILE))?;
+        Ok(())
+    }
+}
+
+/// The grid map and object map [`AutoMapping::save`] wrote into `dir`.
+pub fn load_maps(dir: &Path) -> Result<(GridMap, ObjectMap), AutoMappingError> {
+    let (grid, _) = map_server::load(&dir.join(GRID_FILE))?;
+    let objects = ObjectMap::load(&dir.join(OBJECTS_FILE))?;
+    Ok((grid, objects))
+}
+
+/// The log-odds a prior cell starts at: its occupancy's, within ±`prior`.
+fn prior_log_odds(v: i8, prior: f32) -> f32 {
+    if v == UNKNOWN {
+        return 0.0;
+    }
+    let p = f32::from(v.clamp(0, 100)) / 100.0;
+    if p <= 0.0 {
+        -prior
+    } else if p >= 1.0 {
+        prior
+    } else {
+        (p / (1.0 - p)).ln().clamp(-prior, prior)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use std::path::PathBuf;
+    use std::time::Duration;
+
+    fn office() -> GridMap {
+        let yaml = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config/maps/office.yaml");
+        map_server::load(&yaml).expect("the office map loads").0
+    }
+
+    fn gauss(rng: &mut ChaCha8Rng, sd: f64) -> f64 {
+        let (u, v): (f64, f64) = (rng.gen_range(1e-12..1.0), rng.gen());
+        sd * (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+
+    /// The simulator's default camera: σ 2 cm, 0.01 rad, 0.02 rad.
+    const VAR: [f64; 3] = [0.02 * 0.02, 0.01 * 0.01, 0.02 * 0.02];
+
+    /// Four landmarks along the south corridor, as the bench's.
+    fn landmarks() -> Vec<(u32, Pose2D)> {
+        vec![
+            (1, Pose2D::new(8.0, 4.25, 0.0)),
+            (2, Pose2D::new(12.0, 5.7, 0.0)),
+            (3, Pose2D::new(17.0, 4.4, 0.0)),
+            (4, Pose2D::new(22.0, 5.75, 0.0)),
+        ]
+    }
+
+    /// Where landmark 3 really is: 1.0 m from its mapped pose, turned.
+    const MOVED: Pose2D = Pose2D {
+        x: 17.9,
+        y: 4.83,
+        theta: 0.3,
+    };
+
+    fn prior() -> ObjectMap {
+        let mut m = ObjectMap::default();
+        for (id, pose) in landmarks() {
+            m.upsert(MapObject {
+                id,
+                label: format!("object {id}"),
+                pose,
+                covariance: Matrix3::identity() * 1e-4,
+                footprint: Some(Footprint::Disc { radius: 0.2 }),
+            });
+        }
+        m
+    }
+
+    /// The camera's detections from `truth`: 90° field of view, 6 m, 5%
+    /// missed, with the camera's noise.
+    fn detect(
+        truth: Pose2D,
+        world: &[(u32, Pose2D)],
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<ObjectDetection> {
+        let mut out = Vec::new();
+        for &(id, l) in world {
+            let (dx, dy) = (l.x - truth.x, l.y - truth.y);
+            let bearing = normalize_angle(dy.atan2(dx) - truth.theta);
+            if dx.hypot(dy) > 6.0 || bearing.abs() > std::f64::consts::FRAC_PI_4 {
+                continue;
+            }
+            if rng.gen::<f64>() < 0.05 {
+                continue;
+            }
+            out.push(ObjectDetection {
+                id,
+                label: format!("object {id}"),
+                range: dx.hypot(dy) + gauss(rng, VAR[0].sqrt()),
+                bearing: normalize_angle(bearing + gauss(rng, VAR[1].sqrt())),
+                relative_yaw: normalize_angle(l.theta - truth.theta + gauss(rng, VAR[2].sqrt())),
+                variance: VAR,
+            });
+        }
+        out
+    }
+
+    /// The simulator's default odometry noise on a true increment.
+    fn odometry(step: Pose2D, rng: &mut ChaCha8Rng) -> Pose2D {
+        let d = step.x.hypot(step.y);
+        let tv = (5e-5 * d).sqrt();
+        let hv = (1.25e-3 * d + 1e-3 * step.theta.abs()).sqrt();
+        Pose2D::new(
+            step.x + gauss(rng, tv),
+            step.y + gauss(rng, tv),
+            step.theta + gauss(rng, hv),
+        )
+    }
+
+    /// 3 cm a step (one camera frame at 0.3 m/s) east along the south
+    /// corridor from (5, 5) to (24, 5), weaving gently.
+    fn route() -> Vec<Pose2D> {
+        (0..633)
+            .map(|k| Pose2D::new(0.03, 0.0, 0.004 * (f64::from(k) / 25.0).cos()))
+            .collect()
+    }
+
+    struct Outcome {
+        slam: AutoMapping,
+        truth: Pose2D,
+        /// Robot-pose NEES every step.
+        nees: Vec<f64>,
+        gated: usize,
+    }
+
+    fn drive(seed: u64, config: AutoMappingConfig, forget: bool) -> Outcome {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let start = Pose2D::new(5.0, 5.0, 0.0);
+        let p0 = Matrix3::identity() * 1e-4;
+        let mut truth = Pose2D::new(
+            start.x + gauss(&mut rng, 0.01),
+            start.y + gauss(&mut rng, 0.01),
+            gauss(&mut rng, 0.01),
+        );
+        let mut slam =
+            AutoMapping::new(start, p0, &prior(), &office(), config).expect("a valid prior");
+        if forget {
+            assert!(slam.forget(3));
+        }
+        // The true landmarks are a draw from the prior's 1 cm (a map is
+        // never exact), but for the one that moved.
+        let world: Vec<(u32, Pose2D)> = landmarks()
+            .into_iter()
+            .map(|(id, p)| {
+                let sd = 1e-4f64.sqrt();
+                let drawn = Pose2D::new(
+                    p.x + gauss(&mut rng, sd),
+                    p.y + gauss(&mut rng, sd),
+                    p.theta + gauss(&mut rng, sd),
+                );
+                (id, if id == 3 { MOVED } else { drawn })
+            })
+            .collect();
+        let (mut nees, mut gated) = (Vec::new(), 0);
+        for step in route() {
+            truth = truth.compose(&step);
+            slam.predict(odometry(step, &mut rng));
+            for d in detect(truth, &world, &mut rng) {
+                if let Observation::Gated(_) = slam.observe(&d) {
+                    gated += 1;
+                }
+            }
+            let p = slam.pose();
+            let e = Vector3::new(
+                p.x - truth.x,
+                p.y - truth.y,
+                normalize_angle(p.theta - truth.theta),
+            );
+            let c = slam.covariance();
+            nees.push(
+                c.try_inverse()
+                    .map_or(f64::INFINITY, |i| (e.transpose() * i * e)[(0, 0)]),
+            );
+        }
+        Outcome {
+            slam,
+            truth,
+            nees,
+            gated,
+        }
+    }
+
+    fn landmark_error(slam: &AutoMapping, id: u32, truth: Pose2D) -> (f64, f64, Matrix3<f64>) {
+        let (p, c) = slam.landmark(id).expect("a landmark");
+        let e = Vector3::new(
+            p.x - truth.x,
+            p.y - truth.y,
+            normalize_angle(p.theta - truth.theta),
+        );
+        let nees = c
+            .try_inverse()
+            .map_or(f64::INFINITY, |i| (e.transpose() * i * e)[(0, 0)]);
+        (p.distance(&truth), nees, c)
+    }
+
+    #[test]
+    fn a_forgotten_landmark_is_re_estimated_at_its_new_pose() {
+        for seed in 0..5 {
+            let o = drive(seed, AutoMappingConfig::default(), true);
+            // Measured: 0.4 to 1.6 cm off, with σ of about 1 cm.
+            let (e, _, c) = landmark_error(&o.slam, 3, MOVED);
+            assert!(e < 0.15, "seed {seed}: {e:.3} m from its new pose");
+            assert!(
+                c[(0, 0)].sqrt() < 0.05 && c[(1, 1)].sqrt() < 0.05 && c[(2, 2)].sqrt() < 0.05,
+                "seed {seed}: {c}"
+            );
+            // The others stay where they were.
+            for (id, pose) in landmarks().into_iter().filter(|l| l.0 != 3) {
+                assert!(
+                    landmark_error(&o.slam, id, pose).0 < 0.05,
+                    "seed {seed} id {id}"
+                );
+            }
+            // The last 3 m see no landmark: the robot's error grows, but
+            // stays within its covariance (χ²₃ at 0.999).
+            let last = o.nees[o.nees.len() - 1];
+            assert!(last < 16.27, "seed {seed}: robot NEES {last:.1}");
+        }
+    }
+
+    #[test]
+    fn a_landmark_gated_at_one_new_place_is_relocated_without_being_told() {
+        // Measured: relocated after 6 to 9 gated detections (5 that agree),
+        // then as good as when told.
+        for seed in 0..5 {
+            let o = drive(seed, AutoMappingConfig::default(), false);
+            let (e, _, c) = landmark_error(&o.slam, 3, MOVED);
+            assert!(e < 0.15, "seed {seed}: {e:.3} m");
+            assert!(c[(0, 0)].sqrt() < 0.05 && c[(1, 1)].sqrt() < 0.05, "{c}");
+        }
+        // Never relocating, the gate keeps the landmark at its mapped pose
+        // and the map is not pulled: every detection of it is rejected.
+        let o = drive(
+            0,
+            AutoMappingConfig {
+                relocate_after: 0,
+                ..AutoMappingConfig::default()
+            },
+            false,
+        );
+        let (old, _, _) = landmark_error(&o.slam, 3, landmarks()[2].1);
+        assert!(old < 0.02, "{old}");
+        assert!(o.gated > 50, "{}", o.gated);
+        assert!(o.slam.pose().distance(&o.truth) < 0.1);
+    }
+
+    #[test]
+    fn the_filter_is_consistent_over_seeded_runs() {
+        // Robot NEES (3 degrees of freedom) averaged over 30 runs at 12
+        // checkpoints: χ²(90)/30 has a 95% interval of [2.24, 3.86].
+        // Measured: 2.2 to 3.7, one checkpoint (the first, 1.5 m in)
+        // below; the moved landmark's NEES at the end averages 3.5.
+        let runs: Vec<Outcome> = (0..30)
+            .map(|s| drive(100 + s, AutoMappingConfig::default(), true))
+            .collect();
+        let mut outside = 0;
+        for t in (52..633).step_by(50) {
+            let mean = runs.iter().map(|r| r.nees[t]).sum::<f64>() / runs.len() as f64;
+            if !(2.24..=3.86).contains(&mean) {
+                outside += 1;
+            }
+        }
+        let l3: Vec<f64> = runs
+            .iter()
+            .map(|r| landmark_error(&r.slam, 3, MOVED).1)
+            .collect();
+        let l3_mean = l3.iter().sum::<f64>() / l3.len() as f64;
+        assert!(outside <= 2, "{outside} of 12 checkpoints outside");
+        assert!(
+            (2.24..=3.86).contains(&l3_mean),
+            "landmark NEES {l3_mean:.2}"
+        );
+    }
+
+    fn slam() -> AutoMapping {
+        AutoMapping::new(
+            Pose2D::new(10.0, 5.0, 0.0),
+            Matrix3::identity() * 1e-4,
+            &prior(),
+            &office(),
+            AutoMappingConfig::default(),
+        )
+        .expect("a valid prior")
+    }
+
+    #[test]
+    fn bad_detections_are_ignored_and_change_nothing() {
+        let mut m = slam();
+        // Landmark 2 at (12, 5.7), seen from (10, 5).
+        let good = ObjectDetection {
+            id: 2,
+            label: "object 2".into(),
+            range: 2.0f64.hypot(0.7),
+            bearing: 0.7f64.atan2(2.0),
+            relative_yaw: 0.0,
+            variance: VAR,
+        };
+        let (mean, cov) = (m.mean.clone(), m.cov.clone());
+        let bad = [
+            ObjectDetection {
+                range: f64::NAN,
+                ..good.clone()
+            },
+            ObjectDetection {
+                bearing: f64::INFINITY,
+                ..good.clone()
+            },
+            ObjectDetection {
+                relative_yaw: f64::NAN,
+                ..good.clone()
+            },
+            ObjectDetection {
+                range: -1.0,
+                ..good.clone()
+            },
+            ObjectDetection {
+                range: 0.0,
+                ..good.clone()
+            },
+            ObjectDetection {
+                variance: [0.0, 1e-4, 1e-4],
+                ..good.clone()
+            },
+            ObjectDetection {
+                variance: [f64::NAN, 1e-4, 1e-4],
+                ..good.clone()
+            },
+            ObjectDetection {
+                variance: [4e-4, f64::INFINITY, 1e-4],
+                ..good.clone()
+            },
+            ObjectDetection {
+                variance: [4e-4, 1e-4, -1.0],
+                ..good.clone()
+            },
+        ];
+        for d in &bad {
+            assert_eq!(m.observe(d), Observation::Ignored, "{d:?}");
+        }
+        m.predict(Pose2D {
+            x: f64::NAN,
+            y: 0.0,
+            theta: 0.0,
+        });
+        m.predict(Pose2D::new(0.0, f64::INFINITY, 0.0));
+        // A detection 2 m off, or a phantom with another object's id, is
+        // gated; fewer than `relocate_after` of them move nothing.
+        let far = ObjectDetection {
+            range: good.range + 2.0,
+            ..good.clone()
+        };
+        let wrong = ObjectDetection {
+            id: 4,
+            ..good.clone()
+        };
+        assert!(matches!(m.observe(&far), Observation::Gated(_)));
+        assert!(matches!(m.observe(&wrong), Observation::Gated(_)));
+        assert_eq!((&m.mean, &m.cov), (&mean, &cov), "the state is untouched");
+        // Unknown ids are ignored when new landmarks are not wanted, and
+        // become landmarks when they are.
+        let new = ObjectDetection {
+            id: 9,
+            ..good.clone()
+        };
+        let mut strict = slam();
+        strict.config.add_new_landmarks = false;
+        assert_eq!(strict.observe(&new), Observation::Ignored);
+        assert_eq!(m.observe(&new), Observation::Initialised);
+        let (p, c) = m.landmark(9).expect("added");
+        assert!(p.distance(&Pose2D::new(12.0, 5.7, 0.0)) < 1e-9);
+        assert!(c[(0, 0)] > 1e-4 && c.iter().all(|v| v.is_finite()));
+        // A good detection after all that is used.
+        assert!(matches!(m.observe(&good), Observation::Applied(_)));
+        assert!(m.mean.iter().chain(m.cov.iter()).all(|v| v.is_finite()));
+        assert!(!m.forget(77));
+    }
+
+    /// A 360-beam, 12 m sweep of `world` from `pose`, with discs `(x, y,
+    /// r)` standing in it and 1 cm of noise.
+    fn sweep(
+        world: &GridMap,
+        pose: Pose2D,
+        discs: &[(f64, f64, f64)],
+        rng: &mut ChaCha8Rng,
+    ) -> LaserScan {
+        let n = 360;
+        let inc = std::f64::consts::TAU / n as f64;
+        let ranges = (0..n)
+            .map(|k| {
+                let a = pose.theta - std::f64::consts::PI + inc * k as f64;
+                let wall = world
+                    .raycast(pose.x, pose.y, a, 12.0, 50)
+                    .unwrap_or(f64::INFINITY);
+                let disc = discs
+                    .iter()
+                    .filter_map(|&(x, y, r)| {
+                        let (dx, dy) = (pose.x - x, pose.y - y);
+                        let (ux, uy) = (a.cos(), a.sin());
+                        let b = dx * ux + dy * uy;
+                        let disc = b * b - (dx * dx + dy * dy - r * r);
+                        (disc >= 0.0).then(|| -b - disc.sqrt()).filter(|t| *t > 0.0)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                let r = wall.min(disc);
+                if r.is_finite() {
+                    r + gauss(rng, 0.01)
+                } else {
+                    r
+                }
+            })
+            .collect();
+        LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: inc,
+            range_min: 0.05,
+            range_max: 12.0,
+            ranges,
+        }
+    }
+
+    /// Occupied cells of `g` within `radius` of `(x, y)`.
+    fn occupied_near(g: &GridMap, (x, y): (f64, f64), radius: f64) -> usize {
+        (0..g.height)
+            .flat_map(|r| (0..g.width).map(move |c| (c, r)))
+            .filter(|&cell| {
+                let (cx, cy) = g.cell_to_world(cell);
+                (cx - x).hypot(cy - y) <= radius && g.get(cell) == Some(OCCUPIED)
+            })
+            .count()
+    }
+
+    /// Stamps a disc into the grid as occupied.
+    fn with_disc(g: &GridMap, (x, y, r): (f64, f64, f64)) -> GridMap {
+        let mut g = g.clone();
+        for row in 0..g.height {
+            for col in 0..g.width {
+                let (cx, cy) = g.cell_to_world((col, row));
+                if (cx - x).hypot(cy - y) <= r {
+                    g.set((col, row), OCCUPIED);
+                }
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn the_grid_map_follows_a_moved_object_and_maps_the_unknown() {
+        let old = (17.0, 4.6, 0.2);
+        let new = (17.9, 5.4, 0.2);
+        // The prior has the object at its old place; the world at its new.
+        let prior_grid = with_disc(&office(), old);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut m = AutoMapping::new(
+            Pose2D::new(14.0, 5.0, 0.0),
+            Matrix3::identity() * 1e-6,
+            &ObjectMap::default(),
+            &prior_grid,
+            AutoMappingConfig::default(),
+        )
+        .expect("a valid prior");
+        let mut truth = Pose2D::new(14.0, 5.0, 0.0);
+        let step = Pose2D::new(0.03, 0.0, 0.0);
+        for _ in 0..250 {
+            truth = truth.compose(&step);
+            m.predict(step);
+            m.integrate_scan(&sweep(&office(), truth, &[new], &mut rng));
+        }
+        let g = m.grid_map();
+        assert!(occupied_near(&prior_grid, (old.0, old.1), 0.2) > 40);
+        assert_eq!(
+            occupied_near(&g, (old.0, old.1), 0.2),
+            0,
+            "the old place is cleared"
+        );
+        assert!(
+            occupied_near(&g, (new.0, new.1), 0.25) >= 12,
+            "the new place is marked"
+        );
+        // The walls the robot saw stay occupied.
+        assert_eq!(
+            g.get(g.world_to_cell(16.0, 3.98).expect("on the map")),
+            Some(OCCUPIED)
+        );
+
+        // From an unknown map, the corridor comes out as the office has it.
+        let truth_grid = office();
+        let blank = GridMap::unknown(truth_grid.width, truth_grid.height, 0.05, truth_grid.origin);
+        let mut m = AutoMapping::new(
+            Pose2D::new(5.0, 5.0, 0.0),
+            Matrix3::identity() * 1e-6,
+            &ObjectMap::default(),
+            &blank,
+            AutoMappingConfig::default(),
+        )
+        .expect("a valid prior");
+        let mut truth = Pose2D::new(5.0, 5.0, 0.0);
+        for _ in 0..600 {
+            truth = truth.compose(&step);
+            m.predict(step);
+            m.integrate_scan(&sweep(&truth_grid, truth, &[], &mut rng));
+        }
+        let g = m.grid_map();
+        let (mut known, mut agree) = (0, 0);
+        // The corridor and its walls, x 5–23 m, y 3.9–6.1 m.
+        for row in 78..122 {
+            for col in 100..460 {
+                let v = g.get((col, row));
+                if v == Some(UNKNOWN) {
+                    continue;
+                }
+                known += 1;
+                let occ = |v: Option<i8>| v.is_some_and(|v| v > 50);
+                if occ(v) == occ(truth_grid.get((col, row))) {
+                    agree += 1;
+                }
+            }
+        }
+        // Measured: 90% of the cells known, all but one of them right.
+        assert!(known > 44 * 360 * 85 / 100, "{known} cells known");
+        assert!(agree as f64 / known as f64 > 0.97, "{agree} of {known}");
+    }
+
+    #[test]
+    fn saved_maps_load_back_equal_and_start_the_next_run() {
+        let o = drive(7, AutoMappingConfig::default(), true);
+        let mut m = o.slam;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        m.integrate_scan(&sweep(&office(), o.truth, &[], &mut rng));
+        let dir = std::env::temp_dir().join(format!("petrinav-automapping-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        m.save(&dir).expect("saved");
+        let (grid, objects) = load_maps(&dir).expect("loaded");
+        assert_eq!(grid, m.grid_map());
+        assert_eq!(objects, m.object_map());
+        // The moved object's entry has its new pose and a covariance.
+        let entry = objects.get(3).expect("object 3");
+        assert!(entry.pose.distance(&MOVED) < 0.15);
+        assert!(entry.covariance[(0, 0)] < 0.0025 && entry.covariance[(0, 0)] > 0.0);
+        assert_eq!(entry.footprint, Some(Footprint::Disc { radius: 0.2 }));
+        // The next run starts from them: the same maps, correlations kept.
+        let next = AutoMapping::load(
+            &dir,
+            Pose2D::new(5.0, 5.0, 0.0),
+            Matrix3::identity() * 1e-4,
+            AutoMappingConfig::default(),
+        )
+        .expect("a run from the saved maps");
+        assert_eq!(next.object_map(), objects);
+        assert_eq!(next.grid_map(), grid);
+        let joint = objects.joint.as_ref().expect("a joint covariance");
+        assert!(
+            joint.matrix[(0, 3)].abs() > 0.0,
+            "landmarks stay correlated"
+        );
+        // Saving again replaces the files in place.
+        next.save(&dir).expect("saved again");
+        assert_eq!(load_maps(&dir).expect("loaded").1, objects);
+        std::fs::remove_dir_all(&dir).expect("cleaned up");
+        // A folder without maps is an error that names the file.
+        let err = load_maps(&dir).expect_err("nothing there").to_string();
+        assert!(err.contains("map.yaml"), "{err}");
+    }
+}
