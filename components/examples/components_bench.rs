@@ -1,12 +1,14 @@
 //! How fast each component handles its sensor message on the office map,
 //! against the sensor's rate: the goal is at least 20× faster than the
-//! sensor (a 10 Hz lidar leaves 100 ms, so a sweep must take ≤ 5 ms).
+//! sensor (a 10 Hz lidar leaves 100 ms, so a sweep must take ≤ 5 ms; the
+//! simulator's camera and lidar run at 10 Hz, odometry at 20 Hz).
 //!
 //! `cargo run --release -p components --example components_bench -- [--json]`
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use components::auto_mapping::{AutoMapping, AutoMappingConfig};
 use components::auto_move::{AutoMove, AutoMoveConfig};
 use components::localizer::mcl::{MclConfig, MclLocalizer};
 use components::localizer::{EkfConfig, EkfLocalizer};
@@ -130,6 +132,49 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         beam_step: 1,
         ..mcl_cfg
     })?;
+    // AutoMapping: EKF-SLAM over the 4 landmarks and the office grid.
+    let mut slam = AutoMapping::new(
+        pose,
+        Matrix3::identity() * 1e-3,
+        &map,
+        &grid,
+        AutoMappingConfig::default(),
+    )?;
+    let slam_frame_t = time(10_000, |_| {
+        for d in &detections {
+            slam.observe(d);
+        }
+    });
+    let slam_scan_t = time(200, |_| slam.integrate_scan(&scan));
+    // A larger map: the same 4 seen among 50 (the state is 153 long).
+    let mut big = map.clone();
+    for id in 5..=50u32 {
+        big.upsert(MapObject {
+            id,
+            label: "landmark".into(),
+            pose: Pose2D::new(
+                1.0 + f64::from(id % 10) * 3.0,
+                1.0 + f64::from(id / 10) * 4.0,
+                0.0,
+            ),
+            covariance: Matrix3::identity() * 1e-4,
+            footprint: None,
+        });
+    }
+    let mut slam50 = AutoMapping::new(
+        pose,
+        Matrix3::identity() * 1e-3,
+        &big,
+        &grid,
+        AutoMappingConfig::default(),
+    )?;
+    let slam50_frame_t = time(2_000, |_| {
+        for d in &detections {
+            slam50.observe(d);
+        }
+    });
+    let slam50_odom_t = time(10_000, |_| slam50.predict(Pose2D::new(0.02, 0.0, 0.001)));
+    let slam_odom_t = time(10_000, |_| slam.predict(Pose2D::new(0.02, 0.0, 0.001)));
     let mut rec = ObjectRecognizer::new(map, RecognizerConfig::default());
     let rec_t = time(10_000, |_| {
         for d in &detections {
@@ -183,6 +228,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "mcl: one odometry message (2000 particles)",
             mcl_odom_t,
             Duration::from_millis(50),
+        ),
+        (
+            "auto_mapping: one odometry message (4 landmarks)",
+            slam_odom_t,
+            Duration::from_millis(50),
+        ),
+        (
+            "auto_mapping: one camera frame (4 landmarks)",
+            slam_frame_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "auto_mapping: one odometry message (50 landmarks)",
+            slam50_odom_t,
+            Duration::from_millis(50),
+        ),
+        (
+            "auto_mapping: one camera frame (4 of 50 landmarks)",
+            slam50_frame_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "auto_mapping: one 360-beam sweep into the grid",
+            slam_scan_t,
+            Duration::from_millis(100),
         ),
         (
             "recognizer: one camera frame (4 objects)",

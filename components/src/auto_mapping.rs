@@ -446,15 +446,23 @@ impl AutoMapping {
             return self.gated(k, d, &r_noise, d2);
         }
         self.landmarks[k].gated.clear();
+        // Symmetric, so that K·(Σ·Hᵀ)ᵀ = (Σ·Hᵀ)·S⁻¹·(Σ·Hᵀ)ᵀ is exactly so.
+        let s_inv = (s_inv + s_inv.transpose()) * 0.5;
         let s_inv = DMatrix::from_column_slice(3, 3, s_inv.as_slice());
         let gain = &pht * &s_inv;
         let nu_d = DVector::from_column_slice(nu.as_slice());
         self.mean += &gain * nu_d;
         self.wrap_angles();
-        // Σ − K·S·Kᵀ = Σ − K·(Σ·Hᵀ)ᵀ, then symmetrised.
-        self.cov -= &gain * pht.transpose();
-        let sym = (&self.cov + self.cov.transpose()) * 0.5;
-        self.cov = sym;
+        // Σ − K·S·Kᵀ = Σ − K·(Σ·Hᵀ)ᵀ, in place: one triangle, mirrored.
+        for j in 0..n {
+            let (p0, p1, p2) = (pht[(j, 0)], pht[(j, 1)], pht[(j, 2)]);
+            for i in 0..=j {
+                let v = gain[(i, 0)] * p0 + gain[(i, 1)] * p1 + gain[(i, 2)] * p2;
+                let c = self.cov[(i, j)] - v;
+                self.cov[(i, j)] = c;
+                self.cov[(j, i)] = c;
+            }
+        }
         Observation::Applied(d2)
     }
 
@@ -577,7 +585,7 @@ impl AutoMapping {
             scan.angle_increment,
             scan.range_min,
             scan.range_max,
-        ]);
+        ]) && scan.range_max > 0.0;
         if !sane {
             return;
         }

@@ -17,10 +17,16 @@
 //! inflated costmap, with smoothing and the reasons a plan fails) and the
 //! [`mapper`] (log-odds occupancy from the lidar, with dynamic obstacles
 //! that fade), the [`object_recognizer`] (detections in the map frame,
-//! Mahalanobis gating and a sequential test per object) and the EKF
-//! [`localizer`] (odometry prediction, landmark corrections with an
-//! innovation gate), and [`auto_move`]'s controller (regulated pure pursuit
-//! with path and lidar checks).
+//! Mahalanobis gating and a sequential test per object), the
+//! [`localizer`] in two implementations (the EKF: odometry prediction,
+//! landmark corrections with an innovation gate; and Monte Carlo
+//! localisation, [`localizer::mcl`]: a particle filter on a likelihood
+//! field of the grid map, with low-variance resampling and optional random
+//! injection), [`auto_move`]'s controller (regulated pure pursuit with path
+//! and lidar checks), and [`auto_mapping`] (EKF-SLAM over the object
+//! landmarks with the robot's pose, landmarks that moved re-estimated,
+//! log-odds grid mapping from the corrected poses, and the maps saved and
+//! loaded as map_server YAML + PGM and object-map JSON).
 
 pub mod auto_mapping;
 pub mod auto_move;
