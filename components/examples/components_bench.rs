@@ -1,13 +1,16 @@
 //! How fast each component handles its sensor message on the office map,
 //! against the sensor's rate: the goal is at least 20× faster than the
-//! sensor (a 10 Hz lidar leaves 100 ms, so a sweep must take ≤ 5 ms).
+//! sensor (a 10 Hz lidar leaves 100 ms, so a sweep must take ≤ 5 ms; the
+//! simulator's camera and lidar run at 10 Hz, odometry at 20 Hz).
 //!
 //! `cargo run --release -p components --example components_bench -- [--json]`
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use components::auto_mapping::{AutoMapping, AutoMappingConfig};
 use components::auto_move::{AutoMove, AutoMoveConfig};
+use components::localizer::mcl::{MclConfig, MclLocalizer};
 use components::localizer::{EkfConfig, EkfLocalizer};
 use components::mapper::{Mapper, MapperConfig};
 use components::object_recognizer::{ObjectRecognizer, RecognizerConfig};
@@ -97,6 +100,81 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ekf.correct(d);
         }
     });
+    // MCL: 2000 particles about the pose; every sweep is integrated (no
+    // motion gate), after a small odometry step so that the particles
+    // keep their spread as when driving.
+    let mcl_cfg = MclConfig {
+        update_min_d: 0.0,
+        update_min_a: 0.0,
+        ..MclConfig::default()
+    };
+    let mcl_sweep = |cfg: MclConfig| -> Result<(Duration, Duration), Box<dyn std::error::Error>> {
+        let mut mcl = MclLocalizer::new(&grid, pose, Matrix3::identity() * 1e-2, cfg, 1)?;
+        let step = Pose2D::new(0.01, 0.0, 0.0);
+        let (mut odom, mut sweeps) = (Vec::new(), Vec::new());
+        for _ in 0..200 {
+            let t0 = Instant::now();
+            mcl.predict(step);
+            odom.push(t0.elapsed());
+            // Back where the scan was taken: the motion only keeps the
+            // particles spread.
+            mcl.predict(step.inverse());
+            let t0 = Instant::now();
+            mcl.correct_scan(&scan);
+            sweeps.push(t0.elapsed());
+        }
+        odom.sort();
+        sweeps.sort();
+        Ok((odom[odom.len() / 2], sweeps[sweeps.len() / 2]))
+    };
+    let (mcl_odom_t, mcl_t) = mcl_sweep(mcl_cfg)?;
+    let (_, mcl_all_t) = mcl_sweep(MclConfig {
+        beam_step: 1,
+        ..mcl_cfg
+    })?;
+    // AutoMapping: EKF-SLAM over the 4 landmarks and the office grid.
+    let mut slam = AutoMapping::new(
+        pose,
+        Matrix3::identity() * 1e-3,
+        &map,
+        &grid,
+        AutoMappingConfig::default(),
+    )?;
+    let slam_frame_t = time(10_000, |_| {
+        for d in &detections {
+            slam.observe(d);
+        }
+    });
+    let slam_scan_t = time(200, |_| slam.integrate_scan(&scan));
+    // A larger map: the same 4 seen among 50 (the state is 153 long).
+    let mut big = map.clone();
+    for id in 5..=50u32 {
+        big.upsert(MapObject {
+            id,
+            label: "landmark".into(),
+            pose: Pose2D::new(
+                1.0 + f64::from(id % 10) * 3.0,
+                1.0 + f64::from(id / 10) * 4.0,
+                0.0,
+            ),
+            covariance: Matrix3::identity() * 1e-4,
+            footprint: None,
+        });
+    }
+    let mut slam50 = AutoMapping::new(
+        pose,
+        Matrix3::identity() * 1e-3,
+        &big,
+        &grid,
+        AutoMappingConfig::default(),
+    )?;
+    let slam50_frame_t = time(2_000, |_| {
+        for d in &detections {
+            slam50.observe(d);
+        }
+    });
+    let slam50_odom_t = time(10_000, |_| slam50.predict(Pose2D::new(0.02, 0.0, 0.001)));
+    let slam_odom_t = time(10_000, |_| slam.predict(Pose2D::new(0.02, 0.0, 0.001)));
     let mut rec = ObjectRecognizer::new(map, RecognizerConfig::default());
     let rec_t = time(10_000, |_| {
         for d in &detections {
@@ -145,6 +223,46 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Duration::from_millis(100),
         ),
         (
+            "mcl: one 360-beam sweep (2000 particles, 60 beams used)",
+            mcl_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "mcl: one 360-beam sweep (2000 particles, all 360 used)",
+            mcl_all_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "mcl: one odometry message (2000 particles)",
+            mcl_odom_t,
+            Duration::from_millis(50),
+        ),
+        (
+            "auto_mapping: one odometry message (4 landmarks)",
+            slam_odom_t,
+            Duration::from_millis(50),
+        ),
+        (
+            "auto_mapping: one camera frame (4 landmarks)",
+            slam_frame_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "auto_mapping: one odometry message (50 landmarks)",
+            slam50_odom_t,
+            Duration::from_millis(50),
+        ),
+        (
+            "auto_mapping: one camera frame (4 of 50 landmarks)",
+            slam50_frame_t,
+            Duration::from_millis(100),
+        ),
+        (
+            "auto_mapping: one 360-beam sweep into the grid",
+            slam_scan_t,
+            Duration::from_millis(100),
+        ),
+        (
             "recognizer: one camera frame (4 objects)",
             rec_t,
             Duration::from_millis(100),
@@ -174,7 +292,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         for (n, t, p) in rows {
             println!(
-                "  {n:<42} {:>9.2} µs   {:>8.0}× faster than its sensor (goal ≥ 20×)",
+                "  {n:<58} {:>9.2} µs   {:>8.0}× faster than its sensor (goal ≥ 20×)",
                 t.as_secs_f64() * 1e6,
                 p.as_secs_f64() / t.as_secs_f64().max(1e-12)
             );

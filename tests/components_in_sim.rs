@@ -1,0 +1,421 @@
+//! Each general component in the simulator, in lockstep, with its real
+//! inputs: lidar, odometry and camera frames from the simulator, the
+//! Localizer's estimate (never the ground truth), the Mapper's obstacles
+//! and the PathPlanner's plans, all through a supervisor's router. A stand-in
+//! supervisor (the `Director`) gives the goals and answers "no path" by
+//! asking for a replan a little later, as the error recoverer would.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use components::actors::{
+    AutoMoveActor, ContourTrackingActor, LocalizerActor, MapperActor, PathPlannerActor,
+};
+use components::auto_move::AutoMoveConfig;
+use components::contour_tracking::ContourConfig;
+use components::localizer::{EkfConfig, EkfLocalizer};
+use components::mapper::{Mapper, MapperConfig};
+use components::path_planner::{Costmap, PathPlanner, PlannerConfig};
+use interfaces::geometry::Pose2D;
+use interfaces::maps::GridMap;
+use interfaces::messages::{ComponentEvent, NavGoal};
+use interfaces::tree::{Command, Component, PoseEstimate, Tick, TreeMsg};
+use nalgebra::Matrix3;
+use petrinav::bridge::{Base, Consumes, LockstepBridge};
+use rand::{Rng, SeedableRng};
+use runtime::{
+    Actor, ChildSpec, Clock, Context, Failure, Flow, Route, RouteFrom, SupervisorSpec, System,
+};
+use sim_backend::{Pacing, SimEvent, Simulator, TrajectoryRow};
+
+fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("config/scenarios/{name}.toml"))
+}
+
+/// What the Director saw, in order.
+#[derive(Debug, Default)]
+struct Record {
+    events: Vec<(Duration, ComponentEvent)>,
+    poses: Vec<PoseEstimate>,
+}
+
+type Shared = Arc<Mutex<Record>>;
+
+/// The stand-in supervisor: the next goal after each one reached; a replan
+/// two seconds after "no path"; ContourTracking when asked to.
+struct Director {
+    goals: VecDeque<NavGoal>,
+    driver: Component,
+    record: Shared,
+    finished: Arc<AtomicBool>,
+}
+
+impl Director {
+    async fn next(&mut self, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        match self.goals.pop_front() {
+            Some(g) => ctx
+                .send(TreeMsg::Command(self.driver, Command::Go(g)))
+                .await
+                .map_err(Failure::new),
+            None => {
+                self.finished.store(true, Ordering::SeqCst);
+                Ok(())
+            }
+        }
+    }
+}
+
+impl Actor for Director {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+
+    async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        match msg {
+            TreeMsg::Event(e) => {
+                self.record
+                    .lock()
+                    .unwrap()
+                    .events
+                    .push((ctx.now(), e.clone()));
+                match e {
+                    ComponentEvent::GoalReached { .. } => self.next(ctx).await?,
+                    ComponentEvent::NoPath { .. } | ComponentEvent::ReplanFailed { .. } => {
+                        ctx.send_after(
+                            Duration::from_secs(2),
+                            TreeMsg::Command(Component::AutoMove, Command::Replan),
+                        );
+                    }
+                    ComponentEvent::GoalUnreachable { .. } => {
+                        self.finished.store(true, Ordering::SeqCst)
+                    }
+                    _ => {}
+                }
+            }
+            // The first goal, and timed decisions: carried out through the
+            // router.
+            TreeMsg::Command(Component::AutoMove, Command::Replan) => ctx
+                .send(TreeMsg::Command(Component::AutoMove, Command::Replan))
+                .await
+                .map_err(Failure::new)?,
+            TreeMsg::Command(_, Command::Resume) => self.next(ctx).await?,
+            _ => {}
+        }
+        Ok(Flow::Continue)
+    }
+}
+
+/// Keeps every pose estimate, for the consistency check.
+struct Recorder(Shared);
+
+impl Actor for Recorder {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+    async fn handle(&mut self, msg: TreeMsg, _: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        if let TreeMsg::Pose(p) = msg {
+            self.0.lock().unwrap().poses.push(p);
+        }
+        Ok(Flow::Continue)
+    }
+}
+
+/// How a run ended.
+struct Outcome {
+    rows: Vec<TrajectoryRow>,
+    record: Record,
+    error: Option<String>,
+}
+
+impl Outcome {
+    fn collisions(&self) -> Vec<(Duration, String)> {
+        self.rows
+            .iter()
+            .flat_map(|r| {
+                r.events.iter().filter_map(move |e| match e {
+                    SimEvent::Collision { with } => Some((r.t, with.clone())),
+                    _ => None,
+                })
+            })
+            .collect()
+    }
+
+    fn reached(&self) -> usize {
+        self.record
+            .events
+            .iter()
+            .filter(|(_, e)| matches!(e, ComponentEvent::GoalReached { .. }))
+            .count()
+    }
+}
+
+/// Runs `goals` on `sim` with the given driver (AutoMove or
+/// ContourTracking), for at most `limit` of simulated time.
+fn run(
+    mut sim: Simulator,
+    grid: GridMap,
+    goals: Vec<NavGoal>,
+    driver: Component,
+    limit: f64,
+) -> Outcome {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let (clock, lockstep) = Clock::lockstep();
+    let mut bridge = LockstepBridge::<TreeMsg>::new(lockstep, Duration::from_secs(30));
+    let port = |name: &str| -> Tick { Some(Arc::new(bridge.port_for(&format!("/root/{name}")))) };
+    let (p_loc, p_map, p_am, p_ct) = (
+        port("localizer"),
+        port("mapper"),
+        port("auto_move"),
+        port("contour_tracking"),
+    );
+    let base_port = bridge.port_for("/root/base");
+    let grid = Arc::new(grid);
+    let start = sim.start_pose();
+    let objects = sim.prior_object_map();
+    let record: Shared = Arc::default();
+    let finished = Arc::new(AtomicBool::new(false));
+    let mut goals: VecDeque<NavGoal> = goals.into();
+    let first = goals.pop_front().expect("a goal");
+    let (g1, g2, g3) = (grid.clone(), grid.clone(), grid.clone());
+    let (r1, r2, f1) = (record.clone(), record.clone(), finished.clone());
+    let root = SupervisorSpec::new("root")
+        .control(64, move || Director {
+            goals: goals.clone(),
+            driver,
+            record: r1.clone(),
+            finished: f1.clone(),
+        })
+        .child(ChildSpec::worker("localizer", 64, move || {
+            let cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-4, 1e-4, 1e-4));
+            LocalizerActor::new(
+                EkfLocalizer::new(start, cov, objects.clone(), EkfConfig::default()),
+                p_loc.clone(),
+            )
+        }))
+        .child(ChildSpec::worker("mapper", 64, move || {
+            MapperActor::new(Mapper::new(&g1, MapperConfig::default()), p_map.clone())
+        }))
+        .child(ChildSpec::worker("path_planner", 64, move || {
+            PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g2.clone())
+        }))
+        .child(ChildSpec::worker("auto_move", 64, move || {
+            AutoMoveActor::new(AutoMoveConfig::default(), g3.clone(), p_am.clone())
+        }))
+        .child(ChildSpec::worker("contour_tracking", 64, move || {
+            ContourTrackingActor::new(ContourConfig::default(), p_ct.clone())
+        }))
+        .child(ChildSpec::worker("base", 64, move || {
+            Base::new(base_port.clone())
+        }))
+        .child(ChildSpec::worker("recorder", 4096, move || {
+            Recorder(r2.clone())
+        }))
+        .routes(|n| {
+            let pose = n.children(&[
+                "mapper",
+                "auto_move",
+                "contour_tracking",
+                "base",
+                "recorder",
+            ])?;
+            let obstacles = n.children(&["path_planner", "auto_move"])?;
+            let (planner, auto_move, ct, base) = (
+                n.child("path_planner")?,
+                n.child("auto_move")?,
+                n.child("contour_tracking")?,
+                n.child("base")?,
+            );
+            Ok(move |m: &TreeMsg, _from: RouteFrom| match m {
+                TreeMsg::Pose(_) => pose,
+                TreeMsg::Obstacles(_) => obstacles,
+                TreeMsg::PlanRequest(_) => planner,
+                TreeMsg::PlanReply(_) => auto_move,
+                TreeMsg::Velocity(_) => base,
+                TreeMsg::Command(Component::AutoMove, _) => auto_move,
+                TreeMsg::Command(Component::ContourTracking, _) => ct,
+                TreeMsg::Event(_) => Route::Control,
+                _ => Route::Drop,
+            })
+        });
+    let sys = rt
+        .block_on(System::start(root, clock))
+        .expect("the tree starts");
+    let addr = |p: &str| sys.addr(p).unwrap_or_else(|| panic!("{p}"));
+    let odometry_and_camera = Consumes {
+        odometry: true,
+        detections: true,
+        ..Consumes::default()
+    };
+    let scan = Consumes {
+        scan: true,
+        ..Consumes::default()
+    };
+    bridge.participant_in_stage(addr("/root/localizer"), odometry_and_camera, 0);
+    bridge.participant_in_stage(addr("/root/mapper"), scan, 1);
+    bridge.participant_in_stage(addr("/root/auto_move"), scan, 2);
+    bridge.participant_in_stage(addr("/root/contour_tracking"), scan, 2);
+    bridge.participant_in_stage(addr("/root/base"), Consumes::default(), 3);
+    rt.block_on(
+        addr(&format!(
+            "/root/{}",
+            match driver {
+                Component::ContourTracking => "contour_tracking",
+                _ => "auto_move",
+            }
+        ))
+        .tell(TreeMsg::Command(driver, Command::Go(first))),
+    )
+    .expect("the first goal");
+    let mut rows = Vec::new();
+    let mut error = None;
+    let sim_thread = std::thread::scope(|s| {
+        s.spawn(|| {
+            sim_backend::run_with(
+                &mut sim,
+                Pacing::Lockstep,
+                Duration::from_secs_f64(limit),
+                |frames| {
+                    if finished.load(Ordering::SeqCst) {
+                        return None;
+                    }
+                    match bridge.step(frames) {
+                        Ok(c) => Some(c),
+                        Err(e) => {
+                            error = Some(e.to_string());
+                            None
+                        }
+                    }
+                },
+                |row| rows.push(row),
+            )
+        })
+        .join()
+    });
+    sim_thread.expect("the simulator thread");
+    rt.block_on(sys.shutdown()).expect("a clean shutdown");
+    let record = std::mem::take(&mut *record.lock().unwrap());
+    Outcome {
+        rows,
+        record,
+        error,
+    }
+}
+
+/// `n` seeded goals at least 0.55 m from any wall (clear of the
+/// inflation), reachable on the map from `start` and from each other.
+fn random_goals(grid: &GridMap, start: Pose2D, n: usize, seed: u64) -> Vec<NavGoal> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut planner = PathPlanner::new(PlannerConfig::default());
+    let costmap = Costmap::build(grid, None, &planner.config().inflation());
+    let mut goals = Vec::new();
+    let mut from = start;
+    while goals.len() < n {
+        let cell = (rng.gen_range(0..grid.width), rng.gen_range(0..grid.height));
+        if costmap.get(cell) != Some(0) {
+            continue;
+        }
+        let (x, y) = grid.cell_to_world(cell);
+        let pose = Pose2D::new(x, y, 0.0);
+        if pose.distance(&from) < 3.0 || planner.plan(&costmap, from, pose).is_err() {
+            continue;
+        }
+        goals.push(NavGoal {
+            id: goals.len() as u32 + 1,
+            pose,
+            tolerance: 0.3,
+        });
+        from = pose;
+    }
+    goals
+}
+
+#[test]
+fn auto_move_reaches_twenty_random_goals_among_walkers_without_a_collision() {
+    let sim = Simulator::load(&scenario("office_walkers"), None).unwrap();
+    let grid = sim.world().map.clone();
+    let goals = random_goals(&grid, sim.start_pose(), 20, 7);
+    let out = run(sim, grid, goals, Component::AutoMove, 3000.0);
+    assert_eq!(out.error, None);
+    if std::env::var("DEBUG_RUN").is_ok() {
+        for r in out
+            .rows
+            .iter()
+            .filter(|r| (60.0..67.0).contains(&r.t.as_secs_f64()))
+        {
+            eprintln!(
+                "{:.2} truth {:.2} {:.2} {:.2} est {:?} {:?}",
+                r.t.as_secs_f64(),
+                r.truth.x,
+                r.truth.y,
+                r.truth.theta,
+                r.estimate.map(|e| (e.x, e.y, e.theta)),
+                r.events
+            );
+        }
+        eprintln!("{:?}", out.record.events);
+    }
+    assert_eq!(out.collisions(), vec![], "collisions");
+    let last = out.rows.last().map(|r| r.t.as_secs_f64()).unwrap_or(0.0);
+    assert_eq!(
+        out.reached(),
+        20,
+        "goals reached by {last:.0} s: {:?}",
+        out.record.events
+    );
+}
+
+#[test]
+fn the_localizer_stays_within_three_sigma_of_the_truth_along_the_route() {
+    let sim = Simulator::load(&scenario("office_walkers"), None).unwrap();
+    let grid = sim.world().map.clone();
+    let goals = random_goals(&grid, sim.start_pose(), 4, 11);
+    let out = run(sim, grid, goals, Component::AutoMove, 600.0);
+    assert_eq!(out.error, None);
+    assert_eq!(out.reached(), 4);
+    // The estimate of each tick against the truth of the same tick.
+    let truth: std::collections::HashMap<Duration, Pose2D> =
+        out.rows.iter().map(|r| (r.t, r.truth)).collect();
+    let (mut inside, mut total) = (0usize, 0usize);
+    for p in &out.record.poses {
+        let Some(t) = truth.get(&p.stamp) else {
+            continue;
+        };
+        let e = nalgebra::Vector2::new(p.pose.x - t.x, p.pose.y - t.y);
+        let s = p.covariance.fixed_view::<2, 2>(0, 0).into_owned();
+        let d2 = s.try_inverse().map(|i| (e.transpose() * i * e)[(0, 0)]);
+        total += 1;
+        // Within 3σ in position: χ²₂ below 11.8 (the 3σ ellipse).
+        if d2.is_some_and(|d| d < 11.8) {
+            inside += 1;
+        }
+    }
+    assert!(total > 1000, "{total} estimates");
+    let share = inside as f64 / total as f64;
+    assert!(
+        share > 0.97,
+        "only {:.1}% of {total} estimates within 3σ",
+        100.0 * share
+    );
+}
+
+#[test]
+fn contour_tracking_reaches_the_goal_past_the_people_where_the_planner_has_no_path() {
+    let sim = Simulator::load(&scenario("path_blocking"), None).unwrap();
+    let grid = sim.world().map.clone();
+    let goal = sim.scenario().goals[0].clone();
+    let goals = vec![NavGoal {
+        id: 1,
+        pose: sim_backend::scenario::pose3(goal.pose),
+        tolerance: goal.tolerance,
+    }];
+    // Start ContourTracking once the people stand in the corridor.
+    let out = run(sim, grid, goals, Component::ContourTracking, 300.0);
+    assert_eq!(out.error, None);
+    assert_eq!(out.collisions(), vec![], "collisions");
+    assert_eq!(out.reached(), 1, "{:?}", out.record.events);
+}
