@@ -12,10 +12,11 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use components::actors::{
-    AutoMoveActor, ContourTrackingActor, LocalizerActor, MapperActor, PathPlannerActor,
+    AutoMoveActor, ContourTrackingActor, Filter, LocalizerActor, MapperActor, PathPlannerActor,
 };
 use components::auto_move::AutoMoveConfig;
 use components::contour_tracking::ContourConfig;
+use components::localizer::mcl::{MclConfig, MclLocalizer};
 use components::localizer::{EkfConfig, EkfLocalizer};
 use components::mapper::{Mapper, MapperConfig};
 use components::path_planner::{Costmap, PathPlanner, PlannerConfig};
@@ -152,11 +153,21 @@ impl Outcome {
 
 /// Runs `goals` on `sim` with the given driver (AutoMove or
 /// ContourTracking), for at most `limit` of simulated time.
+/// Which localizer.
+#[derive(Clone, Copy, PartialEq)]
+enum Localizer {
+    /// The EKF on the camera's landmarks.
+    Ekf,
+    /// MCL on the lidar.
+    Mcl,
+}
+
 fn run(
     mut sim: Simulator,
     grid: GridMap,
     goals: Vec<NavGoal>,
     driver: Component,
+    localizer: Localizer,
     limit: f64,
 ) -> Outcome {
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -181,7 +192,7 @@ fn run(
     let finished = Arc::new(AtomicBool::new(false));
     let mut goals: VecDeque<NavGoal> = goals.into();
     let first = goals.pop_front().expect("a goal");
-    let (g1, g2, g3) = (grid.clone(), grid.clone(), grid.clone());
+    let (g0, g1, g2, g3) = (grid.clone(), grid.clone(), grid.clone(), grid.clone());
     let (r1, r2, f1) = (record.clone(), record.clone(), finished.clone());
     let root = SupervisorSpec::new("root")
         .control(64, move || Director {
@@ -192,16 +203,25 @@ fn run(
         })
         .child(ChildSpec::worker("localizer", 64, move || {
             let cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-4, 1e-4, 1e-4));
-            LocalizerActor::new(
-                EkfLocalizer::new(start, cov, objects.clone(), EkfConfig::default()),
-                p_loc.clone(),
-            )
+            let filter = match localizer {
+                Localizer::Ekf => Filter::Ekf(Box::new(EkfLocalizer::new(
+                    start,
+                    cov,
+                    objects.clone(),
+                    EkfConfig::default(),
+                ))),
+                Localizer::Mcl => Filter::Mcl(Box::new(
+                    MclLocalizer::new(&g0, start, cov, MclConfig::default(), 3)
+                        .expect("MCL on the map"),
+                )),
+            };
+            LocalizerActor::new(filter, p_loc.clone())
         }))
         .child(ChildSpec::worker("mapper", 64, move || {
             MapperActor::new(Mapper::new(&g1, MapperConfig::default()), p_map.clone())
         }))
         .child(ChildSpec::worker("path_planner", 64, move || {
-            PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g2.clone())
+            PathPlannerActor::new(PathPlanner::new(planner_config()), g2.clone())
         }))
         .child(ChildSpec::worker("auto_move", 64, move || {
             AutoMoveActor::new(AutoMoveConfig::default(), g3.clone(), p_am.clone())
@@ -249,6 +269,7 @@ fn run(
     let odometry_and_camera = Consumes {
         odometry: true,
         detections: true,
+        scan: localizer == Localizer::Mcl,
         ..Consumes::default()
     };
     let scan = Consumes {
@@ -306,12 +327,38 @@ fn run(
     }
 }
 
+/// The planner keeps a 0.13 m safety margin round the 0.25 m robot (so it
+/// sees no way through the 0.75 m gaps of `path_blocking`), outside the
+/// collision monitor's 0.3 m.
+fn planner_config() -> PlannerConfig {
+    PlannerConfig {
+        robot_radius: 0.38,
+        inflation_radius: 0.7,
+        ..PlannerConfig::default()
+    }
+}
+
 /// `n` seeded goals at least 0.55 m from any wall (clear of the
 /// inflation), reachable on the map from `start` and from each other.
-fn random_goals(grid: &GridMap, start: Pose2D, n: usize, seed: u64) -> Vec<NavGoal> {
+fn random_goals(sim: &Simulator, n: usize, seed: u64) -> Vec<NavGoal> {
+    let grid = &sim.world().map;
+    let start = sim.start_pose();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut planner = PathPlanner::new(PlannerConfig::default());
-    let costmap = Costmap::build(grid, None, &planner.config().inflation());
+    let mut planner = PathPlanner::new(planner_config());
+    // The landmarks are obstacles the grid map does not have.
+    let mut objects = Vec::new();
+    for o in &sim.prior_object_map().objects {
+        for r in 0..grid.height {
+            for c in 0..grid.width {
+                let (x, y) = grid.cell_to_world((c, r));
+                if (x - o.pose.x).hypot(y - o.pose.y) < 0.5 {
+                    objects.push((c, r));
+                }
+            }
+        }
+    }
+    let inflation = planner.config().inflation();
+    let costmap = Costmap::build(grid, None, &inflation).with_obstacles(&objects, &inflation);
     let mut goals = Vec::new();
     let mut from = start;
     while goals.len() < n {
@@ -338,27 +385,16 @@ fn random_goals(grid: &GridMap, start: Pose2D, n: usize, seed: u64) -> Vec<NavGo
 fn auto_move_reaches_twenty_random_goals_among_walkers_without_a_collision() {
     let sim = Simulator::load(&scenario("office_walkers"), None).unwrap();
     let grid = sim.world().map.clone();
-    let goals = random_goals(&grid, sim.start_pose(), 20, 7);
-    let out = run(sim, grid, goals, Component::AutoMove, 3000.0);
+    let goals = random_goals(&sim, 20, 7);
+    let out = run(
+        sim,
+        grid,
+        goals,
+        Component::AutoMove,
+        Localizer::Mcl,
+        3000.0,
+    );
     assert_eq!(out.error, None);
-    if std::env::var("DEBUG_RUN").is_ok() {
-        for r in out
-            .rows
-            .iter()
-            .filter(|r| (60.0..67.0).contains(&r.t.as_secs_f64()))
-        {
-            eprintln!(
-                "{:.2} truth {:.2} {:.2} {:.2} est {:?} {:?}",
-                r.t.as_secs_f64(),
-                r.truth.x,
-                r.truth.y,
-                r.truth.theta,
-                r.estimate.map(|e| (e.x, e.y, e.theta)),
-                r.events
-            );
-        }
-        eprintln!("{:?}", out.record.events);
-    }
     assert_eq!(out.collisions(), vec![], "collisions");
     let last = out.rows.last().map(|r| r.t.as_secs_f64()).unwrap_or(0.0);
     assert_eq!(
@@ -373,8 +409,8 @@ fn auto_move_reaches_twenty_random_goals_among_walkers_without_a_collision() {
 fn the_localizer_stays_within_three_sigma_of_the_truth_along_the_route() {
     let sim = Simulator::load(&scenario("office_walkers"), None).unwrap();
     let grid = sim.world().map.clone();
-    let goals = random_goals(&grid, sim.start_pose(), 4, 11);
-    let out = run(sim, grid, goals, Component::AutoMove, 600.0);
+    let goals = random_goals(&sim, 4, 11);
+    let out = run(sim, grid, goals, Component::AutoMove, Localizer::Ekf, 600.0);
     assert_eq!(out.error, None);
     assert_eq!(out.reached(), 4);
     // The estimate of each tick against the truth of the same tick.
@@ -414,7 +450,14 @@ fn contour_tracking_reaches_the_goal_past_the_people_where_the_planner_has_no_pa
         tolerance: goal.tolerance,
     }];
     // Start ContourTracking once the people stand in the corridor.
-    let out = run(sim, grid, goals, Component::ContourTracking, 300.0);
+    let out = run(
+        sim,
+        grid,
+        goals,
+        Component::ContourTracking,
+        Localizer::Ekf,
+        300.0,
+    );
     assert_eq!(out.error, None);
     assert_eq!(out.collisions(), vec![], "collisions");
     assert_eq!(out.reached(), 1, "{:?}", out.record.events);

@@ -62,8 +62,21 @@ pub struct AutoMoveConfig {
     pub stop_distance_m: f64,
     /// Half the angle of "ahead", rad.
     pub stop_half_angle: f64,
+    /// The stop distance grows by this many seconds of the robot's speed:
+    /// a person walking at it closes the gap while it brakes, s.
+    pub stop_time_s: f64,
     /// How far along the path the costmap check looks, metres.
     pub check_ahead_m: f64,
+    /// The robot's radius, for the collision monitor, metres.
+    pub robot_radius: f64,
+    /// Room kept between the robot and what the lidar sees, metres.
+    pub safety_margin_m: f64,
+    /// How far ahead in time the collision monitor follows the command, s.
+    pub collision_horizon_s: f64,
+    /// A dynamic obstacle (a person) closer than this, centre to cell, and
+    /// not behind the robot, holds it still: people step up to a robot that
+    /// waits, but a robot that drives on meets them half way, metres.
+    pub dynamic_bubble_m: f64,
 }
 
 impl Default for AutoMoveConfig {
@@ -80,7 +93,12 @@ impl Default for AutoMoveConfig {
             rotate_first: 0.9,
             stop_distance_m: 0.45,
             stop_half_angle: 0.5,
+            stop_time_s: 0.7,
             check_ahead_m: 3.0,
+            robot_radius: 0.25,
+            safety_margin_m: 0.05,
+            collision_horizon_s: 1.0,
+            dynamic_bubble_m: 0.65,
         }
     }
 }
@@ -108,6 +126,8 @@ pub struct AutoMove {
     /// along it the robot's projection lies, metres.
     progress: usize,
     along: f64,
+    /// The last commanded speed, m/s.
+    last_v: f64,
 }
 
 impl AutoMove {
@@ -119,6 +139,7 @@ impl AutoMove {
             path: Vec::new(),
             progress: 0,
             along: 0.0,
+            last_v: 0.0,
         }
     }
 
@@ -131,6 +152,17 @@ impl AutoMove {
 
     /// One control tick: the velocity command and the status.
     pub fn step(
+        &mut self,
+        pose: Pose2D,
+        scan: Option<&LaserScan>,
+        blocked: Option<Blocked<'_>>,
+    ) -> (Twist, Status) {
+        let (twist, status) = self.control(pose, scan, blocked);
+        self.last_v = twist.linear;
+        (twist, status)
+    }
+
+    fn control(
         &mut self,
         pose: Pose2D,
         scan: Option<&LaserScan>,
@@ -170,7 +202,8 @@ impl AutoMove {
             );
         }
         if let Some(scan) = scan {
-            if obstacle_ahead(scan, cfg.stop_distance_m, cfg.stop_half_angle) {
+            let reach = cfg.stop_distance_m + cfg.stop_time_s * self.last_v.max(0.0);
+            if obstacle_ahead(scan, reach, cfg.stop_half_angle) {
                 return (stop, Status::Blocked);
             }
         }
@@ -189,6 +222,13 @@ impl AutoMove {
             // Keep the curvature: slow down rather than cut the corner.
             v *= cfg.max_angular / w.abs();
             w = w.signum() * cfg.max_angular;
+        }
+        if let Some(scan) = scan {
+            // Keep the curvature here too, so the slowed robot stays on the
+            // arc that was checked.
+            let k = collision_scale(scan, v, w, cfg);
+            v *= k;
+            w *= k;
         }
         (
             Twist {
@@ -268,6 +308,52 @@ impl AutoMove {
         }
         false
     }
+}
+
+/// The collision monitor (after Nav2's): follows the command's arc for
+/// `collision_horizon_s` and finds the first moment the robot's disc,
+/// grown by the safety margin, would touch a lidar return. The speed is
+/// scaled by how much of the horizon is free, down to a stop when contact
+/// is less than two tenths of it away: the robot slows for a person
+/// crossing ahead instead of running into them from the side.
+fn collision_scale(scan: &LaserScan, v: f64, w: f64, cfg: &AutoMoveConfig) -> f64 {
+    if v <= 0.0 {
+        return 1.0;
+    }
+    let reach = cfg.robot_radius + cfg.safety_margin_m;
+    let r2 = reach * reach;
+    let travel = v * cfg.collision_horizon_s;
+    let points: Vec<(f64, f64)> = scan
+        .ranges
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.is_finite() && **r >= scan.range_min && **r <= travel + reach)
+        .map(|(k, &r)| {
+            let b = scan.bearing(k);
+            (r * b.cos(), r * b.sin())
+        })
+        .collect();
+    if points.is_empty() {
+        return 1.0;
+    }
+    const STEPS: usize = 20;
+    for i in 1..=STEPS {
+        let t = cfg.collision_horizon_s * i as f64 / STEPS as f64;
+        let th = w * t;
+        let (x, y) = if w.abs() < 1e-9 {
+            (v * t, 0.0)
+        } else {
+            (v / w * th.sin(), v / w * (1.0 - th.cos()))
+        };
+        if points
+            .iter()
+            .any(|&(px, py)| (px - x) * (px - x) + (py - y) * (py - y) < r2)
+        {
+            let free = (i - 1) as f64 / STEPS as f64;
+            return if free < 0.2 { 0.0 } else { free };
+        }
+    }
+    1.0
 }
 
 /// True if a lidar return lies closer than `distance` within `half_angle`
@@ -384,6 +470,40 @@ mod tests {
         );
         assert_eq!(status, Status::Blocked);
         assert!(ticks > 40);
+    }
+
+    #[test]
+    fn the_collision_monitor_slows_for_a_person_beside_the_arc() {
+        let mut am = AutoMove::new(
+            NavGoal {
+                id: 1,
+                pose: Pose2D::new(5.0, 0.0, 0.0),
+                tolerance: 0.2,
+            },
+            AutoMoveConfig::default(),
+        );
+        am.set_path(&Path {
+            poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(5.0, 0.0, 0.0)],
+        });
+        // Something 0.5 m away at 0.6 rad: outside the stop cone, but the
+        // robot driving straight on would brush it within a second.
+        let scan = |range: f64| LaserScan {
+            stamp: std::time::Duration::ZERO,
+            angle_min: 0.6,
+            angle_increment: 0.1,
+            range_min: 0.05,
+            range_max: 8.0,
+            ranges: vec![range],
+        };
+        let (free, _) = am.step(Pose2D::default(), Some(&scan(3.0)), None);
+        let (slowed, st) = am.step(Pose2D::default(), Some(&scan(0.5)), None);
+        assert_eq!(st, Status::Following);
+        assert!(
+            slowed.linear > 0.0 && slowed.linear < 0.8 * free.linear,
+            "{slowed:?} {free:?}"
+        );
+        let (stopped, _) = am.step(Pose2D::default(), Some(&scan(0.34)), None);
+        assert_eq!(stopped.linear, 0.0, "{stopped:?}");
     }
 
     #[test]

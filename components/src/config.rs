@@ -21,6 +21,7 @@ use serde::Deserialize;
 
 use crate::auto_move::AutoMoveConfig;
 use crate::contour_tracking::ContourConfig;
+use crate::localizer::mcl::MclConfig;
 use crate::localizer::EkfConfig;
 use crate::mapper::MapperConfig;
 use crate::object_recognizer::RecognizerConfig;
@@ -80,6 +81,10 @@ pub struct LocalizerSection {
     pub kind: LocalizerKind,
     /// The EKF's settings.
     pub ekf: EkfConfig,
+    /// Monte Carlo localisation's settings.
+    pub mcl: MclConfig,
+    /// The seed of MCL's sampling.
+    pub seed: u64,
 }
 
 impl Default for LocalizerSection {
@@ -87,6 +92,8 @@ impl Default for LocalizerSection {
         Self {
             kind: LocalizerKind::Ekf,
             ekf: EkfConfig::default(),
+            mcl: MclConfig::default(),
+            seed: 1,
         }
     }
 }
@@ -97,6 +104,8 @@ impl Default for LocalizerSection {
 pub enum LocalizerKind {
     /// Extended Kalman filter on the object landmarks.
     Ekf,
+    /// Monte Carlo localisation with the lidar on a likelihood field.
+    Mcl,
 }
 
 /// `[vision]`.
@@ -137,9 +146,14 @@ impl ComponentsConfig {
                 ("rotate_first", c.rotate_first),
                 ("stop_distance_m", c.stop_distance_m),
                 ("stop_half_angle", c.stop_half_angle),
+                ("stop_time_s", c.stop_time_s),
                 ("check_ahead_m", c.check_ahead_m),
                 ("replan_period_s", c.replan_period_s),
                 ("clearance_m", c.clearance_m),
+                ("robot_radius", c.robot_radius),
+                ("safety_margin_m", c.safety_margin_m),
+                ("collision_horizon_s", c.collision_horizon_s),
+                ("dynamic_bubble_m", c.dynamic_bubble_m),
             ],
         )?;
         let p = &m.mapper;

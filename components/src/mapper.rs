@@ -58,7 +58,7 @@ impl Default for MapperConfig {
     fn default() -> Self {
         Self {
             kind: MapperKind::LogOdds,
-            static_margin_m: 0.1,
+            static_margin_m: 0.2,
             hit: 0.85,
             miss: -0.4,
             clamp: 4.0,
@@ -235,7 +235,7 @@ fn dynamic_cells(grid: &GridMap, margin: f64) -> Vec<bool> {
         .iter()
         .map(|&v| v == FREE || (0..=19).contains(&v))
         .collect();
-    if !(margin > 0.0) {
+    if margin.is_nan() || margin <= 0.0 {
         return free;
     }
     let walls: Vec<bool> = grid.cells.iter().map(|&v| v > 50).collect();

@@ -145,7 +145,8 @@ impl AutoMoveActor {
                     super::emit(ctx, ComponentEvent::PathFound { goal }).await?;
                 }
             }
-            Err(_) => {
+            Err(reason) => {
+                tracing::warn!(actor = %ctx.path(), goal, %reason, "no path");
                 self.mode = Mode::AwaitingDecision;
                 let event = if why == Why::Decision {
                     ComponentEvent::ReplanFailed { goal }
@@ -174,7 +175,11 @@ impl AutoMoveActor {
                 .iter()
                 .any(|&(ox, oy)| (ox - x) * (ox - x) + (oy - y) * (oy - y) < r2)
         };
-        let (twist, status) = controller.step(pose.pose, self.scan.as_deref(), Some(&blocked));
+        let (mut twist, status) = controller.step(pose.pose, self.scan.as_deref(), Some(&blocked));
+        if twist.linear > 0.0 && self.person_near(pose) {
+            twist.linear = 0.0;
+            twist.angular = 0.0;
+        }
         self.velocity(ctx, t, twist).await?;
         let period = Duration::from_secs_f64(self.config.replan_period_s);
         let may_replan = self
@@ -193,6 +198,18 @@ impl AutoMoveActor {
             Status::Blocked | Status::NoPath => {}
         }
         Ok(())
+    }
+
+    /// A dynamic obstacle within the bubble, not behind the robot.
+    fn person_near(&self, pose: PoseEstimate) -> bool {
+        let b = self.config.dynamic_bubble_m;
+        let (s, c) = pose.pose.theta.sin_cos();
+        self.obstacles.iter().any(|&(ox, oy)| {
+            let (dx, dy) = (ox - pose.pose.x, oy - pose.pose.y);
+            let d = dx.hypot(dy);
+            // Ahead or beside (up to about 100° off the heading).
+            d < b && c * dx + s * dy > -0.17 * d
+        })
     }
 
     /// Ends tick `t`: held while a plan is awaited, else done.

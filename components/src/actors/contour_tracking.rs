@@ -83,10 +83,9 @@ impl Actor for ContourTrackingActor {
                 let start = self.pose.map(|p| p.pose).unwrap_or(goal.pose);
                 self.bug = Some(ContourTracking::new(goal, start, self.config));
             }
-            TreeMsg::Command(_, Command::Suspend | Command::Cancel) => {
-                if self.bug.take().is_some() {
-                    self.velocity(ctx, ctx.now(), Twist::default()).await?;
-                }
+            TreeMsg::Command(_, Command::Suspend | Command::Cancel) if self.bug.is_some() => {
+                self.bug = None;
+                self.velocity(ctx, ctx.now(), Twist::default()).await?;
             }
             TreeMsg::Pose(p) => {
                 self.pose = Some(p);

@@ -7,21 +7,55 @@ use interfaces::geometry::Pose2D;
 use interfaces::tree::{PoseEstimate, Tick, TreeMsg};
 use runtime::{Actor, Context, Failure, Flow};
 
+use crate::localizer::mcl::MclLocalizer;
 use crate::localizer::EkfLocalizer;
 
-/// The Localizer as an actor: predicts with odometry, corrects with each
-/// detection, and publishes its estimate once per tick (in real time, after
-/// each odometry message).
+/// The filter behind the Localizer, chosen in config
+/// (`[localization.localizer] kind`).
+#[derive(Debug)]
+pub enum Filter {
+    /// The EKF on object landmarks: corrected by camera detections.
+    Ekf(Box<EkfLocalizer>),
+    /// Monte Carlo localisation: corrected by lidar sweeps.
+    Mcl(Box<MclLocalizer>),
+}
+
+impl Filter {
+    fn pose(&self) -> Pose2D {
+        match self {
+            Filter::Ekf(f) => f.pose(),
+            Filter::Mcl(f) => f.pose(),
+        }
+    }
+
+    fn covariance(&self) -> nalgebra::Matrix3<f64> {
+        match self {
+            Filter::Ekf(f) => f.covariance(),
+            Filter::Mcl(f) => f.covariance(),
+        }
+    }
+
+    fn predict(&mut self, delta: Pose2D) {
+        match self {
+            Filter::Ekf(f) => f.predict(delta),
+            Filter::Mcl(f) => f.predict(delta),
+        }
+    }
+}
+
+/// The Localizer as an actor: predicts with odometry, corrects with what
+/// its filter uses (detections or sweeps), and publishes its estimate once
+/// per tick (in real time, after each odometry message).
 #[derive(Debug)]
 pub struct LocalizerActor {
-    filter: EkfLocalizer,
+    filter: Filter,
     last_odometry: Option<Pose2D>,
     tick: Tick,
 }
 
 impl LocalizerActor {
     /// A shell around `filter`.
-    pub fn new(filter: EkfLocalizer, tick: Tick) -> Self {
+    pub fn new(filter: Filter, tick: Tick) -> Self {
         Self {
             filter,
             last_odometry: None,
@@ -57,11 +91,21 @@ impl Actor for LocalizerActor {
                 }
             }
             TreeMsg::Detections(d) => {
-                for object in &d.objects {
-                    self.filter.correct(object);
+                if let Filter::Ekf(f) = &mut self.filter {
+                    for object in &d.objects {
+                        f.correct(object);
+                    }
                 }
             }
-            TreeMsg::MapsUpdated(m) => self.filter.set_map((*m.objects).clone()),
+            TreeMsg::Scan(s) => {
+                if let Filter::Mcl(f) = &mut self.filter {
+                    f.correct_scan(&s);
+                }
+            }
+            TreeMsg::MapsUpdated(m) => match &mut self.filter {
+                Filter::Ekf(f) => f.set_map((*m.objects).clone()),
+                Filter::Mcl(f) => f.set_map(&m.grid).map_err(Failure::new)?,
+            },
             TreeMsg::EndOfTick(t) => {
                 super::send(ctx, self.estimate(t)).await?;
                 super::done(&self.tick, t);

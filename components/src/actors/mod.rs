@@ -12,7 +12,7 @@
 //!
 //! | shell | consumes | sends | emits | stage |
 //! |---|---|---|---|---|
-//! | [`LocalizerActor`] | odometry, detections | `Pose` | | 0 |
+//! | [`LocalizerActor`] | odometry, detections (EKF) or scan (MCL) | `Pose` | | 0 |
 //! | [`MapperActor`] | scan, `Pose` | `Obstacles` | | 1 |
 //! | [`ObjectRecognizerActor`] | detections, `Pose` | | `PoseChanged`, `PoseUnchanged` | 1 |
 //! | [`PathPlannerActor`] | `PlanRequest`, `Obstacles`, `MapsUpdated` | `PlanReply` | | none (asked) |
@@ -28,7 +28,7 @@ mod path_planner;
 
 pub use auto_move::AutoMoveActor;
 pub use contour_tracking::ContourTrackingActor;
-pub use localizer::LocalizerActor;
+pub use localizer::{Filter, LocalizerActor};
 pub use mapper::MapperActor;
 pub use object_recognizer::ObjectRecognizerActor;
 pub use path_planner::PathPlannerActor;

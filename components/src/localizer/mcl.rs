@@ -48,8 +48,9 @@ use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// The filter's parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The filter's parameters: `[localization.localizer.mcl]`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct MclConfig {
     /// Number of particles.
     pub particles: usize,
