@@ -156,243 +156,364 @@ pub(super) fn stopped(net: &Net, store: &MarkingStore, stop: Stop, limits: Limit
 }
 
 /// [`explore_sized`], writing edges into an `E`.
+///
+/// One window at a time: the hot loop while the table is compact and the
+/// markings fit one word ([`Exploration::hot_loop`]); otherwise, or when
+/// it stops at a successor that outgrows a field, the general path, which
+/// computes the window's successors ([`Exploration::window_successors`]),
+/// widens the layout if the first state overflows ([`Exploration::widen`]),
+/// and else makes room for the window ([`Exploration::make_window_room`])
+/// and stores it ([`Exploration::store_window`]).
 pub(super) fn explore_into<E: EdgeBuf>(
     net: &Net,
     opts: ExploreOptions,
     sizing: Sizing,
 ) -> Result<ReachabilityGraph, ReachError> {
-    let places = net.places.len();
-    let init = net.initial_marking();
     let limits = Limits {
         max_states: opts.max_states,
         budget: Budget {
             limit: opts.max_bytes.or_else(default_budget).unwrap_or(usize::MAX),
         },
     };
-    let mut rule = FiringRule::new(net);
-    let (widths, rise_bits) = initial_widths(net, &rule, sizing);
-    let mut layout = Layout::new(widths);
-    rule.pack_deltas(net, &layout);
-    let mut store = MarkingStore::new(layout.clone(), places);
-    let mut table = Table::for_store(&store, 1 << 13);
-    let mut key = vec![0u64; layout.words];
-    layout.encode(&init, &mut key);
-    let hash = table.hash(&key);
-    table.get_or_insert(&mut store, &key, hash, usize::MAX);
-    drop(key);
-
-    let mut vanishing = Vec::new();
-    let mut edge_start = EdgeOffsets::new();
-    let mut widenings = 0;
-    let mut edges = E::default();
-    // States are expanded a window at a time. The successors of the whole
-    // window are computed first and their table slots prefetched; only then
-    // are the probes made, in order. On big nets nearly every probe misses
-    // the cache, and this way the misses of a window overlap instead of being
-    // paid one after another. The numbering of states is the same as
-    // expanding them one at a time.
-    let mut win_firable: Vec<u32> = Vec::new();
-    let mut win_firable_start: Vec<usize> = Vec::new();
-    let mut win_vanishing: Vec<bool> = Vec::new();
-    let mut succs: Vec<u64> = Vec::new();
-    let mut hashes: Vec<u64> = Vec::new();
+    let (mut x, rise_bits) = Exploration::<E>::start(net, sizing);
+    let mut win = Window::default();
     let mut s = 0usize;
-    'window: while s < store.len() {
-        let w = layout.words;
-        let end = store.len().min(s + WINDOW);
-        if let Table::Compact(compact) = &mut table {
-            // The hot loop, compiled once for each hash.
-            let outcome = if compact.coding().is_strong() {
-                expand_one_word::<E, true>(
-                    &rule,
-                    layout.guards[0],
-                    &mut store,
-                    compact,
-                    s,
-                    GraphOut {
-                        vanishing: &mut vanishing,
-                        edge_start: &mut edge_start,
-                        edges: &mut edges,
-                    },
-                    limits,
-                )
-            } else {
-                expand_one_word::<E, false>(
-                    &rule,
-                    layout.guards[0],
-                    &mut store,
-                    compact,
-                    s,
-                    GraphOut {
-                        vanishing: &mut vanishing,
-                        edge_start: &mut edge_start,
-                        edges: &mut edges,
-                    },
-                    limits,
-                )
-            };
+    while s < x.store.len() {
+        if let Some(outcome) = x.hot_loop(s, limits) {
             match outcome {
-                Ok(Run::Done) => break 'window,
+                Ok(Run::Done) => break,
                 Ok(Run::Overflow(state) | Run::Rehashed(state)) if state > s => {
                     s = state;
-                    continue 'window;
+                    continue;
                 }
-                Ok(Run::Rehashed(_)) => continue 'window,
+                Ok(Run::Rehashed(_)) => continue,
                 Ok(Run::Overflow(_)) => {
                     // Fall through: the general path below finds the field
                     // and widens the layout.
                 }
-                Err(stop) => return Err(stopped(net, &store, stop, limits)),
+                Err(stop) => return Err(stopped(net, &x.store, stop, limits)),
             }
         }
-        win_firable.clear();
-        win_firable_start.clear();
-        win_firable_start.push(0);
-        win_vanishing.clear();
-        succs.clear();
-        hashes.clear();
+        let end = x.store.len().min(s + WINDOW);
+        if x.window_successors(s, end, &mut win) {
+            x.widen(net, s, &rise_bits, limits)?;
+            continue;
+        }
+        x.make_window_room(&mut win, s, limits.budget)
+            .map_err(|stop| stopped(net, &x.store, stop, limits))?;
+        s += x
+            .store_window(&win, s, limits.max_states)
+            .map_err(|stop| stopped(net, &x.store, stop, limits))?;
+    }
+    Ok(x.finish())
+}
+
+/// What exploration builds: the firing rule packed for the current
+/// layout, the markings and their table, and the graph written so far.
+struct Exploration<E> {
+    rule: FiringRule,
+    layout: Layout,
+    store: MarkingStore,
+    table: Table,
+    vanishing: Vec<bool>,
+    edge_start: EdgeOffsets,
+    edges: E,
+    /// Times the layout widened.
+    widenings: usize,
+}
+
+/// The general path's window: its states' firable transitions (those of
+/// state `s + k` at `firable[firable_start[k]..firable_start[k + 1]]`),
+/// whether each state is vanishing, and each firing's successor (`words`
+/// words each) and hash, in firing order.
+///
+/// States are expanded a window at a time. The successors of the whole
+/// window are computed first and their table slots prefetched; only then
+/// are the probes made, in order. On big nets nearly every probe misses
+/// the cache, and this way the misses of a window overlap instead of being
+/// paid one after another. The numbering of states is the same as
+/// expanding them one at a time.
+#[derive(Default)]
+struct Window {
+    firable: Vec<u32>,
+    firable_start: Vec<usize>,
+    vanishing: Vec<bool>,
+    succs: Vec<u64>,
+    hashes: Vec<u64>,
+}
+
+impl<E: EdgeBuf> Exploration<E> {
+    /// The initial marking, stored as state 0 in a layout sized as
+    /// `sizing` says; and the bits each field may rise by, for widening.
+    fn start(net: &Net, sizing: Sizing) -> (Self, Vec<u32>) {
+        let places = net.places.len();
+        let init = net.initial_marking();
+        let mut rule = FiringRule::new(net);
+        let (widths, rise_bits) = initial_widths(net, &rule, sizing);
+        let layout = Layout::new(widths);
+        rule.pack_deltas(net, &layout);
+        let mut store = MarkingStore::new(layout.clone(), places);
+        let mut table = Table::for_store(&store, 1 << 13);
+        let mut key = vec![0u64; layout.words];
+        layout.encode(&init, &mut key);
+        let hash = table.hash(&key);
+        table.get_or_insert(&mut store, &key, hash, usize::MAX);
+        drop(key);
+        let exploration = Self {
+            rule,
+            layout,
+            store,
+            table,
+            vanishing: Vec::new(),
+            edge_start: EdgeOffsets::new(),
+            edges: E::default(),
+            widenings: 0,
+        };
+        (exploration, rise_bits)
+    }
+
+    /// What exploration holds, to weigh a growth against the budget.
+    fn held(&self) -> Held<'_, E> {
+        Held {
+            table: self.table.bytes(),
+            store: &self.store,
+            vanishing: &self.vanishing,
+            edge_start: &self.edge_start,
+            edges: &self.edges,
+        }
+    }
+
+    /// Runs the hot loop from state `s`, compiled once for each hash, if
+    /// the table is compact; `None` if it is not.
+    fn hot_loop(&mut self, s: usize, limits: Limits) -> Option<Result<Run, Stop>> {
+        let Table::Compact(compact) = &mut self.table else {
+            return None;
+        };
+        let guards = self.layout.guards[0];
+        let graph = GraphOut {
+            vanishing: &mut self.vanishing,
+            edge_start: &mut self.edge_start,
+            edges: &mut self.edges,
+        };
+        Some(if compact.coding().is_strong() {
+            expand_one_word::<E, true>(
+                &self.rule,
+                guards,
+                &mut self.store,
+                compact,
+                s,
+                graph,
+                limits,
+            )
+        } else {
+            expand_one_word::<E, false>(
+                &self.rule,
+                guards,
+                &mut self.store,
+                compact,
+                s,
+                graph,
+                limits,
+            )
+        })
+    }
+
+    /// Fills `win` with the successors of states `s..end`, hashed and
+    /// their slots prefetched, up to the first state with a successor
+    /// whose field outgrows its width. True when that state is `s`: the
+    /// layout must widen before any state is expanded.
+    fn window_successors(&self, s: usize, end: usize, win: &mut Window) -> bool {
+        win.firable.clear();
+        win.firable_start.clear();
+        win.firable_start.push(0);
+        win.vanishing.clear();
+        win.succs.clear();
+        win.hashes.clear();
         for state in s..end {
-            let cur = store.key(state);
-            let fire_mark = win_firable.len();
-            let is_vanishing = rule.firable_packed(cur, &layout.guards, &mut win_firable);
-            let (succ_mark, hash_mark) = (succs.len(), hashes.len());
-            // A successor whose field outgrew its width shows a guard bit.
-            let mut overflow = false;
-            for &t in &win_firable[fire_mark..] {
-                let c = &rule.compiled[t as usize];
-                let h = if w == 1 {
-                    // One-word markings (most nets): no slice iteration.
-                    let k = cur[0].wrapping_sub(c.sub[0]).wrapping_add(c.add[0]);
-                    if k & layout.guards[0] != 0 {
-                        overflow = true;
-                        break;
-                    }
-                    succs.push(k);
-                    table.hash(std::slice::from_ref(&k))
-                } else {
-                    let at = succs.len();
-                    succs.extend(
-                        (0..w).map(|i| cur[i].wrapping_sub(c.sub[i]).wrapping_add(c.add[i])),
-                    );
-                    if succs[at..]
-                        .iter()
-                        .zip(&layout.guards)
-                        .any(|(k, g)| k & g != 0)
-                    {
-                        overflow = true;
-                        break;
-                    }
-                    table.hash(&succs[at..])
-                };
-                table.prefetch(h);
-                hashes.push(h);
-            }
-            if overflow {
-                succs.truncate(succ_mark);
-                hashes.truncate(hash_mark);
-                win_firable.truncate(fire_mark);
-                if state > s {
-                    // Expand the states before it first.
+            let Some(is_vanishing) = self.successors(state, win) else {
+                // Expand the states before it first.
+                return state == s;
+            };
+            win.firable_start.push(win.firable.len());
+            win.vanishing.push(is_vanishing);
+        }
+        false
+    }
+
+    /// Appends the firable transitions of `state` to `win`, and each
+    /// firing's successor and hash, prefetching its slot; says whether
+    /// the state is vanishing. `None`, with `win` as it was, when a
+    /// successor's field outgrows its width: it shows a guard bit.
+    #[inline]
+    fn successors(&self, state: usize, win: &mut Window) -> Option<bool> {
+        let (rule, layout, table) = (&self.rule, &self.layout, &self.table);
+        let w = layout.words;
+        let cur = self.store.key(state);
+        let fire_mark = win.firable.len();
+        let is_vanishing = rule.firable_packed(cur, &layout.guards, &mut win.firable);
+        let (succ_mark, hash_mark) = (win.succs.len(), win.hashes.len());
+        let mut overflow = false;
+        for &t in &win.firable[fire_mark..] {
+            let c = &rule.compiled[t as usize];
+            let h = if w == 1 {
+                // One-word markings (most nets): no slice iteration.
+                let k = cur[0].wrapping_sub(c.sub[0]).wrapping_add(c.add[0]);
+                if k & layout.guards[0] != 0 {
+                    overflow = true;
                     break;
                 }
-                let new_layout = widened(net, &rule, &layout, &store, s, &rise_bits)?;
-                // The new markings and table are filled while the old live.
-                let held = Held {
-                    table: table.bytes(),
-                    store: &store,
-                    vanishing: &vanishing,
-                    edge_start: &edge_start,
-                    edges: &edges,
-                };
-                let fresh = Growth {
-                    old: 0,
-                    new: store.len() * new_layout.words * 8
-                        + table.capacity() * std::mem::size_of::<Slot>(),
-                    copied: true,
-                };
-                if !limits.budget.admits(held.bytes(), &[fresh]) {
-                    return Err(stopped(net, &store, Stop::Memory(s), limits));
+                win.succs.push(k);
+                table.hash(std::slice::from_ref(&k))
+            } else {
+                let at = win.succs.len();
+                win.succs
+                    .extend((0..w).map(|i| cur[i].wrapping_sub(c.sub[i]).wrapping_add(c.add[i])));
+                if win.succs[at..]
+                    .iter()
+                    .zip(&layout.guards)
+                    .any(|(k, g)| k & g != 0)
+                {
+                    overflow = true;
+                    break;
                 }
-                let mut new_store = MarkingStore::new(new_layout.clone(), places);
-                new_store.words.reserve(store.len() * new_layout.words);
-                let moves = layout.moves_to(&new_layout);
-                let mut k = vec![0u64; new_layout.words];
-                for i in 0..store.len() {
-                    let old = store.key(i);
-                    k.iter_mut().for_each(|w| *w = 0);
-                    for m in &moves {
-                        k[m.to_word] |= ((old[m.from_word] >> m.from_shift) & m.mask) << m.to_shift;
-                    }
-                    new_store.words.extend_from_slice(&k);
-                }
-                store = new_store;
-                layout = new_layout;
-                rule.pack_deltas(net, &layout);
-                table = Table::for_store(&store, table.capacity());
-                widenings += 1;
-                continue 'window;
-            }
-            win_firable_start.push(win_firable.len());
-            win_vanishing.push(is_vanishing);
-        }
-        // Growing now keeps the prefetched slots valid for the whole window.
-        let states = win_vanishing.len();
-        let cap = grown_capacity(table.capacity(), store.len() + hashes.len());
-        if cap != table.capacity()
-            || !(edges.has_room(hashes.len())
-                && has_room(&store.words, succs.len())
-                && has_room(&vanishing, states)
-                && edge_start.has_room(states))
-        {
-            let held = Held {
-                table: table.bytes(),
-                store: &store,
-                vanishing: &vanishing,
-                edge_start: &edge_start,
-                edges: &edges,
+                table.hash(&win.succs[at..])
             };
-            let room = (states, hashes.len(), succs.len());
-            if !(limits.budget.admits(held.bytes(), &[table.growth(cap)])
-                && held.admits_room(limits.budget, room))
-            {
-                return Err(stopped(net, &store, Stop::Memory(s), limits));
-            }
+            table.prefetch(h);
+            win.hashes.push(h);
         }
-        if table.reserve(&store, hashes.len()) {
-            for (j, h) in hashes.iter_mut().enumerate() {
-                *h = table.hash(&succs[j * w..(j + 1) * w]);
-            }
+        if overflow {
+            win.succs.truncate(succ_mark);
+            win.hashes.truncate(hash_mark);
+            win.firable.truncate(fire_mark);
+            return None;
         }
-        edges.make_room(hashes.len());
-        make_room(&mut store.words, succs.len());
-        make_room(&mut vanishing, states);
-        edge_start.make_room(states);
-        for (k, &is_vanishing) in win_vanishing.iter().enumerate() {
-            let range = win_firable_start[k]..win_firable_start[k + 1];
-            for j in range {
-                let succ = &succs[j * w..(j + 1) * w];
-                let hash = hashes[j];
-                let Some(id) = table.get_or_insert(&mut store, succ, hash, opts.max_states) else {
-                    return Err(stopped(net, &store, Stop::States(s + k), limits));
-                };
-                edges.push(id, win_firable[j]);
-            }
-            vanishing.push(is_vanishing);
-            edge_start.push(edges.len());
-        }
-        s += win_vanishing.len();
+        Some(is_vanishing)
     }
-    // What exploration held at its end, when it held the most. Vectors
-    // count by length: their spare capacity is address space that was
-    // never touched, so never backed by memory.
-    let peak_bytes =
-        table.bytes() + store.bytes() + edges.bytes() + edge_start.bytes() + vanishing.len();
-    Ok(ReachabilityGraph {
-        store,
-        vanishing,
-        edge_start,
-        edges: edges.finish(),
-        peak_bytes,
-        widenings,
-    })
+
+    /// Widens the field that a successor of state `s` outgrew: every
+    /// stored marking moves to the new layout, and the table is built
+    /// again for it.
+    fn widen(
+        &mut self,
+        net: &Net,
+        s: usize,
+        rise_bits: &[u32],
+        limits: Limits,
+    ) -> Result<(), ReachError> {
+        let new_layout = widened(net, &self.rule, &self.layout, &self.store, s, rise_bits)?;
+        // The new markings and table are filled while the old live.
+        let fresh = Growth {
+            old: 0,
+            new: self.store.len() * new_layout.words * 8
+                + self.table.capacity() * std::mem::size_of::<Slot>(),
+            copied: true,
+        };
+        if !limits.budget.admits(self.held().bytes(), &[fresh]) {
+            return Err(stopped(net, &self.store, Stop::Memory(s), limits));
+        }
+        self.store = reencoded(&self.store, &self.layout, &new_layout, net.places.len());
+        self.layout = new_layout;
+        self.rule.pack_deltas(net, &self.layout);
+        self.table = Table::for_store(&self.store, self.table.capacity());
+        self.widenings += 1;
+        Ok(())
+    }
+
+    /// Grows what the window's states, successors and edges need before
+    /// any is stored, so that the prefetched slots stay valid for the
+    /// whole window; `Stop::Memory(s)` if that passes the budget. Hashes
+    /// are computed again if the table changed its hash.
+    fn make_window_room(&mut self, win: &mut Window, s: usize, budget: Budget) -> Result<(), Stop> {
+        let w = self.layout.words;
+        let states = win.vanishing.len();
+        let (successors, words) = (win.hashes.len(), win.succs.len());
+        let cap = grown_capacity(self.table.capacity(), self.store.len() + successors);
+        if cap != self.table.capacity()
+            || !(self.edges.has_room(successors)
+                && has_room(&self.store.words, words)
+                && has_room(&self.vanishing, states)
+                && self.edge_start.has_room(states))
+        {
+            let held = self.held();
+            let room = (states, successors, words);
+            if !(budget.admits(held.bytes(), &[self.table.growth(cap)])
+                && held.admits_room(budget, room))
+            {
+                return Err(Stop::Memory(s));
+            }
+        }
+        if self.table.reserve(&self.store, successors) {
+            for (j, h) in win.hashes.iter_mut().enumerate() {
+                *h = self.table.hash(&win.succs[j * w..(j + 1) * w]);
+            }
+        }
+        self.edges.make_room(successors);
+        make_room(&mut self.store.words, words);
+        make_room(&mut self.vanishing, states);
+        self.edge_start.make_room(states);
+        Ok(())
+    }
+
+    /// Probes the window's successors in order, storing the new ones, and
+    /// writes its states' edges, vanishing flags and edge offsets. Returns
+    /// how many states it expanded, or `Stop::States` at the state whose
+    /// successor would pass `max_states`.
+    fn store_window(&mut self, win: &Window, s: usize, max_states: usize) -> Result<usize, Stop> {
+        let w = self.layout.words;
+        for (k, &is_vanishing) in win.vanishing.iter().enumerate() {
+            let range = win.firable_start[k]..win.firable_start[k + 1];
+            for j in range {
+                let succ = &win.succs[j * w..(j + 1) * w];
+                let hash = win.hashes[j];
+                let Some(id) = self
+                    .table
+                    .get_or_insert(&mut self.store, succ, hash, max_states)
+                else {
+                    return Err(Stop::States(s + k));
+                };
+                self.edges.push(id, win.firable[j]);
+            }
+            self.vanishing.push(is_vanishing);
+            self.edge_start.push(self.edges.len());
+        }
+        Ok(win.vanishing.len())
+    }
+
+    /// The graph, once every state is expanded.
+    fn finish(self) -> ReachabilityGraph {
+        // What exploration held at its end, when it held the most. Vectors
+        // count by length: their spare capacity is address space that was
+        // never touched, so never backed by memory.
+        let peak_bytes = self.table.bytes()
+            + self.store.bytes()
+            + self.edges.bytes()
+            + self.edge_start.bytes()
+            + self.vanishing.len();
+        ReachabilityGraph {
+            store: self.store,
+            vanishing: self.vanishing,
+            edge_start: self.edge_start,
+            edges: self.edges.finish(),
+            peak_bytes,
+            widenings: self.widenings,
+        }
+    }
+}
+
+/// The markings of `store`, each field moved from where `from` puts it
+/// to where `to` does.
+fn reencoded(store: &MarkingStore, from: &Layout, to: &Layout, places: usize) -> MarkingStore {
+    let mut new_store = MarkingStore::new(to.clone(), places);
+    new_store.words.reserve(store.len() * to.words);
+    let moves = from.moves_to(to);
+    let mut k = vec![0u64; to.words];
+    for i in 0..store.len() {
+        let old = store.key(i);
+        k.iter_mut().for_each(|w| *w = 0);
+        for m in &moves {
+            k[m.to_word] |= ((old[m.from_word] >> m.from_shift) & m.mask) << m.to_shift;
+        }
+        new_store.words.extend_from_slice(&k);
+    }
+    new_store
 }
