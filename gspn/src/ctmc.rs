@@ -354,30 +354,77 @@ pub struct TangibleChain {
 /// that the memory of the vanishing markings is freed.
 pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcError> {
     let n = rg.len();
-    let mut tid = vec![u32::MAX; n];
-    let mut vid = vec![u32::MAX; n];
-    let (mut nt, mut nv) = (0u32, 0u32);
-    for s in 0..n {
-        if rg.vanishing[s] {
-            vid[s] = nv;
-            nv += 1;
-        } else {
-            tid[s] = nt;
-            nt += 1;
+    let ids = StateIds::new(&rg);
+    let mut flow = immediate_flow(net, &rg, &ids);
+    let dist = eliminate_vanishing(net, &rg, &ids, &mut flow)?;
+    let (ctmc, dead) = tangible_ctmc(net, &rg, &ids, &dist, &mut flow)?;
+    let reachable = n;
+    let graph_edges = rg.edge_count();
+    let vanishing = ids.vstates.len();
+    let markings = rg.store.select((0..n).filter(|&s| !rg.vanishing[s]));
+    drop(rg);
+    drop(dist);
+    Ok(TangibleChain {
+        ctmc,
+        markings,
+        reachable,
+        vanishing,
+        graph_edges,
+        dead,
+        flow,
+    })
+}
+
+/// The reachability graph's states numbered apart: tangible ones as the
+/// CTMC's states, vanishing ones as the flow's, each in graph order.
+struct StateIds {
+    /// The tangible number of each state, `u32::MAX` for a vanishing one.
+    tid: Vec<u32>,
+    /// The vanishing number of each state, `u32::MAX` for a tangible one.
+    vid: Vec<u32>,
+    /// Tangible states.
+    tangible: usize,
+    /// The graph state of each vanishing number.
+    vstates: Vec<u32>,
+}
+
+impl StateIds {
+    fn new(rg: &ReachabilityGraph) -> Self {
+        let n = rg.len();
+        let mut tid = vec![u32::MAX; n];
+        let mut vid = vec![u32::MAX; n];
+        let (mut nt, mut nv) = (0u32, 0u32);
+        for s in 0..n {
+            if rg.vanishing[s] {
+                vid[s] = nv;
+                nv += 1;
+            } else {
+                tid[s] = nt;
+                nt += 1;
+            }
+        }
+        let vstates: Vec<u32> = (0..n as u32)
+            .filter(|&s| rg.vanishing[s as usize])
+            .collect();
+        Self {
+            tid,
+            vid,
+            tangible: nt as usize,
+            vstates,
         }
     }
-    let vstates: Vec<u32> = (0..n as u32)
-        .filter(|&s| rg.vanishing[s as usize])
-        .collect();
-    let places = net.places.len();
-    let mut m = vec![0u32; places];
+}
 
-    // Probabilities of the immediate firings out of each vanishing marking.
+/// The probabilities of the immediate firings out of each vanishing
+/// marking, as weights over the sum of those enabled with them; the flow's
+/// entries and order are filled later.
+fn immediate_flow(net: &Net, rg: &ReachabilityGraph, ids: &StateIds) -> VanishingFlow {
+    let mut m = vec![0u32; net.places.len()];
     let mut flow = VanishingFlow {
         out_ptr: vec![0],
         ..VanishingFlow::default()
     };
-    for &s in &vstates {
+    for &s in &ids.vstates {
         rg.store.decode_into(s as usize, &mut m);
         let edges = rg.out(s as usize);
         // Weights over the largest, so that their sum cannot overflow.
@@ -393,16 +440,29 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
             let p = firing_value(net, e.transition as usize, &m) / largest / total;
             let t = e.target as usize;
             let target = if rg.vanishing[t] {
-                vid[t]
+                ids.vid[t]
             } else {
-                tid[t] | TANGIBLE_BIT
+                ids.tid[t] | TANGIBLE_BIT
             };
             flow.out.push((target, e.transition, p));
         }
         flow.out_ptr.push(flow.out.len());
     }
+    flow
+}
 
-    let sccs = tarjan(nv as usize, |v, out| {
+/// The distribution over tangible markings where the immediate firings
+/// from each vanishing marking end, by vanishing number: its components,
+/// sinks first, mix their successors' distributions, or are solved as a
+/// loop. Sets the flow's order, sources first.
+fn eliminate_vanishing(
+    net: &Net,
+    rg: &ReachabilityGraph,
+    ids: &StateIds,
+    flow: &mut VanishingFlow,
+) -> Result<Vec<Vec<(u32, f64)>>, CtmcError> {
+    let nv = ids.vstates.len();
+    let sccs = tarjan(nv, |v, out| {
         out.extend(
             flow.edges(v)
                 .iter()
@@ -410,130 +470,202 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
                 .map(|(t, _, _)| *t),
         )
     });
-    let mut dist: Vec<Vec<(u32, f64)>> = vec![Vec::new(); nv as usize];
+    let mut dist: Vec<Vec<(u32, f64)>> = vec![Vec::new(); nv];
     // Each vanishing marking's index in the loop being solved.
-    let mut local = vec![u32::MAX; nv as usize];
+    let mut local = vec![u32::MAX; nv];
     for comp in &sccs.members {
         let cyclic = comp.len() > 1 || flow.has_self_loop(comp[0]);
         if !cyclic {
             let v = comp[0];
-            let mut d = Vec::new();
-            for &(t, _, p) in flow.edges(v) {
-                if t & TANGIBLE_BIT != 0 {
-                    d.push((t & !TANGIBLE_BIT, p));
-                } else {
-                    d.extend(dist[t as usize].iter().map(|&(j, q)| (j, p * q)));
-                }
-            }
-            dist[v as usize] = merge(d);
+            dist[v as usize] = acyclic_distribution(flow, v, &dist);
             continue;
         }
-        let k = comp.len();
-        for (r, &v) in comp.iter().enumerate() {
-            local[v as usize] = r as u32;
-        }
-        let inside_of = |t: u32| {
-            (t & TANGIBLE_BIT == 0 && local[t as usize] != u32::MAX)
-                .then(|| local[t as usize] as usize)
-        };
         let shown = || -> String {
             let shown: Vec<String> = comp
                 .iter()
                 .take(5)
-                .map(|&v| format_marking(net, &rg.store.get(vstates[v as usize] as usize)))
+                .map(|&v| format_marking(net, &rg.store.get(ids.vstates[v as usize] as usize)))
                 .collect();
             shown.join(" ")
         };
-        // A loop that cannot be left is a trap, whatever its size: found
-        // before anything is allocated for solving it.
-        let leaves = comp.iter().any(|&v| {
-            flow.edges(v)
-                .iter()
-                .any(|&(t, _, _)| inside_of(t).is_none())
-        });
-        if !leaves {
-            return Err(CtmcError::TimelessTrap {
-                count: comp.len(),
-                shown: shown(),
-            });
-        }
-        let mut exits: Vec<Vec<(u32, f64)>> = Vec::with_capacity(k);
-        let mut cols: Vec<u32> = Vec::new();
-        let mut inside = Vec::new();
         for (r, &v) in comp.iter().enumerate() {
-            let mut d = Vec::new();
-            for &(t, _, p) in flow.edges(v) {
-                if t & TANGIBLE_BIT != 0 {
-                    d.push((t & !TANGIBLE_BIT, p));
-                } else if let Some(c) = inside_of(t) {
-                    inside.push((r, c, p));
-                } else {
-                    d.extend(dist[t as usize].iter().map(|&(j, q)| (j, p * q)));
-                }
-            }
-            let d = merge(d);
-            cols.extend(d.iter().map(|x| x.0));
-            exits.push(d);
+            local[v as usize] = r as u32;
         }
-        cols.sort_unstable();
-        cols.dedup();
-        // The exit distributions, a block of columns at a time.
-        let block = (BLOCK_ENTRIES / k).clamp(1, cols.len().max(1));
-        let mut solved: Vec<Vec<(u32, f64)>> = vec![Vec::new(); k];
-        for first in (0..cols.len()).step_by(block) {
-            let width = block.min(cols.len() - first);
-            let mut b = Mat::<f64>::zeros(k, width);
-            for (r, d) in exits.iter().enumerate() {
-                for &(j, p) in d {
-                    if let Ok(c) = cols[first..first + width].binary_search(&j) {
-                        b[(r, c)] += p;
-                    }
-                }
-            }
-            if solve_loop(k, &inside, false, &mut b).is_none() {
-                return Err(CtmcError::Unsolvable {
-                    count: k,
-                    shown: shown(),
-                });
-            }
-            for (r, out) in solved.iter_mut().enumerate() {
-                out.extend(
-                    (0..width)
-                        .map(|c| (cols[first + c], b[(r, c)]))
-                        .filter(|&(_, p)| p > 0.0),
-                );
-            }
-        }
-        for (r, &v) in comp.iter().enumerate() {
-            dist[v as usize] = std::mem::take(&mut solved[r]);
+        let solved = solve_vanishing_loop(flow, comp, &local, &dist, shown)?;
+        for (&v, d) in comp.iter().zip(solved) {
+            dist[v as usize] = d;
             local[v as usize] = u32::MAX;
         }
     }
     flow.order = sccs.members.into_iter().rev().collect();
+    Ok(dist)
+}
 
-    // The CTMC, by incoming transitions.
-    let timed_rate: Vec<Option<f64>> = net
-        .transitions
-        .iter()
-        .map(|t| match t.timing {
-            Timing::Timed {
-                rate,
-                servers: crate::model::Servers::Single,
-            } => Some(rate),
-            _ => None,
-        })
-        .collect();
-    let rate_of = |t: u32, m: &mut Vec<u32>, s: usize, decoded: &mut bool| -> f64 {
-        if let Some(r) = timed_rate[t as usize] {
+/// The distribution of a vanishing marking `v` outside any loop: its
+/// firings' probabilities, each times its target's distribution.
+fn acyclic_distribution(flow: &VanishingFlow, v: u32, dist: &[Vec<(u32, f64)>]) -> Vec<(u32, f64)> {
+    let mut d = Vec::new();
+    for &(t, _, p) in flow.edges(v) {
+        if t & TANGIBLE_BIT != 0 {
+            d.push((t & !TANGIBLE_BIT, p));
+        } else {
+            d.extend(dist[t as usize].iter().map(|&(j, q)| (j, p * q)));
+        }
+    }
+    merge(d)
+}
+
+/// The distributions of the markings of a vanishing loop `comp`, in its
+/// order, where `local` gives each member's index in it and `dist` those
+/// of the markings it leaves to. A loop that cannot be left is a timeless
+/// trap; `shown` names some of its markings for an error.
+fn solve_vanishing_loop(
+    flow: &VanishingFlow,
+    comp: &[u32],
+    local: &[u32],
+    dist: &[Vec<(u32, f64)>],
+    shown: impl Fn() -> String,
+) -> Result<Vec<Vec<(u32, f64)>>, CtmcError> {
+    let k = comp.len();
+    let inside_of = |t: u32| {
+        (t & TANGIBLE_BIT == 0 && local[t as usize] != u32::MAX).then(|| local[t as usize] as usize)
+    };
+    // A loop that cannot be left is a trap, whatever its size: found
+    // before anything is allocated for solving it.
+    let leaves = comp.iter().any(|&v| {
+        flow.edges(v)
+            .iter()
+            .any(|&(t, _, _)| inside_of(t).is_none())
+    });
+    if !leaves {
+        return Err(CtmcError::TimelessTrap {
+            count: comp.len(),
+            shown: shown(),
+        });
+    }
+    let mut exits: Vec<Vec<(u32, f64)>> = Vec::with_capacity(k);
+    let mut cols: Vec<u32> = Vec::new();
+    let mut inside = Vec::new();
+    for (r, &v) in comp.iter().enumerate() {
+        let mut d = Vec::new();
+        for &(t, _, p) in flow.edges(v) {
+            if t & TANGIBLE_BIT != 0 {
+                d.push((t & !TANGIBLE_BIT, p));
+            } else if let Some(c) = inside_of(t) {
+                inside.push((r, c, p));
+            } else {
+                d.extend(dist[t as usize].iter().map(|&(j, q)| (j, p * q)));
+            }
+        }
+        let d = merge(d);
+        cols.extend(d.iter().map(|x| x.0));
+        exits.push(d);
+    }
+    cols.sort_unstable();
+    cols.dedup();
+    solve_exits(k, &inside, &exits, &cols).ok_or_else(|| CtmcError::Unsolvable {
+        count: k,
+        shown: shown(),
+    })
+}
+
+/// Solves a vanishing loop of `k` markings, with `inside` the
+/// probabilities of moving within it, for the distributions over the
+/// tangible markings `cols` that `exits` leaves it to directly: a block of
+/// columns at a time, so that no block passes [`BLOCK_ENTRIES`]. `None`
+/// when a block cannot be solved accurately.
+fn solve_exits(
+    k: usize,
+    inside: &[(usize, usize, f64)],
+    exits: &[Vec<(u32, f64)>],
+    cols: &[u32],
+) -> Option<Vec<Vec<(u32, f64)>>> {
+    let block = (BLOCK_ENTRIES / k).clamp(1, cols.len().max(1));
+    let mut solved: Vec<Vec<(u32, f64)>> = vec![Vec::new(); k];
+    for first in (0..cols.len()).step_by(block) {
+        let width = block.min(cols.len() - first);
+        let mut b = Mat::<f64>::zeros(k, width);
+        for (r, d) in exits.iter().enumerate() {
+            for &(j, p) in d {
+                if let Ok(c) = cols[first..first + width].binary_search(&j) {
+                    b[(r, c)] += p;
+                }
+            }
+        }
+        solve_loop(k, inside, false, &mut b)?;
+        for (r, out) in solved.iter_mut().enumerate() {
+            out.extend(
+                (0..width)
+                    .map(|c| (cols[first + c], b[(r, c)]))
+                    .filter(|&(_, p)| p > 0.0),
+            );
+        }
+    }
+    Some(solved)
+}
+
+/// The rates of the timed transitions out of tangible markings.
+struct Rates<'a> {
+    net: &'a Net,
+    store: &'a MarkingStore,
+    /// The constant rate of each single-server timed transition.
+    timed: Vec<Option<f64>>,
+    /// The marking last decoded.
+    marking: Vec<u32>,
+}
+
+impl<'a> Rates<'a> {
+    fn new(net: &'a Net, store: &'a MarkingStore) -> Self {
+        let timed = net
+            .transitions
+            .iter()
+            .map(|t| match t.timing {
+                Timing::Timed {
+                    rate,
+                    servers: crate::model::Servers::Single,
+                } => Some(rate),
+                _ => None,
+            })
+            .collect();
+        Self {
+            net,
+            store,
+            timed,
+            marking: vec![0u32; net.places.len()],
+        }
+    }
+
+    /// The rate of `t` in state `s`: constant, or from the marking, which
+    /// is decoded once per state (`decoded` says whether it was).
+    #[inline]
+    fn of(&mut self, t: u32, s: usize, decoded: &mut bool) -> f64 {
+        if let Some(r) = self.timed[t as usize] {
             return r;
         }
         if !*decoded {
-            rg.store.decode_into(s, m);
+            self.store.decode_into(s, &mut self.marking);
             *decoded = true;
         }
-        firing_value(net, t as usize, m)
-    };
-    let ntu = nt as usize;
+        firing_value(self.net, t as usize, &self.marking)
+    }
+}
+
+/// The CTMC over tangible markings, by incoming transitions, with a
+/// firing into a vanishing marking spread over its distribution `dist`;
+/// and the tangible states with no enabled transition. Records the flow's
+/// entries into vanishing markings.
+fn tangible_ctmc(
+    net: &Net,
+    rg: &ReachabilityGraph,
+    ids: &StateIds,
+    dist: &[Vec<(u32, f64)>],
+    flow: &mut VanishingFlow,
+) -> Result<(Ctmc, Vec<u32>), CtmcError> {
+    let (n, ntu) = (rg.len(), ids.tangible);
+    let (tid, vid) = (&ids.tid, &ids.vid);
+    let mut rates = Rates::new(net, &rg.store);
+    // First pass: the exit and self-loop rates, and how many transitions
+    // come into each state.
     let mut in_ptr = vec![0usize; ntu + 1];
     let mut exit_rate = vec![0.0; ntu];
     let mut self_rate = vec![0.0; ntu];
@@ -549,7 +681,7 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
         }
         let mut decoded = false;
         for e in edges {
-            let r = rate_of(e.transition, &mut m, s, &mut decoded);
+            let r = rates.of(e.transition, s, &mut decoded);
             let t = e.target as usize;
             if rg.vanishing[t] {
                 flow.entries.push((i, vid[t], r));
@@ -572,8 +704,41 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
     for k in 0..ntu {
         in_ptr[k + 1] += in_ptr[k];
     }
-    let total = in_ptr[ntu];
-    let mut fill = in_ptr.clone();
+    let (in_src, in_rate) = incoming(rg, ids, dist, &mut rates, &in_ptr);
+    if let Some(i) = (0..ntu).position(|i| !(exit_rate[i] + self_rate[i]).is_finite()) {
+        let s = (0..n).filter(|&s| !rg.vanishing[s]).nth(i).unwrap_or(0);
+        return Err(CtmcError::RateOverflow {
+            marking: format_marking(net, &rg.store.get(s)),
+        });
+    }
+    let initial = if rg.vanishing[0] {
+        dist[0].clone()
+    } else {
+        vec![(0, 1.0)]
+    };
+    let ctmc = Ctmc {
+        in_ptr,
+        in_src,
+        in_rate,
+        exit_rate,
+        self_rate,
+        initial,
+    };
+    Ok((ctmc, dead))
+}
+
+/// Second pass of [`tangible_ctmc`]: the source and rate of each
+/// transition into each tangible state, at the offsets `in_ptr`.
+fn incoming(
+    rg: &ReachabilityGraph,
+    ids: &StateIds,
+    dist: &[Vec<(u32, f64)>],
+    rates: &mut Rates<'_>,
+    in_ptr: &[usize],
+) -> (Vec<u32>, Vec<f64>) {
+    let (tid, vid) = (&ids.tid, &ids.vid);
+    let total = in_ptr[ids.tangible];
+    let mut fill = in_ptr.to_vec();
     let mut in_src = vec![0u32; total];
     let mut in_rate = vec![0.0f64; total];
     let mut put = |j: u32, i: u32, r: f64| {
@@ -582,14 +747,14 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
         in_rate[k] = r;
         fill[j as usize] += 1;
     };
-    for s in 0..n {
+    for s in 0..rg.len() {
         if rg.vanishing[s] {
             continue;
         }
         let i = tid[s];
         let mut decoded = false;
         for e in rg.out(s) {
-            let r = rate_of(e.transition, &mut m, s, &mut decoded);
+            let r = rates.of(e.transition, s, &mut decoded);
             let t = e.target as usize;
             if rg.vanishing[t] {
                 for &(j, p) in &dist[vid[t] as usize] {
@@ -602,39 +767,7 @@ pub fn build(net: &Net, rg: ReachabilityGraph) -> Result<TangibleChain, CtmcErro
             }
         }
     }
-    if let Some(i) = (0..ntu).position(|i| !(exit_rate[i] + self_rate[i]).is_finite()) {
-        let s = (0..n).filter(|&s| !rg.vanishing[s]).nth(i).unwrap_or(0);
-        return Err(CtmcError::RateOverflow {
-            marking: format_marking(net, &rg.store.get(s)),
-        });
-    }
-    let initial = if rg.vanishing[0] {
-        dist[0].clone()
-    } else {
-        vec![(0, 1.0)]
-    };
-    let reachable = n;
-    let graph_edges = rg.edge_count();
-    let vanishing = nv as usize;
-    let markings = rg.store.select((0..n).filter(|&s| !rg.vanishing[s]));
-    drop(rg);
-    drop(dist);
-    Ok(TangibleChain {
-        ctmc: Ctmc {
-            in_ptr,
-            in_src,
-            in_rate,
-            exit_rate,
-            self_rate,
-            initial,
-        },
-        markings,
-        reachable,
-        vanishing,
-        graph_edges,
-        dead,
-        flow,
-    })
+    (in_src, in_rate)
 }
 
 fn merge(mut d: Vec<(u32, f64)>) -> Vec<(u32, f64)> {
