@@ -60,8 +60,14 @@ pub(super) enum Run {
 /// and each loop keeps its few live values in registers, where one loop
 /// doing both spilled them. States and edges are numbered exactly as
 /// expanding one state at a time would: a batch's new states are stored
-/// before the next batch expands any of them. Separate from [`explore`]
-/// for the same reason: few live values.
+/// before the next batch expands any of them.
+///
+/// Inlined into the explorer's window loop, once for each hash. Before
+/// the explorer was split into steps, the compiler inlined it there of
+/// its own accord; called as a function of its own it took 435 M
+/// instructions on Kanban N=4 instead of 400 M (cachegrind, the
+/// `explore_rate` example), its live values no longer all in registers.
+#[inline(always)]
 pub(super) fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
     rule: &FiringRule,
     guards: u64,
