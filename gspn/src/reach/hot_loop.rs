@@ -15,12 +15,13 @@
 //! and N=4 explore at 7.0 and 6.0 M markings per second, FMS-9 at 8.1, and
 //! N=5 at 7.2 per second of user CPU time.
 //!
-//! The loop is its own function, with few live values, so that they stay
-//! in registers; growth and the memory budget are checked only on the
-//! cold paths where an array or the table is about to grow.
+//! The loop keeps few live values, so that they stay in registers: growth
+//! and the memory budget are checked only on the cold paths where an
+//! array or the table is about to grow, and growing the table, with the
+//! switch to the strong hash it may bring, is a function of its own.
 
 use super::compact::{CompactTable, Probe};
-use super::edges::EdgeBuf;
+use super::edges::{EdgeBuf, EdgeOffsets};
 use super::enabling::{for_each_enabled, OneWord};
 use super::explore::{admits_table, GraphOut, Held, Limits, Stop};
 use super::growth::{has_room, make_room};
@@ -60,7 +61,10 @@ pub(super) enum Run {
 /// and each loop keeps its few live values in registers, where one loop
 /// doing both spilled them. States and edges are numbered exactly as
 /// expanding one state at a time would: a batch's new states are stored
-/// before the next batch expands any of them.
+/// before the next batch expands any of them. A successor the table must
+/// grow for, or that passes `max_states`, goes to a cold path of its own
+/// ([`insert_after_growth`]), so that the probe loop holds only the
+/// probe, the insertion and the edge.
 ///
 /// Inlined into the explorer's window loop, once for each hash. Before
 /// the explorer was split into steps, the compiler inlined it there of
@@ -167,64 +171,41 @@ pub(super) fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
         }
         edges.make_room(len);
         make_room(&mut store.words, len);
-        // Set when the table switched to its strong hash: the hashes of the
-        // rest of the batch are then computed again.
-        let mut rehashed = false;
-        for (k, &(key, hash, transition)) in batch[..len].iter().enumerate() {
-            let mut hash = if rehashed {
-                let c = table.coding();
-                c.hash(c.code(key))
-            } else {
-                hash
-            };
-            let id = loop {
-                match table.probe(hash) {
-                    Probe::Found(id) => break id,
-                    // One word per marking: the store's length needs no division.
-                    Probe::Vacant(_) if store.words.len() >= max_states => {
-                        // The state whose edge this is.
-                        return Err(Stop::States(
-                            edge_start.state_of_edge(first_edge + done + k),
-                        ));
-                    }
-                    Probe::Vacant(_) if table.needs_room(store.words.len() + 1) => {
-                        // Growing moves every slot, so the probe starts
-                        // over; the rest of the batch only loses its
-                        // prefetches, or its hashes too when the table
-                        // switched to the strong one ([`CompactTable::grown`]).
-                        let cap = grown_capacity(table.capacity(), store.words.len() + 1);
-                        if !admits_table(budget, table, cap, store, vanishing, edge_start, edges) {
-                            return Err(Stop::Memory(
-                                edge_start.state_of_edge(first_edge + done + k),
-                            ));
-                        }
-                        *table = table.grown(cap);
-                    }
-                    Probe::Vacant(at) => {
-                        let id = store.words.len() as u32;
-                        table.insert(at, id);
-                        store.words.push(key);
-                        break id;
-                    }
-                    Probe::Full => {
-                        let cap = table.capacity() * 2;
-                        if !admits_table(budget, table, cap, store, vanishing, edge_start, edges) {
-                            return Err(Stop::Memory(
-                                edge_start.state_of_edge(first_edge + done + k),
-                            ));
-                        }
-                        *table = table.grown(cap);
-                    }
+        let mut probes = &mut batch[..len];
+        while let [(key, hash, transition), rest @ ..] = probes {
+            let (key, transition) = (*key, *transition);
+            let id = match table.probe(*hash) {
+                Probe::Found(id) => id,
+                // One word per marking: the store's length needs no division.
+                Probe::Vacant(at)
+                    if store.words.len() < max_states
+                        && !table.needs_room(store.words.len() + 1) =>
+                {
+                    let id = store.words.len() as u32;
+                    table.insert(at, id);
+                    store.words.push(key);
+                    id
                 }
-                if table.coding().is_strong() != STRONG {
-                    let c = table.coding();
-                    hash = c.hash(c.code(key));
-                    rehashed = true;
-                }
+                _ => insert_after_growth(
+                    key,
+                    *hash,
+                    rest,
+                    Stored {
+                        store,
+                        table,
+                        vanishing,
+                        edge_start,
+                        edges,
+                    },
+                    limits,
+                )?,
             };
             edges.push(id, transition);
+            probes = rest;
         }
-        if rehashed && next < store.words.len() && overflow.is_none() {
+        // After a switch to the strong hash, expansion goes on with the
+        // loop compiled for it.
+        if table.coding().is_strong() != STRONG && next < store.words.len() && overflow.is_none() {
             return Ok(Run::Rehashed(next));
         }
         done += len;
@@ -232,4 +213,82 @@ pub(super) fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
             return Ok(overflow.map_or(Run::Done, Run::Overflow));
         }
     }
+}
+
+/// What the hot loop stores into, for its cold paths.
+struct Stored<'a, E> {
+    store: &'a mut MarkingStore,
+    table: &'a mut CompactTable,
+    vanishing: &'a Vec<bool>,
+    edge_start: &'a EdgeOffsets,
+    edges: &'a E,
+}
+
+/// The hot loop's cold path: the successor `key`, whose hash is `hash`,
+/// is new, but `max_states` is reached, or the table must grow before it
+/// can be stored (its load, or a run too long for the displacement
+/// bits). Probes again after each growth, since growing moves every slot;
+/// the `rest` of the batch only loses its prefetches, or its hashes too
+/// when the table switched to the strong one ([`CompactTable::grown`]),
+/// and those are computed again here.
+#[cold]
+#[inline(never)]
+fn insert_after_growth<E: EdgeBuf>(
+    key: u64,
+    mut hash: u64,
+    rest: &mut [(u64, u64, u32)],
+    at: Stored<'_, E>,
+    limits: Limits,
+) -> Result<u32, Stop> {
+    let Stored {
+        store,
+        table,
+        vanishing,
+        edge_start,
+        edges,
+    } = at;
+    let Limits { max_states, budget } = limits;
+    // The edge being written: edges are written in order.
+    let edge = edges.len();
+    let was_strong = table.coding().is_strong();
+    let id = loop {
+        match table.probe(hash) {
+            Probe::Found(id) => break id,
+            Probe::Vacant(_) if store.words.len() >= max_states => {
+                // The state whose edge this is.
+                return Err(Stop::States(edge_start.state_of_edge(edge)));
+            }
+            Probe::Vacant(_) if table.needs_room(store.words.len() + 1) => {
+                let cap = grown_capacity(table.capacity(), store.words.len() + 1);
+                if !admits_table(budget, table, cap, store, vanishing, edge_start, edges) {
+                    return Err(Stop::Memory(edge_start.state_of_edge(edge)));
+                }
+                *table = table.grown(cap);
+            }
+            Probe::Vacant(at) => {
+                let id = store.words.len() as u32;
+                table.insert(at, id);
+                store.words.push(key);
+                break id;
+            }
+            Probe::Full => {
+                let cap = table.capacity() * 2;
+                if !admits_table(budget, table, cap, store, vanishing, edge_start, edges) {
+                    return Err(Stop::Memory(edge_start.state_of_edge(edge)));
+                }
+                *table = table.grown(cap);
+            }
+        }
+        if table.coding().is_strong() != was_strong {
+            let c = table.coding();
+            hash = c.hash(c.code(key));
+        }
+    };
+    if table.coding().is_strong() != was_strong {
+        let c = table.coding();
+        for (key, hash, _) in rest {
+            *hash = c.hash(c.code(*key));
+        }
+    }
+    Ok(id)
 }
