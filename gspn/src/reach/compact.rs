@@ -351,6 +351,11 @@ pub(super) struct CompactTable {
     last: u64,
     /// The most states the table holds before it must grow.
     holds: usize,
+    /// Markings stored, and how far past home they sit in all: kept as
+    /// they are inserted, so that growing knows whether the hash clusters
+    /// them without a pass over the table.
+    stored: usize,
+    displaced: u64,
 }
 
 impl CompactTable {
@@ -373,6 +378,8 @@ impl CompactTable {
             // All ones but the lowest displacement bit: one short of FREE.
             last: (u64::MAX << displacement_shift).wrapping_sub(step),
             holds: super::table::table_holds(cap),
+            stored: 0,
+            displaced: 0,
         })
     }
 
@@ -425,6 +432,8 @@ impl CompactTable {
     #[inline(always)]
     pub(super) fn insert(&mut self, at: Vacancy, id: u32) {
         self.slots[at.slot] = at.entry | u64::from(id);
+        self.stored += 1;
+        self.displaced += at.entry >> self.displacement_shift;
     }
 
     /// True when `states` states are more than the table holds
@@ -444,7 +453,7 @@ impl CompactTable {
 
     /// A table of at least `cap` slots with the same markings: bigger
     /// still if some run is too long for the displacement bits. If the
-    /// markings sit badly far from home ([`BAD_DISPLACEMENT`]), or a run
+    /// markings sit badly far from home ([`clustered`]), or a run
     /// outgrew the displacement bits, the new table hashes them with the
     /// strong hash ([`Coding::hash_from`]): so its coding may differ from
     /// this one's, and hashes computed before growing must be computed
@@ -453,24 +462,13 @@ impl CompactTable {
         let mut coding = self.coding.clone();
         let mut cap = cap;
         let mut full = false;
-        // The stored markings and how far they sit from home, in one pass.
-        let (stored, displaced) = self
-            .slots
-            .iter()
-            .filter(|&&s| s != FREE)
-            .fold((0usize, 0u64), |(n, d), &s| {
-                (n + 1, d + (s >> self.displacement_shift))
-            });
-        if !coding.strong && clustered(stored, displaced, self.slots.len()) {
+        if !coding.strong && clustered(self.stored, self.displaced, self.slots.len()) {
             coding = coding.strengthened();
         }
         'size: loop {
             let Some(mut bigger) = Self::new(coding.clone(), cap) else {
                 unreachable!("tables of up to 2^56 slots leave eight displacement bits");
             };
-            // How many markings there are, and how far they sit from home
-            // here and in the new table.
-            let (mut stored, mut displaced, mut was_displaced) = (0usize, 0u64, 0u64);
             let rehash = coding.strong != self.coding.strong;
             // Slot order is home order, but for wrapped runs: the writes
             // sweep the new table instead of landing at random.
@@ -479,17 +477,12 @@ impl CompactTable {
                     continue;
                 }
                 let id = (s & self.mask as u64) as u32;
-                stored += 1;
-                was_displaced += s >> self.displacement_shift;
                 let mut hash = self.hash_at(i, s);
                 if rehash {
                     hash = coding.hash(self.coding.unhash(hash));
                 }
                 match bigger.probe(hash) {
-                    Probe::Vacant(at) => {
-                        displaced += at.entry >> bigger.displacement_shift;
-                        bigger.insert(at, id);
-                    }
+                    Probe::Vacant(at) => bigger.insert(at, id),
                     Probe::Full => {
                         if !coding.strong && full {
                             coding = coding.strengthened();
@@ -502,10 +495,9 @@ impl CompactTable {
                     Probe::Found(_) => unreachable!("stored markings are distinct"),
                 }
             }
-            if !coding.strong
-                && (clustered(stored, was_displaced, self.slots.len())
-                    || clustered(stored, displaced, bigger.slots.len()))
-            {
+            // This table's clustering was weighed before the rebuild;
+            // the new one's is known now.
+            if !coding.strong && clustered(bigger.stored, bigger.displaced, bigger.slots.len()) {
                 coding = coding.strengthened();
                 continue 'size;
             }
@@ -595,6 +587,45 @@ mod tests {
         assert!(Coding::new(&Layout::new(vec![28, 29])).is_none());
         assert!(Coding::new(&Layout::new(vec![28, 28])).is_some());
         assert!(Coding::new(&Layout::new(vec![20, 20, 20])).is_none());
+    }
+
+    #[test]
+    fn the_counts_kept_at_insertion_match_the_slots_after_growth() {
+        // Growth weighs clustering on the counts kept as markings are
+        // inserted, not on a pass over the slots: they must agree, through
+        // growths that keep the fast hash and one that switches to the
+        // strong one.
+        let recount = |t: &CompactTable| {
+            t.slots
+                .iter()
+                .filter(|&&s| s != FREE)
+                .fold((0usize, 0u64), |(n, d), &s| {
+                    (n + 1, d + (s >> t.displacement_shift))
+                })
+        };
+        for (widths, step, strong) in [
+            (vec![7; 6], 7919u64, false),
+            (vec![2, 1, 1, 20], 1 << 4, true),
+        ] {
+            let c = coding(widths.clone());
+            let mut t = CompactTable::new(c, 1024).unwrap();
+            for k in 0..100_000u64 {
+                loop {
+                    if t.needs_room(k as usize + 1) {
+                        t = t.grown(super::super::grown_capacity(t.capacity(), k as usize + 1));
+                        assert_eq!((t.stored, t.displaced), recount(&t), "{widths:?}");
+                    }
+                    match t.probe(t.coding().hash(k * step % (1 << 24))) {
+                        Probe::Vacant(at) => break t.insert(at, k as u32),
+                        Probe::Full => t = t.grown(t.capacity() * 2),
+                        Probe::Found(_) => panic!("{widths:?}: {k} found twice"),
+                    }
+                }
+            }
+            assert_eq!((t.stored, t.displaced), recount(&t), "{widths:?}");
+            assert_eq!(t.stored, 100_000);
+            assert_eq!(t.coding().is_strong(), strong, "{widths:?}");
+        }
     }
 
     #[test]
