@@ -20,7 +20,8 @@
 //! array or the table is about to grow, and growing the table, with the
 //! switch to the strong hash it may bring, is a function of its own.
 
-use super::compact::{CompactTable, Probe};
+use super::budget::Budget;
+use super::compact::{Coding, CompactTable, Probe};
 use super::edges::{EdgeBuf, EdgeOffsets};
 use super::enabling::{for_each_enabled, OneWord};
 use super::explore::{admits_table, GraphOut, Held, Limits, Stop};
@@ -81,17 +82,16 @@ pub(super) fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
     graph: GraphOut<'_, E>,
     limits: Limits,
 ) -> Result<Run, Stop> {
-    let Limits { max_states, budget } = limits;
+    let budget = limits.budget;
     let GraphOut {
         vanishing,
         edge_start,
         edges,
     } = graph;
-    let (one, wide) = (&rule.one_word, &rule.one_word_wide);
     let coding = table.coding().clone();
     // (marking, hash, transition) of each successor in the batch; a batch
     // stops at the first state that takes it to `BATCH` or past.
-    let mut batch = vec![(0u64, 0u64, 0u32); BATCH + one.len()];
+    let mut batch = vec![(0u64, 0u64, 0u32); BATCH + rule.one_word.len()];
     // Edges written so far by this call.
     let mut done = 0usize;
     let first_edge = edges.len();
@@ -101,60 +101,23 @@ pub(super) fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
         let mut overflow = None;
         while len < BATCH && next < store.words.len() {
             let cur = store.words[next];
-            let linear = coding.linear(coding.code(cur));
-            let x = cur | guards;
             let mark = len;
-            let mut is_vanishing = false;
-            let mut over = false;
-            let mut push = |o: &OneWord| -> bool {
-                let key = cur.wrapping_add(o.delta);
-                if key & guards != 0 {
-                    over = true;
-                    return false;
-                }
-                let hash = coding.hash_as::<STRONG>(linear.wrapping_add(o.hash_delta));
-                table.prefetch(hash);
-                batch[len] = (key, hash, o.transition);
-                len += 1;
-                true
-            };
-            let mut from = 0;
-            'rule: {
-                for &end in &rule.one_word_group_ends {
-                    match for_each_enabled(one, wide, (from, end), x, &mut push) {
-                        None => break 'rule,
-                        Some(0) => from = end,
-                        Some(_) => {
-                            is_vanishing = true;
-                            break 'rule;
-                        }
-                    }
-                }
-                for_each_enabled(one, wide, (from, one.len()), x, &mut push);
-            }
-            if over {
+            let successors =
+                successors_of::<STRONG>(rule, guards, &coding, table, cur, &mut batch, &mut len);
+            let Some(is_vanishing) = successors else {
                 // Leave this state to the general path, which widens the
                 // layout; probe the successors of the states before it.
                 len = mark;
                 overflow = Some(next);
                 break;
-            }
+            };
             vanishing.push(is_vanishing);
             edge_start.push(first_edge + done + len);
             next += 1;
-            if !(has_room(vanishing, 1) && edge_start.has_room(1)) {
-                let held = Held {
-                    table: table.bytes(),
-                    store,
-                    vanishing,
-                    edge_start,
-                    edges,
-                };
-                if !held.admits_room(budget, (1, 0, 0)) {
-                    return Err(Stop::Memory(next - 1));
-                }
-                make_room(vanishing, 1);
-                edge_start.make_room(1);
+            if !(has_room(vanishing, 1) && edge_start.has_room(1))
+                && !room_for_state(budget, table, store, vanishing, edge_start, edges)
+            {
+                return Err(Stop::Memory(next - 1));
             }
         }
         if !(edges.has_room(len) && has_room(&store.words, len)) {
@@ -171,38 +134,12 @@ pub(super) fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
         }
         edges.make_room(len);
         make_room(&mut store.words, len);
-        let mut probes = &mut batch[..len];
-        while let [(key, hash, transition), rest @ ..] = probes {
-            let (key, transition) = (*key, *transition);
-            let id = match table.probe(*hash) {
-                Probe::Found(id) => id,
-                // One word per marking: the store's length needs no division.
-                Probe::Vacant(at)
-                    if store.words.len() < max_states
-                        && !table.needs_room(store.words.len() + 1) =>
-                {
-                    let id = store.words.len() as u32;
-                    table.insert(at, id);
-                    store.words.push(key);
-                    id
-                }
-                _ => insert_after_growth(
-                    key,
-                    *hash,
-                    rest,
-                    Stored {
-                        store,
-                        table,
-                        vanishing,
-                        edge_start,
-                        edges,
-                    },
-                    limits,
-                )?,
-            };
-            edges.push(id, transition);
-            probes = rest;
-        }
+        let graph = GraphOut {
+            vanishing: &mut *vanishing,
+            edge_start: &mut *edge_start,
+            edges: &mut *edges,
+        };
+        probe_batch(&mut batch[..len], store, table, graph, limits)?;
         // After a switch to the strong hash, expansion goes on with the
         // loop compiled for it.
         if table.coding().is_strong() != STRONG && next < store.words.len() && overflow.is_none() {
@@ -213,6 +150,131 @@ pub(super) fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
             return Ok(overflow.map_or(Run::Done, Run::Overflow));
         }
     }
+}
+
+/// Makes room for one more state's vanishing flag and edge offset, if the
+/// memory budget admits it.
+#[cold]
+#[inline(never)]
+fn room_for_state<E: EdgeBuf>(
+    budget: Budget,
+    table: &CompactTable,
+    store: &MarkingStore,
+    vanishing: &mut Vec<bool>,
+    edge_start: &mut EdgeOffsets,
+    edges: &E,
+) -> bool {
+    let held = Held {
+        table: table.bytes(),
+        store,
+        vanishing,
+        edge_start,
+        edges,
+    };
+    if !held.admits_room(budget, (1, 0, 0)) {
+        return false;
+    }
+    make_room(vanishing, 1);
+    edge_start.make_room(1);
+    true
+}
+
+/// The first loop's step: puts the successors of the one-word marking
+/// `cur` in `batch` from `*len` on, each with its hash and its table slot
+/// prefetched, and says whether `cur` is vanishing; `None` if a successor
+/// outgrows a field (a guard bit is set), leaving `*len` past the
+/// successors pushed before it.
+#[inline(always)]
+fn successors_of<const STRONG: bool>(
+    rule: &FiringRule,
+    guards: u64,
+    coding: &Coding,
+    table: &CompactTable,
+    cur: u64,
+    batch: &mut [(u64, u64, u32)],
+    len: &mut usize,
+) -> Option<bool> {
+    let (one, wide) = (&rule.one_word, &rule.one_word_wide);
+    let linear = coding.linear(coding.code(cur));
+    let x = cur | guards;
+    let mut is_vanishing = false;
+    let mut over = false;
+    let mut push = |o: &OneWord| -> bool {
+        let key = cur.wrapping_add(o.delta);
+        if key & guards != 0 {
+            over = true;
+            return false;
+        }
+        let hash = coding.hash_as::<STRONG>(linear.wrapping_add(o.hash_delta));
+        table.prefetch(hash);
+        batch[*len] = (key, hash, o.transition);
+        *len += 1;
+        true
+    };
+    let mut from = 0;
+    'rule: {
+        for &end in &rule.one_word_group_ends {
+            match for_each_enabled(one, wide, (from, end), x, &mut push) {
+                None => break 'rule,
+                Some(0) => from = end,
+                Some(_) => {
+                    is_vanishing = true;
+                    break 'rule;
+                }
+            }
+        }
+        for_each_enabled(one, wide, (from, one.len()), x, &mut push);
+    }
+    (!over).then_some(is_vanishing)
+}
+
+/// The second loop: probes the table for each successor of `probes`, in
+/// order, storing the new ones, and writes the edges.
+#[inline(always)]
+fn probe_batch<E: EdgeBuf>(
+    mut probes: &mut [(u64, u64, u32)],
+    store: &mut MarkingStore,
+    table: &mut CompactTable,
+    graph: GraphOut<'_, E>,
+    limits: Limits,
+) -> Result<(), Stop> {
+    let GraphOut {
+        vanishing,
+        edge_start,
+        edges,
+    } = graph;
+    while let [(key, hash, transition), rest @ ..] = probes {
+        let (key, transition) = (*key, *transition);
+        let id = match table.probe(*hash) {
+            Probe::Found(id) => id,
+            // One word per marking: the store's length needs no division.
+            Probe::Vacant(at)
+                if store.words.len() < limits.max_states
+                    && !table.needs_room(store.words.len() + 1) =>
+            {
+                let id = store.words.len() as u32;
+                table.insert(at, id);
+                store.words.push(key);
+                id
+            }
+            _ => insert_after_growth(
+                key,
+                *hash,
+                rest,
+                Stored {
+                    store,
+                    table,
+                    vanishing,
+                    edge_start,
+                    edges,
+                },
+                limits,
+            )?,
+        };
+        edges.push(id, transition);
+        probes = rest;
+    }
+    Ok(())
 }
 
 /// What the hot loop stores into, for its cold paths.
