@@ -12,8 +12,10 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use components::actors::{
-    AutoMoveActor, ContourTrackingActor, Filter, LocalizerActor, MapperActor, PathPlannerActor,
+    AutoMappingActor, AutoMoveActor, ContourTrackingActor, Filter, LocalizerActor, MapperActor,
+    PathPlannerActor,
 };
+use components::auto_mapping::AutoMappingConfig;
 use components::auto_move::AutoMoveConfig;
 use components::contour_tracking::ContourConfig;
 use components::localizer::mcl::{MclConfig, MclLocalizer};
@@ -41,6 +43,8 @@ fn scenario(name: &str) -> PathBuf {
 struct Record {
     events: Vec<(Duration, ComponentEvent)>,
     poses: Vec<PoseEstimate>,
+    /// The object maps AutoMapping published.
+    maps: Vec<Arc<interfaces::maps::ObjectMap>>,
 }
 
 type Shared = Arc<Mutex<Record>>;
@@ -52,6 +56,9 @@ struct Director {
     driver: Component,
     record: Shared,
     finished: Arc<AtomicBool>,
+    /// Map between the first and the second goal reached.
+    mapping: bool,
+    reached: usize,
 }
 
 impl Director {
@@ -82,7 +89,23 @@ impl Actor for Director {
                     .events
                     .push((ctx.now(), e.clone()));
                 match e {
-                    ComponentEvent::GoalReached { .. } => self.next(ctx).await?,
+                    ComponentEvent::GoalReached { .. } => {
+                        self.reached += 1;
+                        let mapping = match (self.mapping, self.reached) {
+                            (true, 1) => Some(Command::StartMapping),
+                            (true, 2) => Some(Command::FinishMapping),
+                            _ => None,
+                        };
+                        if let Some(c) = mapping.clone() {
+                            ctx.send(TreeMsg::Command(Component::AutoMapping, c))
+                                .await
+                                .map_err(Failure::new)?;
+                        }
+                        if mapping != Some(Command::FinishMapping) {
+                            self.next(ctx).await?;
+                        }
+                    }
+                    ComponentEvent::AutoMappingDone => self.finished.store(true, Ordering::SeqCst),
                     ComponentEvent::NoPath { .. } | ComponentEvent::ReplanFailed { .. } => {
                         ctx.send_after(
                             Duration::from_secs(2),
@@ -115,8 +138,10 @@ impl Actor for Recorder {
     type Routed = TreeMsg;
     type Msg = TreeMsg;
     async fn handle(&mut self, msg: TreeMsg, _: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
-        if let TreeMsg::Pose(p) = msg {
-            self.0.lock().unwrap().poses.push(p);
+        match msg {
+            TreeMsg::Pose(p) => self.0.lock().unwrap().poses.push(p),
+            TreeMsg::MapsUpdated(m) => self.0.lock().unwrap().maps.push(m.objects),
+            _ => {}
         }
         Ok(Flow::Continue)
     }
@@ -168,6 +193,7 @@ fn run(
     goals: Vec<NavGoal>,
     driver: Component,
     localizer: Localizer,
+    mapping: bool,
     limit: f64,
 ) -> Outcome {
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -178,6 +204,7 @@ fn run(
     let (clock, lockstep) = Clock::lockstep();
     let mut bridge = LockstepBridge::<TreeMsg>::new(lockstep, Duration::from_secs(30));
     let port = |name: &str| -> Tick { Some(Arc::new(bridge.port_for(&format!("/root/{name}")))) };
+    let p_amap = port("auto_mapping");
     let (p_loc, p_map, p_am, p_ct) = (
         port("localizer"),
         port("mapper"),
@@ -192,7 +219,14 @@ fn run(
     let finished = Arc::new(AtomicBool::new(false));
     let mut goals: VecDeque<NavGoal> = goals.into();
     let first = goals.pop_front().expect("a goal");
-    let (g0, g1, g2, g3) = (grid.clone(), grid.clone(), grid.clone(), grid.clone());
+    let (g0, g1, g2, g3, g4) = (
+        grid.clone(),
+        grid.clone(),
+        grid.clone(),
+        grid.clone(),
+        grid.clone(),
+    );
+    let objects2 = objects.clone();
     let (r1, r2, f1) = (record.clone(), record.clone(), finished.clone());
     let root = SupervisorSpec::new("root")
         .control(64, move || Director {
@@ -200,6 +234,8 @@ fn run(
             driver,
             record: r1.clone(),
             finished: f1.clone(),
+            mapping,
+            reached: 0,
         })
         .child(ChildSpec::worker("localizer", 64, move || {
             let cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-4, 1e-4, 1e-4));
@@ -229,6 +265,15 @@ fn run(
         .child(ChildSpec::worker("contour_tracking", 64, move || {
             ContourTrackingActor::new(ContourConfig::default(), p_ct.clone())
         }))
+        .child(ChildSpec::worker("auto_mapping", 64, move || {
+            AutoMappingActor::new(
+                AutoMappingConfig::default(),
+                g4.clone(),
+                Arc::new(objects2.clone()),
+                None,
+                p_amap.clone(),
+            )
+        }))
         .child(ChildSpec::worker("base", 64, move || {
             Base::new(base_port.clone())
         }))
@@ -240,9 +285,12 @@ fn run(
                 "mapper",
                 "auto_move",
                 "contour_tracking",
+                "auto_mapping",
                 "base",
                 "recorder",
             ])?;
+            let maps = n.children(&["localizer", "mapper", "path_planner", "recorder"])?;
+            let auto_mapping = n.child("auto_mapping")?;
             let obstacles = n.children(&["path_planner", "auto_move"])?;
             let (planner, auto_move, ct, base) = (
                 n.child("path_planner")?,
@@ -258,6 +306,8 @@ fn run(
                 TreeMsg::Velocity(_) => base,
                 TreeMsg::Command(Component::AutoMove, _) => auto_move,
                 TreeMsg::Command(Component::ContourTracking, _) => ct,
+                TreeMsg::Command(Component::AutoMapping, _) => auto_mapping,
+                TreeMsg::MapsUpdated(_) => maps,
                 TreeMsg::Event(_) => Route::Control,
                 _ => Route::Drop,
             })
@@ -280,6 +330,16 @@ fn run(
     bridge.participant_in_stage(addr("/root/mapper"), scan, 1);
     bridge.participant_in_stage(addr("/root/auto_move"), scan, 2);
     bridge.participant_in_stage(addr("/root/contour_tracking"), scan, 2);
+    bridge.participant_in_stage(
+        addr("/root/auto_mapping"),
+        Consumes {
+            odometry: true,
+            detections: true,
+            scan: true,
+            bumper: false,
+        },
+        0,
+    );
     bridge.participant_in_stage(addr("/root/base"), Consumes::default(), 3);
     rt.block_on(
         addr(&format!(
@@ -392,6 +452,7 @@ fn auto_move_reaches_twenty_random_goals_among_walkers_without_a_collision() {
         goals,
         Component::AutoMove,
         Localizer::Mcl,
+        false,
         3000.0,
     );
     assert_eq!(out.error, None);
@@ -410,7 +471,15 @@ fn the_localizer_stays_within_three_sigma_of_the_truth_along_the_route() {
     let sim = Simulator::load(&scenario("office_walkers"), None).unwrap();
     let grid = sim.world().map.clone();
     let goals = random_goals(&sim, 4, 11);
-    let out = run(sim, grid, goals, Component::AutoMove, Localizer::Ekf, 600.0);
+    let out = run(
+        sim,
+        grid,
+        goals,
+        Component::AutoMove,
+        Localizer::Ekf,
+        false,
+        600.0,
+    );
     assert_eq!(out.error, None);
     assert_eq!(out.reached(), 4);
     // The estimate of each tick against the truth of the same tick.
@@ -456,9 +525,56 @@ fn contour_tracking_reaches_the_goal_past_the_people_where_the_planner_has_no_pa
         goals,
         Component::ContourTracking,
         Localizer::Ekf,
+        false,
         300.0,
     );
     assert_eq!(out.error, None);
     assert_eq!(out.collisions(), vec![], "collisions");
     assert_eq!(out.reached(), 1, "{:?}", out.record.events);
+}
+
+#[test]
+fn auto_mapping_places_a_moved_object_within_fifteen_centimetres_of_its_new_pose() {
+    let sim = Simulator::load(&scenario("map_update"), None).unwrap();
+    let grid = sim.world().map.clone();
+    // South-east corner, then north past the plant moved before the run
+    // from (25.7, 10.0) to (25.6, 12.0); mapping between the two.
+    let goals: Vec<NavGoal> = sim
+        .scenario()
+        .goals
+        .iter()
+        .take(2)
+        .enumerate()
+        .map(|(i, g)| NavGoal {
+            id: i as u32 + 1,
+            pose: sim_backend::scenario::pose3(g.pose),
+            tolerance: 0.3,
+        })
+        .collect();
+    let truth = Pose2D::new(25.6, 12.0, 0.0);
+    let out = run(
+        sim,
+        grid,
+        goals,
+        Component::AutoMove,
+        Localizer::Mcl,
+        true,
+        300.0,
+    );
+    assert_eq!(out.error, None);
+    assert_eq!(out.collisions(), vec![], "collisions");
+    let map = out
+        .record
+        .maps
+        .last()
+        .unwrap_or_else(|| panic!("no maps published: {:?}", out.record.events));
+    let plant = map.get(3).expect("the plant is in the map");
+    let off = (plant.pose.x - truth.x).hypot(plant.pose.y - truth.y);
+    println!("the moved plant is mapped {off:.3} m from its true pose");
+    assert!(
+        off < 0.15,
+        "the plant is mapped at {:?}, {off:.3} m from {truth:?}",
+        plant.pose
+    );
+    assert!(plant.covariance[(0, 0)] < 0.05 && plant.covariance[(1, 1)] < 0.05);
 }

@@ -63,9 +63,25 @@ pub const OBJECTS_FILE: &str = "objects.json";
 /// the map treats as "anywhere".
 pub const FORGOTTEN_VARIANCE: f64 = 100.0;
 
-/// The filter's and the occupancy mapping's parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// AutoMapping's implementations, chosen in config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoMappingKind {
+    /// EKF-SLAM over the object landmarks, with occupancy mapping.
+    #[default]
+    EkfSlam,
+}
+
+/// The filter's and the occupancy mapping's parameters: the
+/// `[mobile.auto_mapping]` table.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct AutoMappingConfig {
+    /// The implementation.
+    pub kind: AutoMappingKind,
+    /// How much wider than given an absolute pose fix is taken
+    /// ([`AutoMapping::observe_pose`]).
+    pub fix_inflation: f64,
     /// Motion noise: variance per metre of travel, along and across, m²/m.
     pub translation_var_per_m: f64,
     /// Motion noise: heading variance per metre of travel, rad²/m.
@@ -100,6 +116,8 @@ pub struct AutoMappingConfig {
 impl Default for AutoMappingConfig {
     fn default() -> Self {
         Self {
+            kind: AutoMappingKind::EkfSlam,
+            fix_inflation: 4.0,
             translation_var_per_m: 5e-5,
             heading_var_per_m: 1.25e-3,
             heading_var_per_rad: 1e-3,
@@ -454,6 +472,56 @@ impl AutoMapping {
         self.mean += &gain * nu_d;
         self.wrap_angles();
         // Σ − K·S·Kᵀ = Σ − K·(Σ·Hᵀ)ᵀ, in place: one triangle, mirrored.
+        for j in 0..n {
+            let (p0, p1, p2) = (pht[(j, 0)], pht[(j, 1)], pht[(j, 2)]);
+            for i in 0..=j {
+                let v = gain[(i, 0)] * p0 + gain[(i, 1)] * p1 + gain[(i, 2)] * p2;
+                let c = self.cov[(i, j)] - v;
+                self.cov[(i, j)] = c;
+                self.cov[(j, i)] = c;
+            }
+        }
+        Observation::Applied(d2)
+    }
+
+    /// Fuses an absolute fix of the robot's pose (the Localizer's estimate
+    /// from the lidar, say) with its covariance: where the camera sees no
+    /// landmark it trusts, the map still lines up with the walls. The fix
+    /// shares the odometry the filter predicted with, so its covariance is
+    /// taken `fix_inflation` times wider than given. Gated at χ²₃(0.99)
+    /// like a detection.
+    pub fn observe_pose(&mut self, pose: Pose2D, covariance: &Matrix3<f64>) -> Observation {
+        if !finite(&[pose.x, pose.y, pose.theta]) || !covariance.iter().all(|v| v.is_finite()) {
+            return Observation::Ignored;
+        }
+        let n = self.mean.len();
+        let r_noise = covariance * self.config.fix_inflation;
+        let nu = Vector3::new(
+            pose.x - self.mean[0],
+            pose.y - self.mean[1],
+            normalize_angle(pose.theta - self.mean[2]),
+        );
+        let mut hpht = Matrix3::zeros();
+        for a in 0..3 {
+            for c in 0..3 {
+                hpht[(a, c)] = self.cov[(a, c)];
+            }
+        }
+        let Some(s_inv) = (hpht + r_noise).try_inverse() else {
+            return Observation::Ignored;
+        };
+        let d2 = (nu.transpose() * s_inv * nu)[(0, 0)];
+        if !d2.is_finite() {
+            return Observation::Ignored;
+        }
+        if d2 > self.config.gate {
+            return Observation::Gated(d2);
+        }
+        let s_inv = (s_inv + s_inv.transpose()) * 0.5;
+        let pht = self.cov.columns(0, 3).into_owned();
+        let gain = &pht * DMatrix::from_column_slice(3, 3, s_inv.as_slice());
+        self.mean += &gain * DVector::from_column_slice(nu.as_slice());
+        self.wrap_angles();
         for j in 0..n {
             let (p0, p1, p2) = (pht[(j, 0)], pht[(j, 1)], pht[(j, 2)]);
             for i in 0..=j {
@@ -978,6 +1046,37 @@ mod tests {
             AutoMappingConfig::default(),
         )
         .expect("a valid prior")
+    }
+
+    #[test]
+    fn a_pose_fix_pulls_a_drifted_robot_back_and_a_wild_one_is_gated() {
+        let mut m = slam();
+        let truth = m.pose();
+        // Drive a metre with odometry that says 1.1 m: the pose drifts.
+        m.predict(Pose2D::new(1.1, 0.0, 0.0));
+        let drifted = m.pose();
+        let before = m.covariance();
+        let fix = Pose2D::new(truth.x + 1.0, truth.y, truth.theta);
+        let tight = Matrix3::from_diagonal(&Vector3::new(1e-3, 1e-3, 1e-3));
+        assert!(matches!(
+            m.observe_pose(fix, &tight),
+            Observation::Applied(_)
+        ));
+        let after = m.pose();
+        assert!(
+            (after.x - fix.x).abs() < (drifted.x - fix.x).abs(),
+            "{after:?}"
+        );
+        assert!(m.covariance()[(0, 0)] < before[(0, 0)]);
+        // Ten metres off with a tight covariance: the fix disagrees, gated.
+        let wild = Pose2D::new(after.x + 10.0, after.y, after.theta);
+        assert!(matches!(
+            m.observe_pose(wild, &tight),
+            Observation::Gated(_)
+        ));
+        assert_eq!(m.pose(), after);
+        let nan = Pose2D::new(f64::NAN, 0.0, 0.0);
+        assert_eq!(m.observe_pose(nan, &tight), Observation::Ignored);
     }
 
     #[test]

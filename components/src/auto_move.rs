@@ -73,9 +73,10 @@ pub struct AutoMoveConfig {
     pub safety_margin_m: f64,
     /// How far ahead in time the collision monitor follows the command, s.
     pub collision_horizon_s: f64,
-    /// A dynamic obstacle (a person) closer than this, centre to cell, and
-    /// not behind the robot, holds it still: people step up to a robot that
-    /// waits, but a robot that drives on meets them half way, metres.
+    /// A moving obstacle (a person: cells the Mapper has seen for under
+    /// 3 s) closer than this, centre to cell, and not behind the robot,
+    /// holds it still: people step up to a robot that waits, but a robot
+    /// that drives on meets them half way, metres.
     pub dynamic_bubble_m: f64,
 }
 

@@ -19,6 +19,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
+use crate::auto_mapping::AutoMappingConfig;
 use crate::auto_move::AutoMoveConfig;
 use crate::contour_tracking::ContourConfig;
 use crate::localizer::mcl::MclConfig;
@@ -62,6 +63,8 @@ pub struct MobileConfig {
     pub mapper: MapperConfig,
     /// `[mobile.contour_tracking]`: `kind = "bug2"`.
     pub contour_tracking: ContourConfig,
+    /// `[mobile.auto_mapping]`: `kind = "ekf_slam"`.
+    pub auto_mapping: AutoMappingConfig,
 }
 
 /// `[localization]`.
@@ -181,6 +184,44 @@ impl ComponentsConfig {
         m.contour_tracking
             .check()
             .map_err(|e| format!("[mobile.contour_tracking]: {e}"))?;
+        let s = &m.auto_mapping;
+        positive(
+            "mobile.auto_mapping",
+            &[
+                ("translation_var_per_m", s.translation_var_per_m),
+                ("heading_var_per_m", s.heading_var_per_m),
+                ("heading_var_per_rad", s.heading_var_per_rad),
+                ("gate", s.gate),
+                ("relocate_radius", s.relocate_radius),
+                ("fix_inflation", s.fix_inflation),
+                ("hit", f64::from(s.hit)),
+                ("clamp", f64::from(s.clamp)),
+                ("prior_log_odds", f64::from(s.prior_log_odds)),
+            ],
+        )?;
+        if !(s.miss.is_finite() && s.miss < 0.0 && s.free_log_odds < s.occupied_log_odds) {
+            return Err(format!(
+                "[mobile.auto_mapping]: `miss` must be negative and `free_log_odds` below `occupied_log_odds`, got {}, {} and {}",
+                s.miss, s.free_log_odds, s.occupied_log_odds
+            ));
+        }
+        let l = &self.localization.localizer.mcl;
+        if l.particles == 0 || l.particles > 1_000_000 || l.beam_step == 0 {
+            return Err(format!(
+                "[localization.localizer.mcl]: `particles` must be 1..=1000000 and `beam_step` at least 1, got {} and {}",
+                l.particles, l.beam_step
+            ));
+        }
+        positive(
+            "localization.localizer.mcl",
+            &[
+                ("sigma_hit", l.sigma_hit),
+                ("z_rand", l.z_rand),
+                ("effective_beams", l.effective_beams),
+                ("max_distance", l.max_distance),
+                ("resample_threshold", l.resample_threshold),
+            ],
+        )?;
         let e = &self.localization.localizer.ekf;
         positive(
             "localization.localizer.ekf",

@@ -1,11 +1,12 @@
 //! AutoMove's shell. Stage 2: it steers from the Localizer's pose and the
 //! Mapper's obstacles of the same tick.
 
+use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Duration;
 
 use interfaces::geometry::Twist;
-use interfaces::maps::GridMap;
+use interfaces::maps::{Cell, GridMap};
 use interfaces::messages::{ComponentEvent, LaserScan, NavGoal};
 use interfaces::tree::{
     Command, DynamicObstacles, PlanReply, PlanRequest, PoseEstimate, Tick, TreeMsg, Velocity,
@@ -61,6 +62,11 @@ pub struct AutoMoveActor {
     scan: Option<Arc<LaserScan>>,
     /// Dynamic obstacles, map-frame cell centres.
     obstacles: Vec<(f64, f64)>,
+    /// When each obstacle cell was first seen (in its current spell), so
+    /// that the bubble can tell what moves (new cells) from what stands.
+    first_seen: HashMap<Cell, Duration>,
+    /// The obstacles that appeared within `MOVING_WINDOW`.
+    moving: Vec<(f64, f64)>,
     next_id: u64,
     pending: Option<(u64, Why)>,
     held: Option<Duration>,
@@ -80,6 +86,8 @@ impl AutoMoveActor {
             pose: None,
             scan: None,
             obstacles: Vec::new(),
+            first_seen: HashMap::new(),
+            moving: Vec::new(),
             next_id: 0,
             pending: None,
             held: None,
@@ -200,11 +208,35 @@ impl AutoMoveActor {
         Ok(())
     }
 
-    /// A dynamic obstacle within the bubble, not behind the robot.
+    fn set_obstacles(&mut self, o: &DynamicObstacles) {
+        self.obstacles = cell_centres(&self.grid, o);
+        let mut seen = HashMap::with_capacity(o.cells.len());
+        for &c in &o.cells {
+            let since = self.first_seen.get(&c).copied().unwrap_or(o.stamp);
+            seen.insert(c, since);
+        }
+        self.first_seen = seen;
+        let grid = &self.grid;
+        self.moving = o
+            .cells
+            .iter()
+            .filter(|c| {
+                c.0 < grid.width
+                    && c.1 < grid.height
+                    && self
+                        .first_seen
+                        .get(c)
+                        .is_some_and(|&t| o.stamp.saturating_sub(t) < MOVING_WINDOW)
+            })
+            .map(|&c| grid.cell_to_world(c))
+            .collect();
+    }
+
+    /// A moving obstacle within the bubble, not behind the robot.
     fn person_near(&self, pose: PoseEstimate) -> bool {
         let b = self.config.dynamic_bubble_m;
         let (s, c) = pose.pose.theta.sin_cos();
-        self.obstacles.iter().any(|&(ox, oy)| {
+        self.moving.iter().any(|&(ox, oy)| {
             let (dx, dy) = (ox - pose.pose.x, oy - pose.pose.y);
             let d = dx.hypot(dy);
             // Ahead or beside (up to about 100° off the heading).
@@ -286,7 +318,7 @@ impl Actor for AutoMoveActor {
                 }
             }
             TreeMsg::Scan(s) => self.scan = Some(s),
-            TreeMsg::Obstacles(o) => self.obstacles = cell_centres(&self.grid, &o),
+            TreeMsg::Obstacles(o) => self.set_obstacles(&o),
             TreeMsg::PlanReply(r) => {
                 self.on_reply(&r, ctx).await?;
                 if let Some(t) = self.held.take() {
@@ -303,6 +335,10 @@ impl Actor for AutoMoveActor {
         Ok(Flow::Continue)
     }
 }
+
+/// An obstacle cell seen for less than this is taken to be moving: a
+/// walker keeps making new cells, a cabinet the map lacks soon stops.
+const MOVING_WINDOW: Duration = Duration::from_secs(3);
 
 /// The map-frame centres of the obstacles' cells.
 fn cell_centres(grid: &GridMap, o: &DynamicObstacles) -> Vec<(f64, f64)> {

@@ -18,6 +18,9 @@ pub enum Filter {
     Ekf(Box<EkfLocalizer>),
     /// Monte Carlo localisation: corrected by lidar sweeps.
     Mcl(Box<MclLocalizer>),
+    /// Only while MCL's filter is on the blocking pool: an instance whose
+    /// sweep missed its deadline fails, and its replacement starts afresh.
+    Idle,
 }
 
 impl Filter {
@@ -25,6 +28,7 @@ impl Filter {
         match self {
             Filter::Ekf(f) => f.pose(),
             Filter::Mcl(f) => f.pose(),
+            Filter::Idle => Pose2D::default(),
         }
     }
 
@@ -32,6 +36,7 @@ impl Filter {
         match self {
             Filter::Ekf(f) => f.covariance(),
             Filter::Mcl(f) => f.covariance(),
+            Filter::Idle => nalgebra::Matrix3::identity() * 1e6,
         }
     }
 
@@ -39,6 +44,7 @@ impl Filter {
         match self {
             Filter::Ekf(f) => f.predict(delta),
             Filter::Mcl(f) => f.predict(delta),
+            Filter::Idle => {}
         }
     }
 }
@@ -51,6 +57,7 @@ pub struct LocalizerActor {
     filter: Filter,
     last_odometry: Option<Pose2D>,
     tick: Tick,
+    deadline: Duration,
 }
 
 impl LocalizerActor {
@@ -60,6 +67,7 @@ impl LocalizerActor {
             filter,
             last_odometry: None,
             tick,
+            deadline: Duration::from_secs(1),
         }
     }
 
@@ -98,13 +106,26 @@ impl Actor for LocalizerActor {
                 }
             }
             TreeMsg::Scan(s) => {
-                if let Filter::Mcl(f) = &mut self.filter {
-                    f.correct_scan(&s);
+                if let Filter::Mcl(_) = &self.filter {
+                    // A particle filter's sweep is heavy work: off the
+                    // workers, within a deadline. The filter travels to the
+                    // blocking thread and back.
+                    let placeholder = Filter::Idle;
+                    if let Filter::Mcl(mut f) = std::mem::replace(&mut self.filter, placeholder) {
+                        let f = ctx
+                            .blocking_within(self.deadline, move || {
+                                f.correct_scan(&s);
+                                f
+                            })
+                            .await?;
+                        self.filter = Filter::Mcl(f);
+                    }
                 }
             }
             TreeMsg::MapsUpdated(m) => match &mut self.filter {
                 Filter::Ekf(f) => f.set_map((*m.objects).clone()),
                 Filter::Mcl(f) => f.set_map(&m.grid).map_err(Failure::new)?,
+                Filter::Idle => {}
             },
             TreeMsg::EndOfTick(t) => {
                 super::send(ctx, self.estimate(t)).await?;

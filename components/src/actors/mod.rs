@@ -17,8 +17,10 @@
 //! | [`ObjectRecognizerActor`] | detections, `Pose` | | `PoseChanged`, `PoseUnchanged` | 1 |
 //! | [`PathPlannerActor`] | `PlanRequest`, `Obstacles`, `MapsUpdated` | `PlanReply` | | none (asked) |
 //! | [`AutoMoveActor`] | commands, `Pose`, scan, `Obstacles`, `PlanReply` | `PlanRequest`, `Velocity` | `NoPath`, `PathFound`, `ReplanFailed`, `GoalReached` | 2 |
+//! | [`AutoMappingActor`] | commands, odometry, detections, scan, `Pose` | `MapsUpdated` | `AutoMappingDone` | 0 |
 //! | [`ContourTrackingActor`] | commands, `Pose`, scan | `Velocity` | `GoalReached`, `Fault` (unreachable) | 2 |
 
+mod auto_mapping;
 mod auto_move;
 mod contour_tracking;
 mod localizer;
@@ -26,6 +28,7 @@ mod mapper;
 mod object_recognizer;
 mod path_planner;
 
+pub use auto_mapping::AutoMappingActor;
 pub use auto_move::AutoMoveActor;
 pub use contour_tracking::ContourTrackingActor;
 pub use localizer::{Filter, LocalizerActor};

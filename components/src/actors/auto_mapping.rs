@@ -1,0 +1,158 @@
+//! AutoMapping's shell. Stage 0: it keeps its own pose (jointly with the
+//! landmarks), from odometry and detections, and needs nothing of this tick
+//! from another component.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use interfaces::geometry::Pose2D;
+use interfaces::maps::{GridMap, ObjectMap};
+use interfaces::messages::ComponentEvent;
+use interfaces::tree::{Command, MapsUpdated, PoseEstimate, Tick, TreeMsg};
+use runtime::{Actor, Context, Failure, Flow};
+
+use crate::auto_mapping::{AutoMapping, AutoMappingConfig};
+
+/// AutoMapping as an actor: idle until `StartMapping`, when it starts
+/// EKF-SLAM from the Localizer's latest estimate and the maps it was given;
+/// then every odometry step, detection and sweep goes in, and each of the
+/// Localizer's estimates as a pose fix. `FinishMapping`
+/// saves the maps (atomically, when a folder is set), publishes them to the
+/// tree as `MapsUpdated` and emits `AutoMappingDone` (t10).
+///
+/// Each sweep's occupancy update runs on the blocking pool within
+/// `deadline`: mapping must not stall the runtime's workers.
+#[derive(Debug)]
+pub struct AutoMappingActor {
+    config: AutoMappingConfig,
+    grid: Arc<GridMap>,
+    objects: Arc<ObjectMap>,
+    save_to: Option<PathBuf>,
+    deadline: Duration,
+    tick: Tick,
+    slam: Option<Box<AutoMapping>>,
+    pose: Option<PoseEstimate>,
+    last_odometry: Option<Pose2D>,
+}
+
+impl AutoMappingActor {
+    /// AutoMapping starting from `grid` and `objects`, saving into
+    /// `save_to` when given.
+    pub fn new(
+        config: AutoMappingConfig,
+        grid: Arc<GridMap>,
+        objects: Arc<ObjectMap>,
+        save_to: Option<PathBuf>,
+        tick: Tick,
+    ) -> Self {
+        Self {
+            config,
+            grid,
+            objects,
+            save_to,
+            deadline: Duration::from_secs(2),
+            tick,
+            slam: None,
+            pose: None,
+            last_odometry: None,
+        }
+    }
+
+    /// True while mapping.
+    pub fn mapping(&self) -> bool {
+        self.slam.is_some()
+    }
+
+    /// Starts mapping; a start it cannot make is reported, not a failure
+    /// (a restart would not give it a pose estimate either).
+    async fn start(&mut self, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let started = match self.pose {
+            None => Err("no pose estimate yet".to_string()),
+            Some(p) => {
+                AutoMapping::new(p.pose, p.covariance, &self.objects, &self.grid, self.config)
+                    .map_err(|e| e.to_string())
+            }
+        };
+        match started {
+            Ok(slam) => {
+                self.slam = Some(Box::new(slam));
+                Ok(())
+            }
+            Err(reason) => {
+                let component = ctx.path().to_string();
+                super::emit(ctx, ComponentEvent::Fault { component, reason }).await
+            }
+        }
+    }
+
+    async fn finish(&mut self, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let Some(slam) = self.slam.take() else {
+            return Ok(());
+        };
+        let (grid, objects) = (Arc::new(slam.grid_map()), Arc::new(slam.object_map()));
+        if let Some(dir) = self.save_to.clone() {
+            ctx.blocking_within(self.deadline, move || slam.save(&dir))
+                .await?
+                .map_err(Failure::new)?;
+        }
+        self.grid = Arc::clone(&grid);
+        self.objects = Arc::clone(&objects);
+        super::send(ctx, TreeMsg::MapsUpdated(MapsUpdated { grid, objects })).await?;
+        super::emit(ctx, ComponentEvent::AutoMappingDone).await
+    }
+}
+
+impl Actor for AutoMappingActor {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+
+    async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        match msg {
+            TreeMsg::Command(_, Command::StartMapping) if self.slam.is_none() => {
+                self.start(ctx).await?
+            }
+            TreeMsg::Command(_, Command::FinishMapping) => self.finish(ctx).await?,
+            TreeMsg::Pose(p) => {
+                self.pose = Some(p);
+                if let Some(slam) = self.slam.as_mut() {
+                    slam.observe_pose(p.pose, &p.covariance);
+                }
+            }
+            TreeMsg::Odometry(o) => {
+                let p = o.pose;
+                if p.x.is_finite() && p.y.is_finite() && p.theta.is_finite() {
+                    if let (Some(prev), Some(slam)) = (self.last_odometry, self.slam.as_mut()) {
+                        slam.predict(prev.inverse().compose(&p));
+                    }
+                    self.last_odometry = Some(p);
+                }
+            }
+            TreeMsg::Detections(d) => {
+                if let Some(slam) = self.slam.as_mut() {
+                    for object in &d.objects {
+                        slam.observe(object);
+                    }
+                }
+            }
+            TreeMsg::Scan(s) => {
+                if let Some(mut slam) = self.slam.take() {
+                    let slam = ctx
+                        .blocking_within(self.deadline, move || {
+                            slam.integrate_scan(&s);
+                            slam
+                        })
+                        .await?;
+                    self.slam = Some(slam);
+                }
+            }
+            TreeMsg::MapsUpdated(m) if self.slam.is_none() => {
+                self.grid = m.grid;
+                self.objects = m.objects;
+            }
+            TreeMsg::EndOfTick(t) => super::done(&self.tick, t),
+            _ => {}
+        }
+        Ok(Flow::Continue)
+    }
+}
