@@ -610,8 +610,6 @@ struct Rates<'a> {
     store: &'a MarkingStore,
     /// The constant rate of each single-server timed transition.
     timed: Vec<Option<f64>>,
-    /// The marking last decoded.
-    marking: Vec<u32>,
 }
 
 impl<'a> Rates<'a> {
@@ -627,26 +625,21 @@ impl<'a> Rates<'a> {
                 _ => None,
             })
             .collect();
-        Self {
-            net,
-            store,
-            timed,
-            marking: vec![0u32; net.places.len()],
-        }
+        Self { net, store, timed }
     }
 
-    /// The rate of `t` in state `s`: constant, or from the marking, which
-    /// is decoded once per state (`decoded` says whether it was).
+    /// The rate of `t` in state `s`: constant, or from its marking `m`,
+    /// which is decoded once per state (`decoded` says whether it was).
     #[inline]
-    fn of(&mut self, t: u32, s: usize, decoded: &mut bool) -> f64 {
+    fn of(&self, t: u32, s: usize, m: &mut [u32], decoded: &mut bool) -> f64 {
         if let Some(r) = self.timed[t as usize] {
             return r;
         }
         if !*decoded {
-            self.store.decode_into(s, &mut self.marking);
+            self.store.decode_into(s, m);
             *decoded = true;
         }
-        firing_value(self.net, t as usize, &self.marking)
+        firing_value(self.net, t as usize, m)
     }
 }
 
@@ -663,7 +656,8 @@ fn tangible_ctmc(
 ) -> Result<(Ctmc, Vec<u32>), CtmcError> {
     let (n, ntu) = (rg.len(), ids.tangible);
     let (tid, vid) = (&ids.tid, &ids.vid);
-    let mut rates = Rates::new(net, &rg.store);
+    let rates = Rates::new(net, &rg.store);
+    let mut m = vec![0u32; net.places.len()];
     // First pass: the exit and self-loop rates, and how many transitions
     // come into each state.
     let mut in_ptr = vec![0usize; ntu + 1];
@@ -681,7 +675,7 @@ fn tangible_ctmc(
         }
         let mut decoded = false;
         for e in edges {
-            let r = rates.of(e.transition, s, &mut decoded);
+            let r = rates.of(e.transition, s, &mut m, &mut decoded);
             let t = e.target as usize;
             if rg.vanishing[t] {
                 flow.entries.push((i, vid[t], r));
@@ -704,7 +698,7 @@ fn tangible_ctmc(
     for k in 0..ntu {
         in_ptr[k + 1] += in_ptr[k];
     }
-    let (in_src, in_rate) = incoming(rg, ids, dist, &mut rates, &in_ptr);
+    let (in_src, in_rate) = incoming(rg, ids, dist, &rates, &mut m, &in_ptr);
     if let Some(i) = (0..ntu).position(|i| !(exit_rate[i] + self_rate[i]).is_finite()) {
         let s = (0..n).filter(|&s| !rg.vanishing[s]).nth(i).unwrap_or(0);
         return Err(CtmcError::RateOverflow {
@@ -733,7 +727,8 @@ fn incoming(
     rg: &ReachabilityGraph,
     ids: &StateIds,
     dist: &[Vec<(u32, f64)>],
-    rates: &mut Rates<'_>,
+    rates: &Rates<'_>,
+    m: &mut [u32],
     in_ptr: &[usize],
 ) -> (Vec<u32>, Vec<f64>) {
     let (tid, vid) = (&ids.tid, &ids.vid);
@@ -754,7 +749,7 @@ fn incoming(
         let i = tid[s];
         let mut decoded = false;
         for e in rg.out(s) {
-            let r = rates.of(e.transition, s, &mut decoded);
+            let r = rates.of(e.transition, s, m, &mut decoded);
             let t = e.target as usize;
             if rg.vanishing[t] {
                 for &(j, p) in &dist[vid[t] as usize] {
