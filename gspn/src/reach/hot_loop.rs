@@ -114,9 +114,10 @@ pub(super) fn expand_one_word<E: EdgeBuf, const STRONG: bool>(
             vanishing.push(is_vanishing);
             edge_start.push(first_edge + done + len);
             next += 1;
-            if !(has_room(vanishing, 1) && edge_start.has_room(1))
-                && !room_for_state(budget, table, store, vanishing, edge_start, edges)
-            {
+            // Room already, or made within the budget.
+            let room = (has_room(vanishing, 1) && edge_start.has_room(1))
+                || room_for_state(budget, table, store, vanishing, edge_start, edges);
+            if !room {
                 return Err(Stop::Memory(next - 1));
             }
         }
