@@ -33,7 +33,6 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
     let net_el = doc
         .find("net")
         .ok_or_else(|| FormatError::at(path, "no <net> element: not a PNML file"))?;
-    let err = |el: &Element, msg: String| FormatError::at(path, format!("line {}: {msg}", el.line));
     // Elements may sit directly in <net> or inside <page>.
     let mut items: Vec<&Element> = Vec::new();
     for c in &net_el.children {
@@ -43,146 +42,16 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
             items.push(c);
         }
     }
-    let id = |el: &Element| -> Result<String, FormatError> {
-        el.attr("id")
-            .map(str::to_string)
-            .or_else(|| el.child("name").and_then(value_of))
-            .ok_or_else(|| err(el, format!("<{}> without an id", el.name)))
-    };
-    // Integers too large for 32 bits are errors, as in TOML and PNPRO,
-    // never clamped.
-    let uint = |el: &Element, what: &str, raw: &str| -> Result<u32, FormatError> {
-        let s = strip_token_class(raw);
-        s.parse::<u32>()
-            .or_else(|_| {
-                s.parse::<f64>()
-                    .ok()
-                    .filter(|v| v.fract() == 0.0 && *v >= 0.0 && *v <= f64::from(u32::MAX))
-                    .map(|v| v as u32)
-                    .ok_or(())
-            })
-            .map_err(|_| {
-                err(
-                    el,
-                    format!("{what}: expected a non-negative integer below 2^32, got `{raw}`"),
-                )
-            })
-    };
     let mut places = Vec::new();
     let mut transitions = Vec::new();
     for el in items.iter().filter(|e| e.name == "place") {
-        let name = id(el)?;
-        let initial = match el.child("initialMarking").and_then(value_of) {
-            Some(v) if !v.is_empty() => uint(el, &format!("place `{name}`: initialMarking"), &v)?,
-            _ => 0,
-        };
-        let capacity = match el.child("capacity").and_then(value_of) {
-            Some(v) if !v.is_empty() => {
-                Some(uint(el, &format!("place `{name}`: capacity"), &v)?).filter(|c| *c > 0)
-            }
-            _ => None,
-        };
-        places.push(Place {
-            name,
-            initial,
-            capacity,
-            description: None,
-        });
+        places.push(place(el, path)?);
     }
     for el in items.iter().filter(|e| e.name == "transition") {
-        let name = id(el)?;
-        let num = |what: &str| -> Result<Option<f64>, FormatError> {
-            match el.child(what).and_then(value_of) {
-                Some(v) if !v.is_empty() => {
-                    strip_token_class(&v).parse::<f64>().map(Some).map_err(|_| {
-                        err(
-                            el,
-                            format!("transition `{name}`: <{what}> `{v}` is not a number"),
-                        )
-                    })
-                }
-                _ => Ok(None),
-            }
-        };
-        let timed = el
-            .child("timed")
-            .and_then(value_of)
-            .is_none_or(|v| v.eq_ignore_ascii_case("true"));
-        let rate = num("rate")?.unwrap_or(1.0);
-        let timing = if timed {
-            let infinite = el
-                .child("infiniteServer")
-                .and_then(value_of)
-                .is_some_and(|v| v.eq_ignore_ascii_case("true"));
-            Timing::Timed {
-                rate,
-                servers: if infinite {
-                    Servers::Infinite
-                } else {
-                    Servers::Single
-                },
-            }
-        } else {
-            let priority = num("priority")?.unwrap_or(1.0);
-            if !(priority >= 0.0 && priority.fract() == 0.0 && priority <= f64::from(u32::MAX)) {
-                return Err(err(
-                    el,
-                    format!("transition `{name}`: priority must be a non-negative integer below 2^32, got {priority}"),
-                ));
-            }
-            Timing::Immediate {
-                weight: rate,
-                priority: priority as u32,
-            }
-        };
-        transitions.push(Transition {
-            name,
-            timing,
-            inputs: Vec::new(),
-            outputs: Vec::new(),
-            inhibitors: Vec::new(),
-            description: None,
-        });
+        transitions.push(transition(el, path)?);
     }
     for el in items.iter().filter(|e| e.name == "arc") {
-        let src = el.required("source", path)?;
-        let dst = el.required("target", path)?;
-        let kind = el
-            .child("type")
-            .and_then(|t| t.attr("value").map(str::to_string).or_else(|| value_of(t)))
-            .unwrap_or_else(|| "normal".into());
-        let multiplicity = match el.child("inscription").and_then(value_of) {
-            Some(v) if !v.is_empty() => uint(el, &format!("arc {src} -> {dst}: inscription"), &v)?,
-            _ => 1,
-        };
-        let pi = |n: &str| places.iter().position(|p: &Place| p.name == n);
-        let ti = |n: &str| transitions.iter().position(|t: &Transition| t.name == n);
-        let inhibitor = matches!(kind.as_str(), "inhibitor" | "inhibition");
-        if !inhibitor && kind != "normal" {
-            return Err(err(
-                el,
-                format!("arc {src} -> {dst}: type `{kind}`: expected normal or inhibitor"),
-            ));
-        }
-        match (pi(src), ti(dst), ti(src), pi(dst)) {
-            (Some(p), Some(t), _, _) => {
-                let arc = Arc { place: p, multiplicity };
-                if inhibitor {
-                    transitions[t].inhibitors.push(arc);
-                } else {
-                    transitions[t].inputs.push(arc);
-                }
-            }
-            (_, _, Some(t), Some(p)) if !inhibitor => {
-                transitions[t].outputs.push(Arc { place: p, multiplicity })
-            }
-            _ => {
-                return Err(err(
-                    el,
-                    format!("arc {src} -> {dst}: must join a place and a transition that exist (inhibitors go place -> transition)"),
-                ))
-            }
-        }
+        arc(el, path, &places, &mut transitions)?;
     }
     super::finish(
         Net {
@@ -193,6 +62,174 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
         },
         path,
     )
+}
+
+/// An error at `el`'s line of `path`.
+fn err(path: &str, el: &Element, msg: String) -> FormatError {
+    FormatError::at(path, format!("line {}: {msg}", el.line))
+}
+
+/// The name of a place or transition: its id, or its `<name>` label.
+fn id(el: &Element, path: &str) -> Result<String, FormatError> {
+    el.attr("id")
+        .map(str::to_string)
+        .or_else(|| el.child("name").and_then(value_of))
+        .ok_or_else(|| err(path, el, format!("<{}> without an id", el.name)))
+}
+
+/// An unsigned integer, as `3` or `Default,3`. Integers too large for 32
+/// bits are errors, as in TOML and PNPRO, never clamped.
+fn uint(path: &str, el: &Element, what: &str, raw: &str) -> Result<u32, FormatError> {
+    let s = strip_token_class(raw);
+    s.parse::<u32>()
+        .or_else(|_| {
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.fract() == 0.0 && *v >= 0.0 && *v <= f64::from(u32::MAX))
+                .map(|v| v as u32)
+                .ok_or(())
+        })
+        .map_err(|_| {
+            err(
+                path,
+                el,
+                format!("{what}: expected a non-negative integer below 2^32, got `{raw}`"),
+            )
+        })
+}
+
+/// A `<place>`: its initial marking, and its capacity when above 0.
+fn place(el: &Element, path: &str) -> Result<Place, FormatError> {
+    let name = id(el, path)?;
+    let initial = match el.child("initialMarking").and_then(value_of) {
+        Some(v) if !v.is_empty() => uint(path, el, &format!("place `{name}`: initialMarking"), &v)?,
+        _ => 0,
+    };
+    let capacity = match el.child("capacity").and_then(value_of) {
+        Some(v) if !v.is_empty() => {
+            Some(uint(path, el, &format!("place `{name}`: capacity"), &v)?).filter(|c| *c > 0)
+        }
+        _ => None,
+    };
+    Ok(Place {
+        name,
+        initial,
+        capacity,
+        description: None,
+    })
+}
+
+/// A `<transition>`, without arcs: timed with its rate, or immediate with
+/// the rate as its weight, and its priority.
+fn transition(el: &Element, path: &str) -> Result<Transition, FormatError> {
+    let name = id(el, path)?;
+    let num = |what: &str| -> Result<Option<f64>, FormatError> {
+        match el.child(what).and_then(value_of) {
+            Some(v) if !v.is_empty() => {
+                strip_token_class(&v).parse::<f64>().map(Some).map_err(|_| {
+                    err(
+                        path,
+                        el,
+                        format!("transition `{name}`: <{what}> `{v}` is not a number"),
+                    )
+                })
+            }
+            _ => Ok(None),
+        }
+    };
+    let timed = el
+        .child("timed")
+        .and_then(value_of)
+        .is_none_or(|v| v.eq_ignore_ascii_case("true"));
+    let rate = num("rate")?.unwrap_or(1.0);
+    let timing = if timed {
+        let infinite = el
+            .child("infiniteServer")
+            .and_then(value_of)
+            .is_some_and(|v| v.eq_ignore_ascii_case("true"));
+        Timing::Timed {
+            rate,
+            servers: if infinite {
+                Servers::Infinite
+            } else {
+                Servers::Single
+            },
+        }
+    } else {
+        let priority = num("priority")?.unwrap_or(1.0);
+        if !(priority >= 0.0 && priority.fract() == 0.0 && priority <= f64::from(u32::MAX)) {
+            return Err(err(
+                path,
+                el,
+                format!("transition `{name}`: priority must be a non-negative integer below 2^32, got {priority}"),
+            ));
+        }
+        Timing::Immediate {
+            weight: rate,
+            priority: priority as u32,
+        }
+    };
+    Ok(Transition {
+        name,
+        timing,
+        inputs: Vec::new(),
+        outputs: Vec::new(),
+        inhibitors: Vec::new(),
+        description: None,
+    })
+}
+
+/// An `<arc>`, added to the transition it joins: an input or inhibitor
+/// from a place, or an output to one.
+fn arc(
+    el: &Element,
+    path: &str,
+    places: &[Place],
+    transitions: &mut [Transition],
+) -> Result<(), FormatError> {
+    let src = el.required("source", path)?;
+    let dst = el.required("target", path)?;
+    let kind = el
+        .child("type")
+        .and_then(|t| t.attr("value").map(str::to_string).or_else(|| value_of(t)))
+        .unwrap_or_else(|| "normal".into());
+    let multiplicity = match el.child("inscription").and_then(value_of) {
+        Some(v) if !v.is_empty() => {
+            uint(path, el, &format!("arc {src} -> {dst}: inscription"), &v)?
+        }
+        _ => 1,
+    };
+    let pi = |n: &str| places.iter().position(|p: &Place| p.name == n);
+    let ti = |n: &str| transitions.iter().position(|t: &Transition| t.name == n);
+    let inhibitor = matches!(kind.as_str(), "inhibitor" | "inhibition");
+    if !inhibitor && kind != "normal" {
+        return Err(err(
+            path,
+            el,
+            format!("arc {src} -> {dst}: type `{kind}`: expected normal or inhibitor"),
+        ));
+    }
+    match (pi(src), ti(dst), ti(src), pi(dst)) {
+        (Some(p), Some(t), _, _) => {
+            let arc = Arc { place: p, multiplicity };
+            if inhibitor {
+                transitions[t].inhibitors.push(arc);
+            } else {
+                transitions[t].inputs.push(arc);
+            }
+        }
+        (_, _, Some(t), Some(p)) if !inhibitor => {
+            transitions[t].outputs.push(Arc { place: p, multiplicity })
+        }
+        _ => {
+            return Err(err(
+                path,
+                el,
+                format!("arc {src} -> {dst}: must join a place and a transition that exist (inhibitors go place -> transition)"),
+            ))
+        }
+    }
+    Ok(())
 }
 
 /// Which tool's PNML spellings to write.

@@ -28,9 +28,49 @@ pub fn read(text: &str, path: &str, consts: &Constants) -> Result<Net, FormatErr
     let nodes = gspn.child("nodes").ok_or_else(|| {
         FormatError::at(path, format!("line {}: <gspn> has no <nodes>", gspn.line))
     })?;
-    let err = |el: &Element, msg: String| FormatError::at(path, format!("line {}: {msg}", el.line));
+    let scope = Scope {
+        path,
+        values: constants(nodes, path, consts)?,
+    };
+    let mut places = Vec::new();
+    let mut transitions = Vec::new();
+    for el in &nodes.children {
+        match el.name.as_str() {
+            "place" => places.push(place(el, &scope)?),
+            "transition" => transitions.push(transition(el, &scope)?),
+            _ => {}
+        }
+    }
+    if let Some(edges) = gspn.child("edges") {
+        for el in edges.children_named("arc") {
+            arc(el, &scope, &places, &mut transitions)?;
+        }
+    }
+    super::finish(
+        Net {
+            name: gspn.attr("name").unwrap_or("net").to_string(),
+            places,
+            transitions,
+            measures: Vec::new(),
+        },
+        path,
+    )
+}
 
-    // Constants may refer to each other and to templates; resolve in passes.
+/// An error at `el`'s line of `path`.
+fn err(path: &str, el: &Element, msg: String) -> FormatError {
+    FormatError::at(path, format!("line {}: {msg}", el.line))
+}
+
+/// The value of every template and constant of `nodes`: templates from
+/// `consts`, constants from `consts` or from their `value`, which may
+/// refer to other constants and templates, so they are resolved in
+/// passes until none is left or a pass resolves none.
+fn constants(
+    nodes: &Element,
+    path: &str,
+    consts: &Constants,
+) -> Result<HashMap<String, f64>, FormatError> {
     let given: HashMap<&str, f64> = consts.iter().map(|(k, v)| (k.as_str(), *v)).collect();
     // A value given for a name the net does not have is a typo, not a no-op.
     for (name, _) in consts {
@@ -54,6 +94,7 @@ pub fn read(text: &str, path: &str, consts: &Constants) -> Result<Net, FormatErr
             "template" => {
                 let v = given.get(name).copied().ok_or_else(|| {
                     err(
+                        path,
                         el,
                         format!(
                             "template parameter `{name}` needs a value: pass --const {name}=VALUE"
@@ -73,175 +114,203 @@ pub fn read(text: &str, path: &str, consts: &Constants) -> Result<Net, FormatErr
         }
     }
     while !pending.is_empty() {
-        let before = pending.len();
-        let mut still = Vec::new();
-        for el in pending {
-            let name = el.attr("name").unwrap_or_default();
-            let raw = el
-                .attr("value")
-                .ok_or_else(|| err(el, format!("constant `{name}` has no value attribute")))?;
-            match eval_const(
-                raw,
-                &|n| values.get(n).copied(),
-                " (not a constant or template)",
-            ) {
-                Ok(v) => {
-                    values.insert(name.to_string(), v);
-                }
-                Err(e) => still.push((el, e)),
-            }
-        }
-        if still.len() == before {
-            let (el, e) = &still[0];
-            return Err(err(
-                el,
-                format!("constant `{}`: {e}", el.attr("name").unwrap_or_default()),
-            ));
-        }
-        pending = still.into_iter().map(|(el, _)| el).collect();
+        pending = resolve_pass(pending, path, &mut values)?;
     }
-    let eval = |el: &Element, what: &str, raw: &str| -> Result<f64, FormatError> {
-        eval_const(
+    Ok(values)
+}
+
+/// One pass over the `pending` constants: each whose value evaluates on
+/// `values` joins them; the others are returned. An error if none did.
+fn resolve_pass<'a>(
+    pending: Vec<&'a Element>,
+    path: &str,
+    values: &mut HashMap<String, f64>,
+) -> Result<Vec<&'a Element>, FormatError> {
+    let before = pending.len();
+    let mut still = Vec::new();
+    for el in pending {
+        let name = el.attr("name").unwrap_or_default();
+        let raw = el.attr("value").ok_or_else(|| {
+            err(
+                path,
+                el,
+                format!("constant `{name}` has no value attribute"),
+            )
+        })?;
+        match eval_const(
             raw,
             &|n| values.get(n).copied(),
             " (not a constant or template)",
+        ) {
+            Ok(v) => {
+                values.insert(name.to_string(), v);
+            }
+            Err(e) => still.push((el, e)),
+        }
+    }
+    if still.len() == before {
+        let (el, e) = &still[0];
+        return Err(err(
+            path,
+            el,
+            format!("constant `{}`: {e}", el.attr("name").unwrap_or_default()),
+        ));
+    }
+    Ok(still.into_iter().map(|(el, _)| el).collect())
+}
+
+/// Where a PNPRO file's expressions are evaluated: on its constants and
+/// templates, with errors at an element's line of `path`.
+struct Scope<'a> {
+    path: &'a str,
+    values: HashMap<String, f64>,
+}
+
+impl Scope<'_> {
+    fn err(&self, el: &Element, msg: String) -> FormatError {
+        err(self.path, el, msg)
+    }
+
+    /// The value of `raw`, `what` naming it for an error.
+    fn eval(&self, el: &Element, what: &str, raw: &str) -> Result<f64, FormatError> {
+        eval_const(
+            raw,
+            &|n| self.values.get(n).copied(),
+            " (not a constant or template)",
         )
-        .map_err(|e| err(el, format!("{what}: {e}")))
-    };
-    let count = |el: &Element, what: &str, raw: &str| -> Result<u32, FormatError> {
-        let v = eval(el, what, raw)?;
+        .map_err(|e| self.err(el, format!("{what}: {e}")))
+    }
+
+    /// [`Self::eval`], which must give a count: a whole number in `u32`.
+    fn count(&self, el: &Element, what: &str, raw: &str) -> Result<u32, FormatError> {
+        let v = self.eval(el, what, raw)?;
         if v < 0.0 || v.fract() != 0.0 || v > f64::from(u32::MAX) {
-            return Err(err(
+            return Err(self.err(
                 el,
                 format!("{what} must be a non-negative integer, got {v}"),
             ));
         }
         Ok(v as u32)
-    };
+    }
+}
 
-    let mut places = Vec::new();
-    let mut transitions = Vec::new();
-    for el in &nodes.children {
-        match el.name.as_str() {
-            "place" => {
-                let name = el.required("name", path)?;
-                let initial = match el.attr("marking") {
-                    Some(m) => count(el, &format!("place `{name}`: marking"), m)?,
-                    None => 0,
-                };
-                places.push(Place {
-                    name: name.to_string(),
-                    initial,
-                    capacity: None,
-                    description: None,
-                });
-            }
-            "transition" => {
-                let name = el.required("name", path)?;
-                let what = |k: &str| format!("transition `{name}`: {k}");
-                let timing = match el.attr("type").unwrap_or("EXP") {
-                    "EXP" => {
-                        let delay = el.attr("delay").ok_or_else(|| {
-                            err(el, what("an EXP transition needs `delay` (its rate)"))
-                        })?;
-                        let rate = eval(el, &what("delay"), delay)?;
-                        let servers = match el.attr("nservers") {
-                            None => Servers::Infinite,
-                            Some(s) if s.eq_ignore_ascii_case("infinite") => Servers::Infinite,
-                            Some(s) => match count(el, &what("nservers"), s)? {
-                                1 => Servers::Single,
-                                k => Servers::K(k),
-                            },
-                        };
-                        Timing::Timed { rate, servers }
-                    }
-                    "IMM" => Timing::Immediate {
-                        weight: match el.attr("weight") {
-                            Some(w) => eval(el, &what("weight"), w)?,
-                            None => 1.0,
-                        },
-                        priority: match el.attr("priority") {
-                            Some(p) => count(el, &what("priority"), p)?,
-                            None => 1,
-                        },
-                    },
-                    other => {
-                        return Err(err(
-                            el,
-                            what(&format!(
-                                "type `{other}` is not supported; expected EXP or IMM"
-                            )),
-                        ))
-                    }
-                };
-                transitions.push(Transition {
-                    name: name.to_string(),
-                    timing,
-                    inputs: Vec::new(),
-                    outputs: Vec::new(),
-                    inhibitors: Vec::new(),
-                    description: None,
-                });
-            }
-            _ => {}
-        }
-    }
-    if let Some(edges) = gspn.child("edges") {
-        for el in edges.children_named("arc") {
-            let head = el.required("head", path)?;
-            let tail = el.required("tail", path)?;
-            let kind = el
-                .attr("kind")
-                .or_else(|| el.attr("type"))
-                .unwrap_or("INPUT");
-            let (place, trans) = match kind {
-                "OUTPUT" => (head, tail),
-                "INPUT" | "INHIBITOR" => (tail, head),
-                other => {
-                    return Err(err(
-                        el,
-                        format!("arc kind `{other}`: expected INPUT, OUTPUT or INHIBITOR"),
-                    ))
-                }
+/// A `<place>` and its initial marking.
+fn place(el: &Element, scope: &Scope<'_>) -> Result<Place, FormatError> {
+    let name = el.required("name", scope.path)?;
+    let initial = match el.attr("marking") {
+        Some(m) => scope.count(el, &format!("place `{name}`: marking"), m)?,
+        None => 0,
+    };
+    Ok(Place {
+        name: name.to_string(),
+        initial,
+        capacity: None,
+        description: None,
+    })
+}
+
+/// A `<transition>`, without arcs: EXP with its rate and servers, or IMM
+/// with its weight and priority.
+fn transition(el: &Element, scope: &Scope<'_>) -> Result<Transition, FormatError> {
+    let name = el.required("name", scope.path)?;
+    let what = |k: &str| format!("transition `{name}`: {k}");
+    let timing = match el.attr("type").unwrap_or("EXP") {
+        "EXP" => {
+            let delay = el
+                .attr("delay")
+                .ok_or_else(|| scope.err(el, what("an EXP transition needs `delay` (its rate)")))?;
+            let rate = scope.eval(el, &what("delay"), delay)?;
+            let servers = match el.attr("nservers") {
+                None => Servers::Infinite,
+                Some(s) if s.eq_ignore_ascii_case("infinite") => Servers::Infinite,
+                Some(s) => match scope.count(el, &what("nservers"), s)? {
+                    1 => Servers::Single,
+                    k => Servers::K(k),
+                },
             };
-            let p = places
-                .iter()
-                .position(|x: &Place| x.name == place)
-                .ok_or_else(|| err(el, format!("arc {tail} -> {head}: unknown place `{place}`")))?;
-            let t = transitions
-                .iter()
-                .position(|x: &Transition| x.name == trans)
-                .ok_or_else(|| {
-                    err(
-                        el,
-                        format!("arc {tail} -> {head}: unknown transition `{trans}`"),
-                    )
-                })?;
-            let multiplicity = match el.attr("mult") {
-                Some(m) => count(el, &format!("arc {tail} -> {head}: mult"), m)?,
+            Timing::Timed { rate, servers }
+        }
+        "IMM" => Timing::Immediate {
+            weight: match el.attr("weight") {
+                Some(w) => scope.eval(el, &what("weight"), w)?,
+                None => 1.0,
+            },
+            priority: match el.attr("priority") {
+                Some(p) => scope.count(el, &what("priority"), p)?,
                 None => 1,
-            };
-            let arc = Arc {
-                place: p,
-                multiplicity,
-            };
-            let list = match kind {
-                "OUTPUT" => &mut transitions[t].outputs,
-                "INPUT" => &mut transitions[t].inputs,
-                _ => &mut transitions[t].inhibitors,
-            };
-            list.push(arc);
-        }
-    }
-    super::finish(
-        Net {
-            name: gspn.attr("name").unwrap_or("net").to_string(),
-            places,
-            transitions,
-            measures: Vec::new(),
+            },
         },
-        path,
-    )
+        other => {
+            return Err(scope.err(
+                el,
+                what(&format!(
+                    "type `{other}` is not supported; expected EXP or IMM"
+                )),
+            ))
+        }
+    };
+    Ok(Transition {
+        name: name.to_string(),
+        timing,
+        inputs: Vec::new(),
+        outputs: Vec::new(),
+        inhibitors: Vec::new(),
+        description: None,
+    })
+}
+
+/// An `<arc>`, added to the transition it joins as an input, output or
+/// inhibitor.
+fn arc(
+    el: &Element,
+    scope: &Scope<'_>,
+    places: &[Place],
+    transitions: &mut [Transition],
+) -> Result<(), FormatError> {
+    let head = el.required("head", scope.path)?;
+    let tail = el.required("tail", scope.path)?;
+    let kind = el
+        .attr("kind")
+        .or_else(|| el.attr("type"))
+        .unwrap_or("INPUT");
+    let (place, trans) = match kind {
+        "OUTPUT" => (head, tail),
+        "INPUT" | "INHIBITOR" => (tail, head),
+        other => {
+            return Err(scope.err(
+                el,
+                format!("arc kind `{other}`: expected INPUT, OUTPUT or INHIBITOR"),
+            ))
+        }
+    };
+    let p = places
+        .iter()
+        .position(|x: &Place| x.name == place)
+        .ok_or_else(|| scope.err(el, format!("arc {tail} -> {head}: unknown place `{place}`")))?;
+    let t = transitions
+        .iter()
+        .position(|x: &Transition| x.name == trans)
+        .ok_or_else(|| {
+            scope.err(
+                el,
+                format!("arc {tail} -> {head}: unknown transition `{trans}`"),
+            )
+        })?;
+    let multiplicity = match el.attr("mult") {
+        Some(m) => scope.count(el, &format!("arc {tail} -> {head}: mult"), m)?,
+        None => 1,
+    };
+    let arc = Arc {
+        place: p,
+        multiplicity,
+    };
+    let list = match kind {
+        "OUTPUT" => &mut transitions[t].outputs,
+        "INPUT" => &mut transitions[t].inputs,
+        _ => &mut transitions[t].inhibitors,
+    };
+    list.push(arc);
+    Ok(())
 }
 
 /// Writes a PNPRO project, laid out on a simple grid.

@@ -130,7 +130,6 @@ struct MeasureT {
 /// Parses a net from native TOML text.
 pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
     let file: File = toml::from_str(text).map_err(|e| FormatError::at(path, e.to_string()))?;
-    let err = |msg: String| FormatError::at(path, msg);
     let places: Vec<Place> = file
         .places
         .into_iter()
@@ -141,85 +140,13 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
             description: p.description,
         })
         .collect();
-    let index = |name: &str, t: &str| {
-        places.iter().position(|p| p.name == name).ok_or_else(|| {
-            err(format!(
-                "transition `{t}`: arc refers to unknown place `{name}`"
-            ))
-        })
-    };
-    let arcs = |a: ArcsT, t: &str| -> Result<Vec<Arc>, FormatError> {
-        let mut out: Vec<Arc> = Vec::new();
-        let mut add = |place: usize, m: u32| match out.iter_mut().find(|a| a.place == place) {
-            Some(a) => a.multiplicity += m,
-            None => out.push(Arc {
-                place,
-                multiplicity: m,
-            }),
-        };
-        match a {
-            ArcsT::None => {}
-            ArcsT::List(l) => {
-                for n in l {
-                    add(index(&n, t)?, 1);
-                }
-            }
-            ArcsT::Table(m) => {
-                for (n, k) in m {
-                    add(index(&n, t)?, k);
-                }
-            }
-        }
-        Ok(out)
-    };
     let mut transitions = Vec::new();
     for t in file.transitions {
-        let kind = t.kind.unwrap_or(Kind::Timed);
-        let timing = match kind {
-            Kind::Timed => {
-                if t.weight.is_some() || t.priority.is_some() {
-                    return Err(err(format!(
-                        "transition `{}`: `weight` and `priority` belong to immediate transitions",
-                        t.name
-                    )));
-                }
-                let rate = t.rate.ok_or_else(|| {
-                    err(format!(
-                        "transition `{}`: a timed transition needs `rate`",
-                        t.name
-                    ))
-                })?;
-                let servers = match t.servers {
-                    None => Servers::Single,
-                    Some(ServersT::Named(s)) if s == "single" => Servers::Single,
-                    Some(ServersT::Named(s)) if s == "infinite" => Servers::Infinite,
-                    Some(ServersT::K(k)) => Servers::K(k),
-                    Some(ServersT::Named(s)) => {
-                        return Err(err(format!(
-                            "transition `{}`: servers = \"{s}\": expected \"single\", \"infinite\" or an integer",
-                            t.name
-                        )))
-                    }
-                };
-                Timing::Timed { rate, servers }
-            }
-            Kind::Immediate => {
-                if t.rate.is_some() || t.servers.is_some() {
-                    return Err(err(format!(
-                        "transition `{}`: `rate` and `servers` belong to timed transitions",
-                        t.name
-                    )));
-                }
-                Timing::Immediate {
-                    weight: t.weight.unwrap_or(1.0),
-                    priority: t.priority.unwrap_or(1),
-                }
-            }
-        };
+        let timing = timing(&t, path)?;
         transitions.push(Transition {
-            inputs: arcs(t.inputs, &t.name)?,
-            outputs: arcs(t.outputs, &t.name)?,
-            inhibitors: arcs(t.inhibitors, &t.name)?,
+            inputs: arcs(t.inputs, &t.name, &places, path)?,
+            outputs: arcs(t.outputs, &t.name, &places, path)?,
+            inhibitors: arcs(t.inhibitors, &t.name, &places, path)?,
             name: t.name,
             timing,
             description: t.description,
@@ -240,6 +167,90 @@ pub fn read(text: &str, path: &str) -> Result<Net, FormatError> {
             .collect(),
     };
     super::finish(net, path)
+}
+
+/// A transition's timing: timed (the default) with its rate and servers,
+/// or immediate with its weight and priority, and none of the other
+/// kind's keys.
+fn timing(t: &TransitionT, path: &str) -> Result<Timing, FormatError> {
+    let err = |msg: String| FormatError::at(path, msg);
+    let kind = t.kind.as_ref().unwrap_or(&Kind::Timed);
+    Ok(match kind {
+        Kind::Timed => {
+            if t.weight.is_some() || t.priority.is_some() {
+                return Err(err(format!(
+                    "transition `{}`: `weight` and `priority` belong to immediate transitions",
+                    t.name
+                )));
+            }
+            let rate = t.rate.ok_or_else(|| {
+                err(format!(
+                    "transition `{}`: a timed transition needs `rate`",
+                    t.name
+                ))
+            })?;
+            let servers = match &t.servers {
+                None => Servers::Single,
+                Some(ServersT::Named(s)) if s == "single" => Servers::Single,
+                Some(ServersT::Named(s)) if s == "infinite" => Servers::Infinite,
+                Some(ServersT::K(k)) => Servers::K(*k),
+                Some(ServersT::Named(s)) => {
+                    return Err(err(format!(
+                        "transition `{}`: servers = \"{s}\": expected \"single\", \"infinite\" or an integer",
+                        t.name
+                    )))
+                }
+            };
+            Timing::Timed { rate, servers }
+        }
+        Kind::Immediate => {
+            if t.rate.is_some() || t.servers.is_some() {
+                return Err(err(format!(
+                    "transition `{}`: `rate` and `servers` belong to timed transitions",
+                    t.name
+                )));
+            }
+            Timing::Immediate {
+                weight: t.weight.unwrap_or(1.0),
+                priority: t.priority.unwrap_or(1),
+            }
+        }
+    })
+}
+
+/// The arcs of transition `t`, from a list of places (a place repeated
+/// adds to its multiplicity) or a table of place = multiplicity.
+fn arcs(a: ArcsT, t: &str, places: &[Place], path: &str) -> Result<Vec<Arc>, FormatError> {
+    let index = |name: &str| {
+        places.iter().position(|p| p.name == name).ok_or_else(|| {
+            FormatError::at(
+                path,
+                format!("transition `{t}`: arc refers to unknown place `{name}`"),
+            )
+        })
+    };
+    let mut out: Vec<Arc> = Vec::new();
+    let mut add = |place: usize, m: u32| match out.iter_mut().find(|a| a.place == place) {
+        Some(a) => a.multiplicity += m,
+        None => out.push(Arc {
+            place,
+            multiplicity: m,
+        }),
+    };
+    match a {
+        ArcsT::None => {}
+        ArcsT::List(l) => {
+            for n in l {
+                add(index(&n)?, 1);
+            }
+        }
+        ArcsT::Table(m) => {
+            for (n, k) in m {
+                add(index(&n)?, k);
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// Writes a net as native TOML.
