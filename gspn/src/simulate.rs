@@ -191,6 +191,20 @@ pub fn simulate(
     measures: &CompiledMeasures,
     opts: &SimulateOptions,
 ) -> Result<Simulation, SimulateError> {
+    check_options(opts)?;
+    let run = play(net, measures, opts)?;
+    let (measures_out, throughput) = estimates(net, measures, opts, &run)?;
+    Ok(Simulation {
+        measures: measures_out,
+        throughput,
+        firings: run.firings,
+        dead_at: run.dead_at,
+    })
+}
+
+/// A finite positive horizon, 2 to [`MAX_BATCHES`] batches and a warm-up
+/// fraction in `[0, 1)`.
+fn check_options(opts: &SimulateOptions) -> Result<(), SimulateError> {
     if !(opts.horizon.is_finite() && opts.horizon > 0.0) {
         return Err(SimulateError::BadOptions(format!(
             "--horizon must be > 0, got {}",
@@ -203,13 +217,31 @@ pub fn simulate(
             opts.batches, opts.warmup_fraction
         )));
     }
+    Ok(())
+}
+
+/// What a run of the token game recorded.
+struct Played {
+    /// Per batch: the time integral of each atom.
+    atom_int: Vec<Vec<f64>>,
+    /// Per batch: the firings of each transition.
+    fired: Vec<Vec<u64>>,
+    batch_len: f64,
+    firings: u64,
+    dead_at: Option<f64>,
+}
+
+/// Plays the token game up to the horizon, or to a dead marking.
+fn play(
+    net: &Net,
+    measures: &CompiledMeasures,
+    opts: &SimulateOptions,
+) -> Result<Played, SimulateError> {
     let rule = FiringRule::new(net);
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let nt = net.transitions.len();
     let na = measures.atoms.len();
     let batches = Batches::new(opts);
-    let batch_len = batches.len;
-    // Per batch: time integral of each atom, and firing counts.
     let mut atom_int = vec![vec![0.0; na]; opts.batches];
     let mut fired = vec![vec![0u64; nt]; opts.batches];
     let mut m = net.initial_marking();
@@ -222,13 +254,7 @@ pub fn simulate(
     let mut in_a_row = 0usize;
     while now < opts.horizon {
         let vanishing = rule.firable(&m, &mut firable);
-        // Weights and rates over the largest, so that their sum cannot
-        // overflow; the total rate is scaled back for the sojourn time.
-        weights.clear();
-        weights.extend(firable.iter().map(|&t| firing_value(net, t as usize, &m)));
-        let largest = weights.iter().copied().fold(0.0, f64::max);
-        weights.iter_mut().for_each(|w| *w /= largest);
-        let total: f64 = weights.iter().sum();
+        let (largest, total) = scaled_values(net, &firable, &m, &mut weights);
         if !vanishing {
             in_a_row = 0;
             values.clear();
@@ -261,15 +287,7 @@ pub fn simulate(
         if firings >= opts.max_firings {
             return Err(SimulateError::TooManyFirings(opts.max_firings));
         }
-        let mut pick = rng.gen::<f64>() * total;
-        let mut chosen = firable[firable.len() - 1];
-        for (&t, &w) in firable.iter().zip(&weights) {
-            if pick < w {
-                chosen = t;
-                break;
-            }
-            pick -= w;
-        }
+        let chosen = choose(&firable, &weights, rng.gen::<f64>() * total);
         rule.fire(net, chosen, &mut m)
             .map_err(|TokenOverflow { place }| SimulateError::Unbounded {
                 place: net.places[place].name.clone(),
@@ -280,11 +298,61 @@ pub fn simulate(
             fired[k][chosen as usize] += 1;
         }
     }
-    let per_batch_atoms: Vec<Vec<f64>> = atom_int
+    Ok(Played {
+        atom_int,
+        fired,
+        batch_len: batches.len,
+        firings,
+        dead_at,
+    })
+}
+
+/// Fills `weights` with the weights or rates of `firable` in `m`, each
+/// over the largest, so that their sum cannot overflow; returns the
+/// largest and the sum, for the total rate to be scaled back for the
+/// sojourn time.
+fn scaled_values(net: &Net, firable: &[u32], m: &[u32], weights: &mut Vec<f64>) -> (f64, f64) {
+    weights.clear();
+    weights.extend(firable.iter().map(|&t| firing_value(net, t as usize, m)));
+    let largest = weights.iter().copied().fold(0.0, f64::max);
+    weights.iter_mut().for_each(|w| *w /= largest);
+    let total: f64 = weights.iter().sum();
+    (largest, total)
+}
+
+/// The transition that `pick`, drawn uniformly below the sum of
+/// `weights`, falls on.
+fn choose(firable: &[u32], weights: &[f64], mut pick: f64) -> u32 {
+    let mut chosen = firable[firable.len() - 1];
+    for (&t, &w) in firable.iter().zip(weights) {
+        if pick < w {
+            chosen = t;
+            break;
+        }
+        pick -= w;
+    }
+    chosen
+}
+
+/// Estimates by name.
+type Named = Vec<(String, Estimate)>;
+
+/// Each measure's estimate and each transition's throughput, from the
+/// batch means of `run`; an error if a measure's is not finite.
+fn estimates(
+    net: &Net,
+    measures: &CompiledMeasures,
+    opts: &SimulateOptions,
+    run: &Played,
+) -> Result<(Named, Named), SimulateError> {
+    let batch_len = run.batch_len;
+    let per_batch_atoms: Vec<Vec<f64>> = run
+        .atom_int
         .iter()
         .map(|b| b.iter().map(|x| x / batch_len).collect())
         .collect();
-    let per_batch_x: Vec<Vec<f64>> = fired
+    let per_batch_x: Vec<Vec<f64>> = run
+        .fired
         .iter()
         .map(|b| b.iter().map(|&c| c as f64 / batch_len).collect())
         .collect();
@@ -302,18 +370,13 @@ pub fn simulate(
     {
         return Err(SimulateError::NotFinite(name.clone(), e.mean));
     }
-    let throughput = (0..nt)
+    let throughput = (0..net.transitions.len())
         .map(|t| {
             let samples: Vec<f64> = per_batch_x.iter().map(|b| b[t]).collect();
             (net.transitions[t].name.clone(), estimate(&samples))
         })
         .collect();
-    Ok(Simulation {
-        measures: measures_out,
-        throughput,
-        firings,
-        dead_at,
-    })
+    Ok((measures_out, throughput))
 }
 
 #[cfg(test)]
