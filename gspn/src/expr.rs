@@ -189,6 +189,28 @@ fn continues_name(c: char) -> bool {
     c.is_alphanumeric() || c == '_'
 }
 
+/// Where the number that starts at byte `i` ends: digits and dots, then
+/// an exponent if digits follow its `e` (and sign). ASCII only, so the end
+/// is a character boundary.
+fn number_end(bytes: &[u8], mut i: usize) -> usize {
+    while i < bytes.len() && (bytes[i].is_ascii_digit() || bytes[i] == b'.') {
+        i += 1;
+    }
+    if i < bytes.len() && (bytes[i] == b'e' || bytes[i] == b'E') {
+        let mut j = i + 1;
+        if j < bytes.len() && (bytes[j] == b'+' || bytes[j] == b'-') {
+            j += 1;
+        }
+        if j < bytes.len() && bytes[j].is_ascii_digit() {
+            i = j;
+            while i < bytes.len() && bytes[i].is_ascii_digit() {
+                i += 1;
+            }
+        }
+    }
+    i
+}
+
 fn tokenize(text: &str) -> Result<Vec<(Tok, usize)>, ExprError> {
     let bytes = text.as_bytes();
     let mut out = Vec::new();
@@ -207,21 +229,7 @@ fn tokenize(text: &str) -> Result<Vec<(Tok, usize)>, ExprError> {
         }
         let start = i;
         if c.is_ascii_digit() || (c == '.' && bytes.get(i + 1).is_some_and(u8::is_ascii_digit)) {
-            while i < bytes.len() && (bytes[i].is_ascii_digit() || bytes[i] == b'.') {
-                i += 1;
-            }
-            if i < bytes.len() && (bytes[i] == b'e' || bytes[i] == b'E') {
-                let mut j = i + 1;
-                if j < bytes.len() && (bytes[j] == b'+' || bytes[j] == b'-') {
-                    j += 1;
-                }
-                if j < bytes.len() && bytes[j].is_ascii_digit() {
-                    i = j;
-                    while i < bytes.len() && bytes[i].is_ascii_digit() {
-                        i += 1;
-                    }
-                }
-            }
+            i = number_end(bytes, start);
             let s = &text[start..i];
             let v: f64 = s.parse().map_err(|_| syntax(start, "malformed number"))?;
             out.push((Tok::Num(v), start));

@@ -252,27 +252,7 @@ impl Net {
             if !places.insert(p.name.as_str()) {
                 return Err(ModelError::DuplicatePlace(p.name.clone()));
             }
-            for (what, value) in [
-                ("initial marking", Some(p.initial)),
-                ("capacity", p.capacity),
-            ] {
-                if let Some(value) = value.filter(|&v| v > MAX_TOKENS) {
-                    return Err(ModelError::TooManyTokens {
-                        place: p.name.clone(),
-                        what,
-                        value,
-                    });
-                }
-            }
-            if let Some(c) = p.capacity {
-                if p.initial > c {
-                    return Err(ModelError::CapacityViolated {
-                        place: p.name.clone(),
-                        initial: p.initial,
-                        capacity: c,
-                    });
-                }
-            }
+            check_counts(p)?;
         }
         let mut transitions = HashSet::new();
         for t in &self.transitions {
@@ -285,48 +265,8 @@ impl Net {
             if places.contains(t.name.as_str()) {
                 return Err(ModelError::PlaceTransitionClash(t.name.clone()));
             }
-            match t.timing {
-                Timing::Timed { rate, servers } => {
-                    if !(rate.is_finite() && rate > 0.0) {
-                        return Err(ModelError::BadRate {
-                            transition: t.name.clone(),
-                            value: rate,
-                        });
-                    }
-                    if servers == Servers::K(0) {
-                        return Err(ModelError::ZeroServers(t.name.clone()));
-                    }
-                }
-                Timing::Immediate { weight, .. } => {
-                    if !(weight.is_finite() && weight > 0.0) {
-                        return Err(ModelError::BadWeight {
-                            transition: t.name.clone(),
-                            value: weight,
-                        });
-                    }
-                }
-            }
-            for a in t.inputs.iter().chain(&t.outputs).chain(&t.inhibitors) {
-                let Some(place) = self.places.get(a.place) else {
-                    return Err(ModelError::UnknownPlace {
-                        transition: t.name.clone(),
-                        place: format!("#{}", a.place),
-                    });
-                };
-                if a.multiplicity == 0 {
-                    return Err(ModelError::ZeroMultiplicity {
-                        transition: t.name.clone(),
-                        place: place.name.clone(),
-                    });
-                }
-                if a.multiplicity > MAX_TOKENS {
-                    return Err(ModelError::ArcTooHeavy {
-                        transition: t.name.clone(),
-                        place: place.name.clone(),
-                        multiplicity: a.multiplicity,
-                    });
-                }
-            }
+            check_timing(t)?;
+            self.check_arcs(t)?;
         }
         let mut measures = HashSet::new();
         for m in &self.measures {
@@ -339,6 +279,87 @@ impl Net {
         }
         Ok(())
     }
+
+    /// Every arc of `t` joins a place of the net, with a multiplicity from
+    /// 1 to [`MAX_TOKENS`].
+    fn check_arcs(&self, t: &Transition) -> Result<(), ModelError> {
+        for a in t.inputs.iter().chain(&t.outputs).chain(&t.inhibitors) {
+            let Some(place) = self.places.get(a.place) else {
+                return Err(ModelError::UnknownPlace {
+                    transition: t.name.clone(),
+                    place: format!("#{}", a.place),
+                });
+            };
+            if a.multiplicity == 0 {
+                return Err(ModelError::ZeroMultiplicity {
+                    transition: t.name.clone(),
+                    place: place.name.clone(),
+                });
+            }
+            if a.multiplicity > MAX_TOKENS {
+                return Err(ModelError::ArcTooHeavy {
+                    transition: t.name.clone(),
+                    place: place.name.clone(),
+                    multiplicity: a.multiplicity,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A place's initial marking and capacity are at most [`MAX_TOKENS`], and
+/// the marking within the capacity.
+fn check_counts(p: &Place) -> Result<(), ModelError> {
+    for (what, value) in [
+        ("initial marking", Some(p.initial)),
+        ("capacity", p.capacity),
+    ] {
+        if let Some(value) = value.filter(|&v| v > MAX_TOKENS) {
+            return Err(ModelError::TooManyTokens {
+                place: p.name.clone(),
+                what,
+                value,
+            });
+        }
+    }
+    if let Some(c) = p.capacity {
+        if p.initial > c {
+            return Err(ModelError::CapacityViolated {
+                place: p.name.clone(),
+                initial: p.initial,
+                capacity: c,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A timed transition has a finite positive rate and at least one server;
+/// an immediate one a finite positive weight.
+fn check_timing(t: &Transition) -> Result<(), ModelError> {
+    match t.timing {
+        Timing::Timed { rate, servers } => {
+            if !(rate.is_finite() && rate > 0.0) {
+                return Err(ModelError::BadRate {
+                    transition: t.name.clone(),
+                    value: rate,
+                });
+            }
+            if servers == Servers::K(0) {
+                return Err(ModelError::ZeroServers(t.name.clone()));
+            }
+        }
+        Timing::Immediate { weight, .. } => {
+            if !(weight.is_finite() && weight > 0.0) {
+                return Err(ModelError::BadWeight {
+                    transition: t.name.clone(),
+                    value: weight,
+                });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Builds a [`Net`] by name, resolving arcs as it goes. Used by the readers

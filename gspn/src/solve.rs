@@ -210,30 +210,7 @@ pub fn steady_state(ctmc: &Ctmc, opts: &SolveOptions) -> Result<SteadyState, Sol
     }
     // Reducible: where does the initial distribution end up?
     let tau = transient_times(ctmc, &in_bottom, opts)?;
-    let mut reach = vec![0.0; bottoms.len()];
-    let mut class_of = vec![u32::MAX; n];
-    for (c, states) in bottoms.iter().enumerate() {
-        for &s in states {
-            class_of[s as usize] = c as u32;
-        }
-    }
-    for &(s, p) in &ctmc.initial {
-        if class_of[s as usize] != u32::MAX {
-            reach[class_of[s as usize] as usize] += p;
-        }
-    }
-    for j in 0..n {
-        let c = class_of[j];
-        if c == u32::MAX {
-            continue;
-        }
-        for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
-            let i = ctmc.in_src[e] as usize;
-            if !in_bottom[i] {
-                reach[c as usize] += tau[i] * ctmc.in_rate[e];
-            }
-        }
-    }
+    let reach = class_probabilities(ctmc, &bottoms, &in_bottom, &tau);
     let mut pi = vec![0.0; n];
     let mut iterations = 0;
     let mut used = method;
@@ -272,6 +249,43 @@ pub fn steady_state(ctmc: &Ctmc, opts: &SolveOptions) -> Result<SteadyState, Sol
             .collect(),
         mean_time_to_absorption: all_absorbing.then(|| tau.iter().sum()),
     })
+}
+
+/// The probability that the chain ends in each bottom class: the initial
+/// probability already in it, plus the flow into it from the transient
+/// states, whose expected sojourn times are `tau`.
+fn class_probabilities(
+    ctmc: &Ctmc,
+    bottoms: &[Vec<u32>],
+    in_bottom: &[bool],
+    tau: &[f64],
+) -> Vec<f64> {
+    let n = ctmc.len();
+    let mut reach = vec![0.0; bottoms.len()];
+    let mut class_of = vec![u32::MAX; n];
+    for (c, states) in bottoms.iter().enumerate() {
+        for &s in states {
+            class_of[s as usize] = c as u32;
+        }
+    }
+    for &(s, p) in &ctmc.initial {
+        if class_of[s as usize] != u32::MAX {
+            reach[class_of[s as usize] as usize] += p;
+        }
+    }
+    for j in 0..n {
+        let c = class_of[j];
+        if c == u32::MAX {
+            continue;
+        }
+        for e in ctmc.in_ptr[j]..ctmc.in_ptr[j + 1] {
+            let i = ctmc.in_src[e] as usize;
+            if !in_bottom[i] {
+                reach[c as usize] += tau[i] * ctmc.in_rate[e];
+            }
+        }
+    }
+    reach
 }
 
 /// The bottom strongly connected components, and a flag per state.
