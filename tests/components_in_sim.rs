@@ -578,3 +578,54 @@ fn auto_mapping_places_a_moved_object_within_fifteen_centimetres_of_its_new_pose
     );
     assert!(plant.covariance[(0, 0)] < 0.05 && plant.covariance[(1, 1)] < 0.05);
 }
+
+/// A scenario on a Nav2 map: the robot at a seeded clear spot, no people,
+/// no landmarks (MCL localises on the walls).
+fn nav2_scenario(map: &str, seed: u64, dir: &Path) -> Simulator {
+    let yaml = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/maps/nav2")
+        .join(format!("{map}.yaml"));
+    let (grid, _) = interfaces::map_server::load(&yaml).expect("the Nav2 map");
+    let inflation = planner_config().inflation();
+    let costmap = Costmap::build(&grid, None, &inflation);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let start = loop {
+        let cell = (rng.gen_range(0..grid.width), rng.gen_range(0..grid.height));
+        if costmap.get(cell) == Some(0) {
+            break grid.cell_to_world(cell);
+        }
+    };
+    let text = format!(
+        "name = \"nav2_{map}\"\nmap = {:?}\nseed = {seed}\n\n[robot]\nstart = [{}, {}, 0.0]\nradius = 0.25\n\n[lidar]\nbeams = 360\nrange_max = 12.0\nnoise_std = 0.01\n",
+        yaml.display().to_string(),
+        start.0,
+        start.1
+    );
+    let path = dir.join(format!("{map}.toml"));
+    std::fs::write(&path, text).unwrap();
+    Simulator::load(&path, None).expect("the scenario")
+}
+
+#[test]
+fn auto_move_reaches_goals_on_two_nav2_maps() {
+    let dir = std::env::temp_dir().join(format!("petrinav-nav2-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (map, seed) in [("depot", 5), ("tb3_sandbox", 6)] {
+        let sim = nav2_scenario(map, seed, &dir);
+        let grid = sim.world().map.clone();
+        let goals = random_goals(&sim, 3, seed);
+        let out = run(
+            sim,
+            grid,
+            goals,
+            Component::AutoMove,
+            Localizer::Mcl,
+            false,
+            900.0,
+        );
+        assert_eq!(out.error, None, "{map}");
+        assert_eq!(out.collisions(), vec![], "{map}: collisions");
+        assert_eq!(out.reached(), 3, "{map}: {:?}", out.record.events);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
