@@ -12,7 +12,7 @@ use crate::localizer::EkfLocalizer;
 
 /// The filter behind the Localizer, chosen in config
 /// (`[localization.localizer] kind`).
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub enum Filter {
     /// The EKF on object landmarks: corrected by camera detections.
     Ekf(Box<EkfLocalizer>),

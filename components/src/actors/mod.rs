@@ -4,8 +4,8 @@
 //!
 //! A shell does three things only: it feeds its algorithm the messages its
 //! supervisor routes to it, it sends the algorithm's output back through
-//! the supervisor (data with `send`, which the router delivers; events with
-//! `emit`, which reach the supervisor's control actor), and in lockstep it
+//! the supervisor's router (data and events alike, so that both travel in
+//! the sender's own task), and in lockstep it
 //! says when it is done with a tick ([`TickSink`]). Where a shell sits in a
 //! tick's stages is in its doc: a shell that uses another's output of the
 //! same tick is in a later stage.
@@ -62,15 +62,13 @@ async fn send(ctx: &Context<TreeMsg>, msg: TreeMsg) -> Result<(), Failure> {
     }
 }
 
-/// Emits an event to the supervisor's control actor.
+/// Reports an event to the supervisors. It is *routed*, not sent to a
+/// control actor, so it travels in this actor's own task: in lockstep it
+/// is in the error recoverer's mailbox before this actor says it is done
+/// with the tick, and the recoverer (in the last stage) decides on every
+/// event of a tick within that tick, whatever the threads do.
 async fn emit(ctx: &Context<TreeMsg>, event: interfaces::ComponentEvent) -> Result<(), Failure> {
-    match ctx.emit(TreeMsg::Event(event)).await {
-        Ok(()) => Ok(()),
-        Err(
-            TellError::Closed { .. } | TellError::Unroutable { .. } | TellError::Stopping { .. },
-        ) => Ok(()),
-        Err(e) => Err(Failure::new(e)),
-    }
+    send(ctx, TreeMsg::Event(event)).await
 }
 
 /// Simulated or wall time in seconds, for the algorithms' clocks.

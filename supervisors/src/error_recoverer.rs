@@ -1,0 +1,687 @@
+//! The ErrorRecoverer (ER) of Fig. 3: the Fig. 4 GSPN as the live control
+//! logic (DESIGN.md §1.3), with no actor in it.
+//!
+//! - **The live marking.** Events fire the transitions the configured
+//!   table maps them to ([`RecoveryConfig::events`]); an event whose
+//!   transitions are none of them enabled is logged and ignored.
+//! - **Decisions.** Where transitions that the table names as decisions
+//!   ([`RecoveryConfig::decisions`]: t1, t2, t3 at P0) are enabled, the
+//!   policy picks one: `max-rate` (the paper's reading) or `race` (seeded
+//!   sampling with probability λᵢ/Σλ).
+//! - **Learning (eqs. 1–2).** The marking trajectory of each task is kept;
+//!   when a goal-reaching transition fires, λ1–λ5 are learned from it and
+//!   put into the net, and the indices (eqs. 8–9) are recomputed by the
+//!   gspn engine. After t10 (AutoMapping done) λ1, λ3, λ4 and λ5 go back to
+//!   their initial values.
+//! - **Beyond the paper.** t12/t13's weights follow the observed replan
+//!   outcomes (a Laplace estimate: found + 1 against failed + 1).
+//! - **Persistence.** [`ErrorRecoverer::state`] is what a state file keeps
+//!   ([`PersistedState`]); the next run starts from it.
+
+use std::collections::BTreeMap;
+
+use gspn::firing::FiringRule;
+use gspn::learning::{learn_error_recoverer_rates, Trajectory};
+use gspn::model::{Net, Timing};
+use interfaces::messages::ComponentEvent;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// How a decision among enabled decision transitions is made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+pub enum Decision {
+    /// The highest rate wins (the paper: "t1 fires because λ1 = 1000 ≫
+    /// 0.001"); ties go to the first declared.
+    #[default]
+    #[serde(rename = "max-rate")]
+    MaxRate,
+    /// An exponential race: probability λᵢ/Σλ, seeded.
+    #[serde(rename = "race")]
+    Race,
+}
+
+/// The ER's part of the config: `[recovery]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecoveryConfig {
+    /// How decisions are made.
+    pub decision: Decision,
+    /// Event kind → the transitions it may fire (the first enabled one
+    /// fires). Kinds: `auto_move_started`, `pose_changed`,
+    /// `pose_unchanged`, `no_path`, `path_found`, `replan_failed`,
+    /// `goal_reached`, `goal_unreachable`, `auto_mapping_done`.
+    pub events: BTreeMap<String, Vec<String>>,
+    /// The transitions that are the ER's own decisions.
+    pub decisions: Vec<String>,
+    /// Transitions after which a task has ended: learning runs.
+    pub goal_transitions: Vec<String>,
+    /// The transition that ends a map update (λ1, λ3–λ5 reset after it).
+    pub map_updated: String,
+    /// The transitions learned by eqs. (1)–(2), in the order λ1..λ5.
+    pub learned: Vec<String>,
+    /// The immediate transitions for "replan found a path" and "switch to
+    /// ContourTracking", whose weights follow the replans' outcomes.
+    pub replan_outcomes: [String; 2],
+    /// A replan that has not answered in this long (simulated) is taken
+    /// to have failed, seconds.
+    pub replan_timeout_s: f64,
+}
+
+impl Default for RecoveryConfig {
+    fn default() -> Self {
+        let ev = |pairs: &[(&str, &[&str])]| {
+            pairs
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.iter().map(|s| s.to_string()).collect()))
+                .collect()
+        };
+        Self {
+            decision: Decision::MaxRate,
+            events: ev(&[
+                ("auto_move_started", &["t1"]),
+                ("pose_changed", &["t4"]),
+                ("pose_unchanged", &["t5"]),
+                ("no_path", &["t11"]),
+                ("path_found", &["t12"]),
+                ("replan_failed", &["t13"]),
+                ("goal_reached", &["t6", "t7", "t8", "t9"]),
+                ("auto_mapping_done", &["t10"]),
+            ]),
+            decisions: ["t1", "t2", "t3"].map(String::from).to_vec(),
+            goal_transitions: ["t6", "t7", "t8", "t9"].map(String::from).to_vec(),
+            map_updated: "t10".into(),
+            learned: ["t1", "t2", "t3", "t4", "t5"].map(String::from).to_vec(),
+            replan_outcomes: ["t12".into(), "t13".into()],
+            replan_timeout_s: 5.0,
+        }
+    }
+}
+
+/// What the state file keeps between runs.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PersistedState {
+    /// Format version.
+    pub version: u32,
+    /// Learned rates, by transition.
+    pub rates: BTreeMap<String, f64>,
+    /// Tasks learned from so far.
+    pub tasks: u64,
+    /// Replans that found a path.
+    pub replans_found: u64,
+    /// Replans that did not.
+    pub replans_failed: u64,
+}
+
+/// The state file's version.
+pub const STATE_VERSION: u32 = 1;
+
+/// A config or net the ER cannot work with.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RecoveryError {
+    /// A name in `[recovery]` is not a transition of the net.
+    #[error("[recovery] names `{0}`, which is not a transition of the net")]
+    UnknownTransition(String),
+    /// A learned or decision transition is not timed.
+    #[error("[recovery]: `{0}` must be a timed transition")]
+    NotTimed(String),
+    /// An event kind the components never send.
+    #[error("[recovery.events]: unknown event kind `{0}` (expected one of {1})")]
+    UnknownEvent(String, String),
+    /// Eqs. (1)–(2) need five transitions.
+    #[error("[recovery]: `learned` must name 5 transitions (λ1..λ5), got {0}")]
+    LearnedCount(usize),
+    /// The timeout is not a positive number.
+    #[error("[recovery]: `replan_timeout_s` must be a finite number above 0, got {0}")]
+    Timeout(f64),
+    /// The net's initial marking enables an immediate transition.
+    #[error("the net: {0}")]
+    Net(String),
+}
+
+/// The event kinds, by their config names.
+const EVENT_KINDS: [&str; 9] = [
+    "auto_move_started",
+    "pose_changed",
+    "pose_unchanged",
+    "no_path",
+    "path_found",
+    "replan_failed",
+    "goal_reached",
+    "goal_unreachable",
+    "auto_mapping_done",
+];
+
+/// The config name of an event.
+pub fn event_kind(e: &ComponentEvent) -> Option<&'static str> {
+    Some(match e {
+        ComponentEvent::AutoMoveStarted { .. } => "auto_move_started",
+        ComponentEvent::PoseChanged { .. } => "pose_changed",
+        ComponentEvent::PoseUnchanged { .. } => "pose_unchanged",
+        ComponentEvent::NoPath { .. } => "no_path",
+        ComponentEvent::PathFound { .. } => "path_found",
+        ComponentEvent::ReplanFailed { .. } => "replan_failed",
+        ComponentEvent::GoalReached { .. } => "goal_reached",
+        ComponentEvent::GoalUnreachable { .. } => "goal_unreachable",
+        ComponentEvent::AutoMappingDone => "auto_mapping_done",
+        ComponentEvent::Fault { .. } => return None,
+    })
+}
+
+/// One firing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fired {
+    /// The transition's name.
+    pub transition: String,
+    /// When, seconds.
+    pub at: f64,
+    /// The marking after it, as marked place names.
+    pub marked: Vec<String>,
+    /// Learned rates, when this firing ended a task.
+    pub learned: Option<BTreeMap<String, f64>>,
+}
+
+/// The ErrorRecoverer.
+#[derive(Debug, Clone)]
+pub struct ErrorRecoverer {
+    net: Net,
+    rule: FiringRule,
+    config: RecoveryConfig,
+    marking: Vec<u32>,
+    rng: ChaCha8Rng,
+    initial_rates: BTreeMap<String, f64>,
+    decisions: Vec<usize>,
+    trajectory: Trajectory,
+    state: PersistedState,
+    firings: Vec<String>,
+}
+
+impl ErrorRecoverer {
+    /// The ER on `net` (the Fig. 4 net, or one like it), starting from
+    /// `state` (a previous run's) when given. The marking starts at the
+    /// net's initial marking.
+    pub fn new(
+        mut net: Net,
+        config: RecoveryConfig,
+        state: Option<PersistedState>,
+        seed: u64,
+    ) -> Result<Self, RecoveryError> {
+        let tindex = |n: &str| {
+            net.transition_index(n)
+                .ok_or_else(|| RecoveryError::UnknownTransition(n.to_string()))
+        };
+        for (kind, ts) in &config.events {
+            if !EVENT_KINDS.contains(&kind.as_str()) {
+                return Err(RecoveryError::UnknownEvent(
+                    kind.clone(),
+                    EVENT_KINDS.join(", "),
+                ));
+            }
+            for t in ts {
+                tindex(t)?;
+            }
+        }
+        if config.learned.len() != 5 {
+            return Err(RecoveryError::LearnedCount(config.learned.len()));
+        }
+        for t in config.learned.iter().chain(&config.decisions) {
+            if net.transitions[tindex(t)?].is_immediate() {
+                return Err(RecoveryError::NotTimed(t.clone()));
+            }
+        }
+        for t in config
+            .goal_transitions
+            .iter()
+            .chain(&config.replan_outcomes)
+            .chain(std::iter::once(&config.map_updated))
+        {
+            tindex(t)?;
+        }
+        if !(config.replan_timeout_s.is_finite() && config.replan_timeout_s > 0.0) {
+            return Err(RecoveryError::Timeout(config.replan_timeout_s));
+        }
+        let decisions = config
+            .decisions
+            .iter()
+            .map(|t| tindex(t))
+            .collect::<Result<Vec<_>, _>>()?;
+        let initial_rates: BTreeMap<String, f64> = net
+            .transitions
+            .iter()
+            .filter_map(|t| match t.timing {
+                Timing::Timed { rate, .. } => Some((t.name.clone(), rate)),
+                Timing::Immediate { .. } => None,
+            })
+            .collect();
+        let state = state.unwrap_or(PersistedState {
+            version: STATE_VERSION,
+            ..PersistedState::default()
+        });
+        for (name, &rate) in &state.rates {
+            if let Some(i) = net.transition_index(name) {
+                if rate.is_finite() && rate > 0.0 {
+                    set_rate(&mut net, i, rate);
+                }
+            }
+        }
+        let marking: Vec<u32> = net.places.iter().map(|p| p.initial).collect();
+        let rule = FiringRule::new(&net);
+        let mut er = Self {
+            net,
+            rule,
+            config,
+            marking,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            initial_rates,
+            decisions,
+            trajectory: Trajectory::default(),
+            state,
+            firings: Vec::new(),
+        };
+        er.set_replan_weights();
+        Ok(er)
+    }
+
+    /// The live marking.
+    pub fn marking(&self) -> &[u32] {
+        &self.marking
+    }
+
+    /// The marked places' names.
+    pub fn marked(&self) -> Vec<String> {
+        self.net
+            .places
+            .iter()
+            .zip(&self.marking)
+            .filter(|(_, &m)| m > 0)
+            .map(|(p, _)| p.name.clone())
+            .collect()
+    }
+
+    /// True when the place called `name` holds a token.
+    pub fn is_marked(&self, name: &str) -> bool {
+        self.net
+            .place_index(name)
+            .is_some_and(|i| self.marking[i] > 0)
+    }
+
+    /// Every firing so far, in order.
+    pub fn firings(&self) -> &[String] {
+        &self.firings
+    }
+
+    /// The net with the rates as learned so far.
+    pub fn net(&self) -> &Net {
+        &self.net
+    }
+
+    /// The config.
+    pub fn config(&self) -> &RecoveryConfig {
+        &self.config
+    }
+
+    /// Current rate of every timed transition.
+    pub fn rates(&self) -> BTreeMap<String, f64> {
+        self.net
+            .transitions
+            .iter()
+            .filter_map(|t| match t.timing {
+                Timing::Timed { rate, .. } => Some((t.name.clone(), rate)),
+                Timing::Immediate { .. } => None,
+            })
+            .collect()
+    }
+
+    /// What a state file should keep now.
+    pub fn state(&self) -> PersistedState {
+        let mut s = self.state.clone();
+        s.rates = self
+            .config
+            .learned
+            .iter()
+            .filter_map(|t| self.rates().get(t).map(|&r| (t.clone(), r)))
+            .collect();
+        s
+    }
+
+    fn enabled(&self, t: usize) -> bool {
+        let tr = &self.net.transitions[t];
+        tr.inputs
+            .iter()
+            .all(|a| self.marking[a.place] >= a.multiplicity)
+            && tr
+                .inhibitors
+                .iter()
+                .all(|a| self.marking[a.place] < a.multiplicity)
+    }
+
+    /// Takes `event` at time `at` (seconds): fires the first enabled
+    /// transition it maps to. `None` when none is enabled (the event does
+    /// not apply in this marking) or the event has no transitions.
+    pub fn on_event(&mut self, event: &ComponentEvent, at: f64) -> Option<Fired> {
+        let kind = event_kind(event)?;
+        let names = self.config.events.get(kind)?.clone();
+        let t = names
+            .iter()
+            .filter_map(|n| self.net.transition_index(n))
+            .find(|&t| self.enabled(t))?;
+        if self.config.replan_outcomes[0] == self.net.transitions[t].name {
+            self.state.replans_found += 1;
+        } else if self.config.replan_outcomes[1] == self.net.transitions[t].name {
+            self.state.replans_failed += 1;
+        }
+        self.fire(t, at)
+    }
+
+    /// Fires the named transition if it is enabled (a replan timing out is
+    /// t13 without an event).
+    pub fn fire_named(&mut self, name: &str, at: f64) -> Option<Fired> {
+        let t = self.net.transition_index(name)?;
+        if !self.enabled(t) {
+            return None;
+        }
+        if self.config.replan_outcomes[1] == name {
+            self.state.replans_failed += 1;
+        }
+        self.fire(t, at)
+    }
+
+    /// Where decision transitions are enabled, the policy picks one and it
+    /// fires.
+    pub fn decide(&mut self, at: f64) -> Option<Fired> {
+        let enabled: Vec<(usize, f64)> = self
+            .decisions
+            .iter()
+            .filter(|&&t| self.enabled(t))
+            .map(|&t| (t, rate_of(&self.net, t)))
+            .collect();
+        let (first, _) = *enabled.first()?;
+        let pick = match self.config.decision {
+            Decision::MaxRate => {
+                enabled
+                    .iter()
+                    .fold((first, f64::NEG_INFINITY), |best, &(t, r)| {
+                        if r > best.1 {
+                            (t, r)
+                        } else {
+                            best
+                        }
+                    })
+                    .0
+            }
+            Decision::Race => {
+                let total: f64 = enabled.iter().map(|e| e.1).sum();
+                let mut u = self.rng.gen::<f64>() * total;
+                let mut pick = first;
+                for &(t, r) in &enabled {
+                    pick = t;
+                    if u < r {
+                        break;
+                    }
+                    u -= r;
+                }
+                pick
+            }
+        };
+        self.fire(pick, at)
+    }
+
+    fn fire(&mut self, t: usize, at: f64) -> Option<Fired> {
+        let decision = self.decisions.contains(&t);
+        let name = self.net.transitions[t].name.clone();
+        if decision {
+            // A task starts with a decision: its trajectory starts here.
+            self.trajectory = Trajectory::default();
+        }
+        self.rule
+            .fire(&self.net, t as u32, &mut self.marking)
+            .ok()?;
+        self.firings.push(name.clone());
+        self.trajectory.samples.push((at, self.marking.clone()));
+        let mut learned = None;
+        if self.config.goal_transitions.contains(&name) {
+            learned = self.learn(at);
+        }
+        if name == self.config.map_updated {
+            // The environment coincides with the map again.
+            for n in [0usize, 2, 3, 4] {
+                if let Some(l) = self.config.learned.get(n).cloned() {
+                    if let (Some(i), Some(&r)) =
+                        (self.net.transition_index(&l), self.initial_rates.get(&l))
+                    {
+                        set_rate(&mut self.net, i, r);
+                    }
+                }
+            }
+        }
+        if self.config.replan_outcomes.contains(&name) {
+            self.set_replan_weights();
+        }
+        Some(Fired {
+            transition: name,
+            at,
+            marked: self.marked(),
+            learned,
+        })
+    }
+
+    /// Eqs. (1)–(2) over the task that just ended at `end`.
+    fn learn(&mut self, end: f64) -> Option<BTreeMap<String, f64>> {
+        let mut t = std::mem::take(&mut self.trajectory);
+        // The goal firing's own sample is the end, not a marking held.
+        t.samples.pop();
+        t.end = end;
+        let rates = learn_error_recoverer_rates(&self.net, &t).ok()?;
+        let mut out = BTreeMap::new();
+        for (name, rate) in self.config.learned.clone().iter().zip(rates) {
+            if let Some(i) = self.net.transition_index(name) {
+                set_rate(&mut self.net, i, rate);
+                out.insert(name.clone(), rate);
+            }
+        }
+        self.state.tasks += 1;
+        Some(out)
+    }
+
+    fn set_replan_weights(&mut self) {
+        let (found, failed) = (
+            self.state.replans_found as f64 + 1.0,
+            self.state.replans_failed as f64 + 1.0,
+        );
+        for (name, w) in self
+            .config
+            .replan_outcomes
+            .clone()
+            .iter()
+            .zip([found, failed])
+        {
+            if let Some(i) = self.net.transition_index(name) {
+                if let Timing::Immediate { weight, .. } = &mut self.net.transitions[i].timing {
+                    *weight = w;
+                }
+            }
+        }
+    }
+
+    /// The performance indices (eqs. 8–9): the net's declared measures at
+    /// steady state, with the current rates.
+    pub fn indices(&self) -> Result<Vec<(String, f64)>, String> {
+        gspn::analysis::analyze(&self.net, &gspn::analysis::AnalysisOptions::default())
+            .map(|a| a.measures)
+            .map_err(|e| e.to_string())
+    }
+}
+
+fn rate_of(net: &Net, t: usize) -> f64 {
+    match net.transitions[t].timing {
+        Timing::Timed { rate, .. } => rate,
+        Timing::Immediate { weight, .. } => weight,
+    }
+}
+
+fn set_rate(net: &mut Net, t: usize, r: f64) {
+    if let Timing::Timed { rate, .. } = &mut net.transitions[t].timing {
+        *rate = r;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn net() -> Net {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/nets/error_recoverer.toml");
+        gspn::format::read_file(&path, &Default::default()).expect("the Fig. 4 net")
+    }
+
+    fn er() -> ErrorRecoverer {
+        ErrorRecoverer::new(net(), RecoveryConfig::default(), None, 1).unwrap()
+    }
+
+    #[test]
+    fn max_rate_starts_auto_move_from_the_initial_rates() {
+        let mut er = er();
+        assert_eq!(er.marked(), ["P0", "P5"]);
+        let f = er.decide(0.0).unwrap();
+        assert_eq!(f.transition, "t1");
+        assert_eq!(er.marked(), ["P1", "P5"]);
+        // Nothing more to decide in P1.
+        assert_eq!(er.decide(0.0), None);
+    }
+
+    #[test]
+    fn the_path_blocking_sequence_fires_t11_t13_then_a_contour_goal() {
+        let mut er = er();
+        er.decide(0.0);
+        let e = |e| (e, 0.0);
+        let (no_path, _) = e(ComponentEvent::NoPath { goal: 1 });
+        assert_eq!(er.on_event(&no_path, 10.0).unwrap().transition, "t11");
+        assert_eq!(er.marked(), ["P4", "P5"]);
+        let failed = ComponentEvent::ReplanFailed { goal: 1 };
+        assert_eq!(er.on_event(&failed, 11.0).unwrap().transition, "t13");
+        assert_eq!(er.marked(), ["P2", "P5"]);
+        let reached = ComponentEvent::GoalReached { goal: 1 };
+        let f = er.on_event(&reached, 40.0).unwrap();
+        assert_eq!(f.transition, "t9");
+        assert_eq!(er.firings(), ["t1", "t11", "t13", "t9"]);
+        // Learned: 10 s of 40 in P1&P5, 29 in P2&P5 (P4 held 1 s).
+        let l = f.learned.unwrap();
+        assert!(
+            (l["t1"] - 0.25).abs() < 1e-9 && (l["t2"] - 29.0 / 40.0).abs() < 1e-9,
+            "{l:?}"
+        );
+        assert_eq!(l["t3"], gspn::learning::EPSILON);
+        // A failed replan raises t13's weight over t12's.
+        let w = |n: &str| match er.net().transitions[er.net().transition_index(n).unwrap()].timing {
+            Timing::Immediate { weight, .. } => weight,
+            _ => 0.0,
+        };
+        assert!(w("t13") > w("t12"));
+    }
+
+    #[test]
+    fn a_changed_environment_teaches_lambda3_over_lambda1_and_t3_fires_next() {
+        let mut er = er();
+        er.decide(0.0);
+        er.on_event(
+            &ComponentEvent::PoseChanged {
+                object: 3,
+                observed: Default::default(),
+            },
+            3.0,
+        )
+        .unwrap();
+        let f = er
+            .on_event(&ComponentEvent::GoalReached { goal: 1 }, 10.0)
+            .unwrap();
+        assert_eq!(f.transition, "t6");
+        let r = er.rates();
+        assert!(r["t3"] > r["t1"], "{r:?}");
+        assert_eq!(er.decide(10.0).unwrap().transition, "t3");
+        let done = er.on_event(&ComponentEvent::AutoMappingDone, 30.0).unwrap();
+        assert_eq!(done.transition, "t10");
+        // Back to the initial rates after the map update.
+        let r = er.rates();
+        assert_eq!((r["t1"], r["t3"]), (1000.0, 0.001));
+        assert_eq!(er.decide(30.0).unwrap().transition, "t1");
+    }
+
+    #[test]
+    fn an_event_that_does_not_apply_is_ignored_and_changes_nothing() {
+        let mut er = er();
+        let before = er.marking().to_vec();
+        assert_eq!(
+            er.on_event(&ComponentEvent::PathFound { goal: 1 }, 1.0),
+            None
+        );
+        assert_eq!(
+            er.on_event(&ComponentEvent::GoalReached { goal: 1 }, 1.0),
+            None
+        );
+        assert_eq!(er.marking(), before);
+    }
+
+    #[test]
+    fn race_sampling_is_seeded_and_follows_the_rates() {
+        let mut picks = BTreeMap::<String, usize>::new();
+        for seed in 0..200 {
+            let mut config = RecoveryConfig::default();
+            config.decision = Decision::Race;
+            let mut state = PersistedState::default();
+            for (t, r) in [("t1", 1.0), ("t2", 1.0), ("t3", 2.0)] {
+                state.rates.insert(t.into(), r);
+            }
+            let mut er = ErrorRecoverer::new(net(), config, Some(state), seed).unwrap();
+            *picks.entry(er.decide(0.0).unwrap().transition).or_default() += 1;
+        }
+        assert!(
+            picks["t3"] > picks["t1"] && picks["t3"] > picks["t2"],
+            "{picks:?}"
+        );
+        assert!(picks["t1"] > 20 && picks["t2"] > 20, "{picks:?}");
+    }
+
+    #[test]
+    fn a_config_naming_what_the_net_lacks_is_refused() {
+        let mut c = RecoveryConfig::default();
+        c.events.insert("no_path".into(), vec!["t99".into()]);
+        assert_eq!(
+            ErrorRecoverer::new(net(), c, None, 1).unwrap_err(),
+            RecoveryError::UnknownTransition("t99".into())
+        );
+        let mut c = RecoveryConfig::default();
+        c.events.insert("nopath".into(), vec!["t11".into()]);
+        assert!(matches!(
+            ErrorRecoverer::new(net(), c, None, 1),
+            Err(RecoveryError::UnknownEvent(..))
+        ));
+        let mut c = RecoveryConfig::default();
+        c.decisions.push("t12".into());
+        assert_eq!(
+            ErrorRecoverer::new(net(), c, None, 1).unwrap_err(),
+            RecoveryError::NotTimed("t12".into())
+        );
+    }
+
+    #[test]
+    fn a_saved_state_starts_the_next_run_from_the_learned_rates() {
+        let mut er = er();
+        er.decide(0.0);
+        er.on_event(
+            &ComponentEvent::PoseChanged {
+                object: 3,
+                observed: Default::default(),
+            },
+            3.0,
+        );
+        er.on_event(&ComponentEvent::GoalReached { goal: 1 }, 10.0);
+        let saved = er.state();
+        let json = serde_json::to_string(&saved).unwrap();
+        let back: PersistedState = serde_json::from_str(&json).unwrap();
+        let next = ErrorRecoverer::new(net(), RecoveryConfig::default(), Some(back), 2).unwrap();
+        assert_eq!(next.rates()["t3"], er.rates()["t3"]);
+        assert_eq!(next.state().tasks, 1);
+    }
+}

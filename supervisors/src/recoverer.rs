@@ -1,0 +1,303 @@
+//! The ErrorRecoverer as an actor under the error recovery supervisor
+//! (ERS): it takes the events the supervisors' routers gather, keeps the
+//! live marking, and carries out each decision by routing commands to the
+//! components (the ERS's router hands them up to the root, which hands
+//! them down to the mobile supervisor).
+//!
+//! It is the last stage of a lockstep tick: every event of a tick was
+//! routed in its sender's task, so it is in this mailbox before the tick's
+//! end, and the decisions of a tick go out before the next tick starts. A
+//! run is therefore the same whatever the threads do. A replan's timeout is
+//! checked at each tick's end, on the simulated clock.
+
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use interfaces::messages::{ComponentEvent, NavGoal};
+use interfaces::tree::{Command, Component, Tick, TreeMsg};
+use runtime::{Actor, Context, Failure, Flow};
+
+use crate::error_recoverer::{ErrorRecoverer, Fired, PersistedState};
+use crate::report::Report;
+
+/// What recovers from errors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Policy {
+    /// The GSPN ErrorRecoverer.
+    Gspn,
+    /// None: AutoMove alone; a goal it gives up on is failed.
+    None,
+}
+
+/// The ER actor.
+#[derive(Debug)]
+pub struct RecovererActor {
+    er: ErrorRecoverer,
+    policy: Policy,
+    goals: VecDeque<NavGoal>,
+    goal: Option<NavGoal>,
+    tick: Tick,
+    replan_deadline: Option<Duration>,
+    state_file: Option<PathBuf>,
+    report: Arc<Mutex<Report>>,
+}
+
+impl RecovererActor {
+    /// The ER driving `goals` in order, under `policy`, saving its learned
+    /// state to `state_file` after every task.
+    pub fn new(
+        er: ErrorRecoverer,
+        policy: Policy,
+        goals: Vec<NavGoal>,
+        state_file: Option<PathBuf>,
+        report: Arc<Mutex<Report>>,
+        tick: Tick,
+    ) -> Self {
+        if let Ok(mut r) = report.lock() {
+            r.rates_before = er.rates();
+        }
+        Self {
+            er,
+            policy,
+            goals: goals.into(),
+            goal: None,
+            tick,
+            replan_deadline: None,
+            state_file,
+            report,
+        }
+    }
+
+    fn report(&self, f: impl FnOnce(&mut Report)) {
+        if let Ok(mut r) = self.report.lock() {
+            f(&mut r);
+        }
+    }
+
+    async fn command(
+        &self,
+        ctx: &Context<TreeMsg>,
+        to: Component,
+        c: Command,
+    ) -> Result<(), Failure> {
+        tracing::info!(actor = %ctx.path(), ?to, command = ?c, "decision");
+        match ctx.send(TreeMsg::Command(to, c)).await {
+            Ok(()) => Ok(()),
+            Err(runtime::TellError::Stopping { .. } | runtime::TellError::Closed { .. }) => Ok(()),
+            Err(e) => Err(Failure::new(e)),
+        }
+    }
+
+    fn behaviour(&self, b: &str) {
+        self.report(|r| {
+            if r.behaviors.last().map(String::as_str) != Some(b) {
+                r.behaviors.push(b.to_string());
+            }
+        });
+    }
+
+    /// Carries out what a firing means (the roles are the config's: the
+    /// decisions in order are AutoMove, ContourTracking, AutoMapping).
+    async fn act(&mut self, fired: Fired, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        tracing::info!(
+            actor = %ctx.path(),
+            transition = %fired.transition,
+            at = fired.at,
+            marking = ?fired.marked,
+            "fired"
+        );
+        self.report(|r| r.firings.push(fired.transition.clone()));
+        let cfg = self.er.config().clone();
+        let t = fired.transition.as_str();
+        let goal = self.goal.clone();
+        if let Some(i) = cfg.decisions.iter().position(|d| d == t) {
+            let Some(goal) = goal else { return Ok(()) };
+            match i {
+                0 => {
+                    self.behaviour("auto_move");
+                    self.command(ctx, Component::AutoMove, Command::Go(goal))
+                        .await?;
+                }
+                1 => {
+                    self.behaviour("contour_tracking");
+                    self.command(ctx, Component::ContourTracking, Command::Go(goal))
+                        .await?;
+                }
+                _ => {
+                    self.behaviour("auto_mapping");
+                    self.command(ctx, Component::AutoMapping, Command::StartMapping)
+                        .await?;
+                    self.command(ctx, Component::AutoMove, Command::Go(goal))
+                        .await?;
+                }
+            }
+        } else if cfg
+            .events
+            .get("no_path")
+            .is_some_and(|ts| ts.iter().any(|x| x == t))
+        {
+            // Stop and ask for a replan, with a timeout.
+            self.replan_deadline = Some(
+                ctx.now()
+                    .saturating_add(Duration::from_secs_f64(cfg.replan_timeout_s)),
+            );
+            self.command(ctx, Component::AutoMove, Command::Replan)
+                .await?;
+        } else if t == cfg.replan_outcomes[0] {
+            self.replan_deadline = None;
+            self.behaviour("auto_move");
+        } else if t == cfg.replan_outcomes[1] {
+            self.replan_deadline = None;
+            self.command(ctx, Component::AutoMove, Command::Suspend)
+                .await?;
+            if let Some(goal) = goal {
+                self.behaviour("contour_tracking");
+                self.command(ctx, Component::ContourTracking, Command::Go(goal))
+                    .await?;
+            }
+        } else if cfg.goal_transitions.iter().any(|g| g == t) {
+            self.goal_done(true, ctx).await?;
+        }
+        if let Some(learned) = fired.learned {
+            tracing::info!(actor = %ctx.path(), ?learned, "learned rates");
+            self.persist();
+            match self.er.indices() {
+                Ok(ix) => {
+                    tracing::info!(actor = %ctx.path(), indices = ?ix, "performance indices");
+                    self.report(|r| r.indices = ix);
+                }
+                Err(e) => tracing::warn!(actor = %ctx.path(), error = %e, "indices"),
+            }
+        }
+        Ok(())
+    }
+
+    async fn goal_done(&mut self, reached: bool, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        if let Some(g) = self.goal.take() {
+            self.report(|r| r.goal_reached.push((g.id, reached)));
+            // Whoever was driving stands down.
+            self.command(ctx, Component::ContourTracking, Command::Cancel)
+                .await?;
+            self.command(ctx, Component::AutoMove, Command::Cancel)
+                .await?;
+        }
+        Ok(())
+    }
+
+    /// Saves the learned state atomically (a temporary file, then a rename).
+    fn persist(&self) {
+        let Some(path) = &self.state_file else { return };
+        let state: PersistedState = self.er.state();
+        let write = || -> std::io::Result<()> {
+            let text = serde_json::to_string_pretty(&state).map_err(std::io::Error::other)?;
+            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)?;
+            }
+            let tmp = path.with_extension("json.tmp");
+            std::fs::write(&tmp, text)?;
+            std::fs::rename(&tmp, path)
+        };
+        if let Err(e) = write() {
+            tracing::warn!(file = %path.display(), error = %e, "could not save the recoverer's state");
+        }
+    }
+
+    async fn on_event(&mut self, e: ComponentEvent, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let now = ctx.now().as_secs_f64();
+        if self.policy == Policy::None {
+            match e {
+                ComponentEvent::GoalReached { .. } => self.goal_done(true, ctx).await?,
+                ComponentEvent::NoPath { .. } | ComponentEvent::ReplanFailed { .. } => {
+                    self.goal_done(false, ctx).await?
+                }
+                _ => {}
+            }
+            return Ok(());
+        }
+        match self.er.on_event(&e, now) {
+            Some(fired) => self.act(fired, ctx).await?,
+            None => {
+                tracing::debug!(actor = %ctx.path(), event = ?e, marking = ?self.er.marked(), "event does not apply");
+                match e {
+                    // A goal reached while mapping: the map update ends.
+                    ComponentEvent::GoalReached { .. } if self.mapping() => {
+                        self.goal_done(true, ctx).await?;
+                        self.command(ctx, Component::AutoMapping, Command::FinishMapping)
+                            .await?;
+                    }
+                    ComponentEvent::GoalUnreachable { .. } => self.goal_done(false, ctx).await?,
+                    _ => {}
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn mapping(&self) -> bool {
+        let d = &self.er.config().decisions;
+        d.get(2).is_some_and(|t3| {
+            self.er
+                .net()
+                .transition_index(t3)
+                .and_then(|i| self.er.net().transitions[i].outputs.first().copied())
+                .is_some_and(|a| self.er.marking()[a.place] > 0)
+        })
+    }
+
+    /// The end of a tick: timeouts, then the next decision.
+    async fn end_of_tick(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let now = t.as_secs_f64();
+        if self.replan_deadline.is_some_and(|d| t >= d) {
+            self.replan_deadline = None;
+            let failed = self.er.config().replan_outcomes[1].clone();
+            tracing::warn!(actor = %ctx.path(), "the replan did not answer in time: taken as failed");
+            if let Some(f) = self.er.fire_named(&failed, now) {
+                self.act(f, ctx).await?;
+            }
+        }
+        if self.goal.is_none() && !self.mapping() {
+            match self.goals.pop_front() {
+                Some(g) => {
+                    self.goal = Some(g.clone());
+                    match self.policy {
+                        Policy::Gspn => {
+                            if let Some(f) = self.er.decide(now) {
+                                self.act(f, ctx).await?;
+                            }
+                        }
+                        Policy::None => {
+                            self.behaviour("auto_move");
+                            self.command(ctx, Component::AutoMove, Command::Go(g))
+                                .await?;
+                        }
+                    }
+                }
+                None => self.report(|r| r.finished = true),
+            }
+        }
+        self.report(|r| {
+            r.rates_after = self.er.rates();
+            r.marking = self.er.marked();
+        });
+        if let Some(sink) = &self.tick {
+            sink.done(t);
+        }
+        Ok(())
+    }
+}
+
+impl Actor for RecovererActor {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+
+    async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        match msg {
+            TreeMsg::Event(e) => self.on_event(e, ctx).await?,
+            TreeMsg::EndOfTick(t) => self.end_of_tick(t, ctx).await?,
+            _ => {}
+        }
+        Ok(Flow::Continue)
+    }
+}

@@ -1,0 +1,24 @@
+//! What a run reports: shared between the recoverer and the launcher.
+
+use std::collections::BTreeMap;
+
+/// The run's account, filled in as it goes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Report {
+    /// Every GSPN firing, in order.
+    pub firings: Vec<String>,
+    /// The behaviours used, in order (a run of one is one entry).
+    pub behaviors: Vec<String>,
+    /// Each goal's id and whether it was reached.
+    pub goal_reached: Vec<(u32, bool)>,
+    /// Rates at the start.
+    pub rates_before: BTreeMap<String, f64>,
+    /// Rates now.
+    pub rates_after: BTreeMap<String, f64>,
+    /// The performance indices after the last task (eqs. 8–9).
+    pub indices: Vec<(String, f64)>,
+    /// The marked places now.
+    pub marking: Vec<String>,
+    /// Every goal has been dealt with.
+    pub finished: bool,
+}
