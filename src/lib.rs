@@ -2,3 +2,4 @@
 //! not depend on one another. The binary (`src/main.rs`) is the command line.
 
 pub mod bridge;
+pub mod stack;

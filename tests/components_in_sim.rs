@@ -481,7 +481,7 @@ fn the_localizer_stays_within_three_sigma_of_the_truth_along_the_route() {
         600.0,
     );
     assert_eq!(out.error, None);
-    assert_eq!(out.reached(), 4);
+    assert_eq!(out.reached(), 4, "{:?}", out.record.events);
     // The estimate of each tick against the truth of the same tick.
     let truth: std::collections::HashMap<Duration, Pose2D> =
         out.rows.iter().map(|r| (r.t, r.truth)).collect();

@@ -10,7 +10,11 @@
 //! 3. **Local check**: if the lidar sees anything closer than
 //!    `stop_distance_m` within ±`stop_half_angle` of the heading, stop:
 //!    [`Status::Blocked`] too.
-//! 4. **Pure pursuit** towards the point `lookahead_m` along the path from
+//! 4. **Collision monitor**: the command's arc is followed for a second;
+//!    the speed is scaled by how much of it is free of lidar returns, and of
+//!    the Mapper's dynamic obstacles grown by how far a person walks
+//!    meanwhile.
+//! 5. **Pure pursuit** towards the point `lookahead_m` along the path from
 //!    the nearest one: curvature `κ = 2·y/L²` in the robot frame; the speed
 //!    is regulated down on tight curvature and near the goal (Macenski et
 //!    al., *Regulated Pure Pursuit*, 2023); a target more than
@@ -73,11 +77,16 @@ pub struct AutoMoveConfig {
     pub safety_margin_m: f64,
     /// How far ahead in time the collision monitor follows the command, s.
     pub collision_horizon_s: f64,
-    /// A moving obstacle (a person: cells the Mapper has seen for under
-    /// 3 s) closer than this, centre to cell, and not behind the robot,
-    /// holds it still: people step up to a robot that waits, but a robot
-    /// that drives on meets them half way, metres.
-    pub dynamic_bubble_m: f64,
+    /// Nav2's progress checker: a robot that has not moved
+    /// `progress_distance_m` in this long gives the goal up as "no path",
+    /// for its supervisor to decide, seconds.
+    pub progress_timeout_s: f64,
+    /// How far counts as progress, metres.
+    pub progress_distance_m: f64,
+    /// How fast the collision monitor takes a dynamic obstacle (a person)
+    /// to walk towards the robot's arc: people step up to a robot that
+    /// waits, but a robot that drives on meets them half way, m/s.
+    pub dynamic_speed: f64,
 }
 
 impl Default for AutoMoveConfig {
@@ -99,7 +108,9 @@ impl Default for AutoMoveConfig {
             robot_radius: 0.25,
             safety_margin_m: 0.05,
             collision_horizon_s: 1.0,
-            dynamic_bubble_m: 0.65,
+            dynamic_speed: 0.6,
+            progress_timeout_s: 20.0,
+            progress_distance_m: 0.3,
         }
     }
 }
@@ -129,6 +140,8 @@ pub struct AutoMove {
     along: f64,
     /// The last commanded speed, m/s.
     last_v: f64,
+    /// Dynamic obstacles, map frame.
+    dynamic: Vec<(f64, f64)>,
 }
 
 impl AutoMove {
@@ -141,7 +154,14 @@ impl AutoMove {
             progress: 0,
             along: 0.0,
             last_v: 0.0,
+            dynamic: Vec::new(),
         }
+    }
+
+    /// The dynamic obstacles the Mapper sees now (map-frame points): the
+    /// collision monitor expects them to walk towards the robot.
+    pub fn set_dynamic_obstacles(&mut self, points: Vec<(f64, f64)>) {
+        self.dynamic = points;
     }
 
     /// Follows `path` from now on (a plan or a replan).
@@ -205,6 +225,21 @@ impl AutoMove {
         if let Some(scan) = scan {
             let reach = cfg.stop_distance_m + cfg.stop_time_s * self.last_v.max(0.0);
             if obstacle_ahead(scan, reach, cfg.stop_half_angle) {
+                // Something right ahead, but the path turns away from it:
+                // turning on the spot is safe for a round robot, and it
+                // brings the way on into view.
+                if bearing.abs() > 0.25
+                    && !obstacle_ahead_at(scan, bearing, reach, cfg.stop_half_angle)
+                {
+                    let w = bearing.signum() * cfg.max_angular.min(2.0 * bearing.abs());
+                    return (
+                        Twist {
+                            linear: 0.0,
+                            angular: w,
+                        },
+                        Status::Following,
+                    );
+                }
                 return (stop, Status::Blocked);
             }
         }
@@ -227,7 +262,11 @@ impl AutoMove {
         if let Some(scan) = scan {
             // Keep the curvature here too, so the slowed robot stays on the
             // arc that was checked.
-            let k = collision_scale(scan, v, w, cfg);
+            let k = collision_scale(scan, v, w, cfg, pose, &self.dynamic);
+            if k == 0.0 {
+                // Held still by what is near: blocked, so the caller replans.
+                return (stop, Status::Blocked);
+            }
             v *= k;
             w *= k;
         }
@@ -317,13 +356,30 @@ impl AutoMove {
 /// scaled by how much of the horizon is free, down to a stop when contact
 /// is less than two tenths of it away: the robot slows for a person
 /// crossing ahead instead of running into them from the side.
-fn collision_scale(scan: &LaserScan, v: f64, w: f64, cfg: &AutoMoveConfig) -> f64 {
+fn collision_scale(
+    scan: &LaserScan,
+    v: f64,
+    w: f64,
+    cfg: &AutoMoveConfig,
+    pose: Pose2D,
+    dynamic: &[(f64, f64)],
+) -> f64 {
     if v <= 0.0 {
         return 1.0;
     }
     let reach = cfg.robot_radius + cfg.safety_margin_m;
     let r2 = reach * reach;
     let travel = v * cfg.collision_horizon_s;
+    // Dynamic obstacles (people) in the robot frame: they may walk towards
+    // the arc at up to `dynamic_speed` while the robot drives it.
+    let inv = pose.inverse();
+    let people: Vec<(f64, f64)> = dynamic
+        .iter()
+        .map(|&(x, y)| inv.transform_point(x, y))
+        .filter(|&(x, y)| {
+            x.hypot(y) <= travel + reach + cfg.dynamic_speed * cfg.collision_horizon_s
+        })
+        .collect();
     let points: Vec<(f64, f64)> = scan
         .ranges
         .iter()
@@ -334,7 +390,7 @@ fn collision_scale(scan: &LaserScan, v: f64, w: f64, cfg: &AutoMoveConfig) -> f6
             (r * b.cos(), r * b.sin())
         })
         .collect();
-    if points.is_empty() {
+    if points.is_empty() && people.is_empty() {
         return 1.0;
     }
     const STEPS: usize = 20;
@@ -346,12 +402,17 @@ fn collision_scale(scan: &LaserScan, v: f64, w: f64, cfg: &AutoMoveConfig) -> f6
         } else {
             (v / w * th.sin(), v / w * (1.0 - th.cos()))
         };
-        if points
-            .iter()
-            .any(|&(px, py)| (px - x) * (px - x) + (py - y) * (py - y) < r2)
-        {
-            let free = (i - 1) as f64 / STEPS as f64;
+        let grown = reach + cfg.dynamic_speed * t;
+        let near = |&(px, py): &(f64, f64), r2: f64| (px - x) * (px - x) + (py - y) * (py - y) < r2;
+        let free = (i - 1) as f64 / STEPS as f64;
+        if points.iter().any(|p| near(p, r2)) {
             return if free < 0.2 { 0.0 } else { free };
+        }
+        // Where a person *might* walk only slows the robot: what the Mapper
+        // calls dynamic may be a cabinet the map lacks, and stopping for
+        // one for good would be a livelock. The lidar stops it.
+        if people.iter().any(|p| near(p, grown * grown)) {
+            return free.max(0.25);
         }
     }
     1.0
@@ -360,11 +421,17 @@ fn collision_scale(scan: &LaserScan, v: f64, w: f64, cfg: &AutoMoveConfig) -> f6
 /// True if a lidar return lies closer than `distance` within `half_angle`
 /// of straight ahead.
 fn obstacle_ahead(scan: &LaserScan, distance: f64, half_angle: f64) -> bool {
+    obstacle_ahead_at(scan, 0.0, distance, half_angle)
+}
+
+/// True if a lidar return lies closer than `distance` within `half_angle`
+/// of `bearing` (robot frame).
+fn obstacle_ahead_at(scan: &LaserScan, bearing: f64, distance: f64, half_angle: f64) -> bool {
     scan.ranges.iter().enumerate().any(|(k, &r)| {
         r.is_finite()
             && r >= scan.range_min
             && r < distance
-            && normalize_angle(scan.bearing(k)).abs() <= half_angle
+            && normalize_angle(scan.bearing(k) - bearing).abs() <= half_angle
     })
 }
 
@@ -503,8 +570,13 @@ mod tests {
             slowed.linear > 0.0 && slowed.linear < 0.8 * free.linear,
             "{slowed:?} {free:?}"
         );
-        let (stopped, _) = am.step(Pose2D::default(), Some(&scan(0.34)), None);
+        let (stopped, st) = am.step(Pose2D::default(), Some(&scan(0.34)), None);
         assert_eq!(stopped.linear, 0.0, "{stopped:?}");
+        assert_eq!(
+            st,
+            Status::Blocked,
+            "held still: blocked, so that it replans"
+        );
     }
 
     #[test]

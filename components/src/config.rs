@@ -156,7 +156,9 @@ impl ComponentsConfig {
                 ("robot_radius", c.robot_radius),
                 ("safety_margin_m", c.safety_margin_m),
                 ("collision_horizon_s", c.collision_horizon_s),
-                ("dynamic_bubble_m", c.dynamic_bubble_m),
+                ("dynamic_speed", c.dynamic_speed),
+                ("progress_timeout_s", c.progress_timeout_s),
+                ("progress_distance_m", c.progress_distance_m),
             ],
         )?;
         let p = &m.mapper;

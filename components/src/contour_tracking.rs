@@ -10,8 +10,9 @@
 //!   (the segment from where the task started to the goal).
 //! - **Hit point**: something closer than `hit_distance_m` ahead; remember
 //!   the point and its distance to the goal, and follow the contour. The
-//!   side is chosen once per task, as Bug2 requires: the side whose free
-//!   direction leads nearer the goal.
+//!   side is chosen once per task, as Bug2 requires: by default the side
+//!   whose free direction leads nearer the goal, or by config always a
+//!   left (or right) turn.
 //! - **Contour following**: keep the nearest obstacle on that side at
 //!   `follow_distance_m` and perpendicular to the heading (a proportional
 //!   law on distance and bearing), centring in gaps narrower than twice
@@ -37,12 +38,31 @@ pub enum ContourKind {
     Bug2,
 }
 
+/// Which way to turn at a hit point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Turn {
+    /// Always left, keeping the contour on the right: classic Bug2, whose
+    /// way round does not depend on how a hit point happens to look.
+    Left,
+    /// Always right.
+    Right,
+    /// The side whose free tangent ends nearer the goal, judged once per
+    /// task from the sweep at the first hit point: shorter when the first
+    /// obstacle is all there is, misled when the nearest thing is a wall
+    /// beside the one in the way.
+    #[default]
+    Auto,
+}
+
 /// Tuning: the `[mobile.contour_tracking]` table.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ContourConfig {
     /// The algorithm.
     pub kind: ContourKind,
+    /// Which way to turn at a hit point.
+    pub turn: Turn,
     /// Top speed, m/s.
     pub max_linear: f64,
     /// Top turn rate, rad/s.
@@ -68,6 +88,7 @@ impl Default for ContourConfig {
     fn default() -> Self {
         Self {
             kind: ContourKind::Bug2,
+            turn: Turn::Auto,
             max_linear: 0.4,
             max_angular: 1.2,
             hit_distance_m: 0.55,
@@ -232,7 +253,11 @@ impl ContourTracking {
         let toward = min_range(scan, goal_bearing, cfg.front_half_angle);
         if toward < cfg.hit_distance_m || (goal_bearing.abs() < 0.3 && ahead < cfg.hit_distance_m) {
             if self.side.is_none() {
-                self.side = Some(choose_side(scan, pose, (gx, gy)));
+                self.side = Some(match cfg.turn {
+                    Turn::Left => Side::Right,
+                    Turn::Right => Side::Left,
+                    Turn::Auto => choose_side(scan, pose, (gx, gy)),
+                });
             }
             self.hit = Some(Hit {
                 x: pose.x,

@@ -627,8 +627,10 @@ mod tests {
     fn race_sampling_is_seeded_and_follows_the_rates() {
         let mut picks = BTreeMap::<String, usize>::new();
         for seed in 0..200 {
-            let mut config = RecoveryConfig::default();
-            config.decision = Decision::Race;
+            let config = RecoveryConfig {
+                decision: Decision::Race,
+                ..RecoveryConfig::default()
+            };
             let mut state = PersistedState::default();
             for (t, r) in [("t1", 1.0), ("t2", 1.0), ("t3", 2.0)] {
                 state.rates.insert(t.into(), r);

@@ -34,6 +34,7 @@ pub struct AutoMappingActor {
     slam: Option<Box<AutoMapping>>,
     pose: Option<PoseEstimate>,
     last_odometry: Option<Pose2D>,
+    starting: bool,
 }
 
 impl AutoMappingActor {
@@ -56,6 +57,7 @@ impl AutoMappingActor {
             slam: None,
             pose: None,
             last_odometry: None,
+            starting: false,
         }
     }
 
@@ -109,8 +111,14 @@ impl Actor for AutoMappingActor {
 
     async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
         match msg {
+            // Started from the pose of this actor's end of the tick: in
+            // lockstep a command may come before the tick's pose.
             TreeMsg::Command(_, Command::StartMapping) if self.slam.is_none() => {
-                self.start(ctx).await?
+                if self.tick.is_some() {
+                    self.starting = true;
+                } else {
+                    self.start(ctx).await?
+                }
             }
             TreeMsg::Command(_, Command::FinishMapping) => self.finish(ctx).await?,
             TreeMsg::Pose(p) => {
@@ -150,7 +158,12 @@ impl Actor for AutoMappingActor {
                 self.grid = m.grid;
                 self.objects = m.objects;
             }
-            TreeMsg::EndOfTick(t) => super::done(&self.tick, t),
+            TreeMsg::EndOfTick(t) => {
+                if std::mem::take(&mut self.starting) {
+                    self.start(ctx).await?;
+                }
+                super::done(&self.tick, t)
+            }
             _ => {}
         }
         Ok(Flow::Continue)

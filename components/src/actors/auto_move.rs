@@ -1,12 +1,11 @@
 //! AutoMove's shell. Stage 2: it steers from the Localizer's pose and the
 //! Mapper's obstacles of the same tick.
 
-use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Duration;
 
-use interfaces::geometry::Twist;
-use interfaces::maps::{Cell, GridMap};
+use interfaces::geometry::{Pose2D, Twist};
+use interfaces::maps::GridMap;
 use interfaces::messages::{ComponentEvent, LaserScan, NavGoal};
 use interfaces::tree::{
     Command, DynamicObstacles, PlanReply, PlanRequest, PoseEstimate, Tick, TreeMsg, Velocity,
@@ -62,15 +61,16 @@ pub struct AutoMoveActor {
     scan: Option<Arc<LaserScan>>,
     /// Dynamic obstacles, map-frame cell centres.
     obstacles: Vec<(f64, f64)>,
-    /// When each obstacle cell was first seen (in its current spell), so
-    /// that the bubble can tell what moves (new cells) from what stands.
-    first_seen: HashMap<Cell, Duration>,
-    /// The obstacles that appeared within `MOVING_WINDOW`.
-    moving: Vec<(f64, f64)>,
     next_id: u64,
     pending: Option<(u64, Why)>,
     held: Option<Duration>,
     last_plan: Option<Duration>,
+    /// Where and when the robot last made progress.
+    progress: Option<(Pose2D, Duration)>,
+    /// Times this goal was given up for want of progress.
+    stalls: u32,
+    /// A plan to ask for at the end of this tick.
+    deferred: Option<Why>,
 }
 
 impl AutoMoveActor {
@@ -86,12 +86,13 @@ impl AutoMoveActor {
             pose: None,
             scan: None,
             obstacles: Vec::new(),
-            first_seen: HashMap::new(),
-            moving: Vec::new(),
             next_id: 0,
             pending: None,
             held: None,
             last_plan: None,
+            progress: None,
+            stalls: 0,
+            deferred: None,
         }
     }
 
@@ -130,6 +131,18 @@ impl AutoMoveActor {
         .await
     }
 
+    /// Asks for a plan now in real time; in lockstep at this actor's end of
+    /// the tick, once the Mapper's obstacles of the tick are with the
+    /// planner (a command can arrive while the tick's earlier stages run).
+    async fn plan_soon(&mut self, ctx: &Context<TreeMsg>, why: Why) -> Result<(), Failure> {
+        if self.tick.is_some() {
+            self.deferred = Some(why);
+            Ok(())
+        } else {
+            self.request_plan(ctx, why).await
+        }
+    }
+
     async fn on_reply(&mut self, reply: &PlanReply, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
         let Some((id, why)) = self.pending else {
             return Ok(());
@@ -144,8 +157,11 @@ impl AutoMoveActor {
         if self.mode != Mode::Active {
             return Ok(());
         }
+        // A path the robot has already twice failed to make progress on
+        // counts as none: the supervisor should try something else (t13).
+        let stuck = why == Why::Decision && self.stalls >= 2;
         match &reply.result {
-            Ok(path) => {
+            Ok(path) if !stuck => {
                 if let Some(c) = self.controller.as_mut() {
                     c.set_path(path);
                 }
@@ -153,7 +169,11 @@ impl AutoMoveActor {
                     super::emit(ctx, ComponentEvent::PathFound { goal }).await?;
                 }
             }
-            Err(reason) => {
+            result => {
+                let reason = match result {
+                    Err(e) => e.to_string(),
+                    Ok(_) => "a path the robot could not make progress on, twice".into(),
+                };
                 tracing::warn!(actor = %ctx.path(), goal, %reason, "no path");
                 self.mode = Mode::AwaitingDecision;
                 let event = if why == Why::Decision {
@@ -183,10 +203,21 @@ impl AutoMoveActor {
                 .iter()
                 .any(|&(ox, oy)| (ox - x) * (ox - x) + (oy - y) * (oy - y) < r2)
         };
-        let (mut twist, status) = controller.step(pose.pose, self.scan.as_deref(), Some(&blocked));
-        if twist.linear > 0.0 && self.person_near(pose) {
-            twist.linear = 0.0;
-            twist.angular = 0.0;
+        let (twist, status) = controller.step(pose.pose, self.scan.as_deref(), Some(&blocked));
+        tracing::trace!(actor = %ctx.path(), t = t.as_secs_f64(), ?status, v = twist.linear, w = twist.angular, x = pose.pose.x, y = pose.pose.y, th = pose.pose.theta, "control");
+        // The progress checker: stuck for too long is "no path" for the
+        // supervisor to decide on, not a silent wait for ever.
+        let anchor = *self.progress.get_or_insert((pose.pose, t));
+        if anchor.0.distance(&pose.pose) >= self.config.progress_distance_m {
+            self.progress = Some((pose.pose, t));
+        } else if t.saturating_sub(anchor.1).as_secs_f64() >= self.config.progress_timeout_s {
+            self.progress = None;
+            self.stalls += 1;
+            self.mode = Mode::AwaitingDecision;
+            self.velocity(ctx, t, Twist::default()).await?;
+            let goal = self.goal.as_ref().map_or(0, |g| g.id);
+            tracing::warn!(actor = %ctx.path(), goal, "no progress: giving the goal up as no path");
+            return super::emit(ctx, ComponentEvent::NoPath { goal }).await;
         }
         self.velocity(ctx, t, twist).await?;
         let period = Duration::from_secs_f64(self.config.replan_period_s);
@@ -210,38 +241,9 @@ impl AutoMoveActor {
 
     fn set_obstacles(&mut self, o: &DynamicObstacles) {
         self.obstacles = cell_centres(&self.grid, o);
-        let mut seen = HashMap::with_capacity(o.cells.len());
-        for &c in &o.cells {
-            let since = self.first_seen.get(&c).copied().unwrap_or(o.stamp);
-            seen.insert(c, since);
+        if let Some(c) = self.controller.as_mut() {
+            c.set_dynamic_obstacles(self.obstacles.clone());
         }
-        self.first_seen = seen;
-        let grid = &self.grid;
-        self.moving = o
-            .cells
-            .iter()
-            .filter(|c| {
-                c.0 < grid.width
-                    && c.1 < grid.height
-                    && self
-                        .first_seen
-                        .get(c)
-                        .is_some_and(|&t| o.stamp.saturating_sub(t) < MOVING_WINDOW)
-            })
-            .map(|&c| grid.cell_to_world(c))
-            .collect();
-    }
-
-    /// A moving obstacle within the bubble, not behind the robot.
-    fn person_near(&self, pose: PoseEstimate) -> bool {
-        let b = self.config.dynamic_bubble_m;
-        let (s, c) = pose.pose.theta.sin_cos();
-        self.moving.iter().any(|&(ox, oy)| {
-            let (dx, dy) = (ox - pose.pose.x, oy - pose.pose.y);
-            let d = dx.hypot(dy);
-            // Ahead or beside (up to about 100° off the heading).
-            d < b && c * dx + s * dy > -0.17 * d
-        })
     }
 
     /// Ends tick `t`: held while a plan is awaited, else done.
@@ -257,13 +259,17 @@ impl AutoMoveActor {
         let now = ctx.now();
         match c {
             Command::Go(goal) => {
-                self.controller = Some(AutoMove::new(goal.clone(), self.config));
+                let mut controller = AutoMove::new(goal.clone(), self.config);
+                controller.set_dynamic_obstacles(self.obstacles.clone());
+                self.controller = Some(controller);
                 let id = goal.id;
                 self.goal = Some(goal);
+                self.stalls = 0;
                 self.mode = Mode::Active;
                 self.last_plan = None;
+                self.progress = None;
                 super::emit(ctx, ComponentEvent::AutoMoveStarted { goal: id }).await?;
-                self.request_plan(ctx, Why::Fresh).await?;
+                self.plan_soon(ctx, Why::Fresh).await?;
             }
             Command::Suspend => {
                 if self.goal.is_some() {
@@ -275,12 +281,13 @@ impl AutoMoveActor {
             Command::Resume | Command::Replan => {
                 if self.goal.is_some() {
                     self.mode = Mode::Active;
+                    self.progress = None;
                     let why = if c == Command::Replan {
                         Why::Decision
                     } else {
                         Why::Fresh
                     };
-                    self.request_plan(ctx, why).await?;
+                    self.plan_soon(ctx, why).await?;
                 }
             }
             Command::Cancel => {
@@ -327,6 +334,11 @@ impl Actor for AutoMoveActor {
                 }
             }
             TreeMsg::EndOfTick(t) => {
+                if let Some(why) = self.deferred.take() {
+                    if self.mode == Mode::Active {
+                        self.request_plan(ctx, why).await?;
+                    }
+                }
                 self.control(t, ctx).await?;
                 self.end_tick(t);
             }
@@ -335,10 +347,6 @@ impl Actor for AutoMoveActor {
         Ok(Flow::Continue)
     }
 }
-
-/// An obstacle cell seen for less than this is taken to be moving: a
-/// walker keeps making new cells, a cabinet the map lacks soon stops.
-const MOVING_WINDOW: Duration = Duration::from_secs(3);
 
 /// The map-frame centres of the obstacles' cells.
 fn cell_centres(grid: &GridMap, o: &DynamicObstacles) -> Vec<(f64, f64)> {

@@ -20,6 +20,8 @@ pub struct ContourTrackingActor {
     config: ContourConfig,
     tick: Tick,
     bug: Option<ContourTracking>,
+    /// A goal to start on at the end of this tick.
+    starting: Option<interfaces::messages::NavGoal>,
     pose: Option<PoseEstimate>,
     scan: Option<Arc<LaserScan>>,
 }
@@ -31,9 +33,15 @@ impl ContourTrackingActor {
             config,
             tick,
             bug: None,
+            starting: None,
             pose: None,
             scan: None,
         }
+    }
+
+    fn start(&mut self, goal: interfaces::messages::NavGoal) {
+        let start = self.pose.map(|p| p.pose).unwrap_or(goal.pose);
+        self.bug = Some(ContourTracking::new(goal, start, self.config));
     }
 
     async fn velocity(
@@ -79,12 +87,19 @@ impl Actor for ContourTrackingActor {
 
     async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
         match msg {
-            TreeMsg::Command(_, Command::Go(goal)) => {
-                let start = self.pose.map(|p| p.pose).unwrap_or(goal.pose);
-                self.bug = Some(ContourTracking::new(goal, start, self.config));
-            }
-            TreeMsg::Command(_, Command::Suspend | Command::Cancel) if self.bug.is_some() => {
+            // The m-line starts where the robot is at this actor's end of
+            // the tick (in lockstep a command may come mid-tick, before the
+            // tick's pose).
+            TreeMsg::Command(_, Command::Go(goal)) if self.tick.is_some() => {
                 self.bug = None;
+                self.starting = Some(goal);
+            }
+            TreeMsg::Command(_, Command::Go(goal)) => self.start(goal),
+            TreeMsg::Command(_, Command::Suspend | Command::Cancel)
+                if self.bug.is_some() || self.starting.is_some() =>
+            {
+                self.bug = None;
+                self.starting = None;
                 self.velocity(ctx, ctx.now(), Twist::default()).await?;
             }
             TreeMsg::Pose(p) => {
@@ -95,6 +110,9 @@ impl Actor for ContourTrackingActor {
             }
             TreeMsg::Scan(s) => self.scan = Some(s),
             TreeMsg::EndOfTick(t) => {
+                if let Some(goal) = self.starting.take() {
+                    self.start(goal);
+                }
                 self.control(t, ctx).await?;
                 super::done(&self.tick, t);
             }

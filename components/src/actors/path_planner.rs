@@ -65,7 +65,7 @@ impl PathPlannerActor {
         let (planner, obstacles) = (Arc::clone(&self.planner), Arc::clone(&self.obstacles));
         let work = move || {
             let mut planner = planner.lock().unwrap_or_else(|e| e.into_inner());
-            let inflation = planner.config().inflation();
+            let inflation = planner.config().dynamic_inflation();
             let map = base.with_obstacles(&obstacles.cells, &inflation);
             planner.plan(&map, req.start, req.goal).map(|p| p.path)
         };

@@ -59,6 +59,10 @@ pub struct PlannerConfig {
     /// Wall-clock time a plan may take before it is abandoned as timed
     /// out, ms.
     pub deadline_ms: u64,
+    /// Dynamic obstacles (people) are inflated this much more than the
+    /// map's: they move, and the planner should not thread the robot past
+    /// them at the last centimetre, metres.
+    pub dynamic_margin_m: f64,
 }
 
 impl Default for PlannerConfig {
@@ -72,6 +76,7 @@ impl Default for PlannerConfig {
             unknown_is_obstacle: true,
             smooth: true,
             deadline_ms: 2000,
+            dynamic_margin_m: 0.0,
         }
     }
 }
@@ -106,6 +111,7 @@ impl PlannerConfig {
             ("inflation_radius", self.inflation_radius, 0.0),
             ("cost_scaling_factor", self.cost_scaling_factor, 0.0),
             ("cost_weight", self.cost_weight, 0.0),
+            ("dynamic_margin_m", self.dynamic_margin_m, 0.0),
         ] {
             if !(v.is_finite() && v >= min) {
                 return Err(format!("`{key}` must be a finite number ≥ {min}, got {v}"));
@@ -121,6 +127,17 @@ impl PlannerConfig {
             ));
         }
         Ok(())
+    }
+
+    /// The costmap settings for dynamic obstacles: the robot's radius and
+    /// the inflation grown by [`PlannerConfig::dynamic_margin_m`].
+    pub fn dynamic_inflation(&self) -> Inflation {
+        let m = self.dynamic_margin_m;
+        Inflation {
+            robot_radius: self.robot_radius + m,
+            inflation_radius: self.inflation_radius + m,
+            ..self.inflation()
+        }
     }
 
     /// The costmap settings.

@@ -1,0 +1,426 @@
+//! The whole stack in one process: the config file, the supervisor tree of
+//! Fig. 3 with its ErrorRecoverer, and the simulated robot in lockstep.
+//!
+//! ```toml
+//! scenario = "scenarios/path_blocking.toml"   # relative to this file
+//! time_limit_s = 300
+//!
+//! [recovery]
+//! policy = "gspn"          # or "none": AutoMove alone
+//! net = "nets/error_recoverer.toml"
+//!
+//! [recovery.gspn]          # the ErrorRecoverer (supervisors::error_recoverer)
+//! decision = "max-rate"    # or "race"
+//!
+//! [supervisors.mobile]
+//! strategy = "one_for_one"
+//!
+//! [mobile.path_planner]    # and every other component (components::config)
+//! kind = "astar"
+//! ```
+//!
+//! Unknown keys and bad values are errors naming the file, the line and the
+//! key.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use components::config::{ComponentsConfig, LocalizationConfig, MobileConfig, VisionConfig};
+use interfaces::messages::NavGoal;
+use interfaces::tree::{Tick, TreeMsg};
+use nalgebra::Matrix3;
+use runtime::{ChildSpec, Clock, System};
+use serde::Deserialize;
+use sim_backend::{Pacing, SimEvent, Simulator, TrajectoryRow};
+use supervisors::error_recoverer::{ErrorRecoverer, PersistedState, RecoveryConfig};
+use supervisors::recoverer::{Policy, RecovererActor};
+use supervisors::report::Report;
+use supervisors::tree::{self, paths, Stack, SupervisionConfig, Ticks};
+
+use crate::bridge::{Base, Consumes, LockstepBridge};
+
+/// A config that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum StackError {
+    /// The config file is unreadable or wrong.
+    #[error("{path}: {message}")]
+    Config {
+        /// The file.
+        path: String,
+        /// What is wrong, with line and key.
+        message: String,
+    },
+    /// Something the config names cannot be loaded.
+    #[error("{0}")]
+    Load(String),
+    /// The tree did not start, or the run failed.
+    #[error("{0}")]
+    Run(String),
+}
+
+/// Which recovery.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicyName {
+    /// The GSPN ErrorRecoverer.
+    #[default]
+    Gspn,
+    /// AutoMove alone.
+    None,
+}
+
+/// `[recovery]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecoverySection {
+    /// The policy.
+    pub policy: PolicyName,
+    /// The ErrorRecoverer's net, relative to the config file.
+    pub net: PathBuf,
+    /// Where the learned state is kept between runs (relative to the
+    /// config file); none: not kept.
+    pub state_file: Option<PathBuf>,
+    /// The ErrorRecoverer.
+    pub gspn: RecoveryConfig,
+}
+
+impl Default for RecoverySection {
+    fn default() -> Self {
+        Self {
+            policy: PolicyName::Gspn,
+            net: PathBuf::from("nets/error_recoverer.toml"),
+            state_file: None,
+            gspn: RecoveryConfig::default(),
+        }
+    }
+}
+
+/// The clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockMode {
+    /// Simulated time, as fast as the computer goes; deterministic.
+    #[default]
+    Lockstep,
+}
+
+/// A run's config file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// The scenario, relative to the config file.
+    pub scenario: PathBuf,
+    /// Overrides the scenario's seed.
+    pub seed: Option<u64>,
+    /// The clock.
+    pub clock: ClockMode,
+    /// The run ends here (simulated seconds) if the goals are not done.
+    pub time_limit_s: f64,
+    /// Standard deviation of the initial pose estimate: metres, radians.
+    pub start_std: [f64; 2],
+    /// Recovery.
+    pub recovery: RecoverySection,
+    /// Restart strategies.
+    pub supervisors: SupervisionConfig,
+    /// The mobile framework's components.
+    pub mobile: MobileConfig,
+    /// The localization framework's.
+    pub localization: LocalizationConfig,
+    /// The vision framework's.
+    pub vision: VisionConfig,
+    /// Where the file was read from (not a key).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            scenario: PathBuf::from("scenarios/path_blocking.toml"),
+            seed: None,
+            clock: ClockMode::Lockstep,
+            time_limit_s: 300.0,
+            start_std: [0.02, 0.02],
+            recovery: RecoverySection::default(),
+            supervisors: SupervisionConfig::default(),
+            mobile: MobileConfig::default(),
+            localization: LocalizationConfig::default(),
+            vision: VisionConfig::default(),
+            base_dir: PathBuf::from("."),
+        }
+    }
+}
+
+impl RunConfig {
+    /// Reads and checks a config file.
+    pub fn load(path: &Path) -> Result<Self, StackError> {
+        let err = |message: String| StackError::Config {
+            path: path.display().to_string(),
+            message,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+        let mut c: RunConfig = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
+        c.base_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        c.check().map_err(err)?;
+        Ok(c)
+    }
+
+    /// Checks the values.
+    pub fn check(&self) -> Result<(), String> {
+        self.components().check()?;
+        self.supervisors.check()?;
+        if !(self.time_limit_s.is_finite() && self.time_limit_s > 0.0 && self.time_limit_s <= 1e6) {
+            return Err(format!(
+                "`time_limit_s` must be a number of seconds in (0, 1e6], got {}",
+                self.time_limit_s
+            ));
+        }
+        if !self
+            .start_std
+            .iter()
+            .all(|v| v.is_finite() && *v > 0.0 && *v < 100.0)
+        {
+            return Err(format!(
+                "`start_std` must be two positive numbers (m, rad), got {:?}",
+                self.start_std
+            ));
+        }
+        Ok(())
+    }
+
+    /// The components' part.
+    pub fn components(&self) -> ComponentsConfig {
+        ComponentsConfig {
+            mobile: self.mobile.clone(),
+            localization: self.localization.clone(),
+            vision: self.vision.clone(),
+        }
+    }
+
+    fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir.join(p)
+        }
+    }
+}
+
+/// How a run went.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The recoverer's account.
+    pub report: Report,
+    /// The trajectory, one row per tick.
+    pub rows: Vec<TrajectoryRow>,
+    /// Collisions: when, and with what.
+    pub collisions: Vec<(Duration, String)>,
+    /// Simulated time at the end.
+    pub sim_time: Duration,
+    /// Restarts of every actor.
+    pub restarts: u64,
+    /// Why the run stopped early, if it did.
+    pub error: Option<String>,
+}
+
+/// Loads the recoverer's state file: a missing file is a first run; a
+/// corrupt one is a warning, the initial rates, and the file kept as it is
+/// (the returned flag says not to overwrite it).
+fn load_state(path: &Path) -> (Option<PersistedState>, bool) {
+    match std::fs::read_to_string(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => (None, true),
+        Err(e) => {
+            tracing::warn!(file = %path.display(), error = %e, "cannot read the recoverer's state: starting from the initial rates");
+            (None, false)
+        }
+        Ok(text) => match serde_json::from_str::<PersistedState>(&text) {
+            Ok(s) if s.version == supervisors::error_recoverer::STATE_VERSION => (Some(s), true),
+            Ok(s) => {
+                tracing::warn!(file = %path.display(), version = s.version, "the recoverer's state has another version: starting from the initial rates, the file is kept");
+                (None, false)
+            }
+            Err(e) => {
+                tracing::warn!(file = %path.display(), error = %e, "the recoverer's state is corrupt: starting from the initial rates, the file is kept");
+                (None, false)
+            }
+        },
+    }
+}
+
+/// Runs the stack on the config's scenario in lockstep, to the end of its
+/// goals or its time limit.
+pub fn run(config: &RunConfig, seed: Option<u64>) -> Result<Outcome, StackError> {
+    let scenario_path = config.resolve(&config.scenario);
+    let mut scenario =
+        sim_backend::Scenario::read(&scenario_path).map_err(|e| StackError::Load(e.to_string()))?;
+    if let Some(s) = seed.or(config.seed) {
+        scenario.seed = s;
+    }
+    let seed = scenario.seed;
+    let mut sim = Simulator::new(scenario, &scenario_path, None)
+        .map_err(|e| StackError::Load(e.to_string()))?;
+    let net_path = config.resolve(&config.recovery.net);
+    let net = gspn::format::read_file(&net_path, &Default::default())
+        .map_err(|e| StackError::Load(e.to_string()))?;
+    let (state, may_save) = match &config.recovery.state_file {
+        Some(p) => load_state(&config.resolve(p)),
+        None => (None, false),
+    };
+    let state_file = config
+        .recovery
+        .state_file
+        .as_ref()
+        .filter(|_| may_save)
+        .map(|p| config.resolve(p));
+    let er = ErrorRecoverer::new(net, config.recovery.gspn.clone(), state, seed)
+        .map_err(|e| StackError::Load(format!("{}: {e}", net_path.display())))?;
+    let policy = match config.recovery.policy {
+        PolicyName::Gspn => Policy::Gspn,
+        PolicyName::None => Policy::None,
+    };
+    let goals: Vec<NavGoal> = sim
+        .scenario()
+        .goals
+        .iter()
+        .enumerate()
+        .map(|(i, g)| NavGoal {
+            id: i as u32 + 1,
+            pose: sim_backend::scenario::pose3(g.pose),
+            tolerance: g.tolerance,
+        })
+        .collect();
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| StackError::Run(e.to_string()))?;
+    let (clock, driver) = Clock::lockstep();
+    let mut bridge = LockstepBridge::<TreeMsg>::new(driver, Duration::from_secs(30));
+    let sink = |p: &str| -> Tick { Some(Arc::new(bridge.port_for(p))) };
+    let ticks = Ticks {
+        localizer: sink(paths::LOCALIZER),
+        mapper: sink(paths::MAPPER),
+        object_recognizer: sink(paths::OBJECT_RECOGNIZER),
+        auto_move: sink(paths::AUTO_MOVE),
+        contour_tracking: sink(paths::CONTOUR_TRACKING),
+        auto_mapping: sink(paths::AUTO_MAPPING),
+    };
+    let recoverer_tick = sink(paths::RECOVERER);
+    let base_port = bridge.port_for(paths::BASE);
+    let report = Arc::new(Mutex::new(Report::default()));
+    let recoverer_report = Arc::clone(&report);
+    let [sd_xy, sd_th] = config.start_std;
+    let stack = Stack {
+        components: config.components(),
+        supervision: config.supervisors,
+        grid: Arc::new(sim.world().map.clone()),
+        objects: Arc::new(sim.prior_object_map()),
+        start: sim.start_pose(),
+        start_covariance: Matrix3::from_diagonal(&nalgebra::Vector3::new(
+            sd_xy * sd_xy,
+            sd_xy * sd_xy,
+            sd_th * sd_th,
+        )),
+        seed,
+        map_dir: None,
+        ticks,
+        base: ChildSpec::worker("base", 256, move || Base::new(base_port.clone())),
+        recoverer: Box::new(move || {
+            RecovererActor::new(
+                er.clone(),
+                policy,
+                goals.clone(),
+                state_file.clone(),
+                Arc::clone(&recoverer_report),
+                recoverer_tick.clone(),
+            )
+        }),
+    };
+    let spec = tree::build(stack).map_err(StackError::Load)?;
+    let sys = rt
+        .block_on(System::start(spec, clock))
+        .map_err(|e| StackError::Run(format!("the supervisor tree did not start: {e}")))?;
+    let addr = |p: &str| {
+        sys.addr(p)
+            .ok_or_else(|| StackError::Run(format!("no actor at {p}")))
+    };
+    let mcl = config.localization.localizer.kind == components::config::LocalizerKind::Mcl;
+    let consumes = |scan, odometry, detections| Consumes {
+        scan,
+        odometry,
+        detections,
+        bumper: false,
+    };
+    bridge.participant_in_stage(addr(paths::LOCALIZER)?, consumes(mcl, true, !mcl), 0);
+    bridge.participant_in_stage(addr(paths::AUTO_MAPPING)?, consumes(true, true, true), 0);
+    bridge.participant_in_stage(addr(paths::MAPPER)?, consumes(true, false, false), 1);
+    bridge.participant_in_stage(
+        addr(paths::OBJECT_RECOGNIZER)?,
+        consumes(false, false, true),
+        1,
+    );
+    bridge.participant_in_stage(addr(paths::AUTO_MOVE)?, consumes(true, false, false), 2);
+    bridge.participant_in_stage(
+        addr(paths::CONTOUR_TRACKING)?,
+        consumes(true, false, false),
+        2,
+    );
+    bridge.participant_in_stage(addr(paths::BASE)?, Consumes::default(), 3);
+    bridge.participant_in_stage(addr(paths::RECOVERER)?, Consumes::default(), 3);
+
+    let finished = AtomicBool::new(false);
+    let mut rows = Vec::new();
+    let mut error = None;
+    let limit = Duration::from_secs_f64(config.time_limit_s);
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            sim_backend::run_with(
+                &mut sim,
+                Pacing::Lockstep,
+                limit,
+                |frames| {
+                    if finished.load(Ordering::SeqCst) {
+                        return None;
+                    }
+                    let c = match bridge.step(frames) {
+                        Ok(c) => c,
+                        Err(e) => {
+                            error = Some(e.to_string());
+                            return None;
+                        }
+                    };
+                    if report.lock().map(|r| r.finished).unwrap_or(false) {
+                        finished.store(true, Ordering::SeqCst);
+                    }
+                    Some(c)
+                },
+                |row| rows.push(row),
+            )
+        });
+    });
+    let restarts = sys.stats().iter().map(|s| s.restarts()).sum();
+    rt.block_on(sys.shutdown())
+        .map_err(|e| StackError::Run(format!("shutdown: {e}")))?;
+    let report = report.lock().map(|r| r.clone()).unwrap_or_default();
+    let collisions = rows
+        .iter()
+        .flat_map(|r| {
+            r.events.iter().filter_map(move |e| match e {
+                SimEvent::Collision { with } => Some((r.t, with.clone())),
+                _ => None,
+            })
+        })
+        .collect();
+    let sim_time = rows.last().map_or(Duration::ZERO, |r| r.t);
+    Ok(Outcome {
+        report,
+        rows,
+        collisions,
+        sim_time,
+        restarts,
+        error,
+    })
+}
