@@ -26,6 +26,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Runs the whole stack (Fig. 3 with the GSPN ErrorRecoverer) on a
+    /// scenario in the simulator.
+    Run(cmd::run::RunArgs),
     /// Analyse, convert and simulate generalized stochastic Petri nets.
     Gspn {
         #[command(subcommand)]
@@ -44,6 +47,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    restore_sigpipe();
     let cli = Cli::parse();
     // RUST_LOG filters; by default only warnings and errors reach stderr.
     let telemetry = runtime::telemetry::init(&runtime::telemetry::TelemetryConfig {
@@ -61,6 +65,7 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        Command::Run(args) => cmd::run::run(args),
         Command::Gspn { command } => cmd::gspn::run(command),
         Command::Sim { command } => cmd::sim::run(command),
         Command::Bench { command } => cmd::bench::run(command),
@@ -71,5 +76,18 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::from(2)
         }
+    }
+}
+
+/// A closed pipe (`petrinav gspn analyze net --json | head`) ends the
+/// program quietly, as it does `cat` or `rg`, instead of a panic in
+/// `println!`: Rust ignores SIGPIPE by default, so a write to a closed pipe
+/// becomes an error that `println!` panics on.
+fn restore_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in `main`, before any thread exists, and
+    // restores the signal's default disposition; no handler is installed.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }

@@ -505,3 +505,63 @@ fn thirty_source_fed_places_stop_at_max_memory_with_exit_2_within_seconds() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_closed_pipe_ends_the_output_quietly_not_with_a_panic() {
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_petrinav"))
+        .args([
+            "gspn",
+            "analyze",
+            "config/nets/error_recoverer.toml",
+            "--json",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    // Close the reading end before it writes: like `| head -c 0`.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("it ends");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn a_run_config_with_an_unknown_key_exits_2_naming_file_line_and_key() {
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-run-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "scenario = \"x.toml\"\n\n[mobile.path_planner]\nkindd = \"astar\"\n",
+    )
+    .unwrap();
+    let out = petrinav(&[
+        "run",
+        "--config",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("line 4") && err.contains("kindd"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    // A missing scenario is named too.
+    std::fs::write(&bad, "scenario = \"nowhere.toml\"\n").unwrap();
+    let out = petrinav(&[
+        "run",
+        "--config",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nowhere.toml"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

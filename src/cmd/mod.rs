@@ -1,6 +1,7 @@
 //! The subcommands, one module each; `main.rs` only parses and dispatches.
 //!
 //! - [`gspn`]: analyse, convert, draw, simulate nets;
+//! - [`run`]: the whole stack on a scenario;
 //! - [`sim`]: the simulator on its own;
 //! - [`bench`]: the benchmarks against the peers (`bench_runtime`,
 //!   `bench_sim`, and the GSPN one in `bench` itself).
@@ -9,6 +10,7 @@ pub(crate) mod bench;
 mod bench_runtime;
 mod bench_sim;
 pub(crate) mod gspn;
+pub(crate) mod run;
 pub(crate) mod sim;
 
 use std::path::Path;

@@ -174,7 +174,7 @@ impl AutoMoveActor {
                     Err(e) => e.to_string(),
                     Ok(_) => "a path the robot could not make progress on, twice".into(),
                 };
-                tracing::warn!(actor = %ctx.path(), goal, %reason, "no path");
+                tracing::info!(actor = %ctx.path(), goal, %reason, "no path");
                 self.mode = Mode::AwaitingDecision;
                 let event = if why == Why::Decision {
                     ComponentEvent::ReplanFailed { goal }
