@@ -23,6 +23,9 @@ pub(crate) enum BenchCommand {
     Runtime(super::bench_runtime::RuntimeBench),
     /// The simulator alone, in lockstep: times faster than real time.
     Sim(super::bench_sim::SimBench),
+    /// The whole stack on path_blocking: times faster than real time, and
+    /// the recoverer's decision latency.
+    Stack(super::bench_stack::StackBench),
 }
 
 #[derive(Debug, Args)]
@@ -52,6 +55,7 @@ pub(crate) fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Gspn(b) => gspn(&b),
         BenchCommand::Runtime(b) => super::bench_runtime::run(&b),
         BenchCommand::Sim(b) => super::bench_sim::run(&b),
+        BenchCommand::Stack(b) => super::bench_stack::run(b),
     }
 }
 

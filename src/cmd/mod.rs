@@ -9,6 +9,7 @@
 pub(crate) mod bench;
 mod bench_runtime;
 mod bench_sim;
+mod bench_stack;
 pub(crate) mod gspn;
 pub(crate) mod run;
 pub(crate) mod sim;

@@ -205,6 +205,24 @@ impl RecovererActor {
     }
 
     async fn on_event(&mut self, e: ComponentEvent, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let arrived = std::time::Instant::now();
+        let decides = matches!(
+            e,
+            ComponentEvent::NoPath { .. } | ComponentEvent::ReplanFailed { .. }
+        );
+        self.decide_on(e, ctx).await?;
+        if decides {
+            let us = arrived.elapsed().as_secs_f64() * 1e6;
+            self.report(|r| r.decision_latency_us.push(us));
+        }
+        Ok(())
+    }
+
+    async fn decide_on(
+        &mut self,
+        e: ComponentEvent,
+        ctx: &Context<TreeMsg>,
+    ) -> Result<(), Failure> {
         let now = ctx.now().as_secs_f64();
         if self.policy == Policy::None {
             match e {

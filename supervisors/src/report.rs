@@ -21,4 +21,7 @@ pub struct Report {
     pub marking: Vec<String>,
     /// Every goal has been dealt with.
     pub finished: bool,
+    /// Wall time from an event's arrival at the recoverer to its last
+    /// command sent, for each event that led to commands, microseconds.
+    pub decision_latency_us: Vec<f64>,
 }
