@@ -74,3 +74,73 @@ fn swapping_the_planner_and_the_localizer_still_recovers_from_path_blocking() {
     assert_eq!(out.report.goal_reached, vec![(1, true)]);
     assert_eq!(out.collisions, vec![], "collisions");
 }
+
+/// The shipped config on another scenario, keeping the recoverer's state
+/// in `state`.
+fn config_for(scenario: &str, state: Option<&Path>) -> RunConfig {
+    let mut c = config();
+    c.scenario = format!("scenarios/{scenario}.toml").into();
+    c.recovery.state_file = state.map(Path::to_path_buf);
+    c
+}
+
+#[test]
+fn map_update_learns_lambda3_over_lambda1_maps_the_moved_object_and_keeps_the_rates() {
+    let dir = std::env::temp_dir().join(format!("petrinav-map-update-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let state = dir.join("er_state.json");
+    let out = stack::run(&config_for("map_update", Some(&state)), None).expect("the run");
+    assert_eq!(out.error, None);
+    assert_eq!(out.collisions, vec![], "collisions");
+    let f = &out.report.firings;
+    // Task 1 sees no change (t7); task 2 sees the plant moved (t4, t6), so
+    // lambda3 > lambda1 and the next decision is t3; then t10 and AutoMove.
+    assert!(
+        in_order(f, &["t1", "t7", "t1", "t4", "t6", "t3", "t10", "t1"]),
+        "{f:?}"
+    );
+    assert!(
+        out.report.goal_reached.iter().all(|g| g.1),
+        "{:?}",
+        out.report.goal_reached
+    );
+    let map = out
+        .report
+        .object_map
+        .as_ref()
+        .expect("AutoMapping published a map");
+    let plant = map.get(3).expect("the plant");
+    let off = (plant.pose.x - 25.6).hypot(plant.pose.y - 12.0);
+    assert!(
+        off < 0.15,
+        "the moved plant is mapped {off:.3} m from its true pose"
+    );
+    // The learned rates were saved, and the next run starts from them.
+    let saved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&state).expect("the state file")).unwrap();
+    let again = stack::run(&config_for("map_update", Some(&state)), None).expect("run 2");
+    for t in ["t1", "t2", "t3", "t4", "t5"] {
+        assert_eq!(
+            again.report.rates_before.get(t).copied(),
+            saved["rates"][t].as_f64(),
+            "{t}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_corrupt_state_file_is_kept_and_the_run_starts_from_the_initial_rates() {
+    let dir = std::env::temp_dir().join(format!("petrinav-corrupt-state-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let state = dir.join("er_state.json");
+    std::fs::write(&state, "{ not json").unwrap();
+    let out = stack::run(&config_for("path_blocking", Some(&state)), None).expect("the run");
+    assert_eq!(out.report.rates_before.get("t1"), Some(&1000.0));
+    assert_eq!(
+        std::fs::read_to_string(&state).unwrap(),
+        "{ not json",
+        "kept, not overwritten"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

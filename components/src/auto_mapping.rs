@@ -79,6 +79,12 @@ pub enum AutoMappingKind {
 pub struct AutoMappingConfig {
     /// The implementation.
     pub kind: AutoMappingKind,
+    /// Keep the filter running from the start of the run, and commit its
+    /// maps when a map update is asked for: what the robot saw while the
+    /// error recoverer was still learning that the map is stale (the moved
+    /// object of §5.2, seen on an earlier task) is in the update. Off: the
+    /// filter starts at `StartMapping` and sees only what comes after.
+    pub background: bool,
     /// How much wider than given an absolute pose fix is taken
     /// ([`AutoMapping::observe_pose`]).
     pub fix_inflation: f64,
@@ -117,6 +123,7 @@ impl Default for AutoMappingConfig {
     fn default() -> Self {
         Self {
             kind: AutoMappingKind::EkfSlam,
+            background: true,
             fix_inflation: 4.0,
             translation_var_per_m: 5e-5,
             heading_var_per_m: 1.25e-3,

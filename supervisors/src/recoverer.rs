@@ -314,6 +314,7 @@ impl Actor for RecovererActor {
         match msg {
             TreeMsg::Event(e) => self.on_event(e, ctx).await?,
             TreeMsg::EndOfTick(t) => self.end_of_tick(t, ctx).await?,
+            TreeMsg::MapsUpdated(m) => self.report(|r| r.object_map = Some(m.objects)),
             _ => {}
         }
         Ok(Flow::Continue)

@@ -1,4 +1,5 @@
 //! What a run reports: shared between the recoverer and the launcher.
+#![allow(clippy::derive_partial_eq_without_eq)]
 
 use std::collections::BTreeMap;
 
@@ -24,4 +25,6 @@ pub struct Report {
     /// Wall time from an event's arrival at the recoverer to its last
     /// command sent, for each event that led to commands, microseconds.
     pub decision_latency_us: Vec<f64>,
+    /// The object map AutoMapping published last.
+    pub object_map: Option<std::sync::Arc<interfaces::maps::ObjectMap>>,
 }

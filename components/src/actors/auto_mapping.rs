@@ -89,8 +89,16 @@ impl AutoMappingActor {
     }
 
     async fn finish(&mut self, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
-        let Some(slam) = self.slam.take() else {
-            return Ok(());
+        let slam = if self.config.background {
+            match &self.slam {
+                Some(s) => s.clone(),
+                None => return Ok(()),
+            }
+        } else {
+            match self.slam.take() {
+                Some(s) => s,
+                None => return Ok(()),
+            }
         };
         let (grid, objects) = (Arc::new(slam.grid_map()), Arc::new(slam.object_map()));
         if let Some(dir) = self.save_to.clone() {
@@ -154,12 +162,14 @@ impl Actor for AutoMappingActor {
                     self.slam = Some(slam);
                 }
             }
-            TreeMsg::MapsUpdated(m) if self.slam.is_none() => {
+            TreeMsg::MapsUpdated(m) if self.slam.is_none() || self.config.background => {
                 self.grid = m.grid;
                 self.objects = m.objects;
             }
             TreeMsg::EndOfTick(t) => {
-                if std::mem::take(&mut self.starting) {
+                let background =
+                    self.config.background && self.slam.is_none() && self.pose.is_some();
+                if std::mem::take(&mut self.starting) || background {
                     self.start(ctx).await?;
                 }
                 super::done(&self.tick, t)
