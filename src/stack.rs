@@ -114,6 +114,8 @@ pub struct RunConfig {
     pub scenario: PathBuf,
     /// Overrides the scenario's seed.
     pub seed: Option<u64>,
+    /// The scenario's variant, if it has them.
+    pub variant: Option<String>,
     /// The clock.
     pub clock: ClockMode,
     /// The run ends here (simulated seconds) if the goals are not done.
@@ -140,6 +142,7 @@ impl Default for RunConfig {
         Self {
             scenario: PathBuf::from("scenarios/path_blocking.toml"),
             seed: None,
+            variant: None,
             clock: ClockMode::Lockstep,
             time_limit_s: 300.0,
             start_std: [0.02, 0.02],
@@ -259,7 +262,7 @@ pub fn run(config: &RunConfig, seed: Option<u64>) -> Result<Outcome, StackError>
         scenario.seed = s;
     }
     let seed = scenario.seed;
-    let mut sim = Simulator::new(scenario, &scenario_path, None)
+    let mut sim = Simulator::new(scenario, &scenario_path, config.variant.as_deref())
         .map_err(|e| StackError::Load(e.to_string()))?;
     let net_path = config.resolve(&config.recovery.net);
     let net = gspn::format::read_file(&net_path, &Default::default())

@@ -144,3 +144,23 @@ fn a_corrupt_state_file_is_kept_and_the_run_starts_from_the_initial_rates() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn pose_uncertainty_is_half_again_as_large_with_the_stale_map() {
+    let mean_std = |variant: &str| {
+        let mut c = config_for("pose_uncertainty", None);
+        c.variant = Some(variant.into());
+        c.localization.localizer.kind = components::config::LocalizerKind::Ekf;
+        let out = stack::run(&c, None).expect("the run");
+        assert_eq!(out.error, None);
+        let (pos, _, n) = out.report.pose_std_sums;
+        assert!(n > 100, "{n} estimates");
+        pos / n as f64
+    };
+    let (stale, matching) = (mean_std("stale_map"), mean_std("matching_map"));
+    println!("mean position std: stale {stale:.4} m, matching {matching:.4} m");
+    assert!(
+        stale >= 1.5 * matching,
+        "stale {stale:.4} m against matching {matching:.4} m"
+    );
+}

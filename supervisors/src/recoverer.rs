@@ -315,6 +315,17 @@ impl Actor for RecovererActor {
             TreeMsg::Event(e) => self.on_event(e, ctx).await?,
             TreeMsg::EndOfTick(t) => self.end_of_tick(t, ctx).await?,
             TreeMsg::MapsUpdated(m) => self.report(|r| r.object_map = Some(m.objects)),
+            TreeMsg::Pose(p) => {
+                let c = p.covariance;
+                let (pos, th) = ((0.5 * (c[(0, 0)] + c[(1, 1)])).sqrt(), c[(2, 2)].sqrt());
+                if pos.is_finite() && th.is_finite() {
+                    self.report(|r| {
+                        r.pose_std_sums.0 += pos;
+                        r.pose_std_sums.1 += th;
+                        r.pose_std_sums.2 += 1;
+                    });
+                }
+            }
             _ => {}
         }
         Ok(Flow::Continue)

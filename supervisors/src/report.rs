@@ -25,6 +25,10 @@ pub struct Report {
     /// Wall time from an event's arrival at the recoverer to its last
     /// command sent, for each event that led to commands, microseconds.
     pub decision_latency_us: Vec<f64>,
+    /// Sums over the Localizer's estimates: position standard deviation
+    /// (√ of the mean of the x and y variances), heading standard deviation,
+    /// and how many estimates.
+    pub pose_std_sums: (f64, f64, u64),
     /// The object map AutoMapping published last.
     pub object_map: Option<std::sync::Arc<interfaces::maps::ObjectMap>>,
 }

@@ -273,7 +273,7 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
             let er = n.child("error_recoverer")?;
             Ok(move |m: &TreeMsg, from: RouteFrom| match (from, m) {
                 (RouteFrom::Child(_), _) => Route::Parent,
-                (_, TreeMsg::Event(_) | TreeMsg::MapsUpdated(_)) => er,
+                (_, TreeMsg::Event(_) | TreeMsg::MapsUpdated(_) | TreeMsg::Pose(_)) => er,
                 _ => Route::Drop,
             })
         });
@@ -290,7 +290,7 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
                 n.child("mobile")?,
                 n.child("ers")?,
             );
-            let pose = n.children(&["mobile", "vision"])?;
+            let pose = n.children(&["mobile", "vision", "ers"])?;
             let maps = n.children(&["localization", "vision", "mobile", "ers"])?;
             Ok(move |m: &TreeMsg, _from: RouteFrom| match m {
                 TreeMsg::Pose(_) => pose,
