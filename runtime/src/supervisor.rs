@@ -560,6 +560,9 @@ pub(crate) enum NodeChild<M: Message> {
 /// the route started at) and the slot there.
 type Target<M> = (Option<Arc<Node<M>>>, Slot);
 
+/// A mailbox and the copy of a fanned-out message it gets.
+type Delivery<M> = (Arc<Mailbox<M>>, M);
+
 /// Routes never loop more than this many supervisors deep.
 const MAX_HOPS: usize = 32;
 
@@ -739,49 +742,51 @@ impl<M: Message> Node<M> {
         Ok(out)
     }
 
+    /// The fanned-out message's mailboxes, each with its copy (the last
+    /// with the original), or the dead letter it became.
+    fn fan_out_copies(
+        self: &Arc<Self>,
+        msg: M,
+        from: RouteFrom,
+    ) -> Result<Vec<Delivery<M>>, TellError<M>> {
+        let targets = match self.fan_out_targets(&msg, from) {
+            Ok(t) if !t.is_empty() => t,
+            Ok(_) => return Err(self.unroutable(&msg, "a fan-out to no one".into())),
+            Err(why) => return Err(self.unroutable(&msg, why)),
+        };
+        let mut copies = Vec::with_capacity(targets.len());
+        for _ in 1..targets.len() {
+            match msg.duplicate() {
+                Some(copy) => copies.push(copy),
+                None => {
+                    return Err(self.unroutable(
+                        &msg,
+                        "a fan-out needs `Message::duplicate`, and this message has none".into(),
+                    ))
+                }
+            }
+        }
+        copies.push(msg);
+        Ok(targets.into_iter().zip(copies).collect())
+    }
+
     async fn fan_out(
         self: &Arc<Self>,
         msg: M,
         from: RouteFrom,
         opts: SendOpts<'_>,
     ) -> Result<(), TellError<M>> {
-        let targets = match self.fan_out_targets(&msg, from) {
-            Ok(t) => t,
-            Err(why) => return Err(self.unroutable(&msg, why)),
-        };
-        let Some((last, rest)) = targets.split_last() else {
-            return Err(self.unroutable(&msg, "a fan-out to no one".into()));
-        };
-        for mb in rest {
-            let Some(copy) = msg.duplicate() else {
-                return Err(self.unroutable(
-                    &msg,
-                    "a fan-out needs `Message::duplicate`, and this message has none".into(),
-                ));
-            };
+        for (mb, copy) in self.fan_out_copies(msg, from)? {
             mb.send(copy, opts).await?;
         }
-        last.send(msg, opts).await
+        Ok(())
     }
 
     fn try_fan_out(self: &Arc<Self>, msg: M, from: RouteFrom) -> Result<(), TellError<M>> {
-        let targets = match self.fan_out_targets(&msg, from) {
-            Ok(t) => t,
-            Err(why) => return Err(self.unroutable(&msg, why)),
-        };
-        let Some((last, rest)) = targets.split_last() else {
-            return Err(self.unroutable(&msg, "a fan-out to no one".into()));
-        };
-        for mb in rest {
-            let Some(copy) = msg.duplicate() else {
-                return Err(self.unroutable(
-                    &msg,
-                    "a fan-out needs `Message::duplicate`, and this message has none".into(),
-                ));
-            };
+        for (mb, copy) in self.fan_out_copies(msg, from)? {
             mb.try_send(copy)?;
         }
-        last.try_send(msg)
+        Ok(())
     }
 
     /// The mailbox in `slot`, if it holds one.

@@ -8,7 +8,7 @@ use interfaces::geometry::{Pose2D, Twist};
 use interfaces::maps::GridMap;
 use interfaces::messages::{ComponentEvent, LaserScan, NavGoal};
 use interfaces::tree::{
-    Command, DynamicObstacles, PlanReply, PlanRequest, PoseEstimate, Tick, TreeMsg, Velocity,
+    Command, DynamicObstacles, PlanReply, PlanRequest, PoseEstimate, Tick, TreeMsg,
 };
 use runtime::{Actor, Context, Failure, Flow};
 
@@ -102,15 +102,7 @@ impl AutoMoveActor {
         stamp: Duration,
         twist: Twist,
     ) -> Result<(), Failure> {
-        super::send(
-            ctx,
-            TreeMsg::Velocity(Velocity {
-                stamp,
-                twist,
-                from: "auto_move",
-            }),
-        )
-        .await
+        super::velocity(ctx, stamp, twist, "auto_move").await
     }
 
     async fn request_plan(&mut self, ctx: &Context<TreeMsg>, why: Why) -> Result<(), Failure> {

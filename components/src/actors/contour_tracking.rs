@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use interfaces::geometry::Twist;
 use interfaces::messages::{ComponentEvent, LaserScan};
-use interfaces::tree::{Command, PoseEstimate, Tick, TreeMsg, Velocity};
+use interfaces::tree::{Command, PoseEstimate, Tick, TreeMsg};
 use runtime::{Actor, Context, Failure, Flow};
 
 use crate::contour_tracking::{ContourConfig, ContourTracking, Status};
@@ -50,15 +50,7 @@ impl ContourTrackingActor {
         stamp: Duration,
         twist: Twist,
     ) -> Result<(), Failure> {
-        super::send(
-            ctx,
-            TreeMsg::Velocity(Velocity {
-                stamp,
-                twist,
-                from: "contour_tracking",
-            }),
-        )
-        .await
+        super::velocity(ctx, stamp, twist, "contour_tracking").await
     }
 
     async fn control(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {

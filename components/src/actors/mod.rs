@@ -71,6 +71,20 @@ async fn emit(ctx: &Context<TreeMsg>, event: interfaces::ComponentEvent) -> Resu
     send(ctx, TreeMsg::Event(event)).await
 }
 
+/// Sends a velocity command for the base, from the controller `from`.
+async fn velocity(
+    ctx: &Context<TreeMsg>,
+    stamp: std::time::Duration,
+    twist: interfaces::geometry::Twist,
+    from: &'static str,
+) -> Result<(), Failure> {
+    send(
+        ctx,
+        TreeMsg::Velocity(interfaces::tree::Velocity { stamp, twist, from }),
+    )
+    .await
+}
+
 /// Simulated or wall time in seconds, for the algorithms' clocks.
 fn seconds(t: Duration) -> f64 {
     t.as_secs_f64()
