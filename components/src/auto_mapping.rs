@@ -41,6 +41,7 @@
 use std::collections::{HashMap, VecDeque};
 use std::path::Path;
 
+use crate::config::{above_zero, count, within, Invalid};
 use interfaces::geometry::{normalize_angle, Pose2D};
 use interfaces::map_server::{self, MapError, MapMode};
 use interfaces::maps::{
@@ -132,6 +133,46 @@ impl Default for AutoMappingConfig {
             occupied_log_odds: 0.62,
             free_log_odds: -1.41,
         }
+    }
+}
+
+impl AutoMappingConfig {
+    /// Checks the values, each within its range.
+    pub fn check(&self) -> Result<(), Invalid> {
+        above_zero("fix_inflation", self.fix_inflation, 1e6)?;
+        above_zero("translation_var_per_m", self.translation_var_per_m, 100.0)?;
+        above_zero("heading_var_per_m", self.heading_var_per_m, 100.0)?;
+        above_zero("heading_var_per_rad", self.heading_var_per_rad, 100.0)?;
+        above_zero("gate", self.gate, 1e6)?;
+        count("relocate_after", self.relocate_after as u64, 0, 1000)?;
+        above_zero("relocate_radius", self.relocate_radius, 100.0)?;
+        above_zero("hit", f64::from(self.hit), 100.0)?;
+        within("miss", f64::from(self.miss), -100.0, 0.0)?;
+        if self.miss == 0.0 {
+            return Err(Invalid::new("miss", "must be below 0, got 0"));
+        }
+        above_zero("clamp", f64::from(self.clamp), 100.0)?;
+        above_zero("prior_log_odds", f64::from(self.prior_log_odds), 100.0)?;
+        let (free, occupied, clamp) = (
+            f64::from(self.free_log_odds),
+            f64::from(self.occupied_log_odds),
+            f64::from(self.clamp),
+        );
+        within("occupied_log_odds", occupied, -clamp, clamp)?;
+        within("free_log_odds", free, -clamp, clamp)?;
+        if occupied >= clamp {
+            return Err(Invalid::new(
+                "occupied_log_odds",
+                format!("({occupied}) must be below `clamp` ({clamp}), or no cell is ever written occupied"),
+            ));
+        }
+        if !(free > -clamp && free < occupied) {
+            return Err(Invalid::new(
+                "free_log_odds",
+                format!("({free}) must be above −`clamp` ({clamp}) and below `occupied_log_odds` ({occupied})"),
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -16,6 +16,7 @@
 //!    al., *Regulated Pure Pursuit*, 2023); a target more than
 //!    `rotate_first` off the heading is turned to on the spot.
 
+use crate::config::{above_zero, Invalid};
 use interfaces::geometry::{normalize_angle, Pose2D, Twist};
 use interfaces::messages::{LaserScan, NavGoal, Path};
 
@@ -101,6 +102,29 @@ impl Default for AutoMoveConfig {
             collision_horizon_s: 1.0,
             dynamic_bubble_m: 0.65,
         }
+    }
+}
+
+impl AutoMoveConfig {
+    /// Checks the values, each within its range.
+    pub fn check(&self) -> Result<(), Invalid> {
+        use std::f64::consts::PI;
+        above_zero("replan_period_s", self.replan_period_s, 3600.0)?;
+        above_zero("clearance_m", self.clearance_m, 100.0)?;
+        above_zero("lookahead_m", self.lookahead_m, 100.0)?;
+        above_zero("max_linear", self.max_linear, 10.0)?;
+        above_zero("max_angular", self.max_angular, 20.0)?;
+        above_zero("regulate_radius_m", self.regulate_radius_m, 100.0)?;
+        above_zero("approach_m", self.approach_m, 100.0)?;
+        above_zero("rotate_first", self.rotate_first, PI)?;
+        above_zero("stop_distance_m", self.stop_distance_m, 100.0)?;
+        above_zero("stop_half_angle", self.stop_half_angle, PI)?;
+        above_zero("stop_time_s", self.stop_time_s, 60.0)?;
+        above_zero("check_ahead_m", self.check_ahead_m, 1000.0)?;
+        above_zero("robot_radius", self.robot_radius, 10.0)?;
+        above_zero("safety_margin_m", self.safety_margin_m, 10.0)?;
+        above_zero("collision_horizon_s", self.collision_horizon_s, 60.0)?;
+        above_zero("dynamic_bubble_m", self.dynamic_bubble_m, 100.0)
     }
 }
 

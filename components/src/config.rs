@@ -127,146 +127,133 @@ impl ComponentsConfig {
             message,
         };
         let c: ComponentsConfig = toml::from_str(text).map_err(|e| err(e.to_string()))?;
-        c.check().map_err(err)?;
+        if let Err((table, e)) = c.check_tables() {
+            let at = line_of(text, table, e.key).map_or(String::new(), |l| format!("line {l}: "));
+            return Err(err(format!("{at}[{table}]: {e}")));
+        }
         Ok(c)
     }
 
     /// Checks every value, naming the key of the first that is wrong.
     pub fn check(&self) -> Result<(), String> {
+        self.check_tables()
+            .map_err(|(table, e)| format!("[{table}]: {e}"))
+    }
+
+    /// Every table's own check, with the table's name.
+    fn check_tables(&self) -> Result<(), (&'static str, Invalid)> {
         let m = &self.mobile;
-        m.path_planner
-            .check()
-            .map_err(|e| format!("[mobile.path_planner]: {e}"))?;
-        let c = &m.auto_move;
-        positive(
-            "mobile.auto_move",
-            &[
-                ("lookahead_m", c.lookahead_m),
-                ("max_linear", c.max_linear),
-                ("max_angular", c.max_angular),
-                ("regulate_radius_m", c.regulate_radius_m),
-                ("approach_m", c.approach_m),
-                ("rotate_first", c.rotate_first),
-                ("stop_distance_m", c.stop_distance_m),
-                ("stop_half_angle", c.stop_half_angle),
-                ("stop_time_s", c.stop_time_s),
-                ("check_ahead_m", c.check_ahead_m),
-                ("replan_period_s", c.replan_period_s),
-                ("clearance_m", c.clearance_m),
-                ("robot_radius", c.robot_radius),
-                ("safety_margin_m", c.safety_margin_m),
-                ("collision_horizon_s", c.collision_horizon_s),
-                ("dynamic_bubble_m", c.dynamic_bubble_m),
-            ],
-        )?;
-        let p = &m.mapper;
-        positive(
-            "mobile.mapper",
-            &[
-                ("hit", f64::from(p.hit)),
-                ("clamp", f64::from(p.clamp)),
-                ("occupied_log_odds", f64::from(p.occupied_log_odds)),
-                ("dynamic_half_life_s", p.dynamic_half_life_s),
-            ],
-        )?;
-        if !(p.miss.is_finite() && p.miss < 0.0) {
-            return Err(format!(
-                "[mobile.mapper]: `miss` must be a negative number, got {}",
-                p.miss
-            ));
-        }
-        if !(p.static_margin_m.is_finite() && p.static_margin_m >= 0.0) {
-            return Err(format!(
-                "[mobile.mapper]: `static_margin_m` must be ≥ 0, got {}",
-                p.static_margin_m
-            ));
-        }
-        m.contour_tracking
-            .check()
-            .map_err(|e| format!("[mobile.contour_tracking]: {e}"))?;
-        let s = &m.auto_mapping;
-        positive(
-            "mobile.auto_mapping",
-            &[
-                ("translation_var_per_m", s.translation_var_per_m),
-                ("heading_var_per_m", s.heading_var_per_m),
-                ("heading_var_per_rad", s.heading_var_per_rad),
-                ("gate", s.gate),
-                ("relocate_radius", s.relocate_radius),
-                ("fix_inflation", s.fix_inflation),
-                ("hit", f64::from(s.hit)),
-                ("clamp", f64::from(s.clamp)),
-                ("prior_log_odds", f64::from(s.prior_log_odds)),
-            ],
-        )?;
-        if !(s.miss.is_finite() && s.miss < 0.0 && s.free_log_odds < s.occupied_log_odds) {
-            return Err(format!(
-                "[mobile.auto_mapping]: `miss` must be negative and `free_log_odds` below `occupied_log_odds`, got {}, {} and {}",
-                s.miss, s.free_log_odds, s.occupied_log_odds
-            ));
-        }
-        let l = &self.localization.localizer.mcl;
-        if l.particles == 0 || l.particles > 1_000_000 || l.beam_step == 0 {
-            return Err(format!(
-                "[localization.localizer.mcl]: `particles` must be 1..=1000000 and `beam_step` at least 1, got {} and {}",
-                l.particles, l.beam_step
-            ));
-        }
-        positive(
-            "localization.localizer.mcl",
-            &[
-                ("sigma_hit", l.sigma_hit),
-                ("z_rand", l.z_rand),
-                ("effective_beams", l.effective_beams),
-                ("max_distance", l.max_distance),
-                ("resample_threshold", l.resample_threshold),
-            ],
-        )?;
-        let e = &self.localization.localizer.ekf;
-        positive(
-            "localization.localizer.ekf",
-            &[
-                ("translation_var_per_m", e.translation_var_per_m),
-                ("heading_var_per_m", e.heading_var_per_m),
-                ("heading_var_per_rad", e.heading_var_per_rad),
-                ("gate", e.gate),
-            ],
-        )?;
-        let r = &self.vision.object_recognizer;
-        for (key, v) in [("false_alarm", r.false_alarm), ("miss", r.miss)] {
-            if !(v > 0.0 && v < 0.5) {
-                return Err(format!(
-                    "[vision.object_recognizer]: `{key}` must be in (0, 0.5), got {v}"
-                ));
-            }
-        }
-        positive(
-            "vision.object_recognizer",
-            &[
-                ("changed_spread", r.changed_spread),
-                ("max_step", r.max_step),
-            ],
-        )?;
-        if r.changed_spread <= 1.0 {
-            return Err(format!(
-                "[vision.object_recognizer]: `changed_spread` must be above 1, got {}",
-                r.changed_spread
-            ));
+        let l = &self.localization.localizer;
+        let tables: [(&'static str, Result<(), Invalid>); 8] = [
+            ("mobile.path_planner", m.path_planner.check()),
+            ("mobile.auto_move", m.auto_move.check()),
+            ("mobile.mapper", m.mapper.check()),
+            ("mobile.contour_tracking", m.contour_tracking.check()),
+            ("mobile.auto_mapping", m.auto_mapping.check()),
+            ("localization.localizer.ekf", l.ekf.check()),
+            ("localization.localizer.mcl", l.mcl.check()),
+            (
+                "vision.object_recognizer",
+                self.vision.object_recognizer.check(),
+            ),
+        ];
+        for (table, r) in tables {
+            r.map_err(|e| (table, e))?;
         }
         Ok(())
     }
 }
 
-/// Every value finite and above zero.
-fn positive(table: &str, values: &[(&str, f64)]) -> Result<(), String> {
-    for &(key, v) in values {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(format!(
-                "[{table}]: `{key}` must be a finite number above 0, got {v}"
-            ));
+/// A setting out of its range: its key, and what it must be.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("`{key}` {message}")]
+pub struct Invalid {
+    /// The key, as written in the table.
+    pub key: &'static str,
+    /// What the value must be, and what it was.
+    pub message: String,
+}
+
+impl Invalid {
+    /// `key` is wrong: `message` says how.
+    pub fn new(key: &'static str, message: impl Into<String>) -> Self {
+        Self {
+            key,
+            message: message.into(),
         }
     }
-    Ok(())
+}
+
+/// `lo ≤ v ≤ hi`, and finite.
+///
+/// Every numeric setting has such a range: not only NaN, infinities and
+/// negative values but also absurdly large ones are refused, because a
+/// huge radius, count or period is a typo that would otherwise allocate,
+/// loop or wait without bound.
+pub(crate) fn within(key: &'static str, v: f64, lo: f64, hi: f64) -> Result<(), Invalid> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            format!("must be a number from {lo} to {hi}, got {v}"),
+        ))
+    }
+}
+
+/// `0 < v ≤ hi`, and finite.
+pub(crate) fn above_zero(key: &'static str, v: f64, hi: f64) -> Result<(), Invalid> {
+    if v.is_finite() && v > 0.0 && v <= hi {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            format!("must be a number above 0 and at most {hi}, got {v}"),
+        ))
+    }
+}
+
+/// `lo ≤ n ≤ hi`.
+pub(crate) fn count(key: &'static str, n: u64, lo: u64, hi: u64) -> Result<(), Invalid> {
+    if n >= lo && n <= hi {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            format!("must be a whole number from {lo} to {hi}, got {n}"),
+        ))
+    }
+}
+
+/// The 1-based line of `key` in `[table]` of a TOML text, where it can be
+/// found by its header (`[a.b]` then `key = …`, or a dotted `b.key = …`
+/// under `[a]`); `None` for what only a full TOML parser would place
+/// (inline tables).
+fn line_of(text: &str, table: &str, key: &str) -> Option<usize> {
+    let want = format!("{table}.{key}");
+    let mut header = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if let Some(rest) = line.strip_prefix('[') {
+            if let Some(end) = rest.find(']') {
+                header = rest[..end].replace([' ', '"'], "");
+            }
+            continue;
+        }
+        let Some((lhs, _)) = line.split_once('=') else {
+            continue;
+        };
+        let lhs = lhs.replace([' ', '"'], "");
+        let full = if header.is_empty() {
+            lhs
+        } else {
+            format!("{header}.{lhs}")
+        };
+        if full == want {
+            return Some(i + 1);
+        }
+    }
+    None
 }
 
 #[cfg(test)]
@@ -349,5 +336,199 @@ mod tests {
             let msg = parse(text).unwrap_err().to_string();
             assert!(msg.contains(key), "{text:?}: {msg}");
         }
+    }
+
+    /// Every numeric key of every table, as a config file spells it.
+    const KEYS: &[(&str, &[&str])] = &[
+        (
+            "mobile.path_planner",
+            &[
+                "robot_radius",
+                "inflation_radius",
+                "cost_scaling_factor",
+                "cost_weight",
+                "deadline_ms",
+            ],
+        ),
+        (
+            "mobile.auto_move",
+            &[
+                "replan_period_s",
+                "clearance_m",
+                "lookahead_m",
+                "max_linear",
+                "max_angular",
+                "regulate_radius_m",
+                "approach_m",
+                "rotate_first",
+                "stop_distance_m",
+                "stop_half_angle",
+                "stop_time_s",
+                "check_ahead_m",
+                "robot_radius",
+                "safety_margin_m",
+                "collision_horizon_s",
+                "dynamic_bubble_m",
+            ],
+        ),
+        (
+            "mobile.mapper",
+            &[
+                "static_margin_m",
+                "hit",
+                "miss",
+                "clamp",
+                "occupied_log_odds",
+                "dynamic_half_life_s",
+            ],
+        ),
+        (
+            "mobile.contour_tracking",
+            &[
+                "max_linear",
+                "max_angular",
+                "hit_distance_m",
+                "follow_distance_m",
+                "front_half_angle",
+                "leave_margin_m",
+                "loop_radius_m",
+                "min_loop_m",
+                "max_follow_m",
+            ],
+        ),
+        (
+            "mobile.auto_mapping",
+            &[
+                "fix_inflation",
+                "translation_var_per_m",
+                "heading_var_per_m",
+                "heading_var_per_rad",
+                "gate",
+                "relocate_after",
+                "relocate_radius",
+                "hit",
+                "miss",
+                "clamp",
+                "prior_log_odds",
+                "occupied_log_odds",
+                "free_log_odds",
+            ],
+        ),
+        (
+            "localization.localizer.ekf",
+            &[
+                "translation_var_per_m",
+                "heading_var_per_m",
+                "heading_var_per_rad",
+                "gate",
+            ],
+        ),
+        (
+            "localization.localizer.mcl",
+            &[
+                "particles",
+                "translation_var_per_m",
+                "heading_var_per_m",
+                "heading_var_per_rad",
+                "sigma_hit",
+                "z_hit",
+                "z_rand",
+                "beam_step",
+                "effective_beams",
+                "max_distance",
+                "occupied_threshold",
+                "resample_threshold",
+                "update_min_d",
+                "update_min_a",
+                "alpha_slow",
+                "alpha_fast",
+            ],
+        ),
+        (
+            "vision.object_recognizer",
+            &["false_alarm", "miss", "changed_spread", "max_step"],
+        ),
+    ];
+
+    #[test]
+    fn every_numeric_key_refuses_nan_infinity_and_absurd_sizes_naming_key_and_line() {
+        for (table, keys) in KEYS {
+            for key in *keys {
+                // Integer keys take the huge integer; float keys all of them
+                // (TOML's integers are floats' too).
+                for v in [
+                    "nan",
+                    "inf",
+                    "-inf",
+                    "1e300",
+                    "-1e300",
+                    "9223372036854775807",
+                ] {
+                    let text = format!("# robot\n[{table}]\n{key} = {v}\n");
+                    let Err(e) = parse(&text) else {
+                        panic!("{table}.{key} = {v} was accepted");
+                    };
+                    let msg = e.to_string();
+                    assert!(
+                        msg.contains(&format!("`{key}`")) || msg.contains(key),
+                        "{table}.{key} = {v}: {msg}"
+                    );
+                    assert!(msg.contains("line 3"), "{table}.{key} = {v}: {msg}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_billion_particles_or_a_day_long_plan_deadline_is_refused_not_allocated() {
+        for (text, key) in [
+            (
+                "[localization.localizer.mcl]\nparticles = 1000000000\n",
+                "particles",
+            ),
+            (
+                "[mobile.path_planner]\ndeadline_ms = 86400000\n",
+                "deadline_ms",
+            ),
+            (
+                "[mobile.path_planner]\ninflation_radius = 1e9\n",
+                "inflation_radius",
+            ),
+            ("[mobile.auto_move]\nstop_time_s = 1e300\n", "stop_time_s"),
+            (
+                "[mobile.auto_move]\nreplan_period_s = 1e300\n",
+                "replan_period_s",
+            ),
+            (
+                "[mobile.contour_tracking]\nmax_follow_m = 1e12\n",
+                "max_follow_m",
+            ),
+            (
+                "[mobile.auto_mapping]\nrelocate_after = 1000000000\n",
+                "relocate_after",
+            ),
+            (
+                "[localization.localizer.mcl]\nalpha_fast = nan\n",
+                "alpha_fast",
+            ),
+            ("[localization.localizer.mcl]\nz_hit = -1\n", "z_hit"),
+            ("[vision.object_recognizer]\nmax_step = 100.0\n", "max_step"),
+        ] {
+            let msg = parse(text).unwrap_err().to_string();
+            assert!(
+                msg.contains(key) && msg.contains("line 2"),
+                "{text:?}: {msg}"
+            );
+        }
+        // A dotted key under its parent's header is found too.
+        let msg = parse("[mobile]\nauto_move.stop_time_s = -1\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("stop_time_s") && msg.contains("line 2"),
+            "{msg}"
+        );
+        // And the defaults of every table pass their own checks.
+        ComponentsConfig::default().check().unwrap();
     }
 }

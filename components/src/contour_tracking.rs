@@ -28,6 +28,8 @@ use interfaces::geometry::{normalize_angle, Pose2D, Twist};
 use interfaces::messages::{LaserScan, NavGoal};
 use serde::Deserialize;
 
+use crate::config::{above_zero, Invalid};
+
 /// ContourTracking's implementations, chosen in config.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -82,27 +84,25 @@ impl Default for ContourConfig {
 }
 
 impl ContourConfig {
-    /// Checks the values.
-    pub fn check(&self) -> Result<(), String> {
-        for (key, v) in [
-            ("max_linear", self.max_linear),
-            ("max_angular", self.max_angular),
-            ("hit_distance_m", self.hit_distance_m),
-            ("follow_distance_m", self.follow_distance_m),
-            ("front_half_angle", self.front_half_angle),
-            ("leave_margin_m", self.leave_margin_m),
-            ("loop_radius_m", self.loop_radius_m),
-            ("min_loop_m", self.min_loop_m),
-            ("max_follow_m", self.max_follow_m),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("`{key}` must be a finite number above 0, got {v}"));
-            }
-        }
+    /// Checks the values, each within its range.
+    pub fn check(&self) -> Result<(), Invalid> {
+        use std::f64::consts::PI;
+        above_zero("max_linear", self.max_linear, 10.0)?;
+        above_zero("max_angular", self.max_angular, 20.0)?;
+        above_zero("hit_distance_m", self.hit_distance_m, 100.0)?;
+        above_zero("follow_distance_m", self.follow_distance_m, 100.0)?;
+        above_zero("front_half_angle", self.front_half_angle, PI)?;
+        above_zero("leave_margin_m", self.leave_margin_m, 100.0)?;
+        above_zero("loop_radius_m", self.loop_radius_m, 100.0)?;
+        above_zero("min_loop_m", self.min_loop_m, 1e6)?;
+        above_zero("max_follow_m", self.max_follow_m, 1e6)?;
         if self.follow_distance_m > self.hit_distance_m {
-            return Err(format!(
-                "`follow_distance_m` ({}) must not exceed `hit_distance_m` ({})",
-                self.follow_distance_m, self.hit_distance_m
+            return Err(Invalid::new(
+                "follow_distance_m",
+                format!(
+                    "({}) must not exceed `hit_distance_m` ({})",
+                    self.follow_distance_m, self.hit_distance_m
+                ),
             ));
         }
         Ok(())

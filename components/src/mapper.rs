@@ -19,6 +19,7 @@
 //! For the planner, [`Mapper::overlay`] gives the grid map with the
 //! dynamic obstacles of now added.
 
+use crate::config::{above_zero, within, Invalid};
 use interfaces::geometry::Pose2D;
 use interfaces::maps::{Cell, GridMap, FREE, OCCUPIED};
 use interfaces::messages::LaserScan;
@@ -65,6 +66,34 @@ impl Default for MapperConfig {
             occupied_log_odds: 1.0,
             dynamic_half_life_s: 2.0,
         }
+    }
+}
+
+impl MapperConfig {
+    /// Checks the values, each within its range.
+    pub fn check(&self) -> Result<(), Invalid> {
+        within("static_margin_m", self.static_margin_m, 0.0, 10.0)?;
+        above_zero("hit", f64::from(self.hit), 100.0)?;
+        within("miss", f64::from(self.miss), -100.0, 0.0)?;
+        if self.miss == 0.0 {
+            return Err(Invalid::new("miss", "must be below 0, got 0"));
+        }
+        above_zero("clamp", f64::from(self.clamp), 100.0)?;
+        above_zero(
+            "occupied_log_odds",
+            f64::from(self.occupied_log_odds),
+            100.0,
+        )?;
+        if self.occupied_log_odds >= self.clamp {
+            return Err(Invalid::new(
+                "occupied_log_odds",
+                format!(
+                    "({}) must be below `clamp` ({}), or no cell is ever an obstacle",
+                    self.occupied_log_odds, self.clamp
+                ),
+            ));
+        }
+        above_zero("dynamic_half_life_s", self.dynamic_half_life_s, 1e6)
     }
 }
 

@@ -18,6 +18,7 @@
 
 use std::collections::HashMap;
 
+use crate::config::{above_zero, Invalid};
 use interfaces::geometry::{normalize_angle, Pose2D};
 use interfaces::maps::ObjectMap;
 use interfaces::messages::ObjectDetection;
@@ -57,6 +58,37 @@ impl Default for RecognizerConfig {
             changed_spread: 25.0,
             max_step: 2.0,
         }
+    }
+}
+
+impl RecognizerConfig {
+    /// Checks the values, each within its range. `max_step` must stay below
+    /// both of Wald's thresholds, so that no single detection decides.
+    pub fn check(&self) -> Result<(), Invalid> {
+        for (key, v) in [("false_alarm", self.false_alarm), ("miss", self.miss)] {
+            if !(v > 0.0 && v < 0.5) {
+                return Err(Invalid::new(key, format!("must be in (0, 0.5), got {v}")));
+            }
+        }
+        above_zero("changed_spread", self.changed_spread, 1e6)?;
+        if self.changed_spread <= 1.0 {
+            return Err(Invalid::new(
+                "changed_spread",
+                format!("must be above 1, got {}", self.changed_spread),
+            ));
+        }
+        let (a, b) = (self.false_alarm, self.miss);
+        let bound = ((1.0 - b) / a).ln().min(-(b / (1.0 - a)).ln());
+        if !(self.max_step > 0.0 && self.max_step < bound) {
+            return Err(Invalid::new(
+                "max_step",
+                format!(
+                    "must be above 0 and below {bound:.3} (Wald's thresholds for these `false_alarm` and `miss`), or one detection decides; got {}",
+                    self.max_step
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 

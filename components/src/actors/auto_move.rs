@@ -189,7 +189,7 @@ impl AutoMoveActor {
             twist.angular = 0.0;
         }
         self.velocity(ctx, t, twist).await?;
-        let period = Duration::from_secs_f64(self.config.replan_period_s);
+        let period = super::duration_s(self.config.replan_period_s);
         let may_replan = self
             .last_plan
             .is_none_or(|at| t.saturating_sub(at) >= period);

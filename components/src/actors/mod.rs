@@ -77,3 +77,15 @@ async fn emit(ctx: &Context<TreeMsg>, event: interfaces::ComponentEvent) -> Resu
 fn seconds(t: Duration) -> f64 {
     t.as_secs_f64()
 }
+
+/// A config's seconds as a duration, never a panic: NaN and negative are
+/// zero, and what a `Duration` cannot hold is `Duration::MAX`. (The config
+/// checks keep such values out; a shell built in code must not panic on
+/// them either.)
+fn duration_s(s: f64) -> Duration {
+    if s.is_nan() || s <= 0.0 {
+        Duration::ZERO
+    } else {
+        Duration::try_from_secs_f64(s).unwrap_or(Duration::MAX)
+    }
+}

@@ -40,6 +40,7 @@
 //! The filter owns a seeded ChaCha generator: the same seed, map and inputs
 //! give the same estimates.
 
+use crate::config::{above_zero, count, within, Invalid};
 use interfaces::geometry::{normalize_angle, Pose2D};
 use interfaces::maps::distance::distance_transform;
 use interfaces::maps::{GridError, GridMap, UNKNOWN};
@@ -107,6 +108,38 @@ impl Default for MclConfig {
             alpha_slow: 0.0,
             alpha_fast: 0.0,
         }
+    }
+}
+
+impl MclConfig {
+    /// Checks the values, each within its range.
+    pub fn check(&self) -> Result<(), Invalid> {
+        count("particles", self.particles as u64, 1, 1_000_000)?;
+        within(
+            "translation_var_per_m",
+            self.translation_var_per_m,
+            0.0,
+            100.0,
+        )?;
+        within("heading_var_per_m", self.heading_var_per_m, 0.0, 100.0)?;
+        within("heading_var_per_rad", self.heading_var_per_rad, 0.0, 100.0)?;
+        above_zero("sigma_hit", self.sigma_hit, 100.0)?;
+        within("z_hit", self.z_hit, 0.0, 1e6)?;
+        above_zero("z_rand", self.z_rand, 1e6)?;
+        count("beam_step", self.beam_step as u64, 1, 1_000_000)?;
+        above_zero("effective_beams", self.effective_beams, 1e6)?;
+        above_zero("max_distance", self.max_distance, 100.0)?;
+        within(
+            "occupied_threshold",
+            f64::from(self.occupied_threshold),
+            0.0,
+            100.0,
+        )?;
+        within("resample_threshold", self.resample_threshold, 0.0, 1.0)?;
+        within("update_min_d", self.update_min_d, 0.0, 1000.0)?;
+        within("update_min_a", self.update_min_a, 0.0, 1000.0)?;
+        within("alpha_slow", self.alpha_slow, 0.0, 1.0)?;
+        within("alpha_fast", self.alpha_fast, 0.0, 1.0)
     }
 }
 
@@ -288,47 +321,9 @@ impl MclLocalizer {
         config: MclConfig,
         seed: u64,
     ) -> Result<Self, MclError> {
-        let checks: [(&'static str, bool); 8] = [
-            ("particles", config.particles >= 1),
-            (
-                "sigma_hit",
-                config.sigma_hit > 0.0 && config.sigma_hit.is_finite(),
-            ),
-            ("z_hit", config.z_hit >= 0.0 && config.z_hit.is_finite()),
-            ("z_rand", config.z_rand > 0.0 && config.z_rand.is_finite()),
-            ("beam_step", config.beam_step >= 1),
-            (
-                "effective_beams",
-                config.effective_beams > 0.0 && config.effective_beams.is_finite(),
-            ),
-            (
-                "max_distance",
-                config.max_distance > 0.0 && config.max_distance.is_finite(),
-            ),
-            (
-                "resample_threshold",
-                (0.0..=1.0).contains(&config.resample_threshold),
-            ),
-        ];
-        if let Some((name, _)) = checks.iter().find(|(_, ok)| !ok) {
-            return Err(MclError::Config(name));
-        }
-        let rates = [
-            ("translation_var_per_m", config.translation_var_per_m),
-            ("heading_var_per_m", config.heading_var_per_m),
-            ("heading_var_per_rad", config.heading_var_per_rad),
-            ("update_min_d", config.update_min_d),
-            ("update_min_a", config.update_min_a),
-        ];
-        if let Some((name, _)) = rates.iter().find(|(_, v)| !(*v >= 0.0 && v.is_finite())) {
-            return Err(MclError::Config(name));
-        }
-        if !(0.0..=1.0).contains(&config.alpha_slow) {
-            return Err(MclError::Config("alpha_slow"));
-        }
-        if !(0.0..=1.0).contains(&config.alpha_fast) {
-            return Err(MclError::Config("alpha_fast"));
-        }
+        // The same ranges as the config file's: a filter built in code
+        // cannot ask for a billion particles either.
+        config.check().map_err(|e| MclError::Config(e.key))?;
         let field = Field::new(grid, &config)?;
         let n = config.particles;
         let mut mcl = Self {
@@ -958,6 +953,43 @@ mod tests {
         let m = MclLocalizer::new(&grid, pose, singular, MclConfig::default(), 0)
             .expect("a valid filter");
         assert!(m.covariance()[(0, 0)] > 0.005 && m.covariance()[(2, 2)] == 0.0);
+    }
+
+    #[test]
+    fn a_filter_built_in_code_with_a_billion_particles_is_refused_not_allocated() {
+        let grid = office();
+        for (cfg, key) in [
+            (
+                MclConfig {
+                    particles: 1_000_000_000,
+                    ..MclConfig::default()
+                },
+                "particles",
+            ),
+            (
+                MclConfig {
+                    z_hit: f64::NAN,
+                    ..MclConfig::default()
+                },
+                "z_hit",
+            ),
+            (
+                MclConfig {
+                    update_min_d: -1.0,
+                    ..MclConfig::default()
+                },
+                "update_min_d",
+            ),
+        ] {
+            let r = MclLocalizer::new(
+                &grid,
+                Pose2D::new(8.0, 5.0, 0.0),
+                Matrix3::identity() * 0.01,
+                cfg,
+                0,
+            );
+            assert_eq!(r.err(), Some(MclError::Config(key)));
+        }
     }
 
     /// The office is mirror-symmetric about x = 15 m and nearly so about

@@ -17,6 +17,7 @@
 //! The second implementation, [`mcl::MclLocalizer`], localises with the
 //! lidar on the grid map instead, with the same outputs.
 
+use crate::config::{above_zero, Invalid};
 use interfaces::geometry::{normalize_angle, Pose2D};
 use interfaces::maps::ObjectMap;
 use interfaces::messages::ObjectDetection;
@@ -49,6 +50,16 @@ impl Default for EkfConfig {
             heading_var_per_rad: 1e-3,
             gate: GATE_99,
         }
+    }
+}
+
+impl EkfConfig {
+    /// Checks the values, each within its range.
+    pub fn check(&self) -> Result<(), Invalid> {
+        above_zero("translation_var_per_m", self.translation_var_per_m, 100.0)?;
+        above_zero("heading_var_per_m", self.heading_var_per_m, 100.0)?;
+        above_zero("heading_var_per_rad", self.heading_var_per_rad, 100.0)?;
+        above_zero("gate", self.gate, 1e6)
     }
 }
 

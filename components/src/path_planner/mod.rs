@@ -22,6 +22,8 @@ use interfaces::maps::Cell;
 use interfaces::messages::Path;
 use serde::Deserialize;
 
+use crate::config::{count, within, Invalid};
+
 pub use costmap::{Costmap, Inflation, INSCRIBED, LETHAL, MAX_TRAVERSABLE, UNKNOWN_COST};
 pub use interfaces::tree::NoPath;
 use search::Search;
@@ -95,32 +97,18 @@ impl PlannerConfig {
             message,
         };
         let c: PlannerConfig = toml::from_str(text).map_err(|e| err(e.to_string()))?;
-        c.check().map_err(err)?;
+        c.check().map_err(|e| err(e.to_string()))?;
         Ok(c)
     }
 
-    /// Checks the values.
-    pub fn check(&self) -> Result<(), String> {
-        for (key, v, min) in [
-            ("robot_radius", self.robot_radius, 0.0),
-            ("inflation_radius", self.inflation_radius, 0.0),
-            ("cost_scaling_factor", self.cost_scaling_factor, 0.0),
-            ("cost_weight", self.cost_weight, 0.0),
-        ] {
-            if !(v.is_finite() && v >= min) {
-                return Err(format!("`{key}` must be a finite number ≥ {min}, got {v}"));
-            }
-        }
-        if self.deadline_ms == 0 {
-            return Err("`deadline_ms` must be at least 1".into());
-        }
-        if self.cost_weight > 1000.0 {
-            return Err(format!(
-                "`cost_weight` must be at most 1000, got {}",
-                self.cost_weight
-            ));
-        }
-        Ok(())
+    /// Checks the values: each within its range, so that no setting can
+    /// make a costmap, a plan or its deadline unbounded.
+    pub fn check(&self) -> Result<(), Invalid> {
+        within("robot_radius", self.robot_radius, 0.0, 10.0)?;
+        within("inflation_radius", self.inflation_radius, 0.0, 50.0)?;
+        within("cost_scaling_factor", self.cost_scaling_factor, 0.0, 1000.0)?;
+        within("cost_weight", self.cost_weight, 0.0, 1000.0)?;
+        count("deadline_ms", self.deadline_ms, 1, 600_000)
     }
 
     /// The costmap settings.
