@@ -15,7 +15,7 @@ use interfaces::geometry::Pose2D;
 use interfaces::maps::Cell;
 use rand::{Rng, SeedableRng};
 
-fn peer(map: &Costmap, from: Cell, to: Cell, weight_milli: u32) -> Option<u32> {
+fn peer(map: &Costmap, from: Cell, to: Cell, weight_milli: u32) -> Option<u64> {
     pathfinding::prelude::astar(
         &from,
         |&c| neighbours(map, c, weight_milli),

@@ -63,7 +63,7 @@ fn random_free(rng: &mut ChaCha8Rng, map: &Costmap) -> Option<Pose2D> {
 }
 
 /// The same search problem for the `pathfinding` crate: its own A*.
-fn peer_cost(map: &Costmap, from: Cell, to: Cell, weight_milli: u32) -> Option<u32> {
+fn peer_cost(map: &Costmap, from: Cell, to: Cell, weight_milli: u32) -> Option<u64> {
     pathfinding::prelude::astar(
         &from,
         |&c| neighbours(map, c, weight_milli),
@@ -259,4 +259,123 @@ fn plans_on_nav2_maps_match_the_pathfinding_crate() {
         }
         assert!(planned >= 3, "{name}: {planned}");
     }
+}
+
+/// A snake of corridors 3 cells wide, walls every 4 rows, open at
+/// alternate ends: the only way from the bottom to the top row runs the
+/// whole map, `w·h/4` cells.
+fn snake(w: usize, h: usize) -> GridMap {
+    let mut g = GridMap::unknown(w, h, 0.05, Pose2D::default());
+    g.cells.fill(FREE);
+    for r in 0..h {
+        for c in 0..w {
+            let gap = if (r / 4) % 2 == 0 { c == w - 2 } else { c == 1 };
+            if (r % 4 == 0 && !gap) || c == 0 || c == w - 1 {
+                g.set((c, r), OCCUPIED);
+            }
+        }
+    }
+    g
+}
+
+#[test]
+fn a_long_path_through_costly_cells_does_not_overflow_its_cost() {
+    // Every cell within 0.5 m of a wall at full cost (no fall-off) and the
+    // heaviest weight the config allows: each move costs about a million,
+    // and the snake's 300 000 moves add up past u32::MAX.
+    let g = snake(2000, 600);
+    let config = PlannerConfig {
+        robot_radius: 0.0,
+        inflation_radius: 0.5,
+        cost_scaling_factor: 0.0,
+        cost_weight: 1000.0,
+        smooth: false,
+        ..PlannerConfig::default()
+    };
+    let map = Costmap::build(&g, None, &config.inflation());
+    let (start, goal) = (Pose2D::new(0.1, 0.1, 0.0), Pose2D::new(0.1, 29.85, 0.0));
+    let astar = PathPlanner::new(config.clone())
+        .plan(&map, start, goal)
+        .expect("the snake is open");
+    let dijkstra = PathPlanner::new(PlannerConfig {
+        kind: PlannerKind::Dijkstra,
+        ..config
+    })
+    .plan(&map, start, goal)
+    .expect("the snake is open");
+    assert!(
+        astar.cost > u64::from(u32::MAX),
+        "{} does not need 64 bits: the test is too small",
+        astar.cost
+    );
+    assert_eq!(astar.cost, dijkstra.cost);
+    // The cost is the sum of the moves of the path it returned.
+    let weight = 1_000_000;
+    let summed: u64 = astar
+        .cells
+        .windows(2)
+        .map(|w| {
+            neighbours(&map, w[0], weight)
+                .into_iter()
+                .find(|(c, _)| *c == w[1])
+                .map(|(_, m)| m)
+                .expect("consecutive cells are neighbours")
+        })
+        .sum();
+    assert_eq!(summed, astar.cost);
+}
+
+#[test]
+fn a_robot_radius_of_kilometres_or_a_micrometre_cell_plans_in_bounded_time() {
+    let g = random_map(&mut ChaCha8Rng::seed_from_u64(9), 200, 200, 0.02);
+    for (robot_radius, inflation_radius) in [(1e3, 1e3), (1e9, 1e9), (5.0, 1e12)] {
+        let config = PlannerConfig {
+            robot_radius,
+            inflation_radius,
+            ..PlannerConfig::default()
+        };
+        let t = std::time::Instant::now();
+        let map = Costmap::build(&g, None, &config.inflation());
+        // Stamping dynamic obstacles with a disc wider than the map.
+        let stamped = map.with_obstacles(&[(10, 10), (150, 20)], &config.inflation());
+        let mut with = g.clone();
+        with.set((10, 10), OCCUPIED);
+        with.set((150, 20), OCCUPIED);
+        let rebuilt = Costmap::build(&with, None, &config.inflation());
+        assert_eq!(
+            (0..200)
+                .flat_map(|r| (0..200).map(move |c| (c, r)))
+                .map(|c| stamped.get(c))
+                .collect::<Vec<_>>(),
+            (0..200)
+                .flat_map(|r| (0..200).map(move |c| (c, r)))
+                .map(|c| rebuilt.get(c))
+                .collect::<Vec<_>>(),
+            "stamping and rebuilding differ"
+        );
+        // The start is inscribed everywhere: the search for the nearest free
+        // cell is cut to the map.
+        let r = PathPlanner::new(config).plan(
+            &stamped,
+            Pose2D::new(-1.0 + 5.0, 2.0 + 5.0, 0.0),
+            Pose2D::new(-1.0 + 6.0, 2.0 + 6.0, 0.0),
+        );
+        assert!(
+            matches!(r, Err(NoPath::StartOccupied(_))),
+            "{robot_radius}: {r:?}"
+        );
+        assert!(
+            t.elapsed() < std::time::Duration::from_secs(2),
+            "{robot_radius} m took {:?}",
+            t.elapsed()
+        );
+    }
+    // A map of micrometre cells: the disc is cut to the map too.
+    let mut tiny = g.clone();
+    tiny.resolution = 1e-6;
+    let config = PlannerConfig::default();
+    let t = std::time::Instant::now();
+    let map = Costmap::build(&tiny, None, &config.inflation());
+    let _ = map.with_obstacles(&[(100, 100)], &config.inflation());
+    assert!(t.elapsed() < std::time::Duration::from_secs(2));
 }

@@ -120,8 +120,27 @@ impl Costmap {
                 }
             }
         }
-        let dist = interfaces::maps::distance::distance_transform(&obstacle, w, h);
-        let res = grid.resolution;
+        Self::from_masks(
+            (w, h),
+            grid.resolution,
+            grid.origin,
+            &obstacle,
+            &unknown,
+            inflation,
+        )
+    }
+
+    /// The costmap of a `w × h` grid whose obstacle and unknown cells are
+    /// given, inflated.
+    fn from_masks(
+        (w, h): (usize, usize),
+        res: f64,
+        origin: interfaces::geometry::Pose2D,
+        obstacle: &[bool],
+        unknown: &[bool],
+        inflation: &Inflation,
+    ) -> Self {
+        let dist = interfaces::maps::distance::distance_transform(obstacle, w, h);
         let (robot, infl, k) = (
             inflation.robot_radius,
             inflation.inflation_radius.max(inflation.robot_radius),
@@ -147,7 +166,7 @@ impl Costmap {
             width: w,
             height: h,
             resolution: res,
-            origin: grid.origin,
+            origin,
             cost,
         }
     }
@@ -165,7 +184,17 @@ impl Costmap {
         }
         let robot = inflation.robot_radius;
         let infl = inflation.inflation_radius.max(robot);
-        let reach = (infl / self.resolution).floor() as isize;
+        // A disc wider than the map reaches no further than the map does;
+        // saturating, so a radius of kilometres or a cell of micrometres
+        // cannot ask for a kernel bigger than the map.
+        let reach = ((infl / self.resolution).floor() as usize).min(self.width.max(self.height));
+        // Stamping costs (2·reach + 1)² per obstacle; past what a rebuild
+        // of the whole map costs, rebuild instead (the same costmap).
+        let kernel_cells = (2 * reach + 1).saturating_mul(2 * reach + 1);
+        if kernel_cells.saturating_mul(cells.len()) > 4 * self.width * self.height {
+            return self.rebuilt_with(cells, inflation);
+        }
+        let reach = reach as isize;
         let mut kernel = Vec::new();
         for dr in -reach..=reach {
             for dc in -reach..=reach {
@@ -201,6 +230,36 @@ impl Costmap {
             }
         }
         out
+    }
+
+    /// [`Costmap::with_obstacles`] by a full rebuild: the obstacles are
+    /// this costmap's lethal cells and `cells`, the unknown ones its
+    /// unknown cells that no new obstacle is in.
+    fn rebuilt_with(&self, cells: &[Cell], inflation: &Inflation) -> Costmap {
+        let (w, h) = (self.width, self.height);
+        let mut obstacle = vec![false; w * h];
+        let mut unknown = vec![false; w * h];
+        for r in 0..h {
+            for c in 0..w {
+                let v = self.cost[self.index((c, r))];
+                obstacle[r * w + c] = v == LETHAL;
+                unknown[r * w + c] = v == UNKNOWN_COST;
+            }
+        }
+        for &(c, r) in cells {
+            if c < w && r < h {
+                obstacle[r * w + c] = true;
+                unknown[r * w + c] = false;
+            }
+        }
+        Self::from_masks(
+            (w, h),
+            self.resolution,
+            self.origin,
+            &obstacle,
+            &unknown,
+            inflation,
+        )
     }
 
     /// The cost of a cell, or `None` off the map.

@@ -130,26 +130,27 @@ pub struct Plan {
     /// goal's heading.
     pub path: Path,
     /// The search's integer cost of the unsmoothed path.
-    pub cost: u32,
+    pub cost: u64,
     /// The cells of the unsmoothed path.
     pub cells: Vec<Cell>,
     /// Cells the search expanded.
     pub expanded: usize,
 }
 
-/// The traversable cell nearest `from` within `reach` cells, if any.
+/// The traversable cell nearest `from` within `reach` cells, if any. The
+/// square searched is cut to the map, so its cost is bounded by the map's
+/// size whatever the reach (a robot radius of kilometres, a map of
+/// millimetre cells).
 fn nearest_traversable(map: &Costmap, from: Cell, reach: usize) -> Option<Cell> {
     let (c0, r0) = (from.0 as i64, from.1 as i64);
-    let reach = reach as i64;
+    let reach = reach.min(map.width.max(map.height)) as i64;
+    let (w, h) = (map.width as i64, map.height as i64);
     let mut best: Option<(i64, Cell)> = None;
-    for dr in -reach..=reach {
-        for dc in -reach..=reach {
+    for r in (r0 - reach).max(0)..=(r0 + reach).min(h - 1) {
+        for c in (c0 - reach).max(0)..=(c0 + reach).min(w - 1) {
+            let (dc, dr) = (c - c0, r - r0);
             let d2 = dc * dc + dr * dr;
             if d2 > reach * reach || best.is_some_and(|(b, _)| b <= d2) {
-                continue;
-            }
-            let (c, r) = (c0 + dc, r0 + dr);
-            if c < 0 || r < 0 {
                 continue;
             }
             let cell = (c as usize, r as usize);
@@ -198,6 +199,7 @@ impl PathPlanner {
         let s = if map.traversable(s) {
             s
         } else if cost(s) == INSCRIBED {
+            // Saturating: a huge radius is cut to the map below.
             let reach = (self.config.robot_radius / map.resolution).ceil() as usize;
             nearest_traversable(map, s, reach).ok_or(NoPath::StartOccupied(cost(s)))?
         } else {
@@ -206,7 +208,9 @@ impl PathPlanner {
         if !map.traversable(g) {
             return Err(NoPath::GoalOccupied(cost(g)));
         }
-        let weight = (self.config.cost_weight * 1000.0).round() as u32;
+        // The config allows at most 1000; a planner built in code with more
+        // must not overflow a move's cost.
+        let weight = (self.config.cost_weight.clamp(0.0, 1000.0) * 1000.0).round() as u32;
         let astar = self.config.kind == PlannerKind::Astar;
         let (path, total) = self
             .search

@@ -7,6 +7,11 @@
 //! enters (Nav2 Smac 2D's cost penalty). The octile distance in the same
 //! units never overestimates, so A* returns optimal paths.
 //!
+//! One move fits 32 bits (at most 1414·1001 with the heaviest weight the
+//! config allows), but a path's total does not: 3 000 moves through
+//! inflated cells at `cost_weight = 1000`, or a million at the default,
+//! pass `u32::MAX`. Totals are therefore 64-bit.
+//!
 //! The search keeps its arrays between plans: a per-cell generation stamp
 //! says whether a cell's g-value belongs to this plan, so starting a plan
 //! does not clear 4 M cells. The open list is a binary heap of packed
@@ -37,7 +42,7 @@ pub fn neighbours(
     map: &Costmap,
     (c, r): (usize, usize),
     weight_milli: u32,
-) -> Vec<((usize, usize), u32)> {
+) -> Vec<((usize, usize), u64)> {
     let ok = |c: i64, r: i64| {
         c >= 0
             && r >= 0
@@ -67,28 +72,31 @@ pub fn neighbours(
         }
         let v = map.get((nc as usize, nr as usize)).unwrap_or(0);
         let base = if diagonal { DIAGONAL } else { STRAIGHT };
-        out.push(((nc as usize, nr as usize), move_cost(base, v, weight_milli)));
+        out.push((
+            (nc as usize, nr as usize),
+            u64::from(move_cost(base, v, weight_milli)),
+        ));
     }
     out
 }
 
 /// The search's heuristic between two cells: the octile distance in
 /// move-cost units.
-pub fn octile_between(a: (usize, usize), b: (usize, usize)) -> u32 {
-    octile(a.0.abs_diff(b.0) as u32, a.1.abs_diff(b.1) as u32)
+pub fn octile_between(a: (usize, usize), b: (usize, usize)) -> u64 {
+    octile(a.0.abs_diff(b.0) as u64, a.1.abs_diff(b.1) as u64)
 }
 
 /// Octile distance in move-cost units.
 #[inline]
-fn octile(dx: u32, dy: u32) -> u32 {
+fn octile(dx: u64, dy: u64) -> u64 {
     let (a, b) = if dx > dy { (dx, dy) } else { (dy, dx) };
-    STRAIGHT * (a - b) + DIAGONAL * b
+    u64::from(STRAIGHT) * (a - b) + u64::from(DIAGONAL) * b
 }
 
 /// What the search knows of one cell, in one cache-friendly record.
 #[derive(Debug, Clone, Copy, Default)]
 struct Node {
-    g: u32,
+    g: u64,
     parent: u32,
     /// The plan whose g-value this is.
     stamp: u32,
@@ -101,10 +109,11 @@ struct Node {
 pub struct Search {
     nodes: Vec<Node>,
     generation: u32,
-    /// Open list: (f, h) packed in the key, then the cell; ties on f go
-    /// to the smaller h (nearer the goal), which expands far fewer cells
-    /// across open space and leaves the cost optimal.
-    heap: BinaryHeap<Reverse<(u64, u32)>>,
+    /// Open list: f, then h, then the cell; ties on f go to the smaller h
+    /// (nearer the goal), which expands far fewer cells across open space
+    /// and leaves the cost optimal. h is kept to 32 bits for the tie only
+    /// (saturated: ties that far from the goal are broken by the cell).
+    heap: BinaryHeap<Reverse<(u64, u32, u32)>>,
     /// Cells expanded by the last plan.
     pub expanded: usize,
 }
@@ -120,7 +129,7 @@ impl Search {
         goal: usize,
         weight_milli: u32,
         astar: bool,
-    ) -> Option<(Vec<usize>, u32)> {
+    ) -> Option<(Vec<usize>, u64)> {
         let n = map.cost.len();
         if self.nodes.len() != n {
             self.nodes = vec![Node::default(); n];
@@ -134,14 +143,20 @@ impl Search {
         let gen = self.generation;
         let stride = map.width + 2;
         let (gc, gr) = ((goal % stride) as i64, (goal / stride) as i64);
-        let h = |c: i64, r: i64| -> u32 {
+        let h = |c: i64, r: i64| -> u64 {
             if astar {
-                octile(c.abs_diff(gc) as u32, r.abs_diff(gr) as u32)
+                octile(c.abs_diff(gc), r.abs_diff(gr))
             } else {
                 0
             }
         };
-        let key = |f: u32, h: u32| (u64::from(f) << 32) | u64::from(h);
+        let key = |g: u64, h: u64, i: usize| {
+            Reverse((
+                g.saturating_add(h),
+                u32::try_from(h).unwrap_or(u32::MAX),
+                i as u32,
+            ))
+        };
         self.heap.clear();
         self.expanded = 0;
         let (sc, sr) = ((start % stride) as i64, (start / stride) as i64);
@@ -151,8 +166,7 @@ impl Search {
             stamp: gen,
             closed: 0,
         };
-        let h0 = h(sc, sr);
-        self.heap.push(Reverse((key(h0, h0), start as u32)));
+        self.heap.push(key(0, h(sc, sr), start));
         let s = stride as isize;
         // (index offset, column step, row step, base cost)
         let steps: [(isize, i64, i64, u32); 8] = [
@@ -167,7 +181,7 @@ impl Search {
         ];
         let cost = &map.cost;
         let nodes = &mut self.nodes;
-        while let Some(Reverse((_, top))) = self.heap.pop() {
+        while let Some(Reverse((_, _, top))) = self.heap.pop() {
             let i = top as usize;
             if nodes[i].closed == gen {
                 continue;
@@ -204,14 +218,12 @@ impl Search {
                 if node.closed == gen {
                     continue;
                 }
-                let ng = gi + move_cost(base, cj, weight_milli);
+                let ng = gi + u64::from(move_cost(base, cj, weight_milli));
                 if node.stamp != gen || ng < node.g {
                     node.stamp = gen;
                     node.g = ng;
                     node.parent = i as u32;
-                    let hj = h(c + dc, r + dr);
-                    self.heap
-                        .push(Reverse((key(ng.saturating_add(hj), hj), j as u32)));
+                    self.heap.push(key(ng, h(c + dc, r + dr), j));
                 }
             }
         }
