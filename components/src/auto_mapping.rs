@@ -683,24 +683,17 @@ impl AutoMapping {
 
     /// Adds a lidar sweep taken at the current pose estimate to the grid
     /// map. Beams that returned nothing clear space to the range limit;
-    /// dropouts (NaN) and ranges below the minimum add nothing.
+    /// dropouts (NaN) and ranges below the minimum add nothing. A sweep that
+    /// is not [well formed](crate::sweep::well_formed) adds nothing, and one
+    /// of more than [`crate::sweep::MAX_BEAMS`] beams is read decimated.
     pub fn integrate_scan(&mut self, scan: &LaserScan) {
         let pose = self.pose();
-        let sane = finite(&[
-            pose.x,
-            pose.y,
-            pose.theta,
-            scan.angle_min,
-            scan.angle_increment,
-            scan.range_min,
-            scan.range_max,
-        ]) && scan.range_max > 0.0;
-        if !sane {
+        if !(finite(&[pose.x, pose.y, pose.theta]) && crate::sweep::well_formed(scan)) {
             return;
         }
         let cfg = self.config;
         let res = self.grid.resolution;
-        for (k, &range) in scan.ranges.iter().enumerate() {
+        for (k, range) in crate::sweep::beams(scan, 1) {
             if range.is_nan() || range < scan.range_min {
                 continue;
             }
@@ -1087,6 +1080,36 @@ mod tests {
             AutoMappingConfig::default(),
         )
         .expect("a valid prior")
+    }
+
+    #[test]
+    fn a_sweep_of_a_million_beams_is_mapped_decimated_within_its_deadline() {
+        let mut m = slam();
+        let n = 1_000_000;
+        let scan = LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / n as f64,
+            range_min: 0.05,
+            range_max: 12.0,
+            ranges: vec![12.0; n],
+        };
+        let t = std::time::Instant::now();
+        m.integrate_scan(&scan);
+        // Every beam traced before: seconds, against the shell's 2 s deadline.
+        assert!(
+            t.elapsed() < std::time::Duration::from_millis(200),
+            "{:?}",
+            t.elapsed()
+        );
+        // A negative minimum range is not a sweep: nothing changes.
+        let before = m.log_odds.clone();
+        m.integrate_scan(&LaserScan {
+            range_min: -1.0,
+            ranges: vec![-0.5; 360],
+            ..scan
+        });
+        assert_eq!(m.log_odds, before);
     }
 
     #[test]

@@ -9,7 +9,9 @@
 //!    [`Status::Blocked`], so the caller replans.
 //! 3. **Local check**: if the lidar sees anything closer than
 //!    `stop_distance_m` within ±`stop_half_angle` of the heading, stop:
-//!    [`Status::Blocked`] too.
+//!    [`Status::Blocked`] too. A sweep that is not
+//!    [well formed](crate::sweep::well_formed) (no beams, NaN angles) is a
+//!    broken lidar, and stops the robot the same way.
 //! 4. **Pure pursuit** towards the point `lookahead_m` along the path from
 //!    the nearest one: curvature `κ = 2·y/L²` in the robot frame; the speed
 //!    is regulated down on tight curvature and near the goal (Macenski et
@@ -197,6 +199,11 @@ impl AutoMove {
         if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
             return (stop, Status::Blocked);
         }
+        // A sweep whose beams cannot be placed (NaN angles, no beams) would
+        // make every lidar check pass: with the lidar broken, stand still.
+        if scan.is_some_and(|s| !crate::sweep::well_formed(s)) {
+            return (stop, Status::Blocked);
+        }
         let to_goal = (self.goal.pose.x - pose.x).hypot(self.goal.pose.y - pose.y);
         if to_goal <= self.goal.tolerance {
             return (stop, Status::GoalReached);
@@ -348,12 +355,9 @@ fn collision_scale(scan: &LaserScan, v: f64, w: f64, cfg: &AutoMoveConfig) -> f6
     let reach = cfg.robot_radius + cfg.safety_margin_m;
     let r2 = reach * reach;
     let travel = v * cfg.collision_horizon_s;
-    let points: Vec<(f64, f64)> = scan
-        .ranges
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| r.is_finite() && **r >= scan.range_min && **r <= travel + reach)
-        .map(|(k, &r)| {
+    let points: Vec<(f64, f64)> = crate::sweep::beams(scan, 1)
+        .filter(|&(_, r)| r.is_finite() && r >= scan.range_min && r <= travel + reach)
+        .map(|(k, r)| {
             let b = scan.bearing(k);
             (r * b.cos(), r * b.sin())
         })
@@ -384,7 +388,7 @@ fn collision_scale(scan: &LaserScan, v: f64, w: f64, cfg: &AutoMoveConfig) -> f6
 /// True if a lidar return lies closer than `distance` within `half_angle`
 /// of straight ahead.
 fn obstacle_ahead(scan: &LaserScan, distance: f64, half_angle: f64) -> bool {
-    scan.ranges.iter().enumerate().any(|(k, &r)| {
+    crate::sweep::beams(scan, 1).any(|(k, r)| {
         r.is_finite()
             && r >= scan.range_min
             && r < distance
@@ -571,5 +575,65 @@ mod tests {
             am.step(Pose2D::new(f64::NAN, 0.0, 0.0), None, None).1,
             Status::Blocked
         );
+    }
+
+    #[test]
+    fn a_broken_lidar_sweep_stops_the_robot_and_a_huge_one_is_read_in_bounded_time() {
+        let mut am = AutoMove::new(
+            NavGoal {
+                id: 1,
+                pose: Pose2D::new(5.0, 0.0, 0.0),
+                tolerance: 0.2,
+            },
+            AutoMoveConfig::default(),
+        );
+        am.set_path(&Path {
+            poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(5.0, 0.0, 0.0)],
+        });
+        let good = LaserScan {
+            stamp: std::time::Duration::ZERO,
+            angle_min: -0.1,
+            angle_increment: 0.1,
+            range_min: 0.05,
+            range_max: 8.0,
+            ranges: vec![f64::INFINITY; 3],
+        };
+        let (tw, st) = am.step(Pose2D::default(), Some(&good), None);
+        assert!(tw.linear > 0.0 && st == Status::Following);
+        // NaN angles used to make every return "not ahead", and no beams
+        // "nothing there": full speed with the lidar broken.
+        for broken in [
+            LaserScan {
+                angle_increment: f64::NAN,
+                ranges: vec![0.2; 3],
+                ..good.clone()
+            },
+            LaserScan {
+                ranges: vec![],
+                ..good.clone()
+            },
+            LaserScan {
+                range_max: f64::NAN,
+                ..good.clone()
+            },
+        ] {
+            let (tw, st) = am.step(Pose2D::default(), Some(&broken), None);
+            assert_eq!((tw, st), (Twist::default(), Status::Blocked), "{broken:?}");
+        }
+        // A person 0.3 m ahead in a sweep of a million beams still stops it.
+        let n = 1_000_000;
+        let mut huge = LaserScan {
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / n as f64,
+            ranges: vec![f64::INFINITY; n],
+            ..good
+        };
+        for k in n / 2 - 2000..n / 2 + 2000 {
+            huge.ranges[k] = 0.3;
+        }
+        let t = std::time::Instant::now();
+        let (tw, st) = am.step(Pose2D::default(), Some(&huge), None);
+        assert_eq!((tw.linear, st), (0.0, Status::Blocked));
+        assert!(t.elapsed() < std::time::Duration::from_millis(100));
     }
 }

@@ -195,7 +195,13 @@ impl ContourTracking {
         if let Some(done) = self.done {
             return (stop, done);
         }
-        if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
+        // Bug2 sees only through the lidar: with no pose, or a sweep whose
+        // beams cannot be placed (no beams, NaN angles), it stands still.
+        let sees = pose.x.is_finite()
+            && pose.y.is_finite()
+            && pose.theta.is_finite()
+            && crate::sweep::well_formed(scan);
+        if !sees {
             return (stop, self.status());
         }
         let (gx, gy) = (self.goal.pose.x, self.goal.pose.y);
@@ -325,7 +331,7 @@ fn min_range(scan: &LaserScan, bearing: f64, half: f64) -> f64 {
 /// The shortest valid return within `half` of `bearing`, and its bearing.
 fn nearest_in(scan: &LaserScan, bearing: f64, half: f64) -> (f64, f64) {
     let mut best = (f64::INFINITY, bearing);
-    for (k, &r) in scan.ranges.iter().enumerate() {
+    for (k, r) in crate::sweep::beams(scan, 1) {
         if !(r.is_finite() && r >= scan.range_min && r < scan.range_max) {
             continue;
         }
@@ -517,5 +523,41 @@ mod tests {
         }
         .check()
         .is_err());
+    }
+
+    #[test]
+    fn a_broken_lidar_sweep_stops_it_and_an_all_infinite_one_drives_on() {
+        let goal = NavGoal {
+            id: 1,
+            pose: Pose2D::new(5.0, 0.0, 0.0),
+            tolerance: 0.2,
+        };
+        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default());
+        let open = LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / 360.0,
+            range_min: 0.05,
+            range_max: 10.0,
+            ranges: vec![f64::INFINITY; 360],
+        };
+        // Nothing within range all round: free, so on towards the goal.
+        let (tw, st) = ct.step(Pose2D::default(), &open);
+        assert!(tw.linear > 0.0 && st == Status::MotionToGoal, "{tw:?}");
+        // No beams, or NaN angles: it cannot see, so it does not move (it
+        // drove at full speed before).
+        for broken in [
+            LaserScan {
+                ranges: vec![],
+                ..open.clone()
+            },
+            LaserScan {
+                angle_increment: f64::NAN,
+                ..open.clone()
+            },
+        ] {
+            let (tw, _) = ct.step(Pose2D::default(), &broken);
+            assert_eq!(tw, Twist::default(), "{broken:?}");
+        }
     }
 }

@@ -39,3 +39,4 @@ pub mod localizer;
 pub mod mapper;
 pub mod object_recognizer;
 pub mod path_planner;
+pub mod sweep;

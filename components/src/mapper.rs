@@ -157,12 +157,18 @@ impl Mapper {
 
     /// Adds a sweep taken at time `t` (seconds) from the robot at `pose`
     /// (map frame). Beams that returned nothing clear space to the range
-    /// limit; dropouts (NaN) and ranges below the minimum add nothing.
+    /// limit; dropouts (NaN) and ranges below the minimum add nothing. A
+    /// sweep that is not [well formed](crate::sweep::well_formed) adds
+    /// nothing, and one of more than [`crate::sweep::MAX_BEAMS`] beams is
+    /// read decimated.
     pub fn integrate(&mut self, scan: &LaserScan, pose: Pose2D, t: f64) {
         if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite() && t.is_finite()) {
             return;
         }
-        for (k, &range) in scan.ranges.iter().enumerate() {
+        if !crate::sweep::well_formed(scan) {
+            return;
+        }
+        for (k, range) in crate::sweep::beams(scan, 1) {
             if range.is_nan() || range < scan.range_min {
                 continue;
             }
@@ -400,6 +406,41 @@ mod tests {
         // stands between the robot and the east one).
         let wall = (0, 60);
         assert!(n.is_static_obstacle(wall, 100.0));
+    }
+
+    #[test]
+    fn a_sweep_of_a_million_beams_is_read_decimated_and_negative_ranges_add_nothing() {
+        let world = room();
+        let pose = Pose2D::new(5.0, 3.0, 0.0);
+        let mut m = Mapper::new(&world, MapperConfig::default());
+        let mut huge = sweep(&world, pose, &[]);
+        let n = 1_000_000;
+        huge.angle_increment = std::f64::consts::TAU / n as f64;
+        huge.ranges = vec![2.0; n];
+        let t = std::time::Instant::now();
+        m.integrate(&huge, pose, 0.0);
+        // 1.7 s on a worker thread before sweeps were decimated.
+        assert!(
+            t.elapsed() < Duration::from_millis(300),
+            "{:?}",
+            t.elapsed()
+        );
+        // The ring of hits at 2 m is there all round.
+        let cell = world.world_to_cell(5.0, 5.02).unwrap();
+        assert!(m.p_occupied(cell, 0.0) > 0.6);
+        // Negative ranges (with a negative minimum): the sweep is not
+        // well formed and adds nothing.
+        let mut n = Mapper::new(&world, MapperConfig::default());
+        let before = n.overlay(0.0);
+        let mut neg = sweep(&world, pose, &[]);
+        neg.range_min = -10.0;
+        neg.ranges.iter_mut().for_each(|r| *r = -1.0);
+        n.integrate(&neg, pose, 0.0);
+        assert_eq!(n.overlay(0.0), before);
+        assert_eq!(
+            n.p_occupied(world.world_to_cell(4.0, 3.0).unwrap(), 0.0),
+            0.5
+        );
     }
 
     #[test]

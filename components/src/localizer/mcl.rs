@@ -15,7 +15,8 @@
 //!   beam whose end point lies `d` from the nearest obstacle has likelihood
 //!   `z_hit·N(d; 0, σ_hit) + z_rand/range_max`. Scoring a particle is then
 //!   one table look-up per beam, with no ray casting.
-//! - **Beams.** Every `beam_step`-th beam is used; beams with no return
+//! - **Beams.** Every `beam_step`-th beam is used (and never more than
+//!   [`crate::sweep::MAX_BEAMS`]); beams with no return
 //!   (infinite, or at the range limit), dropouts (NaN) and ranges below the
 //!   minimum carry no end point and are skipped. Neighbouring beams are not
 //!   independent (they see the same wall, through the same map errors), so
@@ -432,17 +433,13 @@ impl MclLocalizer {
         if !self.first && self.moved.0 < cfg.update_min_d && self.moved.1 < cfg.update_min_a {
             return ScanCorrection::Skipped;
         }
-        let sane = scan.angle_min.is_finite()
-            && scan.angle_increment.is_finite()
-            && scan.range_max.is_finite()
-            && scan.range_max > 0.0
-            && scan.range_min.is_finite();
-        if !sane {
+        if !crate::sweep::well_formed(scan) {
             return ScanCorrection::Ignored;
         }
         self.beams.clear();
-        for k in (0..scan.ranges.len()).step_by(cfg.beam_step) {
-            let r = scan.ranges[k];
+        // Every `beam_step`-th beam, and never more than the sweep module's
+        // cap: a sweep's cost is beams × particles.
+        for (k, r) in crate::sweep::beams(scan, cfg.beam_step) {
             // NaN fails every comparison; ∞ and the range limit are "no
             // return".
             if r >= scan.range_min && r < scan.range_max {
@@ -793,6 +790,42 @@ mod tests {
     fn filter(grid: &GridMap, pose: Pose2D, config: MclConfig, seed: u64) -> MclLocalizer {
         let p0 = Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.0025));
         MclLocalizer::new(grid, pose, p0, config, seed).expect("a valid filter")
+    }
+
+    #[test]
+    fn a_sweep_of_a_million_beams_is_weighed_well_within_the_sweep_deadline() {
+        let grid = office();
+        let pose = Pose2D::new(8.0, 5.0, 0.3);
+        let mut mcl = filter(
+            &grid,
+            pose,
+            MclConfig {
+                beam_step: 1,
+                ..MclConfig::default()
+            },
+            7,
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let base = sweep(&grid, pose, &mut rng);
+        let n = 1_000_000;
+        let huge = LaserScan {
+            angle_increment: base.angle_increment * 360.0 / n as f64,
+            ranges: (0..n).map(|k| base.ranges[k * 360 / n]).collect(),
+            ..base
+        };
+        let t = std::time::Instant::now();
+        let r = mcl.correct_scan(&huge);
+        // About 7 s before (a sweep's cost is beams × particles), against
+        // the Localizer's 1 s deadline.
+        assert!(
+            t.elapsed() < Duration::from_millis(500),
+            "{:?}",
+            t.elapsed()
+        );
+        assert!(
+            matches!(r, ScanCorrection::Applied { beams, .. } if beams <= crate::sweep::MAX_BEAMS),
+            "{r:?}"
+        );
     }
 
     #[test]
