@@ -196,8 +196,9 @@ pub enum AutoMappingError {
         /// The cause.
         source: std::io::Error,
     },
-    /// The start pose, its covariance or a prior object is not finite.
-    #[error("the start pose, its covariance and the prior objects must be finite")]
+    /// The start pose, its covariance or a prior object is not finite, or
+    /// a covariance has a negative variance.
+    #[error("the start pose, its covariance and the prior objects must be finite, with no negative variance")]
     NotFinite,
 }
 
@@ -257,11 +258,15 @@ impl AutoMapping {
         config: AutoMappingConfig,
     ) -> Result<Self, AutoMappingError> {
         grid.validate()?;
+        // A covariance with a negative variance (a corrupt objects.json, say)
+        // is no covariance: every gate and gain built on it is meaningless.
+        let variances = |c: &Matrix3<f64>| finite(c.as_slice()) && (0..3).all(|i| c[(i, i)] >= 0.0);
         let ok = finite(&[pose.x, pose.y, pose.theta])
-            && finite(covariance.as_slice())
-            && objects.objects.iter().all(|o| {
-                finite(&[o.pose.x, o.pose.y, o.pose.theta]) && finite(o.covariance.as_slice())
-            });
+            && variances(&covariance)
+            && objects
+                .objects
+                .iter()
+                .all(|o| finite(&[o.pose.x, o.pose.y, o.pose.theta]) && variances(&o.covariance));
         if !ok {
             return Err(AutoMappingError::NotFinite);
         }
@@ -388,9 +393,10 @@ impl AutoMapping {
     }
 
     /// Moves by the odometry increment `delta` (robot frame: forward, left,
-    /// turn). Non-finite increments are ignored.
+    /// turn). Non-finite increments, and increments longer than
+    /// [`crate::localizer::MAX_STEP_M`], are ignored.
     pub fn predict(&mut self, delta: Pose2D) {
-        if !finite(&[delta.x, delta.y, delta.theta]) {
+        if !crate::localizer::plausible_step(delta) {
             return;
         }
         let (s, c) = self.mean[2].sin_cos();
@@ -1110,6 +1116,24 @@ mod tests {
             ..scan
         });
         assert_eq!(m.log_odds, before);
+    }
+
+    #[test]
+    fn an_odometry_step_of_1e300_metres_or_a_prior_with_a_negative_variance_is_refused() {
+        let mut m = slam();
+        let (mean, cov) = (m.mean.clone(), m.cov.clone());
+        m.predict(Pose2D::new(1e300, 0.0, 0.0));
+        assert_eq!((&m.mean, &m.cov), (&mean, &cov));
+        let mut corrupt = prior();
+        corrupt.objects[1].covariance[(0, 0)] = -5.0;
+        let r = AutoMapping::new(
+            Pose2D::new(10.0, 5.0, 0.0),
+            Matrix3::identity() * 1e-4,
+            &corrupt,
+            &office(),
+            AutoMappingConfig::default(),
+        );
+        assert!(matches!(r, Err(AutoMappingError::NotFinite)));
     }
 
     #[test]

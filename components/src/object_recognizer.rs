@@ -176,7 +176,8 @@ impl ObjectRecognizer {
 
     /// Takes one detection seen from `robot` (with its covariance); returns
     /// a verdict when the object's state changes (or is first decided).
-    /// Ids the map does not have, and non-finite inputs, are ignored.
+    /// Ids the map does not have, non-finite inputs, a range that is not
+    /// positive and negative variances are ignored.
     pub fn observe(
         &mut self,
         d: &ObjectDetection,
@@ -194,7 +195,15 @@ impl ObjectRecognizer {
         .iter()
         .chain(d.variance.iter())
         .all(|v| v.is_finite());
-        if !finite {
+        // A negative variance (the detection's, or the pose's) is no
+        // covariance: the distance it gives means nothing and could decide
+        // the test either way.
+        let sane = finite
+            && d.range > 0.0
+            && d.variance.iter().all(|&v| v >= 0.0)
+            && robot_covariance.iter().all(|v| v.is_finite())
+            && (0..3).all(|i| robot_covariance[(i, i)] >= 0.0);
+        if !sane {
             return None;
         }
         let entry = self.map.get(d.id)?;
@@ -391,5 +400,37 @@ mod tests {
         d.id = 3;
         d.range = f64::NAN;
         assert_eq!(r.observe(&d, Pose2D::default(), &cov), None);
+    }
+
+    #[test]
+    fn a_detection_or_pose_with_a_negative_variance_is_ignored() {
+        let robot = Pose2D::new(1.0, 1.0, 0.2);
+        let cov = Matrix3::identity() * 1e-4;
+        let truth = map().get(3).unwrap().pose;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut r = ObjectRecognizer::new(map(), RecognizerConfig::default());
+        let mut negative_pose = cov;
+        negative_pose[(1, 1)] = -1.0;
+        for _ in 0..50 {
+            let mut d = detect(&mut rng, robot, truth, 0.0);
+            let good = d.clone();
+            d.variance = [-1e-4, VAR[1], VAR[2]];
+            assert_eq!(r.observe(&d, robot, &cov), None);
+            assert_eq!(r.observe(&good, robot, &negative_pose), None);
+            let backwards = ObjectDetection {
+                range: -good.range,
+                ..good
+            };
+            assert_eq!(r.observe(&backwards, robot, &cov), None);
+        }
+        // None of them moved the test: the first good detections decide
+        // as from scratch (a handful, never one).
+        let first = (1..=20)
+            .find(|_| {
+                r.observe(&detect(&mut rng, robot, truth, 0.0), robot, &cov)
+                    .is_some()
+            })
+            .expect("decided");
+        assert!(first >= 2, "{first}");
     }
 }

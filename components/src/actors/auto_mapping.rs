@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use interfaces::geometry::Pose2D;
 use interfaces::maps::{GridMap, ObjectMap};
 use interfaces::messages::ComponentEvent;
 use interfaces::tree::{Command, MapsUpdated, PoseEstimate, Tick, TreeMsg};
@@ -33,7 +32,7 @@ pub struct AutoMappingActor {
     tick: Tick,
     slam: Option<Box<AutoMapping>>,
     pose: Option<PoseEstimate>,
-    last_odometry: Option<Pose2D>,
+    odometry: super::OdometryTrack,
 }
 
 impl AutoMappingActor {
@@ -55,7 +54,7 @@ impl AutoMappingActor {
             tick,
             slam: None,
             pose: None,
-            last_odometry: None,
+            odometry: super::OdometryTrack::default(),
         }
     }
 
@@ -120,12 +119,10 @@ impl Actor for AutoMappingActor {
                 }
             }
             TreeMsg::Odometry(o) => {
-                let p = o.pose;
-                if p.x.is_finite() && p.y.is_finite() && p.theta.is_finite() {
-                    if let (Some(prev), Some(slam)) = (self.last_odometry, self.slam.as_mut()) {
-                        slam.predict(prev.inverse().compose(&p));
-                    }
-                    self.last_odometry = Some(p);
+                if let (Some(delta), Some(slam)) =
+                    (self.odometry.step(&o, ctx.path()), self.slam.as_mut())
+                {
+                    slam.predict(delta);
                 }
             }
             TreeMsg::Detections(d) => {

@@ -55,7 +55,7 @@ impl Filter {
 #[derive(Debug)]
 pub struct LocalizerActor {
     filter: Filter,
-    last_odometry: Option<Pose2D>,
+    odometry: super::OdometryTrack,
     tick: Tick,
     deadline: Duration,
 }
@@ -65,7 +65,7 @@ impl LocalizerActor {
     pub fn new(filter: Filter, tick: Tick) -> Self {
         Self {
             filter,
-            last_odometry: None,
+            odometry: super::OdometryTrack::default(),
             tick,
             deadline: Duration::from_secs(1),
         }
@@ -87,12 +87,8 @@ impl Actor for LocalizerActor {
     async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
         match msg {
             TreeMsg::Odometry(o) => {
-                let p = o.pose;
-                if p.x.is_finite() && p.y.is_finite() && p.theta.is_finite() {
-                    if let Some(prev) = self.last_odometry {
-                        self.filter.predict(prev.inverse().compose(&p));
-                    }
-                    self.last_odometry = Some(p);
+                if let Some(delta) = self.odometry.step(&o, ctx.path()) {
+                    self.filter.predict(delta);
                 }
                 if self.tick.is_none() {
                     super::send(ctx, self.estimate(o.stamp)).await?;

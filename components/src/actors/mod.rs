@@ -89,3 +89,42 @@ fn duration_s(s: f64) -> Duration {
         Duration::try_from_secs_f64(s).unwrap_or(Duration::MAX)
     }
 }
+
+/// The fastest odometry may honestly report the robot moving, m/s, and
+/// the slack on top, m: a reading further from the last than
+/// `ODOMETRY_JUMP_SPEED · Δt + ODOMETRY_JUMP_SLACK_M` is a jump (a driver
+/// that restarted its odometry frame, a glitch), not motion.
+pub const ODOMETRY_JUMP_SPEED: f64 = 5.0;
+/// See [`ODOMETRY_JUMP_SPEED`].
+pub const ODOMETRY_JUMP_SLACK_M: f64 = 0.5;
+
+/// The last odometry reading, for the increments a filter predicts with.
+#[derive(Debug, Default)]
+struct OdometryTrack {
+    last: Option<(Duration, interfaces::geometry::Pose2D)>,
+}
+
+impl OdometryTrack {
+    /// The increment (robot frame) from the last reading to `o`, or `None`
+    /// for the first reading, a non-finite one (ignored) or a jump. After a
+    /// jump the new reading is the reference: the filter loses the jump,
+    /// not every step after it.
+    fn step(
+        &mut self,
+        o: &interfaces::messages::Odometry,
+        who: &str,
+    ) -> Option<interfaces::geometry::Pose2D> {
+        let p = o.pose;
+        if !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()) {
+            return None;
+        }
+        let (t0, prev) = self.last.replace((o.stamp, p))?;
+        let d = prev.distance(&p);
+        let dt = o.stamp.saturating_sub(t0).as_secs_f64();
+        if d > ODOMETRY_JUMP_SPEED * dt + ODOMETRY_JUMP_SLACK_M {
+            tracing::warn!(actor = %who, metres = d, seconds = dt, "odometry jumped; taking the new reading as the reference");
+            return None;
+        }
+        Some(prev.inverse().compose(&p))
+    }
+}

@@ -397,10 +397,10 @@ impl MclLocalizer {
     }
 
     /// Moves every particle by the odometry increment `delta` (robot frame:
-    /// forward, left, turn), with sampled noise. Non-finite increments are
-    /// ignored.
+    /// forward, left, turn), with sampled noise. Non-finite increments, and
+    /// increments longer than [`super::MAX_STEP_M`], are ignored.
     pub fn predict(&mut self, delta: Pose2D) {
-        if !(delta.x.is_finite() && delta.y.is_finite() && delta.theta.is_finite()) {
+        if !super::plausible_step(delta) {
             return;
         }
         let d = delta.x.hypot(delta.y);
@@ -826,6 +826,17 @@ mod tests {
             matches!(r, ScanCorrection::Applied { beams, .. } if beams <= crate::sweep::MAX_BEAMS),
             "{r:?}"
         );
+    }
+
+    #[test]
+    fn an_odometry_step_of_1e300_metres_is_ignored_and_the_covariance_stays_finite() {
+        let grid = office();
+        let mut mcl = filter(&grid, Pose2D::new(8.0, 5.0, 0.3), MclConfig::default(), 7);
+        let (p, c) = (mcl.pose(), mcl.covariance());
+        // The particles' spread overflowed to ∞ and NaN before.
+        mcl.predict(Pose2D::new(1e300, 1e300, 0.0));
+        mcl.predict(Pose2D::new(0.0, super::super::MAX_STEP_M * 2.0, 0.0));
+        assert_eq!((mcl.pose(), mcl.covariance()), (p, c));
     }
 
     #[test]

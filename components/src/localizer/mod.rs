@@ -28,6 +28,17 @@ pub mod mcl;
 /// χ² with 2 degrees of freedom at 0.99.
 pub const GATE_99: f64 = 9.21;
 
+/// The longest odometry increment a filter takes in one step, metres.
+pub const MAX_STEP_M: f64 = 1000.0;
+
+/// A finite increment no longer than [`MAX_STEP_M`].
+pub(crate) fn plausible_step(delta: Pose2D) -> bool {
+    delta.x.is_finite()
+        && delta.y.is_finite()
+        && delta.theta.is_finite()
+        && delta.x.hypot(delta.y) <= MAX_STEP_M
+}
+
 /// The motion noise the filter assumes: `[localization.localizer.ekf]`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -114,8 +125,12 @@ impl EkfLocalizer {
 
     /// Moves by the odometry increment `delta` (robot frame: forward, left,
     /// turn), as two successive odometry poses give it (`before⁻¹ ∘ after`).
+    /// Non-finite increments, and increments longer than [`MAX_STEP_M`]
+    /// (no odometry step is a kilometre; 1e300 m would overflow the
+    /// covariance to ∞ and NaN, and no correction could recover it), are
+    /// ignored.
     pub fn predict(&mut self, delta: Pose2D) {
-        if !(delta.x.is_finite() && delta.y.is_finite() && delta.theta.is_finite()) {
+        if !plausible_step(delta) {
             return;
         }
         let (s, c) = self.pose.theta.sin_cos();
@@ -142,11 +157,17 @@ impl EkfLocalizer {
         self.pose = self.pose.compose(&delta);
     }
 
-    /// Corrects with a detection of a mapped landmark.
+    /// Corrects with a detection of a mapped landmark. A detection with a
+    /// non-positive range or variance is ignored: a negative variance made
+    /// the innovation covariance indefinite and the correction
+    /// meaningless, a zero one claims a perfect sensor.
     pub fn correct(&mut self, d: &ObjectDetection) -> Correction {
         let finite = [d.range, d.bearing, d.variance[0], d.variance[1]]
             .iter()
-            .all(|v| v.is_finite());
+            .all(|v| v.is_finite())
+            && d.range > 0.0
+            && d.variance[0] > 0.0
+            && d.variance[1] > 0.0;
         let Some(landmark) = self.map.get(d.id).filter(|_| finite) else {
             return Correction::Ignored;
         };
@@ -379,5 +400,60 @@ mod tests {
         assert_eq!(ekf.correct(&nan), Correction::Ignored);
         ekf.predict(Pose2D::new(f64::NAN, 0.0, 0.0));
         assert!(ekf.pose().x.is_finite());
+    }
+
+    #[test]
+    fn a_detection_with_a_negative_or_zero_variance_or_range_is_ignored() {
+        let mut ekf = EkfLocalizer::new(
+            Pose2D::new(1.0, 1.0, 0.0),
+            Matrix3::identity() * 1e-4,
+            landmarks(),
+            EkfConfig::default(),
+        );
+        let good = ObjectDetection {
+            id: 8,
+            label: "l".into(),
+            range: 1.0f64.hypot(1.0),
+            bearing: 1.0f64.atan2(-1.0),
+            relative_yaw: 0.0,
+            variance: VAR,
+        };
+        let (p, c) = (ekf.pose(), ekf.covariance());
+        for bad in [
+            // Applied before, with a squared distance of −0.0.
+            ObjectDetection {
+                variance: [-1.0, -1.0, 0.0],
+                ..good.clone()
+            },
+            ObjectDetection {
+                variance: [0.0, VAR[1], 0.0],
+                ..good.clone()
+            },
+            ObjectDetection {
+                range: -good.range,
+                ..good.clone()
+            },
+        ] {
+            assert_eq!(ekf.correct(&bad), Correction::Ignored, "{bad:?}");
+        }
+        assert_eq!((ekf.pose(), ekf.covariance()), (p, c));
+        assert!(matches!(ekf.correct(&good), Correction::Applied(_)));
+    }
+
+    #[test]
+    fn an_odometry_step_of_1e300_metres_is_ignored_and_the_filter_stays_usable() {
+        let mut ekf = EkfLocalizer::new(
+            Pose2D::new(1.0, 1.0, 0.0),
+            Matrix3::identity() * 1e-4,
+            landmarks(),
+            EkfConfig::default(),
+        );
+        let (p, c) = (ekf.pose(), ekf.covariance());
+        // The covariance went to ±∞ and every later detection was ignored.
+        ekf.predict(Pose2D::new(1e300, 1e300, 0.0));
+        ekf.predict(Pose2D::new(MAX_STEP_M + 1.0, 0.0, 0.0));
+        assert_eq!((ekf.pose(), ekf.covariance()), (p, c));
+        ekf.predict(Pose2D::new(0.1, 0.0, 0.0));
+        assert!(ekf.covariance().iter().all(|v| v.is_finite()));
     }
 }
