@@ -379,3 +379,30 @@ fn a_robot_radius_of_kilometres_or_a_micrometre_cell_plans_in_bounded_time() {
     let _ = map.with_obstacles(&[(100, 100)], &config.inflation());
     assert!(t.elapsed() < std::time::Duration::from_secs(2));
 }
+
+#[test]
+fn a_search_past_its_deadline_stops_there_and_says_timed_out() {
+    let mut g = GridMap::unknown(2000, 2000, 0.05, Pose2D::default());
+    g.cells.fill(FREE);
+    let mut p = PathPlanner::new(PlannerConfig {
+        kind: PlannerKind::Dijkstra,
+        ..PlannerConfig::default()
+    });
+    let map = Costmap::build(&g, None, &p.config().inflation());
+    let (a, b) = (Pose2D::new(1.0, 1.0, 0.0), Pose2D::new(98.0, 98.0, 0.0));
+    let t = std::time::Instant::now();
+    let deadline = t + std::time::Duration::from_millis(5);
+    // A full Dijkstra here expands 4 M cells, about 0.4 s.
+    assert_eq!(
+        p.plan_until(&map, a, b, Some(deadline)).unwrap_err(),
+        NoPath::TimedOut
+    );
+    assert!(
+        t.elapsed() < std::time::Duration::from_millis(100),
+        "{:?}",
+        t.elapsed()
+    );
+    // The same planner plans again afterwards, and without a deadline to
+    // the end.
+    assert!(p.plan_until(&map, a, b, None).is_ok());
+}

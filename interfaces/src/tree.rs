@@ -74,6 +74,10 @@ pub enum NoPath {
     /// The search ran past its deadline.
     #[error("planning took longer than its deadline")]
     TimedOut,
+    /// No planner could answer: it failed while planning, or it is not
+    /// running.
+    #[error("the planner could not answer: it failed or is not running")]
+    Unavailable,
 }
 
 /// A request to the PathPlanner.

@@ -3,7 +3,7 @@
 //! no simulated time and the run stays deterministic.
 
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use interfaces::maps::GridMap;
 use interfaces::tree::{DynamicObstacles, NoPath, PlanReply, PlanRequest, TreeMsg};
@@ -14,72 +14,108 @@ use crate::path_planner::{Costmap, PathPlanner};
 /// The PathPlanner as an actor. The static costmap is built once per grid
 /// map, off the runtime's workers; each request stamps the Mapper's latest
 /// dynamic obstacles onto it and searches on the blocking pool within the
-/// configured deadline. A search past its deadline is answered
-/// [`NoPath::TimedOut`].
+/// configured deadline.
+///
+/// Every request is answered, since its asker may be holding a lockstep
+/// tick for the reply:
+///
+/// - a search past its deadline stops there (the search reads the clock
+///   as it goes) and is answered [`NoPath::TimedOut`];
+/// - a search that panics is answered [`NoPath::Unavailable`], and then
+///   this actor fails (and is restarted): a panic is a bug, not an answer,
+///   but the asker must not wait for ever on it.
 #[derive(Debug)]
 pub struct PathPlannerActor {
     planner: Arc<Mutex<PathPlanner>>,
     grid: Arc<GridMap>,
     base: Option<Arc<Costmap>>,
     obstacles: Arc<DynamicObstacles>,
+    /// The configured deadline, read once: a timed-out search still holds
+    /// the planner's lock until it notices, and a worker thread must never
+    /// wait on that lock.
+    deadline: Duration,
 }
 
 impl PathPlannerActor {
     /// A shell around `planner`, planning on `grid`.
     pub fn new(planner: PathPlanner, grid: Arc<GridMap>) -> Self {
+        let deadline = Duration::from_millis(planner.config().deadline_ms);
         Self {
             planner: Arc::new(Mutex::new(planner)),
             grid,
             base: None,
             obstacles: Arc::default(),
+            deadline,
         }
     }
 
-    fn deadline(&self) -> Duration {
-        let ms = self.planner.lock().map_or(2000, |p| p.config().deadline_ms);
-        Duration::from_millis(ms)
-    }
-
     async fn build_base(&mut self, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
-        let grid = Arc::clone(&self.grid);
-        let inflation = self
-            .planner
-            .lock()
-            .map_err(|_| Failure::new("the planner's lock is poisoned"))?
-            .config()
-            .inflation();
+        let (grid, planner) = (Arc::clone(&self.grid), Arc::clone(&self.planner));
+        // The lock is taken on the blocking pool, never on a worker.
         let map = ctx
-            .blocking(move || Costmap::build(&grid, None, &inflation))
+            .blocking(move || {
+                let inflation = planner
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .config()
+                    .inflation();
+                Costmap::build(&grid, None, &inflation)
+            })
             .await?;
         self.base = Some(Arc::new(map));
         Ok(())
     }
 
+    async fn reply(
+        &self,
+        ctx: &Context<TreeMsg>,
+        id: u64,
+        result: Result<interfaces::messages::Path, NoPath>,
+    ) -> Result<(), Failure> {
+        super::send(ctx, TreeMsg::PlanReply(Arc::new(PlanReply { id, result }))).await
+    }
+
     async fn plan(&mut self, req: PlanRequest, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
         if self.base.is_none() {
-            self.build_base(ctx).await?;
+            if let Err(failure) = self.build_base(ctx).await {
+                self.reply(ctx, req.id, Err(NoPath::Unavailable)).await?;
+                return Err(failure);
+            }
         }
         let Some(base) = self.base.clone() else {
+            self.reply(ctx, req.id, Err(NoPath::Unavailable)).await?;
             return Err(Failure::new("no costmap"));
         };
         let (planner, obstacles) = (Arc::clone(&self.planner), Arc::clone(&self.obstacles));
+        // `None` for a deadline too far to express: no deadline.
+        let at = Instant::now().checked_add(self.deadline);
         let work = move || {
             let mut planner = planner.lock().unwrap_or_else(|e| e.into_inner());
             let inflation = planner.config().inflation();
-            let map = base.with_obstacles(&obstacles.cells, &inflation);
-            planner.plan(&map, req.start, req.goal).map(|p| p.path)
+            // No copy of the costmap when there is nothing to stamp on it.
+            let stamped;
+            let map = if obstacles.cells.is_empty() {
+                &*base
+            } else {
+                stamped = base.with_obstacles(&obstacles.cells, &inflation);
+                &stamped
+            };
+            planner
+                .plan_until(map, req.start, req.goal, at)
+                .map(|p| p.path)
         };
-        // A panic in the search is this actor's failure; only a search past
-        // its (wall-clock) deadline is an answer.
-        let result = match tokio::time::timeout(self.deadline(), ctx.blocking(work)).await {
-            Ok(done) => done?,
-            Err(_) => Err(NoPath::TimedOut),
-        };
-        super::send(
-            ctx,
-            TreeMsg::PlanReply(Arc::new(PlanReply { id: req.id, result })),
-        )
-        .await
+        // The search stops itself at its deadline; this wait is the
+        // backstop, for work that does not reach the search's clock (a
+        // costmap being stamped, a thread the pool started late).
+        let backstop = self.deadline.saturating_mul(2);
+        match tokio::time::timeout(backstop, ctx.blocking(work)).await {
+            Ok(Ok(result)) => self.reply(ctx, req.id, result).await,
+            Ok(Err(failure)) => {
+                self.reply(ctx, req.id, Err(NoPath::Unavailable)).await?;
+                Err(failure)
+            }
+            Err(_) => self.reply(ctx, req.id, Err(NoPath::TimedOut)).await,
+        }
     }
 }
 

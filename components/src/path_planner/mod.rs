@@ -16,6 +16,7 @@ pub mod costmap;
 pub mod search;
 
 use std::path::Path as FsPath;
+use std::time::Instant;
 
 use interfaces::geometry::Pose2D;
 use interfaces::maps::Cell;
@@ -186,6 +187,18 @@ impl PathPlanner {
     /// The cheapest path from `start` to `goal` on `map`, or why there is
     /// none.
     pub fn plan(&mut self, map: &Costmap, start: Pose2D, goal: Pose2D) -> Result<Plan, NoPath> {
+        self.plan_until(map, start, goal, None)
+    }
+
+    /// [`PathPlanner::plan`], given up as [`NoPath::TimedOut`] once
+    /// `deadline` (wall time) passes.
+    pub fn plan_until(
+        &mut self,
+        map: &Costmap,
+        start: Pose2D,
+        goal: Pose2D,
+        deadline: Option<Instant>,
+    ) -> Result<Plan, NoPath> {
         let s = map
             .world_to_cell(start.x, start.y)
             .ok_or(NoPath::StartOffMap)?;
@@ -214,7 +227,8 @@ impl PathPlanner {
         let astar = self.config.kind == PlannerKind::Astar;
         let (path, total) = self
             .search
-            .run(map, map.index(s), map.index(g), weight, astar)
+            .run_until(map, map.index(s), map.index(g), weight, astar, deadline)
+            .map_err(|_| NoPath::TimedOut)?
             .ok_or(NoPath::Disconnected)?;
         let cells: Vec<Cell> = path.iter().map(|&i| map.cell(i)).collect();
         let kept = if self.config.smooth {

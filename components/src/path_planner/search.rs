@@ -19,6 +19,7 @@
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
+use std::time::Instant;
 
 use super::costmap::{Costmap, MAX_TRAVERSABLE};
 
@@ -130,6 +131,23 @@ impl Search {
         weight_milli: u32,
         astar: bool,
     ) -> Option<(Vec<usize>, u64)> {
+        self.run_until(map, start, goal, weight_milli, astar, None)
+            .unwrap_or(None)
+    }
+
+    /// [`Search::run`], abandoned with `Err(Late)` once `deadline` (wall
+    /// time) has passed: the clock is read every 1024 expansions, so a
+    /// search past its deadline stops within a fraction of a millisecond
+    /// and frees its thread, instead of running on to its end unseen.
+    pub fn run_until(
+        &mut self,
+        map: &Costmap,
+        start: usize,
+        goal: usize,
+        weight_milli: u32,
+        astar: bool,
+        deadline: Option<Instant>,
+    ) -> Result<Option<(Vec<usize>, u64)>, Late> {
         let n = map.cost.len();
         if self.nodes.len() != n {
             self.nodes = vec![Node::default(); n];
@@ -188,6 +206,9 @@ impl Search {
             }
             nodes[i].closed = gen;
             self.expanded += 1;
+            if self.expanded % 1024 == 0 && deadline.is_some_and(|d| Instant::now() >= d) {
+                return Err(Late);
+            }
             if i == goal {
                 let mut path = vec![goal];
                 let mut at = goal;
@@ -196,7 +217,7 @@ impl Search {
                     path.push(at);
                 }
                 path.reverse();
-                return Some((path, nodes[goal].g));
+                return Ok(Some((path, nodes[goal].g)));
             }
             let gi = nodes[i].g;
             let (c, r) = ((i % stride) as i64, (i / stride) as i64);
@@ -227,6 +248,10 @@ impl Search {
                 }
             }
         }
-        None
+        Ok(None)
     }
 }
+
+/// A search abandoned at its deadline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Late;
