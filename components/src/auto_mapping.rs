@@ -41,6 +41,7 @@
 use std::collections::{HashMap, VecDeque};
 use std::path::Path;
 
+use crate::config::{above_zero, count, within, Invalid};
 use interfaces::geometry::{normalize_angle, Pose2D};
 use interfaces::map_server::{self, MapError, MapMode};
 use interfaces::maps::{
@@ -142,6 +143,46 @@ impl Default for AutoMappingConfig {
     }
 }
 
+impl AutoMappingConfig {
+    /// Checks the values, each within its range.
+    pub fn check(&self) -> Result<(), Invalid> {
+        above_zero("fix_inflation", self.fix_inflation, 1e6)?;
+        above_zero("translation_var_per_m", self.translation_var_per_m, 100.0)?;
+        above_zero("heading_var_per_m", self.heading_var_per_m, 100.0)?;
+        above_zero("heading_var_per_rad", self.heading_var_per_rad, 100.0)?;
+        above_zero("gate", self.gate, 1e6)?;
+        count("relocate_after", self.relocate_after as u64, 0, 1000)?;
+        above_zero("relocate_radius", self.relocate_radius, 100.0)?;
+        above_zero("hit", f64::from(self.hit), 100.0)?;
+        within("miss", f64::from(self.miss), -100.0, 0.0)?;
+        if self.miss == 0.0 {
+            return Err(Invalid::new("miss", "must be below 0, got 0"));
+        }
+        above_zero("clamp", f64::from(self.clamp), 100.0)?;
+        above_zero("prior_log_odds", f64::from(self.prior_log_odds), 100.0)?;
+        let (free, occupied, clamp) = (
+            f64::from(self.free_log_odds),
+            f64::from(self.occupied_log_odds),
+            f64::from(self.clamp),
+        );
+        within("occupied_log_odds", occupied, -clamp, clamp)?;
+        within("free_log_odds", free, -clamp, clamp)?;
+        if occupied >= clamp {
+            return Err(Invalid::new(
+                "occupied_log_odds",
+                format!("({occupied}) must be below `clamp` ({clamp}), or no cell is ever written occupied"),
+            ));
+        }
+        if !(free > -clamp && free < occupied) {
+            return Err(Invalid::new(
+                "free_log_odds",
+                format!("({free}) must be above −`clamp` ({clamp}) and below `occupied_log_odds` ({occupied})"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Why a map could not be built, saved or loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum AutoMappingError {
@@ -162,8 +203,9 @@ pub enum AutoMappingError {
         /// The cause.
         source: std::io::Error,
     },
-    /// The start pose, its covariance or a prior object is not finite.
-    #[error("the start pose, its covariance and the prior objects must be finite")]
+    /// The start pose, its covariance or a prior object is not finite, or
+    /// a covariance has a negative variance.
+    #[error("the start pose, its covariance and the prior objects must be finite, with no negative variance")]
     NotFinite,
 }
 
@@ -223,11 +265,15 @@ impl AutoMapping {
         config: AutoMappingConfig,
     ) -> Result<Self, AutoMappingError> {
         grid.validate()?;
+        // A covariance with a negative variance (a corrupt objects.json, say)
+        // is no covariance: every gate and gain built on it is meaningless.
+        let variances = |c: &Matrix3<f64>| finite(c.as_slice()) && (0..3).all(|i| c[(i, i)] >= 0.0);
         let ok = finite(&[pose.x, pose.y, pose.theta])
-            && finite(covariance.as_slice())
-            && objects.objects.iter().all(|o| {
-                finite(&[o.pose.x, o.pose.y, o.pose.theta]) && finite(o.covariance.as_slice())
-            });
+            && variances(&covariance)
+            && objects
+                .objects
+                .iter()
+                .all(|o| finite(&[o.pose.x, o.pose.y, o.pose.theta]) && variances(&o.covariance));
         if !ok {
             return Err(AutoMappingError::NotFinite);
         }
@@ -354,9 +400,10 @@ impl AutoMapping {
     }
 
     /// Moves by the odometry increment `delta` (robot frame: forward, left,
-    /// turn). Non-finite increments are ignored.
+    /// turn). Non-finite increments, and increments longer than
+    /// [`crate::localizer::MAX_STEP_M`], are ignored.
     pub fn predict(&mut self, delta: Pose2D) {
-        if !finite(&[delta.x, delta.y, delta.theta]) {
+        if !crate::localizer::plausible_step(delta) {
             return;
         }
         let (s, c) = self.mean[2].sin_cos();
@@ -649,24 +696,17 @@ impl AutoMapping {
 
     /// Adds a lidar sweep taken at the current pose estimate to the grid
     /// map. Beams that returned nothing clear space to the range limit;
-    /// dropouts (NaN) and ranges below the minimum add nothing.
+    /// dropouts (NaN) and ranges below the minimum add nothing. A sweep that
+    /// is not [well formed](crate::sweep::well_formed) adds nothing, and one
+    /// of more than [`crate::sweep::MAX_BEAMS`] beams is read decimated.
     pub fn integrate_scan(&mut self, scan: &LaserScan) {
         let pose = self.pose();
-        let sane = finite(&[
-            pose.x,
-            pose.y,
-            pose.theta,
-            scan.angle_min,
-            scan.angle_increment,
-            scan.range_min,
-            scan.range_max,
-        ]) && scan.range_max > 0.0;
-        if !sane {
+        if !(finite(&[pose.x, pose.y, pose.theta]) && crate::sweep::well_formed(scan)) {
             return;
         }
         let cfg = self.config;
         let res = self.grid.resolution;
-        for (k, &range) in scan.ranges.iter().enumerate() {
+        for (k, range) in crate::sweep::beams(scan, 1) {
             if range.is_nan() || range < scan.range_min {
                 continue;
             }
@@ -1053,6 +1093,54 @@ mod tests {
             AutoMappingConfig::default(),
         )
         .expect("a valid prior")
+    }
+
+    #[test]
+    fn a_sweep_of_a_million_beams_is_mapped_decimated_within_its_deadline() {
+        let mut m = slam();
+        let n = 1_000_000;
+        let scan = LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / n as f64,
+            range_min: 0.05,
+            range_max: 12.0,
+            ranges: vec![12.0; n],
+        };
+        let t = std::time::Instant::now();
+        m.integrate_scan(&scan);
+        // Every beam traced before: seconds, against the shell's 2 s deadline.
+        assert!(
+            t.elapsed() < std::time::Duration::from_millis(200),
+            "{:?}",
+            t.elapsed()
+        );
+        // A negative minimum range is not a sweep: nothing changes.
+        let before = m.log_odds.clone();
+        m.integrate_scan(&LaserScan {
+            range_min: -1.0,
+            ranges: vec![-0.5; 360],
+            ..scan
+        });
+        assert_eq!(m.log_odds, before);
+    }
+
+    #[test]
+    fn an_odometry_step_of_1e300_metres_or_a_prior_with_a_negative_variance_is_refused() {
+        let mut m = slam();
+        let (mean, cov) = (m.mean.clone(), m.cov.clone());
+        m.predict(Pose2D::new(1e300, 0.0, 0.0));
+        assert_eq!((&m.mean, &m.cov), (&mean, &cov));
+        let mut corrupt = prior();
+        corrupt.objects[1].covariance[(0, 0)] = -5.0;
+        let r = AutoMapping::new(
+            Pose2D::new(10.0, 5.0, 0.0),
+            Matrix3::identity() * 1e-4,
+            &corrupt,
+            &office(),
+            AutoMappingConfig::default(),
+        );
+        assert!(matches!(r, Err(AutoMappingError::NotFinite)));
     }
 
     #[test]

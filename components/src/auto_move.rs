@@ -9,7 +9,9 @@
 //!    [`Status::Blocked`], so the caller replans.
 //! 3. **Local check**: if the lidar sees anything closer than
 //!    `stop_distance_m` within ±`stop_half_angle` of the heading, stop:
-//!    [`Status::Blocked`] too.
+//!    [`Status::Blocked`] too. A sweep that is not
+//!    [well formed](crate::sweep::well_formed) (no beams, NaN angles) is a
+//!    broken lidar, and stops the robot the same way.
 //! 4. **Collision monitor**: the command's arc is followed for a second;
 //!    the speed is scaled by how much of it is free of lidar returns, and of
 //!    the Mapper's dynamic obstacles grown by how far a person walks
@@ -20,6 +22,7 @@
 //!    al., *Regulated Pure Pursuit*, 2023); a target more than
 //!    `rotate_first` off the heading is turned to on the spot.
 
+use crate::config::{above_zero, Invalid};
 use interfaces::geometry::{normalize_angle, Pose2D, Twist};
 use interfaces::messages::{LaserScan, NavGoal, Path};
 
@@ -115,6 +118,31 @@ impl Default for AutoMoveConfig {
     }
 }
 
+impl AutoMoveConfig {
+    /// Checks the values, each within its range.
+    pub fn check(&self) -> Result<(), Invalid> {
+        use std::f64::consts::PI;
+        above_zero("replan_period_s", self.replan_period_s, 3600.0)?;
+        above_zero("clearance_m", self.clearance_m, 100.0)?;
+        above_zero("lookahead_m", self.lookahead_m, 100.0)?;
+        above_zero("max_linear", self.max_linear, 10.0)?;
+        above_zero("max_angular", self.max_angular, 20.0)?;
+        above_zero("regulate_radius_m", self.regulate_radius_m, 100.0)?;
+        above_zero("approach_m", self.approach_m, 100.0)?;
+        above_zero("rotate_first", self.rotate_first, PI)?;
+        above_zero("stop_distance_m", self.stop_distance_m, 100.0)?;
+        above_zero("stop_half_angle", self.stop_half_angle, PI)?;
+        above_zero("stop_time_s", self.stop_time_s, 60.0)?;
+        above_zero("check_ahead_m", self.check_ahead_m, 1000.0)?;
+        above_zero("robot_radius", self.robot_radius, 10.0)?;
+        above_zero("safety_margin_m", self.safety_margin_m, 10.0)?;
+        above_zero("collision_horizon_s", self.collision_horizon_s, 60.0)?;
+        above_zero("dynamic_speed", self.dynamic_speed, 10.0)?;
+        above_zero("progress_timeout_s", self.progress_timeout_s, 3600.0)?;
+        above_zero("progress_distance_m", self.progress_distance_m, 100.0)
+    }
+}
+
 /// What the tick concluded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
@@ -191,6 +219,11 @@ impl AutoMove {
     ) -> (Twist, Status) {
         let stop = Twist::default();
         if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
+            return (stop, Status::Blocked);
+        }
+        // A sweep whose beams cannot be placed (NaN angles, no beams) would
+        // make every lidar check pass: with the lidar broken, stand still.
+        if scan.is_some_and(|s| !crate::sweep::well_formed(s)) {
             return (stop, Status::Blocked);
         }
         let to_goal = (self.goal.pose.x - pose.x).hypot(self.goal.pose.y - pose.y);
@@ -380,12 +413,9 @@ fn collision_scale(
             x.hypot(y) <= travel + reach + cfg.dynamic_speed * cfg.collision_horizon_s
         })
         .collect();
-    let points: Vec<(f64, f64)> = scan
-        .ranges
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| r.is_finite() && **r >= scan.range_min && **r <= travel + reach)
-        .map(|(k, &r)| {
+    let points: Vec<(f64, f64)> = crate::sweep::beams(scan, 1)
+        .filter(|&(_, r)| r.is_finite() && r >= scan.range_min && r <= travel + reach)
+        .map(|(k, r)| {
             let b = scan.bearing(k);
             (r * b.cos(), r * b.sin())
         })
@@ -427,7 +457,7 @@ fn obstacle_ahead(scan: &LaserScan, distance: f64, half_angle: f64) -> bool {
 /// True if a lidar return lies closer than `distance` within `half_angle`
 /// of `bearing` (robot frame).
 fn obstacle_ahead_at(scan: &LaserScan, bearing: f64, distance: f64, half_angle: f64) -> bool {
-    scan.ranges.iter().enumerate().any(|(k, &r)| {
+    crate::sweep::beams(scan, 1).any(|(k, r)| {
         r.is_finite()
             && r >= scan.range_min
             && r < distance
@@ -619,5 +649,65 @@ mod tests {
             am.step(Pose2D::new(f64::NAN, 0.0, 0.0), None, None).1,
             Status::Blocked
         );
+    }
+
+    #[test]
+    fn a_broken_lidar_sweep_stops_the_robot_and_a_huge_one_is_read_in_bounded_time() {
+        let mut am = AutoMove::new(
+            NavGoal {
+                id: 1,
+                pose: Pose2D::new(5.0, 0.0, 0.0),
+                tolerance: 0.2,
+            },
+            AutoMoveConfig::default(),
+        );
+        am.set_path(&Path {
+            poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(5.0, 0.0, 0.0)],
+        });
+        let good = LaserScan {
+            stamp: std::time::Duration::ZERO,
+            angle_min: -0.1,
+            angle_increment: 0.1,
+            range_min: 0.05,
+            range_max: 8.0,
+            ranges: vec![f64::INFINITY; 3],
+        };
+        let (tw, st) = am.step(Pose2D::default(), Some(&good), None);
+        assert!(tw.linear > 0.0 && st == Status::Following);
+        // NaN angles used to make every return "not ahead", and no beams
+        // "nothing there": full speed with the lidar broken.
+        for broken in [
+            LaserScan {
+                angle_increment: f64::NAN,
+                ranges: vec![0.2; 3],
+                ..good.clone()
+            },
+            LaserScan {
+                ranges: vec![],
+                ..good.clone()
+            },
+            LaserScan {
+                range_max: f64::NAN,
+                ..good.clone()
+            },
+        ] {
+            let (tw, st) = am.step(Pose2D::default(), Some(&broken), None);
+            assert_eq!((tw, st), (Twist::default(), Status::Blocked), "{broken:?}");
+        }
+        // A person 0.3 m ahead in a sweep of a million beams still stops it.
+        let n = 1_000_000;
+        let mut huge = LaserScan {
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / n as f64,
+            ranges: vec![f64::INFINITY; n],
+            ..good
+        };
+        for k in n / 2 - 2000..n / 2 + 2000 {
+            huge.ranges[k] = 0.3;
+        }
+        let t = std::time::Instant::now();
+        let (tw, st) = am.step(Pose2D::default(), Some(&huge), None);
+        assert_eq!((tw.linear, st), (0.0, Status::Blocked));
+        assert!(t.elapsed() < std::time::Duration::from_millis(100));
     }
 }

@@ -29,6 +29,8 @@ use interfaces::geometry::{normalize_angle, Pose2D, Twist};
 use interfaces::messages::{LaserScan, NavGoal};
 use serde::Deserialize;
 
+use crate::config::{above_zero, Invalid};
+
 /// ContourTracking's implementations, chosen in config.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -103,27 +105,25 @@ impl Default for ContourConfig {
 }
 
 impl ContourConfig {
-    /// Checks the values.
-    pub fn check(&self) -> Result<(), String> {
-        for (key, v) in [
-            ("max_linear", self.max_linear),
-            ("max_angular", self.max_angular),
-            ("hit_distance_m", self.hit_distance_m),
-            ("follow_distance_m", self.follow_distance_m),
-            ("front_half_angle", self.front_half_angle),
-            ("leave_margin_m", self.leave_margin_m),
-            ("loop_radius_m", self.loop_radius_m),
-            ("min_loop_m", self.min_loop_m),
-            ("max_follow_m", self.max_follow_m),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("`{key}` must be a finite number above 0, got {v}"));
-            }
-        }
+    /// Checks the values, each within its range.
+    pub fn check(&self) -> Result<(), Invalid> {
+        use std::f64::consts::PI;
+        above_zero("max_linear", self.max_linear, 10.0)?;
+        above_zero("max_angular", self.max_angular, 20.0)?;
+        above_zero("hit_distance_m", self.hit_distance_m, 100.0)?;
+        above_zero("follow_distance_m", self.follow_distance_m, 100.0)?;
+        above_zero("front_half_angle", self.front_half_angle, PI)?;
+        above_zero("leave_margin_m", self.leave_margin_m, 100.0)?;
+        above_zero("loop_radius_m", self.loop_radius_m, 100.0)?;
+        above_zero("min_loop_m", self.min_loop_m, 1e6)?;
+        above_zero("max_follow_m", self.max_follow_m, 1e6)?;
         if self.follow_distance_m > self.hit_distance_m {
-            return Err(format!(
-                "`follow_distance_m` ({}) must not exceed `hit_distance_m` ({})",
-                self.follow_distance_m, self.hit_distance_m
+            return Err(Invalid::new(
+                "follow_distance_m",
+                format!(
+                    "({}) must not exceed `hit_distance_m` ({})",
+                    self.follow_distance_m, self.hit_distance_m
+                ),
             ));
         }
         Ok(())
@@ -216,7 +216,13 @@ impl ContourTracking {
         if let Some(done) = self.done {
             return (stop, done);
         }
-        if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
+        // Bug2 sees only through the lidar: with no pose, or a sweep whose
+        // beams cannot be placed (no beams, NaN angles), it stands still.
+        let sees = pose.x.is_finite()
+            && pose.y.is_finite()
+            && pose.theta.is_finite()
+            && crate::sweep::well_formed(scan);
+        if !sees {
             return (stop, self.status());
         }
         let (gx, gy) = (self.goal.pose.x, self.goal.pose.y);
@@ -350,7 +356,7 @@ fn min_range(scan: &LaserScan, bearing: f64, half: f64) -> f64 {
 /// The shortest valid return within `half` of `bearing`, and its bearing.
 fn nearest_in(scan: &LaserScan, bearing: f64, half: f64) -> (f64, f64) {
     let mut best = (f64::INFINITY, bearing);
-    for (k, &r) in scan.ranges.iter().enumerate() {
+    for (k, r) in crate::sweep::beams(scan, 1) {
         if !(r.is_finite() && r >= scan.range_min && r < scan.range_max) {
             continue;
         }
@@ -542,5 +548,41 @@ mod tests {
         }
         .check()
         .is_err());
+    }
+
+    #[test]
+    fn a_broken_lidar_sweep_stops_it_and_an_all_infinite_one_drives_on() {
+        let goal = NavGoal {
+            id: 1,
+            pose: Pose2D::new(5.0, 0.0, 0.0),
+            tolerance: 0.2,
+        };
+        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default());
+        let open = LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / 360.0,
+            range_min: 0.05,
+            range_max: 10.0,
+            ranges: vec![f64::INFINITY; 360],
+        };
+        // Nothing within range all round: free, so on towards the goal.
+        let (tw, st) = ct.step(Pose2D::default(), &open);
+        assert!(tw.linear > 0.0 && st == Status::MotionToGoal, "{tw:?}");
+        // No beams, or NaN angles: it cannot see, so it does not move (it
+        // drove at full speed before).
+        for broken in [
+            LaserScan {
+                ranges: vec![],
+                ..open.clone()
+            },
+            LaserScan {
+                angle_increment: f64::NAN,
+                ..open.clone()
+            },
+        ] {
+            let (tw, _) = ct.step(Pose2D::default(), &broken);
+            assert_eq!(tw, Twist::default(), "{broken:?}");
+        }
     }
 }

@@ -212,7 +212,7 @@ impl AutoMoveActor {
             return super::emit(ctx, ComponentEvent::NoPath { goal }).await;
         }
         self.velocity(ctx, t, twist).await?;
-        let period = Duration::from_secs_f64(self.config.replan_period_s);
+        let period = super::duration_s(self.config.replan_period_s);
         let may_replan = self
             .last_plan
             .is_none_or(|at| t.saturating_sub(at) >= period);

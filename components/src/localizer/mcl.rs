@@ -15,7 +15,8 @@
 //!   beam whose end point lies `d` from the nearest obstacle has likelihood
 //!   `z_hit·N(d; 0, σ_hit) + z_rand/range_max`. Scoring a particle is then
 //!   one table look-up per beam, with no ray casting.
-//! - **Beams.** Every `beam_step`-th beam is used; beams with no return
+//! - **Beams.** Every `beam_step`-th beam is used (and never more than
+//!   [`crate::sweep::MAX_BEAMS`]); beams with no return
 //!   (infinite, or at the range limit), dropouts (NaN) and ranges below the
 //!   minimum carry no end point and are skipped. Neighbouring beams are not
 //!   independent (they see the same wall, through the same map errors), so
@@ -40,6 +41,7 @@
 //! The filter owns a seeded ChaCha generator: the same seed, map and inputs
 //! give the same estimates.
 
+use crate::config::{above_zero, count, within, Invalid};
 use interfaces::geometry::{normalize_angle, Pose2D};
 use interfaces::maps::distance::distance_transform;
 use interfaces::maps::{GridError, GridMap, UNKNOWN};
@@ -107,6 +109,38 @@ impl Default for MclConfig {
             alpha_slow: 0.0,
             alpha_fast: 0.0,
         }
+    }
+}
+
+impl MclConfig {
+    /// Checks the values, each within its range.
+    pub fn check(&self) -> Result<(), Invalid> {
+        count("particles", self.particles as u64, 1, 1_000_000)?;
+        within(
+            "translation_var_per_m",
+            self.translation_var_per_m,
+            0.0,
+            100.0,
+        )?;
+        within("heading_var_per_m", self.heading_var_per_m, 0.0, 100.0)?;
+        within("heading_var_per_rad", self.heading_var_per_rad, 0.0, 100.0)?;
+        above_zero("sigma_hit", self.sigma_hit, 100.0)?;
+        within("z_hit", self.z_hit, 0.0, 1e6)?;
+        above_zero("z_rand", self.z_rand, 1e6)?;
+        count("beam_step", self.beam_step as u64, 1, 1_000_000)?;
+        above_zero("effective_beams", self.effective_beams, 1e6)?;
+        above_zero("max_distance", self.max_distance, 100.0)?;
+        within(
+            "occupied_threshold",
+            f64::from(self.occupied_threshold),
+            0.0,
+            100.0,
+        )?;
+        within("resample_threshold", self.resample_threshold, 0.0, 1.0)?;
+        within("update_min_d", self.update_min_d, 0.0, 1000.0)?;
+        within("update_min_a", self.update_min_a, 0.0, 1000.0)?;
+        within("alpha_slow", self.alpha_slow, 0.0, 1.0)?;
+        within("alpha_fast", self.alpha_fast, 0.0, 1.0)
     }
 }
 
@@ -288,47 +322,9 @@ impl MclLocalizer {
         config: MclConfig,
         seed: u64,
     ) -> Result<Self, MclError> {
-        let checks: [(&'static str, bool); 8] = [
-            ("particles", config.particles >= 1),
-            (
-                "sigma_hit",
-                config.sigma_hit > 0.0 && config.sigma_hit.is_finite(),
-            ),
-            ("z_hit", config.z_hit >= 0.0 && config.z_hit.is_finite()),
-            ("z_rand", config.z_rand > 0.0 && config.z_rand.is_finite()),
-            ("beam_step", config.beam_step >= 1),
-            (
-                "effective_beams",
-                config.effective_beams > 0.0 && config.effective_beams.is_finite(),
-            ),
-            (
-                "max_distance",
-                config.max_distance > 0.0 && config.max_distance.is_finite(),
-            ),
-            (
-                "resample_threshold",
-                (0.0..=1.0).contains(&config.resample_threshold),
-            ),
-        ];
-        if let Some((name, _)) = checks.iter().find(|(_, ok)| !ok) {
-            return Err(MclError::Config(name));
-        }
-        let rates = [
-            ("translation_var_per_m", config.translation_var_per_m),
-            ("heading_var_per_m", config.heading_var_per_m),
-            ("heading_var_per_rad", config.heading_var_per_rad),
-            ("update_min_d", config.update_min_d),
-            ("update_min_a", config.update_min_a),
-        ];
-        if let Some((name, _)) = rates.iter().find(|(_, v)| !(*v >= 0.0 && v.is_finite())) {
-            return Err(MclError::Config(name));
-        }
-        if !(0.0..=1.0).contains(&config.alpha_slow) {
-            return Err(MclError::Config("alpha_slow"));
-        }
-        if !(0.0..=1.0).contains(&config.alpha_fast) {
-            return Err(MclError::Config("alpha_fast"));
-        }
+        // The same ranges as the config file's: a filter built in code
+        // cannot ask for a billion particles either.
+        config.check().map_err(|e| MclError::Config(e.key))?;
         let field = Field::new(grid, &config)?;
         let n = config.particles;
         let mut mcl = Self {
@@ -401,10 +397,10 @@ impl MclLocalizer {
     }
 
     /// Moves every particle by the odometry increment `delta` (robot frame:
-    /// forward, left, turn), with sampled noise. Non-finite increments are
-    /// ignored.
+    /// forward, left, turn), with sampled noise. Non-finite increments, and
+    /// increments longer than [`super::MAX_STEP_M`], are ignored.
     pub fn predict(&mut self, delta: Pose2D) {
-        if !(delta.x.is_finite() && delta.y.is_finite() && delta.theta.is_finite()) {
+        if !super::plausible_step(delta) {
             return;
         }
         let d = delta.x.hypot(delta.y);
@@ -437,17 +433,13 @@ impl MclLocalizer {
         if !self.first && self.moved.0 < cfg.update_min_d && self.moved.1 < cfg.update_min_a {
             return ScanCorrection::Skipped;
         }
-        let sane = scan.angle_min.is_finite()
-            && scan.angle_increment.is_finite()
-            && scan.range_max.is_finite()
-            && scan.range_max > 0.0
-            && scan.range_min.is_finite();
-        if !sane {
+        if !crate::sweep::well_formed(scan) {
             return ScanCorrection::Ignored;
         }
         self.beams.clear();
-        for k in (0..scan.ranges.len()).step_by(cfg.beam_step) {
-            let r = scan.ranges[k];
+        // Every `beam_step`-th beam, and never more than the sweep module's
+        // cap: a sweep's cost is beams × particles.
+        for (k, r) in crate::sweep::beams(scan, cfg.beam_step) {
             // NaN fails every comparison; ∞ and the range limit are "no
             // return".
             if r >= scan.range_min && r < scan.range_max {
@@ -801,6 +793,53 @@ mod tests {
     }
 
     #[test]
+    fn a_sweep_of_a_million_beams_is_weighed_well_within_the_sweep_deadline() {
+        let grid = office();
+        let pose = Pose2D::new(8.0, 5.0, 0.3);
+        let mut mcl = filter(
+            &grid,
+            pose,
+            MclConfig {
+                beam_step: 1,
+                ..MclConfig::default()
+            },
+            7,
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let base = sweep(&grid, pose, &mut rng);
+        let n = 1_000_000;
+        let huge = LaserScan {
+            angle_increment: base.angle_increment * 360.0 / n as f64,
+            ranges: (0..n).map(|k| base.ranges[k * 360 / n]).collect(),
+            ..base
+        };
+        let t = std::time::Instant::now();
+        let r = mcl.correct_scan(&huge);
+        // About 7 s before (a sweep's cost is beams × particles), against
+        // the Localizer's 1 s deadline.
+        assert!(
+            t.elapsed() < Duration::from_millis(500),
+            "{:?}",
+            t.elapsed()
+        );
+        assert!(
+            matches!(r, ScanCorrection::Applied { beams, .. } if beams <= crate::sweep::MAX_BEAMS),
+            "{r:?}"
+        );
+    }
+
+    #[test]
+    fn an_odometry_step_of_1e300_metres_is_ignored_and_the_covariance_stays_finite() {
+        let grid = office();
+        let mut mcl = filter(&grid, Pose2D::new(8.0, 5.0, 0.3), MclConfig::default(), 7);
+        let (p, c) = (mcl.pose(), mcl.covariance());
+        // The particles' spread overflowed to ∞ and NaN before.
+        mcl.predict(Pose2D::new(1e300, 1e300, 0.0));
+        mcl.predict(Pose2D::new(0.0, super::super::MAX_STEP_M * 2.0, 0.0));
+        assert_eq!((mcl.pose(), mcl.covariance()), (p, c));
+    }
+
+    #[test]
     fn a_scan_without_returns_or_with_dropouts_changes_nothing() {
         let grid = office();
         let pose = Pose2D::new(8.0, 5.0, 0.3);
@@ -958,6 +997,43 @@ mod tests {
         let m = MclLocalizer::new(&grid, pose, singular, MclConfig::default(), 0)
             .expect("a valid filter");
         assert!(m.covariance()[(0, 0)] > 0.005 && m.covariance()[(2, 2)] == 0.0);
+    }
+
+    #[test]
+    fn a_filter_built_in_code_with_a_billion_particles_is_refused_not_allocated() {
+        let grid = office();
+        for (cfg, key) in [
+            (
+                MclConfig {
+                    particles: 1_000_000_000,
+                    ..MclConfig::default()
+                },
+                "particles",
+            ),
+            (
+                MclConfig {
+                    z_hit: f64::NAN,
+                    ..MclConfig::default()
+                },
+                "z_hit",
+            ),
+            (
+                MclConfig {
+                    update_min_d: -1.0,
+                    ..MclConfig::default()
+                },
+                "update_min_d",
+            ),
+        ] {
+            let r = MclLocalizer::new(
+                &grid,
+                Pose2D::new(8.0, 5.0, 0.0),
+                Matrix3::identity() * 0.01,
+                cfg,
+                0,
+            );
+            assert_eq!(r.err(), Some(MclError::Config(key)));
+        }
     }
 
     /// The office is mirror-symmetric about x = 15 m and nearly so about

@@ -16,11 +16,14 @@ pub mod costmap;
 pub mod search;
 
 use std::path::Path as FsPath;
+use std::time::Instant;
 
 use interfaces::geometry::Pose2D;
 use interfaces::maps::Cell;
 use interfaces::messages::Path;
 use serde::Deserialize;
+
+use crate::config::{count, within, Invalid};
 
 pub use costmap::{Costmap, Inflation, INSCRIBED, LETHAL, MAX_TRAVERSABLE, UNKNOWN_COST};
 pub use interfaces::tree::NoPath;
@@ -100,33 +103,19 @@ impl PlannerConfig {
             message,
         };
         let c: PlannerConfig = toml::from_str(text).map_err(|e| err(e.to_string()))?;
-        c.check().map_err(err)?;
+        c.check().map_err(|e| err(e.to_string()))?;
         Ok(c)
     }
 
-    /// Checks the values.
-    pub fn check(&self) -> Result<(), String> {
-        for (key, v, min) in [
-            ("robot_radius", self.robot_radius, 0.0),
-            ("inflation_radius", self.inflation_radius, 0.0),
-            ("cost_scaling_factor", self.cost_scaling_factor, 0.0),
-            ("cost_weight", self.cost_weight, 0.0),
-            ("dynamic_margin_m", self.dynamic_margin_m, 0.0),
-        ] {
-            if !(v.is_finite() && v >= min) {
-                return Err(format!("`{key}` must be a finite number ≥ {min}, got {v}"));
-            }
-        }
-        if self.deadline_ms == 0 {
-            return Err("`deadline_ms` must be at least 1".into());
-        }
-        if self.cost_weight > 1000.0 {
-            return Err(format!(
-                "`cost_weight` must be at most 1000, got {}",
-                self.cost_weight
-            ));
-        }
-        Ok(())
+    /// Checks the values: each within its range, so that no setting can
+    /// make a costmap, a plan or its deadline unbounded.
+    pub fn check(&self) -> Result<(), Invalid> {
+        within("robot_radius", self.robot_radius, 0.0, 10.0)?;
+        within("inflation_radius", self.inflation_radius, 0.0, 50.0)?;
+        within("cost_scaling_factor", self.cost_scaling_factor, 0.0, 1000.0)?;
+        within("cost_weight", self.cost_weight, 0.0, 1000.0)?;
+        within("dynamic_margin_m", self.dynamic_margin_m, 0.0, 10.0)?;
+        count("deadline_ms", self.deadline_ms, 1, 600_000)
     }
 
     /// The costmap settings for dynamic obstacles: the robot's radius and
@@ -159,26 +148,27 @@ pub struct Plan {
     /// goal's heading.
     pub path: Path,
     /// The search's integer cost of the unsmoothed path.
-    pub cost: u32,
+    pub cost: u64,
     /// The cells of the unsmoothed path.
     pub cells: Vec<Cell>,
     /// Cells the search expanded.
     pub expanded: usize,
 }
 
-/// The traversable cell nearest `from` within `reach` cells, if any.
+/// The traversable cell nearest `from` within `reach` cells, if any. The
+/// square searched is cut to the map, so its cost is bounded by the map's
+/// size whatever the reach (a robot radius of kilometres, a map of
+/// millimetre cells).
 fn nearest_traversable(map: &Costmap, from: Cell, reach: usize) -> Option<Cell> {
     let (c0, r0) = (from.0 as i64, from.1 as i64);
-    let reach = reach as i64;
+    let reach = reach.min(map.width.max(map.height)) as i64;
+    let (w, h) = (map.width as i64, map.height as i64);
     let mut best: Option<(i64, Cell)> = None;
-    for dr in -reach..=reach {
-        for dc in -reach..=reach {
+    for r in (r0 - reach).max(0)..=(r0 + reach).min(h - 1) {
+        for c in (c0 - reach).max(0)..=(c0 + reach).min(w - 1) {
+            let (dc, dr) = (c - c0, r - r0);
             let d2 = dc * dc + dr * dr;
             if d2 > reach * reach || best.is_some_and(|(b, _)| b <= d2) {
-                continue;
-            }
-            let (c, r) = (c0 + dc, r0 + dr);
-            if c < 0 || r < 0 {
                 continue;
             }
             let cell = (c as usize, r as usize);
@@ -214,6 +204,18 @@ impl PathPlanner {
     /// The cheapest path from `start` to `goal` on `map`, or why there is
     /// none.
     pub fn plan(&mut self, map: &Costmap, start: Pose2D, goal: Pose2D) -> Result<Plan, NoPath> {
+        self.plan_until(map, start, goal, None)
+    }
+
+    /// [`PathPlanner::plan`], given up as [`NoPath::TimedOut`] once
+    /// `deadline` (wall time) passes.
+    pub fn plan_until(
+        &mut self,
+        map: &Costmap,
+        start: Pose2D,
+        goal: Pose2D,
+        deadline: Option<Instant>,
+    ) -> Result<Plan, NoPath> {
         let s = map
             .world_to_cell(start.x, start.y)
             .ok_or(NoPath::StartOffMap)?;
@@ -227,6 +229,7 @@ impl PathPlanner {
         let s = if map.traversable(s) {
             s
         } else if cost(s) == INSCRIBED {
+            // Saturating: a huge radius is cut to the map below.
             let reach = (self.config.robot_radius / map.resolution).ceil() as usize;
             nearest_traversable(map, s, reach).ok_or(NoPath::StartOccupied(cost(s)))?
         } else {
@@ -235,11 +238,14 @@ impl PathPlanner {
         if !map.traversable(g) {
             return Err(NoPath::GoalOccupied(cost(g)));
         }
-        let weight = (self.config.cost_weight * 1000.0).round() as u32;
+        // The config allows at most 1000; a planner built in code with more
+        // must not overflow a move's cost.
+        let weight = (self.config.cost_weight.clamp(0.0, 1000.0) * 1000.0).round() as u32;
         let astar = self.config.kind == PlannerKind::Astar;
         let (path, total) = self
             .search
-            .run(map, map.index(s), map.index(g), weight, astar)
+            .run_until(map, map.index(s), map.index(g), weight, astar, deadline)
+            .map_err(|_| NoPath::TimedOut)?
             .ok_or(NoPath::Disconnected)?;
         let cells: Vec<Cell> = path.iter().map(|&i| map.cell(i)).collect();
         let kept = if self.config.smooth {
