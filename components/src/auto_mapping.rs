@@ -104,6 +104,11 @@ pub struct AutoMappingConfig {
     pub relocate_radius: f64,
     /// Ids the map does not have become new landmarks.
     pub add_new_landmarks: bool,
+    /// The most landmarks the filter holds, the prior's included: an id
+    /// beyond is ignored. Each one adds three rows and columns to the
+    /// covariance, and a detection's update costs their square: 3 000
+    /// phantom ids took 516 s and 650 MB.
+    pub max_landmarks: usize,
     /// Log-odds added to the cell a beam ends in.
     pub hit: f32,
     /// Log-odds added to each cell a beam crosses.
@@ -133,6 +138,7 @@ impl Default for AutoMappingConfig {
             relocate_after: 5,
             relocate_radius: 0.3,
             add_new_landmarks: true,
+            max_landmarks: 256,
             hit: 0.85,
             miss: -0.4,
             clamp: 4.0,
@@ -152,6 +158,7 @@ impl AutoMappingConfig {
         above_zero("heading_var_per_rad", self.heading_var_per_rad, 100.0)?;
         above_zero("gate", self.gate, 1e6)?;
         count("relocate_after", self.relocate_after as u64, 0, 1000)?;
+        count("max_landmarks", self.max_landmarks as u64, 0, 10_000)?;
         above_zero("relocate_radius", self.relocate_radius, 100.0)?;
         above_zero("hit", f64::from(self.hit), 100.0)?;
         within("miss", f64::from(self.miss), -100.0, 0.0)?;
@@ -220,7 +227,8 @@ pub enum Observation {
     /// new id, a forgotten landmark, or one found to have moved.
     Initialised,
     /// Not finite, or degenerate (zero range, non-positive variance), or an
-    /// unknown id when new landmarks are not added.
+    /// unknown id when new landmarks are not added or the filter holds
+    /// [`AutoMappingConfig::max_landmarks`] already.
     Ignored,
 }
 
@@ -454,7 +462,7 @@ impl AutoMapping {
         let r_noise =
             Matrix3::from_diagonal(&Vector3::new(d.variance[0], d.variance[1], d.variance[2]));
         let Some(&k) = self.index.get(&d.id) else {
-            if !self.config.add_new_landmarks {
+            if !self.config.add_new_landmarks || self.landmarks.len() >= self.config.max_landmarks {
                 return Observation::Ignored;
             }
             self.add_landmark(d);
@@ -1141,6 +1149,42 @@ mod tests {
             AutoMappingConfig::default(),
         );
         assert!(matches!(r, Err(AutoMappingError::NotFinite)));
+    }
+
+    #[test]
+    fn detections_of_thousands_of_new_ids_stop_adding_landmarks_at_the_cap() {
+        let mut m = slam();
+        let cap = AutoMappingConfig::default().max_landmarks;
+        let d = ObjectDetection {
+            id: 1000,
+            label: "phantom".into(),
+            range: 1.5,
+            bearing: 0.2,
+            relative_yaw: 0.0,
+            variance: VAR,
+        };
+        let t = std::time::Instant::now();
+        let mut added = 0;
+        for id in 1000..4000 {
+            if m.observe(&ObjectDetection { id, ..d.clone() }) == Observation::Initialised {
+                added += 1;
+            }
+        }
+        // The prior's four, and new ones up to the cap; 516 s uncapped.
+        assert_eq!(added, cap - 4);
+        assert_eq!(m.object_map().objects.len(), cap);
+        assert_eq!(m.mean.len(), 3 + 3 * cap);
+        assert!(
+            t.elapsed() < std::time::Duration::from_secs(10),
+            "{:?}",
+            t.elapsed()
+        );
+        // Known ids are still corrected.
+        let known = ObjectDetection { id: 1001, ..d };
+        assert!(matches!(
+            m.observe(&known),
+            Observation::Applied(_) | Observation::Gated(_)
+        ));
     }
 
     #[test]

@@ -405,6 +405,7 @@ mod tests {
                 "heading_var_per_rad",
                 "gate",
                 "relocate_after",
+                "max_landmarks",
                 "relocate_radius",
                 "hit",
                 "miss",

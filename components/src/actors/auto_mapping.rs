@@ -17,8 +17,11 @@ use crate::auto_mapping::{AutoMapping, AutoMappingConfig};
 /// EKF-SLAM from the Localizer's latest estimate and the maps it was given;
 /// then every odometry step, detection and sweep goes in, and each of the
 /// Localizer's estimates as a pose fix. `FinishMapping`
-/// saves the maps (atomically, when a folder is set), publishes them to the
-/// tree as `MapsUpdated` and emits `AutoMappingDone` (t10).
+/// saves the maps (atomically, when a folder is set; a save that fails is a
+/// `Fault` event, not a failure), publishes them to the tree as
+/// `MapsUpdated` and emits `AutoMappingDone` (t10). `FinishMapping` without
+/// a `StartMapping` does nothing, and a second `StartMapping` keeps the
+/// map being built.
 ///
 /// Each sweep's occupancy update runs on the blocking pool within
 /// `deadline`: mapping must not stall the runtime's workers.
@@ -87,6 +90,12 @@ impl AutoMappingActor {
         }
     }
 
+    /// Publishes the maps built and saves them. A save that fails (a
+    /// read-only or missing folder, a full disk, past its deadline) is
+    /// reported as a `Fault` and is no failure of this actor: failing
+    /// would restart it and throw the maps away, while they are good and
+    /// the tree can use them now. The files on disk are either the old ones
+    /// or the new ones, each written atomically.
     async fn finish(&mut self, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
         let slam = if self.config.background {
             match &self.slam {
@@ -101,9 +110,20 @@ impl AutoMappingActor {
         };
         let (grid, objects) = (Arc::new(slam.grid_map()), Arc::new(slam.object_map()));
         if let Some(dir) = self.save_to.clone() {
-            ctx.blocking_within(self.deadline, move || slam.save(&dir))
-                .await?
-                .map_err(Failure::new)?;
+            let shown = dir.display().to_string();
+            let saved = ctx
+                .blocking_within(self.deadline, move || slam.save(&dir))
+                .await;
+            let reason = match saved {
+                Ok(Ok(())) => None,
+                Ok(Err(e)) => Some(format!("the maps were not saved: {e}")),
+                Err(e) => Some(format!("the maps were not saved in {shown}: {e}")),
+            };
+            if let Some(reason) = reason {
+                tracing::error!(actor = %ctx.path(), %reason);
+                let component = ctx.path().to_string();
+                super::emit(ctx, ComponentEvent::Fault { component, reason }).await?;
+            }
         }
         self.grid = Arc::clone(&grid);
         self.objects = Arc::clone(&objects);
