@@ -50,6 +50,10 @@ pub struct AutoMoveConfig {
     pub kind: AutoMoveKind,
     /// While blocked, replan at most this often, seconds.
     pub replan_period_s: f64,
+    /// A plan not answered within this is taken as timed out, seconds (on
+    /// the system's clock): a planner that never answers cannot leave
+    /// AutoMove waiting for ever.
+    pub plan_timeout_s: f64,
     /// Path points closer than this to a dynamic obstacle block the path,
     /// metres.
     pub clearance_m: f64,
@@ -97,6 +101,7 @@ impl Default for AutoMoveConfig {
         Self {
             kind: AutoMoveKind::RegulatedPurePursuit,
             replan_period_s: 1.0,
+            plan_timeout_s: 10.0,
             clearance_m: 0.22,
             lookahead_m: 0.6,
             max_linear: 0.6,
@@ -123,6 +128,7 @@ impl AutoMoveConfig {
     pub fn check(&self) -> Result<(), Invalid> {
         use std::f64::consts::PI;
         above_zero("replan_period_s", self.replan_period_s, 3600.0)?;
+        above_zero("plan_timeout_s", self.plan_timeout_s, 3600.0)?;
         above_zero("clearance_m", self.clearance_m, 100.0)?;
         above_zero("lookahead_m", self.lookahead_m, 100.0)?;
         above_zero("max_linear", self.max_linear, 10.0)?;
@@ -192,9 +198,19 @@ impl AutoMove {
         self.dynamic = points;
     }
 
-    /// Follows `path` from now on (a plan or a replan).
+    /// Follows `path` from now on (a plan or a replan). A path with a
+    /// point that is not finite is no path: it is dropped
+    /// ([`Status::NoPath`], so the caller replans).
     pub fn set_path(&mut self, path: &Path) {
-        self.path = path.poses.clone();
+        let finite = path
+            .poses
+            .iter()
+            .all(|p| p.x.is_finite() && p.y.is_finite());
+        self.path = if finite {
+            path.poses.clone()
+        } else {
+            Vec::new()
+        };
         self.progress = 0;
         self.along = 0.0;
     }
@@ -360,22 +376,36 @@ impl AutoMove {
         self.path[self.path.len() - 1]
     }
 
-    /// True if a point of the path ahead is blocked.
+    /// True if a point of the path ahead of the robot, up to
+    /// `check_ahead_m` from its projection on the path, is blocked. Points
+    /// are sampled every [`CHECK_STEP_M`] and no further, so a segment of
+    /// megametres (a map of megametre cells) costs what 3 m does; and what
+    /// lies behind the robot on its segment (a person crossing behind it)
+    /// does not stop it.
     fn path_blocked(&self, blocked: Blocked<'_>) -> bool {
+        let budget = self.config.check_ahead_m;
         let mut travelled = 0.0;
         for k in self.progress..self.path.len().saturating_sub(1) {
             let (a, b) = (self.path[k], self.path[k + 1]);
             let seg = (b.x - a.x).hypot(b.y - a.y);
-            let n = (seg / CHECK_STEP_M).ceil().max(1.0) as usize;
+            let from = if k == self.progress {
+                self.along.clamp(0.0, seg)
+            } else {
+                0.0
+            };
+            let rest = seg - from;
+            let reach = (budget - travelled).min(rest).max(0.0);
+            let n = (reach / CHECK_STEP_M).ceil().max(1.0) as usize;
             for i in 0..=n {
-                let f = i as f64 / n as f64;
+                let d = from + reach * i as f64 / n as f64;
+                let f = if seg > 0.0 { d / seg } else { 0.0 };
                 let (x, y) = (a.x + f * (b.x - a.x), a.y + f * (b.y - a.y));
                 if blocked(x, y) {
                     return true;
                 }
             }
-            travelled += seg;
-            if travelled > self.config.check_ahead_m {
+            travelled += rest;
+            if travelled >= budget {
                 break;
             }
         }
@@ -709,5 +739,65 @@ mod tests {
         let (tw, st) = am.step(Pose2D::default(), Some(&huge), None);
         assert_eq!((tw.linear, st), (0.0, Status::Blocked));
         assert!(t.elapsed() < std::time::Duration::from_millis(100));
+    }
+
+    fn straight(to: f64) -> AutoMove {
+        let mut am = AutoMove::new(
+            NavGoal {
+                id: 1,
+                pose: Pose2D::new(to, 0.0, 0.0),
+                tolerance: 0.2,
+            },
+            AutoMoveConfig::default(),
+        );
+        am.set_path(&Path {
+            poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(to, 0.0, 0.0)],
+        });
+        am
+    }
+
+    #[test]
+    fn a_path_segment_of_megametres_is_checked_only_check_ahead_m_ahead_of_the_robot() {
+        // One segment of 5000 km, as a map of megametre cells plans.
+        let mut am = straight(5e6);
+        let calls = std::cell::Cell::new(0usize);
+        let count = |_: f64, _: f64| {
+            calls.set(calls.get() + 1);
+            false
+        };
+        let (_, st) = am.step(Pose2D::default(), None, Some(&count));
+        assert_eq!(st, Status::Following);
+        // 3 m in 2.5 cm steps; 2·10⁸ checks (0.4 s a tick) before.
+        assert!(calls.get() <= 122, "{} checks", calls.get());
+        // Far along the segment the checks still start at the robot.
+        let far = Pose2D::new(2e6, 0.0, 0.0);
+        let ahead = |x: f64, _: f64| x > 2e6 + 2.0 && x < 2e6 + 2.5;
+        assert_eq!(am.step(far, None, Some(&ahead)).1, Status::Blocked);
+    }
+
+    #[test]
+    fn an_obstacle_behind_the_robot_on_its_segment_does_not_stop_it() {
+        let mut am = straight(10.0);
+        // A person crossing the path 1 m behind the robot.
+        let behind = |x: f64, _: f64| (x - 3.0).abs() < 0.2;
+        am.step(Pose2D::new(2.0, 0.0, 0.0), None, Some(&behind));
+        let (tw, st) = am.step(Pose2D::new(4.0, 0.0, 0.0), None, Some(&behind));
+        assert_eq!(st, Status::Following);
+        assert!(tw.linear > 0.0);
+    }
+
+    #[test]
+    fn a_path_with_a_point_that_is_not_finite_is_not_followed() {
+        let mut am = straight(5.0);
+        am.set_path(&Path {
+            poses: vec![
+                Pose2D::new(0.0, 0.0, 0.0),
+                Pose2D::new(5.0, f64::INFINITY, 0.0),
+            ],
+        });
+        // An infinite segment was sampled usize::MAX times: a hang.
+        let never = |_: f64, _: f64| false;
+        let (tw, st) = am.step(Pose2D::default(), None, Some(&never));
+        assert_eq!((tw, st), (Twist::default(), Status::NoPath));
     }
 }

@@ -354,6 +354,7 @@ mod tests {
             "mobile.auto_move",
             &[
                 "replan_period_s",
+                "plan_timeout_s",
                 "clearance_m",
                 "lookahead_m",
                 "max_linear",

@@ -8,9 +8,9 @@ use interfaces::geometry::{Pose2D, Twist};
 use interfaces::maps::GridMap;
 use interfaces::messages::{ComponentEvent, LaserScan, NavGoal};
 use interfaces::tree::{
-    Command, DynamicObstacles, PlanReply, PlanRequest, PoseEstimate, Tick, TreeMsg,
+    Command, DynamicObstacles, NoPath, PlanReply, PlanRequest, PoseEstimate, Tick, TreeMsg,
 };
-use runtime::{Actor, Context, Failure, Flow};
+use runtime::{Actor, Context, Failure, Flow, TellError, Timer};
 
 use crate::auto_move::{AutoMove, AutoMoveConfig, Status};
 
@@ -63,6 +63,8 @@ pub struct AutoMoveActor {
     obstacles: Vec<(f64, f64)>,
     next_id: u64,
     pending: Option<(u64, Why)>,
+    /// Answers the pending plan `TimedOut` if the planner never does.
+    plan_timer: Option<Timer>,
     held: Option<Duration>,
     last_plan: Option<Duration>,
     /// Where and when the robot last made progress.
@@ -88,6 +90,7 @@ impl AutoMoveActor {
             obstacles: Vec::new(),
             next_id: 0,
             pending: None,
+            plan_timer: None,
             held: None,
             last_plan: None,
             progress: None,
@@ -105,28 +108,54 @@ impl AutoMoveActor {
         super::velocity(ctx, stamp, twist, "auto_move").await
     }
 
-    async fn request_plan(&mut self, ctx: &Context<TreeMsg>, why: Why) -> Result<(), Failure> {
+    /// Asks the PathPlanner for a plan from the latest pose. The request
+    /// is always answered: by the planner, at once here when there is no
+    /// planner to ask (its mailbox is closed, the router has none), or,
+    /// should the planner never answer, by a timer after
+    /// `plan_timeout_s` ([`NoPath::TimedOut`]). Without that, AutoMove
+    /// would wait for ever, stopped, and hold its lockstep tick.
+    async fn request_plan(&mut self, ctx: &mut Context<TreeMsg>, why: Why) -> Result<(), Failure> {
         let (Some(goal), Some(pose)) = (&self.goal, self.pose) else {
             return Ok(());
         };
         self.next_id += 1;
-        self.pending = Some((self.next_id, why));
+        let id = self.next_id;
+        self.pending = Some((id, why));
         self.last_plan = Some(ctx.now());
-        super::send(
-            ctx,
-            TreeMsg::PlanRequest(PlanRequest {
-                id: self.next_id,
-                start: pose.pose,
-                goal: goal.pose,
-            }),
-        )
-        .await
+        let request = TreeMsg::PlanRequest(PlanRequest {
+            id,
+            start: pose.pose,
+            goal: goal.pose,
+        });
+        if let Some(t) = self.plan_timer.take() {
+            t.cancel();
+        }
+        match ctx.send(request).await {
+            Ok(()) => {
+                let timeout = super::duration_s(self.config.plan_timeout_s);
+                let late = PlanReply {
+                    id,
+                    result: Err(NoPath::TimedOut),
+                };
+                self.plan_timer = Some(ctx.send_after(timeout, TreeMsg::PlanReply(Arc::new(late))));
+                Ok(())
+            }
+            Err(TellError::Closed { .. } | TellError::Unroutable { .. }) => {
+                let none = PlanReply {
+                    id,
+                    result: Err(NoPath::Unavailable),
+                };
+                self.on_reply(&none, ctx).await
+            }
+            Err(TellError::Stopping { .. }) => Ok(()),
+            Err(e) => Err(Failure::new(e)),
+        }
     }
 
     /// Asks for a plan now in real time; in lockstep at this actor's end of
     /// the tick, once the Mapper's obstacles of the tick are with the
     /// planner (a command can arrive while the tick's earlier stages run).
-    async fn plan_soon(&mut self, ctx: &Context<TreeMsg>, why: Why) -> Result<(), Failure> {
+    async fn plan_soon(&mut self, ctx: &mut Context<TreeMsg>, why: Why) -> Result<(), Failure> {
         if self.tick.is_some() {
             self.deferred = Some(why);
             Ok(())
@@ -143,6 +172,9 @@ impl AutoMoveActor {
             return Ok(());
         }
         self.pending = None;
+        if let Some(t) = self.plan_timer.take() {
+            t.cancel();
+        }
         let Some(goal) = self.goal.as_ref().map(|g| g.id) else {
             return Ok(());
         };
@@ -181,7 +213,7 @@ impl AutoMoveActor {
     }
 
     /// One control step for time `t`.
-    async fn control(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+    async fn control(&mut self, t: Duration, ctx: &mut Context<TreeMsg>) -> Result<(), Failure> {
         if self.mode != Mode::Active || self.pending.is_some() {
             return Ok(());
         }
@@ -247,9 +279,24 @@ impl AutoMoveActor {
         }
     }
 
-    async fn command(&mut self, c: Command, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+    async fn command(&mut self, c: Command, ctx: &mut Context<TreeMsg>) -> Result<(), Failure> {
         let now = ctx.now();
         match c {
+            Command::Go(goal) if !valid_goal(&goal) => {
+                // A goal it could never be within (NaN, no tolerance) would
+                // be driven at for ever: refused, and the robot stops.
+                let reason = format!(
+                    "goal {} refused: its pose must be finite and its tolerance a positive number, got {:?} and {}",
+                    goal.id, goal.pose, goal.tolerance
+                );
+                self.goal = None;
+                self.controller = None;
+                self.pending = None;
+                self.mode = Mode::Idle;
+                self.velocity(ctx, now, Twist::default()).await?;
+                let component = ctx.path().to_string();
+                super::emit(ctx, ComponentEvent::Fault { component, reason }).await?;
+            }
             Command::Go(goal) => {
                 let mut controller = AutoMove::new(goal.clone(), self.config);
                 controller.set_dynamic_obstacles(self.obstacles.clone());
@@ -347,4 +394,15 @@ fn cell_centres(grid: &GridMap, o: &DynamicObstacles) -> Vec<(f64, f64)> {
         .filter(|&&(c, r)| c < grid.width && r < grid.height)
         .map(|&c| grid.cell_to_world(c))
         .collect()
+}
+
+/// A goal that can be reached: a finite pose and a positive, finite
+/// tolerance.
+pub(super) fn valid_goal(goal: &NavGoal) -> bool {
+    let p = goal.pose;
+    p.x.is_finite()
+        && p.y.is_finite()
+        && p.theta.is_finite()
+        && goal.tolerance.is_finite()
+        && goal.tolerance > 0.0
 }
