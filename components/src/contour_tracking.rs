@@ -23,7 +23,10 @@
 //! - **Unreachable**: back at the hit point after going round (at least
 //!   `min_loop_m` of contour since it), or more than `max_follow_m` of
 //!   contour in one task: the robot has circled the obstacle, and the goal
-//!   is reported unreachable instead of circling for ever.
+//!   is reported unreachable instead of circling for ever. So is a robot
+//!   boxed in: one that turns more than [`BOXED_IN_TURN`] on the contour
+//!   without getting `follow_distance_m` further (everything within reach
+//!   all round), which would otherwise spin on the spot for ever.
 
 use interfaces::geometry::{normalize_angle, Pose2D, Twist};
 use interfaces::messages::{LaserScan, NavGoal};
@@ -170,13 +173,21 @@ struct Hit {
     followed: f64,
 }
 
+/// How far a robot following a contour may turn while it moves less than
+/// `follow_distance_m` before it is boxed in, rad: a full turn and a
+/// quarter, more than any corner or dead end asks.
+pub const BOXED_IN_TURN: f64 = 2.5 * std::f64::consts::PI;
+
 /// The Bug2 controller for one goal.
 #[derive(Debug, Clone)]
 pub struct ContourTracking {
     config: ContourConfig,
     goal: NavGoal,
-    /// Where the m-line starts.
-    start: (f64, f64),
+    /// Where the m-line starts (the first pose seen, if not given).
+    start: Option<(f64, f64)>,
+    /// Turning and travel on the contour since the robot last got
+    /// `follow_distance_m` anywhere.
+    spin: (f64, f64),
     side: Option<Side>,
     hit: Option<Hit>,
     last: Option<Pose2D>,
@@ -186,12 +197,25 @@ pub struct ContourTracking {
 }
 
 impl ContourTracking {
-    /// A controller taking the robot from `start` to `goal`.
+    /// A controller taking the robot from `start` to `goal`. A start that
+    /// is not finite is taken as unknown ([`ContourTracking::from_first_pose`]).
     pub fn new(goal: NavGoal, start: Pose2D, config: ContourConfig) -> Self {
+        let known = start.x.is_finite() && start.y.is_finite();
+        Self {
+            start: known.then_some((start.x, start.y)),
+            ..Self::from_first_pose(goal, config)
+        }
+    }
+
+    /// A controller whose m-line starts where the robot is at its first
+    /// step: for a goal given before any pose estimate (an m-line from the
+    /// goal to itself would have every step "cross" it).
+    pub fn from_first_pose(goal: NavGoal, config: ContourConfig) -> Self {
         Self {
             config,
             goal,
-            start: (start.x, start.y),
+            start: None,
+            spin: (0.0, 0.0),
             side: None,
             hit: None,
             last: None,
@@ -225,6 +249,9 @@ impl ContourTracking {
         if !sees {
             return (stop, self.status());
         }
+        if self.start.is_none() {
+            self.start = Some((pose.x, pose.y));
+        }
         let (gx, gy) = (self.goal.pose.x, self.goal.pose.y);
         let to_goal = (gx - pose.x).hypot(gy - pose.y);
         if to_goal <= self.goal.tolerance {
@@ -239,9 +266,18 @@ impl ContourTracking {
                 let moved = prev.distance(&pose);
                 hit.followed += moved;
                 self.followed_total += moved;
+                self.spin.0 += normalize_angle(pose.theta - prev.theta).abs();
+                self.spin.1 += moved;
+                if self.spin.1 > cfg.follow_distance_m {
+                    self.spin = (0.0, 0.0);
+                }
             }
             let back = (pose.x - hit.x).hypot(pose.y - hit.y) < cfg.loop_radius_m;
-            if (back && hit.followed > cfg.min_loop_m) || self.followed_total > cfg.max_follow_m {
+            let boxed_in = self.spin.0 > BOXED_IN_TURN;
+            if (back && hit.followed > cfg.min_loop_m)
+                || self.followed_total > cfg.max_follow_m
+                || boxed_in
+            {
                 self.done = Some(Status::Unreachable);
                 return (stop, Status::Unreachable);
             }
@@ -250,6 +286,7 @@ impl ContourTracking {
                 > cfg.hit_distance_m + cfg.leave_margin_m;
             if crossed && to_goal < hit.to_goal - cfg.leave_margin_m && clear {
                 self.hit = None;
+                self.spin = (0.0, 0.0);
             } else {
                 self.hit = Some(hit);
                 return (self.follow(scan), Status::Following);
@@ -300,7 +337,9 @@ impl ContourTracking {
 
     /// True if the step from `a` to `b` crosses the m-line.
     fn crosses_m_line(&self, a: Pose2D, b: Pose2D) -> bool {
-        let (sx, sy) = self.start;
+        let Some((sx, sy)) = self.start else {
+            return false;
+        };
         let (gx, gy) = (self.goal.pose.x, self.goal.pose.y);
         let side = |p: Pose2D| (gx - sx) * (p.y - sy) - (gy - sy) * (p.x - sx);
         let (da, db) = (side(a), side(b));
@@ -584,5 +623,79 @@ mod tests {
             let (tw, _) = ct.step(Pose2D::default(), &broken);
             assert_eq!(tw, Twist::default(), "{broken:?}");
         }
+    }
+
+    /// Integrates a unicycle over `dt`.
+    fn moved(p: Pose2D, tw: Twist, dt: f64) -> Pose2D {
+        let mid = p.theta + 0.5 * tw.angular * dt;
+        Pose2D::new(
+            p.x + tw.linear * dt * mid.cos(),
+            p.y + tw.linear * dt * mid.sin(),
+            p.theta + tw.angular * dt,
+        )
+    }
+
+    #[test]
+    fn a_robot_boxed_in_all_round_is_reported_unreachable_not_spun_for_ever() {
+        let goal = NavGoal {
+            id: 1,
+            pose: Pose2D::new(5.0, 0.0, 0.0),
+            tolerance: 0.2,
+        };
+        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default());
+        // Everything 0.3 m away, whichever way it turns.
+        let boxed = LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / 360.0,
+            range_min: 0.05,
+            range_max: 10.0,
+            ranges: vec![0.3; 360],
+        };
+        let (mut p, dt) = (Pose2D::default(), 0.05);
+        let mut status = Status::MotionToGoal;
+        for _ in 0..2000 {
+            let (tw, st) = ct.step(p, &boxed);
+            status = st;
+            if st == Status::Unreachable {
+                break;
+            }
+            assert_eq!(tw.linear, 0.0, "it has nowhere to go");
+            p = moved(p, tw, dt);
+        }
+        // It spun on the spot for ever (2000 ticks, 100 s) before.
+        assert_eq!(status, Status::Unreachable);
+        assert_eq!(ct.step(p, &boxed).0, Twist::default());
+    }
+
+    #[test]
+    fn a_goal_given_before_any_pose_starts_the_m_line_at_the_first_pose() {
+        let goal = NavGoal {
+            id: 1,
+            pose: Pose2D::new(5.0, 0.0, 0.0),
+            tolerance: 0.2,
+        };
+        let scan = LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / 360.0,
+            range_min: 0.05,
+            range_max: 10.0,
+            ranges: vec![f64::INFINITY; 360],
+        };
+        let mut ct = ContourTracking::from_first_pose(goal.clone(), ContourConfig::default());
+        let nowhere = Pose2D::new(f64::NAN, 0.0, 0.0);
+        assert_eq!(
+            ContourTracking::new(goal.clone(), nowhere, ContourConfig::default()).start,
+            None
+        );
+        ct.step(Pose2D::new(0.0, 1.0, 0.0), &scan);
+        assert_eq!(ct.start, Some((0.0, 1.0)));
+        // The m-line from (0, 1) to (5, 0): a step beside it, not across,
+        // does not cross; one across does. With the line from the goal to
+        // itself, every step "crossed" it.
+        let (a, b) = (Pose2D::new(1.0, 2.0, 0.0), Pose2D::new(1.5, 2.0, 0.0));
+        assert!(!ct.crosses_m_line(a, b));
+        assert!(ct.crosses_m_line(a, Pose2D::new(1.5, 0.0, 0.0)));
     }
 }

@@ -39,9 +39,14 @@ impl ContourTrackingActor {
         }
     }
 
+    /// Starts Bug2 towards `goal`, with the m-line from where the robot is;
+    /// before any pose estimate, from the first one (it started at the goal
+    /// itself, so that every step "crossed" it).
     fn start(&mut self, goal: interfaces::messages::NavGoal) {
-        let start = self.pose.map(|p| p.pose).unwrap_or(goal.pose);
-        self.bug = Some(ContourTracking::new(goal, start, self.config));
+        self.bug = Some(match self.pose {
+            Some(p) => ContourTracking::new(goal, p.pose, self.config),
+            None => ContourTracking::from_first_pose(goal, self.config),
+        });
     }
 
     async fn velocity(
@@ -79,6 +84,19 @@ impl Actor for ContourTrackingActor {
 
     async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
         match msg {
+            TreeMsg::Command(_, Command::Go(goal)) if !super::auto_move::valid_goal(&goal) => {
+                // A goal it could never be within would be followed for ever.
+                let reason = format!(
+                    "goal {} refused: its pose must be finite and its tolerance a positive number, got {:?} and {}",
+                    goal.id, goal.pose, goal.tolerance
+                );
+                self.starting = None;
+                if self.bug.take().is_some() {
+                    self.velocity(ctx, ctx.now(), Twist::default()).await?;
+                }
+                let component = ctx.path().to_string();
+                super::emit(ctx, ComponentEvent::Fault { component, reason }).await?;
+            }
             // The m-line starts where the robot is at this actor's end of
             // the tick (in lockstep a command may come mid-tick, before the
             // tick's pose).
