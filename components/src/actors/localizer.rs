@@ -71,6 +71,13 @@ impl LocalizerActor {
         }
     }
 
+    /// The wall time an MCL sweep may take on the blocking pool before this
+    /// instance fails (1 s unless set); its replacement starts afresh.
+    pub fn with_deadline(mut self, deadline: Duration) -> Self {
+        self.deadline = deadline;
+        self
+    }
+
     fn estimate(&self, stamp: Duration) -> TreeMsg {
         TreeMsg::Pose(PoseEstimate {
             stamp,

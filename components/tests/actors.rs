@@ -1,0 +1,763 @@
+//! The actor shells under the message orders a flaky robot or a hostile
+//! supervisor produces: replies nobody asked for, commands while a tick is
+//! held, a planner that never answers or is not there, maps of another
+//! size, odometry that jumps, a sweep past its deadline, a save that cannot
+//! be written. A shell may fail on purpose (and is restarted); it must
+//! never panic, hang or leave its asker waiting.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use components::actors::{
+    AutoMappingActor, AutoMoveActor, ContourTrackingActor, Filter, LocalizerActor, MapperActor,
+    PathPlannerActor,
+};
+use components::auto_mapping::AutoMappingConfig;
+use components::auto_move::AutoMoveConfig;
+use components::contour_tracking::ContourConfig;
+use components::localizer::mcl::{MclConfig, MclLocalizer};
+use components::localizer::{EkfConfig, EkfLocalizer};
+use components::mapper::{Mapper, MapperConfig};
+use components::path_planner::{PathPlanner, PlannerConfig, PlannerKind};
+use interfaces::geometry::{Pose2D, Twist};
+use interfaces::maps::{GridMap, MapObject, ObjectMap, FREE, OCCUPIED};
+use interfaces::messages::{ComponentEvent, LaserScan, NavGoal, Odometry};
+use interfaces::tree::{
+    Command, Component, MapsUpdated, NoPath, PlanReply, PlanRequest, PoseEstimate, Tick, TickSink,
+    TreeMsg,
+};
+use nalgebra::Matrix3;
+use runtime::{
+    Actor, ChildSpec, Clock, Context, Failure, Flow, Restart, Route, RouteFrom, SupervisorSpec,
+    System,
+};
+
+type Log = Arc<Mutex<Vec<TreeMsg>>>;
+
+/// Keeps what it is sent.
+struct Sink(Log);
+
+impl Actor for Sink {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+    async fn handle(&mut self, msg: TreeMsg, _: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        self.0.lock().unwrap().push(msg);
+        Ok(Flow::Continue)
+    }
+}
+
+/// Stops at its first message: a temporary child that will not run again.
+struct Quitter;
+
+impl Actor for Quitter {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+    async fn handle(&mut self, _: TreeMsg, _: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        Ok(Flow::Stop)
+    }
+}
+
+/// The ticks a participant said it was done with.
+#[derive(Debug, Default)]
+struct Ticks(Mutex<Vec<Duration>>);
+
+impl TickSink for Ticks {
+    fn done(&self, t: Duration) {
+        self.0.lock().unwrap().push(t);
+    }
+    fn command(&self, t: Duration, _: Twist, _: Option<Pose2D>) {
+        self.0.lock().unwrap().push(t);
+    }
+}
+
+impl Ticks {
+    fn done_with(&self, t: Duration) -> bool {
+        self.0.lock().unwrap().contains(&t)
+    }
+}
+
+/// Waits (wall time) until `f` holds.
+async fn until(what: &str, f: impl Fn() -> bool) {
+    let t0 = Instant::now();
+    while !f() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "never: {what}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+/// A 10 m × 10 m room of 5 cm cells, walled round.
+fn room(cells: usize) -> GridMap {
+    let mut g = GridMap::unknown(cells, cells, 0.05, Pose2D::default());
+    for r in 0..cells {
+        for c in 0..cells {
+            let edge = r == 0 || c == 0 || r == cells - 1 || c == cells - 1;
+            g.set((c, r), if edge { OCCUPIED } else { FREE });
+        }
+    }
+    g
+}
+
+fn pose_at(x: f64, y: f64, t: Duration) -> TreeMsg {
+    TreeMsg::Pose(PoseEstimate {
+        stamp: t,
+        pose: Pose2D::new(x, y, 0.0),
+        covariance: Matrix3::identity() * 1e-4,
+    })
+}
+
+fn goal(id: u32, x: f64, y: f64) -> NavGoal {
+    NavGoal {
+        id,
+        pose: Pose2D::new(x, y, 0.0),
+        tolerance: 0.2,
+    }
+}
+
+fn ms(n: u64) -> Duration {
+    Duration::from_millis(n)
+}
+
+fn events_in(log: &Log) -> Vec<ComponentEvent> {
+    log.lock()
+        .unwrap()
+        .iter()
+        .filter_map(|m| match m {
+            TreeMsg::Event(e) => Some(e.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn requests(log: &Log) -> Vec<PlanRequest> {
+    log.lock()
+        .unwrap()
+        .iter()
+        .filter_map(|m| match m {
+            TreeMsg::PlanRequest(r) => Some(*r),
+            _ => None,
+        })
+        .collect()
+}
+
+fn velocities(log: &Log) -> usize {
+    log.lock()
+        .unwrap()
+        .iter()
+        .filter(|m| matches!(m, TreeMsg::Velocity(_)))
+        .count()
+}
+
+fn restarts(sys: &System<TreeMsg>, path: &str) -> u64 {
+    sys.stats()
+        .iter()
+        .find(|s| s.path() == path)
+        .map_or(0, |s| s.restarts())
+}
+
+/// What stands in for the PathPlanner.
+#[derive(Clone, Copy, PartialEq)]
+enum Planner {
+    /// The real one.
+    Real,
+    /// Takes requests and never answers.
+    Silent,
+    /// The router has no route to a planner.
+    Unroutable,
+    /// A temporary child that has stopped: its mailbox is closed.
+    Gone,
+}
+
+struct AutoMoveTree {
+    sys: System<TreeMsg>,
+    /// Events from AutoMove.
+    events: Log,
+    /// Velocities (and, for a silent planner, plan requests).
+    sent: Log,
+    ticks: Arc<Ticks>,
+}
+
+impl AutoMoveTree {
+    async fn start(planner: Planner, config: AutoMoveConfig) -> Self {
+        let (events, sent) = (Log::default(), Log::default());
+        let ticks = Arc::new(Ticks::default());
+        let tick: Tick = Some(ticks.clone());
+        let grid = Arc::new(room(200));
+        let (e, s1, s2, g1) = (events.clone(), sent.clone(), sent.clone(), grid.clone());
+        let mut root = SupervisorSpec::new("root")
+            .intensity(10, Duration::from_secs(5))
+            .control(64, move || Sink(e.clone()))
+            .child(ChildSpec::worker("auto_move", 64, move || {
+                AutoMoveActor::new(config, grid.clone(), tick.clone())
+            }))
+            .child(ChildSpec::worker("sink", 256, move || Sink(s1.clone())));
+        root = match planner {
+            Planner::Real => root.child(ChildSpec::worker("planner", 16, move || {
+                PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g1.clone())
+            })),
+            Planner::Silent | Planner::Unroutable => {
+                root.child(ChildSpec::worker("planner", 16, move || Sink(s2.clone())))
+            }
+            Planner::Gone => {
+                root.child(ChildSpec::worker("planner", 16, || Quitter).restart(Restart::Temporary))
+            }
+        };
+        let root = root.routes(move |n| {
+            let (am, sink, pl) = (n.child("auto_move")?, n.child("sink")?, n.child("planner")?);
+            Ok(move |m: &TreeMsg, _: RouteFrom| match m {
+                TreeMsg::PlanRequest(_) if planner == Planner::Unroutable => Route::Drop,
+                TreeMsg::PlanRequest(_) => pl,
+                TreeMsg::PlanReply(_) => am,
+                TreeMsg::Velocity(_) => sink,
+                TreeMsg::Event(_) => Route::Control,
+                _ => Route::Drop,
+            })
+        });
+        let sys = System::start(root, Clock::realtime()).await.unwrap();
+        if planner == Planner::Gone {
+            sys.addr("/root/planner")
+                .unwrap()
+                .tell(TreeMsg::EndOfTick(Duration::ZERO))
+                .await
+                .unwrap();
+            tokio::time::sleep(ms(50)).await;
+        }
+        Self {
+            sys,
+            events,
+            sent,
+            ticks,
+        }
+    }
+
+    async fn tell(&self, msg: TreeMsg) {
+        self.sys
+            .addr("/root/auto_move")
+            .unwrap()
+            .tell(msg)
+            .await
+            .unwrap();
+    }
+
+    async fn command(&self, c: Command) {
+        self.tell(TreeMsg::Command(Component::AutoMove, c)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn auto_move_reports_no_path_at_once_when_there_is_no_planner_to_ask() {
+    for planner in [Planner::Unroutable, Planner::Gone] {
+        let t = AutoMoveTree::start(planner, AutoMoveConfig::default()).await;
+        t.tell(pose_at(1.0, 1.0, ms(0))).await;
+        t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+        // The tick is not held for a reply that cannot come (it was held
+        // for ever before, and the lockstep bridge gave up on the tick).
+        t.tell(TreeMsg::EndOfTick(ms(50))).await;
+        until("the tick is done", || t.ticks.done_with(ms(50))).await;
+        until("NoPath", || {
+            events_in(&t.events)
+                .iter()
+                .any(|e| matches!(e, ComponentEvent::NoPath { goal: 1 }))
+        })
+        .await;
+        assert_eq!(restarts(&t.sys, "/root/auto_move"), 0);
+        t.sys.shutdown().await.unwrap();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn auto_move_takes_a_planner_that_never_answers_as_timed_out() {
+    let config = AutoMoveConfig {
+        plan_timeout_s: 0.2,
+        ..AutoMoveConfig::default()
+    };
+    let t = AutoMoveTree::start(Planner::Silent, config).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    until("a request", || requests(&t.sent).len() == 1).await;
+    // Waited for ever, stopped, before.
+    until("NoPath after the timeout", || {
+        events_in(&t.events)
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::NoPath { goal: 1 }))
+    })
+    .await;
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn suspend_or_cancel_while_a_tick_is_held_for_a_plan_frees_the_tick() {
+    let t = AutoMoveTree::start(Planner::Silent, AutoMoveConfig::default()).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    t.tell(TreeMsg::EndOfTick(ms(50))).await;
+    tokio::time::sleep(ms(100)).await;
+    assert!(!t.ticks.done_with(ms(50)), "held for the plan");
+    t.command(Command::Suspend).await;
+    until("the held tick is freed by Suspend", || {
+        t.ticks.done_with(ms(50))
+    })
+    .await;
+    t.command(Command::Resume).await;
+    t.tell(TreeMsg::EndOfTick(ms(100))).await;
+    tokio::time::sleep(ms(100)).await;
+    assert!(!t.ticks.done_with(ms(100)), "held again after Resume");
+    t.command(Command::Cancel).await;
+    until("the held tick is freed by Cancel", || {
+        t.ticks.done_with(ms(100))
+    })
+    .await;
+    assert_eq!(restarts(&t.sys, "/root/auto_move"), 0);
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_plan_reply_with_an_unknown_id_or_for_a_replaced_goal_is_ignored() {
+    let t = AutoMoveTree::start(Planner::Silent, AutoMoveConfig::default()).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    // Go twice: the second goal replaces the first.
+    t.command(Command::Go(goal(2, 8.0, 2.0))).await;
+    until("two requests", || requests(&t.sent).len() == 2).await;
+    let (first, second) = (requests(&t.sent)[0], requests(&t.sent)[1]);
+    t.tell(TreeMsg::EndOfTick(ms(50))).await;
+    let path = |to: Pose2D| interfaces::messages::Path {
+        poses: vec![Pose2D::new(1.0, 1.0, 0.0), to],
+    };
+    for stale in [
+        PlanReply {
+            id: 999,
+            result: Ok(path(Pose2D::new(5.0, 5.0, 0.0))),
+        },
+        PlanReply {
+            id: first.id,
+            result: Err(NoPath::Disconnected),
+        },
+    ] {
+        t.tell(TreeMsg::PlanReply(Arc::new(stale))).await;
+    }
+    tokio::time::sleep(ms(100)).await;
+    assert!(
+        !t.ticks.done_with(ms(50)),
+        "still waiting for its own reply"
+    );
+    assert!(events_in(&t.events)
+        .iter()
+        .all(|e| !matches!(e, ComponentEvent::NoPath { .. })));
+    t.tell(TreeMsg::PlanReply(Arc::new(PlanReply {
+        id: second.id,
+        result: Ok(path(second.goal)),
+    })))
+    .await;
+    until("the tick is done once its reply came", || {
+        t.ticks.done_with(ms(50))
+    })
+    .await;
+    assert!(velocities(&t.sent) > 0);
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_goal_that_is_not_finite_or_has_no_tolerance_is_refused_with_a_fault() {
+    let t = AutoMoveTree::start(Planner::Real, AutoMoveConfig::default()).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    for bad in [
+        NavGoal {
+            tolerance: f64::NAN,
+            ..goal(1, 8.0, 8.0)
+        },
+        NavGoal {
+            tolerance: -1.0,
+            ..goal(2, 8.0, 8.0)
+        },
+        NavGoal {
+            pose: Pose2D::new(f64::INFINITY, 0.0, 0.0),
+            ..goal(3, 8.0, 8.0)
+        },
+    ] {
+        t.command(Command::Go(bad)).await;
+    }
+    until("three faults", || {
+        events_in(&t.events)
+            .iter()
+            .filter(|e| matches!(e, ComponentEvent::Fault { .. }))
+            .count()
+            == 3
+    })
+    .await;
+    assert!(events_in(&t.events)
+        .iter()
+        .all(|e| !matches!(e, ComponentEvent::AutoMoveStarted { .. })));
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replan_period_of_1e300_seconds_does_not_panic_the_shell() {
+    // Built in code, past the config's check: Duration::from_secs_f64
+    // panicked on every tick.
+    let config = AutoMoveConfig {
+        replan_period_s: 1e300,
+        ..AutoMoveConfig::default()
+    };
+    let t = AutoMoveTree::start(Planner::Real, config).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    for k in 1..=5 {
+        t.tell(pose_at(1.0, 1.0, ms(50 * k))).await;
+        t.tell(TreeMsg::EndOfTick(ms(50 * k))).await;
+    }
+    until("five ticks", || t.ticks.done_with(ms(250))).await;
+    assert_eq!(restarts(&t.sys, "/root/auto_move"), 0);
+    t.sys.shutdown().await.unwrap();
+}
+
+/// A tree of one shell under test, whose sends all go to a sink.
+async fn one(spec: ChildSpec<TreeMsg>) -> (System<TreeMsg>, Log, Log) {
+    let (events, sent) = (Log::default(), Log::default());
+    let (e, s) = (events.clone(), sent.clone());
+    let root = SupervisorSpec::new("root")
+        .intensity(10, Duration::from_secs(5))
+        .control(64, move || Sink(e.clone()))
+        .child(spec)
+        .child(ChildSpec::worker("sink", 1024, move || Sink(s.clone())))
+        .routes(|n| {
+            let sink = n.child("sink")?;
+            Ok(move |m: &TreeMsg, _: RouteFrom| match m {
+                TreeMsg::Event(_) => Route::Control,
+                _ => sink,
+            })
+        });
+    let sys = System::start(root, Clock::realtime()).await.unwrap();
+    (sys, events, sent)
+}
+
+async fn tell(sys: &System<TreeMsg>, path: &str, msg: TreeMsg) {
+    sys.addr(path).unwrap().tell(msg).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_planner_past_its_deadline_answers_timed_out_and_serves_the_next_request() {
+    // Dijkstra corner to corner on 4 M open cells: far longer than 20 ms.
+    let config = PlannerConfig {
+        kind: PlannerKind::Dijkstra,
+        deadline_ms: 20,
+        ..PlannerConfig::default()
+    };
+    let grid = Arc::new(room(2000));
+    let (sys, _, sent) = one(ChildSpec::worker("planner", 16, move || {
+        PathPlannerActor::new(PathPlanner::new(config.clone()), grid.clone())
+    }))
+    .await;
+    let far = PlanRequest {
+        id: 1,
+        start: Pose2D::new(1.0, 1.0, 0.0),
+        goal: Pose2D::new(98.0, 98.0, 0.0),
+    };
+    let near = PlanRequest {
+        id: 2,
+        start: Pose2D::new(1.0, 1.0, 0.0),
+        goal: Pose2D::new(1.3, 1.0, 0.0),
+    };
+    let t0 = Instant::now();
+    tell(&sys, "/root/planner", TreeMsg::PlanRequest(far)).await;
+    tell(&sys, "/root/planner", TreeMsg::PlanRequest(near)).await;
+    let replies = || -> Vec<PlanReply> {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .filter_map(|m| match m {
+                TreeMsg::PlanReply(r) => Some((**r).clone()),
+                _ => None,
+            })
+            .collect()
+    };
+    until("two replies", || replies().len() == 2).await;
+    // The far search stops at its deadline and frees the planner: the near
+    // one is answered at once. The search ran on (about 0.4 s) holding the
+    // planner's lock before, and the actor waited on that lock on a worker.
+    let took = t0.elapsed();
+    assert!(took < ms(250), "{took:?}");
+    let r = replies();
+    assert_eq!((r[0].id, &r[0].result), (1, &Err(NoPath::TimedOut)));
+    assert_eq!(r[1].id, 2);
+    assert!(r[1].result.is_ok(), "{:?}", r[1].result);
+    assert_eq!(restarts(&sys, "/root/planner"), 0);
+    sys.shutdown().await.unwrap();
+}
+
+fn sweep(n: usize, range: f64, t: Duration) -> TreeMsg {
+    TreeMsg::Scan(Arc::new(LaserScan {
+        stamp: t,
+        angle_min: -std::f64::consts::PI,
+        angle_increment: std::f64::consts::TAU / n as f64,
+        range_min: 0.05,
+        range_max: 8.0,
+        ranges: vec![range; n],
+    }))
+}
+
+fn maps(cells: usize) -> TreeMsg {
+    TreeMsg::MapsUpdated(MapsUpdated {
+        grid: Arc::new(room(cells)),
+        objects: Arc::new(ObjectMap::default()),
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn maps_of_another_size_are_taken_by_the_mapper_planner_and_mcl_without_a_failure() {
+    let big = Arc::new(room(200));
+    let (g1, g2, g3) = (big.clone(), big.clone(), big.clone());
+    let (events, sent) = (Log::default(), Log::default());
+    let (e, s) = (events.clone(), sent.clone());
+    let root = SupervisorSpec::new("root")
+        .intensity(10, Duration::from_secs(5))
+        .control(64, move || Sink(e.clone()))
+        .child(ChildSpec::worker("mapper", 64, move || {
+            MapperActor::new(Mapper::new(&g1, MapperConfig::default()), None)
+        }))
+        .child(ChildSpec::worker("planner", 64, move || {
+            PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g2.clone())
+        }))
+        .child(ChildSpec::worker("localizer", 64, move || {
+            let mcl = MclLocalizer::new(
+                &g3,
+                Pose2D::new(5.0, 5.0, 0.0),
+                Matrix3::identity() * 0.01,
+                MclConfig::default(),
+                1,
+            )
+            .unwrap();
+            LocalizerActor::new(Filter::Mcl(Box::new(mcl)), None)
+        }))
+        .child(ChildSpec::worker("sink", 1024, move || Sink(s.clone())))
+        .routes(|n| {
+            let sink = n.child("sink")?;
+            Ok(move |m: &TreeMsg, _: RouteFrom| match m {
+                TreeMsg::Event(_) => Route::Control,
+                _ => sink,
+            })
+        });
+    let sys = System::start(root, Clock::realtime()).await.unwrap();
+    for who in ["/root/mapper", "/root/planner", "/root/localizer"] {
+        // Bigger, then much smaller, then a single cell.
+        for cells in [400, 20, 1] {
+            tell(&sys, who, maps(cells)).await;
+            tell(&sys, who, pose_at(0.5, 0.5, ms(0))).await;
+            tell(&sys, who, sweep(360, 0.4, ms(0))).await;
+            let odo = Odometry {
+                stamp: ms(0),
+                pose: Pose2D::default(),
+                twist: Twist::default(),
+                covariance: Matrix3::zeros(),
+            };
+            tell(&sys, who, TreeMsg::Odometry(odo)).await;
+            tell(
+                &sys,
+                who,
+                TreeMsg::PlanRequest(PlanRequest {
+                    id: cells as u64,
+                    start: Pose2D::new(0.5, 0.5, 0.0),
+                    goal: Pose2D::new(0.7, 0.5, 0.0),
+                }),
+            )
+            .await;
+        }
+    }
+    let replies = || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .filter(|m| matches!(m, TreeMsg::PlanReply(_)))
+            .count()
+    };
+    until("the planner answers on every map", || replies() == 3).await;
+    tokio::time::sleep(ms(200)).await;
+    for who in ["/root/mapper", "/root/planner", "/root/localizer"] {
+        assert_eq!(restarts(&sys, who), 0, "{who}");
+    }
+    assert!(events_in(&events).is_empty(), "{:?}", events_in(&events));
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_mcl_sweep_past_its_deadline_fails_the_localizer_which_restarts_and_serves() {
+    let grid = Arc::new(room(200));
+    let instances = Arc::new(AtomicUsize::new(0));
+    let n = instances.clone();
+    let (sys, _, sent) = one(ChildSpec::worker("localizer", 64, move || {
+        let mcl = MclLocalizer::new(
+            &grid,
+            Pose2D::new(5.0, 5.0, 0.0),
+            Matrix3::identity() * 0.01,
+            MclConfig::default(),
+            1,
+        )
+        .unwrap();
+        // The first instance has no time at all for a sweep.
+        let deadline = if n.fetch_add(1, Ordering::SeqCst) == 0 {
+            Duration::ZERO
+        } else {
+            Duration::from_secs(1)
+        };
+        LocalizerActor::new(Filter::Mcl(Box::new(mcl)), None).with_deadline(deadline)
+    }))
+    .await;
+    tell(&sys, "/root/localizer", sweep(360, 3.0, ms(0))).await;
+    until("a restart", || restarts(&sys, "/root/localizer") == 1).await;
+    // The sweep that failed it is dropped, not retried; the new instance
+    // takes the next sweep and odometry and publishes its estimate.
+    tell(&sys, "/root/localizer", sweep(360, 3.0, ms(50))).await;
+    let odo = Odometry {
+        stamp: ms(50),
+        pose: Pose2D::default(),
+        twist: Twist::default(),
+        covariance: Matrix3::zeros(),
+    };
+    tell(&sys, "/root/localizer", TreeMsg::Odometry(odo)).await;
+    until("an estimate", || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .any(|m| matches!(m, TreeMsg::Pose(p) if p.pose.x.is_finite()))
+    })
+    .await;
+    tokio::time::sleep(ms(100)).await;
+    assert_eq!(restarts(&sys, "/root/localizer"), 1);
+    assert_eq!(instances.load(Ordering::SeqCst), 2);
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_localizer_takes_an_odometry_jump_as_a_new_reference_not_as_motion() {
+    let (sys, _, sent) = one(ChildSpec::worker("localizer", 64, || {
+        let ekf = EkfLocalizer::new(
+            Pose2D::new(1.0, 1.0, 0.0),
+            Matrix3::identity() * 1e-4,
+            ObjectMap::default(),
+            EkfConfig::default(),
+        );
+        LocalizerActor::new(Filter::Ekf(Box::new(ekf)), None)
+    }))
+    .await;
+    // 3 cm a step, then the odometry frame jumps by a megametre, then
+    // 3 cm a step again.
+    for (k, x) in [0.0, 0.03, 1e6, 1e6 + 0.03, 1e6 + 0.06]
+        .into_iter()
+        .enumerate()
+    {
+        let odo = Odometry {
+            stamp: ms(50 * k as u64),
+            pose: Pose2D::new(x, 0.0, 0.0),
+            twist: Twist::default(),
+            covariance: Matrix3::zeros(),
+        };
+        tell(&sys, "/root/localizer", TreeMsg::Odometry(odo)).await;
+    }
+    let last = || {
+        sent.lock().unwrap().iter().rev().find_map(|m| match m {
+            TreeMsg::Pose(p) if p.stamp == ms(200) => Some(*p),
+            _ => None,
+        })
+    };
+    until("the last estimate", || last().is_some()).await;
+    let p = last().unwrap();
+    // Three steps of 3 cm: 1.09 m, with a covariance of centimetres.
+    assert!((p.pose.x - 1.09).abs() < 1e-9, "{:?}", p.pose);
+    assert!(p.covariance[(0, 0)] < 1e-3, "{}", p.covariance);
+    sys.shutdown().await.unwrap();
+}
+
+fn prior() -> ObjectMap {
+    let mut m = ObjectMap::default();
+    m.upsert(MapObject {
+        id: 1,
+        label: "plant".into(),
+        pose: Pose2D::new(3.0, 1.0, 0.0),
+        covariance: Matrix3::identity() * 1e-4,
+        footprint: None,
+    });
+    m
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn auto_mapping_finishing_without_starting_does_nothing_and_a_failed_save_is_a_fault() {
+    let base = std::env::temp_dir().join(format!("petrinav-actors-{}", std::process::id()));
+    std::fs::create_dir_all(&base).unwrap();
+    // A folder that cannot be made: its parent is a file.
+    let blocker = base.join("a-file");
+    std::fs::write(&blocker, "not a folder").unwrap();
+    let save_to: PathBuf = blocker.join("maps");
+    let grid = Arc::new(room(200));
+    let (sys, events, sent) = one(ChildSpec::worker("auto_mapping", 64, move || {
+        AutoMappingActor::new(
+            AutoMappingConfig::default(),
+            grid.clone(),
+            Arc::new(prior()),
+            Some(save_to.clone()),
+            None,
+        )
+    }))
+    .await;
+    let am = "/root/auto_mapping";
+    let cmd = |c| TreeMsg::Command(Component::AutoMapping, c);
+    tell(&sys, am, cmd(Command::FinishMapping)).await;
+    tell(&sys, am, pose_at(1.0, 1.0, ms(0))).await;
+    tell(&sys, am, cmd(Command::StartMapping)).await;
+    tell(&sys, am, cmd(Command::StartMapping)).await;
+    tell(&sys, am, sweep(360, 2.0, ms(0))).await;
+    tell(&sys, am, cmd(Command::FinishMapping)).await;
+    until("AutoMappingDone", || {
+        events_in(&events)
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::AutoMappingDone))
+    })
+    .await;
+    let ev = events_in(&events);
+    // The save's failure is reported; the actor kept its maps and
+    // published them (it failed and lost them before).
+    assert!(
+        matches!(&ev[0], ComponentEvent::Fault { reason, .. } if reason.contains("not saved")),
+        "{ev:?}"
+    );
+    assert_eq!(ev.len(), 2, "{ev:?}");
+    assert!(sent
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|m| matches!(m, TreeMsg::MapsUpdated(u) if u.objects.get(1).is_some())));
+    assert_eq!(restarts(&sys, am), 0);
+    sys.shutdown().await.unwrap();
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn contour_tracking_refuses_a_goal_it_could_never_reach_within_its_tolerance() {
+    let (sys, events, sent) = one(ChildSpec::worker("contour_tracking", 64, || {
+        ContourTrackingActor::new(ContourConfig::default(), None)
+    }))
+    .await;
+    let ct = "/root/contour_tracking";
+    let bad = NavGoal {
+        tolerance: f64::NAN,
+        ..goal(1, 5.0, 0.0)
+    };
+    tell(
+        &sys,
+        ct,
+        TreeMsg::Command(Component::ContourTracking, Command::Go(bad)),
+    )
+    .await;
+    tell(&sys, ct, sweep(360, f64::INFINITY, ms(0))).await;
+    tell(&sys, ct, pose_at(0.0, 0.0, ms(0))).await;
+    until("a fault", || {
+        events_in(&events)
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::Fault { .. }))
+    })
+    .await;
+    tokio::time::sleep(ms(100)).await;
+    // It does not drive at a goal it would follow for ever.
+    assert_eq!(velocities(&sent), 0);
+    sys.shutdown().await.unwrap();
+}
