@@ -80,8 +80,13 @@ pub enum Route {
     Drop,
     /// To each of these children (bit `i` for child `i`, at most 64), in
     /// index order: a topic with several subscribers. Each copy is made with
-    /// [`Message::duplicate`]; a supervisor child routes its copy further.
-    /// Delivery stops at the first copy that cannot be delivered.
+    /// [`Message::duplicate`] (a message without one goes to no one, as a
+    /// dead letter); a supervisor child routes its copy further. A copy
+    /// that cannot be delivered (a closed mailbox, a branch whose router
+    /// drops it, a bit that names no child, a full mailbox on `try_send`)
+    /// is a dead letter of its own, and the others are still delivered: the
+    /// send returns the first such error once every subscriber it can reach
+    /// has its copy.
     Many(u64),
 }
 
@@ -563,6 +568,10 @@ type Target<M> = (Option<Arc<Node<M>>>, Slot);
 /// A mailbox and the copy of a fanned-out message it gets.
 type Delivery<M> = (Arc<Mailbox<M>>, M);
 
+/// A fan-out's deliveries, and the first error of a branch that reaches no
+/// mailbox (already a dead letter).
+type FanOut<M> = (Vec<Delivery<M>>, Option<TellError<M>>);
+
 /// Routes never loop more than this many supervisors deep.
 const MAX_HOPS: usize = 32;
 
@@ -673,87 +682,102 @@ impl<M: Message> Node<M> {
         ))
     }
 
-    /// Every mailbox a fanned-out message goes to, in order. Rare enough
-    /// (one topic, a few subscribers) to follow the routers again rather
-    /// than slow the single-target path.
+    /// Every mailbox a fanned-out message goes to, in order, and why each
+    /// branch that reaches none does not (a sub-supervisor's router drops
+    /// it, a bit names no child, a loop). Rare enough (one topic, a few
+    /// subscribers) to follow the routers again rather than slow the
+    /// single-target path.
     fn resolve_all(
         self: &Arc<Self>,
         msg: &M,
         from: RouteFrom,
         out: &mut Vec<Arc<Mailbox<M>>>,
+        failed: &mut Vec<String>,
         depth: usize,
-    ) -> Result<(), String> {
+    ) {
         if depth > MAX_HOPS {
-            return Err(format!(
+            failed.push(format!(
                 "more than {MAX_HOPS} supervisors on the route: a routing loop"
             ));
+            return;
         }
         let children: Vec<usize> = match (self.router)(msg, from) {
             Route::Many(mask) => (0..64).filter(|i| mask & (1 << i) != 0).collect(),
             Route::Child(i) => vec![i],
             Route::Control => {
-                return match &self.control {
-                    Some(mb) => {
-                        out.push(Arc::clone(mb));
-                        Ok(())
-                    }
-                    None => Err(format!(
+                match &self.control {
+                    Some(mb) => out.push(Arc::clone(mb)),
+                    None => failed.push(format!(
                         "{} routed to its control actor, and it has none",
                         self.path
                     )),
                 }
+                return;
             }
             Route::Parent => {
-                return match &self.parent {
+                match &self.parent {
                     Some((weak, me)) => match weak.upgrade() {
-                        Some(p) => p.resolve_all(msg, RouteFrom::Child(*me), out, depth + 1),
-                        None => Err(format!("{} has shut down", self.path)),
+                        Some(p) => {
+                            p.resolve_all(msg, RouteFrom::Child(*me), out, failed, depth + 1)
+                        }
+                        None => failed.push(format!("{} has shut down", self.path)),
                     },
-                    None => Err(format!("{} is the root and has no parent", self.path)),
+                    None => failed.push(format!("{} is the root and has no parent", self.path)),
                 }
+                return;
             }
-            Route::Drop => return Err(format!("dropped by the router of {}", self.path)),
+            Route::Drop => {
+                failed.push(format!("dropped by the router of {}", self.path));
+                return;
+            }
         };
         for i in children {
             match self.children.get(i) {
                 Some(NodeChild::Worker(mb)) => out.push(Arc::clone(mb)),
                 Some(NodeChild::Supervisor(sub)) => {
-                    sub.resolve_all(msg, RouteFrom::Parent, out, depth + 1)?
+                    sub.resolve_all(msg, RouteFrom::Parent, out, failed, depth + 1)
                 }
-                None => {
-                    return Err(format!(
-                        "{} routed to child {i}, which does not exist",
-                        self.path
-                    ))
-                }
+                None => failed.push(format!(
+                    "{} routed to child {i}, which does not exist",
+                    self.path
+                )),
             }
         }
-        Ok(())
     }
 
-    /// The mailboxes of a fanned-out message, from this node.
+    /// The mailboxes of a fanned-out message, from this node, after
+    /// recording a dead letter for each branch that reaches none; the
+    /// first such branch's error, if any.
     fn fan_out_targets(
         self: &Arc<Self>,
         msg: &M,
         from: RouteFrom,
-    ) -> Result<Vec<Arc<Mailbox<M>>>, String> {
-        let mut out = Vec::new();
-        self.resolve_all(msg, from, &mut out, 0)?;
-        Ok(out)
+    ) -> (Vec<Arc<Mailbox<M>>>, Option<TellError<M>>) {
+        let (mut out, mut failed) = (Vec::new(), Vec::new());
+        self.resolve_all(msg, from, &mut out, &mut failed, 0);
+        let mut first = None;
+        for why in failed {
+            let e = self.unroutable(msg, why);
+            first.get_or_insert(e);
+        }
+        (out, first)
     }
 
     /// The fanned-out message's mailboxes, each with its copy (the last
-    /// with the original), or the dead letter it became.
+    /// with the original), and the first error of a branch that reaches
+    /// none (already a dead letter); or the dead letter the whole message
+    /// became (no target at all, no `duplicate`).
     fn fan_out_copies(
         self: &Arc<Self>,
         msg: M,
         from: RouteFrom,
-    ) -> Result<Vec<Delivery<M>>, TellError<M>> {
-        let targets = match self.fan_out_targets(&msg, from) {
-            Ok(t) if !t.is_empty() => t,
-            Ok(_) => return Err(self.unroutable(&msg, "a fan-out to no one".into())),
-            Err(why) => return Err(self.unroutable(&msg, why)),
-        };
+    ) -> Result<FanOut<M>, TellError<M>> {
+        let (targets, first) = self.fan_out_targets(&msg, from);
+        if targets.is_empty() {
+            return Err(
+                first.unwrap_or_else(|| self.unroutable(&msg, "a fan-out to no one".into()))
+            );
+        }
         let mut copies = Vec::with_capacity(targets.len());
         for _ in 1..targets.len() {
             match msg.duplicate() {
@@ -767,26 +791,43 @@ impl<M: Message> Node<M> {
             }
         }
         copies.push(msg);
-        Ok(targets.into_iter().zip(copies).collect())
+        Ok((targets.into_iter().zip(copies).collect(), first))
     }
 
+    /// Delivers a copy to every target, in order. A target that cannot take
+    /// its copy (its mailbox closed: a dead letter) does not keep the copy
+    /// from the targets after it, which would otherwise lose a topic to one
+    /// dead subscriber; the first such error is returned once all are
+    /// served. A sender being stopped stops at once.
     async fn fan_out(
         self: &Arc<Self>,
         msg: M,
         from: RouteFrom,
         opts: SendOpts<'_>,
     ) -> Result<(), TellError<M>> {
-        for (mb, copy) in self.fan_out_copies(msg, from)? {
-            mb.send(copy, opts).await?;
+        let (deliveries, mut first) = self.fan_out_copies(msg, from)?;
+        for (mb, copy) in deliveries {
+            match mb.send(copy, opts).await {
+                Ok(()) => {}
+                Err(e @ TellError::Stopping { .. }) => return Err(e),
+                Err(e) => {
+                    first.get_or_insert(e);
+                }
+            }
         }
-        Ok(())
+        first.map_or(Ok(()), Err)
     }
 
+    /// [`Node::fan_out`] without waiting: a full mailbox loses its copy
+    /// (counted as a drop), the others still get theirs.
     fn try_fan_out(self: &Arc<Self>, msg: M, from: RouteFrom) -> Result<(), TellError<M>> {
-        for (mb, copy) in self.fan_out_copies(msg, from)? {
-            mb.try_send(copy)?;
+        let (deliveries, mut first) = self.fan_out_copies(msg, from)?;
+        for (mb, copy) in deliveries {
+            if let Err(e) = mb.try_send(copy) {
+                first.get_or_insert(e);
+            }
         }
-        Ok(())
+        first.map_or(Ok(()), Err)
     }
 
     /// The mailbox in `slot`, if it holds one.
