@@ -54,12 +54,10 @@ impl PathPlannerActor {
         // The lock is taken on the blocking pool, never on a worker.
         let map = ctx
             .blocking(move || {
-                let inflation = planner
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .config()
-                    .inflation();
-                Costmap::build(&grid, None, &inflation)
+                let mut planner = planner.lock().unwrap_or_else(|e| e.into_inner());
+                let map = Costmap::build(&grid, None, &planner.config().inflation());
+                planner.prepare(&map);
+                map
             })
             .await?;
         self.base = Some(Arc::new(map));

@@ -201,6 +201,12 @@ impl PathPlanner {
         &self.config
     }
 
+    /// Readies the search's arrays for plans on `map`, ahead of the first
+    /// plan (which would otherwise allocate them inside its deadline).
+    pub fn prepare(&mut self, map: &Costmap) {
+        self.search.prepare(map);
+    }
+
     /// The cheapest path from `start` to `goal` on `map`, or why there is
     /// none.
     pub fn plan(&mut self, map: &Costmap, start: Pose2D, goal: Pose2D) -> Result<Plan, NoPath> {

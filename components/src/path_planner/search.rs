@@ -120,6 +120,16 @@ pub struct Search {
 }
 
 impl Search {
+    /// Sizes the per-cell arrays for `map` (96 MB for a 2000 × 2000 map),
+    /// so that the first plan does not spend its deadline allocating.
+    pub fn prepare(&mut self, map: &Costmap) {
+        let n = map.cost.len();
+        if self.nodes.len() != n {
+            self.nodes = vec![Node::default(); n];
+            self.generation = 0;
+        }
+    }
+
     /// The cheapest path from `start` to `goal` (padded indices) and its
     /// cost, or `None` if the goal cannot be reached. Both must be
     /// traversable. `astar` turns the heuristic on.
@@ -148,11 +158,7 @@ impl Search {
         astar: bool,
         deadline: Option<Instant>,
     ) -> Result<Option<(Vec<usize>, u64)>, Late> {
-        let n = map.cost.len();
-        if self.nodes.len() != n {
-            self.nodes = vec![Node::default(); n];
-            self.generation = 0;
-        }
+        self.prepare(map);
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
             self.nodes.fill(Node::default());
