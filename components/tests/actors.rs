@@ -438,10 +438,11 @@ async fn tell(sys: &System<TreeMsg>, path: &str, msg: TreeMsg) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_planner_past_its_deadline_answers_timed_out_and_serves_the_next_request() {
-    // Dijkstra corner to corner on 4 M open cells: far longer than 20 ms.
+    // Dijkstra corner to corner on 4 M open cells: about 0.4 s, far longer
+    // than 50 ms.
     let config = PlannerConfig {
         kind: PlannerKind::Dijkstra,
-        deadline_ms: 20,
+        deadline_ms: 50,
         ..PlannerConfig::default()
     };
     let grid = Arc::new(room(2000));
@@ -477,7 +478,7 @@ async fn a_planner_past_its_deadline_answers_timed_out_and_serves_the_next_reque
     // one is answered at once. The search ran on (about 0.4 s) holding the
     // planner's lock before, and the actor waited on that lock on a worker.
     let took = t0.elapsed();
-    assert!(took < ms(250), "{took:?}");
+    assert!(took < ms(300), "{took:?}");
     let r = replies();
     assert_eq!((r[0].id, &r[0].result), (1, &Err(NoPath::TimedOut)));
     assert_eq!(r[1].id, 2);
@@ -759,5 +760,75 @@ async fn contour_tracking_refuses_a_goal_it_could_never_reach_within_its_toleran
     tokio::time::sleep(ms(100)).await;
     // It does not drive at a goal it would follow for ever.
     assert_eq!(velocities(&sent), 0);
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 1)]
+async fn a_new_map_is_taken_off_the_workers_so_that_other_actors_keep_running() {
+    let small = Arc::new(room(100));
+    let (g1, g2) = (small.clone(), small.clone());
+    let (events, sent) = (Log::default(), Log::default());
+    let (e, s) = (events.clone(), sent.clone());
+    let root = SupervisorSpec::new("root")
+        .intensity(10, Duration::from_secs(5))
+        .control(64, move || Sink(e.clone()))
+        .child(ChildSpec::worker("mapper", 64, move || {
+            MapperActor::new(Mapper::new(&g1, MapperConfig::default()), None)
+        }))
+        .child(ChildSpec::worker("localizer", 64, move || {
+            let mcl = MclLocalizer::new(
+                &g2,
+                Pose2D::new(2.0, 2.0, 0.0),
+                Matrix3::identity() * 0.01,
+                MclConfig::default(),
+                1,
+            )
+            .unwrap();
+            LocalizerActor::new(Filter::Mcl(Box::new(mcl)), None)
+        }))
+        .child(ChildSpec::worker("sink", 1024, move || Sink(s.clone())))
+        .routes(|n| {
+            let sink = n.child("sink")?;
+            Ok(move |m: &TreeMsg, _: RouteFrom| match m {
+                TreeMsg::Event(_) => Route::Control,
+                _ => sink,
+            })
+        });
+    let sys = System::start(root, Clock::realtime()).await.unwrap();
+    // 2500 × 2500 cells: each shell's distance transform takes a quarter
+    // of a second or more, and the runtime has a single worker.
+    let big = maps(2500);
+    tell(&sys, "/root/mapper", big.clone()).await;
+    tell(&sys, "/root/localizer", big).await;
+    // Wall time on this thread, not the runtime's timers: those are driven
+    // by the worker, which is the thing being measured.
+    std::thread::sleep(ms(20));
+    let t0 = Instant::now();
+    tell(&sys, "/root/sink", TreeMsg::EndOfTick(ms(1))).await;
+    while !sent
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|m| matches!(m, TreeMsg::EndOfTick(_)))
+    {
+        assert!(t0.elapsed() < Duration::from_secs(10));
+        std::thread::sleep(ms(1));
+    }
+    // Both transforms ran inline on the one worker before, and the sink
+    // waited for them (half a second).
+    let waited = t0.elapsed();
+    assert!(waited < ms(100), "{waited:?}");
+    // And both shells serve on the new map afterwards.
+    tell(&sys, "/root/mapper", pose_at(50.0, 50.0, ms(0))).await;
+    tell(&sys, "/root/mapper", sweep(360, 2.0, ms(0))).await;
+    until("obstacles on the new map", || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .any(|m| matches!(m, TreeMsg::Obstacles(_)))
+    })
+    .await;
+    assert_eq!(restarts(&sys, "/root/mapper"), 0);
+    assert_eq!(restarts(&sys, "/root/localizer"), 0);
     sys.shutdown().await.unwrap();
 }

@@ -18,8 +18,9 @@ pub enum Filter {
     Ekf(Box<EkfLocalizer>),
     /// Monte Carlo localisation: corrected by lidar sweeps.
     Mcl(Box<MclLocalizer>),
-    /// Only while MCL's filter is on the blocking pool: an instance whose
-    /// sweep missed its deadline fails, and its replacement starts afresh.
+    /// Only while MCL's filter is on the blocking pool (a sweep, a new
+    /// map): an instance whose sweep missed its deadline fails, and its
+    /// replacement starts afresh.
     Idle,
 }
 
@@ -127,7 +128,18 @@ impl Actor for LocalizerActor {
             }
             TreeMsg::MapsUpdated(m) => match &mut self.filter {
                 Filter::Ekf(f) => f.set_map((*m.objects).clone()),
-                Filter::Mcl(f) => f.set_map(&m.grid).map_err(Failure::new)?,
+                Filter::Mcl(_) => {
+                    // A new likelihood field is a distance transform of the
+                    // whole grid (0.2 s for a 2000 × 2000 map, 2 s at
+                    // 6000 × 6000): on the blocking pool, like a sweep.
+                    if let Filter::Mcl(mut f) = std::mem::replace(&mut self.filter, Filter::Idle) {
+                        let f = ctx
+                            .blocking(move || f.set_map(&m.grid).map(|()| f))
+                            .await?
+                            .map_err(Failure::new)?;
+                        self.filter = Filter::Mcl(f);
+                    }
+                }
                 Filter::Idle => {}
             },
             TreeMsg::EndOfTick(t) => {

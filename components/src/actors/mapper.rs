@@ -61,7 +61,11 @@ impl Actor for MapperActor {
             }
             TreeMsg::Pose(p) => self.pose = Some(p),
             TreeMsg::MapsUpdated(m) => {
-                self.mapper = Mapper::new(&m.grid, *self.mapper.config());
+                // A new grid's distance transform is heavy work (0.2 s for
+                // Nav2's 2000 × 2000 benchmark map, 1.3 s at 6000 × 6000):
+                // off the workers.
+                let config = *self.mapper.config();
+                self.mapper = ctx.blocking(move || Mapper::new(&m.grid, config)).await?;
             }
             TreeMsg::EndOfTick(t) => {
                 self.integrate(t, ctx).await?;
