@@ -11,7 +11,9 @@
 //!    `stop_distance_m` within ±`stop_half_angle` of the heading, stop:
 //!    [`Status::Blocked`] too. A sweep that is not
 //!    [well formed](crate::sweep::well_formed) (no beams, NaN angles) is a
-//!    broken lidar, and stops the robot the same way.
+//!    broken lidar, and one that is [blind](crate::sweep::blind) (only
+//!    dropouts and returns below the minimum range) a blinded one: either
+//!    stops the robot the same way.
 //! 4. **Collision monitor**: the command's arc is followed for a second;
 //!    the speed is scaled by how much of it is free of lidar returns, and of
 //!    the Mapper's dynamic obstacles grown by how far a person walks
@@ -237,9 +239,11 @@ impl AutoMove {
         if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
             return (stop, Status::Blocked);
         }
-        // A sweep whose beams cannot be placed (NaN angles, no beams) would
-        // make every lidar check pass: with the lidar broken, stand still.
-        if scan.is_some_and(|s| !crate::sweep::well_formed(s)) {
+        // A sweep whose beams cannot be placed (NaN angles, no beams), or
+        // that sees nothing at all (only dropouts and returns too close to
+        // measure), would make every lidar check pass: with the lidar
+        // broken or blinded, stand still.
+        if scan.is_some_and(|s| !crate::sweep::well_formed(s) || crate::sweep::blind(s)) {
             return (stop, Status::Blocked);
         }
         let to_goal = (self.goal.pose.x - pose.x).hypot(self.goal.pose.y - pose.y);
@@ -718,6 +722,11 @@ mod tests {
             },
             LaserScan {
                 range_max: f64::NAN,
+                ..good.clone()
+            },
+            // Blind: a dropout and returns too close to measure.
+            LaserScan {
+                ranges: vec![f64::NAN, 0.01, 0.0],
                 ..good.clone()
             },
         ] {

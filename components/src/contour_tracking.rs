@@ -240,12 +240,15 @@ impl ContourTracking {
         if let Some(done) = self.done {
             return (stop, done);
         }
-        // Bug2 sees only through the lidar: with no pose, or a sweep whose
-        // beams cannot be placed (no beams, NaN angles), it stands still.
+        // Bug2 sees only through the lidar: with no pose, a sweep whose
+        // beams cannot be placed (no beams, NaN angles), or one that sees
+        // nothing (only dropouts and returns too close to measure: a covered
+        // lidar, a robot inside an obstacle), it stands still.
         let sees = pose.x.is_finite()
             && pose.y.is_finite()
             && pose.theta.is_finite()
-            && crate::sweep::well_formed(scan);
+            && crate::sweep::well_formed(scan)
+            && !crate::sweep::blind(scan);
         if !sees {
             return (stop, self.status());
         }
@@ -697,5 +700,70 @@ mod tests {
         let (a, b) = (Pose2D::new(1.0, 2.0, 0.0), Pose2D::new(1.5, 2.0, 0.0));
         assert!(!ct.crosses_m_line(a, b));
         assert!(ct.crosses_m_line(a, Pose2D::new(1.5, 0.0, 0.0)));
+    }
+
+    #[test]
+    fn a_goal_inside_a_solid_obstacle_is_gone_round_and_reported_unreachable() {
+        // The goal is the middle of a 2 m × 4 m block in open space.
+        let g = world(12.0, 10.0, &[(6.0, 3.0, 8.0, 7.0)]);
+        let (st, p, t) = drive(&g, Pose2D::new(2.0, 5.0, 0.0), (7.0, 5.0), 600.0);
+        assert_eq!(st, Status::Unreachable, "at {p:?} after {t} s");
+    }
+
+    #[test]
+    fn a_contour_longer_than_max_follow_m_is_given_up_as_unreachable() {
+        // A wall 8 m long across the way; the goal behind it; at most 3 m of
+        // contour allowed.
+        let g = world(14.0, 12.0, &[(6.0, 2.0, 6.4, 10.0)]);
+        let config = ContourConfig {
+            max_follow_m: 3.0,
+            ..ContourConfig::default()
+        };
+        let goal = NavGoal {
+            id: 1,
+            pose: Pose2D::new(11.0, 6.0, 0.0),
+            tolerance: 0.25,
+        };
+        let start = Pose2D::new(2.0, 6.0, 0.0);
+        let mut ct = ContourTracking::new(goal, start, config);
+        let (mut p, dt) = (start, 0.05);
+        let mut status = Status::MotionToGoal;
+        for _ in 0..4000 {
+            let (tw, st) = ct.step(p, &sweep(&g, p));
+            status = st;
+            if st == Status::Unreachable || st == Status::GoalReached {
+                break;
+            }
+            p = moved(p, tw, dt);
+        }
+        assert_eq!(status, Status::Unreachable, "at {p:?}");
+        assert!(
+            ct.followed_total > 3.0 && ct.followed_total < 3.5,
+            "{}",
+            ct.followed_total
+        );
+    }
+
+    #[test]
+    fn a_blind_lidar_stops_it() {
+        let goal = NavGoal {
+            id: 1,
+            pose: Pose2D::new(5.0, 0.0, 0.0),
+            tolerance: 0.2,
+        };
+        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default());
+        // Every beam below the minimum range or a dropout: a covered lidar,
+        // or a robot inside an obstacle. It drove at full speed before.
+        let blind = LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / 360.0,
+            range_min: 0.05,
+            range_max: 10.0,
+            ranges: (0..360)
+                .map(|k| if k % 2 == 0 { 0.0 } else { f64::NAN })
+                .collect(),
+        };
+        assert_eq!(ct.step(Pose2D::default(), &blind).0, Twist::default());
     }
 }

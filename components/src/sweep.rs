@@ -31,6 +31,15 @@ pub fn well_formed(scan: &LaserScan) -> bool {
         && !scan.ranges.is_empty()
 }
 
+/// True when no beam of the sweep says anything: each is a dropout (NaN)
+/// or closer than `range_min` (a covered or dazzled lidar, or one inside
+/// an obstacle). A beam with no return (`∞`, or at `range_max`) does say
+/// something: free space to the range limit. A controller that steers by
+/// the lidar cannot move on a blind sweep.
+pub fn blind(scan: &LaserScan) -> bool {
+    beams(scan, 1).all(|(_, r)| r.is_nan() || r < scan.range_min)
+}
+
 /// The step between the beams read from a sweep of `n`: 1 up to
 /// [`MAX_BEAMS`], then whatever keeps them within it.
 pub fn stride(n: usize) -> usize {
@@ -86,5 +95,18 @@ mod tests {
             bad(&mut s);
             assert!(!well_formed(&s), "{s:?}");
         }
+    }
+
+    #[test]
+    fn a_sweep_of_dropouts_and_too_close_returns_is_blind_and_one_of_no_returns_is_not() {
+        let mut s = scan(4);
+        s.ranges = vec![f64::NAN, 0.01, 0.0, f64::NAN];
+        assert!(blind(&s));
+        s.ranges[2] = f64::INFINITY;
+        assert!(!blind(&s), "a beam with no return sees free space");
+        s.ranges = vec![f64::INFINITY; 4];
+        assert!(!blind(&s));
+        s.ranges[0] = 3.0;
+        assert!(!blind(&s));
     }
 }
