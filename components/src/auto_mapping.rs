@@ -1457,6 +1457,57 @@ mod tests {
     }
 
     #[test]
+    fn a_save_that_fails_leaves_no_temporary_and_a_corrupt_load_is_an_error() {
+        let m = slam();
+        let dir = std::env::temp_dir().join(format!("petrinav-badsave-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        // The object map's name is taken by a folder with something in it:
+        // its rename fails once its temporary is written.
+        std::fs::create_dir_all(dir.join(OBJECTS_FILE).join("x")).unwrap();
+        assert!(matches!(m.save(&dir), Err(AutoMappingError::ObjectFile(_))));
+        // A `objects.json.tmp~` stayed behind before.
+        let left: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with("tmp~"))
+            .collect();
+        assert_eq!(left, Vec::<String>::new());
+        // A folder under a file cannot be made: an error, not a panic.
+        let file = dir.join("a-file");
+        std::fs::write(&file, "x").unwrap();
+        assert!(matches!(
+            m.save(&file.join("maps")),
+            Err(AutoMappingError::Folder { .. })
+        ));
+        // Truncated or corrupt files load as errors naming the file.
+        let good = dir.join("good");
+        m.save(&good).unwrap();
+        let objects = std::fs::read_to_string(good.join(OBJECTS_FILE)).unwrap();
+        let image = std::fs::read(good.join("map.pgm")).unwrap();
+        for (name, bytes) in [
+            (
+                OBJECTS_FILE,
+                objects.as_bytes()[..objects.len() / 2].to_vec(),
+            ),
+            (OBJECTS_FILE, b"{\"objects\": 3}".to_vec()),
+            ("map.pgm", image[..image.len() / 2].to_vec()),
+            ("map.pgm", b"P5\n100000 100000\n255\n".to_vec()),
+            (GRID_FILE, b"image: map.pgm\nresolution: -1\n".to_vec()),
+        ] {
+            let bad = dir.join("bad");
+            let _ = std::fs::remove_dir_all(&bad);
+            std::fs::create_dir_all(&bad).unwrap();
+            for f in [GRID_FILE, "map.pgm", OBJECTS_FILE] {
+                std::fs::copy(good.join(f), bad.join(f)).unwrap();
+            }
+            std::fs::write(bad.join(name), &bytes).unwrap();
+            let e = load_maps(&bad).expect_err(name).to_string();
+            assert!(e.contains(name), "{name}: {e}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn saved_maps_load_back_equal_and_start_the_next_run() {
         let o = drive(7, AutoMappingConfig::default(), true);
         let mut m = o.slam;

@@ -523,15 +523,36 @@ pub fn save(grid: &GridMap, yaml: &Path, mode: MapMode) -> Result<(), MapError> 
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MapError> {
-    let io = |source| MapError::Io {
+    replace_file(path, bytes).map_err(|source| MapError::Io {
         path: path.to_path_buf(),
         source,
-    };
+    })
+}
+
+/// Replaces the file at `path` with `bytes` atomically: they go to a
+/// temporary file beside it, named for this process and this write (so
+/// that two saves at once, say one abandoned at its deadline and still
+/// running and the next, never write into the same temporary), synced to
+/// the disk, then renamed over `path`. Readers see the old file or the new
+/// one, never a part. A write that fails removes its temporary.
+pub(crate) fn replace_file(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static WRITES: AtomicU64 = AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, Ordering::Relaxed);
     let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp~");
+    tmp.push(format!(".{}.{n}.tmp~", std::process::id()));
     let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
 }
 
 #[cfg(test)]

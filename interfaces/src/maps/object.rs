@@ -127,8 +127,9 @@ impl ObjectMap {
         Ok(map)
     }
 
-    /// Writes the map as JSON, through a temporary file and a rename, so a
-    /// failed save leaves the old file intact.
+    /// Writes the map as JSON, through a temporary file (synced, then
+    /// renamed over the old one), so a failed save leaves the old file
+    /// intact and no temporary behind.
     pub fn save(&self, path: &Path) -> Result<(), ObjectMapError> {
         let io = |source| ObjectMapError::Io {
             path: path.to_path_buf(),
@@ -138,11 +139,7 @@ impl ObjectMap {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        let mut tmp = path.as_os_str().to_owned();
-        tmp.push(".tmp~");
-        let tmp = PathBuf::from(tmp);
-        std::fs::write(&tmp, text).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        crate::map_server::replace_file(path, text.as_bytes()).map_err(io)
     }
 
     /// Moves object `id` to `pose` with `covariance`. False if it is unknown.
