@@ -194,10 +194,13 @@ impl<M: SensorMessages> LockstepBridge<M> {
             return Err(BridgeError::NoParticipants);
         }
         let t = frames.stamp;
-        let last_stage = self.participants.iter().map(|p| p.stage).max().unwrap_or(0);
+        // The stages that have participants, in order: a stage number is
+        // any usize, and counting up to it (to usize::MAX, say) would spin.
+        let stages: BTreeSet<usize> = self.participants.iter().map(|p| p.stage).collect();
+        let first_stage = stages.first().copied().unwrap_or(0);
         let mut command = None;
         let tick = self.side.begin(t);
-        for stage in 0..=last_stage {
+        for stage in stages {
             let mut waiting: BTreeSet<&str> = self
                 .participants
                 .iter()
@@ -208,7 +211,7 @@ impl<M: SensorMessages> LockstepBridge<M> {
                 continue;
             }
             let publish = |tick: &runtime::clock::Tick| {
-                if stage == 0 {
+                if stage == first_stage {
                     self.publish_frames(tick, frames)?;
                 }
                 for p in self.participants.iter().filter(|p| p.stage == stage) {

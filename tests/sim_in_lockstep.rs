@@ -348,3 +348,85 @@ fn a_participant_that_never_finishes_a_tick_is_named_not_waited_for() {
     );
     rt.block_on(sys.shutdown()).unwrap();
 }
+
+/// Commands a slow drive each tick, once the tick's odometry is in.
+struct Steady {
+    port: TickPort,
+    odometry: Option<Duration>,
+}
+
+impl Actor for Steady {
+    type Routed = Msg;
+    type Msg = Msg;
+    async fn handle(&mut self, msg: Msg, _ctx: &mut Context<Msg>) -> Result<Flow, Failure> {
+        match msg {
+            Msg::Odom(o) => self.odometry = Some(o.stamp),
+            Msg::EndOfTick(t) => {
+                if self.odometry != Some(t) {
+                    return Err(Failure::new(format!(
+                        "no odometry for tick {t:?}: {:?}",
+                        self.odometry
+                    )));
+                }
+                self.port.command(
+                    t,
+                    Command {
+                        twist: Twist {
+                            linear: 0.2,
+                            angular: 0.0,
+                        },
+                        estimate: None,
+                    },
+                );
+            }
+            _ => {}
+        }
+        Ok(Flow::Continue)
+    }
+}
+
+#[test]
+fn a_bridge_whose_only_stage_is_late_or_huge_still_sends_the_frames_and_ends_its_ticks() {
+    for stage in [3, usize::MAX] {
+        let scenario = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("config/scenarios/path_blocking.toml");
+        let mut sim = Simulator::load(&scenario, None).unwrap();
+        let (clock, driver) = Clock::lockstep();
+        let mut bridge = LockstepBridge::<Msg>::new(driver, Duration::from_secs(2));
+        let port = bridge.port_for("/root/controller");
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_time()
+            .build()
+            .unwrap();
+        let sys = rt.block_on(async {
+            let spec =
+                SupervisorSpec::new("root").child(ChildSpec::worker("controller", 16, move || {
+                    Steady {
+                        port: port.clone(),
+                        odometry: None,
+                    }
+                }));
+            System::start(spec, clock).await.unwrap()
+        });
+        bridge.participant_in_stage(
+            sys.addr("/root/controller").unwrap(),
+            Consumes {
+                odometry: true,
+                ..Consumes::default()
+            },
+            stage,
+        );
+        let t0 = std::time::Instant::now();
+        // Frames went out only with a stage 0, so a bridge without one sent
+        // none; and the stages were counted from 0 up to the last, so
+        // usize::MAX spun for ever.
+        let (traj, failure) = bridge.run(&mut sim, Duration::from_secs(1));
+        assert!(failure.is_none(), "stage {stage}: {failure:?}");
+        assert_eq!(traj.rows.len(), 21, "stage {stage}");
+        assert!(t0.elapsed() < Duration::from_secs(5), "stage {stage}");
+        let dead = rt.block_on(async { sys.dead_letters() });
+        assert!(dead.is_empty(), "stage {stage}: {dead:?}");
+        rt.block_on(sys.shutdown()).unwrap();
+    }
+}
