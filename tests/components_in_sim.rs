@@ -254,7 +254,10 @@ fn run(
             LocalizerActor::new(filter, p_loc.clone())
         }))
         .child(ChildSpec::worker("mapper", 64, move || {
-            MapperActor::new(Mapper::new(&g1, MapperConfig::default()), p_map.clone())
+            MapperActor::new(
+                Mapper::new(&g1, MapperConfig::default()).expect("the scenario's map is a grid"),
+                p_map.clone(),
+            )
         }))
         .child(ChildSpec::worker("path_planner", 64, move || {
             PathPlannerActor::new(PathPlanner::new(planner_config()), g2.clone())

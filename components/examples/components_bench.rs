@@ -55,7 +55,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             })
             .collect(),
     };
-    let mut mapper = Mapper::new(&grid, MapperConfig::default());
+    let mut mapper = Mapper::new(&grid, MapperConfig::default()).expect("the office map is a grid");
     let mapper_t = time(200, |k| mapper.integrate(&scan, pose, k as f64 * 0.1));
 
     let mut map = ObjectMap::default();

@@ -21,7 +21,7 @@
 
 use crate::config::{above_zero, within, Invalid};
 use interfaces::geometry::Pose2D;
-use interfaces::maps::{Cell, GridMap, FREE, OCCUPIED};
+use interfaces::maps::{Cell, GridError, GridMap, FREE, OCCUPIED};
 use interfaces::messages::LaserScan;
 
 /// The Mapper's implementations, chosen in config.
@@ -114,10 +114,13 @@ pub struct Mapper {
 }
 
 impl Mapper {
-    /// A mapper over `grid`'s cells, with no evidence yet.
-    pub fn new(grid: &GridMap, config: MapperConfig) -> Self {
+    /// A mapper over `grid`'s cells, with no evidence yet; a grid that is
+    /// not one ([`GridMap::validate`]: too few cells for its size, say) is
+    /// an error, not an index out of bounds.
+    pub fn new(grid: &GridMap, config: MapperConfig) -> Result<Self, GridError> {
+        grid.validate()?;
         let n = grid.width * grid.height;
-        Self {
+        Ok(Self {
             config,
             dynamic: dynamic_cells(grid, config.static_margin_m),
             grid: grid.clone(),
@@ -125,7 +128,7 @@ impl Mapper {
             updated: vec![0.0; n],
             candidates: Vec::new(),
             is_candidate: vec![false; n],
-        }
+        })
     }
 
     /// Its settings.
@@ -343,7 +346,7 @@ mod tests {
         for v in blank.cells.iter_mut() {
             *v = FREE;
         }
-        let mut m = Mapper::new(&blank, MapperConfig::default());
+        let mut m = Mapper::new(&blank, MapperConfig::default()).unwrap();
         // Sweeps from a loop round the room.
         for k in 0..12 {
             let a = f64::from(k) * std::f64::consts::TAU / 12.0;
@@ -369,7 +372,7 @@ mod tests {
     #[test]
     fn a_person_who_stands_and_leaves_is_marked_then_cleared() {
         let world = room();
-        let mut m = Mapper::new(&world, MapperConfig::default());
+        let mut m = Mapper::new(&world, MapperConfig::default()).unwrap();
         let pose = Pose2D::new(2.0, 3.0, 0.0);
         let person = (5.0, 3.0, 0.25);
         for k in 0..10 {
@@ -392,7 +395,7 @@ mod tests {
         assert!(!m.is_dynamic_obstacle(cell, 2.0), "seen free again");
         assert!(m.dynamic_obstacles(2.0).is_empty(), "and no longer listed");
         // Not looked at again: the evidence fades within the documented 4 s.
-        let mut n = Mapper::new(&world, MapperConfig::default());
+        let mut n = Mapper::new(&world, MapperConfig::default()).unwrap();
         for k in 0..10 {
             n.integrate(&sweep(&world, pose, &[person]), pose, 0.1 * f64::from(k));
         }
@@ -412,7 +415,7 @@ mod tests {
     fn a_sweep_of_a_million_beams_is_read_decimated_and_negative_ranges_add_nothing() {
         let world = room();
         let pose = Pose2D::new(5.0, 3.0, 0.0);
-        let mut m = Mapper::new(&world, MapperConfig::default());
+        let mut m = Mapper::new(&world, MapperConfig::default()).unwrap();
         let mut huge = sweep(&world, pose, &[]);
         let n = 1_000_000;
         huge.angle_increment = std::f64::consts::TAU / n as f64;
@@ -430,7 +433,7 @@ mod tests {
         assert!(m.p_occupied(cell, 0.0) > 0.6);
         // Negative ranges (with a negative minimum): the sweep is not
         // well formed and adds nothing.
-        let mut n = Mapper::new(&world, MapperConfig::default());
+        let mut n = Mapper::new(&world, MapperConfig::default()).unwrap();
         let before = n.overlay(0.0);
         let mut neg = sweep(&world, pose, &[]);
         neg.range_min = -10.0;
@@ -446,7 +449,7 @@ mod tests {
     #[test]
     fn hostile_scans_and_poses_change_nothing_and_never_panic() {
         let world = room();
-        let mut m = Mapper::new(&world, MapperConfig::default());
+        let mut m = Mapper::new(&world, MapperConfig::default()).unwrap();
         let mut s = sweep(&world, Pose2D::new(2.0, 3.0, 0.0), &[]);
         s.ranges.iter_mut().for_each(|r| *r = f64::NAN);
         m.integrate(&s, Pose2D::new(2.0, 3.0, 0.0), 0.0);

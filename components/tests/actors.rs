@@ -515,7 +515,7 @@ async fn maps_of_another_size_are_taken_by_the_mapper_planner_and_mcl_without_a_
         .intensity(10, Duration::from_secs(5))
         .control(64, move || Sink(e.clone()))
         .child(ChildSpec::worker("mapper", 64, move || {
-            MapperActor::new(Mapper::new(&g1, MapperConfig::default()), None)
+            MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
         }))
         .child(ChildSpec::worker("planner", 64, move || {
             PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g2.clone())
@@ -582,6 +582,84 @@ async fn maps_of_another_size_are_taken_by_the_mapper_planner_and_mcl_without_a_
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_malformed_grid_in_new_maps_is_refused_with_a_fault_and_the_old_map_kept() {
+    let grid = Arc::new(room(200));
+    let (g1, g2, g3) = (grid.clone(), grid.clone(), grid.clone());
+    let (events, sent) = (Log::default(), Log::default());
+    let (e, s) = (events.clone(), sent.clone());
+    let root = SupervisorSpec::new("root")
+        .intensity(10, Duration::from_secs(5))
+        .control(64, move || Sink(e.clone()))
+        .child(ChildSpec::worker("mapper", 64, move || {
+            MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
+        }))
+        .child(ChildSpec::worker("planner", 64, move || {
+            PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g2.clone())
+        }))
+        .child(ChildSpec::worker("localizer", 64, move || {
+            let mcl = MclLocalizer::new(
+                &g3,
+                Pose2D::new(5.0, 5.0, 0.0),
+                Matrix3::identity() * 0.01,
+                MclConfig::default(),
+                1,
+            )
+            .unwrap();
+            LocalizerActor::new(Filter::Mcl(Box::new(mcl)), None)
+        }))
+        .child(ChildSpec::worker("sink", 1024, move || Sink(s.clone())))
+        .routes(|n| {
+            let sink = n.child("sink")?;
+            Ok(move |m: &TreeMsg, _: RouteFrom| match m {
+                TreeMsg::Event(_) => Route::Control,
+                _ => sink,
+            })
+        });
+    let sys = System::start(root, Clock::realtime()).await.unwrap();
+    // A 200 × 200 grid with its last row missing.
+    let mut broken = room(200);
+    broken.cells.truncate(200 * 199);
+    let bad = TreeMsg::MapsUpdated(MapsUpdated {
+        grid: Arc::new(broken),
+        objects: Arc::new(ObjectMap::default()),
+    });
+    for who in ["/root/mapper", "/root/planner", "/root/localizer"] {
+        tell(&sys, who, bad.clone()).await;
+    }
+    until("three faults", || {
+        events_in(&events)
+            .iter()
+            .filter(|e| matches!(e, ComponentEvent::Fault { reason, .. } if reason.contains("malformed")))
+            .count()
+            == 3
+    })
+    .await;
+    // The Mapper indexed out of bounds (a restart) and MCL failed (a
+    // restart) before; each keeps its old map and serves.
+    tell(
+        &sys,
+        "/root/planner",
+        TreeMsg::PlanRequest(PlanRequest {
+            id: 7,
+            start: Pose2D::new(1.0, 1.0, 0.0),
+            goal: Pose2D::new(8.0, 8.0, 0.0),
+        }),
+    )
+    .await;
+    until("a plan on the old map", || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .any(|m| matches!(m, TreeMsg::PlanReply(r) if r.id == 7 && r.result.is_ok()))
+    })
+    .await;
+    for who in ["/root/mapper", "/root/planner", "/root/localizer"] {
+        assert_eq!(restarts(&sys, who), 0, "{who}");
+    }
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_mcl_sweep_past_its_deadline_fails_the_localizer_which_restarts_and_serves() {
     let grid = Arc::new(room(200));
     let instances = Arc::new(AtomicUsize::new(0));
@@ -591,7 +669,10 @@ async fn an_mcl_sweep_past_its_deadline_fails_the_localizer_which_restarts_and_s
             &grid,
             Pose2D::new(5.0, 5.0, 0.0),
             Matrix3::identity() * 0.01,
-            MclConfig::default(),
+            MclConfig {
+                beam_step: 1,
+                ..MclConfig::default()
+            },
             1,
         )
         .unwrap();
@@ -604,7 +685,9 @@ async fn an_mcl_sweep_past_its_deadline_fails_the_localizer_which_restarts_and_s
         LocalizerActor::new(Filter::Mcl(Box::new(mcl)), None).with_deadline(deadline)
     }))
     .await;
-    tell(&sys, "/root/localizer", sweep(360, 3.0, ms(0))).await;
+    // A sweep of 4096 beams for 2000 particles: tens of milliseconds, well
+    // past a zero deadline (the timer's granularity is a millisecond).
+    tell(&sys, "/root/localizer", sweep(4096, 3.0, ms(0))).await;
     until("a restart", || restarts(&sys, "/root/localizer") == 1).await;
     // The sweep that failed it is dropped, not retried; the new instance
     // takes the next sweep and odometry and publishes its estimate.
@@ -773,7 +856,7 @@ async fn a_new_map_is_taken_off_the_workers_so_that_other_actors_keep_running() 
         .intensity(10, Duration::from_secs(5))
         .control(64, move || Sink(e.clone()))
         .child(ChildSpec::worker("mapper", 64, move || {
-            MapperActor::new(Mapper::new(&g1, MapperConfig::default()), None)
+            MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
         }))
         .child(ChildSpec::worker("localizer", 64, move || {
             let mcl = MclLocalizer::new(

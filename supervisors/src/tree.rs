@@ -265,7 +265,7 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
             })
         });
 
-    let mobile = mobile_supervisor(&cfg, sup, &grid, &objects, map_dir, &ticks, base);
+    let mobile = mobile_supervisor(&cfg, sup, &grid, &objects, map_dir, &ticks, base)?;
 
     let ers = supervisor("ers", sup.ers)
         .child(ChildSpec::worker("error_recoverer", 256, recoverer))
@@ -312,10 +312,13 @@ fn mobile_supervisor(
     map_dir: Option<std::path::PathBuf>,
     ticks: &Ticks,
     base: ChildSpec<TreeMsg>,
-) -> SupervisorSpec<TreeMsg> {
+) -> Result<SupervisorSpec<TreeMsg>, String> {
     let m = &cfg.mobile;
     let (planner_cfg, planner_grid) = (m.path_planner.clone(), Arc::clone(grid));
-    let (mapper_cfg, mapper_grid, mapper_tick) = (m.mapper, Arc::clone(grid), ticks.mapper.clone());
+    // The Mapper's distance transform, like MCL's field, is made once here
+    // (not on every start, on a worker) and refused if the grid is not one.
+    let mapper = Mapper::new(grid, m.mapper).map_err(|e| format!("the grid map: {e}"))?;
+    let mapper_tick = ticks.mapper.clone();
     let (am_cfg, am_grid, am_tick) = (m.auto_move, Arc::clone(grid), ticks.auto_move.clone());
     let (ct_cfg, ct_tick) = (m.contour_tracking, ticks.contour_tracking.clone());
     let (amap_cfg, amap_grid, amap_objects, amap_tick): (AutoMappingConfig, _, _, _) = (
@@ -324,7 +327,7 @@ fn mobile_supervisor(
         Arc::clone(objects),
         ticks.auto_mapping.clone(),
     );
-    supervisor("mobile", sup.mobile)
+    Ok(supervisor("mobile", sup.mobile)
         .child(ChildSpec::worker("path_planner", 64, move || {
             PathPlannerActor::new(
                 PathPlanner::new(planner_cfg.clone()),
@@ -332,7 +335,7 @@ fn mobile_supervisor(
             )
         }))
         .child(ChildSpec::worker("mapper", 256, move || {
-            MapperActor::new(Mapper::new(&mapper_grid, mapper_cfg), mapper_tick.clone())
+            MapperActor::new(mapper.clone(), mapper_tick.clone())
         }))
         .child(ChildSpec::worker("auto_move", 256, move || {
             AutoMoveActor::new(am_cfg, Arc::clone(&am_grid), am_tick.clone())
@@ -388,5 +391,5 @@ fn mobile_supervisor(
                 TreeMsg::Event(_) => Route::Parent,
                 _ => Route::Drop,
             })
-        })
+        }))
 }

@@ -129,6 +129,9 @@ impl Actor for LocalizerActor {
             TreeMsg::MapsUpdated(m) => match &mut self.filter {
                 Filter::Ekf(f) => f.set_map((*m.objects).clone()),
                 Filter::Mcl(_) => {
+                    if let Err(e) = m.grid.validate() {
+                        return super::refuse_grid(ctx, &e).await.map(|()| Flow::Continue);
+                    }
                     // A new likelihood field is a distance transform of the
                     // whole grid (0.2 s for a 2000 × 2000 map, 2 s at
                     // 6000 × 6000): on the blocking pool, like a sweep.

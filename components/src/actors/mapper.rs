@@ -65,7 +65,10 @@ impl Actor for MapperActor {
                 // Nav2's 2000 × 2000 benchmark map, 1.3 s at 6000 × 6000):
                 // off the workers.
                 let config = *self.mapper.config();
-                self.mapper = ctx.blocking(move || Mapper::new(&m.grid, config)).await?;
+                match ctx.blocking(move || Mapper::new(&m.grid, config)).await? {
+                    Ok(mapper) => self.mapper = mapper,
+                    Err(e) => super::refuse_grid(ctx, &e).await?,
+                }
             }
             TreeMsg::EndOfTick(t) => {
                 self.integrate(t, ctx).await?;

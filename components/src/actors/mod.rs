@@ -140,3 +140,19 @@ impl OdometryTrack {
         Some(prev.inverse().compose(&p))
     }
 }
+
+/// A `MapsUpdated` whose grid is not one ([`GridMap::validate`]): reported
+/// as a `Fault`, and the shell keeps the map it has. Taking it would make
+/// the Mapper index out of bounds, MCL fail and restart on its old map,
+/// and the planner read the missing cells.
+///
+/// [`GridMap::validate`]: interfaces::maps::GridMap::validate
+async fn refuse_grid(
+    ctx: &Context<TreeMsg>,
+    e: &interfaces::maps::GridError,
+) -> Result<(), Failure> {
+    let reason = format!("new maps refused, the grid is malformed: {e}");
+    tracing::warn!(actor = %ctx.path(), %reason);
+    let component = ctx.path().to_string();
+    emit(ctx, interfaces::ComponentEvent::Fault { component, reason }).await
+}

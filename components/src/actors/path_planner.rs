@@ -130,6 +130,10 @@ impl Actor for PathPlannerActor {
             TreeMsg::PlanRequest(req) => self.plan(req, ctx).await?,
             TreeMsg::Obstacles(o) => self.obstacles = o,
             TreeMsg::MapsUpdated(m) => {
+                if let Err(e) = m.grid.validate() {
+                    super::refuse_grid(ctx, &e).await?;
+                    return Ok(Flow::Continue);
+                }
                 self.grid = m.grid;
                 self.base = None;
                 self.obstacles = Arc::default();

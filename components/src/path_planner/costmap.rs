@@ -101,13 +101,18 @@ impl Costmap {
         inflation: &Inflation,
     ) -> Self {
         let (w, h) = (grid.width, grid.height);
-        let mut obstacle = vec![false; w * h];
+        // A grid that is not one (fewer cells than its size, values outside
+        // −1 and 0..=100) is read safely: a missing or invalid cell is an
+        // obstacle. Such cells were free before: the planner drove through
+        // what the map did not say.
+        let mut obstacle = vec![true; w * h];
         let mut unknown = vec![false; w * h];
         for (i, &v) in grid.cells.iter().enumerate().take(w * h) {
             if v == UNKNOWN {
                 unknown[i] = true;
-            } else if v > inflation.occupied_threshold {
-                obstacle[i] = true;
+                obstacle[i] = false;
+            } else {
+                obstacle[i] = !(0..=100).contains(&v) || v > inflation.occupied_threshold;
             }
         }
         if let Some(p) = probability.filter(|p| p.width == w && p.height == h) {
@@ -378,5 +383,25 @@ mod tests {
             },
         );
         assert!(open.traversable((9, 0)));
+    }
+
+    #[test]
+    fn a_grid_with_missing_or_invalid_cells_is_read_with_them_as_obstacles() {
+        let mut g = GridMap::unknown(20, 10, 0.05, Pose2D::default());
+        g.cells.fill(FREE);
+        g.cells[5] = -50;
+        g.cells[6] = 120;
+        // The last row is missing.
+        g.cells.truncate(20 * 9);
+        let tight = Inflation {
+            robot_radius: 0.0,
+            inflation_radius: 0.0,
+            ..Inflation::default()
+        };
+        let cm = Costmap::build(&g, None, &tight);
+        assert_eq!(cm.get((5, 0)), Some(LETHAL));
+        assert_eq!(cm.get((6, 0)), Some(LETHAL));
+        assert_eq!(cm.get((3, 9)), Some(LETHAL));
+        assert_eq!(cm.get((3, 4)), Some(0));
     }
 }
