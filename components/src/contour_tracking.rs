@@ -224,6 +224,13 @@ impl ContourTracking {
         }
     }
 
+    /// Goes on after a pause: the next step does not take the motion since
+    /// the last one (made, or not, while paused) as followed contour or as
+    /// a crossing of the m-line.
+    pub fn resume(&mut self) {
+        self.last = None;
+    }
+
     /// The goal.
     pub fn goal(&self) -> &NavGoal {
         &self.goal

@@ -915,3 +915,44 @@ async fn a_new_map_is_taken_off_the_workers_so_that_other_actors_keep_running() 
     assert_eq!(restarts(&sys, "/root/localizer"), 0);
     sys.shutdown().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn contour_tracking_suspended_keeps_its_goal_and_resumes_towards_it() {
+    let (sys, events, sent) = one(ChildSpec::worker("contour_tracking", 64, || {
+        ContourTrackingActor::new(ContourConfig::default(), None)
+    }))
+    .await;
+    let ct = "/root/contour_tracking";
+    let cmd = |c| TreeMsg::Command(Component::ContourTracking, c);
+    let moving = || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .rev()
+            .find_map(|m| match m {
+                TreeMsg::Velocity(v) => Some(v.twist.linear),
+                _ => None,
+            })
+            .unwrap_or(0.0)
+    };
+    tell(&sys, ct, sweep(360, f64::INFINITY, ms(0))).await;
+    tell(&sys, ct, cmd(Command::Go(goal(1, 5.0, 0.0)))).await;
+    tell(&sys, ct, pose_at(0.0, 0.0, ms(0))).await;
+    until("it drives", || moving() > 0.0).await;
+    tell(&sys, ct, cmd(Command::Suspend)).await;
+    tell(&sys, ct, pose_at(0.1, 0.0, ms(50))).await;
+    tokio::time::sleep(ms(50)).await;
+    assert_eq!(moving(), 0.0, "suspended");
+    // The goal was dropped on Suspend before: Resume did nothing.
+    tell(&sys, ct, cmd(Command::Resume)).await;
+    tell(&sys, ct, pose_at(0.1, 0.0, ms(100))).await;
+    until("it drives on after Resume", || moving() > 0.0).await;
+    tell(&sys, ct, pose_at(4.9, 0.0, ms(150))).await;
+    until("the goal is reached", || {
+        events_in(&events)
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::GoalReached { goal: 1 }))
+    })
+    .await;
+    sys.shutdown().await.unwrap();
+}

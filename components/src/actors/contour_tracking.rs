@@ -14,7 +14,8 @@ use crate::contour_tracking::{ContourConfig, ContourTracking, Status};
 /// ContourTracking as an actor: idle until its supervisor switches to it
 /// with `Go`; then Bug2 on every tick until the goal is reached (emits
 /// `GoalReached`) or found unreachable (emits `GoalUnreachable`).
-/// `Suspend` and `Cancel` stop it.
+/// `Suspend` stops it and keeps the goal and Bug2's state, `Resume` goes
+/// on from there, `Cancel` drops the goal.
 #[derive(Debug)]
 pub struct ContourTrackingActor {
     config: ContourConfig,
@@ -22,6 +23,8 @@ pub struct ContourTrackingActor {
     bug: Option<ContourTracking>,
     /// A goal to start on at the end of this tick.
     starting: Option<interfaces::messages::NavGoal>,
+    /// Suspended by the supervisor: the goal and Bug2's state are kept.
+    suspended: bool,
     pose: Option<PoseEstimate>,
     scan: Option<Arc<LaserScan>>,
 }
@@ -34,6 +37,7 @@ impl ContourTrackingActor {
             tick,
             bug: None,
             starting: None,
+            suspended: false,
             pose: None,
             scan: None,
         }
@@ -59,7 +63,7 @@ impl ContourTrackingActor {
     }
 
     async fn control(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
-        let Some(bug) = self.bug.as_mut() else {
+        let Some(bug) = self.bug.as_mut().filter(|_| !self.suspended) else {
             return Ok(());
         };
         let (Some(pose), Some(scan)) = (self.pose, self.scan.as_ref()) else {
@@ -91,6 +95,7 @@ impl Actor for ContourTrackingActor {
                     goal.id, goal.pose, goal.tolerance
                 );
                 self.starting = None;
+                self.suspended = false;
                 if self.bug.take().is_some() {
                     self.velocity(ctx, ctx.now(), Twist::default()).await?;
                 }
@@ -102,14 +107,33 @@ impl Actor for ContourTrackingActor {
             // tick's pose).
             TreeMsg::Command(_, Command::Go(goal)) if self.tick.is_some() => {
                 self.bug = None;
+                self.suspended = false;
                 self.starting = Some(goal);
             }
-            TreeMsg::Command(_, Command::Go(goal)) => self.start(goal),
-            TreeMsg::Command(_, Command::Suspend | Command::Cancel)
+            TreeMsg::Command(_, Command::Go(goal)) => {
+                self.suspended = false;
+                self.start(goal);
+            }
+            // Suspend keeps the goal, as the command says; it was dropped
+            // like a Cancel, and Resume then had nothing to go on with.
+            TreeMsg::Command(_, Command::Suspend)
+                if self.bug.is_some() || self.starting.is_some() =>
+            {
+                self.suspended = true;
+                self.velocity(ctx, ctx.now(), Twist::default()).await?;
+            }
+            TreeMsg::Command(_, Command::Resume) if self.suspended => {
+                self.suspended = false;
+                if let Some(bug) = self.bug.as_mut() {
+                    bug.resume();
+                }
+            }
+            TreeMsg::Command(_, Command::Cancel)
                 if self.bug.is_some() || self.starting.is_some() =>
             {
                 self.bug = None;
                 self.starting = None;
+                self.suspended = false;
                 self.velocity(ctx, ctx.now(), Twist::default()).await?;
             }
             TreeMsg::Pose(p) => {
