@@ -956,3 +956,59 @@ async fn contour_tracking_suspended_keeps_its_goal_and_resumes_towards_it() {
     .await;
     sys.shutdown().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_camera_frame_of_twenty_thousand_detections_does_not_hold_a_worker_for_seconds() {
+    let grid = Arc::new(room(200));
+    let (sys, _, sent) = one(ChildSpec::worker("auto_mapping", 64, move || {
+        AutoMappingActor::new(
+            AutoMappingConfig::default(),
+            grid.clone(),
+            Arc::new(prior()),
+            None,
+            None,
+        )
+    }))
+    .await;
+    let am = "/root/auto_mapping";
+    let cmd = |c| TreeMsg::Command(Component::AutoMapping, c);
+    tell(&sys, am, pose_at(1.0, 1.0, ms(0))).await;
+    tell(&sys, am, cmd(Command::StartMapping)).await;
+    let detection = |id: u32| interfaces::messages::ObjectDetection {
+        id,
+        label: "box".into(),
+        range: 2.0,
+        bearing: 0.1,
+        relative_yaw: 0.0,
+        variance: [4e-4, 1e-4, 4e-4],
+    };
+    let frame = |objects| {
+        TreeMsg::Detections(Arc::new(interfaces::messages::Detections {
+            stamp: ms(0),
+            objects,
+        }))
+    };
+    // Fill the filter to its landmark cap: every update then costs the
+    // square of 3 × 256 rows.
+    tell(&sys, am, frame((10..265).map(detection).collect())).await;
+    let t0 = Instant::now();
+    tell(
+        &sys,
+        am,
+        frame((0..20_000).map(|k| detection(10 + k % 255)).collect()),
+    )
+    .await;
+    tell(&sys, am, cmd(Command::FinishMapping)).await;
+    until("the maps", || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .any(|m| matches!(m, TreeMsg::MapsUpdated(_)))
+    })
+    .await;
+    // Every one of the 20 000 was an update before: seconds on a worker.
+    let took = t0.elapsed();
+    assert!(took < Duration::from_secs(2), "{took:?}");
+    assert_eq!(restarts(&sys, am), 0);
+    sys.shutdown().await.unwrap();
+}

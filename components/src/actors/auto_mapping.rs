@@ -163,7 +163,7 @@ impl Actor for AutoMappingActor {
             }
             TreeMsg::Detections(d) => {
                 if let Some(slam) = self.slam.as_mut() {
-                    for object in &d.objects {
+                    for object in super::detections(&d, ctx.path()) {
                         slam.observe(object);
                     }
                 }

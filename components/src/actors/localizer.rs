@@ -104,7 +104,7 @@ impl Actor for LocalizerActor {
             }
             TreeMsg::Detections(d) => {
                 if let Filter::Ekf(f) = &mut self.filter {
-                    for object in &d.objects {
+                    for object in super::detections(&d, ctx.path()) {
                         f.correct(object);
                     }
                 }

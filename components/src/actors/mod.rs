@@ -156,3 +156,23 @@ async fn refuse_grid(
     let component = ctx.path().to_string();
     emit(ctx, interfaces::ComponentEvent::Fault { component, reason }).await
 }
+
+/// The most detections a shell takes from one camera frame. A frame comes
+/// from outside and nothing bounds it, while each detection costs
+/// AutoMapping an update of its whole covariance (half a millisecond at
+/// its landmark cap) inline on a worker: 10 000 in one frame would hold the
+/// worker for seconds. A real frame holds a few dozen.
+pub const MAX_DETECTIONS: usize = 256;
+
+/// The detections of `frame` a shell takes: the first [`MAX_DETECTIONS`],
+/// and a warning when there were more.
+fn detections<'a>(
+    frame: &'a interfaces::messages::Detections,
+    who: &str,
+) -> &'a [interfaces::messages::ObjectDetection] {
+    let all = &frame.objects;
+    if all.len() > MAX_DETECTIONS {
+        tracing::warn!(actor = %who, detections = all.len(), kept = MAX_DETECTIONS, "a camera frame with too many detections");
+    }
+    &all[..all.len().min(MAX_DETECTIONS)]
+}

@@ -35,7 +35,7 @@ impl ObjectRecognizerActor {
         let (Some(frame), Some(pose)) = (self.frame.take(), self.pose) else {
             return Ok(());
         };
-        for d in &frame.objects {
+        for d in super::detections(&frame, ctx.path()) {
             let event = match self.recognizer.observe(d, pose.pose, &pose.covariance) {
                 Some(Verdict::Changed { id, observed, .. }) => ComponentEvent::PoseChanged {
                     object: id,
