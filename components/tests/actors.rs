@@ -1012,3 +1012,45 @@ async fn a_camera_frame_of_twenty_thousand_detections_does_not_hold_a_worker_for
     assert_eq!(restarts(&sys, am), 0);
     sys.shutdown().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_pose_estimate_that_is_not_finite_stops_auto_move_without_a_no_path() {
+    let t = AutoMoveTree::start(Planner::Real, AutoMoveConfig::default()).await;
+    let nan = TreeMsg::Pose(PoseEstimate {
+        stamp: ms(0),
+        pose: Pose2D::new(f64::NAN, 1.0, 0.0),
+        covariance: Matrix3::identity(),
+    });
+    t.tell(nan.clone()).await;
+    t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    for k in 1..=3 {
+        t.tell(nan.clone()).await;
+        t.tell(TreeMsg::EndOfTick(ms(50 * k))).await;
+    }
+    until("three ticks", || t.ticks.done_with(ms(150))).await;
+    // A plan from NaN came back "start off the map": a NoPath (t11) for a
+    // bad estimate, before.
+    assert!(
+        events_in(&t.events)
+            .iter()
+            .all(|e| !matches!(e, ComponentEvent::NoPath { .. })),
+        "{:?}",
+        events_in(&t.events)
+    );
+    // A good estimate and it plans and drives.
+    t.tell(pose_at(1.0, 1.0, ms(200))).await;
+    t.tell(TreeMsg::EndOfTick(ms(200))).await;
+    until("the tick after the good pose", || {
+        t.ticks.done_with(ms(200))
+    })
+    .await;
+    t.tell(pose_at(1.0, 1.0, ms(250))).await;
+    t.tell(TreeMsg::EndOfTick(ms(250))).await;
+    until("it drives", || {
+        t.sent.lock().unwrap().iter().any(
+            |m| matches!(m, TreeMsg::Velocity(v) if v.twist.linear > 0.0 || v.twist.angular != 0.0),
+        )
+    })
+    .await;
+    t.sys.shutdown().await.unwrap();
+}

@@ -118,6 +118,13 @@ impl AutoMoveActor {
         let (Some(goal), Some(pose)) = (&self.goal, self.pose) else {
             return Ok(());
         };
+        // No plan from a pose that is not one: the planner would say "the
+        // start is off the map", a NoPath (t11) for what is only a bad
+        // estimate. The robot stands still until the next good one.
+        let p = pose.pose;
+        if !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()) {
+            return Ok(());
+        }
         self.next_id += 1;
         let id = self.next_id;
         self.pending = Some((id, why));
