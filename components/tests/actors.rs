@@ -275,6 +275,8 @@ async fn auto_move_takes_a_planner_that_never_answers_as_timed_out() {
     let t = AutoMoveTree::start(Planner::Silent, config).await;
     t.tell(pose_at(1.0, 1.0, ms(0))).await;
     t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    // In lockstep the plan is asked for at the end of the tick.
+    t.tell(TreeMsg::EndOfTick(ms(50))).await;
     until("a request", || requests(&t.sent).len() == 1).await;
     // Waited for ever, stopped, before.
     until("NoPath after the timeout", || {
@@ -317,14 +319,24 @@ async fn a_plan_reply_with_an_unknown_id_or_for_a_replaced_goal_is_ignored() {
     let t = AutoMoveTree::start(Planner::Silent, AutoMoveConfig::default()).await;
     t.tell(pose_at(1.0, 1.0, ms(0))).await;
     t.command(Command::Go(goal(1, 8.0, 8.0))).await;
-    // Go twice: the second goal replaces the first.
-    t.command(Command::Go(goal(2, 8.0, 2.0))).await;
-    until("two requests", || requests(&t.sent).len() == 2).await;
-    let (first, second) = (requests(&t.sent)[0], requests(&t.sent)[1]);
     t.tell(TreeMsg::EndOfTick(ms(50))).await;
+    until("the first request", || requests(&t.sent).len() == 1).await;
+    // Go again while the first plan is awaited: the second goal replaces
+    // the first, and the tick held for the first plan is freed.
+    t.command(Command::Go(goal(2, 8.0, 2.0))).await;
+    until("the held tick is freed by the new goal", || {
+        t.ticks.done_with(ms(50))
+    })
+    .await;
+    t.tell(TreeMsg::EndOfTick(ms(100))).await;
+    until("the second request", || requests(&t.sent).len() == 2).await;
+    let (first, second) = (requests(&t.sent)[0], requests(&t.sent)[1]);
+    assert_eq!(second.goal, Pose2D::new(8.0, 2.0, 0.0));
     let path = |to: Pose2D| interfaces::messages::Path {
         poses: vec![Pose2D::new(1.0, 1.0, 0.0), to],
     };
+    // A reply nobody asked for, and the first goal's: the first was taken
+    // (and followed towards the second goal) when Go did not drop it.
     for stale in [
         PlanReply {
             id: 999,
@@ -332,26 +344,24 @@ async fn a_plan_reply_with_an_unknown_id_or_for_a_replaced_goal_is_ignored() {
         },
         PlanReply {
             id: first.id,
-            result: Err(NoPath::Disconnected),
+            result: Ok(path(first.goal)),
         },
     ] {
         t.tell(TreeMsg::PlanReply(Arc::new(stale))).await;
     }
     tokio::time::sleep(ms(100)).await;
     assert!(
-        !t.ticks.done_with(ms(50)),
+        !t.ticks.done_with(ms(100)),
         "still waiting for its own reply"
     );
-    assert!(events_in(&t.events)
-        .iter()
-        .all(|e| !matches!(e, ComponentEvent::NoPath { .. })));
+    assert_eq!(velocities(&t.sent), 0, "nothing followed");
     t.tell(TreeMsg::PlanReply(Arc::new(PlanReply {
         id: second.id,
         result: Ok(path(second.goal)),
     })))
     .await;
     until("the tick is done once its reply came", || {
-        t.ticks.done_with(ms(50))
+        t.ticks.done_with(ms(100))
     })
     .await;
     assert!(velocities(&t.sent) > 0);

@@ -310,6 +310,12 @@ impl AutoMoveActor {
                 self.controller = Some(controller);
                 let id = goal.id;
                 self.goal = Some(goal);
+                // A plan still awaited was for the goal this one replaces:
+                // its reply must not be followed towards this goal.
+                self.pending = None;
+                if let Some(t) = self.plan_timer.take() {
+                    t.cancel();
+                }
                 self.stalls = 0;
                 self.mode = Mode::Active;
                 self.last_plan = None;
