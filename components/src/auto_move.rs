@@ -11,11 +11,15 @@
 //!    `stop_distance_m` within ±`stop_half_angle` of the heading, stop:
 //!    [`Status::Blocked`] too. A sweep that is not
 //!    [well formed](crate::sweep::well_formed) (no beams, NaN angles) is a
-//!    broken lidar, and stops the robot the same way.
+//!    broken lidar, and one that is [blind](crate::sweep::blind) (only
+//!    dropouts and returns below the minimum range) a blinded one: either
+//!    stops the robot the same way.
 //! 4. **Collision monitor**: the command's arc is followed for a second;
 //!    the speed is scaled by how much of it is free of lidar returns, and of
 //!    the Mapper's dynamic obstacles grown by how far a person walks
-//!    meanwhile.
+//!    meanwhile. Held still by a return beside the arc (a door jamb that
+//!    the pose error brought close), it edges past on the nearest slow arc
+//!    that is free; with none, [`Status::Blocked`].
 //! 5. **Pure pursuit** towards the point `lookahead_m` along the path from
 //!    the nearest one: curvature `κ = 2·y/L²` in the robot frame; the speed
 //!    is regulated down on tight curvature and near the goal (Macenski et
@@ -50,6 +54,10 @@ pub struct AutoMoveConfig {
     pub kind: AutoMoveKind,
     /// While blocked, replan at most this often, seconds.
     pub replan_period_s: f64,
+    /// A plan not answered within this is taken as timed out, seconds (on
+    /// the system's clock): a planner that never answers cannot leave
+    /// AutoMove waiting for ever.
+    pub plan_timeout_s: f64,
     /// Path points closer than this to a dynamic obstacle block the path,
     /// metres.
     pub clearance_m: f64,
@@ -72,7 +80,9 @@ pub struct AutoMoveConfig {
     /// The stop distance grows by this many seconds of the robot's speed:
     /// a person walking at it closes the gap while it brakes, s.
     pub stop_time_s: f64,
-    /// How far along the path the costmap check looks, metres.
+    /// How far along the path the costmap check looks, metres: about what
+    /// the lidar shows the Mapper, so a person standing in the corridor
+    /// ahead is planned round when first seen, not 3 m before them.
     pub check_ahead_m: f64,
     /// The robot's radius, for the collision monitor, metres.
     pub robot_radius: f64,
@@ -97,6 +107,7 @@ impl Default for AutoMoveConfig {
         Self {
             kind: AutoMoveKind::RegulatedPurePursuit,
             replan_period_s: 1.0,
+            plan_timeout_s: 10.0,
             clearance_m: 0.22,
             lookahead_m: 0.6,
             max_linear: 0.6,
@@ -107,7 +118,7 @@ impl Default for AutoMoveConfig {
             stop_distance_m: 0.45,
             stop_half_angle: 0.5,
             stop_time_s: 0.7,
-            check_ahead_m: 3.0,
+            check_ahead_m: 10.0,
             robot_radius: 0.25,
             safety_margin_m: 0.05,
             collision_horizon_s: 1.0,
@@ -123,6 +134,7 @@ impl AutoMoveConfig {
     pub fn check(&self) -> Result<(), Invalid> {
         use std::f64::consts::PI;
         above_zero("replan_period_s", self.replan_period_s, 3600.0)?;
+        above_zero("plan_timeout_s", self.plan_timeout_s, 3600.0)?;
         above_zero("clearance_m", self.clearance_m, 100.0)?;
         above_zero("lookahead_m", self.lookahead_m, 100.0)?;
         above_zero("max_linear", self.max_linear, 10.0)?;
@@ -192,9 +204,19 @@ impl AutoMove {
         self.dynamic = points;
     }
 
-    /// Follows `path` from now on (a plan or a replan).
+    /// Follows `path` from now on (a plan or a replan). A path with a
+    /// point that is not finite is no path: it is dropped
+    /// ([`Status::NoPath`], so the caller replans).
     pub fn set_path(&mut self, path: &Path) {
-        self.path = path.poses.clone();
+        let finite = path
+            .poses
+            .iter()
+            .all(|p| p.x.is_finite() && p.y.is_finite());
+        self.path = if finite {
+            path.poses.clone()
+        } else {
+            Vec::new()
+        };
         self.progress = 0;
         self.along = 0.0;
     }
@@ -221,9 +243,11 @@ impl AutoMove {
         if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
             return (stop, Status::Blocked);
         }
-        // A sweep whose beams cannot be placed (NaN angles, no beams) would
-        // make every lidar check pass: with the lidar broken, stand still.
-        if scan.is_some_and(|s| !crate::sweep::well_formed(s)) {
+        // A sweep whose beams cannot be placed (NaN angles, no beams), or
+        // that sees nothing at all (only dropouts and returns too close to
+        // measure), would make every lidar check pass: with the lidar
+        // broken or blinded, stand still.
+        if scan.is_some_and(|s| !crate::sweep::well_formed(s) || crate::sweep::blind(s)) {
             return (stop, Status::Blocked);
         }
         let to_goal = (self.goal.pose.x - pose.x).hypot(self.goal.pose.y - pose.y);
@@ -297,6 +321,12 @@ impl AutoMove {
             // arc that was checked.
             let k = collision_scale(scan, v, w, cfg, pose, &self.dynamic);
             if k == 0.0 {
+                // Something beside the arc, not ahead (a door jamb the
+                // pose error put the robot close to): edge past it on a
+                // nearby arc that is free, as a local planner would.
+                if let Some(edge) = edge_past(scan, v, w, cfg, pose, &self.dynamic) {
+                    return (edge, Status::Following);
+                }
                 // Held still by what is near: blocked, so the caller replans.
                 return (stop, Status::Blocked);
             }
@@ -360,22 +390,36 @@ impl AutoMove {
         self.path[self.path.len() - 1]
     }
 
-    /// True if a point of the path ahead is blocked.
+    /// True if a point of the path ahead of the robot, up to
+    /// `check_ahead_m` from its projection on the path, is blocked. Points
+    /// are sampled every [`CHECK_STEP_M`] and no further, so a segment of
+    /// megametres (a map of megametre cells) costs what 3 m does; and what
+    /// lies behind the robot on its segment (a person crossing behind it)
+    /// does not stop it.
     fn path_blocked(&self, blocked: Blocked<'_>) -> bool {
+        let budget = self.config.check_ahead_m;
         let mut travelled = 0.0;
         for k in self.progress..self.path.len().saturating_sub(1) {
             let (a, b) = (self.path[k], self.path[k + 1]);
             let seg = (b.x - a.x).hypot(b.y - a.y);
-            let n = (seg / CHECK_STEP_M).ceil().max(1.0) as usize;
+            let from = if k == self.progress {
+                self.along.clamp(0.0, seg)
+            } else {
+                0.0
+            };
+            let rest = seg - from;
+            let reach = (budget - travelled).min(rest).max(0.0);
+            let n = (reach / CHECK_STEP_M).ceil().max(1.0) as usize;
             for i in 0..=n {
-                let f = i as f64 / n as f64;
+                let d = from + reach * i as f64 / n as f64;
+                let f = if seg > 0.0 { d / seg } else { 0.0 };
                 let (x, y) = (a.x + f * (b.x - a.x), a.y + f * (b.y - a.y));
                 if blocked(x, y) {
                     return true;
                 }
             }
-            travelled += seg;
-            if travelled > self.config.check_ahead_m {
+            travelled += rest;
+            if travelled >= budget {
                 break;
             }
         }
@@ -400,53 +444,168 @@ fn collision_scale(
     if v <= 0.0 {
         return 1.0;
     }
-    let reach = cfg.robot_radius + cfg.safety_margin_m;
-    let r2 = reach * reach;
-    let travel = v * cfg.collision_horizon_s;
-    // Dynamic obstacles (people) in the robot frame: they may walk towards
-    // the arc at up to `dynamic_speed` while the robot drives it.
-    let inv = pose.inverse();
-    let people: Vec<(f64, f64)> = dynamic
-        .iter()
-        .map(|&(x, y)| inv.transform_point(x, y))
-        .filter(|&(x, y)| {
-            x.hypot(y) <= travel + reach + cfg.dynamic_speed * cfg.collision_horizon_s
-        })
-        .collect();
-    let points: Vec<(f64, f64)> = crate::sweep::beams(scan, 1)
-        .filter(|&(_, r)| r.is_finite() && r >= scan.range_min && r <= travel + reach)
-        .map(|(k, r)| {
-            let b = scan.bearing(k);
-            (r * b.cos(), r * b.sin())
-        })
-        .collect();
-    if points.is_empty() && people.is_empty() {
+    let near = Near::around(scan, v * cfg.collision_horizon_s, cfg, pose, dynamic);
+    if near.returns.is_empty() && near.people.is_empty() {
         return 1.0;
     }
-    const STEPS: usize = 20;
-    for i in 1..=STEPS {
-        let t = cfg.collision_horizon_s * i as f64 / STEPS as f64;
-        let th = w * t;
-        let (x, y) = if w.abs() < 1e-9 {
-            (v * t, 0.0)
-        } else {
-            (v / w * th.sin(), v / w * (1.0 - th.cos()))
-        };
-        let grown = reach + cfg.dynamic_speed * t;
-        let near = |&(px, py): &(f64, f64), r2: f64| (px - x) * (px - x) + (py - y) * (py - y) < r2;
-        let free = (i - 1) as f64 / STEPS as f64;
-        if points.iter().any(|p| near(p, r2)) {
+    let r2 = near.reach * near.reach;
+    for (i, (x, y), grown) in near.arc(v, w, cfg) {
+        let free = (i - 1) as f64 / ARC_STEPS as f64;
+        if near.returns.iter().any(|p| within(*p, (x, y), r2)) {
             return if free < 0.2 { 0.0 } else { free };
         }
         // Where a person *might* walk only slows the robot: what the Mapper
         // calls dynamic may be a cabinet the map lacks, and stopping for
         // one for good would be a livelock. The lidar stops it.
-        if people.iter().any(|p| near(p, grown * grown)) {
+        if near
+            .people
+            .iter()
+            .any(|p| within(*p, (x, y), grown * grown))
+        {
             return free.max(0.25);
         }
     }
     1.0
 }
+
+/// How many points of an arc the collision monitor checks.
+const ARC_STEPS: usize = 20;
+
+/// What the collision monitor checks an arc against, in the robot frame.
+struct Near {
+    /// Lidar returns within reach of the arc.
+    returns: Vec<(f64, f64)>,
+    /// Dynamic obstacles that could walk into reach of it.
+    people: Vec<(f64, f64)>,
+    /// The robot's radius and safety margin, metres.
+    reach: f64,
+}
+
+impl Near {
+    fn around(
+        scan: &LaserScan,
+        travel: f64,
+        cfg: &AutoMoveConfig,
+        pose: Pose2D,
+        dynamic: &[(f64, f64)],
+    ) -> Self {
+        let reach = cfg.robot_radius + cfg.safety_margin_m;
+        // Dynamic obstacles (people) in the robot frame: they may walk
+        // towards the arc at up to `dynamic_speed` while the robot drives it.
+        let inv = pose.inverse();
+        let people = dynamic
+            .iter()
+            .map(|&(x, y)| inv.transform_point(x, y))
+            .filter(|&(x, y)| {
+                x.hypot(y) <= travel + reach + cfg.dynamic_speed * cfg.collision_horizon_s
+            })
+            .collect();
+        let returns = crate::sweep::beams(scan, 1)
+            .filter(|&(_, r)| r.is_finite() && r >= scan.range_min && r <= travel + reach)
+            .map(|(k, r)| {
+                let b = scan.bearing(k);
+                (r * b.cos(), r * b.sin())
+            })
+            .collect();
+        Self {
+            returns,
+            people,
+            reach,
+        }
+    }
+
+    /// The points of the arc `(v, w)` over the horizon: (step from 1,
+    /// point, how far a person could have closed in by then).
+    fn arc(
+        &self,
+        v: f64,
+        w: f64,
+        cfg: &AutoMoveConfig,
+    ) -> impl Iterator<Item = (usize, (f64, f64), f64)> + '_ {
+        let (horizon, speed, reach) = (cfg.collision_horizon_s, cfg.dynamic_speed, self.reach);
+        (1..=ARC_STEPS).map(move |i| {
+            let t = horizon * i as f64 / ARC_STEPS as f64;
+            let th = w * t;
+            let p = if w.abs() < 1e-9 {
+                (v * t, 0.0)
+            } else {
+                (v / w * th.sin(), v / w * (1.0 - th.cos()))
+            };
+            (i, p, reach + speed * t)
+        })
+    }
+}
+
+fn within((px, py): (f64, f64), (x, y): (f64, f64), r2: f64) -> bool {
+    (px - x) * (px - x) + (py - y) * (py - y) < r2
+}
+
+/// A slow arc near the blocked command `(v, w)` along which no lidar
+/// return comes within reach, or, if one already is (the pose error put
+/// the robot close to a door jamb), comes any closer; and no person could
+/// walk into reach. The nearest in turn rate is taken; none if every one
+/// brushes something. The robot then slides past a return beside it
+/// rather than standing still in a doorway for good.
+fn edge_past(
+    scan: &LaserScan,
+    v: f64,
+    w: f64,
+    cfg: &AutoMoveConfig,
+    pose: Pose2D,
+    dynamic: &[(f64, f64)],
+) -> Option<Twist> {
+    const TURNS: [f64; 5] = [0.15, 0.3, 0.45, 0.6, 0.8];
+    let slow = v.min(EDGE_SPEED);
+    let near = Near::around(scan, slow * cfg.collision_horizon_s, cfg, pose, dynamic);
+    // Each return's allowed distance: the reach, or where it already is.
+    let floor: Vec<f64> = near
+        .returns
+        .iter()
+        .map(|&(x, y)| x.hypot(y).min(near.reach))
+        .collect();
+    let clear = |t: &Twist| {
+        near.arc(t.linear, t.angular, cfg).all(|(_, at, grown)| {
+            near.returns
+                .iter()
+                .zip(&floor)
+                .all(|(p, f)| !within(*p, at, f * f - 1e-9))
+                && !near.people.iter().any(|p| within(*p, at, grown * grown))
+        })
+    };
+    let arc = TURNS
+        .iter()
+        .flat_map(|&d| [w + d, w - d])
+        .map(|w| Twist {
+            linear: slow,
+            angular: w.clamp(-cfg.max_angular, cfg.max_angular),
+        })
+        .find(clear);
+    // No arc free, but what is too close is all on one side (the jamb
+    // slightly ahead): turning on the spot is safe for a round robot, and
+    // away from it the next tick's arcs can move off.
+    let close: Vec<f64> = near
+        .returns
+        .iter()
+        .filter(|&&(x, y)| x.hypot(y) < near.reach)
+        .map(|&(_, y)| y)
+        .collect();
+    let side = if close.iter().all(|&y| y < 0.0) {
+        1.0
+    } else if close.iter().all(|&y| y > 0.0) {
+        -1.0
+    } else {
+        0.0
+    };
+    arc.or_else(|| {
+        (!close.is_empty() && side != 0.0).then_some(Twist {
+            linear: 0.0,
+            angular: side * 0.5 * cfg.max_angular,
+        })
+    })
+}
+
+/// How fast the robot edges past something beside it, m/s.
+const EDGE_SPEED: f64 = 0.15;
 
 /// True if a lidar return lies closer than `distance` within `half_angle`
 /// of straight ahead.
@@ -600,7 +759,14 @@ mod tests {
             slowed.linear > 0.0 && slowed.linear < 0.8 * free.linear,
             "{slowed:?} {free:?}"
         );
-        let (stopped, st) = am.step(Pose2D::default(), Some(&scan(0.34)), None);
+        // The same on both sides: no arc near the path is free.
+        let both = LaserScan {
+            angle_min: -0.6,
+            angle_increment: 1.2,
+            ranges: vec![0.34, 0.34],
+            ..scan(0.34)
+        };
+        let (stopped, st) = am.step(Pose2D::default(), Some(&both), None);
         assert_eq!(stopped.linear, 0.0, "{stopped:?}");
         assert_eq!(
             st,
@@ -690,6 +856,11 @@ mod tests {
                 range_max: f64::NAN,
                 ..good.clone()
             },
+            // Blind: a dropout and returns too close to measure.
+            LaserScan {
+                ranges: vec![f64::NAN, 0.01, 0.0],
+                ..good.clone()
+            },
         ] {
             let (tw, st) = am.step(Pose2D::default(), Some(&broken), None);
             assert_eq!((tw, st), (Twist::default(), Status::Blocked), "{broken:?}");
@@ -709,5 +880,116 @@ mod tests {
         let (tw, st) = am.step(Pose2D::default(), Some(&huge), None);
         assert_eq!((tw.linear, st), (0.0, Status::Blocked));
         assert!(t.elapsed() < std::time::Duration::from_millis(100));
+    }
+
+    /// A lidar sweep of 360 beams that sees only the given points (in the
+    /// robot frame), each as the beam nearest its bearing.
+    fn sweep_seeing(points: &[(f64, f64)]) -> LaserScan {
+        let n = 360;
+        let inc = std::f64::consts::TAU / n as f64;
+        let mut ranges = vec![f64::INFINITY; n];
+        for &(x, y) in points {
+            let k = ((y.atan2(x) + std::f64::consts::PI) / inc).round() as usize % n;
+            ranges[k] = ranges[k].min(x.hypot(y));
+        }
+        LaserScan {
+            stamp: std::time::Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: inc,
+            range_min: 0.05,
+            range_max: 12.0,
+            ranges,
+        }
+    }
+
+    #[test]
+    fn a_door_jamb_beside_the_robot_is_edged_past_not_waited_at_for_ever() {
+        // The path runs straight through a doorway, but the pose error has
+        // the robot 0.2 m right of it: the right jamb's corner is 0.3 m
+        // off, just inside the collision monitor's reach of the straight
+        // arc, and well out of the stop cone ahead.
+        let mut am = straight(5.0);
+        let jamb: Vec<(f64, f64)> = (0..10).map(|i| (0.11 + 0.02 * i as f64, -0.29)).collect();
+        let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&jamb)), None);
+        assert_eq!(st, Status::Following, "{tw:?}");
+        assert!(tw.linear > 0.0, "{tw:?}");
+        assert!(tw.angular > 0.0, "turns away from the jamb: {tw:?}");
+        // Already inside the reach of a return right beside it, the robot
+        // may still move, away from it.
+        let beside = [(0.0, -0.28), (-0.03, -0.28), (-0.06, -0.28)];
+        let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&beside)), None);
+        assert_eq!(st, Status::Following, "{tw:?}");
+        assert!(tw.linear > 0.0 && tw.angular > 0.0, "{tw:?}");
+        // With it a little ahead too, every forward arc closes in on it:
+        // the robot turns on the spot, away from it.
+        let ahead = [(0.05, -0.28), (0.0, -0.28)];
+        let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&ahead)), None);
+        assert_eq!(st, Status::Following, "{tw:?}");
+        assert!(tw.linear == 0.0 && tw.angular > 0.0, "{tw:?}");
+        // Walled in on both sides, it stays blocked.
+        let walls: Vec<(f64, f64)> = jamb.iter().flat_map(|&(x, y)| [(x, y), (x, -y)]).collect();
+        let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&walls)), None);
+        assert_eq!((tw, st), (Twist::default(), Status::Blocked));
+    }
+
+    fn straight(to: f64) -> AutoMove {
+        let mut am = AutoMove::new(
+            NavGoal {
+                id: 1,
+                pose: Pose2D::new(to, 0.0, 0.0),
+                tolerance: 0.2,
+            },
+            AutoMoveConfig::default(),
+        );
+        am.set_path(&Path {
+            poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(to, 0.0, 0.0)],
+        });
+        am
+    }
+
+    #[test]
+    fn a_path_segment_of_megametres_is_checked_only_check_ahead_m_ahead_of_the_robot() {
+        // One segment of 5000 km, as a map of megametre cells plans.
+        let mut am = straight(5e6);
+        let calls = std::cell::Cell::new(0usize);
+        let count = |_: f64, _: f64| {
+            calls.set(calls.get() + 1);
+            false
+        };
+        let (_, st) = am.step(Pose2D::default(), None, Some(&count));
+        assert_eq!(st, Status::Following);
+        // check_ahead_m in 2.5 cm steps; 2·10⁸ checks (0.4 s a tick) before.
+        let most = (am.config.check_ahead_m / CHECK_STEP_M) as usize + 2;
+        assert!(calls.get() <= most, "{} checks", calls.get());
+        // Far along the segment the checks still start at the robot.
+        let far = Pose2D::new(2e6, 0.0, 0.0);
+        let ahead = |x: f64, _: f64| x > 2e6 + 2.0 && x < 2e6 + 2.5;
+        assert_eq!(am.step(far, None, Some(&ahead)).1, Status::Blocked);
+    }
+
+    #[test]
+    fn an_obstacle_behind_the_robot_on_its_segment_does_not_stop_it() {
+        let mut am = straight(10.0);
+        // A person crossing the path 1 m behind the robot.
+        let behind = |x: f64, _: f64| (x - 3.0).abs() < 0.2;
+        am.step(Pose2D::new(2.0, 0.0, 0.0), None, Some(&behind));
+        let (tw, st) = am.step(Pose2D::new(4.0, 0.0, 0.0), None, Some(&behind));
+        assert_eq!(st, Status::Following);
+        assert!(tw.linear > 0.0);
+    }
+
+    #[test]
+    fn a_path_with_a_point_that_is_not_finite_is_not_followed() {
+        let mut am = straight(5.0);
+        am.set_path(&Path {
+            poses: vec![
+                Pose2D::new(0.0, 0.0, 0.0),
+                Pose2D::new(5.0, f64::INFINITY, 0.0),
+            ],
+        });
+        // An infinite segment was sampled usize::MAX times: a hang.
+        let never = |_: f64, _: f64| false;
+        let (tw, st) = am.step(Pose2D::default(), None, Some(&never));
+        assert_eq!((tw, st), (Twist::default(), Status::NoPath));
     }
 }

@@ -354,6 +354,7 @@ mod tests {
             "mobile.auto_move",
             &[
                 "replan_period_s",
+                "plan_timeout_s",
                 "clearance_m",
                 "lookahead_m",
                 "max_linear",
@@ -405,6 +406,7 @@ mod tests {
                 "heading_var_per_rad",
                 "gate",
                 "relocate_after",
+                "max_landmarks",
                 "relocate_radius",
                 "hit",
                 "miss",

@@ -14,7 +14,8 @@ use crate::contour_tracking::{ContourConfig, ContourTracking, Status};
 /// ContourTracking as an actor: idle until its supervisor switches to it
 /// with `Go`; then Bug2 on every tick until the goal is reached (emits
 /// `GoalReached`) or found unreachable (emits `GoalUnreachable`).
-/// `Suspend` and `Cancel` stop it.
+/// `Suspend` stops it and keeps the goal and Bug2's state, `Resume` goes
+/// on from there, `Cancel` drops the goal.
 #[derive(Debug)]
 pub struct ContourTrackingActor {
     config: ContourConfig,
@@ -22,6 +23,8 @@ pub struct ContourTrackingActor {
     bug: Option<ContourTracking>,
     /// A goal to start on at the end of this tick.
     starting: Option<interfaces::messages::NavGoal>,
+    /// Suspended by the supervisor: the goal and Bug2's state are kept.
+    suspended: bool,
     pose: Option<PoseEstimate>,
     scan: Option<Arc<LaserScan>>,
 }
@@ -34,14 +37,20 @@ impl ContourTrackingActor {
             tick,
             bug: None,
             starting: None,
+            suspended: false,
             pose: None,
             scan: None,
         }
     }
 
+    /// Starts Bug2 towards `goal`, with the m-line from where the robot is;
+    /// before any pose estimate, from the first one (it started at the goal
+    /// itself, so that every step "crossed" it).
     fn start(&mut self, goal: interfaces::messages::NavGoal) {
-        let start = self.pose.map(|p| p.pose).unwrap_or(goal.pose);
-        self.bug = Some(ContourTracking::new(goal, start, self.config));
+        self.bug = Some(match self.pose {
+            Some(p) => ContourTracking::new(goal, p.pose, self.config),
+            None => ContourTracking::from_first_pose(goal, self.config),
+        });
     }
 
     async fn velocity(
@@ -54,7 +63,7 @@ impl ContourTrackingActor {
     }
 
     async fn control(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
-        let Some(bug) = self.bug.as_mut() else {
+        let Some(bug) = self.bug.as_mut().filter(|_| !self.suspended) else {
             return Ok(());
         };
         let (Some(pose), Some(scan)) = (self.pose, self.scan.as_ref()) else {
@@ -79,19 +88,52 @@ impl Actor for ContourTrackingActor {
 
     async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
         match msg {
+            TreeMsg::Command(_, Command::Go(goal)) if !super::auto_move::valid_goal(&goal) => {
+                // A goal it could never be within would be followed for ever.
+                let reason = format!(
+                    "goal {} refused: its pose must be finite and its tolerance a positive number, got {:?} and {}",
+                    goal.id, goal.pose, goal.tolerance
+                );
+                self.starting = None;
+                self.suspended = false;
+                if self.bug.take().is_some() {
+                    self.velocity(ctx, ctx.now(), Twist::default()).await?;
+                }
+                let component = ctx.path().to_string();
+                super::emit(ctx, ComponentEvent::Fault { component, reason }).await?;
+            }
             // The m-line starts where the robot is at this actor's end of
             // the tick (in lockstep a command may come mid-tick, before the
             // tick's pose).
             TreeMsg::Command(_, Command::Go(goal)) if self.tick.is_some() => {
                 self.bug = None;
+                self.suspended = false;
                 self.starting = Some(goal);
             }
-            TreeMsg::Command(_, Command::Go(goal)) => self.start(goal),
-            TreeMsg::Command(_, Command::Suspend | Command::Cancel)
+            TreeMsg::Command(_, Command::Go(goal)) => {
+                self.suspended = false;
+                self.start(goal);
+            }
+            // Suspend keeps the goal, as the command says; it was dropped
+            // like a Cancel, and Resume then had nothing to go on with.
+            TreeMsg::Command(_, Command::Suspend)
+                if self.bug.is_some() || self.starting.is_some() =>
+            {
+                self.suspended = true;
+                self.velocity(ctx, ctx.now(), Twist::default()).await?;
+            }
+            TreeMsg::Command(_, Command::Resume) if self.suspended => {
+                self.suspended = false;
+                if let Some(bug) = self.bug.as_mut() {
+                    bug.resume();
+                }
+            }
+            TreeMsg::Command(_, Command::Cancel)
                 if self.bug.is_some() || self.starting.is_some() =>
             {
                 self.bug = None;
                 self.starting = None;
+                self.suspended = false;
                 self.velocity(ctx, ctx.now(), Twist::default()).await?;
             }
             TreeMsg::Pose(p) => {

@@ -18,8 +18,9 @@ pub enum Filter {
     Ekf(Box<EkfLocalizer>),
     /// Monte Carlo localisation: corrected by lidar sweeps.
     Mcl(Box<MclLocalizer>),
-    /// Only while MCL's filter is on the blocking pool: an instance whose
-    /// sweep missed its deadline fails, and its replacement starts afresh.
+    /// Only while MCL's filter is on the blocking pool (a sweep, a new
+    /// map): an instance whose sweep missed its deadline fails, and its
+    /// replacement starts afresh.
     Idle,
 }
 
@@ -71,6 +72,13 @@ impl LocalizerActor {
         }
     }
 
+    /// The wall time an MCL sweep may take on the blocking pool before this
+    /// instance fails (1 s unless set); its replacement starts afresh.
+    pub fn with_deadline(mut self, deadline: Duration) -> Self {
+        self.deadline = deadline;
+        self
+    }
+
     fn estimate(&self, stamp: Duration) -> TreeMsg {
         TreeMsg::Pose(PoseEstimate {
             stamp,
@@ -96,7 +104,7 @@ impl Actor for LocalizerActor {
             }
             TreeMsg::Detections(d) => {
                 if let Filter::Ekf(f) = &mut self.filter {
-                    for object in &d.objects {
+                    for object in super::detections(&d, ctx.path()) {
                         f.correct(object);
                     }
                 }
@@ -120,7 +128,21 @@ impl Actor for LocalizerActor {
             }
             TreeMsg::MapsUpdated(m) => match &mut self.filter {
                 Filter::Ekf(f) => f.set_map((*m.objects).clone()),
-                Filter::Mcl(f) => f.set_map(&m.grid).map_err(Failure::new)?,
+                Filter::Mcl(_) => {
+                    if let Err(e) = m.grid.validate() {
+                        return super::refuse_grid(ctx, &e).await.map(|()| Flow::Continue);
+                    }
+                    // A new likelihood field is a distance transform of the
+                    // whole grid (0.2 s for a 2000 × 2000 map, 2 s at
+                    // 6000 × 6000): on the blocking pool, like a sweep.
+                    if let Filter::Mcl(mut f) = std::mem::replace(&mut self.filter, Filter::Idle) {
+                        let f = ctx
+                            .blocking(move || f.set_map(&m.grid).map(|()| f))
+                            .await?
+                            .map_err(Failure::new)?;
+                        self.filter = Filter::Mcl(f);
+                    }
+                }
                 Filter::Idle => {}
             },
             TreeMsg::EndOfTick(t) => {

@@ -140,3 +140,39 @@ impl OdometryTrack {
         Some(prev.inverse().compose(&p))
     }
 }
+
+/// A `MapsUpdated` whose grid is not one ([`GridMap::validate`]): reported
+/// as a `Fault`, and the shell keeps the map it has. Taking it would make
+/// the Mapper index out of bounds, MCL fail and restart on its old map,
+/// and the planner read the missing cells.
+///
+/// [`GridMap::validate`]: interfaces::maps::GridMap::validate
+async fn refuse_grid(
+    ctx: &Context<TreeMsg>,
+    e: &interfaces::maps::GridError,
+) -> Result<(), Failure> {
+    let reason = format!("new maps refused, the grid is malformed: {e}");
+    tracing::warn!(actor = %ctx.path(), %reason);
+    let component = ctx.path().to_string();
+    emit(ctx, interfaces::ComponentEvent::Fault { component, reason }).await
+}
+
+/// The most detections a shell takes from one camera frame. A frame comes
+/// from outside and nothing bounds it, while each detection costs
+/// AutoMapping an update of its whole covariance (half a millisecond at
+/// its landmark cap) inline on a worker: 10 000 in one frame would hold the
+/// worker for seconds. A real frame holds a few dozen.
+pub const MAX_DETECTIONS: usize = 256;
+
+/// The detections of `frame` a shell takes: the first [`MAX_DETECTIONS`],
+/// and a warning when there were more.
+fn detections<'a>(
+    frame: &'a interfaces::messages::Detections,
+    who: &str,
+) -> &'a [interfaces::messages::ObjectDetection] {
+    let all = &frame.objects;
+    if all.len() > MAX_DETECTIONS {
+        tracing::warn!(actor = %who, detections = all.len(), kept = MAX_DETECTIONS, "a camera frame with too many detections");
+    }
+    &all[..all.len().min(MAX_DETECTIONS)]
+}

@@ -1,0 +1,1066 @@
+//! The actor shells under the message orders a flaky robot or a hostile
+//! supervisor produces: replies nobody asked for, commands while a tick is
+//! held, a planner that never answers or is not there, maps of another
+//! size, odometry that jumps, a sweep past its deadline, a save that cannot
+//! be written. A shell may fail on purpose (and is restarted); it must
+//! never panic, hang or leave its asker waiting.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use components::actors::{
+    AutoMappingActor, AutoMoveActor, ContourTrackingActor, Filter, LocalizerActor, MapperActor,
+    PathPlannerActor,
+};
+use components::auto_mapping::AutoMappingConfig;
+use components::auto_move::AutoMoveConfig;
+use components::contour_tracking::ContourConfig;
+use components::localizer::mcl::{MclConfig, MclLocalizer};
+use components::localizer::{EkfConfig, EkfLocalizer};
+use components::mapper::{Mapper, MapperConfig};
+use components::path_planner::{PathPlanner, PlannerConfig, PlannerKind};
+use interfaces::geometry::{Pose2D, Twist};
+use interfaces::maps::{GridMap, MapObject, ObjectMap, FREE, OCCUPIED};
+use interfaces::messages::{ComponentEvent, LaserScan, NavGoal, Odometry};
+use interfaces::tree::{
+    Command, Component, MapsUpdated, NoPath, PlanReply, PlanRequest, PoseEstimate, Tick, TickSink,
+    TreeMsg,
+};
+use nalgebra::Matrix3;
+use runtime::{
+    Actor, ChildSpec, Clock, Context, Failure, Flow, Restart, Route, RouteFrom, SupervisorSpec,
+    System,
+};
+
+type Log = Arc<Mutex<Vec<TreeMsg>>>;
+
+/// Keeps what it is sent.
+struct Sink(Log);
+
+impl Actor for Sink {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+    async fn handle(&mut self, msg: TreeMsg, _: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        self.0.lock().unwrap().push(msg);
+        Ok(Flow::Continue)
+    }
+}
+
+/// Stops at its first message: a temporary child that will not run again.
+struct Quitter;
+
+impl Actor for Quitter {
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+    async fn handle(&mut self, _: TreeMsg, _: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        Ok(Flow::Stop)
+    }
+}
+
+/// The ticks a participant said it was done with.
+#[derive(Debug, Default)]
+struct Ticks(Mutex<Vec<Duration>>);
+
+impl TickSink for Ticks {
+    fn done(&self, t: Duration) {
+        self.0.lock().unwrap().push(t);
+    }
+    fn command(&self, t: Duration, _: Twist, _: Option<Pose2D>) {
+        self.0.lock().unwrap().push(t);
+    }
+}
+
+impl Ticks {
+    fn done_with(&self, t: Duration) -> bool {
+        self.0.lock().unwrap().contains(&t)
+    }
+}
+
+/// Waits (wall time) until `f` holds.
+async fn until(what: &str, f: impl Fn() -> bool) {
+    let t0 = Instant::now();
+    while !f() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "never: {what}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+/// A 10 m × 10 m room of 5 cm cells, walled round.
+fn room(cells: usize) -> GridMap {
+    let mut g = GridMap::unknown(cells, cells, 0.05, Pose2D::default());
+    for r in 0..cells {
+        for c in 0..cells {
+            let edge = r == 0 || c == 0 || r == cells - 1 || c == cells - 1;
+            g.set((c, r), if edge { OCCUPIED } else { FREE });
+        }
+    }
+    g
+}
+
+fn pose_at(x: f64, y: f64, t: Duration) -> TreeMsg {
+    TreeMsg::Pose(PoseEstimate {
+        stamp: t,
+        pose: Pose2D::new(x, y, 0.0),
+        covariance: Matrix3::identity() * 1e-4,
+    })
+}
+
+fn goal(id: u32, x: f64, y: f64) -> NavGoal {
+    NavGoal {
+        id,
+        pose: Pose2D::new(x, y, 0.0),
+        tolerance: 0.2,
+    }
+}
+
+fn ms(n: u64) -> Duration {
+    Duration::from_millis(n)
+}
+
+fn events_in(log: &Log) -> Vec<ComponentEvent> {
+    log.lock()
+        .unwrap()
+        .iter()
+        .filter_map(|m| match m {
+            TreeMsg::Event(e) => Some(e.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn requests(log: &Log) -> Vec<PlanRequest> {
+    log.lock()
+        .unwrap()
+        .iter()
+        .filter_map(|m| match m {
+            TreeMsg::PlanRequest(r) => Some(*r),
+            _ => None,
+        })
+        .collect()
+}
+
+fn velocities(log: &Log) -> usize {
+    log.lock()
+        .unwrap()
+        .iter()
+        .filter(|m| matches!(m, TreeMsg::Velocity(_)))
+        .count()
+}
+
+fn restarts(sys: &System<TreeMsg>, path: &str) -> u64 {
+    sys.stats()
+        .iter()
+        .find(|s| s.path() == path)
+        .map_or(0, |s| s.restarts())
+}
+
+/// What stands in for the PathPlanner.
+#[derive(Clone, Copy, PartialEq)]
+enum Planner {
+    /// The real one.
+    Real,
+    /// Takes requests and never answers.
+    Silent,
+    /// The router has no route to a planner.
+    Unroutable,
+    /// A temporary child that has stopped: its mailbox is closed.
+    Gone,
+}
+
+struct AutoMoveTree {
+    sys: System<TreeMsg>,
+    /// Events from AutoMove.
+    events: Log,
+    /// Velocities (and, for a silent planner, plan requests).
+    sent: Log,
+    ticks: Arc<Ticks>,
+}
+
+impl AutoMoveTree {
+    async fn start(planner: Planner, config: AutoMoveConfig) -> Self {
+        let (events, sent) = (Log::default(), Log::default());
+        let ticks = Arc::new(Ticks::default());
+        let tick: Tick = Some(ticks.clone());
+        let grid = Arc::new(room(200));
+        let (e, s1, s2, g1) = (events.clone(), sent.clone(), sent.clone(), grid.clone());
+        let mut root = SupervisorSpec::new("root")
+            .intensity(10, Duration::from_secs(5))
+            .control(64, move || Sink(e.clone()))
+            .child(ChildSpec::worker("auto_move", 64, move || {
+                AutoMoveActor::new(config, grid.clone(), tick.clone())
+            }))
+            .child(ChildSpec::worker("sink", 256, move || Sink(s1.clone())));
+        root = match planner {
+            Planner::Real => root.child(ChildSpec::worker("planner", 16, move || {
+                PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g1.clone())
+            })),
+            Planner::Silent | Planner::Unroutable => {
+                root.child(ChildSpec::worker("planner", 16, move || Sink(s2.clone())))
+            }
+            Planner::Gone => {
+                root.child(ChildSpec::worker("planner", 16, || Quitter).restart(Restart::Temporary))
+            }
+        };
+        let root = root.routes(move |n| {
+            let (am, sink, pl) = (n.child("auto_move")?, n.child("sink")?, n.child("planner")?);
+            Ok(move |m: &TreeMsg, _: RouteFrom| match m {
+                TreeMsg::PlanRequest(_) if planner == Planner::Unroutable => Route::Drop,
+                TreeMsg::PlanRequest(_) => pl,
+                TreeMsg::PlanReply(_) => am,
+                TreeMsg::Velocity(_) => sink,
+                TreeMsg::Event(_) => Route::Control,
+                _ => Route::Drop,
+            })
+        });
+        let sys = System::start(root, Clock::realtime()).await.unwrap();
+        if planner == Planner::Gone {
+            sys.addr("/root/planner")
+                .unwrap()
+                .tell(TreeMsg::EndOfTick(Duration::ZERO))
+                .await
+                .unwrap();
+            tokio::time::sleep(ms(50)).await;
+        }
+        Self {
+            sys,
+            events,
+            sent,
+            ticks,
+        }
+    }
+
+    async fn tell(&self, msg: TreeMsg) {
+        self.sys
+            .addr("/root/auto_move")
+            .unwrap()
+            .tell(msg)
+            .await
+            .unwrap();
+    }
+
+    async fn command(&self, c: Command) {
+        self.tell(TreeMsg::Command(Component::AutoMove, c)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn auto_move_reports_no_path_at_once_when_there_is_no_planner_to_ask() {
+    for planner in [Planner::Unroutable, Planner::Gone] {
+        let t = AutoMoveTree::start(planner, AutoMoveConfig::default()).await;
+        t.tell(pose_at(1.0, 1.0, ms(0))).await;
+        t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+        // The tick is not held for a reply that cannot come (it was held
+        // for ever before, and the lockstep bridge gave up on the tick).
+        t.tell(TreeMsg::EndOfTick(ms(50))).await;
+        until("the tick is done", || t.ticks.done_with(ms(50))).await;
+        until("NoPath", || {
+            events_in(&t.events)
+                .iter()
+                .any(|e| matches!(e, ComponentEvent::NoPath { goal: 1 }))
+        })
+        .await;
+        assert_eq!(restarts(&t.sys, "/root/auto_move"), 0);
+        t.sys.shutdown().await.unwrap();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn auto_move_takes_a_planner_that_never_answers_as_timed_out() {
+    let config = AutoMoveConfig {
+        plan_timeout_s: 0.2,
+        ..AutoMoveConfig::default()
+    };
+    let t = AutoMoveTree::start(Planner::Silent, config).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    // In lockstep the plan is asked for at the end of the tick.
+    t.tell(TreeMsg::EndOfTick(ms(50))).await;
+    until("a request", || requests(&t.sent).len() == 1).await;
+    // Waited for ever, stopped, before.
+    until("NoPath after the timeout", || {
+        events_in(&t.events)
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::NoPath { goal: 1 }))
+    })
+    .await;
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn suspend_or_cancel_while_a_tick_is_held_for_a_plan_frees_the_tick() {
+    let t = AutoMoveTree::start(Planner::Silent, AutoMoveConfig::default()).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    t.tell(TreeMsg::EndOfTick(ms(50))).await;
+    tokio::time::sleep(ms(100)).await;
+    assert!(!t.ticks.done_with(ms(50)), "held for the plan");
+    t.command(Command::Suspend).await;
+    until("the held tick is freed by Suspend", || {
+        t.ticks.done_with(ms(50))
+    })
+    .await;
+    t.command(Command::Resume).await;
+    t.tell(TreeMsg::EndOfTick(ms(100))).await;
+    tokio::time::sleep(ms(100)).await;
+    assert!(!t.ticks.done_with(ms(100)), "held again after Resume");
+    t.command(Command::Cancel).await;
+    until("the held tick is freed by Cancel", || {
+        t.ticks.done_with(ms(100))
+    })
+    .await;
+    assert_eq!(restarts(&t.sys, "/root/auto_move"), 0);
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_plan_reply_with_an_unknown_id_or_for_a_replaced_goal_is_ignored() {
+    let t = AutoMoveTree::start(Planner::Silent, AutoMoveConfig::default()).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    t.tell(TreeMsg::EndOfTick(ms(50))).await;
+    until("the first request", || requests(&t.sent).len() == 1).await;
+    // Go again while the first plan is awaited: the second goal replaces
+    // the first, and the tick held for the first plan is freed.
+    t.command(Command::Go(goal(2, 8.0, 2.0))).await;
+    until("the held tick is freed by the new goal", || {
+        t.ticks.done_with(ms(50))
+    })
+    .await;
+    t.tell(TreeMsg::EndOfTick(ms(100))).await;
+    until("the second request", || requests(&t.sent).len() == 2).await;
+    let (first, second) = (requests(&t.sent)[0], requests(&t.sent)[1]);
+    assert_eq!(second.goal, Pose2D::new(8.0, 2.0, 0.0));
+    let path = |to: Pose2D| interfaces::messages::Path {
+        poses: vec![Pose2D::new(1.0, 1.0, 0.0), to],
+    };
+    // A reply nobody asked for, and the first goal's: the first was taken
+    // (and followed towards the second goal) when Go did not drop it.
+    for stale in [
+        PlanReply {
+            id: 999,
+            result: Ok(path(Pose2D::new(5.0, 5.0, 0.0))),
+        },
+        PlanReply {
+            id: first.id,
+            result: Ok(path(first.goal)),
+        },
+    ] {
+        t.tell(TreeMsg::PlanReply(Arc::new(stale))).await;
+    }
+    tokio::time::sleep(ms(100)).await;
+    assert!(
+        !t.ticks.done_with(ms(100)),
+        "still waiting for its own reply"
+    );
+    assert_eq!(velocities(&t.sent), 0, "nothing followed");
+    t.tell(TreeMsg::PlanReply(Arc::new(PlanReply {
+        id: second.id,
+        result: Ok(path(second.goal)),
+    })))
+    .await;
+    until("the tick is done once its reply came", || {
+        t.ticks.done_with(ms(100))
+    })
+    .await;
+    assert!(velocities(&t.sent) > 0);
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_goal_that_is_not_finite_or_has_no_tolerance_is_refused_with_a_fault() {
+    let t = AutoMoveTree::start(Planner::Real, AutoMoveConfig::default()).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    for bad in [
+        NavGoal {
+            tolerance: f64::NAN,
+            ..goal(1, 8.0, 8.0)
+        },
+        NavGoal {
+            tolerance: -1.0,
+            ..goal(2, 8.0, 8.0)
+        },
+        NavGoal {
+            pose: Pose2D::new(f64::INFINITY, 0.0, 0.0),
+            ..goal(3, 8.0, 8.0)
+        },
+    ] {
+        t.command(Command::Go(bad)).await;
+    }
+    until("three faults", || {
+        events_in(&t.events)
+            .iter()
+            .filter(|e| matches!(e, ComponentEvent::Fault { .. }))
+            .count()
+            == 3
+    })
+    .await;
+    assert!(events_in(&t.events)
+        .iter()
+        .all(|e| !matches!(e, ComponentEvent::AutoMoveStarted { .. })));
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replan_period_of_1e300_seconds_does_not_panic_the_shell() {
+    // Built in code, past the config's check: Duration::from_secs_f64
+    // panicked on every tick.
+    let config = AutoMoveConfig {
+        replan_period_s: 1e300,
+        ..AutoMoveConfig::default()
+    };
+    let t = AutoMoveTree::start(Planner::Real, config).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    for k in 1..=5 {
+        t.tell(pose_at(1.0, 1.0, ms(50 * k))).await;
+        t.tell(TreeMsg::EndOfTick(ms(50 * k))).await;
+    }
+    until("five ticks", || t.ticks.done_with(ms(250))).await;
+    assert_eq!(restarts(&t.sys, "/root/auto_move"), 0);
+    t.sys.shutdown().await.unwrap();
+}
+
+/// A tree of one shell under test, whose sends all go to a sink.
+async fn one(spec: ChildSpec<TreeMsg>) -> (System<TreeMsg>, Log, Log) {
+    let (events, sent) = (Log::default(), Log::default());
+    let (e, s) = (events.clone(), sent.clone());
+    let root = SupervisorSpec::new("root")
+        .intensity(10, Duration::from_secs(5))
+        .control(64, move || Sink(e.clone()))
+        .child(spec)
+        .child(ChildSpec::worker("sink", 1024, move || Sink(s.clone())))
+        .routes(|n| {
+            let sink = n.child("sink")?;
+            Ok(move |m: &TreeMsg, _: RouteFrom| match m {
+                TreeMsg::Event(_) => Route::Control,
+                _ => sink,
+            })
+        });
+    let sys = System::start(root, Clock::realtime()).await.unwrap();
+    (sys, events, sent)
+}
+
+async fn tell(sys: &System<TreeMsg>, path: &str, msg: TreeMsg) {
+    sys.addr(path).unwrap().tell(msg).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_planner_past_its_deadline_answers_timed_out_and_serves_the_next_request() {
+    // Dijkstra corner to corner on 4 M open cells: about 0.4 s, far longer
+    // than 50 ms.
+    let config = PlannerConfig {
+        kind: PlannerKind::Dijkstra,
+        deadline_ms: 50,
+        ..PlannerConfig::default()
+    };
+    let grid = Arc::new(room(2000));
+    let (sys, _, sent) = one(ChildSpec::worker("planner", 16, move || {
+        PathPlannerActor::new(PathPlanner::new(config.clone()), grid.clone())
+    }))
+    .await;
+    let far = PlanRequest {
+        id: 1,
+        start: Pose2D::new(1.0, 1.0, 0.0),
+        goal: Pose2D::new(98.0, 98.0, 0.0),
+    };
+    let near = PlanRequest {
+        id: 2,
+        start: Pose2D::new(1.0, 1.0, 0.0),
+        goal: Pose2D::new(1.3, 1.0, 0.0),
+    };
+    let t0 = Instant::now();
+    tell(&sys, "/root/planner", TreeMsg::PlanRequest(far)).await;
+    tell(&sys, "/root/planner", TreeMsg::PlanRequest(near)).await;
+    let replies = || -> Vec<PlanReply> {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .filter_map(|m| match m {
+                TreeMsg::PlanReply(r) => Some((**r).clone()),
+                _ => None,
+            })
+            .collect()
+    };
+    until("two replies", || replies().len() == 2).await;
+    // The far search stops at its deadline and frees the planner: the near
+    // one is answered at once. The search ran on (about 0.4 s) holding the
+    // planner's lock before, and the actor waited on that lock on a worker.
+    let took = t0.elapsed();
+    assert!(took < ms(300), "{took:?}");
+    let r = replies();
+    assert_eq!((r[0].id, &r[0].result), (1, &Err(NoPath::TimedOut)));
+    assert_eq!(r[1].id, 2);
+    assert!(r[1].result.is_ok(), "{:?}", r[1].result);
+    assert_eq!(restarts(&sys, "/root/planner"), 0);
+    sys.shutdown().await.unwrap();
+}
+
+fn sweep(n: usize, range: f64, t: Duration) -> TreeMsg {
+    TreeMsg::Scan(Arc::new(LaserScan {
+        stamp: t,
+        angle_min: -std::f64::consts::PI,
+        angle_increment: std::f64::consts::TAU / n as f64,
+        range_min: 0.05,
+        range_max: 8.0,
+        ranges: vec![range; n],
+    }))
+}
+
+fn maps(cells: usize) -> TreeMsg {
+    TreeMsg::MapsUpdated(MapsUpdated {
+        grid: Arc::new(room(cells)),
+        objects: Arc::new(ObjectMap::default()),
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn maps_of_another_size_are_taken_by_the_mapper_planner_and_mcl_without_a_failure() {
+    let big = Arc::new(room(200));
+    let (g1, g2, g3) = (big.clone(), big.clone(), big.clone());
+    let (events, sent) = (Log::default(), Log::default());
+    let (e, s) = (events.clone(), sent.clone());
+    let root = SupervisorSpec::new("root")
+        .intensity(10, Duration::from_secs(5))
+        .control(64, move || Sink(e.clone()))
+        .child(ChildSpec::worker("mapper", 64, move || {
+            MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
+        }))
+        .child(ChildSpec::worker("planner", 64, move || {
+            PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g2.clone())
+        }))
+        .child(ChildSpec::worker("localizer", 64, move || {
+            let mcl = MclLocalizer::new(
+                &g3,
+                Pose2D::new(5.0, 5.0, 0.0),
+                Matrix3::identity() * 0.01,
+                MclConfig::default(),
+                1,
+            )
+            .unwrap();
+            LocalizerActor::new(Filter::Mcl(Box::new(mcl)), None)
+        }))
+        .child(ChildSpec::worker("sink", 1024, move || Sink(s.clone())))
+        .routes(|n| {
+            let sink = n.child("sink")?;
+            Ok(move |m: &TreeMsg, _: RouteFrom| match m {
+                TreeMsg::Event(_) => Route::Control,
+                _ => sink,
+            })
+        });
+    let sys = System::start(root, Clock::realtime()).await.unwrap();
+    for who in ["/root/mapper", "/root/planner", "/root/localizer"] {
+        // Bigger, then much smaller, then a single cell.
+        for cells in [400, 20, 1] {
+            tell(&sys, who, maps(cells)).await;
+            tell(&sys, who, pose_at(0.5, 0.5, ms(0))).await;
+            tell(&sys, who, sweep(360, 0.4, ms(0))).await;
+            let odo = Odometry {
+                stamp: ms(0),
+                pose: Pose2D::default(),
+                twist: Twist::default(),
+                covariance: Matrix3::zeros(),
+            };
+            tell(&sys, who, TreeMsg::Odometry(odo)).await;
+            tell(
+                &sys,
+                who,
+                TreeMsg::PlanRequest(PlanRequest {
+                    id: cells as u64,
+                    start: Pose2D::new(0.5, 0.5, 0.0),
+                    goal: Pose2D::new(0.7, 0.5, 0.0),
+                }),
+            )
+            .await;
+        }
+    }
+    let replies = || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .filter(|m| matches!(m, TreeMsg::PlanReply(_)))
+            .count()
+    };
+    until("the planner answers on every map", || replies() == 3).await;
+    tokio::time::sleep(ms(200)).await;
+    for who in ["/root/mapper", "/root/planner", "/root/localizer"] {
+        assert_eq!(restarts(&sys, who), 0, "{who}");
+    }
+    assert!(events_in(&events).is_empty(), "{:?}", events_in(&events));
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_malformed_grid_in_new_maps_is_refused_with_a_fault_and_the_old_map_kept() {
+    let grid = Arc::new(room(200));
+    let (g1, g2, g3) = (grid.clone(), grid.clone(), grid.clone());
+    let (events, sent) = (Log::default(), Log::default());
+    let (e, s) = (events.clone(), sent.clone());
+    let root = SupervisorSpec::new("root")
+        .intensity(10, Duration::from_secs(5))
+        .control(64, move || Sink(e.clone()))
+        .child(ChildSpec::worker("mapper", 64, move || {
+            MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
+        }))
+        .child(ChildSpec::worker("planner", 64, move || {
+            PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g2.clone())
+        }))
+        .child(ChildSpec::worker("localizer", 64, move || {
+            let mcl = MclLocalizer::new(
+                &g3,
+                Pose2D::new(5.0, 5.0, 0.0),
+                Matrix3::identity() * 0.01,
+                MclConfig::default(),
+                1,
+            )
+            .unwrap();
+            LocalizerActor::new(Filter::Mcl(Box::new(mcl)), None)
+        }))
+        .child(ChildSpec::worker("sink", 1024, move || Sink(s.clone())))
+        .routes(|n| {
+            let sink = n.child("sink")?;
+            Ok(move |m: &TreeMsg, _: RouteFrom| match m {
+                TreeMsg::Event(_) => Route::Control,
+                _ => sink,
+            })
+        });
+    let sys = System::start(root, Clock::realtime()).await.unwrap();
+    // A 200 × 200 grid with its last row missing.
+    let mut broken = room(200);
+    broken.cells.truncate(200 * 199);
+    let bad = TreeMsg::MapsUpdated(MapsUpdated {
+        grid: Arc::new(broken),
+        objects: Arc::new(ObjectMap::default()),
+    });
+    for who in ["/root/mapper", "/root/planner", "/root/localizer"] {
+        tell(&sys, who, bad.clone()).await;
+    }
+    until("three faults", || {
+        events_in(&events)
+            .iter()
+            .filter(|e| matches!(e, ComponentEvent::Fault { reason, .. } if reason.contains("malformed")))
+            .count()
+            == 3
+    })
+    .await;
+    // The Mapper indexed out of bounds (a restart) and MCL failed (a
+    // restart) before; each keeps its old map and serves.
+    tell(
+        &sys,
+        "/root/planner",
+        TreeMsg::PlanRequest(PlanRequest {
+            id: 7,
+            start: Pose2D::new(1.0, 1.0, 0.0),
+            goal: Pose2D::new(8.0, 8.0, 0.0),
+        }),
+    )
+    .await;
+    until("a plan on the old map", || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .any(|m| matches!(m, TreeMsg::PlanReply(r) if r.id == 7 && r.result.is_ok()))
+    })
+    .await;
+    for who in ["/root/mapper", "/root/planner", "/root/localizer"] {
+        assert_eq!(restarts(&sys, who), 0, "{who}");
+    }
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_mcl_sweep_past_its_deadline_fails_the_localizer_which_restarts_and_serves() {
+    let grid = Arc::new(room(200));
+    let instances = Arc::new(AtomicUsize::new(0));
+    let n = instances.clone();
+    let (sys, _, sent) = one(ChildSpec::worker("localizer", 64, move || {
+        let mcl = MclLocalizer::new(
+            &grid,
+            Pose2D::new(5.0, 5.0, 0.0),
+            Matrix3::identity() * 0.01,
+            MclConfig {
+                beam_step: 1,
+                ..MclConfig::default()
+            },
+            1,
+        )
+        .unwrap();
+        // The first instance has no time at all for a sweep.
+        let deadline = if n.fetch_add(1, Ordering::SeqCst) == 0 {
+            Duration::ZERO
+        } else {
+            Duration::from_secs(1)
+        };
+        LocalizerActor::new(Filter::Mcl(Box::new(mcl)), None).with_deadline(deadline)
+    }))
+    .await;
+    // A sweep of 4096 beams for 2000 particles: tens of milliseconds, well
+    // past a zero deadline (the timer's granularity is a millisecond).
+    tell(&sys, "/root/localizer", sweep(4096, 3.0, ms(0))).await;
+    until("a restart", || restarts(&sys, "/root/localizer") == 1).await;
+    // The sweep that failed it is dropped, not retried; the new instance
+    // takes the next sweep and odometry and publishes its estimate.
+    tell(&sys, "/root/localizer", sweep(360, 3.0, ms(50))).await;
+    let odo = Odometry {
+        stamp: ms(50),
+        pose: Pose2D::default(),
+        twist: Twist::default(),
+        covariance: Matrix3::zeros(),
+    };
+    tell(&sys, "/root/localizer", TreeMsg::Odometry(odo)).await;
+    until("an estimate", || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .any(|m| matches!(m, TreeMsg::Pose(p) if p.pose.x.is_finite()))
+    })
+    .await;
+    tokio::time::sleep(ms(100)).await;
+    assert_eq!(restarts(&sys, "/root/localizer"), 1);
+    assert_eq!(instances.load(Ordering::SeqCst), 2);
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_localizer_takes_an_odometry_jump_as_a_new_reference_not_as_motion() {
+    let (sys, _, sent) = one(ChildSpec::worker("localizer", 64, || {
+        let ekf = EkfLocalizer::new(
+            Pose2D::new(1.0, 1.0, 0.0),
+            Matrix3::identity() * 1e-4,
+            ObjectMap::default(),
+            EkfConfig::default(),
+        );
+        LocalizerActor::new(Filter::Ekf(Box::new(ekf)), None)
+    }))
+    .await;
+    // 3 cm a step, then the odometry frame jumps by a megametre, then
+    // 3 cm a step again.
+    for (k, x) in [0.0, 0.03, 1e6, 1e6 + 0.03, 1e6 + 0.06]
+        .into_iter()
+        .enumerate()
+    {
+        let odo = Odometry {
+            stamp: ms(50 * k as u64),
+            pose: Pose2D::new(x, 0.0, 0.0),
+            twist: Twist::default(),
+            covariance: Matrix3::zeros(),
+        };
+        tell(&sys, "/root/localizer", TreeMsg::Odometry(odo)).await;
+    }
+    let last = || {
+        sent.lock().unwrap().iter().rev().find_map(|m| match m {
+            TreeMsg::Pose(p) if p.stamp == ms(200) => Some(*p),
+            _ => None,
+        })
+    };
+    until("the last estimate", || last().is_some()).await;
+    let p = last().unwrap();
+    // Three steps of 3 cm: 1.09 m, with a covariance of centimetres.
+    assert!((p.pose.x - 1.09).abs() < 1e-9, "{:?}", p.pose);
+    assert!(p.covariance[(0, 0)] < 1e-3, "{}", p.covariance);
+    sys.shutdown().await.unwrap();
+}
+
+fn prior() -> ObjectMap {
+    let mut m = ObjectMap::default();
+    m.upsert(MapObject {
+        id: 1,
+        label: "plant".into(),
+        pose: Pose2D::new(3.0, 1.0, 0.0),
+        covariance: Matrix3::identity() * 1e-4,
+        footprint: None,
+    });
+    m
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn auto_mapping_finishing_without_starting_does_nothing_and_a_failed_save_is_a_fault() {
+    let base = std::env::temp_dir().join(format!("petrinav-actors-{}", std::process::id()));
+    std::fs::create_dir_all(&base).unwrap();
+    // A folder that cannot be made: its parent is a file.
+    let blocker = base.join("a-file");
+    std::fs::write(&blocker, "not a folder").unwrap();
+    let save_to: PathBuf = blocker.join("maps");
+    let grid = Arc::new(room(200));
+    let (sys, events, sent) = one(ChildSpec::worker("auto_mapping", 64, move || {
+        AutoMappingActor::new(
+            AutoMappingConfig::default(),
+            grid.clone(),
+            Arc::new(prior()),
+            Some(save_to.clone()),
+            None,
+        )
+    }))
+    .await;
+    let am = "/root/auto_mapping";
+    let cmd = |c| TreeMsg::Command(Component::AutoMapping, c);
+    tell(&sys, am, cmd(Command::FinishMapping)).await;
+    tell(&sys, am, pose_at(1.0, 1.0, ms(0))).await;
+    tell(&sys, am, cmd(Command::StartMapping)).await;
+    tell(&sys, am, cmd(Command::StartMapping)).await;
+    tell(&sys, am, sweep(360, 2.0, ms(0))).await;
+    tell(&sys, am, cmd(Command::FinishMapping)).await;
+    until("AutoMappingDone", || {
+        events_in(&events)
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::AutoMappingDone))
+    })
+    .await;
+    let ev = events_in(&events);
+    // The save's failure is reported; the actor kept its maps and
+    // published them (it failed and lost them before).
+    assert!(
+        matches!(&ev[0], ComponentEvent::Fault { reason, .. } if reason.contains("not saved")),
+        "{ev:?}"
+    );
+    assert_eq!(ev.len(), 2, "{ev:?}");
+    assert!(sent
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|m| matches!(m, TreeMsg::MapsUpdated(u) if u.objects.get(1).is_some())));
+    assert_eq!(restarts(&sys, am), 0);
+    sys.shutdown().await.unwrap();
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn contour_tracking_refuses_a_goal_it_could_never_reach_within_its_tolerance() {
+    let (sys, events, sent) = one(ChildSpec::worker("contour_tracking", 64, || {
+        ContourTrackingActor::new(ContourConfig::default(), None)
+    }))
+    .await;
+    let ct = "/root/contour_tracking";
+    let bad = NavGoal {
+        tolerance: f64::NAN,
+        ..goal(1, 5.0, 0.0)
+    };
+    tell(
+        &sys,
+        ct,
+        TreeMsg::Command(Component::ContourTracking, Command::Go(bad)),
+    )
+    .await;
+    tell(&sys, ct, sweep(360, f64::INFINITY, ms(0))).await;
+    tell(&sys, ct, pose_at(0.0, 0.0, ms(0))).await;
+    until("a fault", || {
+        events_in(&events)
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::Fault { .. }))
+    })
+    .await;
+    tokio::time::sleep(ms(100)).await;
+    // It does not drive at a goal it would follow for ever.
+    assert_eq!(velocities(&sent), 0);
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 1)]
+async fn a_new_map_is_taken_off_the_workers_so_that_other_actors_keep_running() {
+    let small = Arc::new(room(100));
+    let (g1, g2) = (small.clone(), small.clone());
+    let (events, sent) = (Log::default(), Log::default());
+    let (e, s) = (events.clone(), sent.clone());
+    let root = SupervisorSpec::new("root")
+        .intensity(10, Duration::from_secs(5))
+        .control(64, move || Sink(e.clone()))
+        .child(ChildSpec::worker("mapper", 64, move || {
+            MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
+        }))
+        .child(ChildSpec::worker("localizer", 64, move || {
+            let mcl = MclLocalizer::new(
+                &g2,
+                Pose2D::new(2.0, 2.0, 0.0),
+                Matrix3::identity() * 0.01,
+                MclConfig::default(),
+                1,
+            )
+            .unwrap();
+            LocalizerActor::new(Filter::Mcl(Box::new(mcl)), None)
+        }))
+        .child(ChildSpec::worker("sink", 1024, move || Sink(s.clone())))
+        .routes(|n| {
+            let sink = n.child("sink")?;
+            Ok(move |m: &TreeMsg, _: RouteFrom| match m {
+                TreeMsg::Event(_) => Route::Control,
+                _ => sink,
+            })
+        });
+    let sys = System::start(root, Clock::realtime()).await.unwrap();
+    // 2500 × 2500 cells: each shell's distance transform takes a quarter
+    // of a second or more, and the runtime has a single worker.
+    let big = maps(2500);
+    tell(&sys, "/root/mapper", big.clone()).await;
+    tell(&sys, "/root/localizer", big).await;
+    // Wall time on this thread, not the runtime's timers: those are driven
+    // by the worker, which is the thing being measured.
+    std::thread::sleep(ms(20));
+    let t0 = Instant::now();
+    tell(&sys, "/root/sink", TreeMsg::EndOfTick(ms(1))).await;
+    while !sent
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|m| matches!(m, TreeMsg::EndOfTick(_)))
+    {
+        assert!(t0.elapsed() < Duration::from_secs(10));
+        std::thread::sleep(ms(1));
+    }
+    // Both transforms ran inline on the one worker before, and the sink
+    // waited for them (half a second).
+    let waited = t0.elapsed();
+    assert!(waited < ms(100), "{waited:?}");
+    // And both shells serve on the new map afterwards.
+    tell(&sys, "/root/mapper", pose_at(50.0, 50.0, ms(0))).await;
+    tell(&sys, "/root/mapper", sweep(360, 2.0, ms(0))).await;
+    until("obstacles on the new map", || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .any(|m| matches!(m, TreeMsg::Obstacles(_)))
+    })
+    .await;
+    assert_eq!(restarts(&sys, "/root/mapper"), 0);
+    assert_eq!(restarts(&sys, "/root/localizer"), 0);
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn contour_tracking_suspended_keeps_its_goal_and_resumes_towards_it() {
+    let (sys, events, sent) = one(ChildSpec::worker("contour_tracking", 64, || {
+        ContourTrackingActor::new(ContourConfig::default(), None)
+    }))
+    .await;
+    let ct = "/root/contour_tracking";
+    let cmd = |c| TreeMsg::Command(Component::ContourTracking, c);
+    let moving = || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .rev()
+            .find_map(|m| match m {
+                TreeMsg::Velocity(v) => Some(v.twist.linear),
+                _ => None,
+            })
+            .unwrap_or(0.0)
+    };
+    tell(&sys, ct, sweep(360, f64::INFINITY, ms(0))).await;
+    tell(&sys, ct, cmd(Command::Go(goal(1, 5.0, 0.0)))).await;
+    tell(&sys, ct, pose_at(0.0, 0.0, ms(0))).await;
+    until("it drives", || moving() > 0.0).await;
+    tell(&sys, ct, cmd(Command::Suspend)).await;
+    tell(&sys, ct, pose_at(0.1, 0.0, ms(50))).await;
+    tokio::time::sleep(ms(50)).await;
+    assert_eq!(moving(), 0.0, "suspended");
+    // The goal was dropped on Suspend before: Resume did nothing.
+    tell(&sys, ct, cmd(Command::Resume)).await;
+    tell(&sys, ct, pose_at(0.1, 0.0, ms(100))).await;
+    until("it drives on after Resume", || moving() > 0.0).await;
+    tell(&sys, ct, pose_at(4.9, 0.0, ms(150))).await;
+    until("the goal is reached", || {
+        events_in(&events)
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::GoalReached { goal: 1 }))
+    })
+    .await;
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_camera_frame_of_twenty_thousand_detections_does_not_hold_a_worker_for_seconds() {
+    let grid = Arc::new(room(200));
+    let (sys, _, sent) = one(ChildSpec::worker("auto_mapping", 64, move || {
+        AutoMappingActor::new(
+            AutoMappingConfig::default(),
+            grid.clone(),
+            Arc::new(prior()),
+            None,
+            None,
+        )
+    }))
+    .await;
+    let am = "/root/auto_mapping";
+    let cmd = |c| TreeMsg::Command(Component::AutoMapping, c);
+    tell(&sys, am, pose_at(1.0, 1.0, ms(0))).await;
+    tell(&sys, am, cmd(Command::StartMapping)).await;
+    let detection = |id: u32| interfaces::messages::ObjectDetection {
+        id,
+        label: "box".into(),
+        range: 2.0,
+        bearing: 0.1,
+        relative_yaw: 0.0,
+        variance: [4e-4, 1e-4, 4e-4],
+    };
+    let frame = |objects| {
+        TreeMsg::Detections(Arc::new(interfaces::messages::Detections {
+            stamp: ms(0),
+            objects,
+        }))
+    };
+    // Fill the filter to its landmark cap: every update then costs the
+    // square of 3 × 256 rows.
+    tell(&sys, am, frame((10..265).map(detection).collect())).await;
+    let t0 = Instant::now();
+    tell(
+        &sys,
+        am,
+        frame((0..20_000).map(|k| detection(10 + k % 255)).collect()),
+    )
+    .await;
+    tell(&sys, am, cmd(Command::FinishMapping)).await;
+    until("the maps", || {
+        sent.lock()
+            .unwrap()
+            .iter()
+            .any(|m| matches!(m, TreeMsg::MapsUpdated(_)))
+    })
+    .await;
+    // Every one of the 20 000 was an update before: seconds on a worker.
+    let took = t0.elapsed();
+    assert!(took < Duration::from_secs(2), "{took:?}");
+    assert_eq!(restarts(&sys, am), 0);
+    sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_pose_estimate_that_is_not_finite_stops_auto_move_without_a_no_path() {
+    let t = AutoMoveTree::start(Planner::Real, AutoMoveConfig::default()).await;
+    let nan = TreeMsg::Pose(PoseEstimate {
+        stamp: ms(0),
+        pose: Pose2D::new(f64::NAN, 1.0, 0.0),
+        covariance: Matrix3::identity(),
+    });
+    t.tell(nan.clone()).await;
+    t.command(Command::Go(goal(1, 8.0, 8.0))).await;
+    for k in 1..=3 {
+        t.tell(nan.clone()).await;
+        t.tell(TreeMsg::EndOfTick(ms(50 * k))).await;
+    }
+    until("three ticks", || t.ticks.done_with(ms(150))).await;
+    // A plan from NaN came back "start off the map": a NoPath (t11) for a
+    // bad estimate, before.
+    assert!(
+        events_in(&t.events)
+            .iter()
+            .all(|e| !matches!(e, ComponentEvent::NoPath { .. })),
+        "{:?}",
+        events_in(&t.events)
+    );
+    // A good estimate and it plans and drives.
+    t.tell(pose_at(1.0, 1.0, ms(200))).await;
+    t.tell(TreeMsg::EndOfTick(ms(200))).await;
+    until("the tick after the good pose", || {
+        t.ticks.done_with(ms(200))
+    })
+    .await;
+    t.tell(pose_at(1.0, 1.0, ms(250))).await;
+    t.tell(TreeMsg::EndOfTick(ms(250))).await;
+    until("it drives", || {
+        t.sent.lock().unwrap().iter().any(
+            |m| matches!(m, TreeMsg::Velocity(v) if v.twist.linear > 0.0 || v.twist.angular != 0.0),
+        )
+    })
+    .await;
+    t.sys.shutdown().await.unwrap();
+}
