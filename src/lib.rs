@@ -2,4 +2,5 @@
 //! not depend on one another. The binary (`src/main.rs`) is the command line.
 
 pub mod bridge;
+pub mod plot;
 pub mod stack;

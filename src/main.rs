@@ -49,13 +49,25 @@ enum Command {
 fn main() -> ExitCode {
     restore_sigpipe();
     let cli = Cli::parse();
+    // A run keeps its log (and, asked, its trace) beside its other outputs.
+    let (mut json_file, mut chrome_file) = (cli.log_json.clone(), cli.chrome_trace.clone());
+    if let Command::Run(a) = &cli.command {
+        if let Err(e) = std::fs::create_dir_all(&a.out) {
+            eprintln!("error: creating {}: {e}", a.out.display());
+            return ExitCode::from(2);
+        }
+        json_file = json_file.or_else(|| Some(a.out.join("log.jsonl")));
+        if a.trace {
+            chrome_file = chrome_file.or_else(|| Some(a.out.join("trace.json")));
+        }
+    }
     // RUST_LOG filters; by default only warnings and errors reach stderr.
     let telemetry = runtime::telemetry::init(&runtime::telemetry::TelemetryConfig {
         default_filter: "warn".into(),
         file_filter: "info".into(),
         console: true,
-        json_file: cli.log_json.clone(),
-        chrome_file: cli.chrome_trace.clone(),
+        json_file,
+        chrome_file,
     });
     let _telemetry = match telemetry {
         Ok(guard) => guard,

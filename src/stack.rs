@@ -226,6 +226,10 @@ pub struct Outcome {
     pub restarts: u64,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
+    /// The grid map the robot was given.
+    pub map: Arc<interfaces::maps::GridMap>,
+    /// The scenario's goals.
+    pub goals: Vec<NavGoal>,
 }
 
 /// Loads the recoverer's state file: a missing file is a first run; a
@@ -252,9 +256,33 @@ fn load_state(path: &Path) -> (Option<PersistedState>, bool) {
     }
 }
 
+/// How [`run_with`] runs: besides the config.
+#[derive(Default)]
+pub struct RunOptions<'a> {
+    /// Overrides the config's and the scenario's seed.
+    pub seed: Option<u64>,
+    /// Paces the lockstep run to the wall clock at this many times real
+    /// time (1.0: real time, for watching); none: as fast as it goes.
+    pub realtime: Option<f64>,
+    /// Called with the simulated time after every tick (a progress bar).
+    pub on_tick: Option<&'a (dyn Fn(Duration) + Sync)>,
+}
+
 /// Runs the stack on the config's scenario in lockstep, to the end of its
 /// goals or its time limit.
 pub fn run(config: &RunConfig, seed: Option<u64>) -> Result<Outcome, StackError> {
+    run_with(
+        config,
+        &RunOptions {
+            seed,
+            ..RunOptions::default()
+        },
+    )
+}
+
+/// [`run`], with the options.
+pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome, StackError> {
+    let seed = options.seed;
     let scenario_path = config.resolve(&config.scenario);
     let mut scenario =
         sim_backend::Scenario::read(&scenario_path).map_err(|e| StackError::Load(e.to_string()))?;
@@ -295,6 +323,8 @@ pub fn run(config: &RunConfig, seed: Option<u64>) -> Result<Outcome, StackError>
         })
         .collect();
 
+    let map = Arc::new(sim.world().map.clone());
+    let all_goals = goals.clone();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -319,7 +349,7 @@ pub fn run(config: &RunConfig, seed: Option<u64>) -> Result<Outcome, StackError>
     let stack = Stack {
         components: config.components(),
         supervision: config.supervisors,
-        grid: Arc::new(sim.world().map.clone()),
+        grid: Arc::clone(&map),
         objects: Arc::new(sim.prior_object_map()),
         start: sim.start_pose(),
         start_covariance: Matrix3::from_diagonal(&nalgebra::Vector3::new(
@@ -380,11 +410,18 @@ pub fn run(config: &RunConfig, seed: Option<u64>) -> Result<Outcome, StackError>
     let limit = Duration::from_secs_f64(config.time_limit_s);
     std::thread::scope(|s| {
         s.spawn(|| {
+            let pacing = match options.realtime {
+                Some(speed) => Pacing::Realtime { speed },
+                None => Pacing::Lockstep,
+            };
             sim_backend::run_with(
                 &mut sim,
-                Pacing::Lockstep,
+                pacing,
                 limit,
                 |frames| {
+                    if let Some(f) = options.on_tick {
+                        f(frames.stamp);
+                    }
                     if finished.load(Ordering::SeqCst) {
                         return None;
                     }
@@ -407,7 +444,13 @@ pub fn run(config: &RunConfig, seed: Option<u64>) -> Result<Outcome, StackError>
     let restarts = sys.stats().iter().map(|s| s.restarts()).sum();
     rt.block_on(sys.shutdown())
         .map_err(|e| StackError::Run(format!("shutdown: {e}")))?;
-    let report = report.lock().map(|r| r.clone()).unwrap_or_default();
+    let mut report = report.lock().map(|r| r.clone()).unwrap_or_default();
+    // A goal the run never got to counts as not reached.
+    for g in &all_goals {
+        if !report.goal_reached.iter().any(|r| r.0 == g.id) {
+            report.goal_reached.push((g.id, false));
+        }
+    }
     let collisions = rows
         .iter()
         .flat_map(|r| {
@@ -425,5 +468,7 @@ pub fn run(config: &RunConfig, seed: Option<u64>) -> Result<Outcome, StackError>
         sim_time,
         restarts,
         error,
+        map,
+        goals: all_goals,
     })
 }

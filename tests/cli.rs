@@ -565,3 +565,53 @@ fn a_run_config_with_an_unknown_key_exits_2_naming_file_line_and_key() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("nowhere.toml"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn run_writes_the_summary_the_trajectory_its_plot_and_the_log_into_out() {
+    let dir = std::env::temp_dir().join(format!("petrinav-run-out-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().expect("a UTF-8 temp dir");
+    let out = petrinav(&["run", "--out", d, "--trace"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["goal_reached"][0]["reached"], true);
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("t_s,x,y,theta,est_x,est_y,est_theta,std_xy_m,std_theta_rad,behavior")
+    );
+    // Every tick names its behaviour, and both of §5.3's appear in order.
+    let behaviours: Vec<&str> = lines.map(|l| l.rsplit(',').next().unwrap_or("")).collect();
+    let first_ct = behaviours.iter().position(|b| *b == "contour_tracking");
+    assert!(first_ct.is_some_and(|i| behaviours[..i].iter().all(|b| *b == "auto_move")));
+    let svg = std::fs::read_to_string(dir.join("trajectory.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("contour_tracking"));
+    // The log has the firings, each a JSON line.
+    let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap();
+    let fired: Vec<serde_json::Value> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .filter(|v: &serde_json::Value| v["fields"]["message"] == "fired")
+        .collect();
+    let names: Vec<&str> = fired
+        .iter()
+        .filter_map(|v| v["fields"]["transition"].as_str())
+        .collect();
+    assert_eq!(
+        names,
+        summary["firings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|v| v.as_str())
+            .collect::<Vec<_>>()
+    );
+    assert!(dir.join("trace.json").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -2,6 +2,7 @@
 //!
 //! - [`gspn`]: analyse, convert, draw, simulate nets;
 //! - [`run`]: the whole stack on a scenario;
+//! - [`progress`]: progress bars for long runs;
 //! - [`sim`]: the simulator on its own;
 //! - [`bench`]: the benchmarks against the peers (`bench_runtime`,
 //!   `bench_sim`, and the GSPN one in `bench` itself).
@@ -11,6 +12,7 @@ mod bench_runtime;
 mod bench_sim;
 mod bench_stack;
 pub(crate) mod gspn;
+pub(crate) mod progress;
 pub(crate) mod run;
 pub(crate) mod sim;
 

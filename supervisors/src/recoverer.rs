@@ -90,10 +90,16 @@ impl RecovererActor {
         }
     }
 
-    fn behaviour(&self, b: &str) {
+    /// Records that behaviour `b` is the robot's from `ctx`'s now on.
+    fn behaviour(&self, ctx: &Context<TreeMsg>, b: &str) {
+        let t = ctx.now().as_secs_f64();
+        tracing::info!(actor = %ctx.path(), t, behavior = b, "behaviour");
         self.report(|r| {
             if r.behaviors.last().map(String::as_str) != Some(b) {
                 r.behaviors.push(b.to_string());
+            }
+            if r.behavior_switches.last().map(|s| s.1.as_str()) != Some(b) {
+                r.behavior_switches.push((t, b.to_string()));
             }
         });
     }
@@ -116,17 +122,17 @@ impl RecovererActor {
             let Some(goal) = goal else { return Ok(()) };
             match i {
                 0 => {
-                    self.behaviour("auto_move");
+                    self.behaviour(ctx, "auto_move");
                     self.command(ctx, Component::AutoMove, Command::Go(goal))
                         .await?;
                 }
                 1 => {
-                    self.behaviour("contour_tracking");
+                    self.behaviour(ctx, "contour_tracking");
                     self.command(ctx, Component::ContourTracking, Command::Go(goal))
                         .await?;
                 }
                 _ => {
-                    self.behaviour("auto_mapping");
+                    self.behaviour(ctx, "auto_mapping");
                     self.command(ctx, Component::AutoMapping, Command::StartMapping)
                         .await?;
                     self.command(ctx, Component::AutoMove, Command::Go(goal))
@@ -147,13 +153,13 @@ impl RecovererActor {
                 .await?;
         } else if t == cfg.replan_outcomes[0] {
             self.replan_deadline = None;
-            self.behaviour("auto_move");
+            self.behaviour(ctx, "auto_move");
         } else if t == cfg.replan_outcomes[1] {
             self.replan_deadline = None;
             self.command(ctx, Component::AutoMove, Command::Suspend)
                 .await?;
             if let Some(goal) = goal {
-                self.behaviour("contour_tracking");
+                self.behaviour(ctx, "contour_tracking");
                 self.command(ctx, Component::ContourTracking, Command::Go(goal))
                     .await?;
             }
@@ -286,7 +292,7 @@ impl RecovererActor {
                             }
                         }
                         Policy::None => {
-                            self.behaviour("auto_move");
+                            self.behaviour(ctx, "auto_move");
                             self.command(ctx, Component::AutoMove, Command::Go(g))
                                 .await?;
                         }
@@ -319,10 +325,12 @@ impl Actor for RecovererActor {
                 let c = p.covariance;
                 let (pos, th) = ((0.5 * (c[(0, 0)] + c[(1, 1)])).sqrt(), c[(2, 2)].sqrt());
                 if pos.is_finite() && th.is_finite() {
+                    let t = p.stamp.as_secs_f64();
                     self.report(|r| {
                         r.pose_std_sums.0 += pos;
                         r.pose_std_sums.1 += th;
                         r.pose_std_sums.2 += 1;
+                        r.pose_std.push((t, pos, th));
                     });
                 }
             }

@@ -29,6 +29,11 @@ pub struct Report {
     /// (√ of the mean of the x and y variances), heading standard deviation,
     /// and how many estimates.
     pub pose_std_sums: (f64, f64, u64),
+    /// Each Localizer estimate's time (simulated seconds), position and
+    /// heading standard deviations, as in `pose_std_sums`.
+    pub pose_std: Vec<(f64, f64, f64)>,
+    /// When (simulated seconds) each behaviour took over, in order.
+    pub behavior_switches: Vec<(f64, String)>,
     /// The object map AutoMapping published last.
     pub object_map: Option<std::sync::Arc<interfaces::maps::ObjectMap>>,
 }

@@ -1,0 +1,283 @@
+//! Plots of runs and experiments, as SVG: the Fig. 10-style trajectory
+//! over the map, and line plots of a quantity over time (Fig. 7c/7d).
+//!
+//! The launcher's glue: it draws what `stack::run` returned and nothing
+//! else, with plotters' SVG backend.
+
+use interfaces::maps::GridMap;
+use interfaces::messages::NavGoal;
+use plotters::prelude::*;
+use sim_backend::TrajectoryRow;
+
+/// A plot that could not be drawn.
+#[derive(Debug, thiserror::Error)]
+#[error("drawing {what}: {message}")]
+pub struct PlotError {
+    what: &'static str,
+    message: String,
+}
+
+fn plot_error(what: &'static str) -> impl Fn(String) -> PlotError {
+    move |message| PlotError { what, message }
+}
+
+/// The colour a behaviour is drawn in, as in Fig. 10f.
+fn behaviour_colour(b: &str) -> RGBColor {
+    match b {
+        "auto_move" => RGBColor(31, 119, 180),
+        "contour_tracking" => RGBColor(255, 127, 14),
+        "auto_mapping" => RGBColor(44, 160, 44),
+        _ => RGBColor(120, 120, 120),
+    }
+}
+
+/// The behaviour active at `t`, from the switches (time, behaviour).
+pub fn behaviour_at(switches: &[(f64, String)], t: f64) -> &str {
+    switches
+        .iter()
+        .take_while(|s| s.0 <= t + 1e-9)
+        .last()
+        .map_or("", |s| s.1.as_str())
+}
+
+/// What the trajectory plot shows.
+pub struct TrajectoryPlot<'a> {
+    /// The map the robot was given.
+    pub map: &'a GridMap,
+    /// One row per tick: truth, estimate, people, objects.
+    pub rows: &'a [TrajectoryRow],
+    /// When each behaviour took over.
+    pub switches: &'a [(f64, String)],
+    /// The goals.
+    pub goals: &'a [NavGoal],
+    /// The title.
+    pub title: &'a str,
+}
+
+/// The trajectory plot as SVG text: the map's occupied cells, the true
+/// path coloured by the behaviour driving it, the estimated path, the
+/// people's tracks, the objects where they ended up, and the goals.
+pub fn trajectory_svg(p: &TrajectoryPlot<'_>) -> Result<String, PlotError> {
+    let err = plot_error("the trajectory");
+    let mut svg = String::new();
+    let m = p.map;
+    let (x0, y0) = (m.origin.x, m.origin.y);
+    let (x1, y1) = (
+        x0 + m.width as f64 * m.resolution,
+        y0 + m.height as f64 * m.resolution,
+    );
+    // Pixels per metre chosen so that the longer side is about 1200 px.
+    let scale = 1200.0 / (x1 - x0).max(y1 - y0).max(1e-6);
+    let size = (
+        ((x1 - x0) * scale) as u32 + 80,
+        ((y1 - y0) * scale) as u32 + 110,
+    );
+    let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(p.title, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    // Occupied cells, one rectangle per run of them along a row.
+    let wall = RGBColor(60, 60, 60).filled();
+    let mut runs = Vec::new();
+    for r in 0..m.height {
+        let mut c = 0;
+        while c < m.width {
+            if m.cells[r * m.width + c] >= 50 {
+                let start = c;
+                while c < m.width && m.cells[r * m.width + c] >= 50 {
+                    c += 1;
+                }
+                let (ax, ay) = (
+                    x0 + start as f64 * m.resolution,
+                    y0 + r as f64 * m.resolution,
+                );
+                let (bx, by) = (x0 + c as f64 * m.resolution, ay + m.resolution);
+                runs.push(Rectangle::new([(ax, ay), (bx, by)], wall));
+            } else {
+                c += 1;
+            }
+        }
+    }
+    chart.draw_series(runs).map_err(|e| err(e.to_string()))?;
+    // People's tracks, thin and light.
+    let mut people: std::collections::BTreeMap<u32, Vec<(f64, f64)>> = Default::default();
+    for row in p.rows.iter().step_by(5) {
+        for &(id, x, y) in &row.people {
+            people.entry(id).or_default().push((x, y));
+        }
+    }
+    let person = RGBColor(214, 39, 40);
+    for track in people.values() {
+        chart
+            .draw_series(LineSeries::new(track.iter().copied(), person.mix(0.25)))
+            .map_err(|e| err(e.to_string()))?;
+        if let Some(&end) = track.last() {
+            chart
+                .draw_series([Circle::new(end, 5, person.filled())])
+                .map_err(|e| err(e.to_string()))?;
+        }
+    }
+    // The estimate, under the truth.
+    let estimate: Vec<(f64, f64)> = p
+        .rows
+        .iter()
+        .filter_map(|r| r.estimate.map(|e| (e.x, e.y)))
+        .collect();
+    chart
+        .draw_series(LineSeries::new(estimate, BLACK.mix(0.35)))
+        .map_err(|e| err(e.to_string()))?
+        .label("estimate")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK.mix(0.35)));
+    // The truth, one series per stretch of one behaviour.
+    let mut stretch: Vec<(f64, f64)> = Vec::new();
+    let mut current = None;
+    let mut labelled = std::collections::BTreeSet::new();
+    for row in p.rows {
+        let b = behaviour_at(p.switches, row.t.as_secs_f64());
+        if current != Some(b) && !stretch.is_empty() {
+            let last = *stretch.last().unwrap_or(&(0.0, 0.0));
+            draw_stretch(&mut chart, &stretch, current.unwrap_or(""), &mut labelled)
+                .map_err(&err)?;
+            stretch = vec![last];
+        }
+        current = Some(b);
+        stretch.push((row.truth.x, row.truth.y));
+    }
+    draw_stretch(&mut chart, &stretch, current.unwrap_or(""), &mut labelled).map_err(&err)?;
+    // Objects where they ended up, and the goals.
+    if let Some(last) = p.rows.last() {
+        chart
+            .draw_series(last.objects.iter().map(|(id, o)| {
+                EmptyElement::at((o.x, o.y))
+                    + Rectangle::new([(-4, -4), (4, 4)], RGBColor(148, 103, 189).filled())
+                    + Text::new(format!("{id}"), (6, -6), ("sans-serif", 12))
+            }))
+            .map_err(|e| err(e.to_string()))?;
+    }
+    chart
+        .draw_series(p.goals.iter().map(|g| {
+            EmptyElement::at((g.pose.x, g.pose.y))
+                + Cross::new((0, 0), 7, RGBColor(0, 150, 0).stroke_width(3))
+        }))
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    drop(chart);
+    drop(root);
+    Ok(svg)
+}
+
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+fn draw_stretch(
+    chart: &mut Chart<'_, '_>,
+    points: &[(f64, f64)],
+    behaviour: &str,
+    labelled: &mut std::collections::BTreeSet<String>,
+) -> Result<(), String> {
+    let colour = behaviour_colour(behaviour);
+    let series = chart
+        .draw_series(LineSeries::new(
+            points.iter().copied(),
+            colour.stroke_width(3),
+        ))
+        .map_err(|e| e.to_string())?;
+    if labelled.insert(behaviour.to_string()) {
+        let name = if behaviour.is_empty() {
+            "idle"
+        } else {
+            behaviour
+        };
+        series
+            .label(name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour.stroke_width(3)));
+    }
+    Ok(())
+}
+
+/// One line of a line plot: its name and (x, y) points.
+pub struct Line<'a> {
+    /// The legend's name.
+    pub name: &'a str,
+    /// The points.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A line plot of `lines`, as SVG text.
+pub fn lines_svg(
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    lines: &[Line<'_>],
+) -> Result<String, PlotError> {
+    let err = plot_error("a line plot");
+    let mut svg = String::new();
+    let all = lines.iter().flat_map(|l| l.points.iter());
+    let (mut xmax, mut ymax) = (1e-9_f64, 1e-9_f64);
+    for &(x, y) in all {
+        if x.is_finite() && y.is_finite() {
+            xmax = xmax.max(x);
+            ymax = ymax.max(y);
+        }
+    }
+    let root = SVGBackend::with_string(&mut svg, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..xmax, 0.0..ymax * 1.1)
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    for (i, l) in lines.iter().enumerate() {
+        let colour = Palette99::pick(i).to_rgba();
+        chart
+            .draw_series(LineSeries::new(
+                l.points
+                    .iter()
+                    .copied()
+                    .filter(|p| p.0.is_finite() && p.1.is_finite()),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| err(e.to_string()))?
+            .label(l.name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    drop(chart);
+    drop(root);
+    Ok(svg)
+}
