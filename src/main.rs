@@ -29,6 +29,9 @@ enum Command {
     /// Runs the whole stack (Fig. 3 with the GSPN ErrorRecoverer) on a
     /// scenario in the simulator.
     Run(cmd::run::RunArgs),
+    /// Reproduces the paper's experiments: §5.1 pose uncertainty, §5.2 map
+    /// update, §5.3 path blocking.
+    Experiment(cmd::experiment::ExperimentArgs),
     /// Analyse, convert and simulate generalized stochastic Petri nets.
     Gspn {
         #[command(subcommand)]
@@ -78,6 +81,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Run(args) => cmd::run::run(args),
+        Command::Experiment(args) => cmd::experiment::run(args),
         Command::Gspn { command } => cmd::gspn::run(command),
         Command::Sim { command } => cmd::sim::run(command),
         Command::Bench { command } => cmd::bench::run(command),

@@ -61,17 +61,7 @@ pub fn trajectory_svg(p: &TrajectoryPlot<'_>) -> Result<String, PlotError> {
     let err = plot_error("the trajectory");
     let mut svg = String::new();
     let m = p.map;
-    let (x0, y0) = (m.origin.x, m.origin.y);
-    let (x1, y1) = (
-        x0 + m.width as f64 * m.resolution,
-        y0 + m.height as f64 * m.resolution,
-    );
-    // Pixels per metre chosen so that the longer side is about 1200 px.
-    let scale = 1200.0 / (x1 - x0).max(y1 - y0).max(1e-6);
-    let size = (
-        ((x1 - x0) * scale) as u32 + 80,
-        ((y1 - y0) * scale) as u32 + 110,
-    );
+    let ((x0, y0, x1, y1), size) = frame(m);
     let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let mut chart = ChartBuilder::on(&root)
@@ -88,29 +78,7 @@ pub fn trajectory_svg(p: &TrajectoryPlot<'_>) -> Result<String, PlotError> {
         .y_desc("y (m)")
         .draw()
         .map_err(|e| err(e.to_string()))?;
-    // Occupied cells, one rectangle per run of them along a row.
-    let wall = RGBColor(60, 60, 60).filled();
-    let mut runs = Vec::new();
-    for r in 0..m.height {
-        let mut c = 0;
-        while c < m.width {
-            if m.cells[r * m.width + c] >= 50 {
-                let start = c;
-                while c < m.width && m.cells[r * m.width + c] >= 50 {
-                    c += 1;
-                }
-                let (ax, ay) = (
-                    x0 + start as f64 * m.resolution,
-                    y0 + r as f64 * m.resolution,
-                );
-                let (bx, by) = (x0 + c as f64 * m.resolution, ay + m.resolution);
-                runs.push(Rectangle::new([(ax, ay), (bx, by)], wall));
-            } else {
-                c += 1;
-            }
-        }
-    }
-    chart.draw_series(runs).map_err(|e| err(e.to_string()))?;
+    draw_walls(&mut chart, m).map_err(&err)?;
     // People's tracks, thin and light.
     let mut people: std::collections::BTreeMap<u32, Vec<(f64, f64)>> = Default::default();
     for row in p.rows.iter().step_by(5) {
@@ -172,6 +140,122 @@ pub fn trajectory_svg(p: &TrajectoryPlot<'_>) -> Result<String, PlotError> {
                 + Cross::new((0, 0), 7, RGBColor(0, 150, 0).stroke_width(3))
         }))
         .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    drop(chart);
+    drop(root);
+    Ok(svg)
+}
+
+/// The map's occupied cells, one rectangle per run of them along a row.
+fn draw_walls(chart: &mut Chart<'_, '_>, m: &GridMap) -> Result<(), String> {
+    let (x0, y0) = (m.origin.x, m.origin.y);
+    let wall = RGBColor(60, 60, 60).filled();
+    let mut runs = Vec::new();
+    for r in 0..m.height {
+        let mut c = 0;
+        while c < m.width {
+            if m.cells[r * m.width + c] >= 50 {
+                let start = c;
+                while c < m.width && m.cells[r * m.width + c] >= 50 {
+                    c += 1;
+                }
+                let (ax, ay) = (
+                    x0 + start as f64 * m.resolution,
+                    y0 + r as f64 * m.resolution,
+                );
+                let (bx, by) = (x0 + c as f64 * m.resolution, ay + m.resolution);
+                runs.push(Rectangle::new([(ax, ay), (bx, by)], wall));
+            } else {
+                c += 1;
+            }
+        }
+    }
+    chart.draw_series(runs).map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// The map's extent, and the picture's size for it.
+fn frame(m: &GridMap) -> ((f64, f64, f64, f64), (u32, u32)) {
+    let (x0, y0) = (m.origin.x, m.origin.y);
+    let (x1, y1) = (
+        x0 + m.width as f64 * m.resolution,
+        y0 + m.height as f64 * m.resolution,
+    );
+    // Pixels per metre chosen so that the longer side is about 1200 px.
+    let scale = 1200.0 / (x1 - x0).max(y1 - y0).max(1e-6);
+    let size = (
+        ((x1 - x0) * scale) as u32 + 80,
+        ((y1 - y0) * scale) as u32 + 110,
+    );
+    ((x0, y0, x1, y1), size)
+}
+
+/// The object map before and after an update, over the grid map, beside
+/// the objects' true poses: (id, x, y) each.
+pub fn object_maps_svg(
+    m: &GridMap,
+    before: &[(u32, f64, f64)],
+    after: &[(u32, f64, f64)],
+    truth: &[(u32, interfaces::geometry::Pose2D)],
+    title: &str,
+) -> Result<String, PlotError> {
+    let err = plot_error("the object maps");
+    let mut svg = String::new();
+    let ((x0, y0, x1, y1), size) = frame(m);
+    let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    draw_walls(&mut chart, m).map_err(&err)?;
+    let purple = RGBColor(148, 103, 189);
+    let green = RGBColor(0, 150, 0);
+    chart
+        .draw_series(
+            truth
+                .iter()
+                .map(|&(_, p)| Circle::new((p.x, p.y), 9, BLACK.stroke_width(1))),
+        )
+        .map_err(|e| err(e.to_string()))?
+        .label("true pose")
+        .legend(|(x, y)| Circle::new((x + 8, y), 5, BLACK.stroke_width(1)));
+    chart
+        .draw_series(before.iter().map(|&(id, x, y)| {
+            EmptyElement::at((x, y))
+                + Rectangle::new([(-5, -5), (5, 5)], purple.stroke_width(2))
+                + Text::new(format!("{id}"), (7, -14), ("sans-serif", 12))
+        }))
+        .map_err(|e| err(e.to_string()))?
+        .label("object map before")
+        .legend(move |(x, y)| {
+            Rectangle::new([(x + 3, y - 5), (x + 13, y + 5)], purple.stroke_width(2))
+        });
+    chart
+        .draw_series(
+            after
+                .iter()
+                .map(|&(_, x, y)| Circle::new((x, y), 4, green.filled())),
+        )
+        .map_err(|e| err(e.to_string()))?
+        .label("object map after")
+        .legend(move |(x, y)| Circle::new((x + 8, y), 4, green.filled()));
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))

@@ -230,6 +230,8 @@ pub struct Outcome {
     pub map: Arc<interfaces::maps::GridMap>,
     /// The scenario's goals.
     pub goals: Vec<NavGoal>,
+    /// The object map the robot was given.
+    pub prior_objects: Arc<interfaces::maps::ObjectMap>,
 }
 
 /// Loads the recoverer's state file: a missing file is a first run; a
@@ -324,6 +326,7 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
         .collect();
 
     let map = Arc::new(sim.world().map.clone());
+    let prior_objects = Arc::new(sim.prior_object_map());
     let all_goals = goals.clone();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -350,7 +353,7 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
         components: config.components(),
         supervision: config.supervisors,
         grid: Arc::clone(&map),
-        objects: Arc::new(sim.prior_object_map()),
+        objects: Arc::clone(&prior_objects),
         start: sim.start_pose(),
         start_covariance: Matrix3::from_diagonal(&nalgebra::Vector3::new(
             sd_xy * sd_xy,
@@ -470,5 +473,6 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
         error,
         map,
         goals: all_goals,
+        prior_objects,
     })
 }

@@ -615,3 +615,53 @@ fn run_writes_the_summary_the_trajectory_its_plot_and_the_log_into_out() {
     assert!(dir.join("trace.json").is_file());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn experiments_write_their_summary_fields_and_plots() {
+    let dir = std::env::temp_dir().join(format!("petrinav-experiments-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let read = |name: &str| -> serde_json::Value {
+        let out_dir = dir.join(name);
+        let out = petrinav(&["experiment", name, "--out", out_dir.to_str().unwrap()]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap())
+            .unwrap()
+    };
+    let pose = read("pose-uncertainty");
+    for key in ["mean_position_std_m", "mean_heading_std_rad"] {
+        let (c, s) = (
+            pose[key]["coincident"].as_f64(),
+            pose[key]["stale"].as_f64(),
+        );
+        assert!(c.zip(s).is_some_and(|(c, s)| s > c), "{key}: {pose}");
+    }
+    for plot in ["position_std.svg", "heading_std.svg"] {
+        let svg = std::fs::read_to_string(dir.join("pose-uncertainty").join(plot)).unwrap();
+        assert!(
+            svg.contains("coincident") && svg.contains("stale"),
+            "{plot}"
+        );
+    }
+    let map = read("map-update");
+    assert!(
+        map["moved_object_error_m"]
+            .as_f64()
+            .is_some_and(|e| e < 0.15),
+        "{map}"
+    );
+    let tasks = map["rates_after_each_task"].as_array().unwrap();
+    // §5.2: once the moved object is seen, λ3 overtakes λ1.
+    assert!(tasks
+        .iter()
+        .any(|t| t["rates"]["t3"].as_f64() > t["rates"]["t1"].as_f64()));
+    assert!(map["firings"].as_array().is_some_and(|f| !f.is_empty()));
+    assert!(
+        dir.join("map-update/rates.md").is_file()
+            && dir.join("map-update/object_map.svg").is_file()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -2,6 +2,7 @@
 //!
 //! - [`gspn`]: analyse, convert, draw, simulate nets;
 //! - [`run`]: the whole stack on a scenario;
+//! - [`experiment`]: the paper's §5.1–§5.3;
 //! - [`progress`]: progress bars for long runs;
 //! - [`sim`]: the simulator on its own;
 //! - [`bench`]: the benchmarks against the peers (`bench_runtime`,
@@ -11,6 +12,7 @@ pub(crate) mod bench;
 mod bench_runtime;
 mod bench_sim;
 mod bench_stack;
+pub(crate) mod experiment;
 pub(crate) mod gspn;
 pub(crate) mod progress;
 pub(crate) mod run;

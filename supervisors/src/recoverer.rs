@@ -168,6 +168,8 @@ impl RecovererActor {
         }
         if let Some(learned) = fired.learned {
             tracing::info!(actor = %ctx.path(), ?learned, "learned rates");
+            let (at, rates) = (ctx.now().as_secs_f64(), self.er.rates());
+            self.report(|r| r.learned.push((at, fired.transition.clone(), rates)));
             self.persist();
             match self.er.indices() {
                 Ok(ix) => {

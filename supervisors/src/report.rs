@@ -16,6 +16,9 @@ pub struct Report {
     pub rates_before: BTreeMap<String, f64>,
     /// Rates now.
     pub rates_after: BTreeMap<String, f64>,
+    /// The rates after each task's learning (eqs. 1–2): when (simulated
+    /// seconds), at which firing, and the rates then.
+    pub learned: Vec<(f64, String, BTreeMap<String, f64>)>,
     /// The performance indices after the last task (eqs. 8–9).
     pub indices: Vec<(String, f64)>,
     /// The marked places now.
