@@ -32,6 +32,9 @@ enum Command {
     /// Reproduces the paper's experiments: §5.1 pose uncertainty, §5.2 map
     /// update, §5.3 path blocking.
     Experiment(cmd::experiment::ExperimentArgs),
+    /// Filters a run's JSON-lines log, or prints the timeline of its GSPN
+    /// firings and behaviour switches.
+    Logs(cmd::logs::LogsArgs),
     /// Analyse, convert and simulate generalized stochastic Petri nets.
     Gspn {
         #[command(subcommand)]
@@ -82,6 +85,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(args) => cmd::run::run(args),
         Command::Experiment(args) => cmd::experiment::run(args),
+        Command::Logs(args) => cmd::logs::run(args),
         Command::Gspn { command } => cmd::gspn::run(command),
         Command::Sim { command } => cmd::sim::run(command),
         Command::Bench { command } => cmd::bench::run(command),

@@ -665,3 +665,51 @@ fn experiments_write_their_summary_fields_and_plots() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn logs_prints_the_timeline_and_filters_by_actor_time_and_level() {
+    let dir = std::env::temp_dir().join(format!("petrinav-logs-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().unwrap();
+    assert!(petrinav(&["run", "--out", d]).status.success());
+    let log = dir.join("log.jsonl");
+    let log = log.to_str().unwrap();
+    let text = |args: &[&str]| {
+        let out = petrinav(args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    // §5.3's firings and switches, in order, with their simulated times.
+    let timeline = text(&["logs", log, "--timeline"]);
+    let fires: Vec<&str> = timeline
+        .lines()
+        .filter_map(|l| l.split("fire ").nth(1)?.split_whitespace().next())
+        .collect();
+    assert_eq!(fires, ["t1", "t11", "t13", "t9"], "{timeline}");
+    assert!(
+        timeline.contains("behaviour contour_tracking"),
+        "{timeline}"
+    );
+    // The mobile framework's events after 1 s: AutoMove's no-path reports.
+    let mobile = text(&["logs", log, "--actor", "/root/mobile", "--since", "1"]);
+    assert!(
+        !mobile.is_empty() && mobile.lines().all(|l| l.contains("/root/mobile/")),
+        "{mobile}"
+    );
+    let none = text(&["logs", log, "--event", "fired", "--since", "100000"]);
+    assert_eq!(none, "");
+    let warn = text(&["logs", log, "--level", "error"]);
+    assert!(!warn.contains("INFO"), "{warn}");
+    // A line that is not JSON: exit 2, naming the file and the line.
+    let bad = dir.join("bad.jsonl");
+    std::fs::write(&bad, "{\"level\":\"INFO\",\"fields\":{}}\nnot json\n").unwrap();
+    let out = petrinav(&["logs", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.jsonl: line 2"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -3,6 +3,7 @@
 //! - [`gspn`]: analyse, convert, draw, simulate nets;
 //! - [`run`]: the whole stack on a scenario;
 //! - [`experiment`]: the paper's §5.1–§5.3;
+//! - [`logs`]: filters a run's JSON-lines log, or prints its timeline;
 //! - [`progress`]: progress bars for long runs;
 //! - [`sim`]: the simulator on its own;
 //! - [`bench`]: the benchmarks against the peers (`bench_runtime`,
@@ -14,6 +15,7 @@ mod bench_sim;
 mod bench_stack;
 pub(crate) mod experiment;
 pub(crate) mod gspn;
+pub(crate) mod logs;
 pub(crate) mod progress;
 pub(crate) mod run;
 pub(crate) mod sim;

@@ -82,7 +82,7 @@ impl RecovererActor {
         to: Component,
         c: Command,
     ) -> Result<(), Failure> {
-        tracing::info!(actor = %ctx.path(), ?to, command = ?c, "decision");
+        tracing::info!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), ?to, command = ?c, "decision");
         match ctx.send(TreeMsg::Command(to, c)).await {
             Ok(()) => Ok(()),
             Err(runtime::TellError::Stopping { .. } | runtime::TellError::Closed { .. }) => Ok(()),

@@ -205,7 +205,7 @@ impl AutoMoveActor {
                     Err(e) => e.to_string(),
                     Ok(_) => "a path the robot could not make progress on, twice".into(),
                 };
-                tracing::info!(actor = %ctx.path(), goal, %reason, "no path");
+                tracing::info!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), goal, %reason, "no path");
                 self.mode = Mode::AwaitingDecision;
                 let event = if why == Why::Decision {
                     ComponentEvent::ReplanFailed { goal }
@@ -247,7 +247,7 @@ impl AutoMoveActor {
             self.mode = Mode::AwaitingDecision;
             self.velocity(ctx, t, Twist::default()).await?;
             let goal = self.goal.as_ref().map_or(0, |g| g.id);
-            tracing::warn!(actor = %ctx.path(), goal, "no progress: giving the goal up as no path");
+            tracing::warn!(actor = %ctx.path(), t = t.as_secs_f64(), goal, "no progress: giving the goal up as no path");
             return super::emit(ctx, ComponentEvent::NoPath { goal }).await;
         }
         self.velocity(ctx, t, twist).await?;
