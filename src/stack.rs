@@ -17,6 +17,10 @@
 //!
 //! [mobile.path_planner]    # and every other component (components::config)
 //! kind = "astar"
+//!
+//! [[faults]]               # make a component panic once, to test recovery
+//! actor = "/root/mobile/auto_move"
+//! at_s = 20.0
 //! ```
 //!
 //! Unknown keys and bad values are errors naming the file, the line and the
@@ -37,6 +41,7 @@ use sim_backend::{Pacing, SimEvent, Simulator, TrajectoryRow};
 use supervisors::error_recoverer::{ErrorRecoverer, PersistedState, RecoveryConfig};
 use supervisors::recoverer::{Policy, RecovererActor};
 use supervisors::report::Report;
+use supervisors::supervised::FaultSpec;
 use supervisors::tree::{self, paths, Stack, SupervisionConfig, Ticks};
 
 use crate::bridge::{Base, Consumes, LockstepBridge};
@@ -132,6 +137,8 @@ pub struct RunConfig {
     pub localization: LocalizationConfig,
     /// The vision framework's.
     pub vision: VisionConfig,
+    /// Failures to inject: `[[faults]]` with `actor` and `at_s`.
+    pub faults: Vec<FaultSpec>,
     /// Where the file was read from (not a key).
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -151,6 +158,7 @@ impl Default for RunConfig {
             mobile: MobileConfig::default(),
             localization: LocalizationConfig::default(),
             vision: VisionConfig::default(),
+            faults: Vec::new(),
             base_dir: PathBuf::from("."),
         }
     }
@@ -174,6 +182,16 @@ impl RunConfig {
     pub fn check(&self) -> Result<(), String> {
         self.components().check()?;
         self.supervisors.check()?;
+        for f in &self.faults {
+            f.check()?;
+            if !paths::COMPONENTS.contains(&f.actor.as_str()) {
+                return Err(format!(
+                    "[[faults]]: `actor` must be one of {:?}, got {:?}",
+                    paths::COMPONENTS,
+                    f.actor
+                ));
+            }
+        }
         if !(self.time_limit_s.is_finite() && self.time_limit_s > 0.0 && self.time_limit_s <= 1e6) {
             return Err(format!(
                 "`time_limit_s` must be a number of seconds in (0, 1e6], got {}",
@@ -364,6 +382,7 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
         map_dir: None,
         ticks,
         base: ChildSpec::worker("base", 256, move || Base::new(base_port.clone())),
+        faults: config.faults.clone(),
         recoverer: Box::new(move || {
             RecovererActor::new(
                 er.clone(),

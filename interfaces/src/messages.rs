@@ -177,4 +177,10 @@ pub enum ComponentEvent {
         /// What went wrong.
         reason: String,
     },
+    /// A component was restarted by its supervisor after a failure: it
+    /// starts afresh, and whatever it was told to do before is gone.
+    Restarted {
+        /// The component's path.
+        component: String,
+    },
 }

@@ -1601,7 +1601,7 @@ impl<M: Message> Supervisor<M> {
         let path = self.child_path(i);
         let failure = match &exit {
             Exit::Failed(f) => {
-                tracing::warn!(actor = %path, reason = %f, "child failed");
+                tracing::warn!(actor = %path, t = self.clock.now().as_secs_f64(), reason = %f, "child failed");
                 Some(f.clone())
             }
             Exit::Normal | Exit::Shutdown => None,
@@ -1696,7 +1696,7 @@ impl<M: Message> Supervisor<M> {
             } else {
                 sibling_reason.clone()
             };
-            tracing::warn!(actor = %self.child_path(j), reason = %why, "restarting");
+            tracing::warn!(actor = %self.child_path(j), t = self.clock.now().as_secs_f64(), reason = %why, "restarting");
             if !self.start_or_retry(j, why).await {
                 return;
             }

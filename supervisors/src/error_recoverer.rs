@@ -165,7 +165,7 @@ pub fn event_kind(e: &ComponentEvent) -> Option<&'static str> {
         ComponentEvent::GoalReached { .. } => "goal_reached",
         ComponentEvent::GoalUnreachable { .. } => "goal_unreachable",
         ComponentEvent::AutoMappingDone => "auto_mapping_done",
-        ComponentEvent::Fault { .. } => return None,
+        ComponentEvent::Fault { .. } | ComponentEvent::Restarted { .. } => return None,
     })
 }
 

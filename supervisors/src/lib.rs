@@ -17,4 +17,5 @@
 pub mod error_recoverer;
 pub mod recoverer;
 pub mod report;
+pub mod supervised;
 pub mod tree;

@@ -232,6 +232,9 @@ impl RecovererActor {
         ctx: &Context<TreeMsg>,
     ) -> Result<(), Failure> {
         let now = ctx.now().as_secs_f64();
+        if let ComponentEvent::Restarted { component } = &e {
+            return self.recommand(component, ctx).await;
+        }
         if self.policy == Policy::None {
             match e {
                 ComponentEvent::GoalReached { .. } => self.goal_done(true, ctx).await?,
@@ -262,14 +265,87 @@ impl RecovererActor {
     }
 
     fn mapping(&self) -> bool {
-        let d = &self.er.config().decisions;
-        d.get(2).is_some_and(|t3| {
-            self.er
-                .net()
-                .transition_index(t3)
-                .and_then(|i| self.er.net().transitions[i].outputs.first().copied())
-                .is_some_and(|a| self.er.marking()[a.place] > 0)
-        })
+        self.decision_marked(2)
+    }
+
+    /// True if the place decision `i` (AutoMove, ContourTracking,
+    /// AutoMapping) puts a token in is marked: that behaviour is on.
+    fn decision_marked(&self, i: usize) -> bool {
+        self.er
+            .config()
+            .decisions
+            .get(i)
+            .is_some_and(|t| self.output_marked(t))
+    }
+
+    /// True if transition `t`'s first output place is marked.
+    fn output_marked(&self, t: &str) -> bool {
+        self.er
+            .net()
+            .transition_index(t)
+            .and_then(|i| self.er.net().transitions[i].outputs.first().copied())
+            .is_some_and(|a| self.er.marking()[a.place] > 0)
+    }
+
+    /// A component was restarted and has forgotten its task: tell it
+    /// again what the live marking says it is doing. AutoMove in P1 drives
+    /// to the goal again; in P4 (stopped for a replan) it is given the goal
+    /// and asked for the replan again; suspended (ContourTracking or
+    /// AutoMapping has the robot) it stays idle. ContourTracking in P2 and
+    /// AutoMapping in P3 are started again.
+    async fn recommand(&mut self, component: &str, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let Some(goal) = self.goal.clone() else {
+            tracing::info!(actor = %ctx.path(), component, "restarted with no task to resume");
+            let t = ctx.now().as_secs_f64();
+            self.report(|r| r.resumed.push((t, component.to_string(), Vec::new())));
+            return Ok(());
+        };
+        let replanning = self
+            .er
+            .config()
+            .events
+            .get("no_path")
+            .is_some_and(|ts| ts.iter().any(|t| self.output_marked(t)));
+        let gspn = self.policy == Policy::Gspn;
+        let commands: Vec<(Component, Command)> = match component {
+            crate::tree::paths::AUTO_MOVE if !gspn => {
+                vec![(Component::AutoMove, Command::Go(goal))]
+            }
+            crate::tree::paths::AUTO_MOVE if replanning => vec![
+                (Component::AutoMove, Command::Go(goal)),
+                (Component::AutoMove, Command::Replan),
+            ],
+            crate::tree::paths::AUTO_MOVE if self.decision_marked(0) => {
+                vec![(Component::AutoMove, Command::Go(goal))]
+            }
+            crate::tree::paths::CONTOUR_TRACKING if gspn && self.decision_marked(1) => {
+                vec![(Component::ContourTracking, Command::Go(goal))]
+            }
+            crate::tree::paths::AUTO_MAPPING if gspn && self.decision_marked(2) => {
+                vec![(Component::AutoMapping, Command::StartMapping)]
+            }
+            _ => Vec::new(),
+        };
+        tracing::info!(
+            actor = %ctx.path(),
+            t = ctx.now().as_secs_f64(),
+            component,
+            marking = ?self.er.marked(),
+            commands = ?commands,
+            "re-commanding a restarted component from the live marking"
+        );
+        let (t, sent) = (
+            ctx.now().as_secs_f64(),
+            commands
+                .iter()
+                .map(|(to, c)| format!("{to:?} {c:?}"))
+                .collect(),
+        );
+        self.report(|r| r.resumed.push((t, component.to_string(), sent)));
+        for (to, c) in commands {
+            self.command(ctx, to, c).await?;
+        }
+        Ok(())
     }
 
     /// The end of a tick: timeouts, then the next decision.

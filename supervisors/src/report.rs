@@ -37,6 +37,10 @@ pub struct Report {
     pub pose_std: Vec<(f64, f64, f64)>,
     /// When (simulated seconds) each behaviour took over, in order.
     pub behavior_switches: Vec<(f64, String)>,
+    /// Each restarted component the recoverer re-commanded: when
+    /// (simulated seconds), its path, and the commands it was sent (none:
+    /// the marking had nothing for it to do).
+    pub resumed: Vec<(f64, String, Vec<String>)>,
     /// The object map AutoMapping published last.
     pub object_map: Option<std::sync::Arc<interfaces::maps::ObjectMap>>,
 }

@@ -45,6 +45,7 @@ use runtime::{ChildSpec, Restart, Route, RouteFrom, Strategy, SupervisorSpec};
 use serde::Deserialize;
 
 use crate::recoverer::RecovererActor;
+use crate::supervised::{Fault, Supervised};
 
 /// One supervisor's restart policy: `[supervisors.mobile]`.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -171,6 +172,8 @@ pub struct Stack {
     pub base: ChildSpec<TreeMsg>,
     /// The ErrorRecoverer, built fresh for each start of its actor.
     pub recoverer: Box<dyn Fn() -> RecovererActor + Send + Sync>,
+    /// Failures to inject (`[[faults]]`), by actor path.
+    pub faults: Vec<crate::supervised::FaultSpec>,
 }
 
 /// Paths of the actors, for the launcher.
@@ -181,6 +184,8 @@ pub mod paths {
     pub const OBJECT_RECOGNIZER: &str = "/root/vision/object_recognizer";
     /// The Mapper.
     pub const MAPPER: &str = "/root/mobile/mapper";
+    /// The PathPlanner.
+    pub const PATH_PLANNER: &str = "/root/mobile/path_planner";
     /// AutoMove.
     pub const AUTO_MOVE: &str = "/root/mobile/auto_move";
     /// ContourTracking.
@@ -191,6 +196,16 @@ pub mod paths {
     pub const BASE: &str = "/root/mobile/base";
     /// The ErrorRecoverer.
     pub const RECOVERER: &str = "/root/ers/error_recoverer";
+    /// The control components, which `[[faults]]` may name.
+    pub const COMPONENTS: [&str; 7] = [
+        LOCALIZER,
+        OBJECT_RECOGNIZER,
+        PATH_PLANNER,
+        MAPPER,
+        AUTO_MOVE,
+        CONTOUR_TRACKING,
+        AUTO_MAPPING,
+    ];
 }
 
 /// The whole tree.
@@ -207,7 +222,25 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
         ticks,
         base,
         recoverer,
+        faults,
     } = stack;
+    for f in &faults {
+        f.check()?;
+        if !paths::COMPONENTS.contains(&f.actor.as_str()) {
+            return Err(format!(
+                "[[faults]]: `actor` must be one of the components {:?}, got {:?}",
+                paths::COMPONENTS,
+                f.actor
+            ));
+        }
+    }
+    let fault = |path: &str| {
+        faults
+            .iter()
+            .filter(|f| f.actor == path)
+            .min_by(|a, b| a.at_s.total_cmp(&b.at_s))
+            .map(Fault::new)
+    };
     // The likelihood field is built once, here, and cloned for each start.
     let filter: Filter = match cfg.localization.localizer.kind {
         LocalizerKind::Ekf => Filter::Ekf(Box::new(EkfLocalizer::new(
@@ -228,9 +261,13 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
         )),
     };
     let localizer_tick = ticks.localizer.clone();
+    let localizer_fault = fault(paths::LOCALIZER);
     let localization = supervisor("localization", sup.localization)
         .child(ChildSpec::worker("localizer", 256, move || {
-            LocalizerActor::new(filter.clone(), localizer_tick.clone())
+            Supervised::new(
+                LocalizerActor::new(filter.clone(), localizer_tick.clone()),
+                localizer_fault.clone(),
+            )
         }))
         .routes(|n| {
             let localizer = n.child("localizer")?;
@@ -248,11 +285,15 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
         Arc::clone(&objects),
         ticks.object_recognizer.clone(),
     );
+    let recognizer_fault = fault(paths::OBJECT_RECOGNIZER);
     let vision = supervisor("vision", sup.vision)
         .child(ChildSpec::worker("object_recognizer", 256, move || {
-            ObjectRecognizerActor::new(
-                ObjectRecognizer::new((*vision_objects).clone(), recognizer_cfg),
-                vision_tick.clone(),
+            Supervised::new(
+                ObjectRecognizerActor::new(
+                    ObjectRecognizer::new((*vision_objects).clone(), recognizer_cfg),
+                    vision_tick.clone(),
+                ),
+                recognizer_fault.clone(),
             )
         }))
         .routes(|n| {
@@ -265,7 +306,7 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
             })
         });
 
-    let mobile = mobile_supervisor(&cfg, sup, &grid, &objects, map_dir, &ticks, base)?;
+    let mobile = mobile_supervisor(&cfg, sup, (&grid, &objects), map_dir, &ticks, base, &fault)?;
 
     let ers = supervisor("ers", sup.ers)
         .child(ChildSpec::worker("error_recoverer", 256, recoverer))
@@ -307,12 +348,19 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
 fn mobile_supervisor(
     cfg: &ComponentsConfig,
     sup: SupervisionConfig,
-    grid: &Arc<GridMap>,
-    objects: &Arc<ObjectMap>,
+    (grid, objects): (&Arc<GridMap>, &Arc<ObjectMap>),
     map_dir: Option<std::path::PathBuf>,
     ticks: &Ticks,
     base: ChildSpec<TreeMsg>,
+    fault: &dyn Fn(&str) -> Option<Fault>,
 ) -> Result<SupervisorSpec<TreeMsg>, String> {
+    let (planner_fault, mapper_fault, am_fault, ct_fault, amap_fault) = (
+        fault(paths::PATH_PLANNER),
+        fault(paths::MAPPER),
+        fault(paths::AUTO_MOVE),
+        fault(paths::CONTOUR_TRACKING),
+        fault(paths::AUTO_MAPPING),
+    );
     let m = &cfg.mobile;
     let (planner_cfg, planner_grid) = (m.path_planner.clone(), Arc::clone(grid));
     // The Mapper's distance transform, like MCL's field, is made once here
@@ -329,28 +377,43 @@ fn mobile_supervisor(
     );
     Ok(supervisor("mobile", sup.mobile)
         .child(ChildSpec::worker("path_planner", 64, move || {
-            PathPlannerActor::new(
-                PathPlanner::new(planner_cfg.clone()),
-                Arc::clone(&planner_grid),
+            Supervised::new(
+                PathPlannerActor::new(
+                    PathPlanner::new(planner_cfg.clone()),
+                    Arc::clone(&planner_grid),
+                ),
+                planner_fault.clone(),
             )
         }))
         .child(ChildSpec::worker("mapper", 256, move || {
-            MapperActor::new(mapper.clone(), mapper_tick.clone())
+            Supervised::new(
+                MapperActor::new(mapper.clone(), mapper_tick.clone()),
+                mapper_fault.clone(),
+            )
         }))
         .child(ChildSpec::worker("auto_move", 256, move || {
-            AutoMoveActor::new(am_cfg, Arc::clone(&am_grid), am_tick.clone())
+            Supervised::new(
+                AutoMoveActor::new(am_cfg, Arc::clone(&am_grid), am_tick.clone()),
+                am_fault.clone(),
+            )
         }))
         .child(ChildSpec::worker("contour_tracking", 256, move || {
-            ContourTrackingActor::new(ct_cfg, ct_tick.clone())
+            Supervised::new(
+                ContourTrackingActor::new(ct_cfg, ct_tick.clone()),
+                ct_fault.clone(),
+            )
         }))
         .child(
             ChildSpec::worker("auto_mapping", 256, move || {
-                AutoMappingActor::new(
-                    amap_cfg,
-                    Arc::clone(&amap_grid),
-                    Arc::clone(&amap_objects),
-                    map_dir.clone(),
-                    amap_tick.clone(),
+                Supervised::new(
+                    AutoMappingActor::new(
+                        amap_cfg,
+                        Arc::clone(&amap_grid),
+                        Arc::clone(&amap_objects),
+                        map_dir.clone(),
+                        amap_tick.clone(),
+                    ),
+                    amap_fault.clone(),
                 )
             })
             .restart(Restart::Permanent),

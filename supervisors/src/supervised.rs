@@ -1,0 +1,124 @@
+//! The wrapper every component of the tree runs in: it tells the
+//! ErrorRecoverer when its component was restarted, and it can make the
+//! component fail on purpose (the `[[faults]]` of a run's config).
+//!
+//! A restarted component is a fresh instance: the goal it was driving to,
+//! the mapping it was doing, are gone. Its wrapper sends
+//! [`ComponentEvent::Restarted`] up the tree, and the ErrorRecoverer tells
+//! it again what the live marking says it should be doing.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use interfaces::messages::ComponentEvent;
+use interfaces::tree::TreeMsg;
+use runtime::{Actor, Context, Failure, Flow};
+use serde::Deserialize;
+
+/// One injected failure: the actor at `actor` panics at `at_s`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSpec {
+    /// The actor's path, `/root/mobile/auto_move`.
+    pub actor: String,
+    /// When, simulated seconds: the first message it handles from then on
+    /// that is not the end of a tick makes it panic, once.
+    pub at_s: f64,
+}
+
+impl FaultSpec {
+    /// Checks the time; the path is checked where the tree is known.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.at_s.is_finite() && self.at_s >= 0.0) {
+            return Err(format!(
+                "[[faults]] for {}: `at_s` must be a time in seconds, at least 0, got {}",
+                self.actor, self.at_s
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A failure armed in one component; shared by its incarnations, so that
+/// it fires once, not again in the restarted one.
+#[derive(Debug, Clone)]
+pub struct Fault {
+    at: Duration,
+    fired: Arc<AtomicBool>,
+}
+
+impl Fault {
+    /// The fault of `spec`.
+    pub fn new(spec: &FaultSpec) -> Self {
+        Self {
+            at: Duration::from_secs_f64(spec.at_s),
+            fired: Arc::new(AtomicBool::new(false)),
+        }
+    }
+}
+
+/// A component, announced on restart and perhaps armed with a fault.
+pub struct Supervised<A> {
+    inner: A,
+    fault: Option<Fault>,
+}
+
+impl<A> Supervised<A> {
+    /// Wraps `inner`.
+    pub fn new(inner: A, fault: Option<Fault>) -> Self {
+        Self { inner, fault }
+    }
+}
+
+impl<A> Actor for Supervised<A>
+where
+    A: Actor<Routed = TreeMsg, Msg = TreeMsg>,
+{
+    type Routed = TreeMsg;
+    type Msg = TreeMsg;
+
+    async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        // Not at the end of a tick: the restarted instance is then sent the
+        // tick's end, and says it is done, so the lockstep goes on.
+        if let Some(f) = &self.fault {
+            if !matches!(msg, TreeMsg::EndOfTick(_))
+                && ctx.now() >= f.at
+                && !f.fired.swap(true, Ordering::SeqCst)
+            {
+                panic!(
+                    "{}: the fault of [[faults]] at {:.2} s",
+                    ctx.path(),
+                    f.at.as_secs_f64()
+                );
+            }
+        }
+        self.inner.handle(msg, ctx).await
+    }
+
+    async fn started(&mut self, ctx: &mut Context<TreeMsg>) -> Result<(), Failure> {
+        self.inner.started(ctx).await
+    }
+
+    async fn restarted(
+        &mut self,
+        reason: &Failure,
+        ctx: &mut Context<TreeMsg>,
+    ) -> Result<(), Failure> {
+        self.inner.restarted(reason, ctx).await?;
+        let component = ctx.path().to_string();
+        tracing::warn!(actor = %component, t = ctx.now().as_secs_f64(), %reason, "restarted");
+        match ctx
+            .send(TreeMsg::Event(ComponentEvent::Restarted { component }))
+            .await
+        {
+            Ok(()) => Ok(()),
+            Err(runtime::TellError::Stopping { .. } | runtime::TellError::Closed { .. }) => Ok(()),
+            Err(e) => Err(Failure::new(e)),
+        }
+    }
+
+    async fn stopping(&mut self, ctx: &mut Context<TreeMsg>) {
+        self.inner.stopping(ctx).await;
+    }
+}

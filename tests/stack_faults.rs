@@ -1,0 +1,90 @@
+//! Components that crash mid-run: the supervisor restarts them, the
+//! ErrorRecoverer tells the fresh instance what the live marking says it
+//! is doing, and the run still reaches its goal (`[[faults]]` in config).
+
+use petrinav::stack::{self, Outcome, RunConfig};
+use supervisors::supervised::FaultSpec;
+use supervisors::tree::paths;
+
+fn run_with_fault(actor: &str, at_s: f64) -> Outcome {
+    let mut c = RunConfig::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/config/default.toml"
+    )))
+    .expect("the shipped config");
+    c.faults = vec![FaultSpec {
+        actor: actor.into(),
+        at_s,
+    }];
+    let out = stack::run(&c, None).expect("the run");
+    assert_eq!(out.error, None);
+    assert_eq!(out.collisions, vec![], "collisions");
+    assert_eq!(out.restarts, 1, "one restart");
+    assert_eq!(
+        out.report.goal_reached,
+        vec![(1, true)],
+        "{:?}",
+        out.report.firings
+    );
+    out
+}
+
+#[test]
+fn auto_move_crashing_mid_route_is_sent_the_goal_again_and_reaches_it() {
+    let out = run_with_fault(paths::AUTO_MOVE, 10.0);
+    let r = &out.report;
+    assert_eq!(r.resumed.len(), 1, "{:?}", r.resumed);
+    let (t, who, sent) = &r.resumed[0];
+    assert!((*t - 10.0).abs() < 0.2, "resumed at {t}");
+    assert_eq!(who, paths::AUTO_MOVE);
+    assert!(
+        matches!(sent.as_slice(), [go] if go.starts_with("AutoMove Go")),
+        "{sent:?}"
+    );
+    // The recovery itself still runs its course after the restart.
+    assert_eq!(r.firings.first().map(String::as_str), Some("t1"));
+    assert!(r.firings.iter().any(|f| f == "t13"), "{:?}", r.firings);
+}
+
+#[test]
+fn contour_tracking_crashing_mid_way_is_started_again_towards_the_goal() {
+    // In the fault-free run ContourTracking drives from 26 s to 50 s.
+    let out = run_with_fault(paths::CONTOUR_TRACKING, 35.0);
+    let r = &out.report;
+    let (_, who, sent) = &r.resumed[0];
+    assert_eq!(who, paths::CONTOUR_TRACKING);
+    assert!(
+        matches!(sent.as_slice(), [go] if go.starts_with("ContourTracking Go")),
+        "{sent:?}"
+    );
+    assert_eq!(r.firings, ["t1", "t11", "t13", "t9"]);
+}
+
+#[test]
+fn auto_move_crashing_while_suspended_stays_idle_and_contour_tracking_goes_on() {
+    let out = run_with_fault(paths::AUTO_MOVE, 35.0);
+    let r = &out.report;
+    let (_, who, sent) = &r.resumed[0];
+    assert_eq!(who, paths::AUTO_MOVE);
+    assert_eq!(sent, &Vec::<String>::new(), "suspended: nothing to resume");
+    assert_eq!(r.firings, ["t1", "t11", "t13", "t9"]);
+    assert_eq!(r.behaviors, ["auto_move", "contour_tracking"]);
+}
+
+#[test]
+fn a_fault_naming_no_component_is_refused_naming_the_key() {
+    let mut c = RunConfig {
+        faults: vec![FaultSpec {
+            actor: "/root/mobile/teleporter".into(),
+            at_s: 1.0,
+        }],
+        ..RunConfig::default()
+    };
+    let e = c.check().expect_err("refused");
+    assert!(e.contains("[[faults]]") && e.contains("teleporter"), "{e}");
+    c.faults[0] = FaultSpec {
+        actor: paths::AUTO_MOVE.into(),
+        at_s: f64::NAN,
+    };
+    assert!(c.check().expect_err("refused").contains("at_s"));
+}
