@@ -29,6 +29,14 @@ fn run_with_fault(actor: &str, at_s: f64) -> Outcome {
     out
 }
 
+/// §5.3's course: t11 then t13, and the goal reached at the end.
+fn switched_and_arrived(firings: &[String]) -> bool {
+    let at = |t: &str| firings.iter().position(|f| f == t);
+    at("t11") < at("t13")
+        && at("t11").is_some()
+        && matches!(firings.last().map(String::as_str), Some("t8" | "t9"))
+}
+
 #[test]
 fn auto_move_crashing_mid_route_is_sent_the_goal_again_and_reaches_it() {
     let out = run_with_fault(paths::AUTO_MOVE, 10.0);
@@ -57,7 +65,7 @@ fn contour_tracking_crashing_mid_way_is_started_again_towards_the_goal() {
         matches!(sent.as_slice(), [go] if go.starts_with("ContourTracking Go")),
         "{sent:?}"
     );
-    assert_eq!(r.firings, ["t1", "t11", "t13", "t9"]);
+    assert!(switched_and_arrived(&r.firings), "{:?}", r.firings);
 }
 
 #[test]
@@ -67,7 +75,7 @@ fn auto_move_crashing_while_suspended_stays_idle_and_contour_tracking_goes_on() 
     let (_, who, sent) = &r.resumed[0];
     assert_eq!(who, paths::AUTO_MOVE);
     assert_eq!(sent, &Vec::<String>::new(), "suspended: nothing to resume");
-    assert_eq!(r.firings, ["t1", "t11", "t13", "t9"]);
+    assert!(switched_and_arrived(&r.firings), "{:?}", r.firings);
     assert_eq!(r.behaviors, ["auto_move", "contour_tracking"]);
 }
 

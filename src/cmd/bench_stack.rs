@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::Args;
-use petrinav::stack::{self, RunConfig};
+use petrinav::stack::{self, RunConfig, RunOptions};
 
 /// Arguments of `petrinav bench stack`.
 #[derive(Debug, Args)]
@@ -33,21 +33,47 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 pub(crate) fn run(b: StackBench) -> Result<()> {
     let config = RunConfig::load(&b.config)?;
-    let (mut factors, mut latencies) = (Vec::new(), Vec::new());
+    let (mut factors, mut loop_factors, mut setups, mut latencies) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..b.repeat.max(1) {
         let t0 = Instant::now();
-        let out = stack::run(&config, None)?;
+        // The wall time of the first and the last tick: the loop alone,
+        // without loading the maps and starting and stopping the tree.
+        let ticks = std::sync::Mutex::new((None::<Instant>, None::<Instant>, 0.0_f64));
+        let on_tick = |t: std::time::Duration| {
+            if let Ok(mut k) = ticks.lock() {
+                let now = Instant::now();
+                k.0.get_or_insert(now);
+                k.1 = Some(now);
+                k.2 = t.as_secs_f64();
+            }
+        };
+        let out = stack::run_with(
+            &config,
+            &RunOptions {
+                on_tick: Some(&on_tick),
+                ..RunOptions::default()
+            },
+        )?;
         let wall = t0.elapsed().as_secs_f64();
         factors.push(out.sim_time.as_secs_f64() / wall);
+        if let Ok((Some(first), Some(last), sim)) = ticks.lock().map(|k| *k) {
+            let looped = last.duration_since(first).as_secs_f64();
+            loop_factors.push(sim / looped.max(1e-9));
+            setups.push(first.duration_since(t0).as_secs_f64());
+        }
         latencies.extend(out.report.decision_latency_us.iter().map(|us| us / 1000.0));
     }
     let (rtf, lat) = (median(factors), median(latencies.clone()));
+    let (loop_rtf, setup) = (median(loop_factors), median(setups));
     let worst = latencies.iter().copied().fold(f64::NAN, f64::max);
     if b.json {
         println!(
             "{}",
             serde_json::json!({
                 "realtime_factor": rtf,
+                "loop_realtime_factor": loop_rtf,
+                "setup_s": setup,
                 "decision_latency_ms": lat,
                 "decision_latency_max_ms": worst,
                 "runs": b.repeat.max(1),
@@ -55,7 +81,7 @@ pub(crate) fn run(b: StackBench) -> Result<()> {
         );
     } else {
         println!(
-            "stack on {}: {rtf:.0}x real time (median of {} runs)",
+            "stack on {}: {rtf:.0}x real time end to end; the tick loop alone {loop_rtf:.0}x, after {setup:.2} s of set-up (medians of {} runs)",
             config.scenario.display(),
             b.repeat.max(1)
         );
