@@ -109,6 +109,14 @@ pub struct AutoMappingConfig {
     /// covariance, and a detection's update costs their square: 3 000
     /// phantom ids took 516 s and 650 MB.
     pub max_landmarks: usize,
+    /// A sweep is traced into the grid only once the robot has moved this
+    /// far since the last one traced (or turned `scan_min_turn_rad`), as
+    /// slam_toolbox's `minimum_travel_distance`: a robot standing still
+    /// adds nothing new, and 360 beams of 12 m cost as much as the rest of
+    /// the filter, metres. 0: every sweep.
+    pub scan_min_travel_m: f64,
+    /// ... or turned this much, rad.
+    pub scan_min_turn_rad: f64,
     /// Log-odds added to the cell a beam ends in.
     pub hit: f32,
     /// Log-odds added to each cell a beam crosses.
@@ -139,6 +147,8 @@ impl Default for AutoMappingConfig {
             relocate_radius: 0.3,
             add_new_landmarks: true,
             max_landmarks: 256,
+            scan_min_travel_m: 0.1,
+            scan_min_turn_rad: 0.1,
             hit: 0.85,
             miss: -0.4,
             clamp: 4.0,
@@ -160,6 +170,8 @@ impl AutoMappingConfig {
         count("relocate_after", self.relocate_after as u64, 0, 1000)?;
         count("max_landmarks", self.max_landmarks as u64, 0, 10_000)?;
         above_zero("relocate_radius", self.relocate_radius, 100.0)?;
+        within("scan_min_travel_m", self.scan_min_travel_m, 0.0, 100.0)?;
+        within("scan_min_turn_rad", self.scan_min_turn_rad, 0.0, 10.0)?;
         above_zero("hit", f64::from(self.hit), 100.0)?;
         within("miss", f64::from(self.miss), -100.0, 0.0)?;
         if self.miss == 0.0 {
@@ -255,6 +267,10 @@ pub struct AutoMapping {
     index: HashMap<u32, usize>,
     grid: GridMap,
     log_odds: Vec<f32>,
+    /// Where the last sweep was traced from; none yet.
+    last_traced: Option<Pose2D>,
+    /// Scratch: the cells of one beam.
+    ray: Vec<(usize, usize)>,
 }
 
 fn finite(values: &[f64]) -> bool {
@@ -351,6 +367,8 @@ impl AutoMapping {
             index,
             grid: grid.clone(),
             log_odds,
+            last_traced: None,
+            ray: Vec::new(),
         })
     }
 
@@ -712,6 +730,16 @@ impl AutoMapping {
         if !(finite(&[pose.x, pose.y, pose.theta]) && crate::sweep::well_formed(scan)) {
             return;
         }
+        if let Some(last) = self.last_traced {
+            let turned = normalize_angle(pose.theta - last.theta).abs();
+            if last.distance(&pose) < self.config.scan_min_travel_m
+                && turned < self.config.scan_min_turn_rad
+            {
+                return;
+            }
+        }
+        self.last_traced = Some(pose);
+        let mut ray = std::mem::take(&mut self.ray);
         let cfg = self.config;
         let res = self.grid.resolution;
         for (k, range) in crate::sweep::beams(scan, 1) {
@@ -732,7 +760,9 @@ impl AutoMapping {
             } else {
                 None
             };
-            for cell in self.grid.cells_on_segment((pose.x, pose.y), end) {
+            self.grid
+                .cells_on_segment_into((pose.x, pose.y), end, &mut ray);
+            for &cell in &ray {
                 if Some(cell) != end_cell {
                     self.add(cell, cfg.miss);
                 }
@@ -741,6 +771,7 @@ impl AutoMapping {
                 self.add(cell, cfg.hit);
             }
         }
+        self.ray = ray;
     }
 
     fn add(&mut self, (c, r): (usize, usize), delta: f32) {
@@ -1454,6 +1485,22 @@ mod tests {
         // Measured: 90% of the cells known, all but one of them right.
         assert!(known > 44 * 360 * 85 / 100, "{known} cells known");
         assert!(agree as f64 / known as f64 > 0.97, "{agree} of {known}");
+    }
+
+    #[test]
+    fn a_robot_standing_still_traces_its_sweep_into_the_grid_once() {
+        let mut m = slam();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let at = m.pose();
+        m.integrate_scan(&sweep(&office(), at, &[], &mut rng));
+        let traced = m.log_odds.clone();
+        // Standing still: the same place again adds nothing.
+        m.integrate_scan(&sweep(&office(), at, &[], &mut rng));
+        assert_eq!(m.log_odds, traced);
+        // Once it has moved scan_min_travel_m, the sweep is traced again.
+        m.predict(Pose2D::new(0.15, 0.0, 0.0));
+        m.integrate_scan(&sweep(&office(), m.pose(), &[], &mut rng));
+        assert_ne!(m.log_odds, traced);
     }
 
     #[test]

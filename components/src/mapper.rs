@@ -111,6 +111,8 @@ pub struct Mapper {
     /// that listing them does not scan the whole map.
     candidates: Vec<usize>,
     is_candidate: Vec<bool>,
+    /// Scratch: the cells of one beam.
+    ray: Vec<Cell>,
 }
 
 impl Mapper {
@@ -128,6 +130,7 @@ impl Mapper {
             updated: vec![0.0; n],
             candidates: Vec::new(),
             is_candidate: vec![false; n],
+            ray: Vec::new(),
         })
     }
 
@@ -171,6 +174,7 @@ impl Mapper {
         if !crate::sweep::well_formed(scan) {
             return;
         }
+        let mut ray = std::mem::take(&mut self.ray);
         for (k, range) in crate::sweep::beams(scan, 1) {
             if range.is_nan() || range < scan.range_min {
                 continue;
@@ -180,14 +184,15 @@ impl Mapper {
             let a = pose.theta + scan.bearing(k);
             let (ux, uy) = (a.cos(), a.sin());
             let end = (pose.x + reach * ux, pose.y + reach * uy);
-            let cells = self.grid.cells_on_segment((pose.x, pose.y), end);
+            self.grid
+                .cells_on_segment_into((pose.x, pose.y), end, &mut ray);
             // A return is where the surface begins: the cell it hit lies
             // just beyond, so look half a cell further along the beam.
             let past = reach + 0.5 * self.grid.resolution;
             let end_cell = self
                 .grid
                 .world_to_cell(pose.x + past * ux, pose.y + past * uy);
-            for c in &cells {
+            for c in &ray {
                 if hit && Some(*c) == end_cell {
                     continue;
                 }
@@ -205,6 +210,7 @@ impl Mapper {
                 }
             }
         }
+        self.ray = ray;
     }
 
     /// Probability that the cell is occupied at time `t` (0.5: no

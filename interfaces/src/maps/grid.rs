@@ -119,17 +119,25 @@ impl GridMap {
     /// (Amanatides & Woo). The Mapper traces free space along a beam with
     /// it. It takes at most `width + height + 2` steps, whatever the input.
     pub fn cells_on_segment(&self, from: (f64, f64), to: (f64, f64)) -> Vec<Cell> {
+        let mut out = Vec::new();
+        self.cells_on_segment_into(from, to, &mut out);
+        out
+    }
+
+    /// [`GridMap::cells_on_segment`] into `out` (cleared first), so that a
+    /// caller tracing a sweep's beams reuses one buffer.
+    pub fn cells_on_segment_into(&self, from: (f64, f64), to: (f64, f64), out: &mut Vec<Cell>) {
+        out.clear();
         let (ox, oy) = self.to_grid(from.0, from.1);
         let (ex, ey) = self.to_grid(to.0, to.1);
-        let mut out = Vec::new();
         if !(ox.is_finite() && oy.is_finite() && ex.is_finite() && ey.is_finite()) {
-            return out;
+            return;
         }
         let (dx, dy) = (ex - ox, ey - oy);
         // Clip to the map first (Liang–Barsky), so that the steps the
         // traversal may take are all spent on the map.
         let Some((t0, t1)) = clip(ox, oy, dx, dy, self.width as f64, self.height as f64) else {
-            return out;
+            return;
         };
         let (sx, sy) = (ox + t0 * dx, oy + t0 * dy);
         let len = (t1 - t0) * dx.hypot(dy);
@@ -137,7 +145,6 @@ impl GridMap {
             out.push(cell);
             false
         });
-        out
     }
 
     /// How far (metres) from the map-frame point `(x, y)` along heading
