@@ -14,6 +14,7 @@
 //! children's events for the ERS and delivers the ERS's commands to its own
 //! children, in the sender's task, so that a lockstep run is deterministic.
 
+pub mod behavior_tree;
 pub mod error_recoverer;
 pub mod recoverer;
 pub mod report;
