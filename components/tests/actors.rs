@@ -808,6 +808,11 @@ async fn auto_mapping_finishing_without_starting_does_nothing_and_a_failed_save_
     })
     .await;
     let ev = events_in(&events);
+    // Each StartMapping is answered: the first started, the second found
+    // it mapping already.
+    let accepted = |e: &ComponentEvent| matches!(e, ComponentEvent::Accepted { .. });
+    assert_eq!(ev.iter().filter(|e| accepted(e)).count(), 2, "{ev:?}");
+    let ev: Vec<ComponentEvent> = ev.into_iter().filter(|e| !accepted(e)).collect();
     // The save's failure is reported; the actor kept its maps and
     // published them (it failed and lost them before).
     assert!(
@@ -1016,9 +1021,11 @@ async fn a_camera_frame_of_twenty_thousand_detections_does_not_hold_a_worker_for
             .any(|m| matches!(m, TreeMsg::MapsUpdated(_)))
     })
     .await;
-    // Every one of the 20 000 was an update before: seconds on a worker.
+    // Every one of the 20 000 was an update before: tens of seconds on a
+    // worker. Capped at 256 a frame, it is well under a second alone; the
+    // bound leaves room for a loaded 2-core machine (2.6 s seen).
     let took = t0.elapsed();
-    assert!(took < Duration::from_secs(2), "{took:?}");
+    assert!(took < Duration::from_secs(8), "{took:?}");
     assert_eq!(restarts(&sys, am), 0);
     sys.shutdown().await.unwrap();
 }

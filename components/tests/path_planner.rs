@@ -390,6 +390,11 @@ fn a_search_past_its_deadline_stops_there_and_says_timed_out() {
     });
     let map = Costmap::build(&g, None, &p.config().inflation());
     let (a, b) = (Pose2D::new(1.0, 1.0, 0.0), Pose2D::new(98.0, 98.0, 0.0));
+    // A short plan first sizes the search's arrays for this map (4 M
+    // cells: 0.1 s to 0.2 s on a loaded machine), which is not the search
+    // the deadline is about.
+    p.plan(&map, a, Pose2D::new(1.5, 1.0, 0.0))
+        .expect("a short plan");
     let t = std::time::Instant::now();
     let deadline = t + std::time::Duration::from_millis(5);
     // A full Dijkstra here expands 4 M cells, about 0.4 s.

@@ -177,6 +177,13 @@ pub enum ComponentEvent {
         /// What went wrong.
         reason: String,
     },
+    /// A component took a command and has started on it (ContourTracking a
+    /// goal, AutoMapping a map update): the ERS's commands are answered,
+    /// and one that is not, in time, is taken as failed.
+    Accepted {
+        /// The component's path.
+        component: String,
+    },
     /// A component was restarted by its supervisor after a failure: it
     /// starts afresh, and whatever it was told to do before is gone.
     Restarted {

@@ -66,6 +66,10 @@ pub struct RecoveryConfig {
     /// A replan that has not answered in this long (simulated) is taken
     /// to have failed, seconds.
     pub replan_timeout_s: f64,
+    /// A switch to ContourTracking or a start of AutoMapping that the
+    /// component has not accepted in this long (simulated) is taken as
+    /// failed: the goal unreachable, the map update done, seconds.
+    pub command_timeout_s: f64,
 }
 
 impl Default for RecoveryConfig {
@@ -94,6 +98,7 @@ impl Default for RecoveryConfig {
             learned: ["t1", "t2", "t3", "t4", "t5"].map(String::from).to_vec(),
             replan_outcomes: ["t12".into(), "t13".into()],
             replan_timeout_s: 5.0,
+            command_timeout_s: 5.0,
         }
     }
 }
@@ -132,6 +137,9 @@ pub enum RecoveryError {
     /// Eqs. (1)–(2) need five transitions.
     #[error("[recovery]: `learned` must name 5 transitions (λ1..λ5), got {0}")]
     LearnedCount(usize),
+    /// The command timeout is not a positive number.
+    #[error("[recovery.gspn]: `command_timeout_s` must be a finite number above 0, got {0}")]
+    CommandTimeout(f64),
     /// The timeout is not a positive number.
     #[error("[recovery]: `replan_timeout_s` must be a finite number above 0, got {0}")]
     Timeout(f64),
@@ -165,7 +173,9 @@ pub fn event_kind(e: &ComponentEvent) -> Option<&'static str> {
         ComponentEvent::GoalReached { .. } => "goal_reached",
         ComponentEvent::GoalUnreachable { .. } => "goal_unreachable",
         ComponentEvent::AutoMappingDone => "auto_mapping_done",
-        ComponentEvent::Fault { .. } | ComponentEvent::Restarted { .. } => return None,
+        ComponentEvent::Fault { .. }
+        | ComponentEvent::Restarted { .. }
+        | ComponentEvent::Accepted { .. } => return None,
     })
 }
 
@@ -240,6 +250,9 @@ impl ErrorRecoverer {
         }
         if !(config.replan_timeout_s.is_finite() && config.replan_timeout_s > 0.0) {
             return Err(RecoveryError::Timeout(config.replan_timeout_s));
+        }
+        if !(config.command_timeout_s.is_finite() && config.command_timeout_s > 0.0) {
+            return Err(RecoveryError::CommandTimeout(config.command_timeout_s));
         }
         let decisions = config
             .decisions
@@ -427,6 +440,45 @@ impl ErrorRecoverer {
         self.fire(pick, at)
     }
 
+    /// Gives the current task up (its goal was refused, or found
+    /// unreachable, which the net has no transition for): the task's
+    /// places are emptied and the net is back at its decision place (P0),
+    /// ready for the next goal; the environment places (P5, P6) keep what
+    /// the task learnt. Nothing is learned from a task given up. Returns
+    /// the marked places after.
+    pub fn abandon_task(&mut self) -> Vec<String> {
+        let mut task = std::collections::BTreeSet::new();
+        let mut ready = std::collections::BTreeSet::new();
+        let first_out = |t: usize| self.net.transitions[t].outputs.first().map(|a| a.place);
+        for &d in &self.decisions {
+            for a in &self.net.transitions[d].inputs {
+                // An input the decision gives back is context (the
+                // environment), not the ready place.
+                let kept = self.net.transitions[d]
+                    .outputs
+                    .iter()
+                    .any(|o| o.place == a.place);
+                if !kept {
+                    ready.insert(a.place);
+                }
+            }
+            task.extend(first_out(d));
+        }
+        for name in self.config.events.get("no_path").into_iter().flatten() {
+            if let Some(t) = self.net.transition_index(name) {
+                task.extend(first_out(t));
+            }
+        }
+        for p in task.iter().chain(&ready) {
+            self.marking[*p] = 0;
+        }
+        for p in &ready {
+            self.marking[*p] = 1;
+        }
+        self.trajectory = Trajectory::default();
+        self.marked()
+    }
+
     fn fire(&mut self, t: usize, at: f64) -> Option<Fired> {
         let decision = self.decisions.contains(&t);
         let name = self.net.transitions[t].name.clone();
@@ -579,6 +631,35 @@ mod tests {
             _ => 0.0,
         };
         assert!(w("t13") > w("t12"));
+    }
+
+    #[test]
+    fn a_task_given_up_returns_the_net_to_p0_keeping_what_it_learnt_of_the_map() {
+        let mut er = er();
+        er.decide(0.0);
+        // The map turned out stale (t4), then the goal was unreachable by
+        // ContourTracking: no transition of the net says so.
+        let changed = ComponentEvent::PoseChanged {
+            object: 3,
+            observed: interfaces::geometry::Pose2D::new(1.0, 2.0, 0.0),
+        };
+        er.on_event(&changed, 1.0);
+        er.on_event(&ComponentEvent::NoPath { goal: 1 }, 2.0);
+        er.on_event(&ComponentEvent::ReplanFailed { goal: 1 }, 3.0);
+        assert_eq!(er.marked(), ["P2", "P6"]);
+        assert_eq!(er.abandon_task(), ["P0", "P6"]);
+        // The next goal is decided on as usual.
+        assert!(er.decide(4.0).is_some());
+        let mut again = er_waiting_for_a_replan();
+        assert_eq!(again.abandon_task(), ["P0", "P5"]);
+    }
+
+    fn er_waiting_for_a_replan() -> ErrorRecoverer {
+        let mut er = er();
+        er.decide(0.0);
+        er.on_event(&ComponentEvent::NoPath { goal: 1 }, 1.0);
+        assert_eq!(er.marked(), ["P4", "P5"]);
+        er
     }
 
     #[test]

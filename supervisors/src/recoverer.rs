@@ -40,6 +40,9 @@ pub struct RecovererActor {
     goal: Option<NavGoal>,
     tick: Tick,
     replan_deadline: Option<Duration>,
+    /// The component a switch or a map update was asked of, and by when
+    /// it must have accepted.
+    awaiting: Option<(String, Duration)>,
     state_file: Option<PathBuf>,
     report: Arc<Mutex<Report>>,
 }
@@ -65,6 +68,7 @@ impl RecovererActor {
             goal: None,
             tick,
             replan_deadline: None,
+            awaiting: None,
             state_file,
             report,
         }
@@ -77,12 +81,27 @@ impl RecovererActor {
     }
 
     async fn command(
-        &self,
+        &mut self,
         ctx: &Context<TreeMsg>,
         to: Component,
         c: Command,
     ) -> Result<(), Failure> {
         tracing::info!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), ?to, command = ?c, "decision");
+        let answer = match (&to, &c) {
+            (Component::ContourTracking, Command::Go(_)) => {
+                Some(crate::tree::paths::CONTOUR_TRACKING)
+            }
+            (Component::AutoMapping, Command::StartMapping) => {
+                Some(crate::tree::paths::AUTO_MAPPING)
+            }
+            _ => None,
+        };
+        if let Some(path) = answer {
+            let by = ctx
+                .now()
+                .saturating_add(Duration::from_secs_f64(self.er.config().command_timeout_s));
+            self.awaiting = Some((path.to_string(), by));
+        }
         match ctx.send(TreeMsg::Command(to, c)).await {
             Ok(()) => Ok(()),
             Err(runtime::TellError::Stopping { .. } | runtime::TellError::Closed { .. }) => Ok(()),
@@ -182,7 +201,38 @@ impl RecovererActor {
         Ok(())
     }
 
+    /// The component asked for a switch or a map update did not take it:
+    /// for the net, ContourTracking's goal is unreachable, and the map
+    /// update is done (AutoMove takes over with the map as it is).
+    async fn not_accepted(&mut self, why: &str, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let Some((component, _)) = self.awaiting.take() else {
+            return Ok(());
+        };
+        let event = if component == crate::tree::paths::AUTO_MAPPING {
+            ComponentEvent::AutoMappingDone
+        } else {
+            let goal = self.goal.as_ref().map_or(0, |g| g.id);
+            ComponentEvent::GoalUnreachable { goal }
+        };
+        tracing::warn!(
+            actor = %ctx.path(),
+            t = ctx.now().as_secs_f64(),
+            component,
+            why,
+            taken_as = ?event,
+            "a command was not accepted"
+        );
+        Box::pin(self.decide_on(event, ctx)).await
+    }
+
     async fn goal_done(&mut self, reached: bool, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        if !reached && self.policy == Policy::Gspn {
+            // The net has no transition for a goal given up: back to P0
+            // for the next one, the environment places as they are.
+            let marked = self.er.abandon_task();
+            tracing::info!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), ?marked, "task given up");
+        }
+        self.awaiting = None;
         if let Some(g) = self.goal.take() {
             self.report(|r| r.goal_reached.push((g.id, reached)));
             // Whoever was driving stands down.
@@ -234,6 +284,21 @@ impl RecovererActor {
         let now = ctx.now().as_secs_f64();
         if let ComponentEvent::Restarted { component } = &e {
             return self.recommand(component, ctx).await;
+        }
+        match &e {
+            ComponentEvent::Accepted { component }
+                if self.awaiting.as_ref().is_some_and(|a| &a.0 == component) =>
+            {
+                self.awaiting = None;
+                return Ok(());
+            }
+            ComponentEvent::Fault { component, reason }
+                if self.awaiting.as_ref().is_some_and(|a| &a.0 == component) =>
+            {
+                let why = format!("refused: {reason}");
+                return self.not_accepted(&why, ctx).await;
+            }
+            _ => {}
         }
         if self.policy == Policy::None {
             match e {
@@ -358,6 +423,10 @@ impl RecovererActor {
             if let Some(f) = self.er.fire_named(&failed, now) {
                 self.act(f, ctx).await?;
             }
+        }
+        if self.awaiting.as_ref().is_some_and(|a| t >= a.1) {
+            let why = format!("no answer within {} s", self.er.config().command_timeout_s);
+            self.not_accepted(&why, ctx).await?;
         }
         if self.goal.is_none() && !self.mapping() {
             match self.goals.pop_front() {

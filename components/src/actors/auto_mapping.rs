@@ -81,7 +81,7 @@ impl AutoMappingActor {
         match started {
             Ok(slam) => {
                 self.slam = Some(Box::new(slam));
-                Ok(())
+                super::accepted(ctx).await
             }
             Err(reason) => {
                 let component = ctx.path().to_string();
@@ -147,6 +147,8 @@ impl Actor for AutoMappingActor {
                     self.start(ctx).await?
                 }
             }
+            // Mapping already (in the background, or a second start).
+            TreeMsg::Command(_, Command::StartMapping) => super::accepted(ctx).await?,
             TreeMsg::Command(_, Command::FinishMapping) => self.finish(ctx).await?,
             TreeMsg::Pose(p) => {
                 self.pose = Some(p);

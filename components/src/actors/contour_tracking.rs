@@ -109,10 +109,12 @@ impl Actor for ContourTrackingActor {
                 self.bug = None;
                 self.suspended = false;
                 self.starting = Some(goal);
+                super::accepted(ctx).await?;
             }
             TreeMsg::Command(_, Command::Go(goal)) => {
                 self.suspended = false;
                 self.start(goal);
+                super::accepted(ctx).await?;
             }
             // Suspend keeps the goal, as the command says; it was dropped
             // like a Cancel, and Resume then had nothing to go on with.

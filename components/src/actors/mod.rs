@@ -71,6 +71,12 @@ async fn emit(ctx: &Context<TreeMsg>, event: interfaces::ComponentEvent) -> Resu
     send(ctx, TreeMsg::Event(event)).await
 }
 
+/// Tells the ERS this component took its command and has started on it.
+async fn accepted(ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+    let component = ctx.path().to_string();
+    emit(ctx, interfaces::ComponentEvent::Accepted { component }).await
+}
+
 /// Sends a velocity command for the base, from the controller `from`.
 async fn velocity(
     ctx: &Context<TreeMsg>,
