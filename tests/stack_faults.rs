@@ -15,6 +15,7 @@ fn run_with_fault(actor: &str, at_s: f64) -> Outcome {
     c.faults = vec![FaultSpec {
         actor: actor.into(),
         at_s,
+        during: Default::default(),
     }];
     let out = stack::run(&c, None).expect("the run");
     assert_eq!(out.error, None);
@@ -85,6 +86,7 @@ fn a_fault_naming_no_component_is_refused_naming_the_key() {
         faults: vec![FaultSpec {
             actor: "/root/mobile/teleporter".into(),
             at_s: 1.0,
+            during: Default::default(),
         }],
         ..RunConfig::default()
     };
@@ -93,6 +95,34 @@ fn a_fault_naming_no_component_is_refused_naming_the_key() {
     c.faults[0] = FaultSpec {
         actor: paths::AUTO_MOVE.into(),
         at_s: f64::NAN,
+        during: Default::default(),
     };
     assert!(c.check().expect_err("refused").contains("at_s"));
+}
+
+#[test]
+fn a_crash_at_the_end_of_a_tick_does_not_hold_the_lockstep() {
+    // The crashed instance never says it is done with the tick; the fresh
+    // one does, so the run goes on instead of failing at the bridge's
+    // 30 s deadline.
+    for actor in [paths::AUTO_MOVE, paths::MAPPER, paths::LOCALIZER] {
+        let mut c = RunConfig::load(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/config/default.toml"
+        )))
+        .expect("the shipped config");
+        c.faults = vec![FaultSpec {
+            actor: actor.into(),
+            at_s: 10.0,
+            during: supervisors::supervised::During::EndOfTick,
+        }];
+        let out = stack::run(&c, None).expect("the run");
+        assert_eq!(out.error, None, "{actor}");
+        assert_eq!(out.restarts, 1, "{actor}");
+        assert!(
+            out.report.goal_reached.iter().all(|g| g.1),
+            "{actor}: {:?}",
+            out.report.firings
+        );
+    }
 }

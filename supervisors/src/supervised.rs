@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use interfaces::messages::ComponentEvent;
-use interfaces::tree::TreeMsg;
+use interfaces::tree::{Tick, TreeMsg};
 use runtime::{Actor, Context, Failure, Flow};
 use serde::Deserialize;
 
@@ -23,8 +23,23 @@ pub struct FaultSpec {
     /// The actor's path, `/root/mobile/auto_move`.
     pub actor: String,
     /// When, simulated seconds: the first message it handles from then on
-    /// that is not the end of a tick makes it panic, once.
+    /// (of the kind `during` names) makes it panic, once.
     pub at_s: f64,
+    /// Which message it panics on.
+    #[serde(default)]
+    pub during: During,
+}
+
+/// The message an injected fault panics on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum During {
+    /// A sensor frame, a command, a reply: anything but a tick's end.
+    #[default]
+    Message,
+    /// A tick's end, before the component has said it is done with the
+    /// tick.
+    EndOfTick,
 }
 
 impl FaultSpec {
@@ -45,6 +60,7 @@ impl FaultSpec {
 #[derive(Debug, Clone)]
 pub struct Fault {
     at: Duration,
+    during: During,
     fired: Arc<AtomicBool>,
 }
 
@@ -53,6 +69,7 @@ impl Fault {
     pub fn new(spec: &FaultSpec) -> Self {
         Self {
             at: Duration::from_secs_f64(spec.at_s),
+            during: spec.during,
             fired: Arc::new(AtomicBool::new(false)),
         }
     }
@@ -62,12 +79,14 @@ impl Fault {
 pub struct Supervised<A> {
     inner: A,
     fault: Option<Fault>,
+    tick: Tick,
 }
 
 impl<A> Supervised<A> {
-    /// Wraps `inner`.
-    pub fn new(inner: A, fault: Option<Fault>) -> Self {
-        Self { inner, fault }
+    /// Wraps `inner`, which takes part in the lockstep ticks through
+    /// `tick` (if it does).
+    pub fn new(inner: A, fault: Option<Fault>, tick: Tick) -> Self {
+        Self { inner, fault, tick }
     }
 }
 
@@ -79,10 +98,9 @@ where
     type Msg = TreeMsg;
 
     async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
-        // Not at the end of a tick: the restarted instance is then sent the
-        // tick's end, and says it is done, so the lockstep goes on.
         if let Some(f) = &self.fault {
-            if !matches!(msg, TreeMsg::EndOfTick(_))
+            let end = matches!(msg, TreeMsg::EndOfTick(_));
+            if end == (f.during == During::EndOfTick)
                 && ctx.now() >= f.at
                 && !f.fired.swap(true, Ordering::SeqCst)
             {
@@ -106,6 +124,14 @@ where
         ctx: &mut Context<TreeMsg>,
     ) -> Result<(), Failure> {
         self.inner.restarted(reason, ctx).await?;
+        // The instance that failed may have taken the tick's end with it,
+        // and the lockstep would wait for its word until the deadline: the
+        // fresh one is done with the tick it starts in. A word the tick
+        // did not need (the failure came after the end, or before it, which
+        // is still to come) is one the bridge ignores.
+        if let Some(sink) = &self.tick {
+            sink.done(ctx.now());
+        }
         let component = ctx.path().to_string();
         tracing::warn!(actor = %component, t = ctx.now().as_secs_f64(), %reason, "restarted");
         match ctx

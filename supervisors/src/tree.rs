@@ -267,6 +267,7 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
             Supervised::new(
                 LocalizerActor::new(filter.clone(), localizer_tick.clone()),
                 localizer_fault.clone(),
+                localizer_tick.clone(),
             )
         }))
         .routes(|n| {
@@ -294,6 +295,7 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
                     vision_tick.clone(),
                 ),
                 recognizer_fault.clone(),
+                vision_tick.clone(),
             )
         }))
         .routes(|n| {
@@ -383,24 +385,28 @@ fn mobile_supervisor(
                     Arc::clone(&planner_grid),
                 ),
                 planner_fault.clone(),
+                None,
             )
         }))
         .child(ChildSpec::worker("mapper", 256, move || {
             Supervised::new(
                 MapperActor::new(mapper.clone(), mapper_tick.clone()),
                 mapper_fault.clone(),
+                mapper_tick.clone(),
             )
         }))
         .child(ChildSpec::worker("auto_move", 256, move || {
             Supervised::new(
                 AutoMoveActor::new(am_cfg, Arc::clone(&am_grid), am_tick.clone()),
                 am_fault.clone(),
+                am_tick.clone(),
             )
         }))
         .child(ChildSpec::worker("contour_tracking", 256, move || {
             Supervised::new(
                 ContourTrackingActor::new(ct_cfg, ct_tick.clone()),
                 ct_fault.clone(),
+                ct_tick.clone(),
             )
         }))
         .child(
@@ -414,6 +420,7 @@ fn mobile_supervisor(
                         amap_tick.clone(),
                     ),
                     amap_fault.clone(),
+                    amap_tick.clone(),
                 )
             })
             .restart(Restart::Permanent),
