@@ -126,3 +126,26 @@ fn a_crash_at_the_end_of_a_tick_does_not_hold_the_lockstep() {
         );
     }
 }
+
+#[test]
+fn a_restarted_localizer_starts_from_the_last_estimate_not_the_start() {
+    let out = run_with_fault(paths::LOCALIZER, 10.0);
+    let (_, who, sent) = &out.report.resumed[0];
+    assert_eq!(who, paths::LOCALIZER);
+    assert!(
+        matches!(sent.as_slice(), [s] if s.starts_with("Localizer SetPose")),
+        "{sent:?}"
+    );
+    // By 10 s the robot is 3 m from its start: an estimate started there
+    // again would be off by as much.
+    let worst = out
+        .rows
+        .iter()
+        .filter(|r| r.t.as_secs_f64() > 10.0)
+        .filter_map(|r| r.estimate.map(|e| e.distance(&r.truth)))
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 0.5,
+        "the estimate was {worst:.2} m off after the restart"
+    );
+}

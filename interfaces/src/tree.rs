@@ -137,6 +137,10 @@ pub enum Command {
     StartMapping,
     /// Finish mapping: save and publish the maps (AutoMapping).
     FinishMapping,
+    /// Start afresh from this estimate (the Localizer; RViz's "2D Pose
+    /// Estimate", AMCL's `initialpose`): a restarted Localizer is given
+    /// the last estimate the tree had, not the run's start.
+    SetPose(PoseEstimate),
 }
 
 /// Updated maps, from AutoMapping to whoever navigates by them.

@@ -43,6 +43,9 @@ pub struct RecovererActor {
     /// The component a switch or a map update was asked of, and by when
     /// it must have accepted.
     awaiting: Option<(String, Duration)>,
+    /// The Localizer's latest estimate: a restarted Localizer starts from
+    /// it.
+    last_pose: Option<interfaces::tree::PoseEstimate>,
     state_file: Option<PathBuf>,
     report: Arc<Mutex<Report>>,
 }
@@ -69,6 +72,7 @@ impl RecovererActor {
             tick,
             replan_deadline: None,
             awaiting: None,
+            last_pose: None,
             state_file,
             report,
         }
@@ -359,6 +363,19 @@ impl RecovererActor {
     /// AutoMapping has the robot) it stays idle. ContourTracking in P2 and
     /// AutoMapping in P3 are started again.
     async fn recommand(&mut self, component: &str, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        if component == crate::tree::paths::LOCALIZER {
+            if let Some(mut p) = self.last_pose {
+                // Time has passed since that estimate: start less sure.
+                p.covariance *= 4.0;
+                let sent = vec![format!("Localizer SetPose {:?}", p.pose)];
+                tracing::info!(actor = %ctx.path(), component, pose = ?p.pose, "a restarted Localizer starts from the last estimate");
+                self.command(ctx, Component::Localizer, Command::SetPose(p))
+                    .await?;
+                let t = ctx.now().as_secs_f64();
+                self.report(|r| r.resumed.push((t, component.to_string(), sent)));
+            }
+            return Ok(());
+        }
         let Some(goal) = self.goal.clone() else {
             tracing::info!(actor = %ctx.path(), component, "restarted with no task to resume");
             let t = ctx.now().as_secs_f64();
@@ -469,6 +486,7 @@ impl Actor for RecovererActor {
             TreeMsg::EndOfTick(t) => self.end_of_tick(t, ctx).await?,
             TreeMsg::MapsUpdated(m) => self.report(|r| r.object_map = Some(m.objects)),
             TreeMsg::Pose(p) => {
+                self.last_pose = Some(p);
                 let c = p.covariance;
                 let (pos, th) = ((0.5 * (c[(0, 0)] + c[(1, 1)])).sqrt(), c[(2, 2)].sqrt());
                 if pos.is_finite() && th.is_finite() {

@@ -349,7 +349,7 @@ impl AutoMoveActor {
                 self.mode = Mode::Idle;
                 self.velocity(ctx, now, Twist::default()).await?;
             }
-            Command::StartMapping | Command::FinishMapping => {}
+            Command::StartMapping | Command::FinishMapping | Command::SetPose(_) => {}
         }
         Ok(())
     }

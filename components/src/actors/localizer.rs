@@ -145,6 +145,19 @@ impl Actor for LocalizerActor {
                 }
                 Filter::Idle => {}
             },
+            TreeMsg::Command(_, interfaces::tree::Command::SetPose(p)) => {
+                let ok = match &mut self.filter {
+                    Filter::Ekf(f) => f.reset(p.pose, p.covariance),
+                    Filter::Mcl(f) => f.reset(p.pose, p.covariance).is_ok(),
+                    Filter::Idle => false,
+                };
+                if !ok {
+                    let component = ctx.path().to_string();
+                    let reason = format!("a pose to start from refused: {:?}", p.pose);
+                    super::emit(ctx, interfaces::ComponentEvent::Fault { component, reason })
+                        .await?;
+                }
+            }
             TreeMsg::EndOfTick(t) => {
                 super::send(ctx, self.estimate(t)).await?;
                 super::done(&self.tick, t);

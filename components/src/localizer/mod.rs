@@ -118,6 +118,21 @@ impl EkfLocalizer {
         self.covariance
     }
 
+    /// Starts afresh at `pose` with `covariance`; one that is not finite,
+    /// or has a negative variance, is refused.
+    pub fn reset(&mut self, pose: Pose2D, covariance: Matrix3<f64>) -> bool {
+        let finite = [pose.x, pose.y, pose.theta]
+            .iter()
+            .chain(covariance.iter())
+            .all(|v| v.is_finite());
+        if !finite || (0..3).any(|i| covariance[(i, i)] < 0.0) {
+            return false;
+        }
+        self.pose = pose;
+        self.covariance = (covariance + covariance.transpose()) * 0.5;
+        true
+    }
+
     /// Replaces the map (after AutoMapping updated it).
     pub fn set_map(&mut self, map: ObjectMap) {
         self.map = map;
