@@ -192,9 +192,15 @@ impl RunConfig {
                 ));
             }
         }
+        let t = self.recovery.gspn.replan_timeout_s;
+        if !(t.is_finite() && t > 0.0 && t <= supervisors::error_recoverer::MAX_SECONDS) {
+            return Err(format!(
+                "[recovery.gspn]: `replan_timeout_s` must be a number of seconds in (0, 1e6], got {t:?}"
+            ));
+        }
         if !(self.time_limit_s.is_finite() && self.time_limit_s > 0.0 && self.time_limit_s <= 1e6) {
             return Err(format!(
-                "`time_limit_s` must be a number of seconds in (0, 1e6], got {}",
+                "`time_limit_s` must be a number of seconds in (0, 1e6], got {:?}",
                 self.time_limit_s
             ));
         }

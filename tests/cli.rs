@@ -725,3 +725,35 @@ fn logs_prints_the_timeline_and_filters_by_actor_time_and_level() {
     assert!(err.contains("bad.jsonl: line 2"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_fault_at_a_time_too_large_for_a_duration_exits_2_naming_the_key_not_a_panic() {
+    let dir = std::env::temp_dir().join(format!("petrinav-cli-fault-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("huge.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "scenario = \"{}/config/scenarios/path_blocking.toml\"\n\
+             [recovery]\nnet = \"{}/config/nets/error_recoverer.toml\"\n\
+             [[faults]]\nactor = \"/root/mobile/auto_move\"\nat_s = 1e300\n",
+            env!("CARGO_MANIFEST_DIR"),
+            env!("CARGO_MANIFEST_DIR")
+        ),
+    )
+    .unwrap();
+    let out = petrinav(&[
+        "run",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        dir.join("out").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("huge.toml") && err.contains("at_s") && !err.contains("panicked"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -96,3 +96,25 @@ fn a_fault_naming_no_component_is_refused_naming_the_key() {
     };
     assert!(c.check().expect_err("refused").contains("at_s"));
 }
+
+#[test]
+fn a_fault_or_a_timeout_too_large_for_a_duration_is_refused_not_a_panic() {
+    // 1e300 s is finite, and `Duration::from_secs_f64` panicked on it.
+    for at_s in [1e300, 1e7, f64::INFINITY, -0.5] {
+        let c = RunConfig {
+            faults: vec![FaultSpec {
+                actor: paths::AUTO_MOVE.into(),
+                at_s,
+            }],
+            ..RunConfig::default()
+        };
+        let e = c.check().expect_err("refused");
+        assert!(e.contains("[[faults]]") && e.contains("at_s"), "{e}");
+        // Even unchecked, arming it is no panic.
+        let _ = supervisors::supervised::Fault::new(&c.faults[0]);
+    }
+    let mut c = RunConfig::default();
+    c.recovery.gspn.replan_timeout_s = 1e300;
+    let e = c.check().expect_err("refused");
+    assert!(e.contains("replan_timeout_s"), "{e}");
+}

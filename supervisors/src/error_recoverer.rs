@@ -117,6 +117,10 @@ pub struct PersistedState {
 /// The state file's version.
 pub const STATE_VERSION: u32 = 1;
 
+/// The longest time a config may give, seconds (11.6 days): any more is
+/// a typo, and `Duration::from_secs_f64` panics not far above.
+pub const MAX_SECONDS: f64 = 1e6;
+
 /// A config or net the ER cannot work with.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RecoveryError {
@@ -133,7 +137,9 @@ pub enum RecoveryError {
     #[error("[recovery]: `learned` must name 5 transitions (λ1..λ5), got {0}")]
     LearnedCount(usize),
     /// The timeout is not a positive number.
-    #[error("[recovery]: `replan_timeout_s` must be a finite number above 0, got {0}")]
+    #[error(
+        "[recovery.gspn]: `replan_timeout_s` must be a number of seconds in (0, 1e6], got {0:?}"
+    )]
     Timeout(f64),
     /// The net's initial marking enables an immediate transition.
     #[error("the net: {0}")]
@@ -238,7 +244,10 @@ impl ErrorRecoverer {
         {
             tindex(t)?;
         }
-        if !(config.replan_timeout_s.is_finite() && config.replan_timeout_s > 0.0) {
+        if !(config.replan_timeout_s.is_finite()
+            && config.replan_timeout_s > 0.0
+            && config.replan_timeout_s <= MAX_SECONDS)
+        {
             return Err(RecoveryError::Timeout(config.replan_timeout_s));
         }
         let decisions = config

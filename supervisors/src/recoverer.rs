@@ -145,10 +145,9 @@ impl RecovererActor {
             .is_some_and(|ts| ts.iter().any(|x| x == t))
         {
             // Stop and ask for a replan, with a timeout.
-            self.replan_deadline = Some(
-                ctx.now()
-                    .saturating_add(Duration::from_secs_f64(cfg.replan_timeout_s)),
-            );
+            self.replan_deadline = Some(ctx.now().saturating_add(
+                Duration::try_from_secs_f64(cfg.replan_timeout_s).unwrap_or(Duration::MAX),
+            ));
             self.command(ctx, Component::AutoMove, Command::Replan)
                 .await?;
         } else if t == cfg.replan_outcomes[0] {

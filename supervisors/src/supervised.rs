@@ -30,9 +30,10 @@ pub struct FaultSpec {
 impl FaultSpec {
     /// Checks the time; the path is checked where the tree is known.
     pub fn check(&self) -> Result<(), String> {
-        if !(self.at_s.is_finite() && self.at_s >= 0.0) {
+        let max = crate::error_recoverer::MAX_SECONDS;
+        if !(self.at_s.is_finite() && self.at_s >= 0.0 && self.at_s <= max) {
             return Err(format!(
-                "[[faults]] for {}: `at_s` must be a time in seconds, at least 0, got {}",
+                "[[faults]] for {}: `at_s` must be a time in seconds in [0, {max:e}], got {:?}",
                 self.actor, self.at_s
             ));
         }
@@ -52,7 +53,8 @@ impl Fault {
     /// The fault of `spec`.
     pub fn new(spec: &FaultSpec) -> Self {
         Self {
-            at: Duration::from_secs_f64(spec.at_s),
+            // Checked by `FaultSpec::check`; never a panic if it was not.
+            at: Duration::try_from_secs_f64(spec.at_s.max(0.0)).unwrap_or(Duration::MAX),
             fired: Arc::new(AtomicBool::new(false)),
         }
     }
