@@ -118,3 +118,42 @@ fn a_fault_or_a_timeout_too_large_for_a_duration_is_refused_not_a_panic() {
     let e = c.check().expect_err("refused");
     assert!(e.contains("replan_timeout_s"), "{e}");
 }
+
+#[test]
+fn a_path_planner_crashing_on_a_plan_request_is_asked_again_and_the_goal_is_reached() {
+    // At 0.05 s the planner's first message is AutoMove's plan request:
+    // it died with the planner, and AutoMove held its lockstep tick for the
+    // reply until the bridge's 30 s deadline ended the run.
+    let started = std::time::Instant::now();
+    let out = run_with_fault(paths::PATH_PLANNER, 0.05);
+    assert!(started.elapsed().as_secs() < 25, "no wait for a deadline");
+    let (_, who, sent) = &out.report.resumed[0];
+    assert_eq!(who, paths::PATH_PLANNER);
+    assert_eq!(sent, &vec!["AutoMove Resume".to_string()]);
+    assert!(
+        switched_and_arrived(&out.report.firings),
+        "{:?}",
+        out.report.firings
+    );
+}
+
+#[test]
+fn a_run_with_a_fault_is_the_same_run_every_time() {
+    // The recoverer's commands went out mid-tick: ContourTracking took its
+    // `Go` at the tick it was sent or at the next, whichever its thread
+    // came to first, and with AutoMove restarted at 10 s the trajectory
+    // (and, under load, whether Bug2 reached the goal) changed run to run.
+    let traj = |o: &Outcome| -> Vec<String> {
+        o.rows
+            .iter()
+            .map(|r| format!("{:?} {:?}", r.t, r.truth))
+            .collect()
+    };
+    let a = run_with_fault(paths::AUTO_MOVE, 10.0);
+    for _ in 0..2 {
+        let b = run_with_fault(paths::AUTO_MOVE, 10.0);
+        assert_eq!(a.report.firings, b.report.firings);
+        assert_eq!(a.sim_time, b.sim_time);
+        assert!(traj(&a) == traj(&b), "the trajectories differ");
+    }
+}

@@ -40,6 +40,8 @@ pub struct RecovererActor {
     goal: Option<NavGoal>,
     tick: Tick,
     replan_deadline: Option<Duration>,
+    /// Commands decided in this tick, sent at its end.
+    outbox: Vec<(Component, Command)>,
     state_file: Option<PathBuf>,
     report: Arc<Mutex<Report>>,
 }
@@ -65,6 +67,7 @@ impl RecovererActor {
             goal: None,
             tick,
             replan_deadline: None,
+            outbox: Vec::new(),
             state_file,
             report,
         }
@@ -76,18 +79,33 @@ impl RecovererActor {
         }
     }
 
+    /// Decides on a command: in lockstep it goes out at this actor's end
+    /// of the tick ([`Self::flush`]), when every component of the tick's
+    /// earlier stages is done with it, so that each command is taken up at
+    /// the same tick whatever the threads do (sent at once, a `Go` reached
+    /// ContourTracking before or after its own end of the tick, and the run
+    /// depended on which). In real time it goes out at once.
     async fn command(
-        &self,
+        &mut self,
         ctx: &Context<TreeMsg>,
         to: Component,
         c: Command,
     ) -> Result<(), Failure> {
         tracing::info!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), ?to, command = ?c, "decision");
-        match ctx.send(TreeMsg::Command(to, c)).await {
-            Ok(()) => Ok(()),
-            Err(runtime::TellError::Stopping { .. } | runtime::TellError::Closed { .. }) => Ok(()),
-            Err(e) => Err(Failure::new(e)),
+        if self.tick.is_some() {
+            self.outbox.push((to, c));
+            Ok(())
+        } else {
+            send_command(ctx, to, c).await
         }
+    }
+
+    /// Sends the commands decided since the last end of the tick.
+    async fn flush(&mut self, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        for (to, c) in std::mem::take(&mut self.outbox) {
+            send_command(ctx, to, c).await?;
+        }
+        Ok(())
     }
 
     /// Records that behaviour `b` is the robot's from `ctx`'s now on.
@@ -291,7 +309,9 @@ impl RecovererActor {
     /// to the goal again; in P4 (stopped for a replan) it is given the goal
     /// and asked for the replan again; suspended (ContourTracking or
     /// AutoMapping has the robot) it stays idle. ContourTracking in P2 and
-    /// AutoMapping in P3 are started again.
+    /// AutoMapping in P3 are started again. A restarted PathPlanner may
+    /// have taken AutoMove's pending request down with it: AutoMove, if it
+    /// is driving (P1) or replanning (P4), is told to plan again.
     async fn recommand(&mut self, component: &str, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
         let Some(goal) = self.goal.clone() else {
             tracing::info!(actor = %ctx.path(), component, "restarted with no task to resume");
@@ -317,6 +337,15 @@ impl RecovererActor {
             crate::tree::paths::AUTO_MOVE if self.decision_marked(0) => {
                 vec![(Component::AutoMove, Command::Go(goal))]
             }
+            // A plan AutoMove awaits may have been lost with the planner
+            // (the request it crashed on): AutoMove, holding its lockstep
+            // tick for the reply, asks the fresh planner again.
+            crate::tree::paths::PATH_PLANNER if gspn && replanning => {
+                vec![(Component::AutoMove, Command::Replan)]
+            }
+            crate::tree::paths::PATH_PLANNER if !gspn || self.decision_marked(0) => {
+                vec![(Component::AutoMove, Command::Resume)]
+            }
             crate::tree::paths::CONTOUR_TRACKING if gspn && self.decision_marked(1) => {
                 vec![(Component::ContourTracking, Command::Go(goal))]
             }
@@ -341,8 +370,16 @@ impl RecovererActor {
                 .collect(),
         );
         self.report(|r| r.resumed.push((t, component.to_string(), sent)));
+        // A restarted planner is answered at once: AutoMove may be holding
+        // the tick for the reply it lost, and the tick's end would not come.
+        let now = component == crate::tree::paths::PATH_PLANNER;
         for (to, c) in commands {
-            self.command(ctx, to, c).await?;
+            if now {
+                tracing::info!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), ?to, command = ?c, "decision");
+                send_command(ctx, to, c).await?;
+            } else {
+                self.command(ctx, to, c).await?;
+            }
         }
         Ok(())
     }
@@ -382,10 +419,19 @@ impl RecovererActor {
             r.rates_after = self.er.rates();
             r.marking = self.er.marked();
         });
+        self.flush(ctx).await?;
         if let Some(sink) = &self.tick {
             sink.done(t);
         }
         Ok(())
+    }
+}
+
+async fn send_command(ctx: &Context<TreeMsg>, to: Component, c: Command) -> Result<(), Failure> {
+    match ctx.send(TreeMsg::Command(to, c)).await {
+        Ok(()) => Ok(()),
+        Err(runtime::TellError::Stopping { .. } | runtime::TellError::Closed { .. }) => Ok(()),
+        Err(e) => Err(Failure::new(e)),
     }
 }
 

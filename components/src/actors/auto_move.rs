@@ -286,6 +286,18 @@ impl AutoMoveActor {
         }
     }
 
+    /// Stops the robot on a command. In lockstep the base drives only on a
+    /// velocity stamped with the tick, so saying nothing at the next end of
+    /// the tick stops it; a zero sent now would be stamped with whichever
+    /// tick the clock is at, and could override, at random, the velocity
+    /// another component gave the base for that tick.
+    async fn stop_on_command(&self, ctx: &Context<TreeMsg>, now: Duration) -> Result<(), Failure> {
+        if self.tick.is_some() {
+            return Ok(());
+        }
+        self.velocity(ctx, now, Twist::default()).await
+    }
+
     async fn command(&mut self, c: Command, ctx: &mut Context<TreeMsg>) -> Result<(), Failure> {
         let now = ctx.now();
         match c {
@@ -300,7 +312,7 @@ impl AutoMoveActor {
                 self.controller = None;
                 self.pending = None;
                 self.mode = Mode::Idle;
-                self.velocity(ctx, now, Twist::default()).await?;
+                self.stop_on_command(ctx, now).await?;
                 let component = ctx.path().to_string();
                 super::emit(ctx, ComponentEvent::Fault { component, reason }).await?;
             }
@@ -327,7 +339,7 @@ impl AutoMoveActor {
                 if self.goal.is_some() {
                     self.mode = Mode::Suspended;
                     self.pending = None;
-                    self.velocity(ctx, now, Twist::default()).await?;
+                    self.stop_on_command(ctx, now).await?;
                 }
             }
             Command::Resume | Command::Replan => {
@@ -347,7 +359,7 @@ impl AutoMoveActor {
                 self.controller = None;
                 self.pending = None;
                 self.mode = Mode::Idle;
-                self.velocity(ctx, now, Twist::default()).await?;
+                self.stop_on_command(ctx, now).await?;
             }
             Command::StartMapping | Command::FinishMapping => {}
         }
@@ -362,7 +374,19 @@ impl Actor for AutoMoveActor {
     async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
         match msg {
             TreeMsg::Command(_, c) => {
+                let again = matches!(c, Command::Resume | Command::Replan);
                 self.command(c, ctx).await?;
+                // Asked to plan again while a tick is held for a plan (one
+                // lost with a crashed planner, say): the held tick is this
+                // actor's end of the tick already, and the plan is asked
+                // for now; deferred, it would wait for an end of tick that
+                // does not come while the tick is held. (A new `Go` frees
+                // the held tick instead, below.)
+                if again && self.held.is_some() && self.mode == Mode::Active {
+                    if let Some(why) = self.deferred.take() {
+                        self.request_plan(ctx, why).await?;
+                    }
+                }
                 // A decision that leaves nothing to wait for frees a held tick.
                 if self.pending.is_none() || self.mode != Mode::Active {
                     if let Some(t) = self.held.take() {

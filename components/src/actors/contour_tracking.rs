@@ -62,6 +62,17 @@ impl ContourTrackingActor {
         super::velocity(ctx, stamp, twist, "contour_tracking").await
     }
 
+    /// Stops the robot on a command: in real time at once; in lockstep by
+    /// saying nothing at the next end of the tick (the base drives only on
+    /// a velocity stamped with its tick; a zero sent now could override, at
+    /// random, the one another component gave for the tick the clock is at).
+    async fn stop_on_command(&self, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        if self.tick.is_some() {
+            return Ok(());
+        }
+        self.velocity(ctx, ctx.now(), Twist::default()).await
+    }
+
     async fn control(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
         let Some(bug) = self.bug.as_mut().filter(|_| !self.suspended) else {
             return Ok(());
@@ -97,7 +108,7 @@ impl Actor for ContourTrackingActor {
                 self.starting = None;
                 self.suspended = false;
                 if self.bug.take().is_some() {
-                    self.velocity(ctx, ctx.now(), Twist::default()).await?;
+                    self.stop_on_command(ctx).await?;
                 }
                 let component = ctx.path().to_string();
                 super::emit(ctx, ComponentEvent::Fault { component, reason }).await?;
@@ -120,7 +131,7 @@ impl Actor for ContourTrackingActor {
                 if self.bug.is_some() || self.starting.is_some() =>
             {
                 self.suspended = true;
-                self.velocity(ctx, ctx.now(), Twist::default()).await?;
+                self.stop_on_command(ctx).await?;
             }
             TreeMsg::Command(_, Command::Resume) if self.suspended => {
                 self.suspended = false;
@@ -134,7 +145,7 @@ impl Actor for ContourTrackingActor {
                 self.bug = None;
                 self.starting = None;
                 self.suspended = false;
-                self.velocity(ctx, ctx.now(), Twist::default()).await?;
+                self.stop_on_command(ctx).await?;
             }
             TreeMsg::Pose(p) => {
                 self.pose = Some(p);
