@@ -56,15 +56,26 @@ fn main() -> ExitCode {
     restore_sigpipe();
     let cli = Cli::parse();
     // A run keeps its log (and, asked, its trace) beside its other outputs.
+    // They are written under a temporary name and renamed when the run is
+    // over, so that a run that fails (a bad config) does not wipe the log
+    // of the run before it: its own is kept as `*.failed`.
     let (mut json_file, mut chrome_file) = (cli.log_json.clone(), cli.chrome_trace.clone());
+    let mut outputs: Vec<(std::path::PathBuf, std::path::PathBuf)> = Vec::new();
     if let Command::Run(a) = &cli.command {
         if let Err(e) = std::fs::create_dir_all(&a.out) {
             eprintln!("error: creating {}: {e}", a.out.display());
             return ExitCode::from(2);
         }
-        json_file = json_file.or_else(|| Some(a.out.join("log.jsonl")));
-        if a.trace {
-            chrome_file = chrome_file.or_else(|| Some(a.out.join("trace.json")));
+        let mut staged = |name: &str| {
+            let (tmp, done) = (a.out.join(format!("{name}.tmp~")), a.out.join(name));
+            outputs.push((tmp.clone(), done));
+            Some(tmp)
+        };
+        if json_file.is_none() {
+            json_file = staged("log.jsonl");
+        }
+        if a.trace && chrome_file.is_none() {
+            chrome_file = staged("trace.json");
         }
     }
     // RUST_LOG filters; by default only warnings and errors reach stderr.
@@ -75,7 +86,7 @@ fn main() -> ExitCode {
         json_file,
         chrome_file,
     });
-    let _telemetry = match telemetry {
+    let telemetry_guard = match telemetry {
         Ok(guard) => guard,
         Err(e) => {
             eprintln!("error: {e}");
@@ -90,6 +101,21 @@ fn main() -> ExitCode {
         Command::Sim { command } => cmd::sim::run(command),
         Command::Bench { command } => cmd::bench::run(command),
     };
+    // Flush and close the log files before they are renamed.
+    drop(telemetry_guard);
+    for (tmp, done) in outputs {
+        let to = if result.is_ok() {
+            done
+        } else {
+            done.with_extension(format!(
+                "{}.failed",
+                done.extension().and_then(|e| e.to_str()).unwrap_or("")
+            ))
+        };
+        if let Err(e) = std::fs::rename(&tmp, &to) {
+            eprintln!("error: renaming {} to {}: {e}", tmp.display(), to.display());
+        }
+    }
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

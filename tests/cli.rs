@@ -532,6 +532,8 @@ fn a_closed_pipe_ends_the_output_quietly_not_with_a_panic() {
 fn a_run_config_with_an_unknown_key_exits_2_naming_file_line_and_key() {
     let dir = std::env::temp_dir().join(format!("petrinav-cli-run-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
+    // The log of the run before, in the same folder, survives the failure.
+    std::fs::write(dir.join("log.jsonl"), "the previous run's log\n").unwrap();
     let bad = dir.join("bad.toml");
     std::fs::write(
         &bad,
@@ -552,6 +554,14 @@ fn a_run_config_with_an_unknown_key_exits_2_naming_file_line_and_key() {
         "{err}"
     );
     assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("log.jsonl")).unwrap(),
+        "the previous run's log\n"
+    );
+    assert!(
+        dir.join("log.jsonl.failed").is_file(),
+        "the failed run's own log is kept apart"
+    );
     // A missing scenario is named too.
     std::fs::write(&bad, "scenario = \"nowhere.toml\"\n").unwrap();
     let out = petrinav(&[

@@ -129,6 +129,14 @@ fn time(t: Option<f64>) -> String {
 }
 
 pub(crate) fn run(a: LogsArgs) -> Result<()> {
+    for (flag, v) in [("--since", a.since), ("--until", a.until)] {
+        if v.is_some_and(|v| !v.is_finite()) {
+            bail!(
+                "{flag} must be a time in seconds, got {v:?}",
+                v = v.unwrap_or_default()
+            );
+        }
+    }
     if let (Some(s), Some(u)) = (a.since, a.until) {
         if s > u {
             bail!("--since {s} is after --until {u}: no event can be in between");
