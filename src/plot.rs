@@ -63,22 +63,7 @@ pub fn trajectory_svg(p: &TrajectoryPlot<'_>) -> Result<String, PlotError> {
     let m = p.map;
     let ((x0, y0, x1, y1), size) = frame(m);
     let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(p.title, ("sans-serif", 22))
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(40)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| err(e.to_string()))?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("x (m)")
-        .y_desc("y (m)")
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
-    draw_walls(&mut chart, m).map_err(&err)?;
+    let mut chart = map_chart(&root, m, (x0, y0, x1, y1), p.title).map_err(&err)?;
     // People's tracks, thin and light.
     let mut people: std::collections::BTreeMap<u32, Vec<(f64, f64)>> = Default::default();
     for row in p.rows.iter().step_by(5) {
@@ -180,6 +165,33 @@ fn draw_walls(chart: &mut Chart<'_, '_>, m: &GridMap) -> Result<(), String> {
     Ok(())
 }
 
+/// A chart over the map's extent, titled, with its axes in metres and the
+/// map's walls drawn.
+fn map_chart<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    m: &GridMap,
+    (x0, y0, x1, y1): (f64, f64, f64, f64),
+    title: &str,
+) -> Result<Chart<'a, 'b>, String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    draw_walls(&mut chart, m)?;
+    Ok(chart)
+}
+
 /// The map's extent, and the picture's size for it.
 fn frame(m: &GridMap) -> ((f64, f64, f64, f64), (u32, u32)) {
     let (x0, y0) = (m.origin.x, m.origin.y);
@@ -209,22 +221,7 @@ pub fn object_maps_svg(
     let mut svg = String::new();
     let ((x0, y0, x1, y1), size) = frame(m);
     let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(40)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| err(e.to_string()))?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("x (m)")
-        .y_desc("y (m)")
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
-    draw_walls(&mut chart, m).map_err(&err)?;
+    let mut chart = map_chart(&root, m, (x0, y0, x1, y1), title).map_err(&err)?;
     let purple = RGBColor(148, 103, 189);
     let green = RGBColor(0, 150, 0);
     chart

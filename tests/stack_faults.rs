@@ -6,12 +6,16 @@ use petrinav::stack::{self, Outcome, RunConfig};
 use supervisors::supervised::FaultSpec;
 use supervisors::tree::paths;
 
-fn run_with_fault(actor: &str, at_s: f64) -> Outcome {
-    let mut c = RunConfig::load(std::path::Path::new(concat!(
+fn shipped_config() -> RunConfig {
+    RunConfig::load(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/config/default.toml"
     )))
-    .expect("the shipped config");
+    .expect("the shipped config")
+}
+
+fn run_with_fault(actor: &str, at_s: f64) -> Outcome {
+    let mut c = shipped_config();
     c.faults = vec![FaultSpec {
         actor: actor.into(),
         at_s,
@@ -106,11 +110,7 @@ fn a_crash_at_the_end_of_a_tick_does_not_hold_the_lockstep() {
     // one does, so the run goes on instead of failing at the bridge's
     // 30 s deadline.
     for actor in [paths::AUTO_MOVE, paths::MAPPER, paths::LOCALIZER] {
-        let mut c = RunConfig::load(std::path::Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/config/default.toml"
-        )))
-        .expect("the shipped config");
+        let mut c = shipped_config();
         c.faults = vec![FaultSpec {
             actor: actor.into(),
             at_s: 10.0,
