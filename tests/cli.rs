@@ -573,6 +573,32 @@ fn a_run_config_with_an_unknown_key_exits_2_naming_file_line_and_key() {
     ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nowhere.toml"));
+    // A net file that is not one, and a scenario whose map is missing:
+    // exit 2, naming the file, never a panic.
+    let root = env!("CARGO_MANIFEST_DIR");
+    let net = dir.join("net.toml");
+    std::fs::write(&net, "name = \"broken\"\n[[place]]\nname = 3\n").unwrap();
+    let scenario = dir.join("no_map.toml");
+    let text = std::fs::read_to_string(format!("{root}/config/scenarios/path_blocking.toml"))
+        .unwrap()
+        .replace(
+            "map = \"../maps/office.yaml\"",
+            "map = \"../maps/gone.yaml\"",
+        );
+    std::fs::write(&scenario, text).unwrap();
+    for (config, names) in [
+        (
+            format!("scenario = \"{root}/config/scenarios/path_blocking.toml\"\n[recovery]\nnet = \"net.toml\"\n"),
+            "net.toml",
+        ),
+        ("scenario = \"no_map.toml\"\n".to_string(), "gone.yaml"),
+    ] {
+        std::fs::write(&bad, config).unwrap();
+        let out = petrinav(&["run", "--config", bad.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains(names) && !err.contains("panicked"), "{err}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

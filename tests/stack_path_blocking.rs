@@ -164,3 +164,22 @@ fn pose_uncertainty_is_half_again_as_large_with_the_stale_map() {
         "stale {stale:.4} m against matching {matching:.4} m"
     );
 }
+
+#[test]
+fn path_blocking_detour_is_driven_round_by_auto_move_replanning_on_its_own() {
+    // The person leaves a way round through the middle room. AutoMove's
+    // own replan, when the Mapper shows the corridor blocked, finds it, so
+    // the ErrorRecoverer is never asked (no t11): t1, then t7 at the goal.
+    let out = stack::run(&config_for("path_blocking_detour", None), None).expect("the run");
+    assert_eq!(out.error, None);
+    assert_eq!(out.report.goal_reached, vec![(1, true)]);
+    assert_eq!(out.collisions, vec![], "collisions");
+    assert_eq!(out.report.firings.first().map(String::as_str), Some("t1"));
+    assert!(
+        !out.report.firings.iter().any(|f| f == "t13"),
+        "{:?}",
+        out.report.firings
+    );
+    // It went round: north of the middle room, well off the corridor.
+    assert!(out.rows.iter().any(|r| r.truth.y > 10.0));
+}
