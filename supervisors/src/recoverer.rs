@@ -48,6 +48,9 @@ pub struct RecovererActor {
     last_pose: Option<interfaces::tree::PoseEstimate>,
     /// Commands decided in this tick, sent at its end.
     outbox: Vec<(Component, Command)>,
+    /// When the first event of this tick that led to commands arrived:
+    /// the decision latency runs from then to their sending.
+    decided_at: Option<std::time::Instant>,
     state_file: Option<PathBuf>,
     report: Arc<Mutex<Report>>,
 }
@@ -76,6 +79,7 @@ impl RecovererActor {
             awaiting: None,
             last_pose: None,
             outbox: Vec::new(),
+            decided_at: None,
             state_file,
             report,
         }
@@ -127,6 +131,10 @@ impl RecovererActor {
     async fn flush(&mut self, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
         for (to, c) in std::mem::take(&mut self.outbox) {
             send_command(ctx, to, c).await?;
+        }
+        if let Some(arrived) = self.decided_at.take() {
+            let us = arrived.elapsed().as_secs_f64() * 1e6;
+            self.report(|r| r.decision_latency_us.push(us));
         }
         Ok(())
     }
@@ -291,8 +299,14 @@ impl RecovererActor {
         );
         self.decide_on(e, ctx).await?;
         if decides {
-            let us = arrived.elapsed().as_secs_f64() * 1e6;
-            self.report(|r| r.decision_latency_us.push(us));
+            if self.outbox.is_empty() {
+                let us = arrived.elapsed().as_secs_f64() * 1e6;
+                self.report(|r| r.decision_latency_us.push(us));
+            } else {
+                // In lockstep the command leaves at this actor's end of
+                // the tick: the latency runs until then.
+                self.decided_at.get_or_insert(arrived);
+            }
         }
         Ok(())
     }
