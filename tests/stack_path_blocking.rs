@@ -166,20 +166,19 @@ fn pose_uncertainty_is_half_again_as_large_with_the_stale_map() {
 }
 
 #[test]
-fn path_blocking_detour_is_driven_round_by_auto_move_replanning_on_its_own() {
-    // The person leaves a way round through the middle room. AutoMove's
-    // own replan, when the Mapper shows the corridor blocked, finds it, so
-    // the ErrorRecoverer is never asked (no t11): t1, then t7 at the goal.
+fn path_blocking_detour_fires_t11_then_t12_and_auto_move_resumes_to_the_goal() {
+    // The person leaves a way round through the middle room: AutoMove,
+    // blocked, stops and asks (t11); the replan the recoverer asks for
+    // finds the way round (t12), and AutoMove drives it to the goal.
     let out = stack::run(&config_for("path_blocking_detour", None), None).expect("the run");
     assert_eq!(out.error, None);
+    let f = &out.report.firings;
+    assert!(in_order(f, &["t1", "t11", "t12"]), "{f:?}");
+    assert!(!f.iter().any(|t| t == "t13"), "{f:?}");
+    assert_eq!(f.last().map(String::as_str), Some("t7"), "{f:?}");
     assert_eq!(out.report.goal_reached, vec![(1, true)]);
+    assert_eq!(out.report.behaviors, ["auto_move"]);
     assert_eq!(out.collisions, vec![], "collisions");
-    assert_eq!(out.report.firings.first().map(String::as_str), Some("t1"));
-    assert!(
-        !out.report.firings.iter().any(|f| f == "t13"),
-        "{:?}",
-        out.report.firings
-    );
     // It went round: north of the middle room, well off the corridor.
     assert!(out.rows.iter().any(|r| r.truth.y > 10.0));
 }

@@ -46,13 +46,30 @@ pub enum AutoMoveKind {
     RegulatedPurePursuit,
 }
 
+/// What AutoMove does when the path ahead is blocked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnBlocked {
+    /// Replan by itself (at most every `replan_period_s`), and report "no
+    /// path" only when the replan finds none: AutoMove alone, as Nav2's
+    /// controller with its planner.
+    #[default]
+    Replan,
+    /// Stop and report "no path" at once, and wait for the error
+    /// recoverer's decision (the paper's t11: the robot stopped, waiting
+    /// for a new path; the replan it asks for finds one, t12, or not, t13).
+    AskRecoverer,
+}
+
 /// Tuning: the `[mobile.auto_move]` table.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AutoMoveConfig {
     /// The controller.
     pub kind: AutoMoveKind,
-    /// While blocked, replan at most this often, seconds.
+    /// When the path ahead is blocked: replan, or ask the recoverer.
+    pub on_blocked: OnBlocked,
+    /// While blocked, replan (or ask) at most this often, seconds.
     pub replan_period_s: f64,
     /// A plan not answered within this is taken as timed out, seconds (on
     /// the system's clock): a planner that never answers cannot leave
@@ -106,6 +123,7 @@ impl Default for AutoMoveConfig {
     fn default() -> Self {
         Self {
             kind: AutoMoveKind::RegulatedPurePursuit,
+            on_blocked: OnBlocked::Replan,
             replan_period_s: 1.0,
             plan_timeout_s: 10.0,
             clearance_m: 0.22,

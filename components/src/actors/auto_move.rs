@@ -12,7 +12,7 @@ use interfaces::tree::{
 };
 use runtime::{Actor, Context, Failure, Flow, TellError, Timer};
 
-use crate::auto_move::{AutoMove, AutoMoveConfig, Status};
+use crate::auto_move::{AutoMove, AutoMoveConfig, OnBlocked, Status};
 
 /// What AutoMove is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -262,6 +262,16 @@ impl AutoMoveActor {
                 self.mode = Mode::Idle;
                 self.controller = None;
                 super::emit(ctx, ComponentEvent::GoalReached { goal }).await?;
+            }
+            Status::Blocked if may_replan && self.config.on_blocked == OnBlocked::AskRecoverer => {
+                // The paper's t11: stopped, waiting for the recoverer's
+                // decision (a replan it asks for, or another behaviour).
+                self.last_plan = Some(t);
+                self.mode = Mode::AwaitingDecision;
+                self.velocity(ctx, t, Twist::default()).await?;
+                let goal = self.goal.as_ref().map_or(0, |g| g.id);
+                tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, "path blocked: asking the recoverer");
+                super::emit(ctx, ComponentEvent::NoPath { goal }).await?;
             }
             Status::Blocked if may_replan => self.request_plan(ctx, Why::Blocked).await?,
             Status::NoPath if may_replan => self.request_plan(ctx, Why::Fresh).await?,
