@@ -125,16 +125,24 @@ pub fn trajectory_svg(p: &TrajectoryPlot<'_>) -> Result<String, PlotError> {
                 + Cross::new((0, 0), 7, RGBColor(0, 150, 0).stroke_width(3))
         }))
         .map_err(|e| err(e.to_string()))?;
+    finish(&mut chart, &root).map_err(&err)?;
+    drop(chart);
+    drop(root);
+    Ok(svg)
+}
+
+/// Draws the legend and writes the picture out.
+fn finish<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    root: &DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+) -> Result<(), String> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
-        .map_err(|e| err(e.to_string()))?;
-    root.present().map_err(|e| err(e.to_string()))?;
-    drop(chart);
-    drop(root);
-    Ok(svg)
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
 }
 
 /// The map's occupied cells, one rectangle per run of them along a row.
@@ -253,13 +261,7 @@ pub fn object_maps_svg(
         .map_err(|e| err(e.to_string()))?
         .label("object map after")
         .legend(move |(x, y)| Circle::new((x + 8, y), 4, green.filled()));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
-    root.present().map_err(|e| err(e.to_string()))?;
+    finish(&mut chart, &root).map_err(&err)?;
     drop(chart);
     drop(root);
     Ok(svg)
@@ -351,13 +353,7 @@ pub fn lines_svg(
             .label(l.name)
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], colour.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
-    root.present().map_err(|e| err(e.to_string()))?;
+    finish(&mut chart, &root).map_err(&err)?;
     drop(chart);
     drop(root);
     Ok(svg)

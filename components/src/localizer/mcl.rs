@@ -363,11 +363,7 @@ impl MclLocalizer {
     /// Draws the particles afresh about `pose` with `covariance` (a new
     /// initial guess, as from RViz's "2D Pose Estimate").
     pub fn reset(&mut self, pose: Pose2D, covariance: Matrix3<f64>) -> Result<(), MclError> {
-        let finite = [pose.x, pose.y, pose.theta]
-            .iter()
-            .chain(covariance.iter())
-            .all(|v| v.is_finite());
-        if !finite {
+        if !super::finite_start(pose, &covariance) {
             return Err(MclError::Initial);
         }
         let sym = (covariance + covariance.transpose()) * 0.5;

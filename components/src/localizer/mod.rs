@@ -31,6 +31,14 @@ pub const GATE_99: f64 = 9.21;
 /// The longest odometry increment a filter takes in one step, metres.
 pub const MAX_STEP_M: f64 = 1000.0;
 
+/// A pose and covariance a filter can start from: every number finite.
+pub(crate) fn finite_start(pose: Pose2D, covariance: &Matrix3<f64>) -> bool {
+    [pose.x, pose.y, pose.theta]
+        .iter()
+        .chain(covariance.iter())
+        .all(|v| v.is_finite())
+}
+
 /// A finite increment no longer than [`MAX_STEP_M`].
 pub(crate) fn plausible_step(delta: Pose2D) -> bool {
     delta.x.is_finite()
@@ -121,11 +129,7 @@ impl EkfLocalizer {
     /// Starts afresh at `pose` with `covariance`; one that is not finite,
     /// or has a negative variance, is refused.
     pub fn reset(&mut self, pose: Pose2D, covariance: Matrix3<f64>) -> bool {
-        let finite = [pose.x, pose.y, pose.theta]
-            .iter()
-            .chain(covariance.iter())
-            .all(|v| v.is_finite());
-        if !finite || (0..3).any(|i| covariance[(i, i)] < 0.0) {
+        if !finite_start(pose, &covariance) || (0..3).any(|i| covariance[(i, i)] < 0.0) {
             return false;
         }
         self.pose = pose;
