@@ -74,6 +74,25 @@ pub enum PolicyName {
     Gspn,
     /// AutoMove alone.
     None,
+    /// The Nav2-style baseline: a behaviour tree.
+    Bt,
+}
+
+/// `[recovery.bt]`: the Nav2-style baseline.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BtSection {
+    /// The behaviour tree (BehaviorTree.CPP XML), relative to the config
+    /// file.
+    pub tree: PathBuf,
+}
+
+impl Default for BtSection {
+    fn default() -> Self {
+        Self {
+            tree: PathBuf::from("bt/navigate_w_replanning_and_recovery.xml"),
+        }
+    }
 }
 
 /// `[recovery]`.
@@ -89,6 +108,8 @@ pub struct RecoverySection {
     pub state_file: Option<PathBuf>,
     /// The ErrorRecoverer.
     pub gspn: RecoveryConfig,
+    /// The behaviour tree baseline.
+    pub bt: BtSection,
 }
 
 impl Default for RecoverySection {
@@ -98,6 +119,7 @@ impl Default for RecoverySection {
             net: PathBuf::from("nets/error_recoverer.toml"),
             state_file: None,
             gspn: RecoveryConfig::default(),
+            bt: BtSection::default(),
         }
     }
 }
@@ -286,6 +308,24 @@ fn load_state(path: &Path) -> (Option<PersistedState>, bool) {
     }
 }
 
+/// Reads the `bt` policy's tree, refusing leaves the baseline does not have.
+fn load_tree(path: &Path) -> Result<supervisors::behavior_tree::BehaviorTree, StackError> {
+    let tree = supervisors::behavior_tree::BehaviorTree::load(path)
+        .map_err(|e| StackError::Load(e.to_string()))?;
+    let known = supervisors::nav_leaves::KNOWN;
+    if let Some(leaf) = tree
+        .leaf_names()
+        .into_iter()
+        .find(|n| !known.contains(&n.as_str()))
+    {
+        return Err(StackError::Load(format!(
+            "{}: leaf `{leaf}` is not an action the baseline has; expected one of {known:?}",
+            path.display()
+        )));
+    }
+    Ok(tree)
+}
+
 /// How [`run_with`] runs: besides the config.
 #[derive(Default)]
 pub struct RunOptions<'a> {
@@ -296,6 +336,10 @@ pub struct RunOptions<'a> {
     pub realtime: Option<f64>,
     /// Called with the simulated time after every tick (a progress bar).
     pub on_tick: Option<&'a (dyn Fn(Duration) + Sync)>,
+    /// Runs this scenario instead of the config's file (an eval's
+    /// generated world); its map path must be absolute or relative to the
+    /// working folder.
+    pub scenario: Option<sim_backend::Scenario>,
 }
 
 /// Runs the stack on the config's scenario in lockstep, to the end of its
@@ -313,9 +357,16 @@ pub fn run(config: &RunConfig, seed: Option<u64>) -> Result<Outcome, StackError>
 /// [`run`], with the options.
 pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome, StackError> {
     let seed = options.seed;
-    let scenario_path = config.resolve(&config.scenario);
-    let mut scenario =
-        sim_backend::Scenario::read(&scenario_path).map_err(|e| StackError::Load(e.to_string()))?;
+    let mut scenario_path = config.resolve(&config.scenario);
+    let mut scenario = match &options.scenario {
+        Some(s) => {
+            // Errors name the generated world, not the config's file.
+            scenario_path = PathBuf::from(format!("<world {}>", s.name));
+            s.clone()
+        }
+        None => sim_backend::Scenario::read(&scenario_path)
+            .map_err(|e| StackError::Load(e.to_string()))?,
+    };
     if let Some(s) = seed.or(config.seed) {
         scenario.seed = s;
     }
@@ -339,7 +390,11 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
         .map_err(|e| StackError::Load(format!("{}: {e}", net_path.display())))?;
     let policy = match config.recovery.policy {
         PolicyName::Gspn => Policy::Gspn,
-        PolicyName::None => Policy::None,
+        PolicyName::None | PolicyName::Bt => Policy::None,
+    };
+    let bt = match config.recovery.policy {
+        PolicyName::Bt => Some(load_tree(&config.resolve(&config.recovery.bt.tree))?),
+        _ => None,
     };
     let goals: Vec<NavGoal> = sim
         .scenario()
@@ -353,7 +408,7 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
         })
         .collect();
 
-    let map = Arc::new(sim.world().map.clone());
+    let map = Arc::new(sim.robot_grid_map());
     let prior_objects = Arc::new(sim.prior_object_map());
     let all_goals = goals.clone();
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -394,14 +449,18 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
         base: ChildSpec::worker("base", 256, move || Base::new(base_port.clone())),
         faults: config.faults.clone(),
         recoverer: Box::new(move || {
-            RecovererActor::new(
+            let actor = RecovererActor::new(
                 er.clone(),
                 policy,
                 goals.clone(),
                 state_file.clone(),
                 Arc::clone(&recoverer_report),
                 recoverer_tick.clone(),
-            )
+            );
+            match &bt {
+                Some(tree) => actor.with_tree(tree.clone()),
+                None => actor,
+            }
         }),
     };
     let spec = tree::build(stack).map_err(StackError::Load)?;

@@ -622,6 +622,144 @@ fn edge_past(
     })
 }
 
+/// A recovery behaviour AutoMove carries out on a supervisor's command:
+/// Nav2's behaviour server's `Spin` and `BackUp`, driven open loop on the
+/// pose estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecoveryBehavior {
+    kind: RecoveryKind,
+    /// The heading turned through so far, rad; the distance backed, m.
+    done: f64,
+    last: Option<Pose2D>,
+    /// Seconds left before it gives up.
+    time_left: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum RecoveryKind {
+    Spin { angle: f64 },
+    BackUp { distance: f64, speed: f64 },
+}
+
+/// What a recovery behaviour's step concluded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RecoveryStatus {
+    /// Still going.
+    Running,
+    /// It went all the way.
+    Succeeded,
+    /// It stopped short: something behind the robot, or out of time.
+    Failed,
+}
+
+/// How fast a spin turns, rad/s (Nav2's default `max_rotational_vel`).
+const SPIN_SPEED: f64 = 1.0;
+
+impl RecoveryBehavior {
+    /// Turn on the spot by `angle` radians (either sign); a turn that is
+    /// not a number turns nothing.
+    pub fn spin(angle: f64) -> Self {
+        let angle = if angle.is_finite() { angle } else { 0.0 };
+        Self {
+            kind: RecoveryKind::Spin { angle },
+            done: 0.0,
+            last: None,
+            // Nav2's `time_allowance` is 10 s.
+            time_left: 10.0f64.max(angle.abs() / SPIN_SPEED * 2.0),
+        }
+    }
+
+    /// Back straight up `distance` metres at `speed` m/s.
+    pub fn back_up(distance: f64, speed: f64) -> Self {
+        let distance = if distance.is_finite() {
+            distance.abs()
+        } else {
+            0.0
+        };
+        let speed = if speed.is_finite() && speed > 0.0 {
+            speed.min(0.5)
+        } else {
+            0.05
+        };
+        Self {
+            kind: RecoveryKind::BackUp { distance, speed },
+            done: 0.0,
+            last: None,
+            time_left: distance / speed * 2.0 + 5.0,
+        }
+    }
+
+    /// Its name in events: `spin`, `back_up`.
+    pub fn name(&self) -> &'static str {
+        match self.kind {
+            RecoveryKind::Spin { .. } => "spin",
+            RecoveryKind::BackUp { .. } => "back_up",
+        }
+    }
+
+    /// One step of `dt` seconds from `pose`: the velocity and how it
+    /// stands. `clearance` is how close behind the robot a lidar return
+    /// stops a back-up, metres.
+    pub fn step(
+        &mut self,
+        pose: Pose2D,
+        scan: Option<&LaserScan>,
+        dt: f64,
+        clearance: f64,
+    ) -> (Twist, RecoveryStatus) {
+        if let Some(last) = self.last {
+            self.done += match self.kind {
+                RecoveryKind::Spin { .. } => normalize_angle(pose.theta - last.theta).abs(),
+                RecoveryKind::BackUp { .. } => last.distance(&pose),
+            };
+        }
+        self.last = Some(pose);
+        self.time_left -= dt.max(0.0);
+        let stop = |s| (Twist::default(), s);
+        match self.kind {
+            RecoveryKind::Spin { angle } => {
+                let left = angle.abs() - self.done;
+                if left <= 0.02 {
+                    return stop(RecoveryStatus::Succeeded);
+                }
+                if self.time_left <= 0.0 {
+                    return stop(RecoveryStatus::Failed);
+                }
+                let w = (2.0 * left).clamp(0.2, SPIN_SPEED) * angle.signum();
+                (
+                    Twist {
+                        linear: 0.0,
+                        angular: w,
+                    },
+                    RecoveryStatus::Running,
+                )
+            }
+            RecoveryKind::BackUp { distance, speed } => {
+                if self.done >= distance - 0.005 {
+                    return stop(RecoveryStatus::Succeeded);
+                }
+                let blocked = match scan {
+                    Some(scan) => {
+                        !crate::sweep::well_formed(scan)
+                            || obstacle_ahead_at(scan, std::f64::consts::PI, clearance, 0.6)
+                    }
+                    None => true,
+                };
+                if blocked || self.time_left <= 0.0 {
+                    return stop(RecoveryStatus::Failed);
+                }
+                (
+                    Twist {
+                        linear: -speed,
+                        angular: 0.0,
+                    },
+                    RecoveryStatus::Running,
+                )
+            }
+        }
+    }
+}
+
 /// How fast the robot edges past something beside it, m/s.
 const EDGE_SPEED: f64 = 0.15;
 
@@ -1009,5 +1147,41 @@ mod tests {
         let never = |_: f64, _: f64| false;
         let (tw, st) = am.step(Pose2D::default(), None, Some(&never));
         assert_eq!((tw, st), (Twist::default(), Status::NoPath));
+    }
+    #[test]
+    fn a_spin_turns_through_its_angle_and_then_succeeds() {
+        let mut b = RecoveryBehavior::spin(1.57);
+        let mut pose = Pose2D::new(1.0, 1.0, 3.0);
+        let mut turned = 0.0;
+        for _ in 0..400 {
+            let (tw, s) = b.step(pose, None, 0.05, 0.4);
+            if s == RecoveryStatus::Succeeded {
+                assert!((turned - 1.57f64).abs() < 0.06, "turned {turned}");
+                return;
+            }
+            assert_eq!(s, RecoveryStatus::Running);
+            assert_eq!(tw.linear, 0.0);
+            turned += tw.angular * 0.05;
+            pose.theta = normalize_angle(pose.theta + tw.angular * 0.05);
+        }
+        panic!("the spin never ended");
+    }
+
+    #[test]
+    fn a_back_up_stops_short_for_a_wall_behind_the_robot() {
+        let clear = sweep_seeing(&[(3.0, 0.0)]);
+        let mut b = RecoveryBehavior::back_up(0.3, 0.05);
+        let (tw, s) = b.step(Pose2D::new(0.0, 0.0, 0.0), Some(&clear), 0.05, 0.4);
+        assert_eq!(s, RecoveryStatus::Running);
+        assert!(tw.linear < 0.0);
+        let wall_behind = sweep_seeing(&[(-0.35, 0.0)]);
+        let (tw, s) = b.step(Pose2D::new(-0.01, 0.0, 0.0), Some(&wall_behind), 0.05, 0.4);
+        assert_eq!(s, RecoveryStatus::Failed);
+        assert_eq!(tw.linear, 0.0);
+        // All the way back with nothing behind: done.
+        let mut b = RecoveryBehavior::back_up(0.3, 0.05);
+        b.step(Pose2D::new(0.0, 0.0, 0.0), Some(&clear), 0.05, 0.4);
+        let (_, s) = b.step(Pose2D::new(-0.3, 0.0, 0.0), Some(&clear), 0.05, 0.4);
+        assert_eq!(s, RecoveryStatus::Succeeded);
     }
 }

@@ -161,6 +161,18 @@ impl Mapper {
         self.updated[i] = t;
     }
 
+    /// Forgets every observation: the probability map is the grid map's
+    /// again (Nav2's `ClearEntireCostmap`), and what is really there is
+    /// seen afresh.
+    pub fn clear(&mut self) {
+        self.log_odds.iter_mut().for_each(|l| *l = 0.0);
+        self.updated.iter_mut().for_each(|u| *u = 0.0);
+        for &i in &self.candidates {
+            self.is_candidate[i] = false;
+        }
+        self.candidates.clear();
+    }
+
     /// Adds a sweep taken at time `t` (seconds) from the robot at `pose`
     /// (map frame). Beams that returned nothing clear space to the range
     /// limit; dropouts (NaN) and ranges below the minimum add nothing. A

@@ -184,6 +184,14 @@ pub enum ComponentEvent {
         /// The component's path.
         component: String,
     },
+    /// A recovery behaviour (a spin, a back-up) has ended.
+    BehaviorDone {
+        /// Which: `spin`, `back_up`.
+        behavior: String,
+        /// It went all the way; false: stopped short (something in the
+        /// way, or out of time).
+        succeeded: bool,
+    },
     /// A component was restarted by its supervisor after a failure: it
     /// starts afresh, and whatever it was told to do before is gone.
     Restarted {

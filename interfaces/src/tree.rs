@@ -141,6 +141,20 @@ pub enum Command {
     /// Estimate", AMCL's `initialpose`): a restarted Localizer is given
     /// the last estimate the tree had, not the run's start.
     SetPose(PoseEstimate),
+    /// Forget the evidence gathered for obstacles the grid map does not
+    /// have (the Mapper; Nav2's `ClearEntireCostmap`).
+    ClearMap,
+    /// Turn on the spot by this many radians, then hold (AutoMove; Nav2's
+    /// `Spin` recovery). Answered with `BehaviorDone`.
+    Spin(f64),
+    /// Back straight up this far at this speed, then hold (AutoMove;
+    /// Nav2's `BackUp`). Answered with `BehaviorDone`.
+    BackUp {
+        /// How far, metres.
+        distance_m: f64,
+        /// How fast, m/s.
+        speed_mps: f64,
+    },
 }
 
 /// Updated maps, from AutoMapping to whoever navigates by them.

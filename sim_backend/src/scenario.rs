@@ -55,6 +55,11 @@
 //! pose = [27.0, 10.0, 0.0]
 //! tolerance = 0.3
 //!
+//! [[stale_map_closed]]               # the robot's map has this closed; the world does not
+//! name = "door_b"
+//! min = [x, y]
+//! max = [x, y]
+//!
 //! [[variants]]                       # optional: named runs of the same file
 //! name = "nothing_moved"
 //! skip_events = true
@@ -423,6 +428,12 @@ pub struct Scenario {
     /// Named variants.
     #[serde(default)]
     pub variants: Vec<Variant>,
+    /// A stale grid map: regions the robot's map shows occupied that the
+    /// world does not have (a door the map has closed that stands open).
+    /// The world is the map file; the robot is given the file with these
+    /// filled in ([`crate::Simulator::robot_grid_map`]).
+    #[serde(default)]
+    pub stale_map_closed: Vec<Region>,
 }
 
 impl Scenario {

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use interfaces::geometry::{Pose2D, Twist};
-use interfaces::maps::{Footprint, MapObject, ObjectMap};
+use interfaces::maps::{Footprint, GridMap, MapObject, ObjectMap};
 use interfaces::messages::{Detections, LaserScan, Odometry};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -421,6 +421,10 @@ impl Simulator {
                 on_map(format!("events[{i}].close_region.max"), r.max[0], r.max[1])?;
             }
         }
+        for (i, r) in scenario.stale_map_closed.iter().enumerate() {
+            on_map(format!("stale_map_closed[{i}].min"), r.min[0], r.min[1])?;
+            on_map(format!("stale_map_closed[{i}].max"), r.max[0], r.max[1])?;
+        }
         events.sort_by(|a, b| a.at.total_cmp(&b.at));
         let seed = scenario.seed;
         let odom_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0D0);
@@ -480,6 +484,26 @@ impl Simulator {
                 covariance: nalgebra::Matrix3::identity() * sd * sd,
                 footprint,
             });
+        }
+        map
+    }
+
+    /// The grid map the robot is given: the map file, with the
+    /// scenario's `stale_map_closed` regions filled in as walls.
+    pub fn robot_grid_map(&self) -> GridMap {
+        let mut map = self.world.map.clone();
+        for r in &self.scenario.stale_map_closed {
+            let (Some((c0, r0)), Some((c1, r1))) = (
+                map.world_to_cell(r.min[0], r.min[1]),
+                map.world_to_cell(r.max[0], r.max[1]),
+            ) else {
+                continue;
+            };
+            for row in r0..=r1 {
+                for col in c0..=c1 {
+                    map.set((col, row), interfaces::maps::OCCUPIED);
+                }
+            }
         }
         map
     }

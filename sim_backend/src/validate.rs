@@ -267,6 +267,15 @@ pub(crate) fn check_values(s: &Scenario, path: &Path) -> Result<(), ScenarioErro
 fn check_events(s: &Scenario, path: &Path) -> Result<(), ScenarioError> {
     let mut order: Vec<usize> = (0..s.events.len()).collect();
     order.sort_by(|a, b| s.events[*a].at.total_cmp(&s.events[*b].at));
+    for (i, r) in s.stale_map_closed.iter().enumerate() {
+        if !(r.min[0] < r.max[0] && r.min[1] < r.max[1]) {
+            return Err(invalid(
+                path,
+                format!("stale_map_closed[{i}]"),
+                "`min` must lie below and left of `max`",
+            ));
+        }
+    }
     let mut closed = HashSet::new();
     for i in order {
         let e = &s.events[i];

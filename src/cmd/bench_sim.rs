@@ -106,6 +106,7 @@ fn scenario(map: &Path, beams: usize, people: usize) -> Scenario {
         events: Vec::new(),
         goals: Vec::new(),
         variants: Vec::new(),
+        stale_map_closed: Vec::new(),
     }
 }
 

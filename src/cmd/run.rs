@@ -44,6 +44,7 @@ pub(crate) fn run(a: RunArgs) -> Result<()> {
             seed: a.seed,
             realtime: a.realtime.then_some(1.0),
             on_tick: Some(&on_tick),
+            scenario: None,
         },
     )?;
     bar.finish_and_clear();

@@ -240,6 +240,21 @@ impl BehaviorTree {
         Self::from_xml(&text, path)
     }
 
+    /// The names of its leaves, each once, in the order first met.
+    pub fn leaf_names(&self) -> Vec<String> {
+        fn walk(n: &Node, out: &mut Vec<String>) {
+            if let Kind::Leaf { name, .. } = &n.kind {
+                if !out.contains(name) {
+                    out.push(name.clone());
+                }
+            }
+            n.children.iter().for_each(|c| walk(c, out));
+        }
+        let mut out = Vec::new();
+        walk(&self.root, &mut out);
+        out
+    }
+
     /// Ticks the tree once at time `now` (seconds).
     pub fn tick(&mut self, leaves: &mut dyn Leaves, now: f64) -> Status {
         tick(&mut self.root, leaves, now)

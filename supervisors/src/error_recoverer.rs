@@ -183,7 +183,8 @@ pub fn event_kind(e: &ComponentEvent) -> Option<&'static str> {
         ComponentEvent::AutoMappingDone => "auto_mapping_done",
         ComponentEvent::Fault { .. }
         | ComponentEvent::Restarted { .. }
-        | ComponentEvent::Accepted { .. } => return None,
+        | ComponentEvent::Accepted { .. }
+        | ComponentEvent::BehaviorDone { .. } => return None,
     })
 }
 

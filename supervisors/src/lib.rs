@@ -16,6 +16,7 @@
 
 pub mod behavior_tree;
 pub mod error_recoverer;
+pub mod nav_leaves;
 pub mod recoverer;
 pub mod report;
 pub mod supervised;

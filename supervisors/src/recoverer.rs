@@ -19,7 +19,9 @@ use interfaces::messages::{ComponentEvent, NavGoal};
 use interfaces::tree::{Command, Component, Tick, TreeMsg};
 use runtime::{Actor, Context, Failure, Flow};
 
+use crate::behavior_tree::{BehaviorTree, Status};
 use crate::error_recoverer::{ErrorRecoverer, Fired, PersistedState};
+use crate::nav_leaves::{Action, NavLeaves};
 use crate::report::Report;
 
 /// What recovers from errors.
@@ -29,6 +31,8 @@ pub enum Policy {
     Gspn,
     /// None: AutoMove alone; a goal it gives up on is failed.
     None,
+    /// The Nav2-style baseline: a behaviour tree ([`RecovererActor::with_tree`]).
+    Bt,
 }
 
 /// The ER actor.
@@ -53,6 +57,8 @@ pub struct RecovererActor {
     decided_at: Option<std::time::Instant>,
     state_file: Option<PathBuf>,
     report: Arc<Mutex<Report>>,
+    /// The `bt` policy's tree and its leaves.
+    bt: Option<(BehaviorTree, NavLeaves)>,
 }
 
 impl RecovererActor {
@@ -82,7 +88,66 @@ impl RecovererActor {
             decided_at: None,
             state_file,
             report,
+            bt: None,
         }
+    }
+
+    /// The `bt` policy: `tree` decides, ticked at every end of the tick
+    /// while a goal is on.
+    pub fn with_tree(mut self, tree: BehaviorTree) -> Self {
+        self.policy = Policy::Bt;
+        self.bt = Some((tree, NavLeaves::new()));
+        self
+    }
+
+    /// Records a recovery used.
+    fn recovery(&self, ctx: &Context<TreeMsg>, which: &str) {
+        let t = ctx.now().as_secs_f64();
+        self.report(|r| r.recoveries.push((t, which.to_string())));
+    }
+
+    /// Ticks the `bt` policy's tree, and sends what its leaves decided.
+    async fn tick_tree(&mut self, now: f64, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        if self.goal.is_none() {
+            return Ok(());
+        }
+        let Some((tree, leaves)) = self.bt.as_mut() else {
+            return Ok(());
+        };
+        let status = tree.tick(leaves, now);
+        let actions = leaves.take_actions();
+        self.carry_out(actions, ctx).await?;
+        match status {
+            Status::Running => Ok(()),
+            done => {
+                tracing::info!(actor = %ctx.path(), t = now, status = ?done, "the behaviour tree is done");
+                self.goal_done(done == Status::Success, ctx).await
+            }
+        }
+    }
+
+    async fn carry_out(
+        &mut self,
+        actions: Vec<Action>,
+        ctx: &Context<TreeMsg>,
+    ) -> Result<(), Failure> {
+        for a in actions {
+            match a {
+                Action::Command(to, c) => self.command(ctx, to, c).await?,
+                Action::Recovery(leaf) => {
+                    self.recovery(ctx, leaf);
+                    let b = match leaf {
+                        "Spin" => "spin",
+                        "BackUp" => "back_up",
+                        "Wait" => "wait",
+                        _ => continue,
+                    };
+                    self.behaviour(ctx, b);
+                }
+                Action::Driving => self.behaviour(ctx, "auto_move"),
+            }
+        }
+        Ok(())
     }
 
     fn report(&self, f: impl FnOnce(&mut Report)) {
@@ -176,11 +241,13 @@ impl RecovererActor {
                         .await?;
                 }
                 1 => {
+                    self.recovery(ctx, "contour_tracking");
                     self.behaviour(ctx, "contour_tracking");
                     self.command(ctx, Component::ContourTracking, Command::Go(goal))
                         .await?;
                 }
                 _ => {
+                    self.recovery(ctx, "auto_mapping");
                     self.behaviour(ctx, "auto_mapping");
                     self.command(ctx, Component::AutoMapping, Command::StartMapping)
                         .await?;
@@ -194,6 +261,7 @@ impl RecovererActor {
             .is_some_and(|ts| ts.iter().any(|x| x == t))
         {
             // Stop and ask for a replan, with a timeout.
+            self.recovery(ctx, "replan");
             self.replan_deadline = Some(ctx.now().saturating_add(
                 Duration::try_from_secs_f64(cfg.replan_timeout_s).unwrap_or(Duration::MAX),
             ));
@@ -207,6 +275,7 @@ impl RecovererActor {
             self.command(ctx, Component::AutoMove, Command::Suspend)
                 .await?;
             if let Some(goal) = goal {
+                self.recovery(ctx, "contour_tracking");
                 self.behaviour(ctx, "contour_tracking");
                 self.command(ctx, Component::ContourTracking, Command::Go(goal))
                     .await?;
@@ -262,6 +331,14 @@ impl RecovererActor {
             tracing::info!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), ?marked, "task given up");
         }
         self.awaiting = None;
+        if let Some((tree, leaves)) = self.bt.as_mut() {
+            tree.halt(leaves);
+            let actions = leaves.take_actions();
+            self.carry_out(actions, ctx).await?;
+            if let Some((_, leaves)) = self.bt.as_mut() {
+                *leaves = NavLeaves::new();
+            }
+        }
         if let Some(g) = self.goal.take() {
             self.report(|r| r.goal_reached.push((g.id, reached)));
             // Whoever was driving stands down.
@@ -334,6 +411,12 @@ impl RecovererActor {
                 return self.not_accepted(&why, ctx).await;
             }
             _ => {}
+        }
+        if self.policy == Policy::Bt {
+            if let Some((_, leaves)) = self.bt.as_mut() {
+                leaves.on_event(&e);
+            }
+            return Ok(());
         }
         if self.policy == Policy::None {
             match e {
@@ -510,11 +593,18 @@ impl RecovererActor {
                             self.command(ctx, Component::AutoMove, Command::Go(g))
                                 .await?;
                         }
+                        Policy::Bt => {
+                            self.behaviour(ctx, "auto_move");
+                            if let Some((_, leaves)) = self.bt.as_mut() {
+                                leaves.start(g);
+                            }
+                        }
                     }
                 }
                 None => self.report(|r| r.finished = true),
             }
         }
+        self.tick_tree(now, ctx).await?;
         self.report(|r| {
             r.rates_after = self.er.rates();
             r.marking = self.er.marked();

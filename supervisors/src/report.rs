@@ -41,6 +41,10 @@ pub struct Report {
     /// (simulated seconds), its path, and the commands it was sent (none:
     /// the marking had nothing for it to do).
     pub resumed: Vec<(f64, String, Vec<String>)>,
+    /// Each recovery the policy used: when (simulated seconds), and
+    /// which (`replan`, `contour_tracking`, `auto_mapping` for the GSPN;
+    /// the tree's recovery leaves for `bt`).
+    pub recoveries: Vec<(f64, String)>,
     /// The object map AutoMapping published last.
     pub object_map: Option<std::sync::Arc<interfaces::maps::ObjectMap>>,
 }

@@ -436,8 +436,9 @@ fn mobile_supervisor(
             ])?;
             let obstacles = n.children(&["path_planner", "auto_move"])?;
             let maps_in = n.children(&["path_planner", "mapper"])?;
-            let (planner, auto_move, ct, auto_mapping, base) = (
+            let (planner, mapper, auto_move, ct, auto_mapping, base) = (
                 n.child("path_planner")?,
+                n.child("mapper")?,
                 n.child("auto_move")?,
                 n.child("contour_tracking")?,
                 n.child("auto_mapping")?,
@@ -454,6 +455,7 @@ fn mobile_supervisor(
                 TreeMsg::Command(Component::ContourTracking, _) => ct,
                 TreeMsg::Command(Component::AutoMapping, _) => auto_mapping,
                 TreeMsg::Command(Component::PathPlanner, _) => planner,
+                TreeMsg::Command(Component::Mapper, _) => mapper,
                 // AutoMapping's maps go up for the other frameworks, and
                 // come back down to the planner and the Mapper.
                 TreeMsg::MapsUpdated(_) if from == from_auto_mapping => Route::Parent,

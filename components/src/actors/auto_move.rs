@@ -12,7 +12,9 @@ use interfaces::tree::{
 };
 use runtime::{Actor, Context, Failure, Flow, TellError, Timer};
 
-use crate::auto_move::{AutoMove, AutoMoveConfig, OnBlocked, Status};
+use crate::auto_move::{
+    AutoMove, AutoMoveConfig, OnBlocked, RecoveryBehavior, RecoveryStatus, Status,
+};
 
 /// What AutoMove is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -25,6 +27,9 @@ enum Mode {
     Suspended,
     /// The planner found no path; stopped until the supervisor decides.
     AwaitingDecision,
+    /// Carrying out a recovery behaviour (a spin, a back-up); the goal,
+    /// if any, is kept, and AutoMove holds when it ends.
+    Recovering,
 }
 
 /// Why a plan was asked for: it decides which event its failure is.
@@ -73,6 +78,8 @@ pub struct AutoMoveActor {
     stalls: u32,
     /// A plan to ask for at the end of this tick.
     deferred: Option<Why>,
+    /// The recovery behaviour under way, and the time of its last step.
+    recovery: Option<(RecoveryBehavior, Option<Duration>)>,
 }
 
 impl AutoMoveActor {
@@ -96,6 +103,7 @@ impl AutoMoveActor {
             progress: None,
             stalls: 0,
             deferred: None,
+            recovery: None,
         }
     }
 
@@ -219,8 +227,47 @@ impl AutoMoveActor {
         Ok(())
     }
 
+    /// One step of the recovery behaviour under way, at time `t`.
+    async fn recover(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let Some(pose) = self.pose else {
+            return self.velocity(ctx, t, Twist::default()).await;
+        };
+        let clearance = self.config.robot_radius + self.config.safety_margin_m;
+        let scan = self.scan.clone();
+        let Some((behavior, last)) = self.recovery.as_mut() else {
+            return Ok(());
+        };
+        let dt = last.map_or(0.0, |l| t.saturating_sub(l).as_secs_f64());
+        *last = Some(t);
+        let (twist, status) = behavior.step(pose.pose, scan.as_deref(), dt, clearance);
+        let behavior = behavior.name().to_string();
+        self.velocity(ctx, t, twist).await?;
+        if status != RecoveryStatus::Running {
+            let succeeded = status == RecoveryStatus::Succeeded;
+            tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), behavior, succeeded, "recovery behaviour done");
+            self.recovery = None;
+            self.mode = if self.goal.is_some() {
+                Mode::Suspended
+            } else {
+                Mode::Idle
+            };
+            super::emit(
+                ctx,
+                ComponentEvent::BehaviorDone {
+                    behavior,
+                    succeeded,
+                },
+            )
+            .await?;
+        }
+        Ok(())
+    }
+
     /// One control step for time `t`.
     async fn control(&mut self, t: Duration, ctx: &mut Context<TreeMsg>) -> Result<(), Failure> {
+        if self.mode == Mode::Recovering {
+            return self.recover(t, ctx).await;
+        }
         if self.mode != Mode::Active || self.pending.is_some() {
             return Ok(());
         }
@@ -339,6 +386,7 @@ impl AutoMoveActor {
                     t.cancel();
                 }
                 self.stalls = 0;
+                self.recovery = None;
                 self.mode = Mode::Active;
                 self.last_plan = None;
                 self.progress = None;
@@ -346,6 +394,10 @@ impl AutoMoveActor {
                 self.plan_soon(ctx, Why::Fresh).await?;
             }
             Command::Suspend => {
+                if self.recovery.take().is_some() && self.goal.is_none() {
+                    self.mode = Mode::Idle;
+                    self.stop_on_command(ctx, now).await?;
+                }
                 if self.goal.is_some() {
                     self.mode = Mode::Suspended;
                     self.pending = None;
@@ -354,6 +406,7 @@ impl AutoMoveActor {
             }
             Command::Resume | Command::Replan => {
                 if self.goal.is_some() {
+                    self.recovery = None;
                     self.mode = Mode::Active;
                     self.progress = None;
                     let why = if c == Command::Replan {
@@ -365,13 +418,34 @@ impl AutoMoveActor {
                 }
             }
             Command::Cancel => {
+                self.recovery = None;
                 self.goal = None;
                 self.controller = None;
                 self.pending = None;
                 self.mode = Mode::Idle;
                 self.stop_on_command(ctx, now).await?;
             }
-            Command::StartMapping | Command::FinishMapping | Command::SetPose(_) => {}
+            Command::Spin(_) | Command::BackUp { .. } => {
+                let behavior = match c {
+                    Command::Spin(angle) => RecoveryBehavior::spin(angle),
+                    Command::BackUp {
+                        distance_m,
+                        speed_mps,
+                    } => RecoveryBehavior::back_up(distance_m, speed_mps),
+                    _ => return Ok(()),
+                };
+                self.pending = None;
+                if let Some(t) = self.plan_timer.take() {
+                    t.cancel();
+                }
+                self.recovery = Some((behavior, None));
+                self.mode = Mode::Recovering;
+                self.progress = None;
+            }
+            Command::StartMapping
+            | Command::FinishMapping
+            | Command::SetPose(_)
+            | Command::ClearMap => {}
         }
         Ok(())
     }

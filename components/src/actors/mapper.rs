@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use interfaces::messages::LaserScan;
-use interfaces::tree::{DynamicObstacles, PoseEstimate, Tick, TreeMsg};
+use interfaces::tree::{Command, DynamicObstacles, PoseEstimate, Tick, TreeMsg};
 use runtime::{Actor, Context, Failure, Flow};
 
 use crate::mapper::Mapper;
@@ -60,6 +60,10 @@ impl Actor for MapperActor {
                 }
             }
             TreeMsg::Pose(p) => self.pose = Some(p),
+            TreeMsg::Command(_, Command::ClearMap) => {
+                tracing::info!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), "probability map cleared");
+                self.mapper.clear();
+            }
             TreeMsg::MapsUpdated(m) => {
                 // A new grid's distance transform is heavy work (0.2 s for
                 // Nav2's 2000 × 2000 benchmark map, 1.3 s at 6000 × 6000):
