@@ -32,6 +32,9 @@ enum Command {
     /// Reproduces the paper's experiments: §5.1 pose uncertainty, §5.2 map
     /// update, §5.3 path blocking.
     Experiment(cmd::experiment::ExperimentArgs),
+    /// The dependability evaluation: many randomized worlds, each under
+    /// every recovery policy (gspn, the Nav2-style bt, none), paired.
+    Eval(cmd::eval::EvalArgs),
     /// Filters a run's JSON-lines log, or prints the timeline of its GSPN
     /// firings and behaviour switches.
     Logs(cmd::logs::LogsArgs),
@@ -79,8 +82,11 @@ fn main() -> ExitCode {
         }
     }
     // RUST_LOG filters; by default only warnings and errors reach stderr.
+    // An eval's thousand runs would bury the console in their warnings:
+    // only errors, unless RUST_LOG asks.
+    let quiet = matches!(cli.command, Command::Eval(_));
     let telemetry = runtime::telemetry::init(&runtime::telemetry::TelemetryConfig {
-        default_filter: "warn".into(),
+        default_filter: if quiet { "error" } else { "warn" }.into(),
         file_filter: "info".into(),
         console: true,
         json_file,
@@ -96,6 +102,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(args) => cmd::run::run(args),
         Command::Experiment(args) => cmd::experiment::run(args),
+        Command::Eval(args) => cmd::eval::run(args),
         Command::Logs(args) => cmd::logs::run(args),
         Command::Gspn { command } => cmd::gspn::run(command),
         Command::Sim { command } => cmd::sim::run(command),

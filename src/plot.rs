@@ -358,3 +358,156 @@ pub fn lines_svg(
     drop(root);
     Ok(svg)
 }
+
+/// What the eval's report shows: per policy (outer) and family (inner),
+/// the success rate with its 95% interval and the times to the goal.
+pub struct EvalPlot<'a> {
+    /// The families, along the x axis.
+    pub families: &'a [String],
+    /// The policies, one colour each.
+    pub policies: &'a [&'a str],
+    /// `[policy][family]`: the success rate and its interval.
+    pub success: &'a [Vec<(f64, [f64; 2])>],
+    /// `[policy][family]`: the successful runs' times to the goal, s.
+    pub times: &'a [Vec<Vec<f64>>],
+}
+
+fn policy_colour(i: usize) -> RGBColor {
+    [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+    ][i % 4]
+}
+
+/// The eval's report as SVG text: success rates with their intervals per
+/// family and policy (left), and the time-to-goal distributions as boxes
+/// from the 5th to the 95th percentile, quartiles and median (right).
+pub fn eval_svg(p: &EvalPlot<'_>) -> Result<String, PlotError> {
+    let err = plot_error("the eval report");
+    let mut svg = String::new();
+    let root = SVGBackend::with_string(&mut svg, (1400, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let (left, right) = root.split_horizontally(700);
+    let nf = p.families.len().max(1) as f64;
+    let np = p.policies.len().max(1) as f64;
+    let width = 0.8 / np;
+    let x_of = |f: usize, k: usize| f as f64 + 0.1 + width * k as f64;
+    let family_label = |x: &f64| {
+        let i = x.floor();
+        if (x - i - 0.5).abs() < 1e-6 && i >= 0.0 && (i as usize) < p.families.len() {
+            p.families[i as usize].replace('_', " ")
+        } else {
+            String::new()
+        }
+    };
+    {
+        let mut chart = ChartBuilder::on(&left)
+            .caption("success rate, 95% interval", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..nf, 0.0..1.05)
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(p.families.len() * 2 + 1)
+            .x_label_formatter(&family_label)
+            .y_desc("success rate")
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        for (k, name) in p.policies.iter().enumerate() {
+            let colour = policy_colour(k);
+            let bars = p.success.get(k).cloned().unwrap_or_default();
+            chart
+                .draw_series(bars.iter().enumerate().map(|(f, &(rate, _))| {
+                    Rectangle::new(
+                        [(x_of(f, k), 0.0), (x_of(f, k) + width * 0.9, rate)],
+                        colour.filled(),
+                    )
+                }))
+                .map_err(|e| err(e.to_string()))?
+                .label(*name)
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled())
+                });
+            chart
+                .draw_series(bars.iter().enumerate().map(|(f, &(_, [lo, hi]))| {
+                    let x = x_of(f, k) + width * 0.45;
+                    PathElement::new([(x, lo), (x, hi)], BLACK.stroke_width(2))
+                }))
+                .map_err(|e| err(e.to_string()))?;
+        }
+        finish(&mut chart, &left).map_err(&err)?;
+    }
+    {
+        let tmax = p
+            .times
+            .iter()
+            .flatten()
+            .flatten()
+            .copied()
+            .filter(|t| t.is_finite())
+            .fold(1.0_f64, f64::max);
+        let mut chart = ChartBuilder::on(&right)
+            .caption("time to goal (successful runs)", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..nf, 0.0..tmax * 1.05)
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(p.families.len() * 2 + 1)
+            .x_label_formatter(&family_label)
+            .y_desc("simulated seconds")
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        for (k, name) in p.policies.iter().enumerate() {
+            let colour = policy_colour(k);
+            let families = p.times.get(k).cloned().unwrap_or_default();
+            let mut boxes = Vec::new();
+            for (f, ts) in families.iter().enumerate() {
+                let q = |x| crate::eval::summary::quantile(ts, x);
+                let (Some(p5), Some(q1), Some(med), Some(q3), Some(p95)) =
+                    (q(0.05), q(0.25), q(0.5), q(0.75), q(0.95))
+                else {
+                    continue;
+                };
+                let (x0, x1) = (x_of(f, k), x_of(f, k) + width * 0.9);
+                let xm = 0.5 * (x0 + x1);
+                boxes.push(PathElement::new(
+                    [(xm, p5), (xm, q1)],
+                    colour.stroke_width(1),
+                ));
+                boxes.push(PathElement::new(
+                    [(xm, q3), (xm, p95)],
+                    colour.stroke_width(1),
+                ));
+                boxes.push(PathElement::new(
+                    [(x0, q1), (x1, q1), (x1, q3), (x0, q3), (x0, q1)],
+                    colour.stroke_width(2),
+                ));
+                boxes.push(PathElement::new(
+                    [(x0, med), (x1, med)],
+                    BLACK.stroke_width(2),
+                ));
+            }
+            chart
+                .draw_series(boxes)
+                .map_err(|e| err(e.to_string()))?
+                .label(*name)
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 16, y)], colour.stroke_width(2))
+                });
+        }
+        finish(&mut chart, &right).map_err(&err)?;
+    }
+    drop(left);
+    drop(right);
+    drop(root);
+    Ok(svg)
+}

@@ -3,6 +3,7 @@
 //! - [`gspn`]: analyse, convert, draw, simulate nets;
 //! - [`run`]: the whole stack on a scenario;
 //! - [`experiment`]: the paper's §5.1–§5.3;
+//! - [`eval`]: the dependability evaluation against the Nav2-style baseline;
 //! - [`logs`]: filters a run's JSON-lines log, or prints its timeline;
 //! - [`progress`]: progress bars for long runs;
 //! - [`sim`]: the simulator on its own;
@@ -13,6 +14,7 @@ pub(crate) mod bench;
 mod bench_runtime;
 mod bench_sim;
 mod bench_stack;
+pub(crate) mod eval;
 pub(crate) mod experiment;
 pub(crate) mod gspn;
 pub(crate) mod logs;

@@ -16,3 +16,15 @@ pub(crate) fn sim_bar(limit: Duration, name: &str) -> ProgressBar {
     bar.set_message(name.to_string());
     bar
 }
+
+/// A bar over a count of runs.
+pub(crate) fn count_bar(total: u64, name: &str) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{msg} [{bar:40}] {pos}/{len} runs, {elapsed} wall, {eta} left",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message(name.to_string());
+    bar
+}

@@ -1,0 +1,275 @@
+//! `petrinav eval`: the dependability evaluation. Many worlds, drawn from
+//! a seed ([`worlds`]), each run under every recovery policy in lockstep
+//! (the same world for each, so the comparison is paired), and the
+//! results gathered per policy and family ([`summary`]).
+//!
+//! The policies are the stack's (`gspn`, `bt`, `none`) and `oracle`: AutoMove
+//! alone with a map of the true world (its closures and standing people
+//! drawn in, no stale wall), the time-to-goal yardstick.
+//!
+//! A run's result depends only on its world and policy, never on which
+//! thread ran it or how many ran at once, so `--jobs` and `--shard` change
+//! how long an eval takes, not what it finds.
+
+pub mod summary;
+pub mod worlds;
+
+use std::path::PathBuf;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::stack::{self, PolicyName, RunConfig, RunOptions};
+use worlds::{Family, Site, World};
+
+/// A recovery policy under evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EvalPolicy {
+    /// The GSPN ErrorRecoverer.
+    Gspn,
+    /// The Nav2-style behaviour tree.
+    Bt,
+    /// AutoMove alone.
+    None,
+    /// AutoMove alone, on a map of the true world.
+    Oracle,
+}
+
+impl EvalPolicy {
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            EvalPolicy::Gspn => "gspn",
+            EvalPolicy::Bt => "bt",
+            EvalPolicy::None => "none",
+            EvalPolicy::Oracle => "oracle",
+        }
+    }
+
+    /// The policy named `s`.
+    pub fn parse(s: &str) -> Option<Self> {
+        [
+            EvalPolicy::Gspn,
+            EvalPolicy::Bt,
+            EvalPolicy::None,
+            EvalPolicy::Oracle,
+        ]
+        .into_iter()
+        .find(|p| p.name() == s)
+    }
+}
+
+/// The `bt` policy's costmap keeps what it saw until it sees the cell free
+/// again or is cleared, as Nav2's obstacle layer does: its evidence for an
+/// obstacle out of view never fades. (Fading, a person behind the robot
+/// vanishes from the map within seconds, and a 1 Hz replanner swings
+/// between the two ways round them for ever.) Seconds of half-life.
+pub const NAV2_OBSTACLE_MEMORY_S: f64 = 1e6;
+
+/// One run: a world under a policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// The world's place in the eval's list.
+    pub index: usize,
+    /// Its family.
+    pub family: String,
+    /// Its map.
+    pub map: String,
+    /// Its seed: `petrinav eval --family F --map M --world-seed S` runs it
+    /// again.
+    pub seed: u64,
+    /// The scenario's digest, the same for every policy.
+    pub world: String,
+    /// The policy.
+    pub policy: EvalPolicy,
+    /// The goal was reached without a collision.
+    pub success: bool,
+    /// The goal was reached.
+    pub reached: bool,
+    /// Collisions.
+    pub collisions: usize,
+    /// The time limit ran out before the policy was done.
+    pub timeout: bool,
+    /// Simulated seconds to the end of the run (to the goal, if reached).
+    pub time_s: f64,
+    /// How far the robot really went, metres.
+    pub path_m: f64,
+    /// Recoveries the policy used.
+    pub recoveries: usize,
+    /// The planned route's length, metres.
+    pub route_length_m: f64,
+    /// For blocking and door worlds: whether the map had another way.
+    pub alternative: Option<bool>,
+    /// The run could not be carried out (a broken world): why.
+    pub error: Option<String>,
+}
+
+/// What an eval runs.
+#[derive(Debug, Clone)]
+pub struct EvalPlan {
+    /// The families, taken in turn.
+    pub families: Vec<Family>,
+    /// How many worlds in all.
+    pub scenarios: usize,
+    /// The eval's seed.
+    pub seed: u64,
+    /// The policies, each on every world.
+    pub policies: Vec<EvalPolicy>,
+    /// This shard of the worlds: (k, n), the k-th (from 1) of n; none: all.
+    pub shard: Option<(usize, usize)>,
+}
+
+/// World `index` of the plan: its family, the map it is drawn on (an index
+/// into the sites) and its seed. Families are taken in turn, and each
+/// family's worlds go round the maps.
+pub fn world_slot(plan: &EvalPlan, sites: usize, index: usize) -> (Family, usize, u64) {
+    let k = plan.families.len().max(1);
+    let family = plan.families[index % k];
+    let nth = index / k;
+    (
+        family,
+        nth % sites.max(1),
+        worlds::world_seed(plan.seed, family, nth),
+    )
+}
+
+/// The world indices this plan's shard runs.
+pub fn shard_indices(plan: &EvalPlan) -> Vec<usize> {
+    (0..plan.scenarios)
+        .filter(|i| plan.shard.is_none_or(|(k, n)| i % n == k - 1))
+        .collect()
+}
+
+/// The run's config for `policy` on `world`, from the base config.
+pub fn policy_config(base: &RunConfig, world: &World, policy: EvalPolicy) -> RunConfig {
+    let mut c = base.clone();
+    c.time_limit_s = world.time_limit_s;
+    // Every world starts from the initial rates: nothing is learned from
+    // one world for the next, so runs are independent and any order gives
+    // the same results.
+    c.recovery.state_file = None;
+    c.faults.clear();
+    c.seed = None;
+    c.variant = None;
+    c.recovery.policy = match policy {
+        EvalPolicy::Gspn => PolicyName::Gspn,
+        EvalPolicy::Bt => PolicyName::Bt,
+        EvalPolicy::None | EvalPolicy::Oracle => PolicyName::None,
+    };
+    if policy == EvalPolicy::Bt {
+        c.mobile.mapper.dynamic_half_life_s = NAV2_OBSTACLE_MEMORY_S;
+    }
+    c
+}
+
+/// Runs `world` (index `index`) under `policy`.
+pub fn run_world(base: &RunConfig, index: usize, world: &World, policy: EvalPolicy) -> RunRecord {
+    let config = policy_config(base, world, policy);
+    let scenario = match policy {
+        EvalPolicy::Oracle => world.oracle_scenario(),
+        _ => world.scenario.clone(),
+    };
+    let mut record = RunRecord {
+        index,
+        family: world.family.name().to_string(),
+        map: world.map.clone(),
+        seed: world.seed,
+        world: world.digest(),
+        policy,
+        success: false,
+        reached: false,
+        collisions: 0,
+        timeout: false,
+        time_s: 0.0,
+        path_m: 0.0,
+        recoveries: 0,
+        route_length_m: world.route_length_m,
+        alternative: world.alternative,
+        error: None,
+    };
+    let options = RunOptions {
+        scenario: Some(scenario),
+        ..RunOptions::default()
+    };
+    match stack::run_with(&config, &options) {
+        Ok(out) => {
+            let r = &out.report;
+            record.reached = !r.goal_reached.is_empty() && r.goal_reached.iter().all(|g| g.1);
+            record.collisions = out.collisions.len();
+            record.success = record.reached && record.collisions == 0;
+            record.timeout = !r.finished;
+            record.time_s = out.sim_time.as_secs_f64();
+            record.path_m = out
+                .rows
+                .windows(2)
+                .map(|w| w[0].truth.distance(&w[1].truth))
+                .sum();
+            record.recoveries = r.recoveries.len();
+            record.error = out.error.clone();
+        }
+        Err(e) => record.error = Some(e.to_string()),
+    }
+    record
+}
+
+/// Draws every world of the plan's shard and runs it under every policy,
+/// on `jobs` threads; `progress` is called after each run. The records come
+/// back in (world, policy) order, whatever `jobs` is.
+pub fn run_plan(
+    base: &RunConfig,
+    sites: &[Site],
+    plan: &EvalPlan,
+    jobs: usize,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Vec<RunRecord>, String> {
+    let indices = shard_indices(plan);
+    let worlds: Vec<(usize, World)> = indices
+        .iter()
+        .map(|&i| {
+            let (family, site, seed) = world_slot(plan, sites.len(), i);
+            worlds::draw(&sites[site], family, seed)
+                .map(|w| (i, w))
+                .map_err(|e| e.to_string())
+        })
+        .collect::<Result<_, _>>()?;
+    let runs: Vec<(usize, EvalPolicy)> = (0..worlds.len())
+        .flat_map(|w| plan.policies.iter().map(move |&p| (w, p)))
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| e.to_string())?;
+    let records = pool.install(|| {
+        runs.par_iter()
+            .map(|&(w, policy)| {
+                let (index, world) = &worlds[w];
+                let r = run_world(base, *index, world, policy);
+                progress();
+                r
+            })
+            .collect::<Vec<_>>()
+    });
+    Ok(records)
+}
+
+/// The sites named `names`: `office` is the shipped office map beside the
+/// config; any other name is `NAME.yaml` in `nav2_dir`.
+pub fn load_sites(
+    names: &[String],
+    office: &std::path::Path,
+    nav2_dir: &std::path::Path,
+    base: &RunConfig,
+) -> Result<Vec<Site>, String> {
+    names
+        .iter()
+        .map(|n| {
+            let yaml: PathBuf = if n == "office" {
+                office.to_path_buf()
+            } else {
+                nav2_dir.join(format!("{n}.yaml"))
+            };
+            Site::load(n, &yaml, &base.mobile.path_planner).map_err(|e| e.to_string())
+        })
+        .collect()
+}
