@@ -324,6 +324,9 @@ fn rerun(
             out.report.recoveries.len(),
             dir.display()
         );
+        for (t, with) in &out.collisions {
+            println!("         collision at {:.2} s with {with}", t.as_secs_f64());
+        }
     }
     Ok(())
 }
