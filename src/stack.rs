@@ -224,6 +224,15 @@ impl RunConfig {
                 ));
             }
         }
+        let patience = self.mobile.auto_move.replan_patience_s;
+        if self.recovery.policy == PolicyName::Gspn
+            && patience >= self.recovery.gspn.replan_timeout_s
+        {
+            return Err(format!(
+                "[mobile.auto_move]: `replan_patience_s` ({patience} s) must be below [recovery.gspn] `replan_timeout_s` ({} s), or the recoverer gives the replan up before AutoMove has tried it again",
+                self.recovery.gspn.replan_timeout_s
+            ));
+        }
         if !(self.time_limit_s.is_finite() && self.time_limit_s > 0.0 && self.time_limit_s <= 1e6) {
             return Err(format!(
                 "`time_limit_s` must be a number of seconds in (0, 1e6], got {:?}",

@@ -18,6 +18,7 @@ fn config_for(scenario: &str) -> RunConfig {
     c.scenario = PathBuf::from(format!("scenarios/{scenario}.toml"));
     c.recovery.policy = PolicyName::Bt;
     c.mobile.mapper.dynamic_half_life_s = eval::NAV2_OBSTACLE_MEMORY_S;
+    c.mobile.auto_move.replan_patience_s = 0.0;
     c
 }
 
@@ -41,12 +42,7 @@ fn the_bt_baseline_cannot_pass_people_its_planner_cannot_plan_between() {
     let out = stack::run(&c, None).expect("the run");
     assert_eq!(out.error, None);
     assert_eq!(out.report.goal_reached, vec![(1, false)]);
-    let used: Vec<&str> = out
-        .report
-        .recoveries
-        .iter()
-        .map(|r| r.1.as_str())
-        .collect();
+    let used: Vec<&str> = out.report.recoveries.iter().map(|r| r.1.as_str()).collect();
     assert!(used.contains(&"ClearEntireCostmap"), "{used:?}");
     assert!(!out.report.behaviors.iter().any(|b| b == "contour_tracking"));
 }
@@ -81,8 +77,13 @@ fn a_small_eval_is_paired_its_counts_add_up_and_two_shards_merge_into_it() {
     let config = RunConfig::load(&root().join("config/default.toml")).expect("the config");
     let maps = vec!["office".to_string(), "depot".to_string()];
     let nav2 = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/maps/nav2");
-    let sites = eval::load_sites(&maps, &root().join("config/maps/office.yaml"), &nav2, &config)
-        .expect("the maps");
+    let sites = eval::load_sites(
+        &maps,
+        &root().join("config/maps/office.yaml"),
+        &nav2,
+        &config,
+    )
+    .expect("the maps");
     let plan = small_plan(None);
     let records: Vec<RunRecord> =
         eval::run_plan(&config, &sites, &plan, 2, &|| {}).expect("the eval");
@@ -94,7 +95,9 @@ fn a_small_eval_is_paired_its_counts_add_up_and_two_shards_merge_into_it() {
         let these: Vec<&RunRecord> = records.iter().filter(|r| r.index == i).collect();
         assert_eq!(these.len(), 3, "world {i}");
         assert!(
-            these.windows(2).all(|w| w[0].world == w[1].world && w[0].seed == w[1].seed),
+            these
+                .windows(2)
+                .all(|w| w[0].world == w[1].world && w[0].seed == w[1].seed),
             "world {i} differs between policies: {these:#?}"
         );
     }

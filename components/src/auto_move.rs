@@ -75,6 +75,13 @@ pub struct AutoMoveConfig {
     /// the system's clock): a planner that never answers cannot leave
     /// AutoMove waiting for ever.
     pub plan_timeout_s: f64,
+    /// A replan the supervisor asks for (the paper's t11) is tried again
+    /// every `replan_period_s` for this long before it is reported failed
+    /// (t13): people walking through a corridor block it for a moment, and
+    /// a switch to ContourTracking for that is a long way round. Keep it
+    /// below the recoverer's `replan_timeout_s`; 0: report the first
+    /// failure, seconds.
+    pub replan_patience_s: f64,
     /// Path points closer than this to a dynamic obstacle block the path,
     /// metres.
     pub clearance_m: f64,
@@ -126,6 +133,7 @@ impl Default for AutoMoveConfig {
             on_blocked: OnBlocked::Replan,
             replan_period_s: 1.0,
             plan_timeout_s: 10.0,
+            replan_patience_s: 3.0,
             clearance_m: 0.22,
             lookahead_m: 0.6,
             max_linear: 0.6,
@@ -153,6 +161,16 @@ impl AutoMoveConfig {
         use std::f64::consts::PI;
         above_zero("replan_period_s", self.replan_period_s, 3600.0)?;
         above_zero("plan_timeout_s", self.plan_timeout_s, 3600.0)?;
+        if !(self.replan_patience_s.is_finite() && (0.0..=3600.0).contains(&self.replan_patience_s))
+        {
+            return Err(Invalid::new(
+                "replan_patience_s",
+                format!(
+                    "must be a number of seconds in [0, 3600], got {}",
+                    self.replan_patience_s
+                ),
+            ));
+        }
         above_zero("clearance_m", self.clearance_m, 100.0)?;
         above_zero("lookahead_m", self.lookahead_m, 100.0)?;
         above_zero("max_linear", self.max_linear, 10.0)?;

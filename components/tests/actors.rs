@@ -266,6 +266,57 @@ async fn auto_move_reports_no_path_at_once_when_there_is_no_planner_to_ask() {
     }
 }
 
+/// Drives `t` through a replan to a goal in the wall: how long after the
+/// `Replan` the failure was reported.
+async fn replan_failure_after(patience_s: f64) -> Duration {
+    let config = AutoMoveConfig {
+        replan_patience_s: patience_s,
+        replan_period_s: 0.05,
+        ..AutoMoveConfig::default()
+    };
+    let t = AutoMoveTree::start(Planner::Real, config).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    // The room's wall: never a path.
+    t.command(Command::Go(goal(1, 0.0, 5.0))).await;
+    t.tell(TreeMsg::EndOfTick(ms(50))).await;
+    until("NoPath", || {
+        events_in(&t.events)
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::NoPath { goal: 1 }))
+    })
+    .await;
+    t.command(Command::Replan).await;
+    let asked = std::time::Instant::now();
+    // Ticks far ahead of the clock, so each one finds the retry due.
+    let mut k = 1;
+    while !events_in(&t.events)
+        .iter()
+        .any(|e| matches!(e, ComponentEvent::ReplanFailed { goal: 1 }))
+    {
+        k += 1;
+        t.tell(TreeMsg::EndOfTick(Duration::from_secs(1000 + k)))
+            .await;
+        tokio::time::sleep(ms(20)).await;
+        assert!(asked.elapsed() < Duration::from_secs(10), "never reported");
+    }
+    let after = asked.elapsed();
+    assert!(!events_in(&t.events)
+        .iter()
+        .any(|e| matches!(e, ComponentEvent::PathFound { .. })));
+    t.sys.shutdown().await.unwrap();
+    after
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_replan_is_tried_again_for_the_patience_before_it_is_reported() {
+    // Reported at the first failure without patience; with 0.6 s of it,
+    // tried again until then (people walk on), and then reported.
+    let at_once = replan_failure_after(0.0).await;
+    let patient = replan_failure_after(0.6).await;
+    assert!(at_once < Duration::from_millis(400), "{at_once:?}");
+    assert!(patient >= Duration::from_millis(600), "{patient:?}");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn auto_move_takes_a_planner_that_never_answers_as_timed_out() {
     let config = AutoMoveConfig {

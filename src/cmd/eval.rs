@@ -51,7 +51,8 @@ pub(crate) struct EvalArgs {
     #[arg(long, default_value = "../shared/maps/nav2")]
     nav2_maps: PathBuf,
     /// Runs the one world of `--family` on `--map` drawn from this seed (a
-    /// summary's `failures` give it), writing each policy's trajectory.
+    /// summary's `failures` give it), writing each policy's trajectory and
+    /// the people's tracks (`people.csv`).
     #[arg(long, requires = "map")]
     world_seed: Option<u64>,
     /// The map of `--world-seed`'s world.
@@ -315,6 +316,13 @@ fn rerun(
             &out,
             &format!("{} under {}", world.scenario.name, p.name()),
         )?;
+        let mut people = String::from("t_s,id,x,y\n");
+        for row in &out.rows {
+            for (id, x, y) in &row.people {
+                people.push_str(&format!("{:.3},{id},{x:.4},{y:.4}\n", row.t.as_secs_f64()));
+            }
+        }
+        super::write_atomic(&dir.join("people.csv"), &people)?;
         let reached = out.report.goal_reached.iter().all(|g| g.1);
         println!(
             "  {:6} reached {reached}, {:.1} s, {} collisions, {} recoveries; wrote {}",

@@ -158,7 +158,10 @@ pub fn policy_config(base: &RunConfig, world: &World, policy: EvalPolicy) -> Run
         EvalPolicy::None | EvalPolicy::Oracle => PolicyName::None,
     };
     if policy == EvalPolicy::Bt {
+        // Nav2's costmap, and Nav2's planner: a plan that fails, fails
+        // (its tree's RecoveryNode retries, not the planner).
         c.mobile.mapper.dynamic_half_life_s = NAV2_OBSTACLE_MEMORY_S;
+        c.mobile.auto_move.replan_patience_s = 0.0;
     }
     c
 }

@@ -195,6 +195,13 @@ impl Site {
         })
     }
 
+    /// True if a disc of radius `r` at `(x, y)` is clear of walls, with a
+    /// cell to spare (the clearance is measured between cell centres; the
+    /// simulator's walls are whole cells).
+    fn fits(&self, x: f64, y: f64, r: f64) -> bool {
+        self.clearance_at(x, y) >= r + self.grid.resolution + 0.02
+    }
+
     fn random_floor(&self, rng: &mut ChaCha8Rng) -> (f64, f64) {
         let (c, r) = self.floor[rng.gen_range(0..self.floor.len())];
         self.grid.cell_to_world((c, r))
@@ -496,6 +503,13 @@ fn try_draw(site: &Site, family: Family, seed: u64, rng: &mut ChaCha8Rng) -> Opt
     // landmark.
     for p in &trouble.people {
         let (x, y) = (p.start[0], p.start[1]);
+        if trouble
+            .world_closed
+            .iter()
+            .any(|r| overlaps(r, x, y, p.radius + 0.05))
+        {
+            return None;
+        }
         if (x - start.0).hypot(y - start.1) < 1.2 || (x - goal.0).hypot(y - goal.1) < 1.0 {
             return None;
         }
@@ -554,6 +568,13 @@ fn try_draw(site: &Site, family: Family, seed: u64, rng: &mut ChaCha8Rng) -> Opt
     })
 }
 
+/// True if a disc at `(x, y)` of radius `r` reaches into region `b`.
+fn overlaps(b: &Region, x: f64, y: f64, r: f64) -> bool {
+    let dx = (b.min[0] - x).max(x - b.max[0]).max(0.0);
+    let dy = (b.min[1] - y).max(y - b.max[1]).max(0.0);
+    dx.hypot(dy) < r
+}
+
 /// Where object `o` is at the end of the scripted events.
 fn moved_pose(o: &ObjectSpec, events: &[EventSpec]) -> [f64; 3] {
     events
@@ -579,7 +600,7 @@ fn wall_spot(site: &Site, route: &Route, i: usize, side: f64, radius: f64) -> Op
                 return None;
             }
             let (x, y) = (px + nx * at, py + ny * at);
-            return (site.clearance_at(x, y) >= radius + 0.05).then_some((x, y));
+            return site.fits(x, y, radius).then_some((x, y));
         }
     }
     None
@@ -661,10 +682,10 @@ fn block(
     let (tx, ty) = route.tangent(i);
     let off = rng.gen_range(-0.25..0.25);
     let (mut x, mut y) = (px - ty * off, py + tx * off);
-    if site.clearance_at(x, y) < PERSON_RADIUS + 0.02 {
+    if !site.fits(x, y, PERSON_RADIUS) {
         (x, y) = (px, py);
     }
-    if site.clearance_at(x, y) < PERSON_RADIUS + 0.02 {
+    if !site.fits(x, y, PERSON_RADIUS) {
         return None;
     }
     let id = t.people.len() as u32 + 1;
@@ -699,7 +720,7 @@ fn block(
             let n = (d / 0.1).ceil() as usize;
             let clear = (0..=n).all(|k| {
                 let f = k as f64 / n as f64;
-                site.clearance_at(x + (ax - x) * f, y + (ay - y) * f) >= PERSON_RADIUS + 0.05
+                site.fits(x + (ax - x) * f, y + (ay - y) * f, PERSON_RADIUS)
             });
             if clear {
                 away = Some((ax, ay));
@@ -879,6 +900,10 @@ fn crowd(
         let (x, y) = site.random_floor(rng);
         let inside = x > area[0] && x < area[2] && y > area[1] && y < area[3];
         let clear = inside
+            && !t
+                .world_closed
+                .iter()
+                .any(|r| overlaps(r, x, y, 0.25 + 0.05))
             && (x - start.0).hypot(y - start.1) > 2.0
             && (x - goal.0).hypot(y - goal.1) > 1.5
             && t.people
@@ -950,6 +975,37 @@ mod tests {
             for sc in [p, t, m, d, c] {
                 assert!(sc.objects.len() >= 4, "{} landmarks", sc.objects.len());
                 assert_eq!(sc.goals.len(), 1);
+            }
+        }
+    }
+
+    #[test]
+    fn every_drawn_world_is_one_the_simulator_accepts() {
+        // The generator's checks and the simulator's must agree: a world
+        // the simulator refuses (a walker inside a door that the world
+        // closes, say) would be a lost run in every policy.
+        let mut sites = vec![(office(), 16)];
+        let nav2 = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/maps/nav2");
+        for name in ["depot", "warehouse"] {
+            let site = Site::load(
+                name,
+                &nav2.join(format!("{name}.yaml")),
+                &PlannerConfig::default(),
+            )
+            .expect("a Nav2 map loads");
+            sites.push((site, if name == "depot" { 6 } else { 2 }));
+        }
+        for (site, seeds) in &sites {
+            for family in Family::ALL {
+                for seed in 0..*seeds {
+                    let w = draw(site, family, world_seed(5, family, seed)).expect("a world");
+                    let name = PathBuf::from(&w.scenario.name);
+                    if let Err(e) = sim_backend::Simulator::new(w.scenario.clone(), &name, None) {
+                        panic!("{}: {e}", w.scenario.name);
+                    }
+                    sim_backend::Simulator::new(w.oracle_scenario(), &name, None)
+                        .expect("the oracle's world too");
+                }
             }
         }
     }

@@ -80,6 +80,11 @@ pub struct AutoMoveActor {
     deferred: Option<Why>,
     /// The recovery behaviour under way, and the time of its last step.
     recovery: Option<(RecoveryBehavior, Option<Duration>)>,
+    /// When the supervisor last asked for a replan: failures are retried
+    /// until `replan_patience_s` after it.
+    decision_since: Option<Duration>,
+    /// A failed replan to try again at this time.
+    retry_at: Option<Duration>,
 }
 
 impl AutoMoveActor {
@@ -104,6 +109,8 @@ impl AutoMoveActor {
             stalls: 0,
             deferred: None,
             recovery: None,
+            decision_since: None,
+            retry_at: None,
         }
     }
 
@@ -199,6 +206,22 @@ impl AutoMoveActor {
         // A path the robot has already twice failed to make progress on
         // counts as none: the supervisor should try something else (t13).
         let stuck = why == Why::Decision && self.stalls >= 2;
+        let now = ctx.now();
+        let patient = why == Why::Decision
+            && !stuck
+            && reply.result.is_err()
+            && self.decision_since.is_some_and(|since| {
+                now.saturating_sub(since).as_secs_f64() < self.config.replan_patience_s
+            });
+        if patient {
+            // Stopped, the replan is tried again in a moment: the way may
+            // clear (people walk on). The supervisor hears only the outcome.
+            tracing::debug!(actor = %ctx.path(), t = now.as_secs_f64(), goal, "replan failed: trying again");
+            self.mode = Mode::AwaitingDecision;
+            self.retry_at =
+                Some(now.saturating_add(super::duration_s(self.config.replan_period_s)));
+            return self.velocity(ctx, now, Twist::default()).await;
+        }
         match &reply.result {
             Ok(path) if !stuck => {
                 if let Some(c) = self.controller.as_mut() {
@@ -223,6 +246,20 @@ impl AutoMoveActor {
                 self.velocity(ctx, ctx.now(), Twist::default()).await?;
                 super::emit(ctx, event).await?;
             }
+        }
+        Ok(())
+    }
+
+    /// Tries a failed replan again if its time has come.
+    async fn retry_if_due(
+        &mut self,
+        t: Duration,
+        ctx: &mut Context<TreeMsg>,
+    ) -> Result<(), Failure> {
+        if self.retry_at.is_some_and(|at| t >= at) && self.mode == Mode::AwaitingDecision {
+            self.retry_at = None;
+            self.mode = Mode::Active;
+            self.plan_soon(ctx, Why::Decision).await?;
         }
         Ok(())
     }
@@ -357,6 +394,10 @@ impl AutoMoveActor {
 
     async fn command(&mut self, c: Command, ctx: &mut Context<TreeMsg>) -> Result<(), Failure> {
         let now = ctx.now();
+        // Any decision replaces a replan being retried; a new `Replan`
+        // starts its patience afresh.
+        self.retry_at = None;
+        self.decision_since = (c == Command::Replan).then_some(now);
         match c {
             Command::Go(goal) if !valid_goal(&goal) => {
                 // A goal it could never be within (NaN, no tolerance) would
@@ -481,6 +522,7 @@ impl Actor for AutoMoveActor {
             TreeMsg::Pose(p) => {
                 self.pose = Some(p);
                 if self.tick.is_none() {
+                    self.retry_if_due(p.stamp, ctx).await?;
                     self.control(p.stamp, ctx).await?;
                 }
             }
@@ -494,6 +536,7 @@ impl Actor for AutoMoveActor {
                 }
             }
             TreeMsg::EndOfTick(t) => {
+                self.retry_if_due(t, ctx).await?;
                 if let Some(why) = self.deferred.take() {
                     if self.mode == Mode::Active {
                         self.request_plan(ctx, why).await?;
