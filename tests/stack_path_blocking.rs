@@ -153,9 +153,12 @@ fn pose_uncertainty_is_half_again_as_large_with_the_stale_map() {
         c.localization.localizer.kind = components::config::LocalizerKind::Ekf;
         let out = stack::run(&c, None).expect("the run");
         assert_eq!(out.error, None);
-        let (pos, _, n) = out.report.pose_std_sums;
+        let (_, _, n) = out.report.pose_std_sums;
         assert!(n > 100, "{n} estimates");
-        pos / n as f64
+        // Along the route past object 3 (the first task), where the two
+        // maps differ.
+        let until = out.report.first_task_end().expect("the first goal reached");
+        out.report.mean_pose_std(until).expect("estimates").0
     };
     let (stale, matching) = (mean_std("stale_map"), mean_std("matching_map"));
     println!("mean position std: stale {stale:.4} m, matching {matching:.4} m");

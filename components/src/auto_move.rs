@@ -218,6 +218,9 @@ pub struct AutoMove {
     last_v: f64,
     /// Dynamic obstacles, map frame.
     dynamic: Vec<(f64, f64)>,
+    /// The grid map: a lidar return the map does not explain may be a
+    /// person walking, before the Mapper has seen them long enough.
+    map: Option<std::sync::Arc<interfaces::maps::GridMap>>,
 }
 
 impl AutoMove {
@@ -231,7 +234,16 @@ impl AutoMove {
             along: 0.0,
             last_v: 0.0,
             dynamic: Vec::new(),
+            map: None,
         }
+    }
+
+    /// The grid map the robot navigates by: the collision monitor takes a
+    /// lidar return off its walls as someone who may walk towards the arc
+    /// (a walker moves through the Mapper's cells faster than their
+    /// evidence builds up).
+    pub fn set_map(&mut self, map: std::sync::Arc<interfaces::maps::GridMap>) {
+        self.map = Some(map);
     }
 
     /// The dynamic obstacles the Mapper sees now (map-frame points): the
@@ -355,7 +367,7 @@ impl AutoMove {
         if let Some(scan) = scan {
             // Keep the curvature here too, so the slowed robot stays on the
             // arc that was checked.
-            let k = collision_scale(scan, v, w, cfg, pose, &self.dynamic);
+            let k = collision_scale(scan, v, w, cfg, pose, &self.dynamic, self.map.as_deref());
             if k == 0.0 {
                 // Something beside the arc, not ahead (a door jamb the
                 // pose error put the robot close to): edge past it on a
@@ -476,11 +488,15 @@ fn collision_scale(
     cfg: &AutoMoveConfig,
     pose: Pose2D,
     dynamic: &[(f64, f64)],
+    map: Option<&interfaces::maps::GridMap>,
 ) -> f64 {
     if v <= 0.0 {
         return 1.0;
     }
-    let near = Near::around(scan, v * cfg.collision_horizon_s, cfg, pose, dynamic);
+    let mut near = Near::around(scan, v * cfg.collision_horizon_s, cfg, pose, dynamic);
+    if let Some(map) = map {
+        near.add_unmapped(scan, v * cfg.collision_horizon_s, cfg, pose, map);
+    }
     if near.returns.is_empty() && near.people.is_empty() {
         return 1.0;
     }
@@ -547,6 +563,47 @@ impl Near {
             returns,
             people,
             reach,
+        }
+    }
+
+    /// Adds the lidar returns that no wall of `map` explains (within 0.15
+    /// m) to the people who may walk towards the arc.
+    fn add_unmapped(
+        &mut self,
+        scan: &LaserScan,
+        travel: f64,
+        cfg: &AutoMoveConfig,
+        pose: Pose2D,
+        map: &interfaces::maps::GridMap,
+    ) {
+        let range = travel + self.reach + cfg.dynamic_speed * cfg.collision_horizon_s;
+        let n = (0.15 / map.resolution).ceil() as i64;
+        let wall = |x: f64, y: f64| {
+            let Some((c, r)) = map.world_to_cell(x, y) else {
+                return true;
+            };
+            (-n..=n).any(|dr| {
+                (-n..=n).any(|dc| {
+                    let (cc, rr) = (c as i64 + dc, r as i64 + dr);
+                    cc < 0
+                        || rr < 0
+                        || map
+                            .get((cc as usize, rr as usize))
+                            .is_none_or(|v| !(0..=50).contains(&v))
+                })
+            })
+        };
+        let (s, c) = pose.theta.sin_cos();
+        for (k, r) in crate::sweep::beams(scan, 1) {
+            if !(r.is_finite() && r >= scan.range_min && r <= range) {
+                continue;
+            }
+            let b = scan.bearing(k);
+            let (lx, ly) = (r * b.cos(), r * b.sin());
+            let (wx, wy) = (pose.x + c * lx - s * ly, pose.y + s * lx + c * ly);
+            if !wall(wx, wy) {
+                self.people.push((lx, ly));
+            }
         }
     }
 
@@ -1201,5 +1258,46 @@ mod tests {
         b.step(Pose2D::new(0.0, 0.0, 0.0), Some(&clear), 0.05, 0.4);
         let (_, s) = b.step(Pose2D::new(-0.3, 0.0, 0.0), Some(&clear), 0.05, 0.4);
         assert_eq!(s, RecoveryStatus::Succeeded);
+    }
+    #[test]
+    fn a_lidar_return_off_the_map_walls_slows_the_robot_as_a_walker_would() {
+        // Someone 0.8 m away at 0.9 rad, walking in: the lidar stop does not
+        // reach them, and the Mapper has not marked them yet. With the map,
+        // the monitor sees a return no wall explains and slows down; a wall
+        // there is left alone.
+        let goal = NavGoal {
+            id: 1,
+            pose: Pose2D::new(5.0, 0.0, 0.0),
+            tolerance: 0.2,
+        };
+        let path = Path {
+            poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(5.0, 0.0, 0.0)],
+        };
+        let scan = LaserScan {
+            stamp: std::time::Duration::ZERO,
+            angle_min: 0.9,
+            angle_increment: 0.1,
+            range_min: 0.05,
+            range_max: 8.0,
+            ranges: vec![0.8],
+        };
+        let mut open = GridMap::unknown(200, 200, 0.05, Pose2D::new(-5.0, -5.0, 0.0));
+        open.cells.iter_mut().for_each(|c| *c = FREE);
+        let mut walled = open.clone();
+        let (wx, wy) = (0.8 * 0.9f64.cos(), 0.8 * 0.9f64.sin());
+        let cell = walled.world_to_cell(wx, wy).expect("on the map");
+        walled.set(cell, OCCUPIED);
+        let speed = |map: Option<GridMap>| {
+            let mut am = AutoMove::new(goal.clone(), AutoMoveConfig::default());
+            am.set_path(&path);
+            if let Some(m) = map {
+                am.set_map(std::sync::Arc::new(m));
+            }
+            am.step(Pose2D::default(), Some(&scan), None).0.linear
+        };
+        let (blind, walker, wall) = (speed(None), speed(Some(open)), speed(Some(walled)));
+        assert!(blind > 0.0);
+        assert!(walker < 0.8 * blind, "{walker} against {blind}");
+        assert_eq!(wall, blind, "a mapped wall does not slow it");
     }
 }

@@ -227,22 +227,36 @@ fn map_update(base: RunConfig, seed: Option<u64>, out: &Path) -> Result<()> {
 fn pose_uncertainty(base: RunConfig, seed: Option<u64>, out: &Path) -> Result<()> {
     let mut series = Vec::new();
     let mut means = (serde_json::Map::new(), serde_json::Map::new());
+    let mut whole = (serde_json::Map::new(), serde_json::Map::new());
     for (variant, name) in [("matching_map", "coincident"), ("stale_map", "stale")] {
         let mut c = with_scenario(base.clone(), "pose_uncertainty");
         c.variant = Some(variant.into());
         // §5.1 localises on the landmarks of the object map.
         c.localization.localizer.kind = components::config::LocalizerKind::Ekf;
         let run = one_run(&c, seed, name)?;
+        // Over the first task: the route past object 3, the one object the
+        // two maps disagree on. The second leg, up the east corridor, is
+        // the same for both maps and only dilutes the comparison.
         let (pos, th, n) = run.report.pose_std_sums;
         let n = n.max(1) as f64;
-        means.0.insert(name.into(), json!(pos / n));
-        means.1.insert(name.into(), json!(th / n));
+        let until = run.report.first_task_end().unwrap_or(f64::INFINITY);
+        let (p1, h1) = run
+            .report
+            .mean_pose_std(until)
+            .unwrap_or((f64::NAN, f64::NAN));
+        means.0.insert(name.into(), json!(p1));
+        means.1.insert(name.into(), json!(h1));
+        whole.0.insert(name.into(), json!(pos / n));
+        whole.1.insert(name.into(), json!(th / n));
         series.push((name, run.report.pose_std.clone()));
         super::run::write_outputs(&out.join(name), &run, &format!("§5.1 {name} map"))?;
     }
     let summary = json!({
         "mean_position_std_m": means.0,
         "mean_heading_std_rad": means.1,
+        "measured_over": "the first task: the route past object 3",
+        "whole_run_mean_position_std_m": whole.0,
+        "whole_run_mean_heading_std_rad": whole.1,
     });
     super::write_atomic(
         &out.join("summary.json"),

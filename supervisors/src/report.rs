@@ -48,3 +48,24 @@ pub struct Report {
     /// The object map AutoMapping published last.
     pub object_map: Option<std::sync::Arc<interfaces::maps::ObjectMap>>,
 }
+
+impl Report {
+    /// When the first task ended (its goal reached and learned from), in
+    /// simulated seconds.
+    pub fn first_task_end(&self) -> Option<f64> {
+        self.learned.first().map(|l| l.0)
+    }
+
+    /// The mean position and heading standard deviations of the estimates
+    /// up to `until` (simulated seconds), or none if there were none.
+    pub fn mean_pose_std(&self, until: f64) -> Option<(f64, f64)> {
+        let these: Vec<&(f64, f64, f64)> = self.pose_std.iter().filter(|p| p.0 <= until).collect();
+        let n = these.len() as f64;
+        (n > 0.0).then(|| {
+            (
+                these.iter().map(|p| p.1).sum::<f64>() / n,
+                these.iter().map(|p| p.2).sum::<f64>() / n,
+            )
+        })
+    }
+}

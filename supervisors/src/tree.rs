@@ -370,6 +370,7 @@ fn mobile_supervisor(
     let mapper = Mapper::new(grid, m.mapper).map_err(|e| format!("the grid map: {e}"))?;
     let mapper_tick = ticks.mapper.clone();
     let (am_cfg, am_grid, am_tick) = (m.auto_move, Arc::clone(grid), ticks.auto_move.clone());
+    let am_objects = Arc::clone(objects);
     let (ct_cfg, ct_tick) = (m.contour_tracking, ticks.contour_tracking.clone());
     let (amap_cfg, amap_grid, amap_objects, amap_tick): (AutoMappingConfig, _, _, _) = (
         m.auto_mapping,
@@ -397,7 +398,8 @@ fn mobile_supervisor(
         }))
         .child(ChildSpec::worker("auto_move", 256, move || {
             Supervised::new(
-                AutoMoveActor::new(am_cfg, Arc::clone(&am_grid), am_tick.clone()),
+                AutoMoveActor::new(am_cfg, Arc::clone(&am_grid), am_tick.clone())
+                    .with_known_objects(&am_objects),
                 am_fault.clone(),
                 am_tick.clone(),
             )

@@ -85,6 +85,9 @@ pub struct AutoMoveActor {
     decision_since: Option<Duration>,
     /// A failed replan to try again at this time.
     retry_at: Option<Duration>,
+    /// What the collision monitor takes as known: the grid map with the
+    /// object map's objects drawn in.
+    known: Arc<GridMap>,
 }
 
 impl AutoMoveActor {
@@ -92,6 +95,7 @@ impl AutoMoveActor {
     pub fn new(config: AutoMoveConfig, grid: Arc<GridMap>, tick: Tick) -> Self {
         Self {
             config,
+            known: Arc::clone(&grid),
             grid,
             tick,
             goal: None,
@@ -112,6 +116,13 @@ impl AutoMoveActor {
             decision_since: None,
             retry_at: None,
         }
+    }
+
+    /// The objects of `objects` are known to the collision monitor: a lidar
+    /// return from one is not someone who may walk into the robot's way.
+    pub fn with_known_objects(mut self, objects: &interfaces::maps::ObjectMap) -> Self {
+        self.known = Arc::new(known_obstacles(&self.grid, objects));
+        self
     }
 
     async fn velocity(
@@ -417,6 +428,7 @@ impl AutoMoveActor {
             Command::Go(goal) => {
                 let mut controller = AutoMove::new(goal.clone(), self.config);
                 controller.set_dynamic_obstacles(self.obstacles.clone());
+                controller.set_map(Arc::clone(&self.known));
                 self.controller = Some(controller);
                 let id = goal.id;
                 self.goal = Some(goal);
@@ -549,6 +561,49 @@ impl Actor for AutoMoveActor {
         }
         Ok(Flow::Continue)
     }
+}
+
+/// `grid` with `objects`' footprints (and 10 cm round them) occupied.
+fn known_obstacles(grid: &GridMap, objects: &interfaces::maps::ObjectMap) -> GridMap {
+    use interfaces::maps::Footprint;
+    let mut out = grid.clone();
+    for o in &objects.objects {
+        let (half_x, half_y, disc) = match o.footprint {
+            Some(Footprint::Disc { radius }) => (radius, radius, true),
+            Some(Footprint::Box { length, width }) => (length / 2.0, width / 2.0, false),
+            None => (0.2, 0.2, true),
+        };
+        let pad = 0.1;
+        let reach = half_x.hypot(half_y) + pad;
+        if !(reach.is_finite() && reach < 10.0) {
+            continue;
+        }
+        let (p, (s, c)) = (o.pose, o.pose.theta.sin_cos());
+        let n = (reach / grid.resolution).ceil() as i64;
+        let Some((c0, r0)) = grid.world_to_cell(p.x, p.y) else {
+            continue;
+        };
+        for dr in -n..=n {
+            for dc in -n..=n {
+                let (cc, rr) = (c0 as i64 + dc, r0 as i64 + dr);
+                if cc < 0 || rr < 0 || cc as usize >= grid.width || rr as usize >= grid.height {
+                    continue;
+                }
+                let (x, y) = grid.cell_to_world((cc as usize, rr as usize));
+                let (dx, dy) = (x - p.x, y - p.y);
+                let (lx, ly) = (c * dx + s * dy, -s * dx + c * dy);
+                let inside = if disc {
+                    lx.hypot(ly) <= half_x + pad
+                } else {
+                    lx.abs() <= half_x + pad && ly.abs() <= half_y + pad
+                };
+                if inside {
+                    out.set((cc as usize, rr as usize), interfaces::maps::OCCUPIED);
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The map-frame centres of the obstacles' cells.
