@@ -136,13 +136,20 @@ fn finish<'a, 'b: 'a>(
     chart: &mut Chart<'a, 'b>,
     root: &DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
 ) -> Result<(), String> {
+    legend(chart)?;
+    root.present().map_err(|e| e.to_string())
+}
+
+/// The series' legend, without writing the document out: for one chart of
+/// several on a page, whose page is presented once, at the end (presenting
+/// a part of it ends the SVG document there).
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Result<(), String> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
-        .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
+        .map_err(|e| e.to_string())
 }
 
 /// The map's occupied cells, one rectangle per run of them along a row.
@@ -381,6 +388,42 @@ fn policy_colour(i: usize) -> RGBColor {
     ][i % 4]
 }
 
+/// A chart with one unit of x per family, named under its middle, and y
+/// from 0 to `ymax`.
+fn family_chart<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    caption: &str,
+    y_desc: &str,
+    ymax: f64,
+    families: &[String],
+) -> Result<Chart<'a, 'b>, String> {
+    let nf = families.len().max(1) as f64;
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..nf, 0.0..ymax)
+        .map_err(|e| e.to_string())?;
+    let label = |x: &f64| {
+        let i = x.floor();
+        if (x - i - 0.5).abs() < 1e-6 && i >= 0.0 && (i as usize) < families.len() {
+            families[i as usize].replace('_', " ")
+        } else {
+            String::new()
+        }
+    };
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(families.len() * 2 + 1)
+        .x_label_formatter(&label)
+        .y_desc(y_desc)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(chart)
+}
+
 /// The eval's report as SVG text: success rates with their intervals per
 /// family and policy (left), and the time-to-goal distributions as boxes
 /// from the 5th to the 95th percentile, quartiles and median (right).
@@ -390,34 +433,18 @@ pub fn eval_svg(p: &EvalPlot<'_>) -> Result<String, PlotError> {
     let root = SVGBackend::with_string(&mut svg, (1400, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let (left, right) = root.split_horizontally(700);
-    let nf = p.families.len().max(1) as f64;
     let np = p.policies.len().max(1) as f64;
     let width = 0.8 / np;
     let x_of = |f: usize, k: usize| f as f64 + 0.1 + width * k as f64;
-    let family_label = |x: &f64| {
-        let i = x.floor();
-        if (x - i - 0.5).abs() < 1e-6 && i >= 0.0 && (i as usize) < p.families.len() {
-            p.families[i as usize].replace('_', " ")
-        } else {
-            String::new()
-        }
-    };
     {
-        let mut chart = ChartBuilder::on(&left)
-            .caption("success rate, 95% interval", ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
-            .build_cartesian_2d(0.0..nf, 0.0..1.05)
-            .map_err(|e| err(e.to_string()))?;
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_labels(p.families.len() * 2 + 1)
-            .x_label_formatter(&family_label)
-            .y_desc("success rate")
-            .draw()
-            .map_err(|e| err(e.to_string()))?;
+        let mut chart = family_chart(
+            &left,
+            "success rate, 95% interval",
+            "success rate",
+            1.05,
+            p.families,
+        )
+        .map_err(&err)?;
         for (k, name) in p.policies.iter().enumerate() {
             let colour = policy_colour(k);
             let bars = p.success.get(k).cloned().unwrap_or_default();
@@ -440,7 +467,7 @@ pub fn eval_svg(p: &EvalPlot<'_>) -> Result<String, PlotError> {
                 }))
                 .map_err(|e| err(e.to_string()))?;
         }
-        finish(&mut chart, &left).map_err(&err)?;
+        legend(&mut chart).map_err(&err)?;
     }
     {
         let tmax = p
@@ -451,21 +478,14 @@ pub fn eval_svg(p: &EvalPlot<'_>) -> Result<String, PlotError> {
             .copied()
             .filter(|t| t.is_finite())
             .fold(1.0_f64, f64::max);
-        let mut chart = ChartBuilder::on(&right)
-            .caption("time to goal (successful runs)", ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
-            .build_cartesian_2d(0.0..nf, 0.0..tmax * 1.05)
-            .map_err(|e| err(e.to_string()))?;
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_labels(p.families.len() * 2 + 1)
-            .x_label_formatter(&family_label)
-            .y_desc("simulated seconds")
-            .draw()
-            .map_err(|e| err(e.to_string()))?;
+        let mut chart = family_chart(
+            &right,
+            "time to goal (successful runs)",
+            "simulated seconds",
+            tmax * 1.05,
+            p.families,
+        )
+        .map_err(&err)?;
         for (k, name) in p.policies.iter().enumerate() {
             let colour = policy_colour(k);
             let families = p.times.get(k).cloned().unwrap_or_default();
@@ -504,8 +524,9 @@ pub fn eval_svg(p: &EvalPlot<'_>) -> Result<String, PlotError> {
                     PathElement::new([(x, y), (x + 16, y)], colour.stroke_width(2))
                 });
         }
-        finish(&mut chart, &right).map_err(&err)?;
+        legend(&mut chart).map_err(&err)?;
     }
+    root.present().map_err(|e| err(e.to_string()))?;
     drop(left);
     drop(right);
     drop(root);
