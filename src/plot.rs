@@ -532,3 +532,33 @@ pub fn eval_svg(p: &EvalPlot<'_>) -> Result<String, PlotError> {
     drop(root);
     Ok(svg)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_eval_report_is_one_svg_document_with_both_panels() {
+        let families = vec!["crowds".to_string(), "mix".to_string()];
+        let svg = eval_svg(&EvalPlot {
+            families: &families,
+            policies: &["gspn", "bt"],
+            success: &[
+                vec![(0.9, [0.8, 0.95]), (1.0, [0.9, 1.0])],
+                vec![(0.5, [0.3, 0.7]), (0.7, [0.5, 0.85])],
+            ],
+            times: &[
+                vec![vec![30.0, 40.0, 50.0], vec![20.0]],
+                vec![vec![35.0], vec![]],
+            ],
+        })
+        .expect("drawn");
+        assert_eq!(svg.matches("<svg").count(), 1);
+        assert_eq!(svg.matches("</svg>").count(), 1);
+        assert!(
+            svg.trim_end().ends_with("</svg>"),
+            "nothing after the document"
+        );
+        assert!(svg.contains("success rate") && svg.contains("time to goal"));
+    }
+}

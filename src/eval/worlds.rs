@@ -151,7 +151,18 @@ impl Site {
             path: yaml.clone(),
             message: e.to_string(),
         })?;
-        let walls: Vec<bool> = grid.cells.iter().map(|&v| v == UNKNOWN || v > 50).collect();
+        // The map's edge is a wall too: the simulator has nothing beyond it
+        // (Nav2's warehouse has free floor right up to its edge).
+        let (w, h) = (grid.width, grid.height);
+        let walls: Vec<bool> = grid
+            .cells
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                let (c, r) = (i % w, i / w);
+                v == UNKNOWN || v > 50 || c == 0 || r == 0 || c + 1 == w || r + 1 == h
+            })
+            .collect();
         let clearance: Vec<f32> =
             interfaces::maps::distance::distance_transform(&walls, grid.width, grid.height)
                 .into_iter()
@@ -995,10 +1006,17 @@ mod tests {
             .expect("a Nav2 map loads");
             sites.push((site, if name == "depot" { 6 } else { 2 }));
         }
+        // A walker drawn beside the warehouse's open lower edge, which the
+        // simulator counts as a wall (found by a 500-world eval).
+        let edge = (Family::Mix, 15_888_332_111_873_158_633);
         for (site, seeds) in &sites {
             for family in Family::ALL {
-                for seed in 0..*seeds {
-                    let w = draw(site, family, world_seed(5, family, seed)).expect("a world");
+                let mut worlds: Vec<u64> = (0..*seeds).map(|k| world_seed(5, family, k)).collect();
+                if site.name == "warehouse" && family == edge.0 {
+                    worlds.push(edge.1);
+                }
+                for seed in worlds {
+                    let w = draw(site, family, seed).expect("a world");
                     let name = PathBuf::from(&w.scenario.name);
                     if let Err(e) = sim_backend::Simulator::new(w.scenario.clone(), &name, None) {
                         panic!("{}: {e}", w.scenario.name);
