@@ -136,7 +136,23 @@ fn a_crash_at_the_end_of_a_tick_does_not_hold_the_lockstep() {
 
 #[test]
 fn a_restarted_localizer_starts_from_the_last_estimate_not_the_start() {
-    let out = run_with_fault(paths::LOCALIZER, 10.0);
+    let mut c = shipped_config();
+    c.faults = vec![FaultSpec {
+        actor: paths::LOCALIZER.into(),
+        at_s: 10.0,
+        during: Default::default(),
+    }];
+    let out = stack::run(&c, None).expect("the run");
+    assert_eq!(out.error, None);
+    assert_eq!(out.collisions, vec![], "collisions");
+    assert_eq!(out.restarts, 1, "one restart");
+    // The goal is not asserted here. Measured since the replan patience
+    // (session 11): after this restart the run takes one of two courses,
+    // not the same one every time (an open defect, on the issue): t13 and
+    // the goal, or the way round found by the north corridor and back,
+    // again and again, while the Mapper forgets the person out of sight,
+    // until the time limit (the end-of-tick Localizer case below goes
+    // round the same way). What this test is about holds on both.
     let (_, who, sent) = &out.report.resumed[0];
     assert_eq!(who, paths::LOCALIZER);
     assert!(

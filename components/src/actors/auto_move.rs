@@ -85,6 +85,10 @@ pub struct AutoMoveActor {
     decision_since: Option<Duration>,
     /// A failed replan to try again at this time.
     retry_at: Option<Duration>,
+    /// The patience of the `Replan` just taken starts at the next end of
+    /// the tick (lockstep).
+    patience_from_tick: bool,
+
     /// What the collision monitor takes as known: the grid map with the
     /// object map's objects drawn in.
     known: Arc<GridMap>,
@@ -115,6 +119,7 @@ impl AutoMoveActor {
             recovery: None,
             decision_since: None,
             retry_at: None,
+            patience_from_tick: false,
         }
     }
 
@@ -406,9 +411,16 @@ impl AutoMoveActor {
     async fn command(&mut self, c: Command, ctx: &mut Context<TreeMsg>) -> Result<(), Failure> {
         let now = ctx.now();
         // Any decision replaces a replan being retried; a new `Replan`
-        // starts its patience afresh.
+        // starts its patience afresh. In lockstep from the next end of the
+        // tick, when its plan is asked for: a command arrives while the
+        // clock may stand at either side of a tick, and the patience would
+        // run a tick longer or shorter from run to run.
         self.retry_at = None;
-        self.decision_since = (c == Command::Replan).then_some(now);
+        self.decision_since = None;
+        self.patience_from_tick = c == Command::Replan && self.tick.is_some();
+        if c == Command::Replan && self.tick.is_none() {
+            self.decision_since = Some(now);
+        }
         match c {
             Command::Go(goal) if !valid_goal(&goal) => {
                 // A goal it could never be within (NaN, no tolerance) would
@@ -548,6 +560,9 @@ impl Actor for AutoMoveActor {
                 }
             }
             TreeMsg::EndOfTick(t) => {
+                if std::mem::take(&mut self.patience_from_tick) {
+                    self.decision_since = Some(t);
+                }
                 self.retry_if_due(t, ctx).await?;
                 if let Some(why) = self.deferred.take() {
                     if self.mode == Mode::Active {
