@@ -266,9 +266,9 @@ async fn auto_move_reports_no_path_at_once_when_there_is_no_planner_to_ask() {
     }
 }
 
-/// Drives `t` through a replan to a goal in the wall: how long after the
-/// `Replan` the failure was reported.
-async fn replan_failure_after(patience_s: f64) -> Duration {
+/// Drives AutoMove through a replan to a goal in the wall, a 50 ms tick at
+/// a time: how many ticks after the `Replan` the failure was reported.
+async fn replan_failure_after(patience_s: f64) -> u64 {
     let config = AutoMoveConfig {
         replan_patience_s: patience_s,
         replan_period_s: 0.05,
@@ -286,35 +286,33 @@ async fn replan_failure_after(patience_s: f64) -> Duration {
     })
     .await;
     t.command(Command::Replan).await;
-    let asked = std::time::Instant::now();
-    // Ticks far ahead of the clock, so each one finds the retry due.
-    let mut k = 1;
+    let mut ticks = 0;
     while !events_in(&t.events)
         .iter()
         .any(|e| matches!(e, ComponentEvent::ReplanFailed { goal: 1 }))
     {
-        k += 1;
-        t.tell(TreeMsg::EndOfTick(Duration::from_secs(1000 + k)))
-            .await;
-        tokio::time::sleep(ms(20)).await;
-        assert!(asked.elapsed() < Duration::from_secs(10), "never reported");
+        ticks += 1;
+        assert!(ticks < 400, "never reported");
+        let at = ms(50 + 50 * ticks);
+        t.tell(TreeMsg::EndOfTick(at)).await;
+        until("the tick is done", || t.ticks.done_with(at)).await;
     }
-    let after = asked.elapsed();
     assert!(!events_in(&t.events)
         .iter()
         .any(|e| matches!(e, ComponentEvent::PathFound { .. })));
     t.sys.shutdown().await.unwrap();
-    after
+    ticks
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_failed_replan_is_tried_again_for_the_patience_before_it_is_reported() {
     // Reported at the first failure without patience; with 0.6 s of it,
-    // tried again until then (people walk on), and then reported.
+    // tried again every tick until then (people walk on), on the ticks'
+    // clock, and then reported.
     let at_once = replan_failure_after(0.0).await;
     let patient = replan_failure_after(0.6).await;
-    assert!(at_once < Duration::from_millis(400), "{at_once:?}");
-    assert!(patient >= Duration::from_millis(600), "{patient:?}");
+    assert!(at_once <= 2, "{at_once} ticks");
+    assert!((12..=16).contains(&patient), "{patient} ticks");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

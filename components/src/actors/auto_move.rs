@@ -222,7 +222,9 @@ impl AutoMoveActor {
         // A path the robot has already twice failed to make progress on
         // counts as none: the supervisor should try something else (t13).
         let stuck = why == Why::Decision && self.stalls >= 2;
-        let now = ctx.now();
+        // In lockstep the reply comes while its tick is held: the tick's
+        // time, as the patience's start and the retries are reckoned in.
+        let now = self.held.unwrap_or_else(|| ctx.now());
         let patient = why == Why::Decision
             && !stuck
             && reply.result.is_err()
