@@ -299,10 +299,7 @@ fn rerun(
     );
     for &p in policies {
         let c = eval::policy_config(config, &world, p);
-        let scenario = match p {
-            EvalPolicy::Oracle => world.oracle_scenario(),
-            _ => world.scenario.clone(),
-        };
+        let scenario = eval::policy_scenario(&world, p);
         let out = stack::run_with(
             &c,
             &RunOptions {

@@ -166,13 +166,19 @@ pub fn policy_config(base: &RunConfig, world: &World, policy: EvalPolicy) -> Run
     c
 }
 
+/// The scenario `policy` runs on `world`: the oracle's knows the true
+/// world, every other policy's is the world's own.
+pub fn policy_scenario(world: &World, policy: EvalPolicy) -> sim_backend::Scenario {
+    match policy {
+        EvalPolicy::Oracle => world.oracle_scenario(),
+        _ => world.scenario.clone(),
+    }
+}
+
 /// Runs `world` (index `index`) under `policy`.
 pub fn run_world(base: &RunConfig, index: usize, world: &World, policy: EvalPolicy) -> RunRecord {
     let config = policy_config(base, world, policy);
-    let scenario = match policy {
-        EvalPolicy::Oracle => world.oracle_scenario(),
-        _ => world.scenario.clone(),
-    };
+    let scenario = policy_scenario(world, policy);
     let mut record = RunRecord {
         index,
         family: world.family.name().to_string(),

@@ -662,7 +662,16 @@ fn landmarks(
 
 /// The route's narrowest point between fractions `lo` and `hi` of the way.
 fn narrowest(site: &Site, route: &Route, lo: f64, hi: f64) -> Option<usize> {
-    route.window(lo, hi).into_iter().min_by(|&a, &b| {
+    narrowest_of(site, route, route.window(lo, hi))
+}
+
+/// Of the route points `candidates`, the one with the least clearance.
+fn narrowest_of(
+    site: &Site,
+    route: &Route,
+    candidates: impl IntoIterator<Item = usize>,
+) -> Option<usize> {
+    candidates.into_iter().min_by(|&a, &b| {
         let (pa, pb) = (route.points[a], route.points[b]);
         site.clearance_at(pa.0, pa.1)
             .total_cmp(&site.clearance_at(pb.0, pb.1))
@@ -682,13 +691,10 @@ fn block(
     if window.is_empty() {
         return None;
     }
-    let i = (0..6)
+    let picks: Vec<usize> = (0..6)
         .map(|_| window[rng.gen_range(0..window.len())])
-        .min_by(|&a, &b| {
-            let (pa, pb) = (route.points[a], route.points[b]);
-            site.clearance_at(pa.0, pa.1)
-                .total_cmp(&site.clearance_at(pb.0, pb.1))
-        })?;
+        .collect();
+    let i = narrowest_of(site, route, picks)?;
     let (px, py) = route.points[i];
     let (tx, ty) = route.tangent(i);
     let off = rng.gen_range(-0.25..0.25);
