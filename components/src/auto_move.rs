@@ -82,6 +82,15 @@ pub struct AutoMoveConfig {
     /// below the recoverer's `replan_timeout_s`; 0: report the first
     /// failure, seconds.
     pub replan_patience_s: f64,
+    /// A replan the supervisor asks for whose path is longer than this
+    /// times what was left of the blocked path, plus `detour_slack_m`, is
+    /// waited on like a failed one, for `replan_patience_s`: a person in a
+    /// corridor walks on in seconds, and the long way round another
+    /// building's ring costs a minute. After the patience the detour is
+    /// taken. At least 1.
+    pub detour_ratio: f64,
+    /// The room a detour has besides `detour_ratio`, metres.
+    pub detour_slack_m: f64,
     /// Path points closer than this to a dynamic obstacle block the path,
     /// metres.
     pub clearance_m: f64,
@@ -134,6 +143,8 @@ impl Default for AutoMoveConfig {
             replan_period_s: 1.0,
             plan_timeout_s: 10.0,
             replan_patience_s: 3.0,
+            detour_ratio: 1.5,
+            detour_slack_m: 3.0,
             clearance_m: 0.22,
             lookahead_m: 0.6,
             max_linear: 0.6,
@@ -168,6 +179,21 @@ impl AutoMoveConfig {
                 format!(
                     "must be a number of seconds in [0, 3600], got {}",
                     self.replan_patience_s
+                ),
+            ));
+        }
+        if !(self.detour_ratio.is_finite() && (1.0..=1e6).contains(&self.detour_ratio)) {
+            return Err(Invalid::new(
+                "detour_ratio",
+                format!("must be a ratio in [1, 1e6], got {}", self.detour_ratio),
+            ));
+        }
+        if !(self.detour_slack_m.is_finite() && (0.0..=1e6).contains(&self.detour_slack_m)) {
+            return Err(Invalid::new(
+                "detour_slack_m",
+                format!(
+                    "must be a number of metres in [0, 1e6], got {}",
+                    self.detour_slack_m
                 ),
             ));
         }
@@ -267,6 +293,27 @@ impl AutoMove {
         };
         self.progress = 0;
         self.along = 0.0;
+    }
+
+    /// How much of the path is left from the robot's progress along it,
+    /// metres; none without a path.
+    pub fn remaining_length(&self) -> Option<f64> {
+        if self.path.len() < 2 {
+            return None;
+        }
+        let rest: f64 = self.path[self.progress..]
+            .windows(2)
+            .map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y))
+            .sum();
+        Some((rest - self.along).max(0.0))
+    }
+
+    /// True if `path` is a detour against what is left of the path being
+    /// followed: longer than `detour_ratio` times it plus `detour_slack_m`.
+    pub fn is_detour(&self, path: &Path) -> bool {
+        self.remaining_length().is_some_and(|rest| {
+            path.length() > self.config.detour_ratio * rest + self.config.detour_slack_m
+        })
     }
 
     /// One control tick: the velocity command and the status.

@@ -315,6 +315,83 @@ async fn a_failed_replan_is_tried_again_for_the_patience_before_it_is_reported()
     assert!((12..=16).contains(&patient), "{patient} ticks");
 }
 
+/// Drives AutoMove, a 50 ms tick at a time, along a straight 7 m path,
+/// then through a `Replan` whose every answer is `replanned`: how many
+/// ticks after the `Replan` the new path was taken (`PathFound`).
+async fn replanned_path_taken_after(replanned: &[(f64, f64)]) -> u64 {
+    let config = AutoMoveConfig {
+        replan_patience_s: 0.6,
+        replan_period_s: 0.05,
+        ..AutoMoveConfig::default()
+    };
+    let path = |points: &[(f64, f64)]| interfaces::messages::Path {
+        poses: points
+            .iter()
+            .map(|&(x, y)| Pose2D::new(x, y, 0.0))
+            .collect(),
+    };
+    let t = AutoMoveTree::start(Planner::Silent, config).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 1.0))).await;
+    t.tell(TreeMsg::EndOfTick(ms(50))).await;
+    until("the first request", || requests(&t.sent).len() == 1).await;
+    let first = requests(&t.sent)[0];
+    t.tell(TreeMsg::PlanReply(Arc::new(PlanReply {
+        id: first.id,
+        result: Ok(path(&[(1.0, 1.0), (8.0, 1.0)])),
+    })))
+    .await;
+    until("the tick is done", || t.ticks.done_with(ms(50))).await;
+    t.command(Command::Replan).await;
+    let mut answered = 1;
+    let mut ticks = 0;
+    while !events_in(&t.events)
+        .iter()
+        .any(|e| matches!(e, ComponentEvent::PathFound { goal: 1 }))
+    {
+        ticks += 1;
+        assert!(ticks < 400, "never taken");
+        let at = ms(50 + 50 * ticks);
+        t.tell(TreeMsg::EndOfTick(at)).await;
+        // Each request of the tick is answered with the same path.
+        loop {
+            tokio::time::sleep(ms(5)).await;
+            if t.ticks.done_with(at) {
+                break;
+            }
+            let asked = requests(&t.sent);
+            if asked.len() > answered {
+                answered = asked.len();
+                t.tell(TreeMsg::PlanReply(Arc::new(PlanReply {
+                    id: asked[answered - 1].id,
+                    result: Ok(path(replanned)),
+                })))
+                .await;
+            }
+        }
+    }
+    assert!(!events_in(&t.events)
+        .iter()
+        .any(|e| matches!(e, ComponentEvent::ReplanFailed { .. })));
+    t.sys.shutdown().await.unwrap();
+    ticks
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replanned_detour_is_waited_on_for_the_patience_and_then_taken() {
+    // A little way round a person is taken at once; the long way round
+    // the building (here 7 m out and back) is waited on, the short way
+    // asked for again each tick, until the patience (0.6 s) is over.
+    let round_the_person = replanned_path_taken_after(&[(1.0, 1.0), (4.5, 2.0), (8.0, 1.0)]).await;
+    let round_the_building =
+        replanned_path_taken_after(&[(1.0, 1.0), (1.0, 8.0), (8.0, 8.0), (8.0, 1.0)]).await;
+    assert!(round_the_person <= 2, "{round_the_person} ticks");
+    assert!(
+        (12..=16).contains(&round_the_building),
+        "{round_the_building} ticks"
+    );
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn auto_move_takes_a_planner_that_never_answers_as_timed_out() {
     let config = AutoMoveConfig {

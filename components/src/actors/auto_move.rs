@@ -225,16 +225,21 @@ impl AutoMoveActor {
         // In lockstep the reply comes while its tick is held: the tick's
         // time, as the patience's start and the retries are reckoned in.
         let now = self.held.unwrap_or_else(|| ctx.now());
+        // A detour is waited on like a failure: the short way may open.
+        let wanting = match &reply.result {
+            Err(_) => true,
+            Ok(path) => self.controller.as_ref().is_some_and(|c| c.is_detour(path)),
+        };
         let patient = why == Why::Decision
             && !stuck
-            && reply.result.is_err()
+            && wanting
             && self.decision_since.is_some_and(|since| {
                 now.saturating_sub(since).as_secs_f64() < self.config.replan_patience_s
             });
         if patient {
             // Stopped, the replan is tried again in a moment: the way may
             // clear (people walk on). The supervisor hears only the outcome.
-            tracing::debug!(actor = %ctx.path(), t = now.as_secs_f64(), goal, "replan failed: trying again");
+            tracing::debug!(actor = %ctx.path(), t = now.as_secs_f64(), goal, detour = reply.result.is_ok(), "replan failed or a detour: trying again");
             self.mode = Mode::AwaitingDecision;
             self.retry_at =
                 Some(now.saturating_add(super::duration_s(self.config.replan_period_s)));

@@ -89,17 +89,8 @@ impl PathPlannerActor {
         let at = Instant::now().checked_add(self.deadline);
         let work = move || {
             let mut planner = planner.lock().unwrap_or_else(|e| e.into_inner());
-            let inflation = planner.config().dynamic_inflation();
-            // No copy of the costmap when there is nothing to stamp on it.
-            let stamped;
-            let map = if obstacles.cells.is_empty() {
-                &*base
-            } else {
-                stamped = base.with_obstacles(&obstacles.cells, &inflation);
-                &stamped
-            };
             planner
-                .plan_until(map, req.start, req.goal, at)
+                .plan_among(&base, &obstacles.cells, req.start, req.goal, at)
                 .map(|p| p.path)
         };
         // The search stops itself at its deadline; this wait is the

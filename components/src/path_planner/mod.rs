@@ -235,8 +235,12 @@ impl PathPlanner {
         let s = if map.traversable(s) {
             s
         } else if cost(s) == INSCRIBED {
-            // Saturating: a huge radius is cut to the map below.
-            let reach = (self.config.robot_radius / map.resolution).ceil() as usize;
+            // As far as a person's inscribed cost reaches (they are
+            // inflated by the dynamic margin more than walls), and a cell
+            // for the grid's steps. Saturating: a huge radius is cut to
+            // the map below.
+            let radius = self.config.dynamic_inflation().robot_radius;
+            let reach = (radius / map.resolution).ceil() as usize + 1;
             nearest_traversable(map, s, reach).ok_or(NoPath::StartOccupied(cost(s)))?
         } else {
             return Err(NoPath::StartOccupied(cost(s)));
@@ -283,6 +287,66 @@ impl PathPlanner {
             cells,
             expanded: self.search.expanded,
         })
+    }
+}
+
+impl PathPlanner {
+    /// The cheapest path from `start` to `goal` on `base` with the dynamic
+    /// obstacles `cells` (people) stamped on it, or why there is none.
+    ///
+    /// A goal that only people cover, free on `base`, is planned to as if
+    /// those within [`PathPlanner::keepout_m`] of it were not there: a
+    /// person standing by the goal walks on, and the robot, stopped by its
+    /// path-blocked check short of them, waits for that. Without it the
+    /// plan fails ([`NoPath::GoalOccupied`]) and the recoverer gives the
+    /// planner up for ContourTracking a metre from the goal. (A start that
+    /// people cover is left by [`PathPlanner::plan_until`]'s escape: a
+    /// person in the way stays in the way.)
+    pub fn plan_among(
+        &mut self,
+        base: &Costmap,
+        cells: &[Cell],
+        start: Pose2D,
+        goal: Pose2D,
+        deadline: Option<Instant>,
+    ) -> Result<Plan, NoPath> {
+        let inflation = self.config.dynamic_inflation();
+        let keepout = self.keepout_m();
+        let free_on_base = |p: Pose2D| {
+            base.world_to_cell(p.x, p.y)
+                .is_some_and(|c| base.traversable(c))
+        };
+        if cells.is_empty() {
+            return self.plan_until(base, start, goal, deadline);
+        }
+        let stamped = base.with_obstacles(cells, &inflation);
+        let result = self.plan_until(&stamped, start, goal, deadline);
+        let mut kept: Vec<Cell> = cells.to_vec();
+        if !matches!(result, Err(NoPath::GoalOccupied(_))) || !free_on_base(goal) {
+            return result;
+        }
+        kept.retain(|&c| {
+            let (x, y) = base.cell_to_world(c);
+            (x - goal.x).hypot(y - goal.y) > keepout
+        });
+        if kept.is_empty() {
+            return self.plan_until(base, start, goal, deadline);
+        }
+        self.plan_until(
+            &base.with_obstacles(&kept, &inflation),
+            start,
+            goal,
+            deadline,
+        )
+    }
+
+    /// How near an end of the path a person's cells must be to be left
+    /// off the costmap when they cover it: as far as a cell makes the end
+    /// untraversable (the robot's radius with the dynamic margin), and a
+    /// person's width besides (the Mapper marks cells across a person),
+    /// metres.
+    pub fn keepout_m(&self) -> f64 {
+        self.config.dynamic_inflation().robot_radius + 0.5
     }
 }
 
@@ -355,6 +419,103 @@ fn shortcut(map: &Costmap, cells: &[Cell]) -> Vec<Cell> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn open_floor() -> Costmap {
+        let grid = interfaces::maps::GridMap::new(
+            60,
+            40,
+            0.05,
+            interfaces::geometry::Pose2D::new(0.0, 0.0, 0.0),
+            vec![0; 60 * 40],
+        )
+        .expect("a valid grid");
+        Costmap::build(&grid, None, &PlannerConfig::default().inflation())
+    }
+
+    /// The cells of a person of radius 0.25 m standing at `(x, y)`.
+    fn person(map: &Costmap, x: f64, y: f64) -> Vec<Cell> {
+        let mut cells = Vec::new();
+        for r in 0..map.height {
+            for c in 0..map.width {
+                let (cx, cy) = map.cell_to_world((c, r));
+                if (cx - x).hypot(cy - y) <= 0.25 {
+                    cells.push((c, r));
+                }
+            }
+        }
+        cells
+    }
+
+    #[test]
+    fn a_goal_only_a_person_covers_is_planned_to_as_if_they_had_walked_on() {
+        let base = open_floor();
+        let mut planner = PathPlanner::new(PlannerConfig::default());
+        let (start, goal) = (Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(2.5, 1.0, 0.0));
+        let at_goal = person(&base, 2.6, 1.0);
+        let inflation = planner.config().dynamic_inflation();
+        let stamped = base.with_obstacles(&at_goal, &inflation);
+        assert!(
+            matches!(
+                planner.plan(&stamped, start, goal),
+                Err(NoPath::GoalOccupied(_))
+            ),
+            "the goal is covered on the stamped costmap"
+        );
+        let plan = planner
+            .plan_among(&base, &at_goal, start, goal, None)
+            .expect("a path to the goal the person stands by");
+        let end = plan.path.poses.last().expect("a path has an end");
+        assert_eq!((end.x, end.y), (goal.x, goal.y));
+        // Nor does a person who stepped up to the robot hold it in place,
+        // however wide the margin people are given.
+        let at_start = person(&base, 0.9, 1.0);
+        let mut wary = PathPlanner::new(PlannerConfig {
+            dynamic_margin_m: 0.2,
+            ..PlannerConfig::default()
+        });
+        wary.plan_among(&base, &at_start, start, goal, None)
+            .expect("a path from beside a person");
+        // A person in the middle of the way is still planned round.
+        let between = person(&base, 1.5, 1.0);
+        let round = planner
+            .plan_among(&base, &between, start, goal, None)
+            .expect("a way round");
+        assert!(
+            round
+                .path
+                .poses
+                .iter()
+                .all(|p| (p.x - 1.5).hypot(p.y - 1.0) > 0.3),
+            "{:?}",
+            round.path
+        );
+    }
+
+    #[test]
+    fn a_goal_in_a_wall_stays_occupied_whoever_stands_by_it() {
+        let mut grid_cells = vec![0i8; 60 * 40];
+        for r in 0..40 {
+            for c in 48..52 {
+                grid_cells[r * 60 + c] = 100;
+            }
+        }
+        let grid = interfaces::maps::GridMap::new(
+            60,
+            40,
+            0.05,
+            interfaces::geometry::Pose2D::new(0.0, 0.0, 0.0),
+            grid_cells,
+        )
+        .expect("a valid grid");
+        let base = Costmap::build(&grid, None, &PlannerConfig::default().inflation());
+        let mut planner = PathPlanner::new(PlannerConfig::default());
+        let goal = Pose2D::new(2.5, 1.0, 0.0);
+        let near = person(&base, 2.2, 1.0);
+        assert!(matches!(
+            planner.plan_among(&base, &near, Pose2D::new(0.5, 1.0, 0.0), goal, None),
+            Err(NoPath::GoalOccupied(_))
+        ));
+    }
 
     #[test]
     fn a_segment_touches_both_cells_beside_a_corner_it_passes_through() {
