@@ -14,8 +14,19 @@ fn shipped_config() -> RunConfig {
     .expect("the shipped config")
 }
 
-fn run_with_fault(actor: &str, at_s: f64) -> Outcome {
+/// The shipped config on the paper's course: no handback, so
+/// ContourTracking drives the rest of the way once it has the robot.
+fn paper_config() -> RunConfig {
     let mut c = shipped_config();
+    c.recovery.gspn.handback_period_s = 0.0;
+    c
+}
+
+fn run_with_fault(actor: &str, at_s: f64) -> Outcome {
+    run_faulted(shipped_config(), actor, at_s)
+}
+
+fn run_faulted(mut c: RunConfig, actor: &str, at_s: f64) -> Outcome {
     c.faults = vec![FaultSpec {
         actor: actor.into(),
         at_s,
@@ -34,12 +45,16 @@ fn run_with_fault(actor: &str, at_s: f64) -> Outcome {
     out
 }
 
-/// §5.3's course: t11 then t13, and the goal reached at the end.
+/// §5.3's course: t11 then t13, and the goal reached at the end (by
+/// ContourTracking, or by AutoMove after the handback, t14).
 fn switched_and_arrived(firings: &[String]) -> bool {
     let at = |t: &str| firings.iter().position(|f| f == t);
     at("t11") < at("t13")
         && at("t11").is_some()
-        && matches!(firings.last().map(String::as_str), Some("t8" | "t9"))
+        && matches!(
+            firings.last().map(String::as_str),
+            Some("t6" | "t7" | "t8" | "t9")
+        )
 }
 
 #[test]
@@ -61,8 +76,9 @@ fn auto_move_crashing_mid_route_is_sent_the_goal_again_and_reaches_it() {
 
 #[test]
 fn contour_tracking_crashing_mid_way_is_started_again_towards_the_goal() {
-    // In the fault-free run ContourTracking drives from 26 s to 50 s.
-    let out = run_with_fault(paths::CONTOUR_TRACKING, 35.0);
+    // In the fault-free run on the paper's net ContourTracking drives
+    // from 26 s to 50 s.
+    let out = run_faulted(paper_config(), paths::CONTOUR_TRACKING, 35.0);
     let r = &out.report;
     let (_, who, sent) = &r.resumed[0];
     assert_eq!(who, paths::CONTOUR_TRACKING);
@@ -75,7 +91,7 @@ fn contour_tracking_crashing_mid_way_is_started_again_towards_the_goal() {
 
 #[test]
 fn auto_move_crashing_while_suspended_stays_idle_and_contour_tracking_goes_on() {
-    let out = run_with_fault(paths::AUTO_MOVE, 35.0);
+    let out = run_faulted(paper_config(), paths::AUTO_MOVE, 35.0);
     let r = &out.report;
     let (_, who, sent) = &r.resumed[0];
     assert_eq!(who, paths::AUTO_MOVE);

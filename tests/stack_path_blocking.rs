@@ -19,19 +19,54 @@ fn in_order(hay: &[String], needle: &[&str]) -> bool {
 
 #[test]
 fn path_blocking_switches_to_contour_tracking_and_reaches_the_goal() {
-    let out = stack::run(&config(), None).expect("the run");
+    // The paper's course (Fig. 10): no handback, ContourTracking to the goal.
+    let mut c = config();
+    c.recovery.gspn.handback_period_s = 0.0;
+    let out = stack::run(&c, None).expect("the run");
     assert_eq!(out.error, None);
     let f = &out.report.firings;
     assert_eq!(f.first().map(String::as_str), Some("t1"), "{f:?}");
     assert!(in_order(f, &["t1", "t11", "t13"]), "{f:?}");
     let last = f.last().map(String::as_str);
     assert!(matches!(last, Some("t8" | "t9")), "{f:?}");
+    assert!(!f.iter().any(|t| t == "t14"), "{f:?}");
     assert_eq!(out.report.goal_reached, vec![(1, true)]);
     assert_eq!(out.collisions, vec![], "collisions");
     assert!(in_order(
         &out.report.behaviors,
         &["auto_move", "contour_tracking"]
     ));
+}
+
+#[test]
+fn past_the_people_contour_tracking_hands_back_to_auto_move_sooner_at_the_goal() {
+    let mut paper = config();
+    paper.recovery.gspn.handback_period_s = 0.0;
+    let (handback, paper) = (
+        stack::run(&config(), None).expect("the run"),
+        stack::run(&paper, None).expect("the paper's run"),
+    );
+    assert_eq!(handback.error, None);
+    let f = &handback.report.firings;
+    assert!(in_order(f, &["t1", "t11", "t13", "t14"]), "{f:?}");
+    let last = f.last().map(String::as_str);
+    assert!(
+        matches!(last, Some("t6" | "t7")),
+        "AutoMove at the goal: {f:?}"
+    );
+    assert_eq!(handback.report.goal_reached, vec![(1, true)]);
+    assert_eq!(handback.collisions, vec![], "collisions");
+    assert!(in_order(
+        &handback.report.behaviors,
+        &["auto_move", "contour_tracking", "auto_move"]
+    ));
+    let at_goal = |o: &stack::Outcome| o.rows.last().map(|r| r.t).expect("rows");
+    assert!(
+        at_goal(&handback) < at_goal(&paper),
+        "{:?} with the handback, {:?} without",
+        at_goal(&handback),
+        at_goal(&paper)
+    );
 }
 
 #[test]

@@ -392,6 +392,40 @@ async fn a_replanned_detour_is_waited_on_for_the_patience_and_then_taken() {
     );
 }
 
+/// AutoMove suspended with goal `(x, y)` in the 10 m room, asked
+/// `CheckPath` at a tick's end: whether it said `PathClear`, and whether
+/// it sent the base anything but a stop after the check.
+async fn check_path_in_room(x: f64, y: f64) -> (bool, bool) {
+    let t = AutoMoveTree::start(Planner::Real, AutoMoveConfig::default()).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, x, y))).await;
+    t.tell(TreeMsg::EndOfTick(ms(50))).await;
+    until("the tick is done", || t.ticks.done_with(ms(50))).await;
+    t.command(Command::Suspend).await;
+    t.tell(TreeMsg::EndOfTick(ms(100))).await;
+    until("the tick is done", || t.ticks.done_with(ms(100))).await;
+    let before = t.sent.lock().unwrap().len();
+    t.command(Command::CheckPath).await;
+    t.tell(TreeMsg::EndOfTick(ms(150))).await;
+    until("the checked tick is done", || t.ticks.done_with(ms(150))).await;
+    let clear = events_in(&t.events)
+        .iter()
+        .any(|e| matches!(e, ComponentEvent::PathClear { goal: 1 }));
+    let drove = t.sent.lock().unwrap()[before..].iter().any(
+        |m| matches!(m, TreeMsg::Velocity(v) if v.twist.linear != 0.0 || v.twist.angular != 0.0),
+    );
+    assert_eq!(restarts(&t.sys, "/root/auto_move"), 0);
+    t.sys.shutdown().await.unwrap();
+    (clear, drove)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn suspended_auto_move_asked_to_check_says_path_clear_only_if_there_is_one_and_stays_put() {
+    assert_eq!(check_path_in_room(8.0, 8.0).await, (true, false));
+    // The room's wall: no path, and nothing said.
+    assert_eq!(check_path_in_room(0.0, 5.0).await, (false, false));
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn auto_move_takes_a_planner_that_never_answers_as_timed_out() {
     let config = AutoMoveConfig {

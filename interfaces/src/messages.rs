@@ -157,6 +157,13 @@ pub enum ComponentEvent {
         /// The goal.
         goal: u32,
     },
+    /// Asked while ContourTracking drives ([`crate::tree::Command::CheckPath`]),
+    /// AutoMove has a path to the goal again from where the robot is: the
+    /// planner can take over (the handback).
+    PathClear {
+        /// The goal.
+        goal: u32,
+    },
     /// The robot reached the goal.
     GoalReached {
         /// The goal.

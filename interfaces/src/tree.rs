@@ -131,6 +131,10 @@ pub enum Command {
     Resume,
     /// Plan again now (AutoMove).
     Replan,
+    /// Plan from where the robot is without driving, while another
+    /// component has the robot (AutoMove, suspended): a path found is
+    /// reported as `PathClear`, none as nothing.
+    CheckPath,
     /// Drop the goal and stop.
     Cancel,
     /// Start building the maps (AutoMapping).

@@ -7,7 +7,8 @@
 //! - `map-update` (§5.2): the two-task run in which the plant has moved,
 //!   from the initial rates; the rates before and after, the firings, and
 //!   how far the updated object map puts the moved object from its truth.
-//! - `path-blocking` (§5.3, Fig. 10): the default run.
+//! - `path-blocking` (§5.3, Fig. 10): the default run on the paper's net
+//!   (no handback: ContourTracking drives to the goal).
 
 use std::path::{Path, PathBuf};
 
@@ -94,7 +95,9 @@ fn with_scenario(mut c: RunConfig, scenario: &str) -> RunConfig {
 }
 
 fn path_blocking(base: RunConfig, seed: Option<u64>, out: &Path) -> Result<()> {
-    let config = with_scenario(base, "path_blocking");
+    let mut config = with_scenario(base, "path_blocking");
+    // Fig. 10 is the paper's net: ContourTracking to the goal, no handback.
+    config.recovery.gspn.handback_period_s = 0.0;
     let run = one_run(&config, seed, "path-blocking")?;
     super::run::write_outputs(out, &run, "§5.3 path blocking")?;
     let r = &run.report;

@@ -50,7 +50,8 @@ pub struct RecoveryConfig {
     /// Event kind → the transitions it may fire (the first enabled one
     /// fires). Kinds: `auto_move_started`, `pose_changed`,
     /// `pose_unchanged`, `no_path`, `path_found`, `replan_failed`,
-    /// `goal_reached`, `goal_unreachable`, `auto_mapping_done`.
+    /// `path_clear`, `goal_reached`, `goal_unreachable`,
+    /// `auto_mapping_done`.
     pub events: BTreeMap<String, Vec<String>>,
     /// The transitions that are the ER's own decisions.
     pub decisions: Vec<String>,
@@ -70,6 +71,13 @@ pub struct RecoveryConfig {
     /// component has not accepted in this long (simulated) is taken as
     /// failed: the goal unreachable, the map update done, seconds.
     pub command_timeout_s: f64,
+    /// Beyond the paper: while ContourTracking drives, AutoMove is asked
+    /// this often whether the planner has a path again (`path_clear`,
+    /// t14 in `nets/error_recoverer_handback.toml`), seconds; 0: never.
+    /// A person who blocked the corridor for a while walks off, or
+    /// ContourTracking has taken the robot past them, and the planner
+    /// goes the rest of the way by the map instead of Bug2 along walls.
+    pub handback_period_s: f64,
 }
 
 impl Default for RecoveryConfig {
@@ -99,6 +107,7 @@ impl Default for RecoveryConfig {
             replan_outcomes: ["t12".into(), "t13".into()],
             replan_timeout_s: 5.0,
             command_timeout_s: 5.0,
+            handback_period_s: 0.0,
         }
     }
 }
@@ -146,6 +155,11 @@ pub enum RecoveryError {
         "[recovery.gspn]: `command_timeout_s` must be a number of seconds in (0, 1e6], got {0:?}"
     )]
     CommandTimeout(f64),
+    /// The handback's period is not a number of seconds.
+    #[error(
+        "[recovery.gspn]: `handback_period_s` must be a number of seconds in [0, 1e6] (0: never), got {0:?}"
+    )]
+    HandbackPeriod(f64),
     /// The timeout is not a positive number.
     #[error(
         "[recovery.gspn]: `replan_timeout_s` must be a number of seconds in (0, 1e6], got {0:?}"
@@ -157,13 +171,14 @@ pub enum RecoveryError {
 }
 
 /// The event kinds, by their config names.
-const EVENT_KINDS: [&str; 9] = [
+const EVENT_KINDS: [&str; 10] = [
     "auto_move_started",
     "pose_changed",
     "pose_unchanged",
     "no_path",
     "path_found",
     "replan_failed",
+    "path_clear",
     "goal_reached",
     "goal_unreachable",
     "auto_mapping_done",
@@ -178,6 +193,7 @@ pub fn event_kind(e: &ComponentEvent) -> Option<&'static str> {
         ComponentEvent::NoPath { .. } => "no_path",
         ComponentEvent::PathFound { .. } => "path_found",
         ComponentEvent::ReplanFailed { .. } => "replan_failed",
+        ComponentEvent::PathClear { .. } => "path_clear",
         ComponentEvent::GoalReached { .. } => "goal_reached",
         ComponentEvent::GoalUnreachable { .. } => "goal_unreachable",
         ComponentEvent::AutoMappingDone => "auto_mapping_done",
@@ -262,6 +278,11 @@ impl ErrorRecoverer {
             && config.replan_timeout_s <= MAX_SECONDS)
         {
             return Err(RecoveryError::Timeout(config.replan_timeout_s));
+        }
+        if !(config.handback_period_s.is_finite()
+            && (0.0..=MAX_SECONDS).contains(&config.handback_period_s))
+        {
+            return Err(RecoveryError::HandbackPeriod(config.handback_period_s));
         }
         if !(config.command_timeout_s.is_finite()
             && config.command_timeout_s > 0.0
@@ -605,6 +626,62 @@ mod tests {
 
     fn er() -> ErrorRecoverer {
         ErrorRecoverer::new(net(), RecoveryConfig::default(), None, 1).unwrap()
+    }
+
+    #[test]
+    fn path_clear_hands_contour_tracking_back_to_auto_move_on_the_handback_net() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/nets/error_recoverer_handback.toml");
+        let net = gspn::format::read_file(&path, &Default::default()).expect("the handback net");
+        let mut config = RecoveryConfig {
+            handback_period_s: 2.0,
+            ..RecoveryConfig::default()
+        };
+        config
+            .events
+            .insert("path_clear".into(), vec!["t14".into()]);
+        let mut er = ErrorRecoverer::new(net, config, None, 1).unwrap();
+        er.decide(0.0).unwrap();
+        fn fire(er: &mut ErrorRecoverer, e: ComponentEvent, at: f64) -> Option<String> {
+            er.on_event(&e, at).map(|f| f.transition)
+        }
+        // In P1 there is nothing to hand back.
+        assert_eq!(
+            fire(&mut er, ComponentEvent::PathClear { goal: 1 }, 0.5),
+            None
+        );
+        assert_eq!(
+            fire(&mut er, ComponentEvent::NoPath { goal: 1 }, 1.0).as_deref(),
+            Some("t11")
+        );
+        assert_eq!(
+            fire(&mut er, ComponentEvent::ReplanFailed { goal: 1 }, 2.0).as_deref(),
+            Some("t13")
+        );
+        assert_eq!(
+            fire(&mut er, ComponentEvent::PathClear { goal: 1 }, 6.0).as_deref(),
+            Some("t14")
+        );
+        assert_eq!(er.marked(), ["P1", "P5"]);
+        assert_eq!(
+            fire(&mut er, ComponentEvent::GoalReached { goal: 1 }, 9.0).as_deref(),
+            Some("t7")
+        );
+        // t14 joins markings the paper's net has: still 8, 2 vanishing.
+        let g = gspn::reach::explore(er.net(), Default::default()).expect("the graph");
+        assert_eq!((g.len(), g.vanishing_count()), (8, 2));
+    }
+
+    #[test]
+    fn a_handback_period_that_is_not_a_number_of_seconds_is_refused() {
+        for bad in [-1.0, f64::NAN, f64::INFINITY, 1e300] {
+            let config = RecoveryConfig {
+                handback_period_s: bad,
+                ..RecoveryConfig::default()
+            };
+            let e = ErrorRecoverer::new(net(), config, None, 1).unwrap_err();
+            assert!(e.to_string().contains("handback_period_s"), "{e}");
+        }
     }
 
     #[test]

@@ -44,6 +44,9 @@ pub struct RecovererActor {
     goal: Option<NavGoal>,
     tick: Tick,
     replan_deadline: Option<Duration>,
+    /// When AutoMove is next asked whether it has a path again, while
+    /// ContourTracking drives (the handback).
+    next_check: Option<Duration>,
     /// The component a switch or a map update was asked of, and by when
     /// it must have accepted.
     awaiting: Option<(String, Duration)>,
@@ -82,6 +85,7 @@ impl RecovererActor {
             goal: None,
             tick,
             replan_deadline: None,
+            next_check: None,
             awaiting: None,
             last_pose: None,
             outbox: Vec::new(),
@@ -280,6 +284,19 @@ impl RecovererActor {
                 self.command(ctx, Component::ContourTracking, Command::Go(goal))
                     .await?;
             }
+        } else if cfg
+            .events
+            .get("path_clear")
+            .is_some_and(|ts| ts.iter().any(|x| x == t))
+        {
+            // The handback: the planner has a path again.
+            self.next_check = None;
+            self.command(ctx, Component::ContourTracking, Command::Cancel)
+                .await?;
+            self.recovery(ctx, "handback");
+            self.behaviour(ctx, "auto_move");
+            self.command(ctx, Component::AutoMove, Command::Resume)
+                .await?;
         } else if cfg.goal_transitions.iter().any(|g| g == t) {
             self.goal_done(true, ctx).await?;
         }
@@ -563,6 +580,36 @@ impl RecovererActor {
         Ok(())
     }
 
+    /// While ContourTracking drives a goal, asks AutoMove every
+    /// `handback_period_s` whether the planner has a path again; its
+    /// `PathClear` fires the handback (`path_clear`).
+    async fn check_path_if_due(
+        &mut self,
+        t: Duration,
+        ctx: &Context<TreeMsg>,
+    ) -> Result<(), Failure> {
+        let period = self.er.config().handback_period_s;
+        let tracking = self.policy == Policy::Gspn
+            && self.goal.is_some()
+            && self.decision_marked(1)
+            && period > 0.0;
+        if !tracking {
+            self.next_check = None;
+            return Ok(());
+        }
+        let every = Duration::try_from_secs_f64(period).unwrap_or(Duration::MAX);
+        match self.next_check {
+            None => self.next_check = Some(t.saturating_add(every)),
+            Some(at) if t >= at => {
+                self.next_check = Some(t.saturating_add(every));
+                self.command(ctx, Component::AutoMove, Command::CheckPath)
+                    .await?;
+            }
+            Some(_) => {}
+        }
+        Ok(())
+    }
+
     /// The end of a tick: timeouts, then the next decision.
     async fn end_of_tick(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
         let now = t.as_secs_f64();
@@ -578,6 +625,7 @@ impl RecovererActor {
             let why = format!("no answer within {} s", self.er.config().command_timeout_s);
             self.not_accepted(&why, ctx).await?;
         }
+        self.check_path_if_due(t, ctx).await?;
         if self.goal.is_none() && !self.mapping() {
             match self.goals.pop_front() {
                 Some(g) => {
@@ -636,6 +684,11 @@ impl Actor for RecovererActor {
             TreeMsg::MapsUpdated(m) => self.report(|r| r.object_map = Some(m.objects)),
             TreeMsg::Pose(p) => {
                 self.last_pose = Some(p);
+                // In real time there is no end of the tick: the poses
+                // keep the handback's clock.
+                if self.tick.is_none() {
+                    self.check_path_if_due(p.stamp, ctx).await?;
+                }
                 let c = p.covariance;
                 let (pos, th) = ((0.5 * (c[(0, 0)] + c[(1, 1)])).sqrt(), c[(2, 2)].sqrt());
                 if pos.is_finite() && th.is_finite() {

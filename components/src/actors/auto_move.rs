@@ -42,6 +42,9 @@ enum Why {
     /// The supervisor asked for a replan: success is `PathFound` (t12),
     /// failure `ReplanFailed` (t13).
     Decision,
+    /// Suspended, the supervisor asked whether there is a path again:
+    /// success is `PathClear`, failure nothing.
+    Check,
 }
 
 /// AutoMove as an actor: plans through the PathPlanner, follows the path,
@@ -216,6 +219,12 @@ impl AutoMoveActor {
         let Some(goal) = self.goal.as_ref().map(|g| g.id) else {
             return Ok(());
         };
+        if why == Why::Check {
+            if self.mode == Mode::Suspended && reply.result.is_ok() {
+                super::emit(ctx, ComponentEvent::PathClear { goal }).await?;
+            }
+            return Ok(());
+        }
         if self.mode != Mode::Active {
             return Ok(());
         }
@@ -396,11 +405,16 @@ impl AutoMoveActor {
 
     /// Ends tick `t`: held while a plan is awaited, else done.
     fn end_tick(&mut self, t: Duration) {
-        if self.pending.is_some() && self.mode == Mode::Active {
+        if self.pending.is_some() && (self.mode == Mode::Active || self.checking()) {
             self.held = Some(t);
         } else {
             super::done(&self.tick, t);
         }
+    }
+
+    /// A check for a path is awaited while suspended.
+    fn checking(&self) -> bool {
+        self.mode == Mode::Suspended && self.pending.is_some_and(|(_, why)| why == Why::Check)
     }
 
     /// Stops the robot on a command. In lockstep the base drives only on a
@@ -422,6 +436,18 @@ impl AutoMoveActor {
         // tick, when its plan is asked for: a command arrives while the
         // clock may stand at either side of a tick, and the patience would
         // run a tick longer or shorter from run to run.
+        if c == Command::CheckPath {
+            // Not a decision: only a question, asked of AutoMove
+            // suspended with a goal, and once at a time.
+            if self.goal.is_some() && self.mode == Mode::Suspended && self.pending.is_none() {
+                if self.tick.is_some() {
+                    self.deferred = Some(Why::Check);
+                } else {
+                    self.request_plan(ctx, Why::Check).await?;
+                }
+            }
+            return Ok(());
+        }
         self.retry_at = None;
         self.decision_since = None;
         self.patience_from_tick = c == Command::Replan && self.tick.is_some();
@@ -514,7 +540,8 @@ impl AutoMoveActor {
                 self.mode = Mode::Recovering;
                 self.progress = None;
             }
-            Command::StartMapping
+            Command::CheckPath
+            | Command::StartMapping
             | Command::FinishMapping
             | Command::SetPose(_)
             | Command::ClearMap => {}
@@ -544,7 +571,7 @@ impl Actor for AutoMoveActor {
                     }
                 }
                 // A decision that leaves nothing to wait for frees a held tick.
-                if self.pending.is_none() || self.mode != Mode::Active {
+                if self.pending.is_none() || (self.mode != Mode::Active && !self.checking()) {
                     if let Some(t) = self.held.take() {
                         super::done(&self.tick, t);
                     }
@@ -572,7 +599,8 @@ impl Actor for AutoMoveActor {
                 }
                 self.retry_if_due(t, ctx).await?;
                 if let Some(why) = self.deferred.take() {
-                    if self.mode == Mode::Active {
+                    let check = why == Why::Check && self.mode == Mode::Suspended;
+                    if self.mode == Mode::Active || check {
                         self.request_plan(ctx, why).await?;
                     }
                 }
