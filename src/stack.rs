@@ -349,6 +349,10 @@ pub struct RunOptions<'a> {
     /// generated world); its map path must be absolute or relative to the
     /// working folder.
     pub scenario: Option<sim_backend::Scenario>,
+    /// The actors' worker threads; 0: two. Runs side by side (an eval's
+    /// jobs) each take one: on two cores, two runs of two workers and a
+    /// simulator each spent an eighth of their time switching threads.
+    pub workers: usize,
 }
 
 /// Runs the stack on the config's scenario in lockstep, to the end of its
@@ -421,7 +425,11 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
     let prior_objects = Arc::new(sim.prior_object_map());
     let all_goals = goals.clone();
     let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+        .worker_threads(if options.workers == 0 {
+            2
+        } else {
+            options.workers
+        })
         .enable_all()
         .build()
         .map_err(|e| StackError::Run(e.to_string()))?;

@@ -45,6 +45,7 @@ pub(crate) fn run(a: RunArgs) -> Result<()> {
             realtime: a.realtime.then_some(1.0),
             on_tick: Some(&on_tick),
             scenario: None,
+            workers: 0,
         },
     )?;
     bar.finish_and_clear();

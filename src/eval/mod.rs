@@ -175,8 +175,16 @@ pub fn policy_scenario(world: &World, policy: EvalPolicy) -> sim_backend::Scenar
     }
 }
 
-/// Runs `world` (index `index`) under `policy`.
-pub fn run_world(base: &RunConfig, index: usize, world: &World, policy: EvalPolicy) -> RunRecord {
+/// Runs `world` (index `index`) under `policy`, its actors on `workers`
+/// threads (0: the stack's default). The record is the same whatever
+/// `workers` is: the run is in lockstep.
+pub fn run_world(
+    base: &RunConfig,
+    index: usize,
+    world: &World,
+    policy: EvalPolicy,
+    workers: usize,
+) -> RunRecord {
     let config = policy_config(base, world, policy);
     let scenario = policy_scenario(world, policy);
     let mut record = RunRecord {
@@ -199,6 +207,7 @@ pub fn run_world(base: &RunConfig, index: usize, world: &World, policy: EvalPoli
     };
     let options = RunOptions {
         scenario: Some(scenario),
+        workers,
         ..RunOptions::default()
     };
     match stack::run_with(&config, &options) {
@@ -249,11 +258,14 @@ pub fn run_plan(
         .num_threads(jobs.max(1))
         .build()
         .map_err(|e| e.to_string())?;
+    // Runs side by side take one worker thread each: more threads than
+    // cores only switch among themselves.
+    let workers = if jobs > 1 { 1 } else { 0 };
     let records = pool.install(|| {
         runs.par_iter()
             .map(|&(w, policy)| {
                 let (index, world) = &worlds[w];
-                let r = run_world(base, *index, world, policy);
+                let r = run_world(base, *index, world, policy, workers);
                 progress();
                 r
             })
