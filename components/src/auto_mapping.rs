@@ -269,8 +269,6 @@ pub struct AutoMapping {
     log_odds: Vec<f32>,
     /// Where the last sweep was traced from; none yet.
     last_traced: Option<Pose2D>,
-    /// Scratch: the cells of one beam.
-    ray: Vec<(usize, usize)>,
 }
 
 fn finite(values: &[f64]) -> bool {
@@ -368,7 +366,6 @@ impl AutoMapping {
             grid: grid.clone(),
             log_odds,
             last_traced: None,
-            ray: Vec::new(),
         })
     }
 
@@ -739,46 +736,40 @@ impl AutoMapping {
             }
         }
         self.last_traced = Some(pose);
-        let mut ray = std::mem::take(&mut self.ray);
         let cfg = self.config;
-        let res = self.grid.resolution;
+        let (grid, log_odds) = (&self.grid, &mut self.log_odds);
+        let add = |log_odds: &mut [f32], i: usize, delta: f32| {
+            log_odds[i] = (log_odds[i] + delta).clamp(-cfg.clamp, cfg.clamp);
+        };
+        // In grid units: the pose once per sweep, and each beam's end.
+        let o = grid.to_grid(pose.x, pose.y);
+        let heading = pose.theta - grid.origin.theta;
+        let cells_per_m = 1.0 / grid.resolution;
         for (k, range) in crate::sweep::beams(scan, 1) {
             if range.is_nan() || range < scan.range_min {
                 continue;
             }
             let hit = range < scan.range_max;
             let reach = if hit { range } else { scan.range_max };
-            let a = pose.theta + scan.bearing(k);
-            let (uy, ux) = a.sin_cos();
-            let end = (pose.x + reach * ux, pose.y + reach * uy);
+            let (uy, ux) = (heading + scan.bearing(k)).sin_cos();
+            let along = reach * cells_per_m;
+            let end = (o.0 + along * ux, o.1 + along * uy);
             // A return is where a surface begins: the cell hit lies just
             // beyond it along the beam.
             let end_cell = if hit {
-                let past = reach + 0.5 * res;
-                self.grid
-                    .world_to_cell(pose.x + past * ux, pose.y + past * uy)
+                let past = along + 0.5;
+                grid.grid_cell((o.0 + past * ux, o.1 + past * uy))
             } else {
                 None
             };
-            self.grid
-                .cells_on_segment_into((pose.x, pose.y), end, &mut ray);
-            for &cell in &ray {
+            grid.walk_segment(o, end, |cell, i| {
                 if Some(cell) != end_cell {
-                    self.add(cell, cfg.miss);
+                    add(log_odds, i, cfg.miss);
                 }
+            });
+            if let Some((c, r)) = end_cell {
+                add(log_odds, r * grid.width + c, cfg.hit);
             }
-            if let Some(cell) = end_cell {
-                self.add(cell, cfg.hit);
-            }
-        }
-        self.ray = ray;
-    }
-
-    fn add(&mut self, (c, r): (usize, usize), delta: f32) {
-        if c < self.grid.width && r < self.grid.height {
-            let i = r * self.grid.width + c;
-            let cl = self.config.clamp;
-            self.log_odds[i] = (self.log_odds[i] + delta).clamp(-cl, cl);
         }
     }
 

@@ -97,6 +97,48 @@ impl MapperConfig {
     }
 }
 
+/// The log-odds of cell `i` at time `t`, decayed if it is dynamic.
+fn value(
+    config: &MapperConfig,
+    dynamic: &[bool],
+    log_odds: &[f32],
+    updated: &[f64],
+    i: usize,
+    t: f64,
+) -> f32 {
+    let l = log_odds[i];
+    // Most cells a beam crosses are free (l ≤ 0): they are read once.
+    if l > 0.0 && dynamic[i] && config.dynamic_half_life_s > 0.0 {
+        let age = (t - updated[i]).max(0.0);
+        l * (0.5f64).powf(age / config.dynamic_half_life_s) as f32
+    } else {
+        l
+    }
+}
+
+/// Adds `delta` to cell `i`'s log-odds at time `t`, within the clamp.
+fn add(
+    config: &MapperConfig,
+    dynamic: &[bool],
+    log_odds: &mut [f32],
+    updated: &mut [f64],
+    i: usize,
+    delta: f32,
+    t: f64,
+) {
+    let now = value(config, dynamic, log_odds, updated, i, t);
+    let c = config.clamp;
+    let l = (now + delta).clamp(-c, c);
+    log_odds[i] = l;
+    // Only evidence for an obstacle decays, from when it was last
+    // updated: a cell at or below zero is read without its time, which
+    // is set again when evidence makes it positive (a free cell, most of
+    // a beam, is then not written twice).
+    if l > 0.0 {
+        updated[i] = t;
+    }
+}
+
 /// The Mapper: log-odds over the grid map's cells.
 #[derive(Debug, Clone)]
 pub struct Mapper {
@@ -111,8 +153,6 @@ pub struct Mapper {
     /// that listing them does not scan the whole map.
     candidates: Vec<usize>,
     is_candidate: Vec<bool>,
-    /// Scratch: the cells of one beam.
-    ray: Vec<Cell>,
 }
 
 impl Mapper {
@@ -130,7 +170,6 @@ impl Mapper {
             updated: vec![0.0; n],
             candidates: Vec::new(),
             is_candidate: vec![false; n],
-            ray: Vec::new(),
         })
     }
 
@@ -145,20 +184,14 @@ impl Mapper {
 
     /// The log-odds of cell `i` at time `t`, decayed if it is dynamic.
     fn value(&self, i: usize, t: f64) -> f32 {
-        let l = self.log_odds[i];
-        if self.dynamic[i] && l > 0.0 && self.config.dynamic_half_life_s > 0.0 {
-            let age = (t - self.updated[i]).max(0.0);
-            l * (0.5f64).powf(age / self.config.dynamic_half_life_s) as f32
-        } else {
-            l
-        }
-    }
-
-    fn add(&mut self, i: usize, delta: f32, t: f64) {
-        let now = self.value(i, t);
-        let c = self.config.clamp;
-        self.log_odds[i] = (now + delta).clamp(-c, c);
-        self.updated[i] = t;
+        value(
+            &self.config,
+            &self.dynamic,
+            &self.log_odds,
+            &self.updated,
+            i,
+            t,
+        )
     }
 
     /// Forgets every observation: the probability map is the grid map's
@@ -186,43 +219,42 @@ impl Mapper {
         if !crate::sweep::well_formed(scan) {
             return;
         }
-        let mut ray = std::mem::take(&mut self.ray);
+        let grid = &self.grid;
+        let (log_odds, updated) = (&mut self.log_odds, &mut self.updated);
+        let (config, dynamic) = (&self.config, &self.dynamic);
+        // In grid units: the pose once per sweep, and each beam's end.
+        let o = grid.to_grid(pose.x, pose.y);
+        let heading = pose.theta - grid.origin.theta;
+        let cells_per_m = 1.0 / grid.resolution;
         for (k, range) in crate::sweep::beams(scan, 1) {
             if range.is_nan() || range < scan.range_min {
                 continue;
             }
             let hit = range.is_finite() && range < scan.range_max;
             let reach = if hit { range } else { scan.range_max };
-            let a = pose.theta + scan.bearing(k);
-            let (ux, uy) = (a.cos(), a.sin());
-            let end = (pose.x + reach * ux, pose.y + reach * uy);
-            self.grid
-                .cells_on_segment_into((pose.x, pose.y), end, &mut ray);
+            let (uy, ux) = (heading + scan.bearing(k)).sin_cos();
+            let along = reach * cells_per_m;
+            let end = (o.0 + along * ux, o.1 + along * uy);
             // A return is where the surface begins: the cell it hit lies
             // just beyond, so look half a cell further along the beam.
-            let past = reach + 0.5 * self.grid.resolution;
-            let end_cell = self
-                .grid
-                .world_to_cell(pose.x + past * ux, pose.y + past * uy);
-            for c in &ray {
-                if hit && Some(*c) == end_cell {
-                    continue;
+            let past = along + 0.5;
+            let end_cell = grid.grid_cell((o.0 + past * ux, o.1 + past * uy));
+            grid.walk_segment(o, end, |c, i| {
+                if !(hit && Some(c) == end_cell) {
+                    add(config, dynamic, log_odds, updated, i, config.miss, t);
                 }
-                if let Some(i) = self.index(*c) {
-                    self.add(i, self.config.miss, t);
-                }
-            }
+            });
             if hit {
-                if let Some(i) = end_cell.and_then(|c| self.index(c)) {
-                    self.add(i, self.config.hit, t);
-                    if self.dynamic[i] && !self.is_candidate[i] {
+                if let Some((c, r)) = end_cell {
+                    let i = r * grid.width + c;
+                    add(config, dynamic, log_odds, updated, i, config.hit, t);
+                    if dynamic[i] && !self.is_candidate[i] {
                         self.is_candidate[i] = true;
                         self.candidates.push(i);
                     }
                 }
             }
         }
-        self.ray = ray;
     }
 
     /// Probability that the cell is occupied at time `t` (0.5: no

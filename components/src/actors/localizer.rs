@@ -41,6 +41,13 @@ impl Filter {
         }
     }
 
+    fn estimate(&self) -> (Pose2D, nalgebra::Matrix3<f64>) {
+        match self {
+            Filter::Mcl(f) => f.estimate(),
+            _ => (self.pose(), self.covariance()),
+        }
+    }
+
     fn predict(&mut self, delta: Pose2D) {
         match self {
             Filter::Ekf(f) => f.predict(delta),
@@ -80,10 +87,11 @@ impl LocalizerActor {
     }
 
     fn estimate(&self, stamp: Duration) -> TreeMsg {
+        let (pose, covariance) = self.filter.estimate();
         TreeMsg::Pose(PoseEstimate {
             stamp,
-            pose: self.filter.pose(),
-            covariance: self.filter.covariance(),
+            pose,
+            covariance,
         })
     }
 }

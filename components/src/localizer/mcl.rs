@@ -619,7 +619,17 @@ impl MclLocalizer {
     /// The weighted sample covariance of (x, y, θ) about [`Self::pose`],
     /// with heading differences wrapped.
     pub fn covariance(&self) -> Matrix3<f64> {
+        self.covariance_about(self.pose())
+    }
+
+    /// [`Self::pose`] and [`Self::covariance`] in one: the mean's pass over
+    /// the particles (with a sine and cosine each) is made once, not twice.
+    pub fn estimate(&self) -> (Pose2D, Matrix3<f64>) {
         let m = self.pose();
+        (m, self.covariance_about(m))
+    }
+
+    fn covariance_about(&self, m: Pose2D) -> Matrix3<f64> {
         let mut cov = Matrix3::zeros();
         for i in 0..self.xs.len() {
             let e = Vector3::new(

@@ -108,10 +108,86 @@ impl GridMap {
         Ok(())
     }
 
-    /// The map-frame point in cell units of the grid (fractional).
-    fn to_grid(&self, x: f64, y: f64) -> (f64, f64) {
+    /// The map-frame point in cell units of the grid (fractional): cell
+    /// `(c, r)` spans `[c, c + 1) × [r, r + 1)`.
+    pub fn to_grid(&self, x: f64, y: f64) -> (f64, f64) {
         let (lx, ly) = self.origin.inverse().transform_point(x, y);
         (lx / self.resolution, ly / self.resolution)
+    }
+
+    /// The cell a point in grid units ([`GridMap::to_grid`]) lies in, if
+    /// on the map.
+    pub fn grid_cell(&self, (gx, gy): (f64, f64)) -> Option<Cell> {
+        let (c, r) = (gx.floor(), gy.floor());
+        (c >= 0.0 && r >= 0.0 && c < self.width as f64 && r < self.height as f64)
+            .then_some((c as usize, r as usize))
+    }
+
+    /// Calls `visit(cell, index)` for the cells of the segment from `o` to
+    /// `e` (grid units, [`GridMap::to_grid`]) that are on the map, in order
+    /// from its start; `index` is the cell's in [`GridMap::cells`]. The
+    /// cells are [`GridMap::cells_on_segment`]'s (a segment through a cell
+    /// corner exactly aside), without a buffer and without a bounds check
+    /// per step: the segment is clipped to the map, and the walk takes as
+    /// many steps across columns and rows as lie between its end cells.
+    /// The Mapper and AutoMapping trace every beam of every sweep with it.
+    pub fn walk_segment(&self, o: (f64, f64), e: (f64, f64), mut visit: impl FnMut(Cell, usize)) {
+        if !(o.0.is_finite() && o.1.is_finite() && e.0.is_finite() && e.1.is_finite()) {
+            return;
+        }
+        if self.width == 0 || self.height == 0 {
+            return;
+        }
+        let (dx, dy) = (e.0 - o.0, e.1 - o.1);
+        let (w, h) = (self.width as f64, self.height as f64);
+        let Some((t0, t1)) = clip(o.0, o.1, dx, dy, w, h) else {
+            return;
+        };
+        let (ax, ay) = (o.0 + t0 * dx, o.1 + t0 * dy);
+        let (bx, by) = (o.0 + t1 * dx, o.1 + t1 * dy);
+        // Clipped to the map's edge, an end may sit on its far border:
+        // the last cell in is the one.
+        let cell = |v: f64, n: usize| (v.floor().max(0.0) as usize).min(n - 1);
+        let (mut c, mut r) = (cell(ax, self.width), cell(ay, self.height));
+        let (c1, r1) = (cell(bx, self.width), cell(by, self.height));
+        let (mut left_x, mut left_y) = (c.abs_diff(c1), r.abs_diff(r1));
+        let first = |p: f64, at: usize, d: f64| {
+            if d > 0.0 {
+                (at as f64 + 1.0 - p) / d
+            } else if d < 0.0 {
+                (p - at as f64) / -d
+            } else {
+                f64::INFINITY
+            }
+        };
+        let (tdx, tdy) = (1.0 / dx.abs(), 1.0 / dy.abs());
+        let (mut tmx, mut tmy) = (first(ax, c, dx), first(ay, r, dy));
+        let mut index = r * self.width + c;
+        visit((c, r), index);
+        while left_x + left_y > 0 {
+            if left_y == 0 || (left_x > 0 && tmx < tmy) {
+                if c1 > c {
+                    c += 1;
+                    index += 1;
+                } else {
+                    c -= 1;
+                    index -= 1;
+                }
+                left_x -= 1;
+                tmx += tdx;
+            } else {
+                if r1 > r {
+                    r += 1;
+                    index += self.width;
+                } else {
+                    r -= 1;
+                    index -= self.width;
+                }
+                left_y -= 1;
+                tmy += tdy;
+            }
+            visit((c, r), index);
+        }
     }
 
     /// The cells the segment from `from` to `to` (map frame) passes
@@ -380,6 +456,46 @@ mod tests {
             }
         }
         g
+    }
+
+    #[test]
+    fn walking_a_segment_visits_the_cells_on_it_in_order() {
+        // A rotated, offset map; segments from on and off it, some
+        // crossing it, some missing it.
+        let g = GridMap::unknown(37, 23, 0.05, Pose2D::new(-1.3, 2.1, 0.4));
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = |lo: f64, hi: f64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut crossing = 0;
+        for _ in 0..20_000 {
+            let from = (uniform(-3.0, 2.0), uniform(0.5, 5.0));
+            let to = (uniform(-3.0, 2.0), uniform(0.5, 5.0));
+            let expected = g.cells_on_segment(from, to);
+            let mut walked = Vec::new();
+            g.walk_segment(g.to_grid(from.0, from.1), g.to_grid(to.0, to.1), |c, i| {
+                assert_eq!(i, c.1 * g.width + c.0);
+                walked.push(c);
+            });
+            assert_eq!(walked, expected, "{from:?} -> {to:?}");
+            crossing += usize::from(!walked.is_empty());
+        }
+        assert!(crossing > 5_000, "{crossing} segments touched the map");
+        // Along a row and a column, and a point.
+        let o = (3.5, 4.5);
+        let mut along = Vec::new();
+        g.walk_segment(o, (9.5, 4.5), |c, _| along.push(c));
+        assert_eq!(along, (3..=9).map(|c| (c, 4)).collect::<Vec<_>>());
+        along.clear();
+        g.walk_segment(o, (3.5, 0.2), |c, _| along.push(c));
+        assert_eq!(along, [(3, 4), (3, 3), (3, 2), (3, 1), (3, 0)]);
+        along.clear();
+        g.walk_segment(o, o, |c, _| along.push(c));
+        assert_eq!(along, [(3, 4)]);
+        g.walk_segment((f64::NAN, 1.0), o, |_, _| panic!("not a segment"));
     }
 
     #[test]
