@@ -38,7 +38,9 @@ pub(crate) struct EvalArgs {
     /// Where `summary.json` and `report.svg` go.
     #[arg(long, default_value = "out/eval")]
     out: PathBuf,
-    /// Runs at once (default: the cores).
+    /// Runs at once (default: the cores and half as many again: a run's
+    /// simulator and actors hand each tick to one another, and a core
+    /// waits meanwhile).
     #[arg(long)]
     jobs: Option<usize>,
     /// Runs only the K-th of N disjoint slices of the worlds: `K/N`.
@@ -129,9 +131,10 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
         policies: policies.clone(),
         shard,
     };
-    let jobs = a
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = a.jobs.unwrap_or_else(|| {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        cores + cores / 2
+    });
     let total = eval::shard_indices(&plan).len() * policies.len();
     let bar = super::progress::count_bar(total as u64, "eval");
     let done = AtomicUsize::new(0);
