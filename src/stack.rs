@@ -224,6 +224,14 @@ impl RunConfig {
                 ));
             }
         }
+        let period = self.recovery.gspn.handback_period_s;
+        if !(period.is_finite()
+            && (0.0..=supervisors::error_recoverer::MAX_SECONDS).contains(&period))
+        {
+            return Err(format!(
+                "[recovery.gspn]: `handback_period_s` must be a number of seconds in [0, 1e6] (0: never), got {period:?}"
+            ));
+        }
         let patience = self.mobile.auto_move.replan_patience_s;
         if self.recovery.policy == PolicyName::Gspn
             && patience >= self.recovery.gspn.replan_timeout_s

@@ -101,6 +101,32 @@ fn auto_move_crashing_while_suspended_stays_idle_and_contour_tracking_goes_on() 
 }
 
 #[test]
+fn auto_move_crashing_while_contour_tracking_drives_holds_the_goal_suspended_for_the_handback() {
+    // t13 at 29.75 s, the handback (t14) at 33.8 s in the fault-free run.
+    // The restarted AutoMove had no goal, dropped every CheckPath, and
+    // ContourTracking drove to the goal (t9 at 54.8 s).
+    let out = run_with_fault(paths::AUTO_MOVE, 32.0);
+    let r = &out.report;
+    let (_, who, sent) = &r.resumed[0];
+    assert_eq!(who, paths::AUTO_MOVE);
+    assert!(
+        matches!(sent.as_slice(), [go, suspend] if go.starts_with("AutoMove Go") && suspend == "AutoMove Suspend"),
+        "{sent:?}"
+    );
+    let at = |t: &str| r.firings.iter().position(|f| f == t);
+    assert!(
+        at("t14").is_some() && at("t13") < at("t14"),
+        "{:?}",
+        r.firings
+    );
+    assert!(
+        matches!(r.firings.last().map(String::as_str), Some("t6" | "t7")),
+        "{:?}",
+        r.firings
+    );
+}
+
+#[test]
 fn a_fault_naming_no_component_is_refused_naming_the_key() {
     let mut c = RunConfig {
         faults: vec![FaultSpec {
@@ -210,6 +236,14 @@ fn a_fault_or_a_timeout_too_large_for_a_duration_is_refused_not_a_panic() {
     c.recovery.gspn.replan_timeout_s = 1e300;
     let e = c.check().expect_err("refused");
     assert!(e.contains("replan_timeout_s"), "{e}");
+    // Checked with the config, so that the error names the config's file
+    // (the recoverer's own check names the net's).
+    for bad in [-1.0, f64::NAN, f64::INFINITY, 1e300] {
+        let mut c = RunConfig::default();
+        c.recovery.gspn.handback_period_s = bad;
+        let e = c.check().expect_err("refused");
+        assert!(e.contains("handback_period_s"), "{e}");
+    }
 }
 
 #[test]

@@ -21,6 +21,9 @@ pub(crate) struct StackBench {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    /// The actors' worker threads (0: the stack's default, two).
+    #[arg(long, default_value_t = 0)]
+    workers: usize,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -52,6 +55,7 @@ pub(crate) fn run(b: StackBench) -> Result<()> {
             &config,
             &RunOptions {
                 on_tick: Some(&on_tick),
+                workers: b.workers,
                 ..RunOptions::default()
             },
         )?;
@@ -77,6 +81,7 @@ pub(crate) fn run(b: StackBench) -> Result<()> {
                 "decision_latency_ms": lat,
                 "decision_latency_max_ms": worst,
                 "runs": b.repeat.max(1),
+                "workers": if b.workers == 0 { 2 } else { b.workers },
             })
         );
     } else {

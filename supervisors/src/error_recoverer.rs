@@ -155,6 +155,11 @@ pub enum RecoveryError {
         "[recovery.gspn]: `command_timeout_s` must be a number of seconds in (0, 1e6], got {0:?}"
     )]
     CommandTimeout(f64),
+    /// `path_clear` names a transition that is not a handback.
+    #[error(
+        "[recovery.gspn.events]: `path_clear` must name transitions from ContourTracking's place to AutoMove's ({0} and {1}: t14 in nets/error_recoverer_handback.toml) that are not decisions, goal transitions or replan outcomes, got `{2}`"
+    )]
+    PathClear(String, String, String),
     /// The handback's period is not a number of seconds.
     #[error(
         "[recovery.gspn]: `handback_period_s` must be a number of seconds in [0, 1e6] (0: never), got {0:?}"
@@ -295,6 +300,36 @@ impl ErrorRecoverer {
             .iter()
             .map(|t| tindex(t))
             .collect::<Result<Vec<_>, _>>()?;
+        // The handback takes the robot from ContourTracking back to
+        // AutoMove, and nothing else: a goal transition or a decision
+        // named here would end a task, or start one, without its commands.
+        let place_of = |d: usize| {
+            decisions
+                .get(d)
+                .and_then(|&t| net.transitions[t].outputs.first())
+                .map(|a| a.place)
+        };
+        let (auto_move, contour) = (place_of(0), place_of(1));
+        for t in config.events.get("path_clear").into_iter().flatten() {
+            let tr = &net.transitions[tindex(t)?];
+            let from_contour = contour.is_some_and(|p| tr.inputs.iter().any(|a| a.place == p));
+            let to_auto_move = auto_move.is_some_and(|p| tr.outputs.iter().any(|a| a.place == p));
+            let taken = config
+                .decisions
+                .iter()
+                .chain(&config.goal_transitions)
+                .chain(&config.replan_outcomes)
+                .any(|x| x == t);
+            if !from_contour || !to_auto_move || taken {
+                let name =
+                    |p: Option<usize>| p.map_or("-".to_string(), |p| net.places[p].name.clone());
+                return Err(RecoveryError::PathClear(
+                    name(contour),
+                    name(auto_move),
+                    t.clone(),
+                ));
+            }
+        }
         let initial_rates: BTreeMap<String, f64> = net
             .transitions
             .iter()
@@ -670,6 +705,29 @@ mod tests {
         // t14 joins markings the paper's net has: still 8, 2 vanishing.
         let g = gspn::reach::explore(er.net(), Default::default()).expect("the graph");
         assert_eq!((g.len(), g.vanishing_count()), (8, 2));
+    }
+
+    #[test]
+    fn path_clear_naming_anything_but_a_handback_is_refused() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/nets/error_recoverer_handback.toml");
+        let net = gspn::format::read_file(&path, &Default::default()).expect("the handback net");
+        for bad in ["t9", "t1", "t7", "t12", "t11"] {
+            let mut config = RecoveryConfig::default();
+            config
+                .events
+                .insert("path_clear".into(), vec!["t14".into(), bad.into()]);
+            let e = ErrorRecoverer::new(net.clone(), config, None, 1).unwrap_err();
+            assert!(
+                e.to_string().contains("path_clear") && e.to_string().contains(bad),
+                "{e}"
+            );
+        }
+        let mut config = RecoveryConfig::default();
+        config
+            .events
+            .insert("path_clear".into(), vec!["t14".into()]);
+        assert!(ErrorRecoverer::new(net, config, None, 1).is_ok());
     }
 
     #[test]

@@ -533,6 +533,16 @@ impl RecovererActor {
             crate::tree::paths::AUTO_MOVE if self.decision_marked(0) => {
                 vec![(Component::AutoMove, Command::Go(goal))]
             }
+            // ContourTracking drives, and AutoMove is asked whether it has a
+            // path again (the handback): it must hold the goal, suspended.
+            crate::tree::paths::AUTO_MOVE
+                if gspn && self.decision_marked(1) && self.er.config().handback_period_s > 0.0 =>
+            {
+                vec![
+                    (Component::AutoMove, Command::Go(goal)),
+                    (Component::AutoMove, Command::Suspend),
+                ]
+            }
             // A plan AutoMove awaits may have been lost with the planner
             // (the request it crashed on): AutoMove, holding its lockstep
             // tick for the reply, asks the fresh planner again.

@@ -126,8 +126,10 @@ impl GridMap {
     /// Calls `visit(cell, index)` for the cells of the segment from `o` to
     /// `e` (grid units, [`GridMap::to_grid`]) that are on the map, in order
     /// from its start; `index` is the cell's in [`GridMap::cells`]. The
-    /// cells are [`GridMap::cells_on_segment`]'s (a segment through a cell
-    /// corner exactly aside), without a buffer and without a bounds check
+    /// cells are [`GridMap::cells_on_segment`]'s (a segment that only
+    /// touches a cell's edge or corner, or runs along the map's border,
+    /// aside: either walk may take that cell or its neighbour), without a
+    /// buffer and without a bounds check
     /// per step: the segment is clipped to the map, and the walk takes as
     /// many steps across columns and rows as lie between its end cells.
     /// The Mapper and AutoMapping trace every beam of every sweep with it.
