@@ -188,13 +188,25 @@ fn a_restarted_localizer_starts_from_the_last_estimate_not_the_start() {
     assert_eq!(out.error, None);
     assert_eq!(out.collisions, vec![], "collisions");
     assert_eq!(out.restarts, 1, "one restart");
-    // The goal is not asserted here. Measured since the replan patience
-    // (session 11): after this restart the run takes one of two courses,
-    // not the same one every time (an open defect, on the issue): t13 and
-    // the goal, or the way round found by the north corridor and back,
-    // again and again, while the Mapper forgets the person out of sight,
-    // until the time limit (the end-of-tick Localizer case below goes
-    // round the same way). What this test is about holds on both.
+    // One run, whatever the threads do: the restart's event used to race
+    // the end of its tick, and the Localizer was given its last estimate a
+    // tick early or late (measured: the goal at 145.1 s in 2 runs of 6,
+    // 146.2 s in the others).
+    let again = stack::run(&c, None).expect("the run again");
+    assert_eq!(out.report.firings, again.report.firings);
+    let course = |o: &Outcome| {
+        o.rows
+            .iter()
+            .map(|r| (r.t, r.truth.x.to_bits(), r.truth.y.to_bits()))
+            .collect::<Vec<_>>()
+    };
+    assert!(course(&out) == course(&again), "two courses");
+    assert_eq!(
+        out.report.goal_reached,
+        vec![(1, true)],
+        "{:?}",
+        out.report.firings
+    );
     let (_, who, sent) = &out.report.resumed[0];
     assert_eq!(who, paths::LOCALIZER);
     assert!(

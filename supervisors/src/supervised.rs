@@ -77,18 +77,44 @@ impl Fault {
     }
 }
 
+/// The tick whose end a component's incarnation was handling, shared by
+/// its incarnations: one that failed there took the tick's end with it,
+/// and its successor must say the tick is done; one that failed on another
+/// message left the tick's end in the mailbox, for its successor to
+/// handle.
+#[derive(Debug, Clone, Default)]
+pub struct Ending(Arc<std::sync::Mutex<Option<Duration>>>);
+
+impl Ending {
+    fn set(&self, t: Option<Duration>) {
+        if let Ok(mut e) = self.0.lock() {
+            *e = t;
+        }
+    }
+
+    fn take(&self) -> Option<Duration> {
+        self.0.lock().ok().and_then(|mut e| e.take())
+    }
+}
+
 /// A component, announced on restart and perhaps armed with a fault.
 pub struct Supervised<A> {
     inner: A,
     fault: Option<Fault>,
     tick: Tick,
+    ending: Ending,
 }
 
 impl<A> Supervised<A> {
     /// Wraps `inner`, which takes part in the lockstep ticks through
-    /// `tick` (if it does).
-    pub fn new(inner: A, fault: Option<Fault>, tick: Tick) -> Self {
-        Self { inner, fault, tick }
+    /// `tick` (if it does); `ending` is shared by its incarnations.
+    pub fn new(inner: A, fault: Option<Fault>, tick: Tick, ending: Ending) -> Self {
+        Self {
+            inner,
+            fault,
+            tick,
+            ending,
+        }
     }
 }
 
@@ -106,6 +132,9 @@ where
                 && ctx.now() >= f.at
                 && !f.fired.swap(true, Ordering::SeqCst)
             {
+                if let TreeMsg::EndOfTick(t) = msg {
+                    self.ending.set(Some(t));
+                }
                 panic!(
                     "{}: the fault of [[faults]] at {:.2} s",
                     ctx.path(),
@@ -113,7 +142,14 @@ where
                 );
             }
         }
-        self.inner.handle(msg, ctx).await
+        let end = match msg {
+            TreeMsg::EndOfTick(t) => Some(t),
+            _ => None,
+        };
+        self.ending.set(end);
+        let flow = self.inner.handle(msg, ctx).await;
+        self.ending.set(None);
+        flow
     }
 
     async fn started(&mut self, ctx: &mut Context<TreeMsg>) -> Result<(), Failure> {
@@ -126,24 +162,32 @@ where
         ctx: &mut Context<TreeMsg>,
     ) -> Result<(), Failure> {
         self.inner.restarted(reason, ctx).await?;
-        // The instance that failed may have taken the tick's end with it,
-        // and the lockstep would wait for its word until the deadline: the
-        // fresh one is done with the tick it starts in. A word the tick
-        // did not need (the failure came after the end, or before it, which
-        // is still to come) is one the bridge ignores.
-        if let Some(sink) = &self.tick {
-            sink.done(ctx.now());
-        }
         let component = ctx.path().to_string();
         tracing::warn!(actor = %component, t = ctx.now().as_secs_f64(), %reason, "restarted");
-        match ctx
+        // The event first: routed in this task, it is in the recoverer's
+        // mailbox before this tick can end, and the recoverer (the tick's
+        // last stage) acts on it in this tick. Sent after the word below,
+        // it raced the tick's end, and the run after a restart was one of
+        // two (a Localizer given its last estimate a tick early or late).
+        let sent = match ctx
             .send(TreeMsg::Event(ComponentEvent::Restarted { component }))
             .await
         {
             Ok(()) => Ok(()),
             Err(runtime::TellError::Stopping { .. } | runtime::TellError::Closed { .. }) => Ok(()),
             Err(e) => Err(Failure::new(e)),
+        };
+        // The instance that failed while ending a tick took the tick's end
+        // with it, and the lockstep would wait for its word until the
+        // deadline: the fresh one says the tick is done. One that failed on
+        // another message left the tick's end in the mailbox: the fresh one
+        // handles it, and says so itself once its outputs for the tick are
+        // out (said here, the tick's later stages ran before them, or
+        // after, from run to run).
+        if let (Some(sink), Some(t)) = (&self.tick, self.ending.take()) {
+            sink.done(t);
         }
+        sent
     }
 
     async fn stopping(&mut self, ctx: &mut Context<TreeMsg>) {

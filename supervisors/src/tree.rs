@@ -45,7 +45,7 @@ use runtime::{ChildSpec, Restart, Route, RouteFrom, Strategy, SupervisorSpec};
 use serde::Deserialize;
 
 use crate::recoverer::RecovererActor;
-use crate::supervised::{Fault, Supervised};
+use crate::supervised::{Ending, Fault, Supervised};
 
 /// One supervisor's restart policy: `[supervisors.mobile]`.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -262,12 +262,14 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
     };
     let localizer_tick = ticks.localizer.clone();
     let localizer_fault = fault(paths::LOCALIZER);
+    let localizer_ending = Ending::default();
     let localization = supervisor("localization", sup.localization)
         .child(ChildSpec::worker("localizer", 256, move || {
             Supervised::new(
                 LocalizerActor::new(filter.clone(), localizer_tick.clone()),
                 localizer_fault.clone(),
                 localizer_tick.clone(),
+                localizer_ending.clone(),
             )
         }))
         .routes(|n| {
@@ -287,6 +289,7 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
         ticks.object_recognizer.clone(),
     );
     let recognizer_fault = fault(paths::OBJECT_RECOGNIZER);
+    let object_recognizer_ending = Ending::default();
     let vision = supervisor("vision", sup.vision)
         .child(ChildSpec::worker("object_recognizer", 256, move || {
             Supervised::new(
@@ -296,6 +299,7 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
                 ),
                 recognizer_fault.clone(),
                 vision_tick.clone(),
+                object_recognizer_ending.clone(),
             )
         }))
         .routes(|n| {
@@ -378,6 +382,11 @@ fn mobile_supervisor(
         Arc::clone(objects),
         ticks.auto_mapping.clone(),
     );
+    let path_planner_ending = Ending::default();
+    let mapper_ending = Ending::default();
+    let auto_move_ending = Ending::default();
+    let contour_tracking_ending = Ending::default();
+    let auto_mapping_ending = Ending::default();
     Ok(supervisor("mobile", sup.mobile)
         .child(ChildSpec::worker("path_planner", 64, move || {
             Supervised::new(
@@ -387,6 +396,7 @@ fn mobile_supervisor(
                 ),
                 planner_fault.clone(),
                 None,
+                path_planner_ending.clone(),
             )
         }))
         .child(ChildSpec::worker("mapper", 256, move || {
@@ -394,6 +404,7 @@ fn mobile_supervisor(
                 MapperActor::new(mapper.clone(), mapper_tick.clone()),
                 mapper_fault.clone(),
                 mapper_tick.clone(),
+                mapper_ending.clone(),
             )
         }))
         .child(ChildSpec::worker("auto_move", 256, move || {
@@ -402,6 +413,7 @@ fn mobile_supervisor(
                     .with_known_objects(&am_objects),
                 am_fault.clone(),
                 am_tick.clone(),
+                auto_move_ending.clone(),
             )
         }))
         .child(ChildSpec::worker("contour_tracking", 256, move || {
@@ -409,6 +421,7 @@ fn mobile_supervisor(
                 ContourTrackingActor::new(ct_cfg, ct_tick.clone()),
                 ct_fault.clone(),
                 ct_tick.clone(),
+                contour_tracking_ending.clone(),
             )
         }))
         .child(
@@ -423,6 +436,7 @@ fn mobile_supervisor(
                     ),
                     amap_fault.clone(),
                     amap_tick.clone(),
+                    auto_mapping_ending.clone(),
                 )
             })
             .restart(Restart::Permanent),
