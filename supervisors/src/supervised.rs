@@ -126,15 +126,17 @@ where
     type Msg = TreeMsg;
 
     async fn handle(&mut self, msg: TreeMsg, ctx: &mut Context<TreeMsg>) -> Result<Flow, Failure> {
+        // Set before anything here can fail, the injected fault included.
+        self.ending.set(match msg {
+            TreeMsg::EndOfTick(t) => Some(t),
+            _ => None,
+        });
         if let Some(f) = &self.fault {
             let end = matches!(msg, TreeMsg::EndOfTick(_));
             if end == (f.during == During::EndOfTick)
                 && ctx.now() >= f.at
                 && !f.fired.swap(true, Ordering::SeqCst)
             {
-                if let TreeMsg::EndOfTick(t) = msg {
-                    self.ending.set(Some(t));
-                }
                 panic!(
                     "{}: the fault of [[faults]] at {:.2} s",
                     ctx.path(),
@@ -142,11 +144,6 @@ where
                 );
             }
         }
-        let end = match msg {
-            TreeMsg::EndOfTick(t) => Some(t),
-            _ => None,
-        };
-        self.ending.set(end);
         let flow = self.inner.handle(msg, ctx).await;
         self.ending.set(None);
         flow

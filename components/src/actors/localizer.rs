@@ -25,26 +25,11 @@ pub enum Filter {
 }
 
 impl Filter {
-    fn pose(&self) -> Pose2D {
-        match self {
-            Filter::Ekf(f) => f.pose(),
-            Filter::Mcl(f) => f.pose(),
-            Filter::Idle => Pose2D::default(),
-        }
-    }
-
-    fn covariance(&self) -> nalgebra::Matrix3<f64> {
-        match self {
-            Filter::Ekf(f) => f.covariance(),
-            Filter::Mcl(f) => f.covariance(),
-            Filter::Idle => nalgebra::Matrix3::identity() * 1e6,
-        }
-    }
-
     fn estimate(&self) -> (Pose2D, nalgebra::Matrix3<f64>) {
         match self {
+            Filter::Ekf(f) => (f.pose(), f.covariance()),
             Filter::Mcl(f) => f.estimate(),
-            _ => (self.pose(), self.covariance()),
+            Filter::Idle => (Pose2D::default(), nalgebra::Matrix3::identity() * 1e6),
         }
     }
 

@@ -310,34 +310,40 @@ impl PathPlanner {
         goal: Pose2D,
         deadline: Option<Instant>,
     ) -> Result<Plan, NoPath> {
-        let inflation = self.config.dynamic_inflation();
+        let result = self.plan_stamped(base, cells, start, goal, deadline);
+        let goal_free_on_base = base
+            .world_to_cell(goal.x, goal.y)
+            .is_some_and(|c| base.traversable(c));
+        if !matches!(result, Err(NoPath::GoalOccupied(_))) || !goal_free_on_base {
+            return result;
+        }
         let keepout = self.keepout_m();
-        let free_on_base = |p: Pose2D| {
-            base.world_to_cell(p.x, p.y)
-                .is_some_and(|c| base.traversable(c))
-        };
+        let away: Vec<Cell> = cells
+            .iter()
+            .copied()
+            .filter(|&c| {
+                let (x, y) = base.cell_to_world(c);
+                (x - goal.x).hypot(y - goal.y) > keepout
+            })
+            .collect();
+        self.plan_stamped(base, &away, start, goal, deadline)
+    }
+
+    /// A plan on `base` with `cells` stamped on it as people (no copy of
+    /// the costmap when there are none).
+    fn plan_stamped(
+        &mut self,
+        base: &Costmap,
+        cells: &[Cell],
+        start: Pose2D,
+        goal: Pose2D,
+        deadline: Option<Instant>,
+    ) -> Result<Plan, NoPath> {
         if cells.is_empty() {
             return self.plan_until(base, start, goal, deadline);
         }
-        let stamped = base.with_obstacles(cells, &inflation);
-        let result = self.plan_until(&stamped, start, goal, deadline);
-        let mut kept: Vec<Cell> = cells.to_vec();
-        if !matches!(result, Err(NoPath::GoalOccupied(_))) || !free_on_base(goal) {
-            return result;
-        }
-        kept.retain(|&c| {
-            let (x, y) = base.cell_to_world(c);
-            (x - goal.x).hypot(y - goal.y) > keepout
-        });
-        if kept.is_empty() {
-            return self.plan_until(base, start, goal, deadline);
-        }
-        self.plan_until(
-            &base.with_obstacles(&kept, &inflation),
-            start,
-            goal,
-            deadline,
-        )
+        let stamped = base.with_obstacles(cells, &self.config.dynamic_inflation());
+        self.plan_until(&stamped, start, goal, deadline)
     }
 
     /// How near an end of the path a person's cells must be to be left
