@@ -718,7 +718,7 @@ impl Simulator {
                     Some("wall".to_string())
                 } else if let Some(o) = objects.iter().find(|o| o.shape.overlaps_disc(x, y, r)) {
                     Some(format!("object {}", o.id))
-                } else if (x - robot.x).hypot(y - robot.y) < r + robot_r {
+                } else if (x - robot.x).hypot(y - robot.y) < r + robot_r + PERSONAL_SPACE_M {
                     Some("robot".to_string())
                 } else {
                     None
@@ -732,6 +732,13 @@ impl Simulator {
         events
     }
 }
+
+/// The room people leave between themselves and the robot, metres: a
+/// pedestrian stops (or, walking at random, turns off) short of a robot
+/// rather than walk into it. The robot's collisions are then what it
+/// drove into itself, not a person who stepped up to touching it at a
+/// walk while it crept along.
+pub const PERSONAL_SPACE_M: f64 = 0.1;
 
 /// One row of a recorded trajectory: one per control tick, plus one for
 /// the state after the last step.

@@ -27,6 +27,11 @@ pub struct SimObject {
 /// How far clear of what stopped them a person must be for a contact to end.
 const CONTACT_CLEARANCE: f64 = 0.3;
 
+/// How long a person on a route waits for a robot in their way before
+/// stepping round it, seconds. Without it a person and a robot that meet
+/// head on in a corridor would each wait for the other for ever.
+pub const SIDESTEP_AFTER_S: f64 = 2.0;
+
 /// How a person moves.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Behaviour {
@@ -59,6 +64,8 @@ pub struct Person {
     rng: ChaCha8Rng,
     /// What stopped them last step, if anything.
     blocked_by: Option<String>,
+    /// How long the robot has held them up in this contact, seconds.
+    held_s: f64,
 }
 
 impl Person {
@@ -81,6 +88,7 @@ impl Person {
             behaviour,
             rng: ChaCha8Rng::seed_from_u64(seed),
             blocked_by: None,
+            held_s: 0.0,
         };
         if let Behaviour::Random(area, _) = p.behaviour {
             let t = p.random_point(area);
@@ -139,6 +147,7 @@ impl Person {
             // that following something that slowly moves off is one contact.
             if blocked(self.x, self.y, self.radius + CONTACT_CLEARANCE).is_none() {
                 self.blocked_by = None;
+                self.held_s = 0.0;
             }
             return None;
         };
@@ -147,11 +156,45 @@ impl Person {
             let next = self.random_point(area);
             self.behaviour = Behaviour::Random(area, next);
         }
-        if self.blocked_by.as_deref() == Some(what.as_str()) {
-            return None;
+        let first = self.blocked_by.as_deref() != Some(what.as_str());
+        // Someone on a route, held up by the robot for a while, steps round
+        // it, as people do: sideways off their way until it is clear.
+        let on_route = matches!(self.behaviour, Behaviour::GoTo(..) | Behaviour::Loop(..));
+        if what == "robot" && on_route {
+            self.held_s += dt;
+            if self.held_s >= SIDESTEP_AFTER_S {
+                if let Some((x, y)) = self.side_step((dx, dy), &blocked) {
+                    (self.x, self.y) = (x, y);
+                }
+            }
         }
         self.blocked_by = Some(what.clone());
-        Some(what)
+        first.then_some(what)
+    }
+
+    /// The step `(dx, dy)` turned off its way by 60° or 90°, to the right
+    /// first (people keep right), along which nothing blocks; none if each
+    /// is blocked (a robot in a doorway is waited for).
+    fn side_step(
+        &self,
+        (dx, dy): (f64, f64),
+        blocked: &impl Fn(f64, f64, f64) -> Option<String>,
+    ) -> Option<(f64, f64)> {
+        use std::f64::consts::{FRAC_PI_2, FRAC_PI_3};
+        let n = (dx.hypot(dy) / (0.5 * self.radius))
+            .ceil()
+            .clamp(1.0, 1000.0) as usize;
+        [-FRAC_PI_3, FRAC_PI_3, -FRAC_PI_2, FRAC_PI_2]
+            .iter()
+            .find_map(|&turn| {
+                let (s, c) = f64::sin_cos(turn);
+                let (sx, sy) = (c * dx - s * dy, s * dx + c * dy);
+                let free = (1..=n).all(|k| {
+                    let f = k as f64 / n as f64;
+                    blocked(self.x + f * sx, self.y + f * sy, self.radius).is_none()
+                });
+                free.then_some((self.x + sx, self.y + sy))
+            })
     }
 
     /// The step `update` would take with nothing in the way.
@@ -313,6 +356,51 @@ mod tests {
             p.update(f64::from(k) * 0.1, 0.1, |_, _, _| None);
         }
         assert_eq!((p.x, p.y), (5.0, 0.0));
+    }
+
+    #[test]
+    fn a_person_on_a_route_held_up_by_the_robot_steps_round_it_after_a_while() {
+        let walk = |half_width: f64| {
+            let mut p = Person::new(
+                1,
+                0.0,
+                0.0,
+                0.25,
+                1.0,
+                Behaviour::GoTo(0.0, vec![(6.0, 0.0)], 0),
+                3,
+            );
+            // The robot, with the room people leave it, stands at (3, 0)
+            // in a corridor.
+            let world = |x: f64, y: f64, r: f64| {
+                if (x - 3.0).hypot(y) < r + 0.35 {
+                    Some("robot".to_string())
+                } else if y.abs() + r > half_width {
+                    Some("wall".to_string())
+                } else {
+                    None
+                }
+            };
+            let (mut t, dt, mut contacts) = (0.0, 0.05, 0);
+            let mut at_4s = (0.0, 0.0);
+            while t < 20.0 {
+                contacts += usize::from(p.update(t, dt, world).is_some());
+                assert!(world(p.x, p.y, p.radius).is_none(), "inside at {t}");
+                t += dt;
+                if (t - 4.0).abs() < 1e-9 {
+                    at_4s = (p.x, p.y);
+                }
+            }
+            (at_4s, (p.x, p.y), contacts)
+        };
+        // Held up at 2.4 s, still waiting at 4 s; round it and on after.
+        let ((x4, y4), end, contacts) = walk(1.2);
+        assert!((x4 - 2.4).abs() < 0.06 && y4 == 0.0, "{x4} {y4}");
+        assert_eq!(end, (6.0, 0.0));
+        assert_eq!(contacts, 1);
+        // A corridor with no room beside the robot: waited in for good.
+        let (_, (x, _), _) = walk(0.5);
+        assert!(x < 3.0, "{x}");
     }
 
     #[test]
