@@ -87,6 +87,12 @@ pub struct ContourConfig {
     pub min_loop_m: f64,
     /// The most contour one task may follow before giving up, metres.
     pub max_follow_m: f64,
+    /// The robot's radius, for the guard on every command, metres.
+    pub robot_radius: f64,
+    /// No command brings the robot's disc nearer than this to a lidar
+    /// return (unless it is moving away), metres: a person stepping up
+    /// beside a robot that follows a wall is not run into.
+    pub guard_margin_m: f64,
 }
 
 impl Default for ContourConfig {
@@ -103,6 +109,8 @@ impl Default for ContourConfig {
             loop_radius_m: 0.45,
             min_loop_m: 3.0,
             max_follow_m: 400.0,
+            robot_radius: 0.25,
+            guard_margin_m: 0.04,
         }
     }
 }
@@ -120,6 +128,18 @@ impl ContourConfig {
         above_zero("loop_radius_m", self.loop_radius_m, 100.0)?;
         above_zero("min_loop_m", self.min_loop_m, 1e6)?;
         above_zero("max_follow_m", self.max_follow_m, 1e6)?;
+        above_zero("robot_radius", self.robot_radius, 100.0)?;
+        above_zero("guard_margin_m", self.guard_margin_m, 100.0)?;
+        if self.robot_radius + self.guard_margin_m >= self.follow_distance_m {
+            return Err(Invalid::new(
+                "guard_margin_m",
+                format!(
+                    "with `robot_radius` ({} + {}) must stay below `follow_distance_m` ({}): \
+                     the guard would stop the robot at every wall it follows",
+                    self.robot_radius, self.guard_margin_m, self.follow_distance_m
+                ),
+            ));
+        }
         if self.follow_distance_m > self.hit_distance_m {
             return Err(Invalid::new(
                 "follow_distance_m",
@@ -177,6 +197,12 @@ struct Hit {
 /// `follow_distance_m` before it is boxed in, rad: a full turn and a
 /// quarter, more than any corner or dead end asks.
 pub const BOXED_IN_TURN: f64 = 2.5 * std::f64::consts::PI;
+
+/// How far ahead the guard follows a command, seconds.
+const GUARD_HORIZON_S: f64 = 0.5;
+
+/// How many points of that arc it checks.
+const GUARD_STEPS: usize = 10;
 
 /// The Bug2 controller for one goal.
 #[derive(Debug, Clone)]
@@ -243,6 +269,61 @@ impl ContourTracking {
 
     /// One control tick from the pose estimate and the latest sweep.
     pub fn step(&mut self, pose: Pose2D, scan: &LaserScan) -> (Twist, Status) {
+        let (twist, status) = self.bug2(pose, scan);
+        (self.guarded(scan, twist), status)
+    }
+
+    /// The guard every command passes: a Bug2 step looks only ahead and at
+    /// the contour, so a person who steps up beside the robot (people stop
+    /// for a robot, not the other way round) would be driven into. No
+    /// forward motion that brings the disc within `guard_margin_m` of a
+    /// return it is not already moving away from, over the next
+    /// [`GUARD_HORIZON_S`]; the robot turns on the spot instead (safe for
+    /// a round robot), away from what is in the way when Bug2 asked for
+    /// no turn, so that the next steps can move off.
+    fn guarded(&self, scan: &LaserScan, twist: Twist) -> Twist {
+        if twist.linear <= 0.0 {
+            return twist;
+        }
+        let cfg = &self.config;
+        let reach = cfg.robot_radius + cfg.guard_margin_m;
+        let travel = twist.linear * GUARD_HORIZON_S;
+        let returns: Vec<(f64, f64)> = crate::sweep::beams(scan, 1)
+            .filter(|&(_, r)| r.is_finite() && r >= scan.range_min && r <= travel + reach)
+            .map(|(k, r)| {
+                let b = scan.bearing(k);
+                (r * b.cos(), r * b.sin())
+            })
+            .collect();
+        let (v, w) = (twist.linear, twist.angular);
+        let blocking = (1..=GUARD_STEPS).find_map(|i| {
+            let t = GUARD_HORIZON_S * i as f64 / GUARD_STEPS as f64;
+            let (px, py) = if w.abs() < 1e-9 {
+                (v * t, 0.0)
+            } else {
+                let th = w * t;
+                (v / w * th.sin(), v / w * (1.0 - th.cos()))
+            };
+            returns.iter().copied().find(|&(x, y)| {
+                let d = (x - px).hypot(y - py);
+                d < reach && d < x.hypot(y)
+            })
+        });
+        let Some((_, y)) = blocking else {
+            return twist;
+        };
+        let angular = if w.abs() >= 0.3 {
+            w
+        } else {
+            -y.signum() * 0.5 * cfg.max_angular
+        };
+        Twist {
+            linear: 0.0,
+            angular,
+        }
+    }
+
+    fn bug2(&mut self, pose: Pose2D, scan: &LaserScan) -> (Twist, Status) {
         let stop = Twist::default();
         if let Some(done) = self.done {
             return (stop, done);
@@ -772,5 +853,38 @@ mod tests {
                 .collect(),
         };
         assert_eq!(ct.step(Pose2D::default(), &blind).0, Twist::default());
+    }
+
+    #[test]
+    fn a_person_stepped_up_beside_the_robot_is_turned_from_not_driven_into() {
+        // The robot heads along +x towards the goal; a person-sized block
+        // stands at its front left, 2 cm clear of its disc sideways.
+        let g = world(6.0, 6.0, &[(2.15, 2.27, 2.45, 2.57)]);
+        let p = Pose2D::new(2.0, 2.0, 0.0);
+        let goal = NavGoal {
+            id: 1,
+            pose: Pose2D::new(5.0, 2.0, 0.0),
+            tolerance: 0.2,
+        };
+        let ct = ContourTracking::new(goal, p, ContourConfig::default());
+        let ahead = Twist {
+            linear: 0.3,
+            angular: 0.0,
+        };
+        let tw = ct.guarded(&sweep(&g, p), ahead);
+        assert_eq!(tw.linear, 0.0, "{tw:?}");
+        assert!(tw.angular < 0.0, "turns right, away from it: {tw:?}");
+        // Past it, moving away: free to go.
+        let past = Pose2D::new(2.7, 2.0, 0.0);
+        assert_eq!(ct.guarded(&sweep(&g, past), ahead), ahead);
+        // A wall followed at `follow_distance_m` does not stop it.
+        let wall = world(6.0, 6.0, &[(0.0, 2.42, 6.0, 2.6)]);
+        assert_eq!(ct.guarded(&sweep(&wall, p), ahead), ahead);
+        assert!(ContourConfig {
+            guard_margin_m: 0.2,
+            ..ContourConfig::default()
+        }
+        .check()
+        .is_err());
     }
 }
