@@ -247,6 +247,10 @@ pub struct AutoMove {
     /// The grid map: a lidar return the map does not explain may be a
     /// person walking, before the Mapper has seen them long enough.
     map: Option<std::sync::Arc<interfaces::maps::GridMap>>,
+    /// Where the way was last found blocked: the first path point the
+    /// costmap check stopped at, or the lookahead point when the lidar
+    /// stopped the robot.
+    blocked_at: Option<(f64, f64)>,
 }
 
 impl AutoMove {
@@ -261,7 +265,13 @@ impl AutoMove {
             last_v: 0.0,
             dynamic: Vec::new(),
             map: None,
+            blocked_at: None,
         }
+    }
+
+    /// Where the way was last found blocked, map frame.
+    pub fn blocked_at(&self) -> Option<(f64, f64)> {
+        self.blocked_at
     }
 
     /// The grid map the robot navigates by: the collision monitor takes a
@@ -354,7 +364,8 @@ impl AutoMove {
         }
         self.advance_progress(pose);
         if let Some(blocked) = blocked {
-            if self.path_blocked(blocked) {
+            if let Some(at) = self.path_blocked(blocked) {
+                self.blocked_at = Some(at);
                 return (stop, Status::Blocked);
             }
         }
@@ -392,6 +403,7 @@ impl AutoMove {
                         Status::Following,
                     );
                 }
+                self.blocked_at = Some((target.x, target.y));
                 return (stop, Status::Blocked);
             }
         }
@@ -423,6 +435,7 @@ impl AutoMove {
                     return (edge, Status::Following);
                 }
                 // Held still by what is near: blocked, so the caller replans.
+                self.blocked_at = Some((target.x, target.y));
                 return (stop, Status::Blocked);
             }
             v *= k;
@@ -485,13 +498,13 @@ impl AutoMove {
         self.path[self.path.len() - 1]
     }
 
-    /// True if a point of the path ahead of the robot, up to
+    /// The first point of the path ahead of the robot, up to
     /// `check_ahead_m` from its projection on the path, is blocked. Points
     /// are sampled every [`CHECK_STEP_M`] and no further, so a segment of
     /// megametres (a map of megametre cells) costs what 3 m does; and what
     /// lies behind the robot on its segment (a person crossing behind it)
     /// does not stop it.
-    fn path_blocked(&self, blocked: Blocked<'_>) -> bool {
+    fn path_blocked(&self, blocked: Blocked<'_>) -> Option<(f64, f64)> {
         let budget = self.config.check_ahead_m;
         let mut travelled = 0.0;
         for k in self.progress..self.path.len().saturating_sub(1) {
@@ -510,7 +523,7 @@ impl AutoMove {
                 let f = if seg > 0.0 { d / seg } else { 0.0 };
                 let (x, y) = (a.x + f * (b.x - a.x), a.y + f * (b.y - a.y));
                 if blocked(x, y) {
-                    return true;
+                    return Some((x, y));
                 }
             }
             travelled += rest;
@@ -518,8 +531,38 @@ impl AutoMove {
                 break;
             }
         }
-        false
+        None
     }
+}
+
+/// True if the sweep, taken at `pose`, sees `(x, y)` and 0.3 m past it
+/// free: each beam within a person's width of it reaches further, or has
+/// no return. A point behind a corner, beyond the lidar's range, or in a
+/// dropout is not seen, and so not seen free.
+pub fn seen_clear(scan: &LaserScan, pose: Pose2D, (x, y): (f64, f64)) -> bool {
+    const PAST_M: f64 = 0.3;
+    if !crate::sweep::well_formed(scan) || scan.angle_increment == 0.0 {
+        return false;
+    }
+    let (lx, ly) = pose.inverse().transform_point(x, y);
+    let d = lx.hypot(ly);
+    if !(d + PAST_M < scan.range_max) {
+        return false;
+    }
+    let bearing = ly.atan2(lx);
+    let half = (PAST_M / d.max(PAST_M)).atan();
+    let mut seen = false;
+    for (k, r) in crate::sweep::beams(scan, 1) {
+        let off = interfaces::geometry::normalize_angle(scan.bearing(k) - bearing);
+        if off.abs() > half {
+            continue;
+        }
+        if r.is_nan() || (r.is_finite() && r < d + PAST_M) {
+            return false;
+        }
+        seen = true;
+    }
+    seen
 }
 
 /// The collision monitor (after Nav2's): follows the command's arc for
@@ -547,10 +590,13 @@ fn collision_scale(
     if near.returns.is_empty() && near.people.is_empty() {
         return 1.0;
     }
-    let r2 = near.reach * near.reach;
+    // A return already within reach (a person who stepped up behind the
+    // robot) stops only an arc that comes nearer it: driving off is how
+    // the robot gets its room back, and a stop for it would be a livelock.
+    let floor = near.floors();
     for (i, (x, y), grown) in near.arc(v, w, cfg) {
         let free = (i - 1) as f64 / ARC_STEPS as f64;
-        if near.returns.iter().any(|p| within(*p, (x, y), r2)) {
+        if near.touches((x, y), &floor) {
             return if free < 0.2 { 0.0 } else { free };
         }
         // Where a person *might* walk only slows the robot: what the Mapper
@@ -654,6 +700,26 @@ impl Near {
         }
     }
 
+    /// Each return's allowed distance, squared: the reach, or where it
+    /// already is if that is nearer.
+    fn floors(&self) -> Vec<f64> {
+        self.returns
+            .iter()
+            .map(|&(x, y)| {
+                let f = x.hypot(y).min(self.reach);
+                f * f - 1e-9
+            })
+            .collect()
+    }
+
+    /// True if the robot at `at` is nearer a return than its floor allows.
+    fn touches(&self, at: (f64, f64), floors: &[f64]) -> bool {
+        self.returns
+            .iter()
+            .zip(floors)
+            .any(|(p, f2)| within(*p, at, *f2))
+    }
+
     /// The points of the arc `(v, w)` over the horizon: (step from 1,
     /// point, how far a person could have closed in by then).
     fn arc(
@@ -697,19 +763,10 @@ fn edge_past(
     const TURNS: [f64; 5] = [0.15, 0.3, 0.45, 0.6, 0.8];
     let slow = v.min(EDGE_SPEED);
     let near = Near::around(scan, slow * cfg.collision_horizon_s, cfg, pose, dynamic);
-    // Each return's allowed distance: the reach, or where it already is.
-    let floor: Vec<f64> = near
-        .returns
-        .iter()
-        .map(|&(x, y)| x.hypot(y).min(near.reach))
-        .collect();
+    let floor = near.floors();
     let clear = |t: &Twist| {
         near.arc(t.linear, t.angular, cfg).all(|(_, at, grown)| {
-            near.returns
-                .iter()
-                .zip(&floor)
-                .all(|(p, f)| !within(*p, at, f * f - 1e-9))
-                && !near.people.iter().any(|p| within(*p, at, grown * grown))
+            !near.touches(at, &floor) && !near.people.iter().any(|p| within(*p, at, grown * grown))
         })
     };
     let arc = TURNS
@@ -1192,12 +1249,22 @@ mod tests {
         assert_eq!(st, Status::Following, "{tw:?}");
         assert!(tw.linear > 0.0, "{tw:?}");
         assert!(tw.angular > 0.0, "turns away from the jamb: {tw:?}");
-        // Already inside the reach of a return right beside it, the robot
-        // may still move, away from it.
+        // Already inside the reach of a return right beside it, or of a
+        // person who stepped up behind it, the robot drives on: its arc
+        // leaves them, and a stop for them would be for good.
         let beside = [(0.0, -0.28), (-0.03, -0.28), (-0.06, -0.28)];
         let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&beside)), None);
         assert_eq!(st, Status::Following, "{tw:?}");
-        assert!(tw.linear > 0.0 && tw.angular > 0.0, "{tw:?}");
+        assert!(tw.linear > 0.0, "{tw:?}");
+        let behind: Vec<(f64, f64)> = (0..8)
+            .map(|i| {
+                let a = 2.3 + 0.1 * i as f64;
+                (0.27 * a.cos(), 0.27 * a.sin())
+            })
+            .collect();
+        let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&behind)), None);
+        assert_eq!(st, Status::Following, "{tw:?}");
+        assert!(tw.linear > EDGE_SPEED, "at its pace, not edging: {tw:?}");
         // With it a little ahead too, every forward arc closes in on it:
         // the robot turns on the spot, away from it.
         let ahead = [(0.05, -0.28), (0.0, -0.28)];
@@ -1208,6 +1275,30 @@ mod tests {
         let walls: Vec<(f64, f64)> = jamb.iter().flat_map(|&(x, y)| [(x, y), (x, -y)]).collect();
         let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&walls)), None);
         assert_eq!((tw, st), (Twist::default(), Status::Blocked));
+    }
+
+    #[test]
+    fn a_point_is_seen_clear_only_with_every_beam_near_it_reaching_past_it() {
+        let pose = Pose2D::new(1.0, 1.0, std::f64::consts::FRAC_PI_2);
+        // 2 m ahead of the robot, which faces +y.
+        let spot = (1.0, 3.0);
+        let free = sweep_seeing(&[]);
+        assert!(seen_clear(&free, pose, spot));
+        // Someone standing there, or a wall before it.
+        assert!(!seen_clear(&sweep_seeing(&[(1.9, 0.0)]), pose, spot));
+        assert!(!seen_clear(&sweep_seeing(&[(1.0, 0.05)]), pose, spot));
+        // Beyond them, and off to the side: clear.
+        assert!(seen_clear(&sweep_seeing(&[(2.6, 0.0), (1.0, 1.0)]), pose, spot));
+        // A dropout, or beyond the lidar's range: not seen.
+        let mut dropout = free.clone();
+        let k = ((0.0f64 + std::f64::consts::PI) / dropout.angle_increment).round() as usize;
+        dropout.ranges[k] = f64::NAN;
+        assert!(!seen_clear(&dropout, pose, spot));
+        let short = LaserScan {
+            range_max: 2.0,
+            ..free.clone()
+        };
+        assert!(!seen_clear(&short, pose, spot));
     }
 
     fn straight(to: f64) -> AutoMove {

@@ -179,6 +179,34 @@ struct AutoMoveTree {
 }
 
 impl AutoMoveTree {
+    /// Ends tick `at`, answering each plan asked for in it (past the
+    /// `answered` first) with `path`, until the tick is done.
+    async fn tick_answering(
+        &self,
+        at: Duration,
+        answered: &mut usize,
+        path: &interfaces::messages::Path,
+    ) {
+        self.tell(TreeMsg::EndOfTick(at)).await;
+        let t0 = Instant::now();
+        loop {
+            tokio::time::sleep(ms(5)).await;
+            if self.ticks.done_with(at) {
+                break;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(10), "tick {at:?} held");
+            let asked = requests(&self.sent);
+            if asked.len() > *answered {
+                *answered = asked.len();
+                self.tell(TreeMsg::PlanReply(Arc::new(PlanReply {
+                    id: asked[*answered - 1].id,
+                    result: Ok(path.clone()),
+                })))
+                .await;
+            }
+        }
+    }
+
     async fn start(planner: Planner, config: AutoMoveConfig) -> Self {
         let (events, sent) = (Log::default(), Log::default());
         let ticks = Arc::new(Ticks::default());
@@ -351,30 +379,124 @@ async fn replanned_path_taken_after(replanned: &[(f64, f64)]) -> u64 {
     {
         ticks += 1;
         assert!(ticks < 400, "never taken");
-        let at = ms(50 + 50 * ticks);
-        t.tell(TreeMsg::EndOfTick(at)).await;
-        // Each request of the tick is answered with the same path.
-        loop {
-            tokio::time::sleep(ms(5)).await;
-            if t.ticks.done_with(at) {
-                break;
-            }
-            let asked = requests(&t.sent);
-            if asked.len() > answered {
-                answered = asked.len();
-                t.tell(TreeMsg::PlanReply(Arc::new(PlanReply {
-                    id: asked[answered - 1].id,
-                    result: Ok(path(replanned)),
-                })))
-                .await;
-            }
-        }
+        t.tick_answering(ms(50 + 50 * ticks), &mut answered, &path(replanned))
+            .await;
     }
     assert!(!events_in(&t.events)
         .iter()
         .any(|e| matches!(e, ComponentEvent::ReplanFailed { .. })));
     t.sys.shutdown().await.unwrap();
     ticks
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_detour_taken_is_left_for_the_short_way_once_the_lidar_sees_it_open() {
+    // A person stands on the short way east at (3, 1); after the patience
+    // the detour north is taken. While the lidar sees someone there, or
+    // does not see the spot, the short way is not asked for: the Mapper
+    // forgets what is out of sight, and a closed door would be driven
+    // back to over and over. Once the lidar sees it clear, the short way
+    // is asked for and taken, and nothing more is asked after.
+    let config = AutoMoveConfig {
+        on_blocked: components::auto_move::OnBlocked::AskRecoverer,
+        replan_patience_s: 0.2,
+        replan_period_s: 0.05,
+        ..AutoMoveConfig::default()
+    };
+    let path = |points: &[(f64, f64)]| interfaces::messages::Path {
+        poses: points
+            .iter()
+            .map(|&(x, y)| Pose2D::new(x, y, 0.0))
+            .collect(),
+    };
+    let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
+    let detour = path(&[(1.0, 1.0), (1.0, 8.0), (8.0, 8.0), (8.0, 1.0)]);
+    // A full turn of beams from (1, 1) reaching `range_max`, seeing a
+    // return at `east` due east.
+    let seeing_east = |east: f64, range_max: f64| {
+        let n = 360;
+        let mut ranges = vec![f64::INFINITY; n];
+        for r in &mut ranges[175..=185] {
+            *r = east;
+        }
+        TreeMsg::Scan(Arc::new(LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / n as f64,
+            range_min: 0.05,
+            range_max,
+            ranges,
+        }))
+    };
+    let obstacles = |cells: Vec<(usize, usize)>| {
+        TreeMsg::Obstacles(Arc::new(interfaces::tree::DynamicObstacles {
+            stamp: Duration::ZERO,
+            cells,
+        }))
+    };
+    let t = AutoMoveTree::start(Planner::Silent, config).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 1.0))).await;
+    let mut answered = 0;
+    t.tick_answering(ms(50), &mut answered, &short).await;
+    // The person: the cell at (3, 1) on the 5 cm grid, and seen there.
+    t.tell(obstacles(vec![(60, 20)])).await;
+    t.tell(seeing_east(1.8, 12.0)).await;
+    let mut at = 50;
+    while !events_in(&t.events)
+        .iter()
+        .any(|e| matches!(e, ComponentEvent::NoPath { goal: 1 }))
+    {
+        at += 50;
+        assert!(at < 2000, "the blocked way never reported");
+        t.tick_answering(ms(at), &mut answered, &short).await;
+    }
+    t.command(Command::Replan).await;
+    while !events_in(&t.events)
+        .iter()
+        .any(|e| matches!(e, ComponentEvent::PathFound { goal: 1 }))
+    {
+        at += 50;
+        assert!(at < 5000, "the detour never taken");
+        t.tick_answering(ms(at), &mut answered, &detour).await;
+    }
+    let last_linear = || {
+        t.sent.lock().unwrap().iter().rev().find_map(|m| match m {
+            TreeMsg::Velocity(v) => Some(v.twist.linear),
+            _ => None,
+        })
+    };
+    // Seen still there, and then out of the lidar's sight (beyond its
+    // range): the short way is not asked for, and the detour is driven.
+    let taken = answered;
+    for scan in [
+        seeing_east(1.8, 12.0),
+        seeing_east(1.8, 12.0),
+        seeing_east(f64::INFINITY, 1.5),
+    ] {
+        t.tell(scan).await;
+        at += 50;
+        t.tick_answering(ms(at), &mut answered, &detour).await;
+        assert_eq!(last_linear(), Some(0.0), "turning for the detour");
+    }
+    assert_eq!(answered, taken, "the short way asked for unseen");
+    // Walked on: the Mapper clears the cell, the lidar sees the spot free.
+    t.tell(obstacles(Vec::new())).await;
+    t.tell(seeing_east(f64::INFINITY, 12.0)).await;
+    at += 50;
+    t.tick_answering(ms(at), &mut answered, &short).await;
+    assert_eq!(answered, taken + 1, "the short way asked for, seen clear");
+    assert!(
+        last_linear().is_some_and(|v| v > 0.0),
+        "off east, the short way"
+    );
+    for _ in 0..4 {
+        at += 50;
+        t.tick_answering(ms(at), &mut answered, &short).await;
+    }
+    assert_eq!(answered, taken + 1, "nothing more asked off the detour");
+    assert_eq!(restarts(&t.sys, "/root/auto_move"), 0);
+    t.sys.shutdown().await.unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -45,6 +45,10 @@ enum Why {
     /// Suspended, the supervisor asked whether there is a path again:
     /// success is `PathClear`, failure nothing.
     Check,
+    /// On a detour, whether the short way has opened again: a path
+    /// shorter than the detour's rest is taken, anything else changes
+    /// nothing.
+    Shortcut,
 }
 
 /// AutoMove as an actor: plans through the PathPlanner, follows the path,
@@ -91,6 +95,10 @@ pub struct AutoMoveActor {
     /// The patience of the `Replan` just taken starts at the next end of
     /// the tick (lockstep).
     patience_from_tick: bool,
+    /// The path followed is a detour, taken after the patience, round the
+    /// way blocked at this point: once the lidar sees the point clear, the
+    /// short way is asked for again, at most every `replan_period_s`.
+    detour: Option<(f64, f64)>,
 
     /// What the collision monitor takes as known: the grid map with the
     /// object map's objects drawn in.
@@ -123,6 +131,7 @@ impl AutoMoveActor {
             decision_since: None,
             retry_at: None,
             patience_from_tick: false,
+            detour: None,
         }
     }
 
@@ -228,6 +237,10 @@ impl AutoMoveActor {
         if self.mode != Mode::Active {
             return Ok(());
         }
+        if why == Why::Shortcut {
+            self.take_shortcut(reply, ctx);
+            return Ok(());
+        }
         // A path the robot has already twice failed to make progress on
         // counts as none: the supervisor should try something else (t13).
         let stuck = why == Why::Decision && self.stalls >= 2;
@@ -259,6 +272,11 @@ impl AutoMoveActor {
                 if let Some(c) = self.controller.as_mut() {
                     c.set_path(path);
                 }
+                self.detour = if wanting && why == Why::Decision {
+                    self.controller.as_ref().and_then(AutoMove::blocked_at)
+                } else {
+                    None
+                };
                 if why == Why::Decision {
                     super::emit(ctx, ComponentEvent::PathFound { goal }).await?;
                 }
@@ -292,8 +310,50 @@ impl AutoMoveActor {
             self.retry_at = None;
             self.mode = Mode::Active;
             self.plan_soon(ctx, Why::Decision).await?;
+        } else if self.mode == Mode::Active
+            && self.pending.is_none()
+            && self.deferred.is_none()
+            && self
+                .last_plan
+                .is_none_or(|at| t.saturating_sub(at).as_secs_f64() >= self.config.replan_period_s)
+            && self.short_way_seen_clear()
+        {
+            self.plan_soon(ctx, Why::Shortcut).await?;
         }
         Ok(())
+    }
+
+    /// True on a detour whose blocked point the lidar now sees clear: the
+    /// people who closed the short way have walked on. What is out of
+    /// sight is not taken as clear: the Mapper forgets what it no longer
+    /// sees, and a closed door behind the robot would be planned through
+    /// and driven back to, over and over.
+    fn short_way_seen_clear(&self) -> bool {
+        let (Some(at), Some(pose), Some(scan)) = (self.detour, self.pose, self.scan.as_deref())
+        else {
+            return false;
+        };
+        crate::auto_move::seen_clear(scan, pose.pose, at)
+    }
+
+    /// Takes the reply to a [`Why::Shortcut`] plan if it is shorter than
+    /// the rest of the detour by `detour_slack_m`: the long way round would
+    /// cost a minute. Its failure, or a path no shorter, leaves the detour
+    /// as it is.
+    fn take_shortcut(&mut self, reply: &PlanReply, ctx: &Context<TreeMsg>) {
+        let (Ok(path), Some(c)) = (&reply.result, self.controller.as_mut()) else {
+            return;
+        };
+        let Some(rest) = c.remaining_length() else {
+            return;
+        };
+        let length = path.length();
+        if length + self.config.detour_slack_m < rest {
+            c.set_path(path);
+            self.detour = None;
+            let goal = self.goal.as_ref().map_or(0, |g| g.id);
+            tracing::info!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), goal, rest, length, "the short way is open again: off the detour");
+        }
     }
 
     /// One step of the recovery behaviour under way, at time `t`.
@@ -485,6 +545,7 @@ impl AutoMoveActor {
                 }
                 self.stalls = 0;
                 self.recovery = None;
+                self.detour = None;
                 self.mode = Mode::Active;
                 self.last_plan = None;
                 self.progress = None;
