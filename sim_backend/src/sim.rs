@@ -713,12 +713,17 @@ impl Simulator {
         } = &mut self.world;
         let (robot, robot_r) = (self.pose, radius);
         for p in people.iter_mut() {
+            // The room they leave the robot holds back only a step towards
+            // it: one that takes them away from a robot that has come near
+            // is always theirs, or they would stand by it for good.
+            let here = (p.x - robot.x).hypot(p.y - robot.y);
             let met = p.update(t, dt, |x, y, r| {
+                let d = (x - robot.x).hypot(y - robot.y);
                 if occupancy.disc_hits_wall(x, y, r) {
                     Some("wall".to_string())
                 } else if let Some(o) = objects.iter().find(|o| o.shape.overlaps_disc(x, y, r)) {
                     Some(format!("object {}", o.id))
-                } else if (x - robot.x).hypot(y - robot.y) < r + robot_r + PERSONAL_SPACE_M {
+                } else if d < r + robot_r || (d < r + robot_r + PERSONAL_SPACE_M && d < here) {
                     Some("robot".to_string())
                 } else {
                     None

@@ -32,6 +32,11 @@ const CONTACT_CLEARANCE: f64 = 0.3;
 /// head on in a corridor would each wait for the other for ever.
 pub const SIDESTEP_AFTER_S: f64 = 2.0;
 
+/// How far a person steps round the robot in one contact before they wait
+/// instead, metres: about half-way round it. Someone whose way ends where
+/// the robot stands would otherwise circle it for ever.
+pub const SIDESTEP_MOST_M: f64 = 2.5;
+
 /// How a person moves.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Behaviour {
@@ -66,6 +71,8 @@ pub struct Person {
     blocked_by: Option<String>,
     /// How long the robot has held them up in this contact, seconds.
     held_s: f64,
+    /// How far they have stepped round it in this contact, metres.
+    sidestepped_m: f64,
 }
 
 impl Person {
@@ -89,6 +96,7 @@ impl Person {
             rng: ChaCha8Rng::seed_from_u64(seed),
             blocked_by: None,
             held_s: 0.0,
+            sidestepped_m: 0.0,
         };
         if let Behaviour::Random(area, _) = p.behaviour {
             let t = p.random_point(area);
@@ -148,6 +156,7 @@ impl Person {
             if blocked(self.x, self.y, self.radius + CONTACT_CLEARANCE).is_none() {
                 self.blocked_by = None;
                 self.held_s = 0.0;
+                self.sidestepped_m = 0.0;
             }
             return None;
         };
@@ -162,8 +171,9 @@ impl Person {
         let on_route = matches!(self.behaviour, Behaviour::GoTo(..) | Behaviour::Loop(..));
         if what == "robot" && on_route {
             self.held_s += dt;
-            if self.held_s >= SIDESTEP_AFTER_S {
+            if self.held_s >= SIDESTEP_AFTER_S && self.sidestepped_m < SIDESTEP_MOST_M {
                 if let Some((x, y)) = self.side_step((dx, dy), &blocked) {
+                    self.sidestepped_m += (x - self.x).hypot(y - self.y);
                     (self.x, self.y) = (x, y);
                 }
             }
@@ -401,6 +411,36 @@ mod tests {
         // A corridor with no room beside the robot: waited in for good.
         let (_, (x, _), _) = walk(0.5);
         assert!(x < 3.0, "{x}");
+    }
+
+    #[test]
+    fn a_person_whose_way_ends_where_the_robot_stands_steps_half_round_it_and_waits() {
+        let mut p = Person::new(
+            1,
+            0.0,
+            0.0,
+            0.25,
+            1.0,
+            Behaviour::GoTo(0.0, vec![(3.0, 0.0)], 0),
+            3,
+        );
+        let robot =
+            |x: f64, y: f64, r: f64| ((x - 3.0).hypot(y) < r + 0.35).then(|| "robot".to_string());
+        let (mut t, mut walked, mut last) = (0.0, 0.0, (0.0, 0.0));
+        let mut late = 0.0;
+        while t < 120.0 {
+            p.update(t, 0.05, robot);
+            let step = (p.x - last.0).hypot(p.y - last.1);
+            walked += step;
+            if t > 60.0 {
+                late += step;
+            }
+            last = (p.x, p.y);
+            t += 0.05;
+        }
+        // 2.4 m up to it, then at most SIDESTEP_MOST_M round it.
+        assert!(walked <= 2.4 + SIDESTEP_MOST_M + 0.1, "{walked} m");
+        assert_eq!(late, 0.0, "still circling");
     }
 
     #[test]

@@ -819,6 +819,42 @@ fn unknown_map_cells_are_solid_unless_the_scenario_says_free() {
 }
 
 #[test]
+fn a_person_the_robot_has_come_near_may_always_walk_away_from_it() {
+    // The robot stands 2 cm behind a person, inside the room people leave
+    // it; the person sets off away from it, and is not held there.
+    let path = scenario(
+        "walk-away",
+        &format!(
+            "[robot]\nstart = [8.0, 5.0, 0.0]\n{QUIET}
+[[people]]
+id = 4
+start = [8.52, 5.0]
+speed = 1.0
+go_to = {{ at = 0.0, target = [11.0, 5.0] }}
+"
+        ),
+    );
+    let mut sim = Simulator::load(&path, None).unwrap();
+    let traj = sim_backend::run(&mut sim, Pacing::Lockstep, Duration::from_secs(5), |_| {
+        Some(Command {
+            twist: Twist::default(),
+            estimate: None,
+        })
+    });
+    let person = &sim.world().people[0];
+    assert!(
+        (person.x - 11.0).abs() < 1e-9,
+        "held by the robot at {}",
+        person.x
+    );
+    assert!(!traj
+        .rows
+        .iter()
+        .flat_map(|r| &r.events)
+        .any(|e| matches!(e, SimEvent::Contact { .. } | SimEvent::Collision { .. })));
+}
+
+#[test]
 fn a_person_walking_into_the_standing_robot_stops_and_the_robot_can_leave() {
     // The person's target is the robot's own spot.
     let path = scenario(
