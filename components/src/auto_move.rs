@@ -546,7 +546,8 @@ pub fn seen_clear(scan: &LaserScan, pose: Pose2D, (x, y): (f64, f64)) -> bool {
     }
     let (lx, ly) = pose.inverse().transform_point(x, y);
     let d = lx.hypot(ly);
-    if !(d + PAST_M < scan.range_max) {
+    // A point beyond the lidar's reach (or not a point) is not seen.
+    if d.is_nan() || d + PAST_M >= scan.range_max {
         return false;
     }
     let bearing = ly.atan2(lx);
@@ -557,7 +558,9 @@ pub fn seen_clear(scan: &LaserScan, pose: Pose2D, (x, y): (f64, f64)) -> bool {
         if off.abs() > half {
             continue;
         }
-        if r.is_nan() || (r.is_finite() && r < d + PAST_M) {
+        // A dropout, or a return too close to measure (−∞ included), is
+        // not a beam that saw past the point.
+        if r.is_nan() || r < scan.range_min || (r.is_finite() && r < d + PAST_M) {
             return false;
         }
         seen = true;
@@ -1288,12 +1291,21 @@ mod tests {
         assert!(!seen_clear(&sweep_seeing(&[(1.9, 0.0)]), pose, spot));
         assert!(!seen_clear(&sweep_seeing(&[(1.0, 0.05)]), pose, spot));
         // Beyond them, and off to the side: clear.
-        assert!(seen_clear(&sweep_seeing(&[(2.6, 0.0), (1.0, 1.0)]), pose, spot));
+        assert!(seen_clear(
+            &sweep_seeing(&[(2.6, 0.0), (1.0, 1.0)]),
+            pose,
+            spot
+        ));
         // A dropout, or beyond the lidar's range: not seen.
         let mut dropout = free.clone();
         let k = ((0.0f64 + std::f64::consts::PI) / dropout.angle_increment).round() as usize;
         dropout.ranges[k] = f64::NAN;
         assert!(!seen_clear(&dropout, pose, spot));
+        let blind = LaserScan {
+            ranges: vec![f64::NEG_INFINITY; free.ranges.len()],
+            ..free.clone()
+        };
+        assert!(!seen_clear(&blind, pose, spot));
         let short = LaserScan {
             range_max: 2.0,
             ..free.clone()

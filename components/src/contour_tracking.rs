@@ -270,7 +270,17 @@ impl ContourTracking {
     /// One control tick from the pose estimate and the latest sweep.
     pub fn step(&mut self, pose: Pose2D, scan: &LaserScan) -> (Twist, Status) {
         let (twist, status) = self.bug2(pose, scan);
-        (self.guarded(scan, twist), status)
+        let guarded = self.guarded(scan, twist);
+        if guarded != twist && status == Status::MotionToGoal {
+            // Heading for the goal, the guard stopped it for something
+            // beside the way (a post's corner, a door jamb): that is an
+            // obstacle met, and its contour is followed. Turning on the
+            // spot while Bug2 turned back to the goal stood the robot
+            // there for good.
+            let (twist, status) = self.meet(pose, scan);
+            return (self.guarded(scan, twist), status);
+        }
+        (guarded, status)
     }
 
     /// The guard every command passes: a Bug2 step looks only ahead and at
@@ -386,20 +396,7 @@ impl ContourTracking {
         let ahead = min_range(scan, 0.0, cfg.front_half_angle);
         let toward = min_range(scan, goal_bearing, cfg.front_half_angle);
         if toward < cfg.hit_distance_m || (goal_bearing.abs() < 0.3 && ahead < cfg.hit_distance_m) {
-            if self.side.is_none() {
-                self.side = Some(match cfg.turn {
-                    Turn::Left => Side::Right,
-                    Turn::Right => Side::Left,
-                    Turn::Auto => choose_side(scan, pose, (gx, gy)),
-                });
-            }
-            self.hit = Some(Hit {
-                x: pose.x,
-                y: pose.y,
-                to_goal,
-                followed: 0.0,
-            });
-            return (self.follow(scan), Status::Following);
+            return self.meet(pose, scan);
         }
         // Turn towards the goal, then drive; slow near it.
         let w = (2.0 * goal_bearing).clamp(-cfg.max_angular, cfg.max_angular);
@@ -416,6 +413,26 @@ impl ContourTracking {
             },
             Status::MotionToGoal,
         )
+    }
+
+    /// A hit point here: the side is chosen (once per task), and the
+    /// contour followed from this step.
+    fn meet(&mut self, pose: Pose2D, scan: &LaserScan) -> (Twist, Status) {
+        let (gx, gy) = (self.goal.pose.x, self.goal.pose.y);
+        if self.side.is_none() {
+            self.side = Some(match self.config.turn {
+                Turn::Left => Side::Right,
+                Turn::Right => Side::Left,
+                Turn::Auto => choose_side(scan, pose, (gx, gy)),
+            });
+        }
+        self.hit = Some(Hit {
+            x: pose.x,
+            y: pose.y,
+            to_goal: (gx - pose.x).hypot(gy - pose.y),
+            followed: 0.0,
+        });
+        (self.follow(scan), Status::Following)
     }
 
     fn status(&self) -> Status {
@@ -886,5 +903,17 @@ mod tests {
         }
         .check()
         .is_err());
+    }
+
+    #[test]
+    fn a_post_or_a_jamb_the_guard_stops_it_for_is_gone_round_not_stood_at() {
+        // A post whose corner the disc would pass 2 cm from, and a 0.6 m
+        // doorway entered 4 cm off its centre: each is reached past.
+        let post = world(10.0, 4.0, &[(4.0, 0.0, 4.4, 1.2)]);
+        let (st, p, t) = drive(&post, Pose2D::new(1.0, 1.47, 0.0), (8.0, 1.47), 120.0);
+        assert_eq!(st, Status::GoalReached, "at {p:?} after {t} s");
+        let door = world(10.0, 6.0, &[(4.8, 0.0, 5.2, 2.7), (4.8, 3.3, 5.2, 6.0)]);
+        let (st, p, t) = drive(&door, Pose2D::new(1.0, 2.96, 0.0), (8.0, 2.96), 120.0);
+        assert_eq!(st, Status::GoalReached, "at {p:?} after {t} s");
     }
 }
