@@ -119,6 +119,16 @@ fn ms(n: u64) -> Duration {
     Duration::from_millis(n)
 }
 
+/// A path through `points`.
+fn path(points: &[(f64, f64)]) -> interfaces::messages::Path {
+    interfaces::messages::Path {
+        poses: points
+            .iter()
+            .map(|&(x, y)| Pose2D::new(x, y, 0.0))
+            .collect(),
+    }
+}
+
 fn events_in(log: &Log) -> Vec<ComponentEvent> {
     log.lock()
         .unwrap()
@@ -352,12 +362,6 @@ async fn replanned_path_taken_after(replanned: &[(f64, f64)]) -> u64 {
         replan_period_s: 0.05,
         ..AutoMoveConfig::default()
     };
-    let path = |points: &[(f64, f64)]| interfaces::messages::Path {
-        poses: points
-            .iter()
-            .map(|&(x, y)| Pose2D::new(x, y, 0.0))
-            .collect(),
-    };
     let t = AutoMoveTree::start(Planner::Silent, config).await;
     t.tell(pose_at(1.0, 1.0, ms(0))).await;
     t.command(Command::Go(goal(1, 8.0, 1.0))).await;
@@ -402,12 +406,6 @@ async fn a_detour_taken_is_left_for_the_short_way_once_the_lidar_sees_it_open() 
         replan_patience_s: 0.2,
         replan_period_s: 0.05,
         ..AutoMoveConfig::default()
-    };
-    let path = |points: &[(f64, f64)]| interfaces::messages::Path {
-        poses: points
-            .iter()
-            .map(|&(x, y)| Pose2D::new(x, y, 0.0))
-            .collect(),
     };
     let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
     let detour = path(&[(1.0, 1.0), (1.0, 8.0), (8.0, 8.0), (8.0, 1.0)]);
