@@ -648,13 +648,7 @@ impl Near {
                 x.hypot(y) <= travel + reach + cfg.dynamic_speed * cfg.collision_horizon_s
             })
             .collect();
-        let returns = crate::sweep::beams(scan, 1)
-            .filter(|&(_, r)| r.is_finite() && r >= scan.range_min && r <= travel + reach)
-            .map(|(k, r)| {
-                let b = scan.bearing(k);
-                (r * b.cos(), r * b.sin())
-            })
-            .collect();
+        let returns = crate::sweep::returns_within(scan, travel + reach).collect();
         Self {
             returns,
             people,
@@ -734,13 +728,7 @@ impl Near {
         let (horizon, speed, reach) = (cfg.collision_horizon_s, cfg.dynamic_speed, self.reach);
         (1..=ARC_STEPS).map(move |i| {
             let t = horizon * i as f64 / ARC_STEPS as f64;
-            let th = w * t;
-            let p = if w.abs() < 1e-9 {
-                (v * t, 0.0)
-            } else {
-                (v / w * th.sin(), v / w * (1.0 - th.cos()))
-            };
-            (i, p, reach + speed * t)
+            (i, crate::sweep::arc_point(v, w, t), reach + speed * t)
         })
     }
 }

@@ -298,22 +298,11 @@ impl ContourTracking {
         let cfg = &self.config;
         let reach = cfg.robot_radius + cfg.guard_margin_m;
         let travel = twist.linear * GUARD_HORIZON_S;
-        let returns: Vec<(f64, f64)> = crate::sweep::beams(scan, 1)
-            .filter(|&(_, r)| r.is_finite() && r >= scan.range_min && r <= travel + reach)
-            .map(|(k, r)| {
-                let b = scan.bearing(k);
-                (r * b.cos(), r * b.sin())
-            })
-            .collect();
+        let returns: Vec<(f64, f64)> = crate::sweep::returns_within(scan, travel + reach).collect();
         let (v, w) = (twist.linear, twist.angular);
         let blocking = (1..=GUARD_STEPS).find_map(|i| {
             let t = GUARD_HORIZON_S * i as f64 / GUARD_STEPS as f64;
-            let (px, py) = if w.abs() < 1e-9 {
-                (v * t, 0.0)
-            } else {
-                let th = w * t;
-                (v / w * th.sin(), v / w * (1.0 - th.cos()))
-            };
+            let (px, py) = crate::sweep::arc_point(v, w, t);
             returns.iter().copied().find(|&(x, y)| {
                 let d = (x - px).hypot(y - py);
                 d < reach && d < x.hypot(y)

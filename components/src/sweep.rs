@@ -53,6 +53,29 @@ pub fn beams(scan: &LaserScan, step: usize) -> impl Iterator<Item = (usize, f64)
     scan.ranges.iter().copied().enumerate().step_by(step)
 }
 
+/// The returns of `scan` no further than `range`, as points in the robot
+/// frame: what a collision check follows an arc against. Dropouts, returns
+/// too close to measure and beams with no return are left out.
+pub fn returns_within(scan: &LaserScan, range: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+    beams(scan, 1)
+        .filter(move |&(_, r)| r.is_finite() && r >= scan.range_min && r <= range)
+        .map(|(k, r)| {
+            let b = scan.bearing(k);
+            (r * b.cos(), r * b.sin())
+        })
+}
+
+/// Where a robot at the origin of its frame is after `t` seconds of
+/// linear speed `v` and turn rate `w`, on the arc they make.
+pub fn arc_point(v: f64, w: f64, t: f64) -> (f64, f64) {
+    if w.abs() < 1e-9 {
+        (v * t, 0.0)
+    } else {
+        let th = w * t;
+        (v / w * th.sin(), v / w * (1.0 - th.cos()))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
