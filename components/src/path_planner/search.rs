@@ -16,6 +16,16 @@
 //! says whether a cell's g-value belongs to this plan, so starting a plan
 //! does not clear 4 M cells. The open list is a binary heap of packed
 //! (f, index) words.
+//!
+//! A goal that cannot be reached costs A* every cell it can reach: on the
+//! office map, with people shutting the goal's room off, 18 ms of the
+//! whole floor to learn what the room's few thousand cells already say.
+//! So a flood fill from the goal runs beside it, one cell for each cell A*
+//! expands, by the same moves (they are symmetric). When the flood runs
+//! out before touching anything A* has reached, the two are in different
+//! components and the plan fails at the cost of the smaller one; as soon
+//! as the two touch, the goal is known to be reachable and the flood stops.
+//! Either way A*'s answer is the one it would have given alone.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -103,6 +113,8 @@ struct Node {
     stamp: u32,
     /// The plan that closed this cell.
     closed: u32,
+    /// The plan whose flood from the goal reached this cell.
+    flooded: u32,
 }
 
 /// Reusable search state.
@@ -115,6 +127,9 @@ pub struct Search {
     /// and leaves the cost optimal. h is kept to 32 bits for the tie only
     /// (saturated: ties that far from the goal are broken by the cell).
     heap: BinaryHeap<Reverse<(u64, u32, u32)>>,
+    /// The flood from the goal: cells reached, and how many of them it has
+    /// spread from.
+    flood: Vec<u32>,
     /// Cells expanded by the last plan.
     pub expanded: usize,
 }
@@ -189,8 +204,17 @@ impl Search {
             parent: u32::MAX,
             stamp: gen,
             closed: 0,
+            flooded: 0,
         };
         self.heap.push(key(0, h(sc, sr), start));
+        self.flood.clear();
+        // Touching is known at once when the two ends are one cell.
+        let mut touched = start == goal;
+        if !touched {
+            self.nodes[goal].flooded = gen;
+            self.flood.push(goal as u32);
+        }
+        let mut flooded_from = 0;
         let s = stride as isize;
         // (index offset, column step, row step, base cost)
         let steps: [(isize, i64, i64, u32); 8] = [
@@ -205,6 +229,23 @@ impl Search {
         ];
         let cost = &map.cost;
         let nodes = &mut self.nodes;
+        let flood = &mut self.flood;
+        // The same moves as A*'s, both ends and (diagonally) both side
+        // cells traversable: a move is allowed one way if it is the other.
+        let open = |i: usize, off: isize, dc: i64, dr: i64| -> Option<usize> {
+            let j = (i as isize + off) as usize;
+            if cost[j] > MAX_TRAVERSABLE {
+                return None;
+            }
+            if dc != 0
+                && dr != 0
+                && (cost[(i as isize + dc as isize) as usize] > MAX_TRAVERSABLE
+                    || cost[(i as isize + dr as isize * s) as usize] > MAX_TRAVERSABLE)
+            {
+                return None;
+            }
+            Some(j)
+        };
         while let Some(Reverse((_, _, top))) = self.heap.pop() {
             let i = top as usize;
             if nodes[i].closed == gen {
@@ -212,6 +253,29 @@ impl Search {
             }
             nodes[i].closed = gen;
             self.expanded += 1;
+            if !touched {
+                match flood.get(flooded_from) {
+                    None => return Ok(None),
+                    Some(&f) => {
+                        flooded_from += 1;
+                        let f = f as usize;
+                        for &(off, dc, dr, _) in &steps {
+                            let Some(j) = open(f, off, dc, dr) else {
+                                continue;
+                            };
+                            let node = &mut nodes[j];
+                            if node.stamp == gen {
+                                touched = true;
+                                break;
+                            }
+                            if node.flooded != gen {
+                                node.flooded = gen;
+                                flood.push(j as u32);
+                            }
+                        }
+                    }
+                }
+            }
             if self.expanded % 1024 == 0 && deadline.is_some_and(|d| Instant::now() >= d) {
                 return Err(Late);
             }
@@ -228,23 +292,16 @@ impl Search {
             let gi = nodes[i].g;
             let (c, r) = ((i % stride) as i64, (i / stride) as i64);
             for &(off, dc, dr, base) in &steps {
-                let j = (i as isize + off) as usize;
-                let cj = cost[j];
-                if cj > MAX_TRAVERSABLE {
-                    continue;
-                }
                 // No squeezing diagonally between two blocked cells.
-                if dc != 0
-                    && dr != 0
-                    && (cost[(i as isize + dc as isize) as usize] > MAX_TRAVERSABLE
-                        || cost[(i as isize + dr as isize * s) as usize] > MAX_TRAVERSABLE)
-                {
+                let Some(j) = open(i, off, dc, dr) else {
                     continue;
-                }
+                };
+                let cj = cost[j];
                 let node = &mut nodes[j];
                 if node.closed == gen {
                     continue;
                 }
+                touched |= node.flooded == gen;
                 let ng = gi + u64::from(move_cost(base, cj, weight_milli));
                 if node.stamp != gen || ng < node.g {
                     node.stamp = gen;
@@ -261,3 +318,65 @@ impl Search {
 /// A search abandoned at its deadline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Late;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::path_planner::costmap::Inflation;
+    use interfaces::geometry::Pose2D;
+    use interfaces::maps::GridMap;
+
+    /// A 400 × 400 floor with a shut 10 × 10-cell room in one corner.
+    fn floor_with_a_shut_room() -> (Costmap, usize, usize) {
+        let n = 400;
+        let mut cells = vec![0; n * n];
+        for k in 0..12 {
+            for (c, r) in [(k, 11), (11, k)] {
+                cells[r * n + c] = 100;
+            }
+        }
+        let grid = GridMap::new(n, n, 0.05, Pose2D::default(), cells).expect("a valid grid");
+        let map = Costmap::build(
+            &grid,
+            None,
+            &Inflation {
+                robot_radius: 0.0,
+                inflation_radius: 0.0,
+                ..Inflation::default()
+            },
+        );
+        let (room, floor) = (map.index((5, 5)), map.index((300, 300)));
+        (map, room, floor)
+    }
+
+    #[test]
+    fn a_goal_in_a_shut_room_fails_at_the_cost_of_the_room_not_the_floor() {
+        let (map, room, floor) = floor_with_a_shut_room();
+        let mut search = Search::default();
+        for astar in [true, false] {
+            assert_eq!(search.run(&map, floor, room, 0, astar), None);
+            // The room is 100 cells, the floor 160 000: the flood from the
+            // goal runs out after the room's cells, A* beside it as many.
+            assert!(search.expanded <= 200, "{}", search.expanded);
+            // And the other way round A* itself runs out in the room.
+            assert_eq!(search.run(&map, room, floor, 0, astar), None);
+            assert!(search.expanded <= 200, "{}", search.expanded);
+        }
+    }
+
+    #[test]
+    fn the_flood_from_the_goal_leaves_reachable_plans_as_a_star_finds_them() {
+        let (map, _, floor) = floor_with_a_shut_room();
+        let mut search = Search::default();
+        let (path, cost) = search
+            .run(&map, map.index((20, 20)), floor, 0, true)
+            .expect("a path across the floor");
+        assert_eq!(path.first(), Some(&map.index((20, 20))));
+        assert_eq!(path.last(), Some(&floor));
+        assert_eq!(cost, u64::from(DIAGONAL) * 280);
+        assert_eq!(
+            search.run(&map, floor, floor, 0, true),
+            Some((vec![floor], 0))
+        );
+    }
+}
