@@ -185,11 +185,14 @@ impl<M: SensorMessages> LockstepBridge<M> {
     }
 
     /// One tick: publish `frames`, wait for every participant, return the
-    /// command.
+    /// command. The simulator's thread drives it with `rt.block_on`: on a
+    /// current-thread runtime the actors then run on that thread while it
+    /// waits, and no tick hands over between threads; on a multi-thread
+    /// one they run on its workers.
     ///
     /// A tick waits at most the bridge's deadline (`Duration::MAX`: for
     /// ever, for debugging); with no participants it fails at once.
-    pub fn step(&self, frames: &Frames) -> Result<Command, BridgeError> {
+    pub async fn step(&mut self, frames: &Frames) -> Result<Command, BridgeError> {
         if self.participants.is_empty() {
             return Err(BridgeError::NoParticipants);
         }
@@ -207,29 +210,26 @@ impl<M: SensorMessages> LockstepBridge<M> {
                 .filter(|p| p.stage == stage)
                 .map(|p| p.addr.path())
                 .collect();
-            if waiting.is_empty() {
-                continue;
+            if stage == first_stage {
+                self.publish_frames(&tick, frames).await?;
             }
-            let publish = |tick: &runtime::clock::Tick| {
-                if stage == first_stage {
-                    self.publish_frames(tick, frames)?;
-                }
-                for p in self.participants.iter().filter(|p| p.stage == stage) {
-                    tick.deliver(&p.addr, M::end_of_tick(t))?;
-                }
-                Ok(())
-            };
-            let result = self.side.phase(&tick, publish, |reply| {
-                let who = match reply {
-                    TickReply::Done { who } => who,
-                    TickReply::Command { who, command: c } => {
-                        command = Some(c);
-                        who
-                    }
-                };
-                waiting.remove(who.as_str());
-                waiting.is_empty()
-            });
+            for p in self.participants.iter().filter(|p| p.stage == stage) {
+                tick.deliver_async(&p.addr, M::end_of_tick(t)).await?;
+            }
+            let result = self
+                .side
+                .replies(&tick, |reply| {
+                    let who = match reply {
+                        TickReply::Done { who } => who,
+                        TickReply::Command { who, command: c } => {
+                            command = Some(c);
+                            who
+                        }
+                    };
+                    waiting.remove(who.as_str());
+                    waiting.is_empty()
+                })
+                .await;
             match result {
                 Ok(()) => {}
                 Err(HandshakeError::MissingReplies { .. }) => {
@@ -245,7 +245,7 @@ impl<M: SensorMessages> LockstepBridge<M> {
     }
 
     /// Sends each participant the frames it consumes.
-    fn publish_frames(
+    async fn publish_frames(
         &self,
         tick: &runtime::clock::Tick,
         frames: &Frames,
@@ -253,34 +253,41 @@ impl<M: SensorMessages> LockstepBridge<M> {
         for p in &self.participants {
             if p.consumes.odometry {
                 if let Some(o) = &frames.odometry {
-                    tick.deliver(&p.addr, M::odometry(o.clone()))?;
+                    tick.deliver_async(&p.addr, M::odometry(o.clone())).await?;
                 }
             }
             if p.consumes.scan {
                 if let Some(s) = &frames.scan {
-                    tick.deliver(&p.addr, M::scan(s.clone()))?;
+                    tick.deliver_async(&p.addr, M::scan(s.clone())).await?;
                 }
             }
             if p.consumes.detections {
                 if let Some(d) = &frames.detections {
-                    tick.deliver(&p.addr, M::detections(d.clone()))?;
+                    tick.deliver_async(&p.addr, M::detections(d.clone()))
+                        .await?;
                 }
             }
             if p.consumes.bumper {
                 if let Some(what) = &frames.bumped {
-                    tick.deliver(&p.addr, M::bumper(what.clone()))?;
+                    tick.deliver_async(&p.addr, M::bumper(what.clone())).await?;
                 }
             }
         }
         Ok(())
     }
 
-    /// Runs `sim` in lockstep with the tree until `until` (simulated), or
-    /// until a tick fails; returns the trajectory so far and the error.
-    pub fn run(&self, sim: &mut Simulator, until: Duration) -> (Trajectory, Option<BridgeError>) {
+    /// Runs `sim` in lockstep with the tree, driven on `rt`, until `until`
+    /// (simulated), or until a tick fails; returns the trajectory so far
+    /// and the error.
+    pub fn run(
+        &mut self,
+        rt: &tokio::runtime::Runtime,
+        sim: &mut Simulator,
+        until: Duration,
+    ) -> (Trajectory, Option<BridgeError>) {
         let mut failure = None;
         let traj = sim_backend::run(sim, Pacing::Lockstep, until, |frames| {
-            match self.step(frames) {
+            match rt.block_on(self.step(frames)) {
                 Ok(c) => Some(c),
                 Err(e) => {
                     failure = Some(e);

@@ -357,9 +357,15 @@ pub struct RunOptions<'a> {
     /// generated world); its map path must be absolute or relative to the
     /// working folder.
     pub scenario: Option<sim_backend::Scenario>,
-    /// The actors' worker threads; 0: two. Runs side by side (an eval's
-    /// jobs) each take one: on two cores, two runs of two workers and a
-    /// simulator each spent an eighth of their time switching threads.
+    /// The actors' worker threads; 0: none, the simulator's own thread
+    /// runs them (a current-thread runtime) while it waits for each tick.
+    ///
+    /// One thread is the fastest: a tick is a chain of stages, each waiting
+    /// for the last, so worker threads mostly hand the tick to each other
+    /// (measured on the default run, two cores: two workers spent a quarter
+    /// of the time in the kernel waking one another). With workers, an
+    /// actor that blocks its thread stalls only its worker, and the tick's
+    /// deadline reports it; on one thread it stalls the run.
     pub workers: usize,
 }
 
@@ -432,15 +438,16 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
     let map = Arc::new(sim.robot_grid_map());
     let prior_objects = Arc::new(sim.prior_object_map());
     let all_goals = goals.clone();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(if options.workers == 0 {
-            2
-        } else {
-            options.workers
-        })
-        .enable_all()
-        .build()
-        .map_err(|e| StackError::Run(e.to_string()))?;
+    let rt = match options.workers {
+        0 => tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build(),
+        n => tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(n)
+            .enable_all()
+            .build(),
+    }
+    .map_err(|e| StackError::Run(e.to_string()))?;
     let (clock, driver) = Clock::lockstep();
     let mut bridge = LockstepBridge::<TreeMsg>::new(driver, Duration::from_secs(30));
     let sink = |p: &str| -> Tick { Some(Arc::new(bridge.port_for(p))) };
@@ -541,7 +548,7 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
                     if finished.load(Ordering::SeqCst) {
                         return None;
                     }
-                    let c = match bridge.step(frames) {
+                    let c = match rt.block_on(bridge.step(frames)) {
                         Ok(c) => c,
                         Err(e) => {
                             error = Some(e.to_string());

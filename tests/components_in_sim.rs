@@ -367,7 +367,7 @@ fn run(
                     if finished.load(Ordering::SeqCst) {
                         return None;
                     }
-                    match bridge.step(frames) {
+                    match rt.block_on(bridge.step(frames)) {
                         Ok(c) => Some(c),
                         Err(e) => {
                             error = Some(e.to_string());

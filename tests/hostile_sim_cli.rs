@@ -181,10 +181,17 @@ fn a_bridge_nobody_can_answer_fails_at_once_instead_of_waiting_for_ever() {
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
         let (_clock, driver) = Clock::lockstep();
-        let bridge = LockstepBridge::<Msg>::new(driver, Duration::MAX);
+        let mut bridge = LockstepBridge::<Msg>::new(driver, Duration::MAX);
         drop(bridge.port_for("/root/controller"));
         let frames = sim_backend::Frames::default();
-        let r = bridge.step(&frames).map(|_| ()).map_err(|e| e.to_string());
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_time()
+            .build()
+            .unwrap();
+        let r = rt
+            .block_on(bridge.step(&frames))
+            .map(|_| ())
+            .map_err(|e| e.to_string());
         let _ = tx.send(r);
     });
     match rx.recv_timeout(Duration::from_secs(10)) {

@@ -258,8 +258,13 @@ fn run_once() -> Vec<u64> {
             ..Consumes::default()
         },
     );
-    // This thread is the simulator's own.
-    let (traj, failure) = bridge.run(&mut sim, Duration::from_secs(30));
+    // This thread is the simulator's own; the actors run on the other
+    // thread's runtime, and this one only drives the bridge's waits.
+    let sim_rt = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()
+        .unwrap();
+    let (traj, failure) = bridge.run(&sim_rt, &mut sim, Duration::from_secs(30));
     assert!(failure.is_none(), "{failure:?}");
     stop_tx.send(()).unwrap();
     let dead = actors.join().unwrap();
@@ -339,7 +344,7 @@ fn a_participant_that_never_finishes_a_tick_is_named_not_waited_for() {
         );
     }
     let t0 = std::time::Instant::now();
-    let (_, failure) = bridge.run(&mut sim, Duration::from_secs(30));
+    let (_, failure) = bridge.run(&rt, &mut sim, Duration::from_secs(30));
     assert!(t0.elapsed() < Duration::from_secs(2));
     let failure = failure.expect("the first tick cannot complete");
     assert!(
@@ -421,7 +426,7 @@ fn a_bridge_whose_only_stage_is_late_or_huge_still_sends_the_frames_and_ends_its
         // Frames went out only with a stage 0, so a bridge without one sent
         // none; and the stages were counted from 0 up to the last, so
         // usize::MAX spun for ever.
-        let (traj, failure) = bridge.run(&mut sim, Duration::from_secs(1));
+        let (traj, failure) = bridge.run(&rt, &mut sim, Duration::from_secs(1));
         assert!(failure.is_none(), "stage {stage}: {failure:?}");
         assert_eq!(traj.rows.len(), 21, "stage {stage}");
         assert!(t0.elapsed() < Duration::from_secs(5), "stage {stage}");

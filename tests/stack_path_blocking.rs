@@ -79,19 +79,31 @@ fn without_recovery_the_blocked_robot_does_not_reach_the_goal() {
 }
 
 #[test]
-fn two_runs_with_one_seed_fire_alike_and_drive_alike() {
-    let (a, b) = (
-        stack::run(&config(), Some(7)).unwrap(),
-        stack::run(&config(), Some(7)).unwrap(),
-    );
-    assert_eq!(a.report.firings, b.report.firings);
+fn two_runs_with_one_seed_fire_alike_and_drive_alike_on_one_thread_or_on_workers() {
+    // The actors on the simulator's thread (the default), and on two
+    // worker threads of their own: the ticks end alike either way.
+    let run = |workers| {
+        stack::run_with(
+            &config(),
+            &stack::RunOptions {
+                seed: Some(7),
+                workers,
+                ..stack::RunOptions::default()
+            },
+        )
+        .unwrap()
+    };
+    let (a, b, c) = (run(0), run(0), run(2));
     let pose = |o: &stack::Outcome| {
         o.rows
             .iter()
             .map(|r| (r.t, r.truth.x.to_bits(), r.truth.y.to_bits()))
             .collect::<Vec<_>>()
     };
-    assert_eq!(pose(&a), pose(&b));
+    for other in [&b, &c] {
+        assert_eq!(a.report.firings, other.report.firings);
+        assert_eq!(pose(&a), pose(other));
+    }
 }
 
 #[test]

@@ -17,7 +17,7 @@
 //!    the actors that consume them; a mailbox that stays full past the
 //!    deadline, or that has closed because the tree gave up, is an error,
 //!    never a hang.
-//! 3. It blocks on a crossbeam channel until every participant has sent its
+//! 3. It waits on a channel until every participant has sent its
 //!    reply for `t` (a velocity command, say) through its [`ReplyPort`].
 //!    Replies stamped with an earlier tick are stale and skipped. The same
 //!    deadline turns a participant that never answers into an error.
@@ -34,7 +34,7 @@ use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use tokio::sync::oneshot;
+use tokio::sync::{mpsc, oneshot};
 
 /// Simulated or wall-clock time, as a duration since the clock's start.
 #[derive(Clone, Debug)]
@@ -194,7 +194,7 @@ impl LockstepDriver {
 /// Where an actor sends its reply for a tick. Cloneable; handed to the
 /// actors that take part in the handshake through their configuration.
 #[derive(Debug, Clone)]
-pub struct ReplyPort<R>(crossbeam_channel::Sender<(Duration, R)>);
+pub struct ReplyPort<R>(mpsc::UnboundedSender<(Duration, R)>);
 
 impl<R> ReplyPort<R> {
     /// Replies for tick `t`. Never blocks: the channel is unbounded, and the
@@ -267,24 +267,55 @@ impl Tick {
     }
 
     /// Publishes `msg` into `addr`'s mailbox, waiting for room no later
-    /// than the step's deadline.
+    /// than the step's deadline. From the simulator's own thread, outside
+    /// the runtime.
     pub fn deliver<M: crate::Message>(
         &self,
         addr: &crate::Addr<M>,
         msg: M,
     ) -> Result<(), HandshakeError> {
-        match addr.blocking_tell_until(msg, self.until) {
-            Ok(()) => Ok(()),
-            Err(crate::TellError::Full { .. }) => Err(HandshakeError::PublishTimedOut {
-                tick: self.time,
-                path: addr.path().to_string(),
-                deadline: self.deadline,
-            }),
-            Err(e) => Err(HandshakeError::Undeliverable {
+        addr.blocking_tell_until(msg, self.until)
+            .map_err(|e| self.refused(addr, e))
+    }
+
+    /// [`Tick::deliver`] from inside the runtime (a step the simulator
+    /// drives with `Runtime::block_on`): waiting for room lets the actors
+    /// run, which on a current-thread runtime is the only way room is made.
+    pub async fn deliver_async<M: crate::Message>(
+        &self,
+        addr: &crate::Addr<M>,
+        msg: M,
+    ) -> Result<(), HandshakeError> {
+        let sent = match self.until {
+            Some(until) => match tokio::time::timeout_at(until.into(), addr.tell(msg)).await {
+                Ok(sent) => sent,
+                Err(_) => return Err(self.timed_out(addr.path())),
+            },
+            None => addr.tell(msg).await,
+        };
+        sent.map_err(|e| self.refused(addr, e))
+    }
+
+    fn timed_out(&self, path: &str) -> HandshakeError {
+        HandshakeError::PublishTimedOut {
+            tick: self.time,
+            path: path.to_string(),
+            deadline: self.deadline,
+        }
+    }
+
+    fn refused<M: crate::Message>(
+        &self,
+        addr: &crate::Addr<M>,
+        e: crate::TellError<M>,
+    ) -> HandshakeError {
+        match e {
+            crate::TellError::Full { .. } => self.timed_out(addr.path()),
+            e => HandshakeError::Undeliverable {
                 tick: self.time,
                 path: addr.path().to_string(),
                 reason: e.to_string(),
-            }),
+            },
         }
     }
 }
@@ -293,14 +324,14 @@ impl Tick {
 #[derive(Debug)]
 pub struct SimSide<R> {
     driver: LockstepDriver,
-    replies: crossbeam_channel::Receiver<(Duration, R)>,
+    replies: mpsc::UnboundedReceiver<(Duration, R)>,
     deadline: Duration,
 }
 
 /// A lockstep handshake: the simulator's side, and the port actors reply on.
 /// `deadline` is the wall time a step may wait for replies.
 pub fn handshake<R>(driver: LockstepDriver, deadline: Duration) -> (SimSide<R>, ReplyPort<R>) {
-    let (tx, rx) = crossbeam_channel::unbounded();
+    let (tx, rx) = mpsc::unbounded_channel();
     (
         SimSide {
             driver,
@@ -316,7 +347,7 @@ impl<R> SimSide<R> {
     /// frames for `t` (through [`Tick::deliver`]), then wait for `expected`
     /// replies stamped `t`. Publishing and waiting share one deadline.
     pub fn step(
-        &self,
+        &mut self,
         t: Duration,
         publish: impl FnOnce(&Tick) -> Result<(), HandshakeError>,
         expected: usize,
@@ -355,7 +386,7 @@ impl<R> SimSide<R> {
     /// (a reply from each participant, say). `Err(MissingReplies)` reports
     /// how many replies came.
     pub fn step_until(
-        &self,
+        &mut self,
         t: Duration,
         publish: impl FnOnce(&Tick) -> Result<(), HandshakeError>,
         accept: impl FnMut(R) -> bool,
@@ -380,42 +411,69 @@ impl<R> SimSide<R> {
     /// returns true. A step may have several phases (a pipeline whose later
     /// stages consume the earlier ones' output); all share its deadline.
     pub fn phase(
-        &self,
+        &mut self,
         tick: &Tick,
         publish: impl FnOnce(&Tick) -> Result<(), HandshakeError>,
         mut accept: impl FnMut(R) -> bool,
     ) -> Result<(), HandshakeError> {
-        let t = tick.time;
         publish(tick)?;
         let mut got = 0;
         loop {
-            let next = match tick.until {
-                Some(until) => self.replies.recv_deadline(until),
-                None => self
-                    .replies
-                    .recv()
-                    .map_err(|_| crossbeam_channel::RecvTimeoutError::Disconnected),
-            };
-            match next {
-                Ok((stamp, r)) if stamp == t => {
-                    got += 1;
-                    if accept(r) {
-                        return Ok(());
-                    }
-                }
-                Ok(_) => {}
-                Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
-                    return Err(HandshakeError::MissingReplies {
-                        tick: t,
-                        got,
-                        expected: got + 1,
-                        deadline: self.deadline,
-                    })
-                }
-                Err(crossbeam_channel::RecvTimeoutError::Disconnected) => {
-                    return Err(HandshakeError::Disconnected(t))
-                }
+            let next = crate::mailbox::block_on_until(self.replies.recv(), tick.until);
+            if let Some(done) = self.take(tick, next, &mut got, &mut accept) {
+                return done;
             }
+        }
+    }
+
+    /// The waiting half of [`SimSide::phase`], for a step driven from
+    /// inside the runtime (`Runtime::block_on`): the caller has published
+    /// with [`Tick::deliver_async`]. Awaiting, unlike blocking, lets the
+    /// actors run on the same thread, so a current-thread runtime can carry
+    /// the whole tree and the simulator with no thread handing over to
+    /// another.
+    pub async fn replies(
+        &mut self,
+        tick: &Tick,
+        mut accept: impl FnMut(R) -> bool,
+    ) -> Result<(), HandshakeError> {
+        let mut got = 0;
+        loop {
+            let next = match tick.until {
+                Some(until) => tokio::time::timeout_at(until.into(), self.replies.recv())
+                    .await
+                    .ok(),
+                None => Some(self.replies.recv().await),
+            };
+            if let Some(done) = self.take(tick, next, &mut got, &mut accept) {
+                return done;
+            }
+        }
+    }
+
+    /// One wait's outcome: `None` (deadline passed), `Some(None)` (every
+    /// port dropped), or a reply. Returns the phase's end, if this is it.
+    fn take(
+        &self,
+        tick: &Tick,
+        next: Option<Option<(Duration, R)>>,
+        got: &mut usize,
+        accept: &mut impl FnMut(R) -> bool,
+    ) -> Option<Result<(), HandshakeError>> {
+        let t = tick.time;
+        match next {
+            Some(Some((stamp, r))) if stamp == t => {
+                *got += 1;
+                accept(r).then_some(Ok(()))
+            }
+            Some(Some(_)) => None,
+            None => Some(Err(HandshakeError::MissingReplies {
+                tick: t,
+                got: *got,
+                expected: *got + 1,
+                deadline: self.deadline,
+            })),
+            Some(None) => Some(Err(HandshakeError::Disconnected(t))),
         }
     }
 
@@ -472,7 +530,7 @@ mod tests {
     #[test]
     fn missing_reply_is_an_error_not_a_hang() {
         let (_clock, driver) = Clock::lockstep();
-        let (sim, port) = handshake::<u32>(driver, Duration::from_millis(50));
+        let (mut sim, port) = handshake::<u32>(driver, Duration::from_millis(50));
         port.reply(Duration::from_millis(1), 7);
         let got = sim.step(Duration::from_millis(1), |_| Ok(()), 1).unwrap();
         assert_eq!(got, vec![7]);

@@ -7,8 +7,8 @@
 //! This is the "runtime" box under every framework of Fig. 3 of the paper.
 //! Every primitive module and general component (PathPlanner, AutoMove,
 //! ErrorRecoverer, …) is an [`Actor`]; every control component is a
-//! supervisor built from a [`SupervisorSpec`]. The crate depends on tokio,
-//! crossbeam-channel and tracing only; it knows nothing of robots.
+//! supervisor built from a [`SupervisorSpec`]. The crate depends on tokio
+//! and tracing only; it knows nothing of robots.
 //! `components` and `supervisors` build on it.
 //!
 //! # Components reach only their supervisor

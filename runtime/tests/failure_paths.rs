@@ -435,7 +435,7 @@ fn publishing_into_a_mailbox_that_stays_full_is_an_error_within_the_deadline() {
         clock,
     ));
     let consumer = sys.addr("/root/consumer").unwrap();
-    let (sim, _port) = handshake::<u32>(driver, Duration::from_millis(150));
+    let (mut sim, _port) = handshake::<u32>(driver, Duration::from_millis(150));
     let t0 = Instant::now();
     // The consumer is stuck for 2 s: its mailbox (1) fills and stays full.
     let err = sim
@@ -483,7 +483,7 @@ fn publishing_into_a_tree_that_gave_up_is_an_error_not_a_hang() {
     rt.block_on(consumer.tell(Msg::Fail)).unwrap();
     let gave_up = rt.block_on(sys.wait());
     assert!(matches!(gave_up, Err(SystemError::RootGaveUp(_))));
-    let (sim, port) = handshake::<u32>(driver, Duration::from_secs(3600));
+    let (mut sim, port) = handshake::<u32>(driver, Duration::from_secs(3600));
     let t0 = Instant::now();
     let err = sim
         .step(

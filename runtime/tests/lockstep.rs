@@ -127,7 +127,7 @@ impl Actor for Watchdog {
 fn run(seed: u64) -> (Vec<String>, Vec<f64>) {
     let events: Log = Arc::default();
     let (clock, driver) = Clock::lockstep();
-    let (sim, port) = handshake::<f64>(driver, Duration::from_secs(10));
+    let (mut sim, port) = handshake::<f64>(driver, Duration::from_secs(10));
     let (addr_tx, addr_rx) = mpsc::channel();
     let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
     let l = Arc::clone(&events);

@@ -23,12 +23,12 @@
 //!
 //! # Running beside the actors
 //!
-//! The launcher gives the simulator its own OS thread and calls [`run`]
-//! there. Its `control` closure is the tick handshake of the runtime
-//! (`runtime::clock::SimSide::step`): it advances the lockstep clock to the
-//! tick, puts the tick's frames into the consuming actors' mailboxes, and
-//! blocks on a crossbeam channel until their command for that tick comes
-//! back; only then does the simulator integrate. `tests/sim_in_lockstep.rs`
+//! The launcher calls [`run`] on a thread of its own. Its `control` closure
+//! is the tick handshake of the runtime (`runtime::clock::SimSide`): it
+//! advances the lockstep clock to the tick, puts the tick's frames into the
+//! consuming actors' mailboxes, and waits until their command for that tick
+//! comes back (on a current-thread runtime, running the actors itself while
+//! it waits); only then does the simulator integrate. `tests/sim_in_lockstep.rs`
 //! at the workspace root does exactly this and checks that two runs agree
 //! bit for bit. With [`Pacing::Realtime`] the same loop is paced to the wall
 //! clock, for watching.

@@ -21,7 +21,8 @@ pub(crate) struct StackBench {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
-    /// The actors' worker threads (0: the stack's default, two).
+    /// The actors' worker threads (0: none, the simulator's thread runs
+    /// them, as `run` and `eval` do).
     #[arg(long, default_value_t = 0)]
     workers: usize,
 }
@@ -81,7 +82,7 @@ pub(crate) fn run(b: StackBench) -> Result<()> {
                 "decision_latency_ms": lat,
                 "decision_latency_max_ms": worst,
                 "runs": b.repeat.max(1),
-                "workers": if b.workers == 0 { 2 } else { b.workers },
+                "workers": b.workers,
             })
         );
     } else {

@@ -176,7 +176,7 @@ pub fn policy_scenario(world: &World, policy: EvalPolicy) -> sim_backend::Scenar
 }
 
 /// Runs `world` (index `index`) under `policy`, its actors on `workers`
-/// threads (0: the stack's default). The record is the same whatever
+/// worker threads (0: on the simulator's). The record is the same whatever
 /// `workers` is: the run is in lockstep.
 pub fn run_world(
     base: &RunConfig,
@@ -258,9 +258,9 @@ pub fn run_plan(
         .num_threads(jobs.max(1))
         .build()
         .map_err(|e| e.to_string())?;
-    // Runs side by side take one worker thread each: more threads than
-    // cores only switch among themselves.
-    let workers = if jobs > 1 { 1 } else { 0 };
+    // Each run on one thread, its simulator's: runs side by side keep the
+    // cores busy, and more threads than cores only switch among themselves.
+    let workers = 0;
     let records = pool.install(|| {
         runs.par_iter()
             .map(|&(w, policy)| {
