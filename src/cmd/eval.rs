@@ -214,10 +214,11 @@ fn write(
 }
 
 /// The headline table: policy × family, success rate with its interval,
-/// collisions and mean time to goal.
+/// collisions, mean time to goal and the mean error of the position
+/// estimate.
 fn print_table(header: &Header, value: &serde_json::Value) {
-    println!("| policy | family | success | 95% CI | collisions | timeouts | time to goal (mean / p95) |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| policy | family | success | 95% CI | collisions | timeouts | time to goal (mean / p95) | position error |");
+    println!("|---|---|---|---|---|---|---|---|");
     for p in &header.policies {
         let mut families = header.families.clone();
         if families.len() > 1 {
@@ -226,8 +227,11 @@ fn print_table(header: &Header, value: &serde_json::Value) {
         for f in &families {
             let c = &value["policies"][p.name()][f.as_str()];
             let secs = |k: &str| c[k].as_f64().map_or("–".into(), |v| format!("{v:.1} s"));
+            let metres = c["position_error_mean_m"]
+                .as_f64()
+                .map_or("–".into(), |v| format!("{v:.2} m"));
             println!(
-                "| {} | {} | {}/{} ({:.1}%) | {:.1}–{:.1}% | {} | {} | {} / {} |",
+                "| {} | {} | {}/{} ({:.1}%) | {:.1}–{:.1}% | {} | {} | {} / {} | {metres} |",
                 p.name(),
                 f,
                 c["successes"],

@@ -97,6 +97,10 @@ pub struct RunRecord {
     pub path_m: f64,
     /// Recoveries the policy used.
     pub recoveries: usize,
+    /// The mean distance from the robot's position estimate to the truth
+    /// over the run's ticks, metres (none: no estimate was made).
+    #[serde(default)]
+    pub position_error_mean_m: Option<f64>,
     /// The planned route's length, metres.
     pub route_length_m: f64,
     /// For blocking and door worlds: whether the map had another way.
@@ -157,6 +161,9 @@ pub fn policy_config(base: &RunConfig, world: &World, policy: EvalPolicy) -> Run
         EvalPolicy::Bt => PolicyName::Bt,
         EvalPolicy::None | EvalPolicy::Oracle => PolicyName::None,
     };
+    if world.family.localizes_on_landmarks() {
+        c.localization.localizer.kind = components::config::LocalizerKind::Ekf;
+    }
     if policy == EvalPolicy::Bt {
         // Nav2's costmap, and Nav2's planner: a plan that fails, fails
         // (its tree's RecoveryNode retries, not the planner).
@@ -201,6 +208,7 @@ pub fn run_world(
         time_s: 0.0,
         path_m: 0.0,
         recoveries: 0,
+        position_error_mean_m: None,
         route_length_m: world.route_length_m,
         alternative: world.alternative,
         error: None,
@@ -224,11 +232,23 @@ pub fn run_world(
                 .map(|w| w[0].truth.distance(&w[1].truth))
                 .sum();
             record.recoveries = r.recoveries.len();
+            record.position_error_mean_m = position_error_mean(&out.rows);
             record.error = out.error.clone();
         }
         Err(e) => record.error = Some(e.to_string()),
     }
     record
+}
+
+/// The mean distance from the estimate to the truth over the rows that
+/// have an estimate.
+fn position_error_mean(rows: &[sim_backend::TrajectoryRow]) -> Option<f64> {
+    let errors: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| r.estimate.map(|e| e.distance(&r.truth)))
+        .filter(|e| e.is_finite())
+        .collect();
+    (!errors.is_empty()).then(|| errors.iter().sum::<f64>() / errors.len() as f64)
 }
 
 /// Draws every world of the plan's shard and runs it under every policy,
@@ -293,4 +313,36 @@ pub fn load_sites(
             Site::load(n, &yaml, &base.mobile.path_planner).map_err(|e| e.to_string())
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use components::config::LocalizerKind;
+    use std::path::Path;
+
+    #[test]
+    fn moved_landmark_worlds_localize_on_the_landmarks_and_the_rest_as_configured() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let base = RunConfig::load(&root.join("config/default.toml")).expect("the shipped config");
+        assert_eq!(base.localization.localizer.kind, LocalizerKind::Mcl);
+        let site = Site::load(
+            "office",
+            &root.join("config/maps/office.yaml"),
+            &components::path_planner::PlannerConfig::default(),
+        )
+        .expect("the office map");
+        for family in Family::ALL {
+            let world = worlds::draw(&site, family, 3).expect("a world");
+            for policy in [EvalPolicy::Gspn, EvalPolicy::Bt, EvalPolicy::Oracle] {
+                let want = if family == Family::MovedObjects {
+                    LocalizerKind::Ekf
+                } else {
+                    LocalizerKind::Mcl
+                };
+                let c = policy_config(&base, &world, policy);
+                assert_eq!(c.localization.localizer.kind, want, "{family} {policy:?}");
+            }
+        }
+    }
 }

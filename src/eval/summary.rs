@@ -49,7 +49,19 @@ pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
     let d = 1.0 + z * z / n;
     let centre = (p + z * z / (2.0 * n)) / d;
     let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / d;
-    [(centre - half).max(0.0), (centre + half).min(1.0)]
+    // At k = 0 (k = n) the bound is 0 (1) exactly; computed, it misses by
+    // a rounding error, and the interval would not hold the rate.
+    let lo = if k == 0.0 {
+        0.0
+    } else {
+        (centre - half).max(0.0)
+    };
+    let hi = if k == n {
+        1.0
+    } else {
+        (centre + half).min(1.0)
+    };
+    [lo, hi]
 }
 
 /// The nearest-rank `q` quantile of `xs` (sorted here).
@@ -73,6 +85,10 @@ fn cell(runs: &[&RunRecord]) -> Value {
     let ok: Vec<&&RunRecord> = runs.iter().filter(|r| r.success).collect();
     let times: Vec<f64> = ok.iter().map(|r| r.time_s).collect();
     let paths: Vec<f64> = ok.iter().map(|r| r.path_m).collect();
+    let pose_errors: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.position_error_mean_m)
+        .collect();
     json!({
         "runs": n,
         "successes": ok.len(),
@@ -85,6 +101,7 @@ fn cell(runs: &[&RunRecord]) -> Value {
         "time_to_goal_p95_s": quantile(&times, 0.95),
         "path_length_mean_m": mean(&paths),
         "recoveries": runs.iter().map(|r| r.recoveries).sum::<usize>(),
+        "position_error_mean_m": mean(&pose_errors),
     })
 }
 
@@ -263,7 +280,12 @@ mod tests {
         assert!(hi2 - lo2 < hi - lo);
         assert_eq!(wilson95(0, 0), [0.0, 1.0]);
         let [lo, hi] = wilson95(10, 10);
-        assert!(lo > 0.65 && (hi - 1.0).abs() < 1e-12);
+        assert!(lo > 0.65 && hi == 1.0);
+        // None of n: the interval starts at 0 itself, so it holds the rate.
+        for n in [1, 6, 7, 500] {
+            let [lo, hi] = wilson95(0, n);
+            assert!(lo == 0.0 && hi > 0.0 && hi < 1.0, "{n}: {lo} {hi}");
+        }
     }
 
     #[test]

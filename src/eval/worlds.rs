@@ -13,7 +13,11 @@
 //!    5–60 s after the robot would have got there.
 //! 3. `moved_objects`: 1–3 of the landmarks along the route have moved
 //!    0.8 m or more since the object map was made, before the run or
-//!    during it.
+//!    during it. These worlds are run with the Localizer on the landmarks
+//!    (`ekf`, the paper's localization, [`Family::localizes_on_landmarks`]):
+//!    a lidar on the grid map (`mcl`) never reads the object map, so a
+//!    moved landmark could not degrade its estimate, and the family would
+//!    test nothing.
 //! 4. `stale_grid_map`: at the route's narrowest point (a door, on the
 //!    office map), the grid map shows a wall that the world does not have,
 //!    or the world has one the map does not show.
@@ -83,6 +87,12 @@ impl Family {
     /// The family named `s`.
     pub fn parse(s: &str) -> Option<Family> {
         Family::ALL.into_iter().find(|f| f.name() == s)
+    }
+
+    /// Its worlds are run with the Localizer on the landmarks, whatever
+    /// the base config's: the family is about a stale object map.
+    pub fn localizes_on_landmarks(self) -> bool {
+        self == Family::MovedObjects
     }
 }
 
@@ -322,12 +332,30 @@ pub struct World {
 }
 
 impl World {
-    /// The scenario as an oracle sees it: the robot's map is the true
-    /// floor at the start (no stale wall, the world's closures and the
-    /// people who stand for good drawn in).
+    /// The scenario as an oracle sees it: the robot's maps are the true
+    /// world at the start (no stale wall, the world's closures and the
+    /// people who stand for good drawn in, the landmarks moved before the
+    /// run where they now stand). A landmark moved during the run moves
+    /// under the oracle's eyes too: nobody knows that in advance.
     pub fn oracle_scenario(&self) -> Scenario {
         let mut s = self.scenario.clone();
         s.stale_map_closed = self.truth_closed.clone();
+        // The object map is made from the scenario's objects before any
+        // event: moving them there, and dropping the move at t = 0, puts
+        // each where the world has it from the first tick.
+        let (before, later): (Vec<EventSpec>, Vec<EventSpec>) =
+            s.events.into_iter().partition(|e| {
+                e.at <= 0.0
+                    && e.move_object.is_some()
+                    && e.close_region.is_none()
+                    && e.open_region.is_none()
+            });
+        for m in before.iter().filter_map(|e| e.move_object.as_ref()) {
+            if let Some(o) = s.objects.iter_mut().find(|o| o.id == m.id) {
+                o.pose = m.pose;
+            }
+        }
+        s.events = later;
         s
     }
 
@@ -994,6 +1022,36 @@ mod tests {
                 assert_eq!(sc.goals.len(), 1);
             }
         }
+    }
+
+    #[test]
+    fn the_oracle_has_the_landmarks_moved_before_the_run_where_they_now_stand() {
+        let site = office();
+        let mut checked = 0;
+        for seed in 0..12 {
+            let w = draw(&site, Family::MovedObjects, seed).expect("a world");
+            let o = w.oracle_scenario();
+            let at_start: Vec<&MoveObject> = w
+                .scenario
+                .events
+                .iter()
+                .filter(|e| e.at <= 0.0)
+                .filter_map(|e| e.move_object.as_ref())
+                .collect();
+            for m in &at_start {
+                let obj = o.objects.iter().find(|x| x.id == m.id).expect("the object");
+                assert_eq!(obj.pose, m.pose, "seed {seed}");
+                checked += 1;
+            }
+            // Moves during the run stay events: the oracle cannot know them.
+            let later = |s: &Scenario| s.events.iter().filter(|e| e.at > 0.0).count();
+            assert_eq!(later(&o), later(&w.scenario));
+            assert!(o
+                .events
+                .iter()
+                .all(|e| e.at > 0.0 || e.move_object.is_none()));
+        }
+        assert!(checked > 0, "no world moved a landmark before the run");
     }
 
     #[test]
