@@ -343,6 +343,11 @@ fn load_tree(path: &Path) -> Result<supervisors::behavior_tree::BehaviorTree, St
     Ok(tree)
 }
 
+/// The most worker threads a run may ask for: more than any machine it
+/// runs on has cores, and few enough that asking is never an accident
+/// that spawns a million threads.
+pub const MAX_WORKERS: usize = 256;
+
 /// How [`run_with`] runs: besides the config.
 #[derive(Default)]
 pub struct RunOptions<'a> {
@@ -438,6 +443,12 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
     let map = Arc::new(sim.robot_grid_map());
     let prior_objects = Arc::new(sim.prior_object_map());
     let all_goals = goals.clone();
+    if options.workers > MAX_WORKERS {
+        return Err(StackError::Run(format!(
+            "{} worker threads asked for; at most {MAX_WORKERS}",
+            options.workers
+        )));
+    }
     let rt = match options.workers {
         0 => tokio::runtime::Builder::new_current_thread()
             .enable_all()

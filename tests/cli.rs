@@ -793,3 +793,20 @@ fn a_fault_at_a_time_too_large_for_a_duration_exits_2_naming_the_key_not_a_panic
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_thread_count_out_of_range_exits_2_instead_of_spawning_it() {
+    // A million worker threads or eval jobs took gigabytes and the machine
+    // before a run even began.
+    for args in [
+        &["bench", "stack", "--workers", "1000000"][..],
+        &["bench", "stack", "--workers", "257"],
+        &["eval", "--jobs", "100000", "--scenarios", "1"],
+        &["eval", "--jobs", "0", "--scenarios", "1"],
+    ] {
+        let out = petrinav(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("is not in"), "{args:?}: {err}");
+    }
+}

@@ -22,9 +22,9 @@ pub(crate) struct StackBench {
     #[arg(long)]
     json: bool,
     /// The actors' worker threads (0: none, the simulator's thread runs
-    /// them, as `run` and `eval` do).
-    #[arg(long, default_value_t = 0)]
-    workers: usize,
+    /// them, as `run` and `eval` do); at most 256.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u16).range(0..=petrinav::stack::MAX_WORKERS as i64))]
+    workers: u16,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -56,7 +56,7 @@ pub(crate) fn run(b: StackBench) -> Result<()> {
             &config,
             &RunOptions {
                 on_tick: Some(&on_tick),
-                workers: b.workers,
+                workers: usize::from(b.workers),
                 ..RunOptions::default()
             },
         )?;

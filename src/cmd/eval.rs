@@ -38,11 +38,11 @@ pub(crate) struct EvalArgs {
     /// Where `summary.json` and `report.svg` go.
     #[arg(long, default_value = "out/eval")]
     out: PathBuf,
-    /// Runs at once (default: the cores and half as many again: a run's
-    /// simulator and actors hand each tick to one another, and a core
-    /// waits meanwhile).
-    #[arg(long)]
-    jobs: Option<usize>,
+    /// Runs at once, 1 to 256 (default: the cores and half as many again:
+    /// a run waiting for a plan from the planner's thread leaves its core
+    /// to another).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
+    jobs: Option<u16>,
     /// Runs only the K-th of N disjoint slices of the worlds: `K/N`.
     #[arg(long)]
     shard: Option<String>,
@@ -131,7 +131,7 @@ pub(crate) fn run(a: EvalArgs) -> Result<()> {
         policies: policies.clone(),
         shard,
     };
-    let jobs = a.jobs.unwrap_or_else(|| {
+    let jobs = a.jobs.map(usize::from).unwrap_or_else(|| {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         cores + cores / 2
     });
