@@ -191,7 +191,9 @@ impl<M: SensorMessages> LockstepBridge<M> {
     /// one they run on its workers.
     ///
     /// A tick waits at most the bridge's deadline (`Duration::MAX`: for
-    /// ever, for debugging); with no participants it fails at once.
+    /// ever, for debugging); with no participants it fails at once. The
+    /// deadline is a tokio timer: drive the step on a runtime built with
+    /// `enable_time` (or `enable_all`).
     pub async fn step(&mut self, frames: &Frames) -> Result<Command, BridgeError> {
         if self.participants.is_empty() {
             return Err(BridgeError::NoParticipants);

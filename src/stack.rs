@@ -371,6 +371,11 @@ pub struct RunOptions<'a> {
     /// of the time in the kernel waking one another). With workers, an
     /// actor that blocks its thread stalls only its worker, and the tick's
     /// deadline reports it; on one thread it stalls the run.
+    ///
+    /// Runs repeat message for message on one thread. On workers they
+    /// repeat too, but for a fault in an actor outside the tick handshake
+    /// (the PathPlanner): its restart lands on whichever tick a worker gets
+    /// to first.
     pub workers: usize,
 }
 

@@ -281,6 +281,9 @@ impl Tick {
     /// [`Tick::deliver`] from inside the runtime (a step the simulator
     /// drives with `Runtime::block_on`): waiting for room lets the actors
     /// run, which on a current-thread runtime is the only way room is made.
+    ///
+    /// The deadline is a tokio timer: the runtime needs its time driver
+    /// (`enable_time` or `enable_all`), or tokio panics saying so.
     pub async fn deliver_async<M: crate::Message>(
         &self,
         addr: &crate::Addr<M>,
@@ -431,7 +434,8 @@ impl<R> SimSide<R> {
     /// with [`Tick::deliver_async`]. Awaiting, unlike blocking, lets the
     /// actors run on the same thread, so a current-thread runtime can carry
     /// the whole tree and the simulator with no thread handing over to
-    /// another.
+    /// another. Like [`Tick::deliver_async`] it needs the runtime's time
+    /// driver for the deadline.
     pub async fn replies(
         &mut self,
         tick: &Tick,

@@ -102,6 +102,9 @@ fn cell(runs: &[&RunRecord]) -> Value {
         "path_length_mean_m": mean(&paths),
         "recoveries": runs.iter().map(|r| r.recoveries).sum::<usize>(),
         "position_error_mean_m": mean(&pose_errors),
+        // Runs from a summary older than the field have none: the mean
+        // is over this many.
+        "position_error_runs": pose_errors.len(),
     })
 }
 

@@ -333,10 +333,10 @@ pub struct World {
 
 impl World {
     /// The scenario as an oracle sees it: the robot's maps are the true
-    /// world at the start (no stale wall, the world's closures and the
-    /// people who stand for good drawn in, the landmarks moved before the
-    /// run where they now stand). A landmark moved during the run moves
-    /// under the oracle's eyes too: nobody knows that in advance.
+    /// world at the start (no stale wall; the world's closures, the people
+    /// who stand for good and the landmarks drawn in; the landmarks moved
+    /// before the run where they now stand). A landmark moved during the
+    /// run moves under the oracle's eyes too: nobody knows that in advance.
     pub fn oracle_scenario(&self) -> Scenario {
         let mut s = self.scenario.clone();
         s.stale_map_closed = self.truth_closed.clone();
@@ -356,6 +356,24 @@ impl World {
             }
         }
         s.events = later;
+        // Landmarks are furniture the grid map was made without: the
+        // oracle's map has each where it stands at the start.
+        for o in &s.objects {
+            let [x, y, theta] = o.pose;
+            let (hx, hy) = match (o.disc, o.box_) {
+                (Some(r), _) => (r, r),
+                (None, Some([l, w])) => (
+                    (0.5 * l * theta.cos()).abs() + (0.5 * w * theta.sin()).abs(),
+                    (0.5 * l * theta.sin()).abs() + (0.5 * w * theta.cos()).abs(),
+                ),
+                (None, None) => continue,
+            };
+            s.stale_map_closed.push(Region {
+                name: format!("landmark_{}", o.id),
+                min: [x - hx, y - hy],
+                max: [x + hx, y + hy],
+            });
+        }
         s
     }
 
@@ -1052,6 +1070,29 @@ mod tests {
                 .all(|e| e.at > 0.0 || e.move_object.is_none()));
         }
         assert!(checked > 0, "no world moved a landmark before the run");
+    }
+
+    #[test]
+    fn the_oracle_map_has_every_landmark_where_it_stands_at_the_start() {
+        let site = office();
+        let w = draw(&site, Family::Crowds, 5).expect("a world");
+        let o = w.oracle_scenario();
+        assert!(!o.objects.is_empty());
+        for obj in &o.objects {
+            let r = o
+                .stale_map_closed
+                .iter()
+                .find(|r| r.name == format!("landmark_{}", obj.id))
+                .expect("the landmark on the oracle's map");
+            let [x, y, _] = obj.pose;
+            assert!(r.min[0] < x && x < r.max[0] && r.min[1] < y && y < r.max[1]);
+        }
+        // The robot's own map has none of them.
+        assert!(w
+            .scenario
+            .stale_map_closed
+            .iter()
+            .all(|r| !r.name.starts_with("landmark_")));
     }
 
     #[test]

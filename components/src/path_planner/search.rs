@@ -25,7 +25,12 @@
 //! out before touching anything A* has reached, the two are in different
 //! components and the plan fails at the cost of the smaller one; as soon
 //! as the two touch, the goal is known to be reachable and the flood stops.
-//! Either way A*'s answer is the one it would have given alone.
+//! Either way A*'s answer is the one it would have given alone, but for the
+//! clock: a search that proves the goal unreachable before it next reads
+//! its deadline (every 1024 expansions) answers that, where A* alone might
+//! have run on past the deadline and answered "late". At worst (the two
+//! components of equal size) a failed plan costs twice A*'s expansions,
+//! the flood's being the cheaper.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -142,6 +147,9 @@ impl Search {
         if self.nodes.len() != n {
             self.nodes = vec![Node::default(); n];
             self.generation = 0;
+            // The flood may reach every cell: its list is sized here too,
+            // not inside a plan's deadline.
+            self.flood = Vec::with_capacity(n);
         }
     }
 
