@@ -23,6 +23,11 @@
 //!    deadline turns a participant that never answers into an error.
 //! 4. Only then does it integrate the world to the next step.
 //!
+//! A simulator that drives a current-thread runtime itself (the launcher's
+//! bridge does, so that the whole tree runs on its thread) does the same
+//! from inside `Runtime::block_on`: [`Tick::deliver_async`] to publish and
+//! [`SimSide::replies`] to wait, which let the actors run meanwhile.
+//!
 //! Nothing here relies on tokio's paused clock, which would advance on its
 //! own whenever the runtime is idle, including while the simulator thread is
 //! still computing. For runs that must repeat message for message, drive the
