@@ -40,7 +40,8 @@ pub(crate) struct EvalArgs {
     out: PathBuf,
     /// Runs at once, 1 to 256 (default: the cores and half as many again:
     /// a run waiting for a plan from the planner's thread leaves its core
-    /// to another).
+    /// to another; 300 mixed runs on two cores took 114 s on 3 jobs, 125 s
+    /// on 2).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
     jobs: Option<u16>,
     /// Runs only the K-th of N disjoint slices of the worlds: `K/N`.
