@@ -166,28 +166,28 @@ impl GridMap {
         let (mut tmx, mut tmy) = (first(ax, c, dx), first(ay, r, dy));
         let mut index = r * self.width + c;
         visit((c, r), index);
+        // The directions are the segment's, fixed; which axis each step
+        // takes is not, and for a slanted beam a branch on it is
+        // mispredicted about one step in four. Each step is therefore
+        // taken by selecting, not branching: the cells visited are the
+        // same. Steps of −1 are wrapping additions of usize::MAX.
+        let step_c = if c1 > c { 1 } else { usize::MAX };
+        let step_r = if r1 > r { 1 } else { usize::MAX };
+        let step_down = if r1 > r {
+            self.width
+        } else {
+            self.width.wrapping_neg()
+        };
         while left_x + left_y > 0 {
-            if left_y == 0 || (left_x > 0 && tmx < tmy) {
-                if c1 > c {
-                    c += 1;
-                    index += 1;
-                } else {
-                    c -= 1;
-                    index -= 1;
-                }
-                left_x -= 1;
-                tmx += tdx;
-            } else {
-                if r1 > r {
-                    r += 1;
-                    index += self.width;
-                } else {
-                    r -= 1;
-                    index -= self.width;
-                }
-                left_y -= 1;
-                tmy += tdy;
-            }
+            let across = (left_y == 0) | ((left_x > 0) & (tmx < tmy));
+            let (x, y) = (usize::from(across), usize::from(!across));
+            c = c.wrapping_add(step_c & x.wrapping_neg());
+            r = r.wrapping_add(step_r & y.wrapping_neg());
+            index = index.wrapping_add(if across { step_c } else { step_down });
+            left_x -= x;
+            left_y -= y;
+            tmx += if across { tdx } else { 0.0 };
+            tmy += if across { 0.0 } else { tdy };
             visit((c, r), index);
         }
     }
