@@ -139,6 +139,28 @@ fn add(
     }
 }
 
+/// A beam crossing cell `i` at time `t`: [`add`] of the miss, with the
+/// case of nearly every crossed cell (evidence of free space, at or below
+/// 0, which neither decays nor needs its time) taken first and alone.
+#[inline(always)]
+fn miss(
+    config: &MapperConfig,
+    dynamic: &[bool],
+    log_odds: &mut [f32],
+    updated: &mut [f64],
+    i: usize,
+    t: f64,
+) {
+    let l = log_odds[i];
+    if l <= 0.0 {
+        // `miss` is below 0 (checked), so the sum is too: only the lower
+        // clamp can bind, and the cell stays at or below 0.
+        log_odds[i] = (l + config.miss).max(-config.clamp);
+    } else {
+        add(config, dynamic, log_odds, updated, i, config.miss, t);
+    }
+}
+
 /// The Mapper: log-odds over the grid map's cells.
 #[derive(Debug, Clone)]
 pub struct Mapper {
@@ -239,9 +261,15 @@ impl Mapper {
             // just beyond, so look half a cell further along the beam.
             let past = along + 0.5;
             let end_cell = grid.grid_cell((o.0 + past * ux, o.1 + past * uy));
-            grid.walk_segment(o, end, |c, i| {
-                if !(hit && Some(c) == end_cell) {
-                    add(config, dynamic, log_odds, updated, i, config.miss, t);
+            // The hit's cell by its index, which no crossed cell has when
+            // there is none.
+            let end_index = match end_cell {
+                Some((c, r)) if hit => r * grid.width + c,
+                _ => usize::MAX,
+            };
+            grid.walk_segment(o, end, |_, i| {
+                if i != end_index {
+                    miss(config, dynamic, log_odds, updated, i, t);
                 }
             });
             if hit {
@@ -386,6 +414,91 @@ mod tests {
             range_max: 8.0,
             ranges,
         }
+    }
+
+    /// Every crossed cell through [`add`], as the Mapper did before
+    /// [`miss`] took free space alone.
+    fn integrate_by_add(m: &mut Mapper, scan: &LaserScan, pose: Pose2D, t: f64) {
+        let grid = m.grid.clone();
+        let o = grid.to_grid(pose.x, pose.y);
+        let heading = pose.theta - grid.origin.theta;
+        for (k, range) in crate::sweep::beams(scan, 1) {
+            if range.is_nan() || range < scan.range_min {
+                continue;
+            }
+            let hit = range.is_finite() && range < scan.range_max;
+            let reach = if hit { range } else { scan.range_max };
+            let (uy, ux) = (heading + scan.bearing(k)).sin_cos();
+            let along = reach * (1.0 / grid.resolution);
+            let end = (o.0 + along * ux, o.1 + along * uy);
+            let past = along + 0.5;
+            let end_cell = grid.grid_cell((o.0 + past * ux, o.1 + past * uy));
+            let c = m.config;
+            grid.walk_segment(o, end, |cell, i| {
+                if !(hit && Some(cell) == end_cell) {
+                    add(
+                        &c,
+                        &m.dynamic,
+                        &mut m.log_odds,
+                        &mut m.updated,
+                        i,
+                        c.miss,
+                        t,
+                    );
+                }
+            });
+            if let (true, Some((col, row))) = (hit, end_cell) {
+                let i = row * grid.width + col;
+                add(&c, &m.dynamic, &mut m.log_odds, &mut m.updated, i, c.hit, t);
+            }
+        }
+    }
+
+    #[test]
+    fn free_space_taken_alone_leaves_the_map_as_adding_every_miss_does() {
+        let world = room();
+        let mut fast = Mapper::new(&world, MapperConfig::default()).expect("a grid");
+        let mut slow = fast.clone();
+        // People walking through, and standing, swept from a moving robot:
+        // cells go up, decay, and are cleared again.
+        for k in 0..120 {
+            let t = k as f64 * 0.1;
+            let pose = Pose2D::new(1.0 + 0.06 * k as f64, 3.0 + 0.4 * (t * 0.7).sin(), 0.3 * t);
+            let walker = (8.0 - 0.05 * k as f64, 2.0 + 0.02 * k as f64, 0.25);
+            let stander = (5.0, 4.5, 0.2);
+            let discs = if k < 60 {
+                vec![walker, stander]
+            } else {
+                vec![walker]
+            };
+            let scan = sweep(&world, pose, &discs);
+            fast.integrate(&scan, pose, t);
+            integrate_by_add(&mut slow, &scan, pose, t);
+        }
+        assert!(fast.log_odds.iter().any(|&l| l > 1.0));
+        assert!(fast.log_odds.iter().any(|&l| l == -4.0));
+        let bits = |m: &Mapper| -> Vec<(u32, u64)> {
+            m.log_odds
+                .iter()
+                .zip(&m.updated)
+                .map(|(l, u)| (l.to_bits(), u.to_bits()))
+                .collect()
+        };
+        let (a, b) = (bits(&fast), bits(&slow));
+        let diff: Vec<_> = (0..a.len())
+            .filter(|&i| a[i] != b[i])
+            .map(|i| {
+                (
+                    i,
+                    fast.log_odds[i],
+                    slow.log_odds[i],
+                    fast.updated[i],
+                    slow.updated[i],
+                )
+            })
+            .take(5)
+            .collect();
+        assert!(diff.is_empty(), "{diff:?}");
     }
 
     #[test]
