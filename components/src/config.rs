@@ -429,6 +429,11 @@ mod tests {
             "localization.localizer.mcl",
             &[
                 "particles",
+                "min_particles",
+                "kld_err",
+                "kld_z",
+                "kld_bin_m",
+                "kld_bin_rad",
                 "translation_var_per_m",
                 "heading_var_per_m",
                 "heading_var_per_rad",

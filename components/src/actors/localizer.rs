@@ -103,7 +103,9 @@ impl Actor for LocalizerActor {
                 }
             }
             TreeMsg::Scan(s) => {
-                if let Filter::Mcl(_) = &self.filter {
+                // A sweep the filter would skip (too little motion since
+                // the last) is not worth the trip to the blocking pool.
+                if matches!(&self.filter, Filter::Mcl(f) if f.scan_due()) {
                     // A particle filter's sweep is heavy work: off the
                     // workers, within a deadline. The filter travels to the
                     // blocking thread and back.

@@ -9,6 +9,14 @@
 //!   along and across, `heading_var_per_m·|d| + heading_var_per_rad·|Δθ|`
 //!   in heading. The defaults are wider than the odometry's true noise: a
 //!   particle filter must spread at least as fast as the truth can drift.
+//! - **Lazily, as in AMCL** (`lazy_motion`, off by default): the odometry
+//!   is composed as it comes, and the particles are moved by the whole
+//!   increment, with the summed noise, only when a scan is integrated.
+//!   Between scans the estimate is the last one's mean and covariance
+//!   carried forward by the same motion model, as an EKF predicts (AMCL's
+//!   pose between updates is the last update's, carried by the odometry
+//!   frame). A filter fed at 20 Hz then costs one pass over its particles
+//!   per update, not two per tick.
 //! - **Likelihood field.** The distance from every cell to the nearest
 //!   obstacle surface is computed once, with interfaces' exact distance
 //!   transform, and turned into a table of per-beam log-likelihoods: a
@@ -27,9 +35,35 @@
 //! - **Updates** need motion: as in AMCL, a scan is integrated only after
 //!   the robot has moved `update_min_d` or turned `update_min_a` since the
 //!   last one, so that a robot standing still does not resample its
-//!   particles down to one.
+//!   particles down to one. The defaults, 0.05 m and 0.05 rad, are well
+//!   below Nav2's 0.25 m and 0.2 rad: with lazy motion the heading drifts
+//!   with the odometry between updates. Along the office corridor with the
+//!   simulator's wheels, Nav2's values let it drift to 0.07 rad, 0.1 m and
+//!   0.1 rad to 0.042 rad, these to 0.026 rad; at 5 m, 0.07 rad puts a
+//!   wall 0.35 m from where it is in the Mapper. Over 500 mixed worlds
+//!   (seed 2) the recoverer reached 491 goals with 0.1 m against 495 with
+//!   0.05 m (both lazy, with KLD sampling).
 //! - **Resampling** is low-variance (systematic) and happens only when the
 //!   effective sample size `1/Σw²` falls below `resample_threshold·N`.
+//! - **KLD sampling** (Fox 2003, as in AMCL): at resampling, the new
+//!   particles are drawn one by one until there are enough that the
+//!   sample's error, in Kullback–Leibler divergence, is below `kld_err`
+//!   with probability given by the normal quantile `kld_z`. The count
+//!   needed grows with the number `k` of (x, y, θ) bins the particles fill
+//!   (`kld_bin_m`, `kld_bin_rad`): `(k−1)/(2ε)·(1 − 2/(9(k−1)) +
+//!   z·√(2/(9(k−1))))³`, within `min_particles` and `particles`. A filter
+//!   that knows where it is runs on `min_particles`; one that is unsure
+//!   goes back up. The draws come from a systematic sample of `particles`
+//!   in random order, so that a set cut short is still a fair sample.
+//!   (AMCL puts 0.99 itself where the quantile, 2.33, belongs.) Off by
+//!   default (`min_particles` = `particles`, 2000).
+//! - **Why both are off.** With AMCL's 500 particles at least and lazy
+//!   motion, `bench stack` runs about 1.8× faster, but over the mixed
+//!   worlds of `petrinav eval --family mix --scenarios 500` the recoverer
+//!   reached 490 and 495 goals (seeds 1 and 2) against 495 and 495. In one
+//!   world lost (office, seed 12496042725943646148) the filter is sure to
+//!   within 1 cm of a pose 0.2 m off; the eager 2000-particle filter is
+//!   as wrong for a while there, and finds its way back.
 //! - **Augmented MCL** (§8.3.5), off by default as in AMCL: short- and
 //!   long-term averages of the scan likelihood (`alpha_fast`,
 //!   `alpha_slow`); when the short one falls below the long one, a fraction
@@ -41,6 +75,7 @@
 //! The filter owns a seeded ChaCha generator: the same seed, map and inputs
 //! give the same estimates.
 
+use super::MotionNoise;
 use crate::config::{above_zero, count, within, Invalid};
 use interfaces::geometry::{normalize_angle, Pose2D};
 use interfaces::maps::distance::distance_transform;
@@ -54,8 +89,22 @@ use rand_chacha::ChaCha8Rng;
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MclConfig {
-    /// Number of particles.
+    /// Number of particles at most, and at the start (AMCL's
+    /// `max_particles`).
     pub particles: usize,
+    /// Number of particles at least, after KLD resampling (AMCL's
+    /// `min_particles`); at most `particles`, which it is taken as when
+    /// above.
+    pub min_particles: usize,
+    /// KLD sampling: the error bound (AMCL's `pf_err`).
+    pub kld_err: f64,
+    /// KLD sampling: the upper standard normal quantile of the confidence
+    /// (2.33 for 99%).
+    pub kld_z: f64,
+    /// KLD sampling: the bins' size in x and y, m.
+    pub kld_bin_m: f64,
+    /// KLD sampling: the bins' size in heading, rad.
+    pub kld_bin_rad: f64,
     /// Motion noise: variance per metre of travel, along and across, m²/m.
     pub translation_var_per_m: f64,
     /// Motion noise: heading variance per metre of travel, rad²/m.
@@ -81,6 +130,9 @@ pub struct MclConfig {
     pub resample_threshold: f64,
     /// Integrate a scan only after this much travel since the last, m.
     pub update_min_d: f64,
+    /// Move the particles at integrated scans only, by the odometry since
+    /// (AMCL's way), instead of at every odometry step.
+    pub lazy_motion: bool,
     /// ... or this much turning, rad.
     pub update_min_a: f64,
     /// Rate of the long-term likelihood average (0: no random injection).
@@ -93,6 +145,11 @@ impl Default for MclConfig {
     fn default() -> Self {
         Self {
             particles: 2000,
+            min_particles: 2000,
+            kld_err: 0.05,
+            kld_z: 2.33,
+            kld_bin_m: 0.5,
+            kld_bin_rad: 10f64.to_radians(),
             translation_var_per_m: 3e-4,
             heading_var_per_m: 2e-3,
             heading_var_per_rad: 2e-3,
@@ -106,6 +163,7 @@ impl Default for MclConfig {
             resample_threshold: 0.5,
             update_min_d: 0.05,
             update_min_a: 0.05,
+            lazy_motion: false,
             alpha_slow: 0.0,
             alpha_fast: 0.0,
         }
@@ -116,6 +174,11 @@ impl MclConfig {
     /// Checks the values, each within its range.
     pub fn check(&self) -> Result<(), Invalid> {
         count("particles", self.particles as u64, 1, 1_000_000)?;
+        count("min_particles", self.min_particles as u64, 1, 1_000_000)?;
+        above_zero("kld_err", self.kld_err, 1.0)?;
+        within("kld_z", self.kld_z, 0.0, 10.0)?;
+        above_zero("kld_bin_m", self.kld_bin_m, 1000.0)?;
+        above_zero("kld_bin_rad", self.kld_bin_rad, std::f64::consts::TAU)?;
         within(
             "translation_var_per_m",
             self.translation_var_per_m,
@@ -238,7 +301,8 @@ impl Field {
             .filter(|(_, &v)| (0..20).contains(&v))
             .filter_map(|(i, _)| u32::try_from(i).ok())
             .collect();
-        let mut f = Self {
+        // The table waits for the first sweep's `range_max`.
+        Ok(Self {
             width: grid.width,
             height: grid.height,
             inv_resolution: 1.0 / grid.resolution,
@@ -250,9 +314,7 @@ impl Field {
             off_map: 0.0,
             table_range_max: f64::NAN,
             free,
-        };
-        f.tabulate(config, 10.0);
-        Ok(f)
+        })
     }
 
     /// The per-beam log-likelihood of an end point `d` from an obstacle.
@@ -266,10 +328,21 @@ impl Field {
         self.off_map = Self::log_likelihood(config, range_max, config.max_distance);
         let pw = self.width + 2;
         self.table = vec![self.off_map; pw * (self.height + 2)];
+        // An exact distance transform has few distinct distances within
+        // `max_distance` (square roots of whole numbers of cells), and
+        // every cell beyond it has `max_distance` itself: each value's
+        // exponential and logarithm are taken once, not once per cell.
+        const WAYS: usize = 1024;
+        let mut memo = [(f32::NAN.to_bits(), 0.0f32); WAYS];
         for r in 0..self.height {
             for c in 0..self.width {
-                let d = f64::from(self.distance[r * self.width + c]);
-                self.table[(r + 1) * pw + c + 1] = Self::log_likelihood(config, range_max, d);
+                let d = self.distance[r * self.width + c];
+                let key = d.to_bits();
+                let slot = &mut memo[(key ^ (key >> 13)) as usize % WAYS];
+                if slot.0 != key {
+                    *slot = (key, Self::log_likelihood(config, range_max, f64::from(d)));
+                }
+                self.table[(r + 1) * pw + c + 1] = slot.1;
             }
         }
         self.table_range_max = range_max;
@@ -286,6 +359,18 @@ fn normals3(rng: &mut ChaCha8Rng) -> [f64; 3] {
         StandardNormal.sample(rng),
         StandardNormal.sample(rng),
     ]
+}
+
+/// The particles KLD sampling asks for when they fill `k` bins: the
+/// Wilson–Hilferty approximation of the χ² quantile with `k − 1` degrees
+/// of freedom, over `2ε`.
+fn kld_bound(k: usize, err: f64, z: f64) -> f64 {
+    if k <= 1 {
+        return 0.0;
+    }
+    let dof = (k - 1) as f64;
+    let a = 2.0 / (9.0 * dof);
+    dof / (2.0 * err) * (1.0 - a + a.sqrt() * z).powi(3)
 }
 
 /// Two independent standard normal draws (Box–Muller).
@@ -316,8 +401,23 @@ pub struct MclLocalizer {
     frames: Vec<[f32; 4]>,
     /// Scratch: each particle's summed beam log-likelihoods.
     sums: Vec<f32>,
+    /// Scratch: the KLD bins filled so far at resampling.
+    bins: std::collections::HashSet<(i64, i64, i64)>,
     /// Travel and turning since the last integrated scan.
     moved: (f64, f64),
+    /// The odometry since the particles last moved, composed (in the frame
+    /// the robot had then), and its summed variances (along and across,
+    /// heading): applied to the particles at the next integrated scan.
+    pending: Pose2D,
+    pending_var: (f64, f64),
+    /// Whether `pending` holds motion the particles have not taken.
+    has_pending: bool,
+    /// The particles moved without `shown` following (eager motion): the
+    /// estimate is taken from them when asked.
+    dirty: bool,
+    /// The particles' mean and covariance when they last changed, carried
+    /// forward by the pending odometry: what [`Self::estimate`] reports.
+    shown: (Pose2D, Matrix3<f64>),
     /// No scan integrated yet.
     first: bool,
     w_slow: f64,
@@ -351,7 +451,13 @@ impl MclLocalizer {
             beams: Vec::new(),
             frames: Vec::new(),
             sums: Vec::new(),
+            bins: std::collections::HashSet::new(),
             moved: (0.0, 0.0),
+            pending: Pose2D::default(),
+            pending_var: (0.0, 0.0),
+            has_pending: false,
+            dirty: false,
+            shown: (pose, covariance),
             first: true,
             w_slow: 0.0,
             w_fast: 0.0,
@@ -376,7 +482,18 @@ impl MclLocalizer {
                 sym[(2, 2)].max(0.0).sqrt(),
             ))
         });
-        let n = self.xs.len();
+        // A fresh guess gets the full count back, whatever KLD sampling
+        // had cut it to.
+        let n = self.config.particles;
+        for v in [
+            &mut self.xs,
+            &mut self.ys,
+            &mut self.thetas,
+            &mut self.scratch,
+        ] {
+            v.resize(n, 0.0);
+        }
+        self.weights.resize(n, 0.0);
         for i in 0..n {
             let (a, b) = normal_pair(&mut self.rng);
             let (c, _) = normal_pair(&mut self.rng);
@@ -387,10 +504,31 @@ impl MclLocalizer {
         }
         self.weights.fill(1.0 / n as f64);
         self.moved = (0.0, 0.0);
+        self.pending = Pose2D::default();
+        self.pending_var = (0.0, 0.0);
+        self.has_pending = false;
         self.first = true;
         self.w_slow = 0.0;
         self.w_fast = 0.0;
+        self.refresh();
         Ok(())
+    }
+
+    /// The motion model, in the EKF's terms.
+    fn noise(&self) -> MotionNoise {
+        MotionNoise {
+            translation_var_per_m: self.config.translation_var_per_m,
+            heading_var_per_m: self.config.heading_var_per_m,
+            heading_var_per_rad: self.config.heading_var_per_rad,
+        }
+    }
+
+    /// The estimate taken afresh from the particles, which have just
+    /// changed (and carry no pending odometry).
+    fn refresh(&mut self) {
+        let m = self.particle_mean();
+        self.shown = (m, self.covariance_about(m));
+        self.dirty = false;
     }
 
     /// Replaces the grid map (after AutoMapping updated it).
@@ -404,17 +542,46 @@ impl MclLocalizer {
         &self.config
     }
 
-    /// Moves every particle by the odometry increment `delta` (robot frame:
-    /// forward, left, turn), with sampled noise. Non-finite increments, and
-    /// increments longer than [`super::MAX_STEP_M`], are ignored.
+    /// Takes the odometry increment `delta` (robot frame: forward, left,
+    /// turn). The particles take it at once, with sampled noise; with
+    /// `lazy_motion` it is composed onto the pending motion, which they
+    /// take at the next integrated scan, and the estimate moves by it at
+    /// once. Non-finite increments, and increments longer than
+    /// [`super::MAX_STEP_M`], are ignored.
     pub fn predict(&mut self, delta: Pose2D) {
         if !super::plausible_step(delta) {
             return;
         }
-        let d = delta.x.hypot(delta.y);
-        let cfg = &self.config;
-        let sd_t = (cfg.translation_var_per_m * d).sqrt();
-        let sd_h = (cfg.heading_var_per_m * d + cfg.heading_var_per_rad * delta.theta.abs()).sqrt();
+        let noise = self.noise();
+        let (vt, vh) = noise.variances(delta);
+        if self.config.lazy_motion {
+            self.pending = self.pending.compose(&delta);
+            self.pending_var.0 += vt;
+            self.pending_var.1 += vh;
+            self.shown = noise.propagate(self.shown.0, &self.shown.1, delta);
+            self.has_pending = true;
+        } else {
+            self.pending = delta;
+            self.pending_var = (vt, vh);
+            self.has_pending = true;
+            self.apply_motion();
+            self.dirty = true;
+        }
+        self.moved.0 += delta.x.hypot(delta.y);
+        self.moved.1 += delta.theta.abs();
+    }
+
+    /// Moves every particle by the pending odometry, with noise of its
+    /// summed variances: AMCL's odometry model, sampled once per update.
+    fn apply_motion(&mut self) {
+        if !self.has_pending {
+            return;
+        }
+        let delta = self.pending;
+        let (sd_t, sd_h) = (self.pending_var.0.sqrt(), self.pending_var.1.sqrt());
+        self.pending = Pose2D::default();
+        self.pending_var = (0.0, 0.0);
+        self.has_pending = false;
         for i in 0..self.xs.len() {
             let [a, b, c] = normals3(&mut self.rng);
             let (dx, dy, dt) = (
@@ -427,8 +594,15 @@ impl MclLocalizer {
             self.ys[i] += s * dx + co * dy;
             self.thetas[i] = normalize_angle(self.thetas[i] + dt);
         }
-        self.moved.0 += d;
-        self.moved.1 += delta.theta.abs();
+    }
+
+    /// Whether [`Self::correct_scan`] would integrate a scan now: the
+    /// first one, and then one after enough motion. A caller that moves the
+    /// filter to another thread for a sweep can skip the trip when not.
+    pub fn scan_due(&self) -> bool {
+        self.first
+            || self.moved.0 >= self.config.update_min_d
+            || self.moved.1 >= self.config.update_min_a
     }
 
     /// Weighs the particles by how well `scan` fits the map from each, and
@@ -436,10 +610,10 @@ impl MclLocalizer {
     /// due). The first scan is always integrated; later ones only after
     /// enough motion.
     pub fn correct_scan(&mut self, scan: &LaserScan) -> ScanCorrection {
-        let cfg = self.config;
-        if !self.first && self.moved.0 < cfg.update_min_d && self.moved.1 < cfg.update_min_a {
+        if !self.scan_due() {
             return ScanCorrection::Skipped;
         }
+        let cfg = self.config;
         if !crate::sweep::well_formed(scan) {
             return ScanCorrection::Ignored;
         }
@@ -460,6 +634,22 @@ impl MclLocalizer {
         if self.field.table_range_max != scan.range_max {
             self.field.tabulate(&cfg, scan.range_max);
         }
+        // The scan is weighed: the particles first take the motion since
+        // the last one (lazily), and the estimate is theirs again after.
+        self.apply_motion();
+        let outcome = self.weigh();
+        if self.config.lazy_motion {
+            self.refresh();
+        } else {
+            self.dirty = true;
+        }
+        outcome
+    }
+
+    /// Weighs the particles (already moved) with the beams in
+    /// `self.beams`, and resamples when due.
+    fn weigh(&mut self) -> ScanCorrection {
+        let cfg = self.config;
         let used = self.beams.len();
         let scale = (cfg.effective_beams / used as f64).min(1.0);
         let f = &self.field;
@@ -538,10 +728,12 @@ impl MclLocalizer {
             }
         }
         let n = self.xs.len();
+        // A fraction of the full count: the lost filter resamples to it.
+        let max = cfg.particles;
         let injected = if self.field.free.is_empty() {
             0
         } else {
-            ((inject * n as f64).round() as usize).min(n)
+            ((inject * max as f64).round() as usize).min(max)
         };
         let resampled = n_eff < cfg.resample_threshold * n as f64 || injected > 0;
         if resampled {
@@ -557,16 +749,16 @@ impl MclLocalizer {
         }
     }
 
-    /// Low-variance resampling of `n − injected` particles, and `injected`
-    /// uniform ones on free cells.
+    /// Low-variance resampling: `injected` uniform particles on free cells
+    /// and the rest drawn from the weights, `particles` in all; or, when
+    /// none is injected, as many as KLD sampling asks for.
     fn resample(&mut self, injected: usize) {
         let n = self.xs.len();
-        let keep = n - injected;
-        let (mut xs, mut ys, mut ts) = (
-            Vec::with_capacity(n),
-            Vec::with_capacity(n),
-            Vec::with_capacity(n),
-        );
+        let max = self.config.particles;
+        let injected = injected.min(max);
+        let keep = max - injected;
+        // A systematic sample of `keep` particles, as indices.
+        let mut picks = Vec::with_capacity(keep);
         if keep > 0 {
             let step = 1.0 / keep as f64;
             let mut u = self.rng.gen::<f64>() * step;
@@ -576,11 +768,28 @@ impl MclLocalizer {
                     i += 1;
                     c += self.weights[i];
                 }
-                xs.push(self.xs[i]);
-                ys.push(self.ys[i]);
-                ts.push(self.thetas[i]);
+                picks.push(i);
                 u += step;
             }
+        }
+        if injected == 0 && self.config.min_particles < max {
+            // Drawn in random order, so that the first m of them are a fair
+            // sample of the weights, until KLD sampling has enough.
+            use rand::seq::SliceRandom;
+            picks.shuffle(&mut self.rng);
+            let m = self.kld_count(&picks);
+            picks.truncate(m);
+        }
+        let total = picks.len() + injected;
+        let (mut xs, mut ys, mut ts) = (
+            Vec::with_capacity(total),
+            Vec::with_capacity(total),
+            Vec::with_capacity(total),
+        );
+        for &i in &picks {
+            xs.push(self.xs[i]);
+            ys.push(self.ys[i]);
+            ts.push(self.thetas[i]);
         }
         let f = &self.field;
         for _ in 0..injected {
@@ -599,11 +808,40 @@ impl MclLocalizer {
         self.xs = xs;
         self.ys = ys;
         self.thetas = ts;
-        self.weights.fill(1.0 / n as f64);
+        self.weights.clear();
+        self.weights.resize(total, 1.0 / total as f64);
+        self.scratch.resize(total, 0.0);
     }
 
-    /// The weighted mean pose, with the circular mean of the headings.
-    pub fn pose(&self) -> Pose2D {
+    /// How many of `picks` (in order) KLD sampling takes: until their
+    /// count reaches the bound for the bins they fill, and at least
+    /// `min_particles`.
+    fn kld_count(&mut self, picks: &[usize]) -> usize {
+        let cfg = &self.config;
+        let floor = cfg.min_particles.min(cfg.particles);
+        self.bins.clear();
+        let mut needed = 0.0;
+        for (taken, &i) in picks.iter().enumerate() {
+            // Saturating casts: a particle far off the map has a bin too.
+            let bin = (
+                (self.xs[i] / cfg.kld_bin_m).floor() as i64,
+                (self.ys[i] / cfg.kld_bin_m).floor() as i64,
+                (self.thetas[i] / cfg.kld_bin_rad).floor() as i64,
+            );
+            if self.bins.insert(bin) {
+                needed = kld_bound(self.bins.len(), cfg.kld_err, cfg.kld_z);
+            }
+            let taken = taken + 1;
+            if taken >= floor && taken as f64 >= needed {
+                return taken;
+            }
+        }
+        picks.len()
+    }
+
+    /// The weighted mean of the particles, with the circular mean of the
+    /// headings.
+    fn particle_mean(&self) -> Pose2D {
         let (mut x, mut y, mut s, mut c) = (0.0, 0.0, 0.0, 0.0);
         for i in 0..self.xs.len() {
             let w = self.weights[i];
@@ -616,17 +854,32 @@ impl MclLocalizer {
         Pose2D::new(x, y, s.atan2(c))
     }
 
-    /// The weighted sample covariance of (x, y, θ) about [`Self::pose`],
-    /// with heading differences wrapped.
-    pub fn covariance(&self) -> Matrix3<f64> {
-        self.covariance_about(self.pose())
+    /// The pose estimate: the particles' weighted mean, with the circular
+    /// mean of the headings (with `lazy_motion`, the mean when they last
+    /// changed, moved by the odometry since).
+    pub fn pose(&self) -> Pose2D {
+        if self.dirty {
+            self.particle_mean()
+        } else {
+            self.shown.0
+        }
     }
 
-    /// [`Self::pose`] and [`Self::covariance`] in one: the mean's pass over
-    /// the particles (with a sine and cosine each) is made once, not twice.
+    /// The weighted sample covariance of (x, y, θ) about the particles'
+    /// mean, with heading differences wrapped (with `lazy_motion`, carried
+    /// forward by the odometry since as [`Self::pose`] is).
+    pub fn covariance(&self) -> Matrix3<f64> {
+        self.estimate().1
+    }
+
+    /// [`Self::pose`] and [`Self::covariance`] in one.
     pub fn estimate(&self) -> (Pose2D, Matrix3<f64>) {
-        let m = self.pose();
-        (m, self.covariance_about(m))
+        if self.dirty {
+            let m = self.particle_mean();
+            (m, self.covariance_about(m))
+        } else {
+            self.shown
+        }
     }
 
     fn covariance_about(&self, m: Pose2D) -> Matrix3<f64> {
@@ -642,11 +895,12 @@ impl MclLocalizer {
         cov
     }
 
-    /// The particles and their weights.
+    /// The particles and their weights, each moved by the pending
+    /// odometry without noise (the noise is drawn when they take it).
     pub fn particles(&self) -> impl Iterator<Item = (Pose2D, f64)> + '_ {
         (0..self.xs.len()).map(|i| {
             (
-                Pose2D::new(self.xs[i], self.ys[i], self.thetas[i]),
+                Pose2D::new(self.xs[i], self.ys[i], self.thetas[i]).compose(&self.pending),
                 self.weights[i],
             )
         })
@@ -729,6 +983,16 @@ mod tests {
     }
 
     fn run(seed: u64, start_error: Pose2D, start_sd: (f64, f64), steps: usize) -> Run {
+        run_with(seed, start_error, start_sd, steps, MclConfig::default())
+    }
+
+    fn run_with(
+        seed: u64,
+        start_error: Pose2D,
+        start_sd: (f64, f64),
+        steps: usize,
+        cfg: MclConfig,
+    ) -> Run {
         let grid = office();
         let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
         let (mut truth, route) = corridor_route();
@@ -738,7 +1002,6 @@ mod tests {
             start_sd.0 * start_sd.0,
             start_sd.1 * start_sd.1,
         ));
-        let cfg = MclConfig::default();
         let mut mcl = MclLocalizer::new(&grid, guess, p0, cfg, seed).expect("a valid filter");
         let mut out = Vec::new();
         for step in route.into_iter().take(steps) {
@@ -770,6 +1033,39 @@ mod tests {
             let worst = r.steps[160..].iter().map(|s| s.0).fold(0.0, f64::max);
             assert!(worst < 0.1, "seed {seed}: {worst:.3} m after converging");
         }
+    }
+
+    #[test]
+    fn lazy_motion_on_500_particles_tracks_the_route_as_well_as_the_eager_filter() {
+        // AMCL's way: lazy motion, KLD sampling down to 500 particles.
+        let amcl = MclConfig {
+            lazy_motion: true,
+            min_particles: 500,
+            ..MclConfig::default()
+        };
+        let mean = |cfg: MclConfig| {
+            let (mut pos, mut head, mut n) = (0.0, 0.0, 0.0);
+            for seed in 0..4 {
+                let r = run_with(
+                    seed,
+                    Pose2D::new(0.05, -0.05, 0.02),
+                    (0.1, 0.05),
+                    usize::MAX,
+                    cfg,
+                );
+                for &(e, h, _) in &r.steps[50..] {
+                    assert!(e < 0.1 && h < 0.05, "seed {seed}: {e:.3} m {h:.3} rad");
+                    (pos, head, n) = (pos + e, head + h, n + 1.0);
+                }
+            }
+            (pos / n, head / n)
+        };
+        let (eager, lazy) = (mean(MclConfig::default()), mean(amcl));
+        // Measured: 12.5 and 12.6 mm, 4.3 mrad both.
+        assert!(
+            lazy.0 < 1.5 * eager.0 && lazy.1 < 1.5 * eager.1,
+            "{eager:?} {lazy:?}"
+        );
     }
 
     #[test]
@@ -921,16 +1217,167 @@ mod tests {
             );
         }
         assert_eq!(mcl.covariance(), c);
-        // Moving on integrates again.
-        mcl.predict(Pose2D::new(0.06, 0.0, 0.0));
+        // Moving on integrates again, once the motion adds up.
+        let step = Pose2D::new(0.4 * mcl.config().update_min_d, 0.0, 0.0);
+        let mut truth = pose;
+        for applied in [false, false, true] {
+            mcl.predict(step);
+            truth = truth.compose(&step);
+            assert_eq!(mcl.scan_due(), applied);
+            let r = mcl.correct_scan(&sweep(&grid, truth, &mut rng));
+            assert_eq!(
+                matches!(r, ScanCorrection::Applied { .. }),
+                applied,
+                "{r:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn lazily_the_estimate_follows_the_odometry_between_updates_and_its_covariance_grows() {
+        let grid = office();
+        let pose = Pose2D::new(8.0, 5.0, 0.3);
+        let lazy = MclConfig {
+            lazy_motion: true,
+            ..MclConfig::default()
+        };
+        let mut mcl = filter(&grid, pose, lazy, 5);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
         assert!(matches!(
-            mcl.correct_scan(&sweep(
-                &grid,
-                pose.compose(&Pose2D::new(0.06, 0.0, 0.0)),
-                &mut rng
-            )),
+            mcl.correct_scan(&sweep(&grid, pose, &mut rng)),
             ScanCorrection::Applied { .. }
         ));
+        let (start, c0) = mcl.estimate();
+        let before: Vec<Pose2D> = mcl.particles().map(|(p, _)| p).collect();
+        // Three steps of 30% of the travel that makes a scan due.
+        let d = 0.3 * mcl.config().update_min_d;
+        let step = Pose2D::new(d, 0.0, 0.3 * d);
+        let mut carried = start;
+        let mut trace = c0.trace();
+        for _ in 0..3 {
+            mcl.predict(step);
+            carried = carried.compose(&step);
+            // The estimate moves at once, by the odometry, and grows less
+            // sure; the particles report the pending motion too.
+            assert!(mcl.pose().distance(&carried) < 1e-12);
+            assert!(mcl.covariance().trace() > trace);
+            trace = mcl.covariance().trace();
+            let now: Vec<Pose2D> = mcl.particles().map(|(p, _)| p).collect();
+            let pending = start.inverse().compose(&carried);
+            for (p, q) in before.iter().zip(&now) {
+                let moved = p.compose(&pending);
+                assert!(q.distance(&moved) < 1e-9 && (q.theta - moved.theta).abs() < 1e-9);
+            }
+        }
+        // 90%: not yet due, and a scan then is skipped without a change.
+        assert!(!mcl.scan_due());
+        assert_eq!(
+            mcl.correct_scan(&sweep(&grid, carried, &mut rng)),
+            ScanCorrection::Skipped
+        );
+        assert!(mcl.pose().distance(&carried) < 1e-12);
+        mcl.predict(step);
+        assert!(mcl.scan_due());
+        let truth = carried.compose(&step);
+        assert!(matches!(
+            mcl.correct_scan(&sweep(&grid, truth, &mut rng)),
+            ScanCorrection::Applied { .. }
+        ));
+        // The particles took the motion (with its noise) before weighing.
+        let mean = mcl
+            .particles()
+            .fold((0.0, 0.0), |(x, y), (p, w)| (x + w * p.x, y + w * p.y));
+        assert!((mean.0 - mcl.pose().x).abs() < 1e-9 && (mean.1 - mcl.pose().y).abs() < 1e-9);
+        assert!(mcl.pose().distance(&truth) < 0.05, "{:?}", mcl.pose());
+    }
+
+    #[test]
+    fn a_filter_that_knows_where_it_is_runs_on_min_particles_and_an_unsure_one_on_more() {
+        let grid = office();
+        let p0 = Matrix3::from_diagonal(&Vector3::new(0.25, 0.25, 0.09));
+        // Resampled at every update, after `steps` of the corridor route.
+        let counts = |cfg: MclConfig, steps: usize| {
+            let (mut truth, route) = corridor_route();
+            let mut mcl = MclLocalizer::new(&grid, truth, p0, cfg, 9).expect("a valid filter");
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            let mut counts = Vec::new();
+            for step in route.into_iter().take(steps) {
+                truth = truth.compose(&step);
+                mcl.predict(odometry(step, &mut rng));
+                if let ScanCorrection::Applied {
+                    resampled: true, ..
+                } = mcl.correct_scan(&sweep(&grid, truth, &mut rng))
+                {
+                    counts.push(mcl.particles().count());
+                }
+            }
+            (counts, mcl, truth)
+        };
+        let always = MclConfig {
+            resample_threshold: 1.0,
+            min_particles: 500,
+            ..MclConfig::default()
+        };
+        // Converged, the filter is on the floor.
+        let (on_route, mut mcl, truth) = counts(always, 200);
+        assert_eq!(on_route.last(), Some(&500), "{on_route:?}");
+        assert!(mcl.pose().distance(&truth) < 0.1);
+        // With scans that say little (one beam's worth each), the particles
+        // stay spread over 0.5 m and 0.3 rad, and it keeps more of them.
+        let vague = MclConfig {
+            effective_beams: 0.2,
+            ..always
+        };
+        let (unsure, _, _) = counts(vague, 4);
+        assert!(
+            !unsure.is_empty() && unsure.iter().all(|&n| n > 1000 && n <= 2000),
+            "{unsure:?}"
+        );
+        // A fresh guess gets the full count back.
+        mcl.reset(truth, p0).expect("a finite guess");
+        assert_eq!(mcl.particles().count(), 2000);
+    }
+
+    #[test]
+    fn the_likelihood_table_holds_each_cells_own_log_likelihood() {
+        let grid = office();
+        let cfg = MclConfig::default();
+        let mut f = Field::new(&grid, &cfg).expect("the office is a grid");
+        assert!(
+            f.table.is_empty(),
+            "tabulated before a sweep gave its range"
+        );
+        for range_max in [12.0, 3.5] {
+            f.tabulate(&cfg, range_max);
+            let pw = f.width + 2;
+            let mut distinct = std::collections::HashSet::new();
+            for r in 0..f.height {
+                for c in 0..f.width {
+                    let d = f.distance[r * f.width + c];
+                    distinct.insert(d.to_bits());
+                    let direct = Field::log_likelihood(&cfg, range_max, f64::from(d));
+                    assert_eq!(f.table[(r + 1) * pw + c + 1].to_bits(), direct.to_bits());
+                }
+            }
+            assert!(distinct.len() > 50, "{} distances", distinct.len());
+            assert_eq!(
+                f.table[0],
+                Field::log_likelihood(&cfg, range_max, cfg.max_distance)
+            );
+        }
+    }
+
+    #[test]
+    fn the_kld_bound_grows_with_the_bins_filled() {
+        assert_eq!(kld_bound(1, 0.05, 2.33), 0.0);
+        let b: Vec<f64> = [2, 10, 100, 1000]
+            .map(|k| kld_bound(k, 0.05, 2.33))
+            .to_vec();
+        assert!(b.windows(2).all(|w| w[1] > w[0]), "{b:?}");
+        // Fox (2003): about (k − 1)/(2ε) times a factor near 1 + z·√(2/9k).
+        let expected = 999.0 / 0.1 * (1.0 - 2.0 / 8991.0 + (2.0f64 / 8991.0).sqrt() * 2.33).powi(3);
+        assert!((b[3] - expected).abs() < 1e-9);
+        assert!((10_000.0..12_000.0).contains(&b[3]), "{}", b[3]);
     }
 
     #[test]
@@ -1077,9 +1524,13 @@ mod tests {
         for seed in 1..=12u64 {
             let ok = (|| -> bool {
                 let grid = office();
+                // Updates every 5 cm: the chances of a random particle
+                // landing near the robot are per update.
                 let cfg = MclConfig {
                     alpha_slow: 0.001,
                     alpha_fast: 0.1,
+                    update_min_d: 0.05,
+                    update_min_a: 0.05,
                     ..MclConfig::default()
                 };
                 let mut rng = ChaCha8Rng::seed_from_u64(seed);

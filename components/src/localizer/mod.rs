@@ -47,6 +47,59 @@ pub(crate) fn plausible_step(delta: Pose2D) -> bool {
         && delta.x.hypot(delta.y) <= MAX_STEP_M
 }
 
+/// Odometry noise that grows linearly with the motion, as wheel odometry's
+/// does: the model both filters predict with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct MotionNoise {
+    /// Variance per metre of travel, along and across, m²/m.
+    pub(crate) translation_var_per_m: f64,
+    /// Heading variance per metre of travel, rad²/m.
+    pub(crate) heading_var_per_m: f64,
+    /// Heading variance per radian turned, rad²/rad.
+    pub(crate) heading_var_per_rad: f64,
+}
+
+impl MotionNoise {
+    /// The variances of one increment `delta`: along and across (each),
+    /// and in heading.
+    pub(crate) fn variances(&self, delta: Pose2D) -> (f64, f64) {
+        let d = delta.x.hypot(delta.y);
+        (
+            self.translation_var_per_m * d,
+            self.heading_var_per_m * d + self.heading_var_per_rad * delta.theta.abs(),
+        )
+    }
+
+    /// `pose` and its `covariance` moved by the odometry increment `delta`
+    /// (robot frame), linearised about `pose`: the EKF's prediction.
+    pub(crate) fn propagate(
+        &self,
+        pose: Pose2D,
+        covariance: &Matrix3<f64>,
+        delta: Pose2D,
+    ) -> (Pose2D, Matrix3<f64>) {
+        let (s, c) = pose.theta.sin_cos();
+        let f = Matrix3::new(
+            1.0,
+            0.0,
+            -s * delta.x - c * delta.y,
+            0.0,
+            1.0,
+            c * delta.x - s * delta.y,
+            0.0,
+            0.0,
+            1.0,
+        );
+        let g = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+        let (vt, vh) = self.variances(delta);
+        let q = Matrix3::from_diagonal(&nalgebra::Vector3::new(vt, vt, vh));
+        (
+            pose.compose(&delta),
+            f * covariance * f.transpose() + g * q * g.transpose(),
+        )
+    }
+}
+
 /// The motion noise the filter assumes: `[localization.localizer.ekf]`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -152,28 +205,13 @@ impl EkfLocalizer {
         if !plausible_step(delta) {
             return;
         }
-        let (s, c) = self.pose.theta.sin_cos();
-        let d = delta.x.hypot(delta.y);
-        let f = Matrix3::new(
-            1.0,
-            0.0,
-            -s * delta.x - c * delta.y,
-            0.0,
-            1.0,
-            c * delta.x - s * delta.y,
-            0.0,
-            0.0,
-            1.0,
-        );
-        let g = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
         let cfg = &self.config;
-        let q = Matrix3::from_diagonal(&nalgebra::Vector3::new(
-            cfg.translation_var_per_m * d,
-            cfg.translation_var_per_m * d,
-            cfg.heading_var_per_m * d + cfg.heading_var_per_rad * delta.theta.abs(),
-        ));
-        self.covariance = f * self.covariance * f.transpose() + g * q * g.transpose();
-        self.pose = self.pose.compose(&delta);
+        let noise = MotionNoise {
+            translation_var_per_m: cfg.translation_var_per_m,
+            heading_var_per_m: cfg.heading_var_per_m,
+            heading_var_per_rad: cfg.heading_var_per_rad,
+        };
+        (self.pose, self.covariance) = noise.propagate(self.pose, &self.covariance, delta);
     }
 
     /// Corrects with a detection of a mapped landmark. A detection with a
