@@ -429,26 +429,13 @@ impl AutoMapping {
         if !crate::localizer::plausible_step(delta) {
             return;
         }
-        let (s, c) = self.mean[2].sin_cos();
-        let d = delta.x.hypot(delta.y);
-        let f = Matrix3::new(
-            1.0,
-            0.0,
-            -s * delta.x - c * delta.y,
-            0.0,
-            1.0,
-            c * delta.x - s * delta.y,
-            0.0,
-            0.0,
-            1.0,
-        );
-        let g = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
         let cfg = &self.config;
-        let q = Matrix3::from_diagonal(&Vector3::new(
-            cfg.translation_var_per_m * d,
-            cfg.translation_var_per_m * d,
-            cfg.heading_var_per_m * d + cfg.heading_var_per_rad * delta.theta.abs(),
-        ));
+        let noise = crate::localizer::MotionNoise {
+            translation_var_per_m: cfg.translation_var_per_m,
+            heading_var_per_m: cfg.heading_var_per_m,
+            heading_var_per_rad: cfg.heading_var_per_rad,
+        };
+        let (f, g, q) = noise.jacobians(self.mean[2], delta);
         let n = self.mean.len();
         let prr = self.cov.fixed_view::<3, 3>(0, 0).into_owned();
         let new_rr = f * prr * f.transpose() + g * q * g.transpose();

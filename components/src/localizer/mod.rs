@@ -70,15 +70,15 @@ impl MotionNoise {
         )
     }
 
-    /// `pose` and its `covariance` moved by the odometry increment `delta`
-    /// (robot frame), linearised about `pose`: the EKF's prediction.
-    pub(crate) fn propagate(
+    /// The prediction's Jacobians for a robot heading `theta` and the
+    /// increment `delta` (robot frame): `F`, of the new pose by the old,
+    /// `G`, by the increment, and `Q`, the increment's covariance.
+    pub(crate) fn jacobians(
         &self,
-        pose: Pose2D,
-        covariance: &Matrix3<f64>,
+        theta: f64,
         delta: Pose2D,
-    ) -> (Pose2D, Matrix3<f64>) {
-        let (s, c) = pose.theta.sin_cos();
+    ) -> (Matrix3<f64>, Matrix3<f64>, Matrix3<f64>) {
+        let (s, c) = theta.sin_cos();
         let f = Matrix3::new(
             1.0,
             0.0,
@@ -93,6 +93,18 @@ impl MotionNoise {
         let g = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
         let (vt, vh) = self.variances(delta);
         let q = Matrix3::from_diagonal(&nalgebra::Vector3::new(vt, vt, vh));
+        (f, g, q)
+    }
+
+    /// `pose` and its `covariance` moved by the odometry increment `delta`
+    /// (robot frame), linearised about `pose`: the EKF's prediction.
+    pub(crate) fn propagate(
+        &self,
+        pose: Pose2D,
+        covariance: &Matrix3<f64>,
+        delta: Pose2D,
+    ) -> (Pose2D, Matrix3<f64>) {
+        let (f, g, q) = self.jacobians(pose.theta, delta);
         (
             pose.compose(&delta),
             f * covariance * f.transpose() + g * q * g.transpose(),
