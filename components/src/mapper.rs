@@ -152,10 +152,11 @@ fn miss(
     t: f64,
 ) {
     let l = log_odds[i];
-    if l <= 0.0 {
-        // `miss` is below 0 (checked), so the sum is too: only the lower
-        // clamp can bind, and the cell stays at or below 0.
-        log_odds[i] = (l + config.miss).max(-config.clamp);
+    let sum = l + config.miss;
+    if l <= 0.0 && sum <= 0.0 {
+        // At or below 0 before and after (`miss` is below 0 in any checked
+        // config): only the lower clamp can bind, and no time is kept.
+        log_odds[i] = sum.max(-config.clamp);
     } else {
         add(config, dynamic, log_odds, updated, i, config.miss, t);
     }
