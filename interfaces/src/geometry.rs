@@ -5,7 +5,14 @@ use serde::{Deserialize, Serialize};
 
 /// Wraps an angle to (−π, π].
 pub fn normalize_angle(a: f64) -> f64 {
-    let mut a = a % std::f64::consts::TAU;
+    // `%` is exact and returns `a` itself when |a| < 2π, which is nearly
+    // every call (a heading plus a small turn); skipping the libm `fmod`
+    // there gives the same bits at a fraction of the cost (NaN passes
+    // through either way).
+    let mut a = a;
+    if a.abs() >= std::f64::consts::TAU {
+        a %= std::f64::consts::TAU;
+    }
     if a <= -std::f64::consts::PI {
         a += std::f64::consts::TAU;
     } else if a > std::f64::consts::PI {
@@ -92,6 +99,52 @@ mod tests {
         assert!((normalize_angle(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
         assert!((normalize_angle(-std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
         assert!((normalize_angle(0.5) - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn skipping_the_remainder_below_two_pi_wraps_to_the_same_bits() {
+        use std::f64::consts::{PI, TAU};
+        let by_remainder = |a: f64| {
+            let a = a % TAU;
+            if a <= -PI {
+                a + TAU
+            } else if a > PI {
+                a - TAU
+            } else {
+                a
+            }
+        };
+        let mut edges = vec![
+            0.0,
+            -0.0,
+            PI,
+            -PI,
+            TAU,
+            -TAU,
+            f64::from_bits(TAU.to_bits() - 1),
+            -f64::from_bits(TAU.to_bits() - 1),
+            f64::from_bits(PI.to_bits() + 1),
+            -f64::from_bits(PI.to_bits() + 1),
+            1e300,
+            -1e300,
+            f64::MIN_POSITIVE,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        // A deterministic sweep across (−4π, 4π) with irregular steps.
+        let mut a = -4.0 * PI;
+        while a < 4.0 * PI {
+            edges.push(a);
+            a += 0.000_731_9 * (1.0 + (a * 7.3).sin().abs());
+        }
+        for a in edges {
+            let (fast, slow) = (normalize_angle(a), by_remainder(a));
+            assert!(
+                fast.to_bits() == slow.to_bits() || (fast.is_nan() && slow.is_nan()),
+                "{a}: {fast} vs {slow}"
+            );
+        }
     }
 
     #[test]

@@ -391,6 +391,10 @@ pub struct MclLocalizer {
     xs: Vec<f64>,
     ys: Vec<f64>,
     thetas: Vec<f64>,
+    /// `thetas[i].sin_cos()`, kept beside each heading: the motion, the
+    /// mean and the beam sweep each need it, and libm's `sincos` was an
+    /// eighth of a whole run's time when each took it afresh.
+    trig: Vec<(f64, f64)>,
     /// Normalised weights.
     weights: Vec<f64>,
     /// Scratch: per-particle log-likelihoods, then new weights.
@@ -446,6 +450,7 @@ impl MclLocalizer {
             xs: vec![0.0; n],
             ys: vec![0.0; n],
             thetas: vec![0.0; n],
+            trig: vec![(0.0, 1.0); n],
             weights: vec![1.0 / n as f64; n],
             scratch: vec![0.0; n],
             beams: Vec::new(),
@@ -494,6 +499,7 @@ impl MclLocalizer {
             v.resize(n, 0.0);
         }
         self.weights.resize(n, 0.0);
+        self.trig.resize(n, (0.0, 1.0));
         for i in 0..n {
             let (a, b) = normal_pair(&mut self.rng);
             let (c, _) = normal_pair(&mut self.rng);
@@ -501,6 +507,7 @@ impl MclLocalizer {
             self.xs[i] = pose.x + e[0];
             self.ys[i] = pose.y + e[1];
             self.thetas[i] = normalize_angle(pose.theta + e[2]);
+            self.trig[i] = self.thetas[i].sin_cos();
         }
         self.weights.fill(1.0 / n as f64);
         self.moved = (0.0, 0.0);
@@ -589,10 +596,11 @@ impl MclLocalizer {
                 delta.y + sd_t * b,
                 delta.theta + sd_h * c,
             );
-            let (s, co) = self.thetas[i].sin_cos();
+            let (s, co) = self.trig[i];
             self.xs[i] += co * dx - s * dy;
             self.ys[i] += s * dx + co * dy;
             self.thetas[i] = normalize_angle(self.thetas[i] + dt);
+            self.trig[i] = self.thetas[i].sin_cos();
         }
     }
 
@@ -659,7 +667,13 @@ impl MclLocalizer {
         self.frames.clear();
         for i in 0..n {
             let (gx, gy) = f.to_grid.transform_point(self.xs[i], self.ys[i]);
-            let (s, c) = (self.thetas[i] + f.to_grid.theta).sin_cos();
+            // A map without rotation (nearly every ROS map) leaves the
+            // particle's own heading, whose sine and cosine are kept.
+            let (s, c) = if f.to_grid.theta == 0.0 {
+                self.trig[i]
+            } else {
+                (self.thetas[i] + f.to_grid.theta).sin_cos()
+            };
             let k = f.inv_resolution;
             self.frames.push([
                 (gx * k) as f32,
@@ -781,7 +795,8 @@ impl MclLocalizer {
             picks.truncate(m);
         }
         let total = picks.len() + injected;
-        let (mut xs, mut ys, mut ts) = (
+        let (mut xs, mut ys, mut ts, mut trig) = (
+            Vec::with_capacity(total),
             Vec::with_capacity(total),
             Vec::with_capacity(total),
             Vec::with_capacity(total),
@@ -790,6 +805,7 @@ impl MclLocalizer {
             xs.push(self.xs[i]);
             ys.push(self.ys[i]);
             ts.push(self.thetas[i]);
+            trig.push(self.trig[i]);
         }
         let f = &self.field;
         for _ in 0..injected {
@@ -800,14 +816,16 @@ impl MclLocalizer {
             let (x, y) = f.origin.transform_point(lx, ly);
             xs.push(x);
             ys.push(y);
-            ts.push(
-                self.rng
-                    .gen_range(-std::f64::consts::PI..std::f64::consts::PI),
-            );
+            let theta = self
+                .rng
+                .gen_range(-std::f64::consts::PI..std::f64::consts::PI);
+            ts.push(theta);
+            trig.push(theta.sin_cos());
         }
         self.xs = xs;
         self.ys = ys;
         self.thetas = ts;
+        self.trig = trig;
         self.weights.clear();
         self.weights.resize(total, 1.0 / total as f64);
         self.scratch.resize(total, 0.0);
@@ -847,7 +865,7 @@ impl MclLocalizer {
             let w = self.weights[i];
             x += w * self.xs[i];
             y += w * self.ys[i];
-            let (si, ci) = self.thetas[i].sin_cos();
+            let (si, ci) = self.trig[i];
             s += w * si;
             c += w * ci;
         }
@@ -1378,6 +1396,52 @@ mod tests {
         let expected = 999.0 / 0.1 * (1.0 - 2.0 / 8991.0 + (2.0f64 / 8991.0).sqrt() * 2.33).powi(3);
         assert!((b[3] - expected).abs() < 1e-9);
         assert!((10_000.0..12_000.0).contains(&b[3]), "{}", b[3]);
+    }
+
+    #[test]
+    fn each_heading_keeps_its_own_sine_and_cosine_through_motion_resampling_and_injection() {
+        let grid = office();
+        let cfg = MclConfig {
+            particles: 800,
+            min_particles: 200,
+            resample_threshold: 1.0,
+            alpha_slow: 0.001,
+            alpha_fast: 0.1,
+            ..MclConfig::default()
+        };
+        let p0 = Matrix3::from_diagonal(&Vector3::new(0.25, 0.25, 0.09));
+        let (mut truth, route) = corridor_route();
+        let mut mcl = MclLocalizer::new(&grid, truth, p0, cfg, 5).expect("a valid filter");
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let kept = |mcl: &MclLocalizer| {
+            mcl.thetas.len() == mcl.trig.len()
+                && mcl.thetas.iter().zip(&mcl.trig).all(|(t, &(s, c))| {
+                    let (ts, tc) = t.sin_cos();
+                    ts.to_bits() == s.to_bits() && tc.to_bits() == c.to_bits()
+                })
+        };
+        let mut injected = 0;
+        for (k, step) in route.into_iter().take(120).enumerate() {
+            truth = truth.compose(&step);
+            mcl.predict(odometry(step, &mut rng));
+            // Carried off to the north-west room half-way, for the
+            // injection of random particles.
+            let seen = if k < 60 {
+                truth
+            } else {
+                Pose2D::new(3.0 + 0.02 * ((k - 60) % 50) as f64, 18.0, 0.0)
+            };
+            if let ScanCorrection::Applied { injected: i, .. } =
+                mcl.correct_scan(&sweep(&grid, seen, &mut rng))
+            {
+                injected += i;
+            }
+            assert!(kept(&mcl), "after step {k}");
+        }
+        mcl.reset(truth, p0).expect("a valid guess");
+        assert!(kept(&mcl));
+        assert!(mcl.particles().count() == 800);
+        assert!(injected > 0, "the kidnapping injected no particle");
     }
 
     #[test]
