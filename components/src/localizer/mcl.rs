@@ -75,6 +75,7 @@
 //! The filter owns a seeded ChaCha generator: the same seed, map and inputs
 //! give the same estimates.
 
+use super::likelihood_sweep::{self, Frames, Padded};
 use super::MotionNoise;
 use crate::config::{above_zero, count, within, Invalid};
 use interfaces::geometry::{normalize_angle, Pose2D};
@@ -400,9 +401,9 @@ pub struct MclLocalizer {
     /// Scratch: per-particle log-likelihoods, then new weights.
     scratch: Vec<f64>,
     /// Scratch: the used beams' end points in the robot frame.
-    beams: Vec<(f64, f64)>,
+    beams: Vec<(f32, f32)>,
     /// Scratch: each particle's frame in grid cells (x, y, cos, sin).
-    frames: Vec<[f32; 4]>,
+    frames: Frames,
     /// Scratch: each particle's summed beam log-likelihoods.
     sums: Vec<f32>,
     /// Scratch: the KLD bins filled so far at resampling.
@@ -454,7 +455,7 @@ impl MclLocalizer {
             weights: vec![1.0 / n as f64; n],
             scratch: vec![0.0; n],
             beams: Vec::new(),
-            frames: Vec::new(),
+            frames: Frames::default(),
             sums: Vec::new(),
             bins: std::collections::HashSet::new(),
             moved: (0.0, 0.0),
@@ -633,7 +634,7 @@ impl MclLocalizer {
             // return".
             if r >= scan.range_min && r < scan.range_max {
                 let (s, c) = scan.bearing(k).sin_cos();
-                self.beams.push((r * c, r * s));
+                self.beams.push(((r * c) as f32, (r * s) as f32));
             }
         }
         if self.beams.is_empty() {
@@ -675,32 +676,21 @@ impl MclLocalizer {
                 (self.thetas[i] + f.to_grid.theta).sin_cos()
             };
             let k = f.inv_resolution;
-            self.frames.push([
+            self.frames.push(
                 (gx * k) as f32,
                 (gy * k) as f32,
                 (c * k) as f32,
                 (s * k) as f32,
-            ]);
+            );
         }
-        // Beam by beam over all particles: an inner loop with no dependency
-        // from one particle to the next, and consecutive look-ups in nearby
-        // cells, since the particles are near one another.
         self.sums.clear();
         self.sums.resize(n, 0.0);
-        // `Field::new` checked that the padded index fits an i32, whose
-        // conversion from f32 is cheaper than usize's (measured: 2.1 ms
-        // against 3.3 ms for 360 beams and 2000 particles).
-        let (w, h, pw) = (f.width as f32, f.height as f32, (f.width + 2) as i32);
-        for &(ex, ey) in &self.beams {
-            let (ex, ey) = (ex as f32, ey as f32);
-            for (sum, &[gx, gy, c, s]) in self.sums.iter_mut().zip(&self.frames) {
-                // Clamped into the padded table: −1 and the far side are
-                // its border, off the map; NaN becomes 0, a border cell.
-                let px = (gx + c * ex - s * ey).clamp(-1.0, w) + 1.0;
-                let py = (gy + s * ex + c * ey).clamp(-1.0, h) + 1.0;
-                *sum += f.table[(py as i32 * pw + px as i32) as usize];
-            }
-        }
+        let table = Padded {
+            values: &f.table,
+            width: f.width,
+            height: f.height,
+        };
+        likelihood_sweep::accumulate(table, &self.frames, &self.beams, &mut self.sums);
         let mut best = f64::NEG_INFINITY;
         for i in 0..n {
             let ll = scale * f64::from(self.sums[i]);

@@ -23,6 +23,7 @@ use interfaces::maps::ObjectMap;
 use interfaces::messages::ObjectDetection;
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2};
 
+mod likelihood_sweep;
 pub mod mcl;
 
 /// χ² with 2 degrees of freedom at 0.99.
