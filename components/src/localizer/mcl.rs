@@ -666,8 +666,13 @@ impl MclLocalizer {
         // Each particle's frame in grid cells: position, and the rotation
         // scaled by cells per metre.
         self.frames.clear();
+        // `Pose2D::transform_point`'s arithmetic, with the grid frame's
+        // sine and cosine taken once rather than per particle.
+        let g = f.to_grid;
+        let (gs, gc) = g.theta.sin_cos();
         for i in 0..n {
-            let (gx, gy) = f.to_grid.transform_point(self.xs[i], self.ys[i]);
+            let (x, y) = (self.xs[i], self.ys[i]);
+            let (gx, gy) = (g.x + gc * x - gs * y, g.y + gs * x + gc * y);
             // A map without rotation (nearly every ROS map) leaves the
             // particle's own heading, whose sine and cosine are kept.
             let (s, c) = if f.to_grid.theta == 0.0 {
@@ -1432,6 +1437,41 @@ mod tests {
         assert!(kept(&mcl));
         assert!(mcl.particles().count() == 800);
         assert!(injected > 0, "the kidnapping injected no particle");
+    }
+
+    #[test]
+    fn a_map_with_a_rotated_origin_tracks_the_route_as_the_upright_one_does() {
+        let upright = office();
+        let mut turned = upright.clone();
+        // The same map turned by 0.4 rad about a point off it: the same
+        // ranges from the same place on it.
+        let spin = Pose2D::new(1.5, -2.0, 0.4);
+        turned.origin = spin.compose(&upright.origin);
+        let p0 = Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.0025));
+        let (mut truth, route) = corridor_route();
+        let cfg = MclConfig::default();
+        let mut a = MclLocalizer::new(&upright, truth, p0, cfg, 3).expect("a valid filter");
+        let mut b =
+            MclLocalizer::new(&turned, spin.compose(&truth), p0, cfg, 3).expect("a valid filter");
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (mut worst_a, mut worst_b) = (0.0f64, 0.0f64);
+        for step in route.into_iter().take(150) {
+            truth = truth.compose(&step);
+            let odo = odometry(step, &mut rng);
+            let scan = sweep(&upright, truth, &mut rng);
+            a.predict(odo);
+            b.predict(odo);
+            a.correct_scan(&scan);
+            b.correct_scan(&scan);
+            let on_b = spin.compose(&truth);
+            worst_a = worst_a.max(a.pose().distance(&truth));
+            worst_b = worst_b.max(b.pose().distance(&on_b));
+            assert!(normalize_angle(b.pose().theta - on_b.theta).abs() < 0.05);
+        }
+        assert!(
+            worst_a < 0.1 && worst_b < 0.1,
+            "upright {worst_a} m, turned {worst_b} m"
+        );
     }
 
     #[test]
