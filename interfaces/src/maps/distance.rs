@@ -31,13 +31,28 @@ pub fn distance_transform_in<T>(
         vec![0usize; n],
         vec![0.0; n + 1],
     );
-    // Columns, then rows.
+    // Columns, then rows. A column's input is 0 or "infinite", so its
+    // envelope is the squared distance to the column's nearest wall: two
+    // scans find it, without the parabolas (a third of the transform's
+    // time). A column without walls gets INF, which the envelope would
+    // have given to within (h − 1)², far below the f32 spacing at 1e20, so
+    // the stored values are the same.
     for c in 0..w {
+        let mut last: Option<usize> = None;
         for r in 0..h {
-            inp[r] = if walls[r * w + c] { 0.0 } else { INF };
+            if walls[r * w + c] {
+                last = Some(r);
+            }
+            out[r] = last.map_or(INF, |p| ((r - p) * (r - p)) as f64);
         }
-        lower_envelope(&inp[..h], &mut out[..h], &mut v, &mut z);
-        for r in 0..h {
+        last = None;
+        for r in (0..h).rev() {
+            if walls[r * w + c] {
+                last = Some(r);
+            }
+            if let Some(p) = last {
+                out[r] = out[r].min(((p - r) * (p - r)) as f64);
+            }
             set(
                 &mut field[r * w + c],
                 out[r].min(f64::from(f32::MAX)) as f32,
@@ -95,6 +110,69 @@ fn lower_envelope(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The transform as it was, with the parabolas in both passes.
+    fn by_envelopes(walls: &[bool], w: usize, h: usize) -> Vec<f32> {
+        const INF: f64 = 1e20;
+        let n = w.max(h);
+        let (mut inp, mut out, mut v, mut z) = (
+            vec![0.0; n],
+            vec![0.0; n],
+            vec![0usize; n],
+            vec![0.0; n + 1],
+        );
+        let mut field = vec![0f32; w * h];
+        for c in 0..w {
+            for r in 0..h {
+                inp[r] = if walls[r * w + c] { 0.0 } else { INF };
+            }
+            lower_envelope(&inp[..h], &mut out[..h], &mut v, &mut z);
+            for r in 0..h {
+                field[r * w + c] = out[r].min(f64::from(f32::MAX)) as f32;
+            }
+        }
+        for r in 0..h {
+            for c in 0..w {
+                inp[c] = f64::from(field[r * w + c]);
+            }
+            lower_envelope(&inp[..w], &mut out[..w], &mut v, &mut z);
+            for c in 0..w {
+                field[r * w + c] = out[c].sqrt() as f32;
+            }
+        }
+        field
+    }
+
+    #[test]
+    fn scanning_the_columns_gives_the_bits_the_parabolas_gave() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for (w, h, per_mille) in [
+            (1, 1, 500),
+            (1, 40, 100),
+            (40, 1, 100),
+            (60, 45, 0),
+            (60, 45, 3),
+            (97, 61, 50),
+            (128, 300, 600),
+            (600, 400, 8),
+        ] {
+            let walls: Vec<bool> = (0..w * h).map(|_| next() % 1000 < per_mille).collect();
+            let fast = distance_transform(&walls, w, h);
+            let slow = by_envelopes(&walls, w, h);
+            assert!(
+                fast.iter()
+                    .zip(&slow)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{w}x{h} at {per_mille}‰"
+            );
+        }
+    }
 
     #[test]
     fn distances_match_brute_force() {
