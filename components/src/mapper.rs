@@ -162,6 +162,17 @@ fn miss(
     }
 }
 
+/// Why a Mapper could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MapperError {
+    /// The grid map is malformed.
+    #[error("the grid is malformed: {0}")]
+    Grid(#[from] GridError),
+    /// A setting is out of its range.
+    #[error("the Mapper's settings: {0}")]
+    Config(Invalid),
+}
+
 /// The Mapper: log-odds over the grid map's cells.
 #[derive(Debug, Clone)]
 pub struct Mapper {
@@ -181,8 +192,11 @@ pub struct Mapper {
 impl Mapper {
     /// A mapper over `grid`'s cells, with no evidence yet; a grid that is
     /// not one ([`GridMap::validate`]: too few cells for its size, say) is
-    /// an error, not an index out of bounds.
-    pub fn new(grid: &GridMap, config: MapperConfig) -> Result<Self, GridError> {
+    /// an error, not an index out of bounds, and so is a config out of
+    /// range, built in code as it may be (a negative `clamp` would panic
+    /// in the first beam's arithmetic).
+    pub fn new(grid: &GridMap, config: MapperConfig) -> Result<Self, MapperError> {
+        config.check().map_err(MapperError::Config)?;
         grid.validate()?;
         let n = grid.width * grid.height;
         Ok(Self {
@@ -500,6 +514,46 @@ mod tests {
             .take(5)
             .collect();
         assert!(diff.is_empty(), "{diff:?}");
+    }
+
+    #[test]
+    fn a_config_built_in_code_out_of_range_is_refused_by_key_not_panicked_on() {
+        let world = room();
+        for (config, key) in [
+            (
+                MapperConfig {
+                    clamp: -1.0,
+                    ..MapperConfig::default()
+                },
+                "clamp",
+            ),
+            (
+                MapperConfig {
+                    hit: f32::NAN,
+                    ..MapperConfig::default()
+                },
+                "hit",
+            ),
+            (
+                MapperConfig {
+                    miss: 0.4,
+                    ..MapperConfig::default()
+                },
+                "miss",
+            ),
+            (
+                MapperConfig {
+                    dynamic_half_life_s: -2.0,
+                    ..MapperConfig::default()
+                },
+                "dynamic_half_life_s",
+            ),
+        ] {
+            match Mapper::new(&world, config) {
+                Err(MapperError::Config(e)) => assert_eq!(e.key, key),
+                other => panic!("{key}: {other:?}"),
+            }
+        }
     }
 
     #[test]

@@ -155,9 +155,9 @@ impl OdometryTrack {
 /// [`GridMap::validate`]: interfaces::maps::GridMap::validate
 async fn refuse_grid(
     ctx: &Context<TreeMsg>,
-    e: &interfaces::maps::GridError,
+    e: &(dyn std::fmt::Display + Sync),
 ) -> Result<(), Failure> {
-    let reason = format!("new maps refused, the grid is malformed: {e}");
+    let reason = format!("new maps refused: {e}");
     tracing::warn!(actor = %ctx.path(), %reason);
     let component = ctx.path().to_string();
     emit(ctx, interfaces::ComponentEvent::Fault { component, reason }).await

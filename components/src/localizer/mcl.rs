@@ -55,8 +55,12 @@
 //!   that knows where it is runs on `min_particles`; one that is unsure
 //!   goes back up. The draws come from a systematic sample of `particles`
 //!   in random order, so that a set cut short is still a fair sample.
-//!   (AMCL puts 0.99 itself where the quantile, 2.33, belongs.) Off by
-//!   default (`min_particles` = `particles`, 2000).
+//!   (AMCL puts 0.99 itself where the quantile, 2.33, belongs.) While
+//!   the particles fill a single bin their spread is unknown, and the full
+//!   count is kept (AMCL's `pf_resample_limit` does the same). A set cut
+//!   below `particles` is resampled at every update, as AMCL resamples,
+//!   so that it can grow again once the robot is unsure. Off by default:
+//!   without `min_particles` the count stays at `particles`.
 //! - **Why both are off.** With AMCL's 500 particles at least and lazy
 //!   motion, `bench stack` runs about 1.8× faster, but over the mixed
 //!   worlds of `petrinav eval --family mix --scenarios 500` the recoverer
@@ -95,8 +99,8 @@ pub struct MclConfig {
     pub particles: usize,
     /// Number of particles at least, after KLD resampling (AMCL's
     /// `min_particles`); at most `particles`, which it is taken as when
-    /// above.
-    pub min_particles: usize,
+    /// above or absent (KLD sampling off, whatever `particles` is).
+    pub min_particles: Option<usize>,
     /// KLD sampling: the error bound (AMCL's `pf_err`).
     pub kld_err: f64,
     /// KLD sampling: the upper standard normal quantile of the confidence
@@ -146,7 +150,7 @@ impl Default for MclConfig {
     fn default() -> Self {
         Self {
             particles: 2000,
-            min_particles: 2000,
+            min_particles: None,
             kld_err: 0.05,
             kld_z: 2.33,
             kld_bin_m: 0.5,
@@ -172,14 +176,26 @@ impl Default for MclConfig {
 }
 
 impl MclConfig {
+    /// The fewest particles KLD sampling keeps: `min_particles` within
+    /// `particles`, or `particles` itself (no sampling) without one.
+    pub fn kld_floor(&self) -> usize {
+        self.min_particles
+            .map_or(self.particles, |m| m.min(self.particles))
+    }
+
     /// Checks the values, each within its range.
     pub fn check(&self) -> Result<(), Invalid> {
         count("particles", self.particles as u64, 1, 1_000_000)?;
-        count("min_particles", self.min_particles as u64, 1, 1_000_000)?;
+        if let Some(m) = self.min_particles {
+            count("min_particles", m as u64, 1, 1_000_000)?;
+        }
         above_zero("kld_err", self.kld_err, 1.0)?;
         within("kld_z", self.kld_z, 0.0, 10.0)?;
-        above_zero("kld_bin_m", self.kld_bin_m, 1000.0)?;
-        above_zero("kld_bin_rad", self.kld_bin_rad, std::f64::consts::TAU)?;
+        // Bins below a millimetre (or a milliradian) say nothing more, and
+        // far below it a coordinate's bin index saturates, every particle
+        // sharing one bin.
+        within("kld_bin_m", self.kld_bin_m, 1e-3, 1000.0)?;
+        within("kld_bin_rad", self.kld_bin_rad, 1e-3, std::f64::consts::TAU)?;
         within(
             "translation_var_per_m",
             self.translation_var_per_m,
@@ -364,10 +380,11 @@ fn normals3(rng: &mut ChaCha8Rng) -> [f64; 3] {
 
 /// The particles KLD sampling asks for when they fill `k` bins: the
 /// Wilson–Hilferty approximation of the χ² quantile with `k − 1` degrees
-/// of freedom, over `2ε`.
+/// of freedom, over `2ε`. One bin gives no degree of freedom and says
+/// nothing of the spread: every draw is asked for, as in AMCL.
 fn kld_bound(k: usize, err: f64, z: f64) -> f64 {
     if k <= 1 {
-        return 0.0;
+        return f64::INFINITY;
     }
     let dof = (k - 1) as f64;
     let a = 2.0 / (9.0 * dof);
@@ -744,7 +761,11 @@ impl MclLocalizer {
         } else {
             ((inject * max as f64).round() as usize).min(max)
         };
-        let resampled = n_eff < cfg.resample_threshold * n as f64 || injected > 0;
+        // A set KLD sampling has cut is resampled at every update, as AMCL
+        // resamples: by the effective sample size alone, a small set of
+        // near-equal weights would never be drawn again and never grow.
+        let cut = n < max;
+        let resampled = n_eff < cfg.resample_threshold * n as f64 || injected > 0 || cut;
         if resampled {
             self.resample(injected);
         }
@@ -781,7 +802,7 @@ impl MclLocalizer {
                 u += step;
             }
         }
-        if injected == 0 && self.config.min_particles < max {
+        if injected == 0 && self.config.kld_floor() < max {
             // Drawn in random order, so that the first m of them are a fair
             // sample of the weights, until KLD sampling has enough.
             use rand::seq::SliceRandom;
@@ -831,7 +852,7 @@ impl MclLocalizer {
     /// `min_particles`.
     fn kld_count(&mut self, picks: &[usize]) -> usize {
         let cfg = &self.config;
-        let floor = cfg.min_particles.min(cfg.particles);
+        let floor = cfg.kld_floor();
         self.bins.clear();
         let mut needed = 0.0;
         for (taken, &i) in picks.iter().enumerate() {
@@ -1053,7 +1074,7 @@ mod tests {
         // AMCL's way: lazy motion, KLD sampling down to 500 particles.
         let amcl = MclConfig {
             lazy_motion: true,
-            min_particles: 500,
+            min_particles: Some(500),
             ..MclConfig::default()
         };
         let mean = |cfg: MclConfig| {
@@ -1328,7 +1349,7 @@ mod tests {
         };
         let always = MclConfig {
             resample_threshold: 1.0,
-            min_particles: 500,
+            min_particles: Some(500),
             ..MclConfig::default()
         };
         // Converged, the filter is on the floor.
@@ -1349,6 +1370,69 @@ mod tests {
         // A fresh guess gets the full count back.
         mcl.reset(truth, p0).expect("a finite guess");
         assert_eq!(mcl.particles().count(), 2000);
+    }
+
+    /// The particle counts after each resampling along `steps` of the
+    /// corridor route from a guess spread by `p0`, and the worst position
+    /// error on the way.
+    fn counts_along_route(cfg: MclConfig, p0: Matrix3<f64>, steps: usize) -> (Vec<usize>, f64) {
+        let grid = office();
+        let (mut truth, route) = corridor_route();
+        let mut mcl = MclLocalizer::new(&grid, truth, p0, cfg, 21).expect("a valid filter");
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let (mut counts, mut worst) = (Vec::new(), 0.0f64);
+        for (k, step) in route.into_iter().take(steps).enumerate() {
+            truth = truth.compose(&step);
+            mcl.predict(odometry(step, &mut rng));
+            if let ScanCorrection::Applied {
+                resampled: true, ..
+            } = mcl.correct_scan(&sweep(&grid, truth, &mut rng))
+            {
+                counts.push(mcl.particles().count());
+            }
+            // Once the spread guess has had some scans to settle.
+            if k >= 20 {
+                worst = worst.max(mcl.pose().distance(&truth));
+            }
+        }
+        (counts, worst)
+    }
+
+    #[test]
+    fn more_particles_without_min_particles_are_kept_at_resampling() {
+        let cfg = MclConfig {
+            particles: 3000,
+            resample_threshold: 1.0,
+            ..MclConfig::default()
+        };
+        let p0 = Matrix3::from_diagonal(&Vector3::new(0.04, 0.04, 0.01));
+        let (counts, _) = counts_along_route(cfg, p0, 30);
+        assert!(
+            !counts.is_empty() && counts.iter().all(|&n| n == 3000),
+            "{counts:?}"
+        );
+    }
+
+    #[test]
+    fn a_floor_of_one_particle_neither_collapses_the_set_nor_freezes_it() {
+        let p0 = Matrix3::from_diagonal(&Vector3::new(0.25, 0.25, 0.09));
+        for floor in [1, 2, 5] {
+            let cfg = MclConfig {
+                min_particles: Some(floor),
+                ..MclConfig::default()
+            };
+            let (counts, worst) = counts_along_route(cfg, p0, 150);
+            // The draws fill bins around the estimate, and KLD keeps what
+            // its bound asks for (about a hundred), drawn again at every
+            // update.
+            assert!(
+                counts.len() > 50,
+                "floor {floor}: resampled {} times",
+                counts.len()
+            );
+            assert!(counts.iter().all(|&n| n >= 50), "floor {floor}: {counts:?}");
+            assert!(worst < 0.15, "floor {floor}: {worst} m off");
+        }
     }
 
     #[test]
@@ -1382,7 +1466,7 @@ mod tests {
 
     #[test]
     fn the_kld_bound_grows_with_the_bins_filled() {
-        assert_eq!(kld_bound(1, 0.05, 2.33), 0.0);
+        assert_eq!(kld_bound(1, 0.05, 2.33), f64::INFINITY);
         let b: Vec<f64> = [2, 10, 100, 1000]
             .map(|k| kld_bound(k, 0.05, 2.33))
             .to_vec();
@@ -1398,7 +1482,7 @@ mod tests {
         let grid = office();
         let cfg = MclConfig {
             particles: 800,
-            min_particles: 200,
+            min_particles: Some(200),
             resample_threshold: 1.0,
             alpha_slow: 0.001,
             alpha_fast: 0.1,
@@ -1514,6 +1598,27 @@ mod tests {
                     ..MclConfig::default()
                 },
                 "beam_step",
+            ),
+            (
+                MclConfig {
+                    kld_bin_m: 1e-300,
+                    ..MclConfig::default()
+                },
+                "kld_bin_m",
+            ),
+            (
+                MclConfig {
+                    kld_bin_rad: 1e-20,
+                    ..MclConfig::default()
+                },
+                "kld_bin_rad",
+            ),
+            (
+                MclConfig {
+                    min_particles: Some(0),
+                    ..MclConfig::default()
+                },
+                "min_particles",
             ),
             (
                 MclConfig {
