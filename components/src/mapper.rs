@@ -166,7 +166,7 @@ fn miss(
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MapperError {
     /// The grid map is malformed.
-    #[error("the grid is malformed: {0}")]
+    #[error(transparent)]
     Grid(#[from] GridError),
     /// A setting is out of its range.
     #[error("the Mapper's settings: {0}")]

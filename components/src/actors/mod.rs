@@ -157,7 +157,7 @@ async fn refuse_grid(
     ctx: &Context<TreeMsg>,
     e: &(dyn std::fmt::Display + Sync),
 ) -> Result<(), Failure> {
-    let reason = format!("new maps refused: {e}");
+    let reason = format!("new maps refused, the grid is malformed: {e}");
     tracing::warn!(actor = %ctx.path(), %reason);
     let component = ctx.path().to_string();
     emit(ctx, interfaces::ComponentEvent::Fault { component, reason }).await
