@@ -32,31 +32,37 @@ pub fn distance_transform_in<T>(
         vec![0.0; n + 1],
     );
     // Columns, then rows. A column's input is 0 or "infinite", so its
-    // envelope is the squared distance to the column's nearest wall: two
-    // scans find it, without the parabolas (a third of the transform's
-    // time). A column without walls gets INF, which the envelope would
-    // have given to within (h − 1)², far below the f32 spacing at 1e20, so
-    // the stored values are the same.
-    for c in 0..w {
-        let mut last: Option<usize> = None;
-        for r in 0..h {
+    // envelope is the squared distance to the column's nearest wall: a
+    // scan down and a scan up find it, without the parabolas, and both
+    // run along the rows for every column at once, in memory order. A
+    // column without walls gets INF, which the envelope would have given
+    // to within (h − 1)², far below the f32 spacing at 1e20; and rounding
+    // to f32 keeps order, so the minimum of the two rounded scans is the
+    // rounded minimum. The stored values are the envelope's.
+    let to_f32 = |d: f64| d.min(f64::from(f32::MAX)) as f32;
+    let mut nearest: Vec<Option<usize>> = vec![None; w];
+    for r in 0..h {
+        for c in 0..w {
             if walls[r * w + c] {
-                last = Some(r);
+                nearest[c] = Some(r);
             }
-            out[r] = last.map_or(INF, |p| ((r - p) * (r - p)) as f64);
+            let d = nearest[c].map_or(INF, |p| ((r - p) * (r - p)) as f64);
+            set(&mut field[r * w + c], to_f32(d));
         }
-        last = None;
-        for r in (0..h).rev() {
+    }
+    nearest.fill(None);
+    for r in (0..h).rev() {
+        for c in 0..w {
             if walls[r * w + c] {
-                last = Some(r);
+                nearest[c] = Some(r);
             }
-            if let Some(p) = last {
-                out[r] = out[r].min(((p - r) * (p - r)) as f64);
+            if let Some(p) = nearest[c] {
+                let d = to_f32(((p - r) * (p - r)) as f64);
+                let i = r * w + c;
+                if d < get(&field[i]) {
+                    set(&mut field[i], d);
+                }
             }
-            set(
-                &mut field[r * w + c],
-                out[r].min(f64::from(f32::MAX)) as f32,
-            );
         }
     }
     for r in 0..h {
@@ -161,8 +167,14 @@ mod tests {
             (97, 61, 50),
             (128, 300, 600),
             (600, 400, 8),
+            // One wall at the top: squares up to 5999², above 2²⁴, rounded
+            // to f32.
+            (3, 6000, 0),
         ] {
-            let walls: Vec<bool> = (0..w * h).map(|_| next() % 1000 < per_mille).collect();
+            let mut walls: Vec<bool> = (0..w * h).map(|_| next() % 1000 < per_mille).collect();
+            if h > 4096 {
+                walls[0] = true;
+            }
             let fast = distance_transform(&walls, w, h);
             let slow = by_envelopes(&walls, w, h);
             assert!(
