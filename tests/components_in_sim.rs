@@ -240,12 +240,10 @@ fn run(
         .child(ChildSpec::worker("localizer", 64, move || {
             let cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-4, 1e-4, 1e-4));
             let filter = match localizer {
-                Localizer::Ekf => Filter::Ekf(Box::new(EkfLocalizer::new(
-                    start,
-                    cov,
-                    objects.clone(),
-                    EkfConfig::default(),
-                ))),
+                Localizer::Ekf => Filter::Ekf(Box::new(
+                    EkfLocalizer::new(start, cov, objects.clone(), EkfConfig::default())
+                        .expect("valid settings"),
+                )),
                 Localizer::Mcl => Filter::Mcl(Box::new(
                     MclLocalizer::new(&g0, start, cov, MclConfig::default(), 3)
                         .expect("MCL on the map"),
@@ -260,7 +258,10 @@ fn run(
             )
         }))
         .child(ChildSpec::worker("path_planner", 64, move || {
-            PathPlannerActor::new(PathPlanner::new(planner_config()), g2.clone())
+            PathPlannerActor::new(
+                PathPlanner::new(planner_config()).expect("valid settings"),
+                g2.clone(),
+            )
         }))
         .child(ChildSpec::worker("auto_move", 64, move || {
             AutoMoveActor::new(AutoMoveConfig::default(), g3.clone(), p_am.clone())
@@ -407,7 +408,7 @@ fn random_goals(sim: &Simulator, n: usize, seed: u64) -> Vec<NavGoal> {
     let grid = &sim.world().map;
     let start = sim.start_pose();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut planner = PathPlanner::new(planner_config());
+    let mut planner = PathPlanner::new(planner_config()).expect("valid settings");
     // The landmarks are obstacles the grid map does not have.
     let mut objects = Vec::new();
     for o in &sim.prior_object_map().objects {

@@ -93,7 +93,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Matrix3::identity() * 1e-3,
         map.clone(),
         EkfConfig::default(),
-    );
+    )?;
     let ekf_odom_t = time(10_000, |_| ekf.predict(Pose2D::new(0.02, 0.0, 0.001)));
     let ekf_frame_t = time(10_000, |_| {
         for d in &detections {
@@ -175,13 +175,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     let slam50_odom_t = time(10_000, |_| slam50.predict(Pose2D::new(0.02, 0.0, 0.001)));
     let slam_odom_t = time(10_000, |_| slam.predict(Pose2D::new(0.02, 0.0, 0.001)));
-    let mut rec = ObjectRecognizer::new(map, RecognizerConfig::default());
+    let mut rec = ObjectRecognizer::new(map, RecognizerConfig::default())?;
     let rec_t = time(10_000, |_| {
         for d in &detections {
             rec.observe(d, pose, &(Matrix3::identity() * 1e-3));
         }
     });
-    let mut planner = PathPlanner::new(PlannerConfig::default());
+    let mut planner = PathPlanner::new(PlannerConfig::default())?;
     let costmap = Costmap::build(&grid, None, &planner.config().inflation());
     let goal = Pose2D::new(25.0, 5.0, 0.0);
     let plan = planner.plan(&costmap, Pose2D::new(5.0, 5.0, 0.0), goal)?;
@@ -192,7 +192,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             tolerance: 0.3,
         },
         AutoMoveConfig::default(),
-    );
+    )?;
     am.set_path(&plan.path);
     let am_t = time(10_000, |_| {
         am.step(

@@ -69,7 +69,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             pairs.push((a, b));
         }
     }
-    let mut planner = PathPlanner::new(config);
+    let mut planner = PathPlanner::new(config)?;
     let weight = (planner.config().cost_weight * 1000.0).round() as u32;
     let (mut ours, mut theirs, mut lengths) = (Vec::new(), Vec::new(), Vec::new());
     let mut mismatches = 0;

@@ -205,6 +205,10 @@ impl AutoMappingConfig {
 /// Why a map could not be built, saved or loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum AutoMappingError {
+    /// A setting is out of its range (a config built in code: the config
+    /// file's are checked as they are read).
+    #[error("AutoMapping's settings: {0}")]
+    Config(Invalid),
     /// The prior grid map is malformed.
     #[error("the grid map: {0}")]
     Grid(#[from] GridError),
@@ -286,6 +290,7 @@ impl AutoMapping {
         grid: &GridMap,
         config: AutoMappingConfig,
     ) -> Result<Self, AutoMappingError> {
+        config.check().map_err(AutoMappingError::Config)?;
         grid.validate()?;
         // A covariance with a negative variance (a corrupt objects.json, say)
         // is no covariance: every gate and gain built on it is meaningless.

@@ -255,8 +255,13 @@ pub struct AutoMove {
 
 impl AutoMove {
     /// A controller for `goal`, with no path yet.
-    pub fn new(goal: NavGoal, config: AutoMoveConfig) -> Self {
-        Self {
+    ///
+    /// A config out of its range (built in code: a config file's is
+    /// checked as it is read) is refused, naming the key, rather than
+    /// panicking at the first step's arithmetic.
+    pub fn new(goal: NavGoal, config: AutoMoveConfig) -> Result<Self, Invalid> {
+        config.check()?;
+        Ok(Self {
             config,
             goal,
             path: Vec::new(),
@@ -266,7 +271,7 @@ impl AutoMove {
             dynamic: Vec::new(),
             map: None,
             blocked_at: None,
-        }
+        })
     }
 
     /// Where the way was last found blocked, map frame.
@@ -975,7 +980,7 @@ mod tests {
         goal: Pose2D,
         blocked: Option<(usize, usize)>,
     ) -> (Pose2D, Status, usize) {
-        let mut planner = PathPlanner::new(PlannerConfig::default());
+        let mut planner = PathPlanner::new(PlannerConfig::default()).expect("valid settings");
         let map = Costmap::build(grid, None, &planner.config().inflation());
         let plan = planner.plan(&map, start, goal).expect("a plan");
         let after = blocked.map(|cell| {
@@ -994,7 +999,8 @@ mod tests {
                 tolerance: 0.2,
             },
             AutoMoveConfig::default(),
-        );
+        )
+        .expect("valid settings");
         am.set_path(&plan.path);
         let (mut pose, dt) = (start, 0.05);
         for k in 0..4000 {
@@ -1064,7 +1070,8 @@ mod tests {
                 tolerance: 0.2,
             },
             AutoMoveConfig::default(),
-        );
+        )
+        .expect("valid settings");
         am.set_path(&Path {
             poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(5.0, 0.0, 0.0)],
         });
@@ -1110,7 +1117,8 @@ mod tests {
                 tolerance: 0.2,
             },
             AutoMoveConfig::default(),
-        );
+        )
+        .expect("valid settings");
         am.set_path(&Path {
             poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(5.0, 0.0, 0.0)],
         });
@@ -1152,7 +1160,8 @@ mod tests {
                 tolerance: 0.2,
             },
             AutoMoveConfig::default(),
-        );
+        )
+        .expect("valid settings");
         am.set_path(&Path {
             poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(5.0, 0.0, 0.0)],
         });
@@ -1309,7 +1318,8 @@ mod tests {
                 tolerance: 0.2,
             },
             AutoMoveConfig::default(),
-        );
+        )
+        .expect("valid settings");
         am.set_path(&Path {
             poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(to, 0.0, 0.0)],
         });
@@ -1426,7 +1436,8 @@ mod tests {
         let cell = walled.world_to_cell(wx, wy).expect("on the map");
         walled.set(cell, OCCUPIED);
         let speed = |map: Option<GridMap>| {
-            let mut am = AutoMove::new(goal.clone(), AutoMoveConfig::default());
+            let mut am =
+                AutoMove::new(goal.clone(), AutoMoveConfig::default()).expect("valid settings");
             am.set_path(&path);
             if let Some(m) = map {
                 am.set_map(std::sync::Arc::new(m));

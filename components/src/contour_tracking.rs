@@ -225,19 +225,24 @@ pub struct ContourTracking {
 impl ContourTracking {
     /// A controller taking the robot from `start` to `goal`. A start that
     /// is not finite is taken as unknown ([`ContourTracking::from_first_pose`]).
-    pub fn new(goal: NavGoal, start: Pose2D, config: ContourConfig) -> Self {
+    pub fn new(goal: NavGoal, start: Pose2D, config: ContourConfig) -> Result<Self, Invalid> {
         let known = start.x.is_finite() && start.y.is_finite();
-        Self {
+        Ok(Self {
             start: known.then_some((start.x, start.y)),
-            ..Self::from_first_pose(goal, config)
-        }
+            ..Self::from_first_pose(goal, config)?
+        })
     }
 
     /// A controller whose m-line starts where the robot is at its first
     /// step: for a goal given before any pose estimate (an m-line from the
     /// goal to itself would have every step "cross" it).
-    pub fn from_first_pose(goal: NavGoal, config: ContourConfig) -> Self {
-        Self {
+    ///
+    /// A config out of its range (built in code: a config file's is
+    /// checked as it is read) is refused, naming the key, rather than
+    /// panicking at the first step's arithmetic.
+    pub fn from_first_pose(goal: NavGoal, config: ContourConfig) -> Result<Self, Invalid> {
+        config.check()?;
+        Ok(Self {
             config,
             goal,
             start: None,
@@ -247,7 +252,7 @@ impl ContourTracking {
             last: None,
             followed_total: 0.0,
             done: None,
-        }
+        })
     }
 
     /// Goes on after a pause: the next step does not take the motion since
@@ -579,7 +584,8 @@ mod tests {
             pose: Pose2D::new(goal.0, goal.1, 0.0),
             tolerance: 0.25,
         };
-        let mut ct = ContourTracking::new(goal, start, ContourConfig::default());
+        let mut ct =
+            ContourTracking::new(goal, start, ContourConfig::default()).expect("valid settings");
         let (mut p, dt) = (start, 0.05);
         let ticks = (max_s / dt) as usize;
         for k in 0..ticks {
@@ -664,7 +670,8 @@ mod tests {
             pose: Pose2D::new(5.0, 0.0, 0.0),
             tolerance: 0.2,
         };
-        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default());
+        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default())
+            .expect("valid settings");
         let empty = LaserScan {
             stamp: Duration::ZERO,
             angle_min: 0.0,
@@ -693,7 +700,8 @@ mod tests {
             pose: Pose2D::new(5.0, 0.0, 0.0),
             tolerance: 0.2,
         };
-        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default());
+        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default())
+            .expect("valid settings");
         let open = LaserScan {
             stamp: Duration::ZERO,
             angle_min: -std::f64::consts::PI,
@@ -739,7 +747,8 @@ mod tests {
             pose: Pose2D::new(5.0, 0.0, 0.0),
             tolerance: 0.2,
         };
-        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default());
+        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default())
+            .expect("valid settings");
         // Everything 0.3 m away, whichever way it turns.
         let boxed = LaserScan {
             stamp: Duration::ZERO,
@@ -780,10 +789,13 @@ mod tests {
             range_max: 10.0,
             ranges: vec![f64::INFINITY; 360],
         };
-        let mut ct = ContourTracking::from_first_pose(goal.clone(), ContourConfig::default());
+        let mut ct = ContourTracking::from_first_pose(goal.clone(), ContourConfig::default())
+            .expect("valid settings");
         let nowhere = Pose2D::new(f64::NAN, 0.0, 0.0);
         assert_eq!(
-            ContourTracking::new(goal.clone(), nowhere, ContourConfig::default()).start,
+            ContourTracking::new(goal.clone(), nowhere, ContourConfig::default())
+                .expect("valid settings")
+                .start,
             None
         );
         ct.step(Pose2D::new(0.0, 1.0, 0.0), &scan);
@@ -819,7 +831,7 @@ mod tests {
             tolerance: 0.25,
         };
         let start = Pose2D::new(2.0, 6.0, 0.0);
-        let mut ct = ContourTracking::new(goal, start, config);
+        let mut ct = ContourTracking::new(goal, start, config).expect("valid settings");
         let (mut p, dt) = (start, 0.05);
         let mut status = Status::MotionToGoal;
         for _ in 0..4000 {
@@ -845,7 +857,8 @@ mod tests {
             pose: Pose2D::new(5.0, 0.0, 0.0),
             tolerance: 0.2,
         };
-        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default());
+        let mut ct = ContourTracking::new(goal, Pose2D::default(), ContourConfig::default())
+            .expect("valid settings");
         // Every beam below the minimum range or a dropout: a covered lidar,
         // or a robot inside an obstacle. It drove at full speed before.
         let blind = LaserScan {
@@ -872,7 +885,7 @@ mod tests {
             pose: Pose2D::new(5.0, 2.0, 0.0),
             tolerance: 0.2,
         };
-        let ct = ContourTracking::new(goal, p, ContourConfig::default());
+        let ct = ContourTracking::new(goal, p, ContourConfig::default()).expect("valid settings");
         let ahead = Twist {
             linear: 0.3,
             angular: 0.0,

@@ -152,12 +152,17 @@ pub fn to_map_frame(
 
 impl ObjectRecognizer {
     /// A recognizer checking `map`.
-    pub fn new(map: ObjectMap, config: RecognizerConfig) -> Self {
-        Self {
+    ///
+    /// A config out of its range (built in code: a config file's is
+    /// checked as it is read) is refused, naming the key, rather than
+    /// panicking at the first step's arithmetic.
+    pub fn new(map: ObjectMap, config: RecognizerConfig) -> Result<Self, Invalid> {
+        config.check()?;
+        Ok(Self {
             map,
             config,
             tracks: HashMap::new(),
-        }
+        })
     }
 
     /// Replaces the object map (after AutoMapping updated it); every test
@@ -310,7 +315,8 @@ mod tests {
         let (mut frames, mut alarms) = (0, 0);
         for seed in 0..20 {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let mut r = ObjectRecognizer::new(map(), RecognizerConfig::default());
+            let mut r =
+                ObjectRecognizer::new(map(), RecognizerConfig::default()).expect("valid settings");
             for _ in 0..1000 {
                 frames += 1;
                 if let Some(Verdict::Changed { .. }) =
@@ -334,7 +340,8 @@ mod tests {
         let mut delays = Vec::new();
         for seed in 0..50 {
             let mut rng = ChaCha8Rng::seed_from_u64(100 + seed);
-            let mut r = ObjectRecognizer::new(map(), RecognizerConfig::default());
+            let mut r =
+                ObjectRecognizer::new(map(), RecognizerConfig::default()).expect("valid settings");
             let delay = (1..=50).find(|_| {
                 matches!(
                     r.observe(&detect(&mut rng, robot, moved, 0.05), robot, &cov),
@@ -352,7 +359,8 @@ mod tests {
         );
         // Once the map has the new pose, the object is unchanged again.
         let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let mut r = ObjectRecognizer::new(map(), RecognizerConfig::default());
+        let mut r =
+            ObjectRecognizer::new(map(), RecognizerConfig::default()).expect("valid settings");
         while !matches!(
             r.observe(&detect(&mut rng, robot, moved, 0.0), robot, &cov),
             Some(Verdict::Changed { .. })
@@ -386,7 +394,8 @@ mod tests {
 
     #[test]
     fn unknown_ids_and_non_finite_inputs_are_ignored() {
-        let mut r = ObjectRecognizer::new(map(), RecognizerConfig::default());
+        let mut r =
+            ObjectRecognizer::new(map(), RecognizerConfig::default()).expect("valid settings");
         let mut d = ObjectDetection {
             id: 99,
             label: "x".into(),
@@ -408,7 +417,8 @@ mod tests {
         let cov = Matrix3::identity() * 1e-4;
         let truth = map().get(3).unwrap().pose;
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let mut r = ObjectRecognizer::new(map(), RecognizerConfig::default());
+        let mut r =
+            ObjectRecognizer::new(map(), RecognizerConfig::default()).expect("valid settings");
         let mut negative_pose = cov;
         negative_pose[(1, 1)] = -1.0;
         for _ in 0..50 {

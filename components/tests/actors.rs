@@ -232,7 +232,10 @@ impl AutoMoveTree {
             .child(ChildSpec::worker("sink", 256, move || Sink(s1.clone())));
         root = match planner {
             Planner::Real => root.child(ChildSpec::worker("planner", 16, move || {
-                PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g1.clone())
+                PathPlannerActor::new(
+                    PathPlanner::new(PlannerConfig::default()).expect("valid settings"),
+                    g1.clone(),
+                )
             })),
             Planner::Silent | Planner::Unroutable => {
                 root.child(ChildSpec::worker("planner", 16, move || Sink(s2.clone())))
@@ -737,7 +740,10 @@ async fn a_planner_past_its_deadline_answers_timed_out_and_serves_the_next_reque
     };
     let grid = Arc::new(room(2000));
     let (sys, _, sent) = one(ChildSpec::worker("planner", 16, move || {
-        PathPlannerActor::new(PathPlanner::new(config.clone()), grid.clone())
+        PathPlannerActor::new(
+            PathPlanner::new(config.clone()).expect("valid settings"),
+            grid.clone(),
+        )
     }))
     .await;
     let far = PlanRequest {
@@ -808,7 +814,10 @@ async fn maps_of_another_size_are_taken_by_the_mapper_planner_and_mcl_without_a_
             MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
         }))
         .child(ChildSpec::worker("planner", 64, move || {
-            PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g2.clone())
+            PathPlannerActor::new(
+                PathPlanner::new(PlannerConfig::default()).expect("valid settings"),
+                g2.clone(),
+            )
         }))
         .child(ChildSpec::worker("localizer", 64, move || {
             let mcl = MclLocalizer::new(
@@ -884,7 +893,10 @@ async fn a_malformed_grid_in_new_maps_is_refused_with_a_fault_and_the_old_map_ke
             MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
         }))
         .child(ChildSpec::worker("planner", 64, move || {
-            PathPlannerActor::new(PathPlanner::new(PlannerConfig::default()), g2.clone())
+            PathPlannerActor::new(
+                PathPlanner::new(PlannerConfig::default()).expect("valid settings"),
+                g2.clone(),
+            )
         }))
         .child(ChildSpec::worker("localizer", 64, move || {
             let mcl = MclLocalizer::new(
@@ -1010,7 +1022,8 @@ async fn a_localizer_takes_an_odometry_jump_as_a_new_reference_not_as_motion() {
             Matrix3::identity() * 1e-4,
             ObjectMap::default(),
             EkfConfig::default(),
-        );
+        )
+        .expect("valid settings");
         LocalizerActor::new(Filter::Ekf(Box::new(ekf)), None)
     }))
     .await;

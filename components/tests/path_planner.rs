@@ -49,6 +49,7 @@ fn planner(kind: PlannerKind, smooth: bool) -> PathPlanner {
         robot_radius: 0.1,
         ..PlannerConfig::default()
     })
+    .expect("valid settings")
 }
 
 fn random_free(rng: &mut ChaCha8Rng, map: &Costmap) -> Option<Pose2D> {
@@ -215,7 +216,8 @@ fn the_door_is_too_narrow_once_inflated_for_a_wide_robot() {
     let mut wide = PathPlanner::new(PlannerConfig {
         robot_radius: 0.3,
         ..PlannerConfig::default()
-    });
+    })
+    .expect("valid settings");
     let map = Costmap::build(&g, None, &wide.config().inflation());
     let r = wide.plan(&map, Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(3.5, 1.0, 0.0));
     assert_eq!(r.unwrap_err(), NoPath::Disconnected);
@@ -295,12 +297,14 @@ fn a_long_path_through_costly_cells_does_not_overflow_its_cost() {
     let map = Costmap::build(&g, None, &config.inflation());
     let (start, goal) = (Pose2D::new(0.1, 0.1, 0.0), Pose2D::new(0.1, 29.85, 0.0));
     let astar = PathPlanner::new(config.clone())
+        .expect("valid settings")
         .plan(&map, start, goal)
         .expect("the snake is open");
     let dijkstra = PathPlanner::new(PlannerConfig {
         kind: PlannerKind::Dijkstra,
         ..config
     })
+    .expect("valid settings")
     .plan(&map, start, goal)
     .expect("the snake is open");
     assert!(
@@ -353,13 +357,18 @@ fn a_robot_radius_of_kilometres_or_a_micrometre_cell_plans_in_bounded_time() {
                 .collect::<Vec<_>>(),
             "stamping and rebuilding differ"
         );
-        // The start is inscribed everywhere: the search for the nearest free
-        // cell is cut to the map.
-        let r = PathPlanner::new(config).plan(
-            &stamped,
-            Pose2D::new(-1.0 + 5.0, 2.0 + 5.0, 0.0),
-            Pose2D::new(-1.0 + 6.0, 2.0 + 6.0, 0.0),
-        );
+        // A planner refuses such settings (`PlannerConfig::check`); the
+        // costmap, built from them all the same, is planned on by one with
+        // the defaults. The start is inscribed everywhere: the search for
+        // the nearest free cell is cut to the map.
+        assert!(PathPlanner::new(config.clone()).is_err());
+        let r = PathPlanner::new(PlannerConfig::default())
+            .expect("valid settings")
+            .plan(
+                &stamped,
+                Pose2D::new(-1.0 + 5.0, 2.0 + 5.0, 0.0),
+                Pose2D::new(-1.0 + 6.0, 2.0 + 6.0, 0.0),
+            );
         assert!(
             matches!(r, Err(NoPath::StartOccupied(_))),
             "{robot_radius}: {r:?}"
@@ -387,7 +396,8 @@ fn a_search_past_its_deadline_stops_there_and_says_timed_out() {
     let mut p = PathPlanner::new(PlannerConfig {
         kind: PlannerKind::Dijkstra,
         ..PlannerConfig::default()
-    });
+    })
+    .expect("valid settings");
     let map = Costmap::build(&g, None, &p.config().inflation());
     let (a, b) = (Pose2D::new(1.0, 1.0, 0.0), Pose2D::new(98.0, 98.0, 0.0));
     // A short plan first sizes the search's arrays for this map (4 M

@@ -105,6 +105,9 @@ impl fmt::Display for Family {
 /// Why worlds cannot be made.
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
+    /// The planner's settings are out of range.
+    #[error("[mobile.path_planner]: {0}")]
+    Planner(components::config::Invalid),
     /// A map cannot be loaded.
     #[error("{path}: {message}")]
     Map {
@@ -142,6 +145,9 @@ pub struct Site {
     floor: Vec<(usize, usize)>,
     costmap: Costmap,
     planner: PlannerConfig,
+    /// A planner with those settings, cloned (with fresh scratch) for
+    /// each route.
+    router: PathPlanner,
     /// The diagonal of the free floor's bounding box, metres.
     floor_extent_m: f64,
 }
@@ -206,6 +212,7 @@ impl Site {
             floor,
             costmap,
             planner: planner.clone(),
+            router: PathPlanner::new(planner.clone()).map_err(WorldError::Planner)?,
             floor_extent_m,
         })
     }
@@ -236,7 +243,7 @@ impl Site {
         from: (f64, f64),
         to: (f64, f64),
     ) -> Option<Vec<(f64, f64)>> {
-        let mut planner = PathPlanner::new(self.planner.clone());
+        let mut planner = self.router.clone();
         let plan = planner
             .plan(
                 costmap,

@@ -243,12 +243,15 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
     };
     // The likelihood field is built once, here, and cloned for each start.
     let filter: Filter = match cfg.localization.localizer.kind {
-        LocalizerKind::Ekf => Filter::Ekf(Box::new(EkfLocalizer::new(
-            start,
-            start_covariance,
-            (*objects).clone(),
-            cfg.localization.localizer.ekf,
-        ))),
+        LocalizerKind::Ekf => Filter::Ekf(Box::new(
+            EkfLocalizer::new(
+                start,
+                start_covariance,
+                (*objects).clone(),
+                cfg.localization.localizer.ekf,
+            )
+            .map_err(|e| format!("[localization.localizer.ekf]: {e}"))?,
+        )),
         LocalizerKind::Mcl => Filter::Mcl(Box::new(
             MclLocalizer::new(
                 &grid,
@@ -283,20 +286,16 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
             })
         });
 
-    let (recognizer_cfg, vision_objects, vision_tick) = (
-        cfg.vision.object_recognizer,
-        Arc::clone(&objects),
-        ticks.object_recognizer.clone(),
-    );
+    // Built once, here, and cloned for each start.
+    let recognizer = ObjectRecognizer::new((*objects).clone(), cfg.vision.object_recognizer)
+        .map_err(|e| format!("[vision.object_recognizer]: {e}"))?;
+    let vision_tick = ticks.object_recognizer.clone();
     let recognizer_fault = fault(paths::OBJECT_RECOGNIZER);
     let object_recognizer_ending = Ending::default();
     let vision = supervisor("vision", sup.vision)
         .child(ChildSpec::worker("object_recognizer", 256, move || {
             Supervised::new(
-                ObjectRecognizerActor::new(
-                    ObjectRecognizer::new((*vision_objects).clone(), recognizer_cfg),
-                    vision_tick.clone(),
-                ),
+                ObjectRecognizerActor::new(recognizer.clone(), vision_tick.clone()),
                 recognizer_fault.clone(),
                 vision_tick.clone(),
                 object_recognizer_ending.clone(),
@@ -368,7 +367,9 @@ fn mobile_supervisor(
         fault(paths::AUTO_MAPPING),
     );
     let m = &cfg.mobile;
-    let (planner_cfg, planner_grid) = (m.path_planner.clone(), Arc::clone(grid));
+    let planner = PathPlanner::new(m.path_planner.clone())
+        .map_err(|e| format!("[mobile.path_planner]: {e}"))?;
+    let planner_grid = Arc::clone(grid);
     // The Mapper's distance transform, like MCL's field, is made once here
     // (not on every start, on a worker) and refused if the grid is not one.
     let mapper = Mapper::new(grid, m.mapper).map_err(|e| format!("the grid map: {e}"))?;
@@ -390,10 +391,7 @@ fn mobile_supervisor(
     Ok(supervisor("mobile", sup.mobile)
         .child(ChildSpec::worker("path_planner", 64, move || {
             Supervised::new(
-                PathPlannerActor::new(
-                    PathPlanner::new(planner_cfg.clone()),
-                    Arc::clone(&planner_grid),
-                ),
+                PathPlannerActor::new(planner.clone(), Arc::clone(&planner_grid)),
                 planner_fault.clone(),
                 None,
                 path_planner_ending.clone(),

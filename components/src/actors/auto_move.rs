@@ -531,7 +531,17 @@ impl AutoMoveActor {
                 super::emit(ctx, ComponentEvent::Fault { component, reason }).await?;
             }
             Command::Go(goal) => {
-                let mut controller = AutoMove::new(goal.clone(), self.config);
+                let mut controller = match AutoMove::new(goal.clone(), self.config) {
+                    Ok(c) => c,
+                    Err(e) => {
+                        self.goal = None;
+                        self.controller = None;
+                        self.pending = None;
+                        self.mode = Mode::Idle;
+                        self.stop_on_command(ctx, now).await?;
+                        return super::refuse_settings(ctx, "the goal", &e).await;
+                    }
+                };
                 controller.set_dynamic_obstacles(self.obstacles.clone());
                 controller.set_map(Arc::clone(&self.known));
                 self.controller = Some(controller);

@@ -46,11 +46,23 @@ impl ContourTrackingActor {
     /// Starts Bug2 towards `goal`, with the m-line from where the robot is;
     /// before any pose estimate, from the first one (it started at the goal
     /// itself, so that every step "crossed" it).
-    fn start(&mut self, goal: interfaces::messages::NavGoal) {
-        self.bug = Some(match self.pose {
+    async fn start(
+        &mut self,
+        goal: interfaces::messages::NavGoal,
+        ctx: &Context<TreeMsg>,
+    ) -> Result<(), Failure> {
+        let bug = match self.pose {
             Some(p) => ContourTracking::new(goal, p.pose, self.config),
             None => ContourTracking::from_first_pose(goal, self.config),
-        });
+        };
+        match bug {
+            Ok(bug) => self.bug = Some(bug),
+            Err(e) => {
+                self.bug = None;
+                super::refuse_settings(ctx, "the goal", &e).await?;
+            }
+        }
+        Ok(())
     }
 
     async fn velocity(
@@ -124,7 +136,7 @@ impl Actor for ContourTrackingActor {
             }
             TreeMsg::Command(_, Command::Go(goal)) => {
                 self.suspended = false;
-                self.start(goal);
+                self.start(goal, ctx).await?;
                 super::accepted(ctx).await?;
             }
             // Suspend keeps the goal, as the command says; it was dropped
@@ -158,7 +170,7 @@ impl Actor for ContourTrackingActor {
             TreeMsg::Scan(s) => self.scan = Some(s),
             TreeMsg::EndOfTick(t) => {
                 if let Some(goal) = self.starting.take() {
-                    self.start(goal);
+                    self.start(goal, ctx).await?;
                 }
                 self.control(t, ctx).await?;
                 super::done(&self.tick, t);

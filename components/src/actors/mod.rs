@@ -6,7 +6,7 @@
 //! supervisor routes to it, it sends the algorithm's output back through
 //! the supervisor's router (data and events alike, so that both travel in
 //! the sender's own task), and in lockstep it
-//! says when it is done with a tick ([`TickSink`]). Where a shell sits in a
+//! says when it is done with a tick ([`TickSink`](interfaces::tree::TickSink)). Where a shell sits in a
 //! tick's stages is in its doc: a shell that uses another's output of the
 //! same tick is in a later stage.
 //!
@@ -145,6 +145,20 @@ impl OdometryTrack {
         }
         Some(prev.inverse().compose(&p))
     }
+}
+
+/// A task the component cannot take with its settings, which are out of
+/// range (a shell built in code; the config file's are checked as read):
+/// reported as a `Fault`, and the robot is not driven by them.
+async fn refuse_settings(
+    ctx: &Context<TreeMsg>,
+    what: &str,
+    e: &crate::config::Invalid,
+) -> Result<(), Failure> {
+    let reason = format!("{what} refused: the component's settings are out of range: {e}");
+    tracing::warn!(actor = %ctx.path(), %reason);
+    let component = ctx.path().to_string();
+    emit(ctx, interfaces::ComponentEvent::Fault { component, reason }).await
 }
 
 /// A `MapsUpdated` whose grid is not one ([`GridMap::validate`]): reported

@@ -22,7 +22,9 @@
 //!   transform, and turned into a table of per-beam log-likelihoods: a
 //!   beam whose end point lies `d` from the nearest obstacle has likelihood
 //!   `z_hit·N(d; 0, σ_hit) + z_rand/range_max`. Scoring a particle is then
-//!   one table look-up per beam, with no ray casting.
+//!   one table look-up per beam, with no ray casting; on x86-64 with AVX2,
+//!   eight particles' look-ups are one gathered load (the sums are the
+//!   portable loop's to the bit: `likelihood_sweep`).
 //! - **Beams.** Every `beam_step`-th beam is used (and never more than
 //!   [`crate::sweep::MAX_BEAMS`]); beams with no return
 //!   (infinite, or at the range limit), dropouts (NaN) and ranges below the

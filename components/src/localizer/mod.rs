@@ -172,14 +172,24 @@ pub struct EkfLocalizer {
 
 impl EkfLocalizer {
     /// Starts at `pose` with `covariance`, localising against `map`.
-    pub fn new(pose: Pose2D, covariance: Matrix3<f64>, map: ObjectMap, config: EkfConfig) -> Self {
-        Self {
+    ///
+    /// A config out of its range (built in code: a config file's is
+    /// checked as it is read) is refused, naming the key, rather than
+    /// panicking at the first step's arithmetic.
+    pub fn new(
+        pose: Pose2D,
+        covariance: Matrix3<f64>,
+        map: ObjectMap,
+        config: EkfConfig,
+    ) -> Result<Self, Invalid> {
+        config.check()?;
+        Ok(Self {
             pose,
             covariance,
             config,
             map,
             gated: 0,
-        }
+        })
     }
 
     /// The pose estimate.
@@ -339,7 +349,7 @@ mod tests {
             start.y + gauss(&mut rng, 0.01),
             gauss(&mut rng, 0.01),
         );
-        let mut ekf = EkfLocalizer::new(start, p0, filter_map, cfg);
+        let mut ekf = EkfLocalizer::new(start, p0, filter_map, cfg).expect("valid settings");
         let mut out = Vec::new();
         for (k, step) in route().into_iter().enumerate() {
             truth = truth.compose(&step);
@@ -446,7 +456,8 @@ mod tests {
             Matrix3::identity() * 1e-4,
             landmarks(),
             EkfConfig::default(),
-        );
+        )
+        .expect("valid settings");
         // Landmark 8 is at (0, 2).
         let good = ObjectDetection {
             id: 8,
@@ -479,7 +490,8 @@ mod tests {
             Matrix3::identity() * 1e-4,
             landmarks(),
             EkfConfig::default(),
-        );
+        )
+        .expect("valid settings");
         let good = ObjectDetection {
             id: 8,
             label: "l".into(),
@@ -517,7 +529,8 @@ mod tests {
             Matrix3::identity() * 1e-4,
             landmarks(),
             EkfConfig::default(),
-        );
+        )
+        .expect("valid settings");
         let (p, c) = (ekf.pose(), ekf.covariance());
         // The covariance went to ±∞ and every later detection was ignored.
         ekf.predict(Pose2D::new(1e300, 1e300, 0.0));

@@ -187,13 +187,27 @@ pub struct PathPlanner {
     search: Search,
 }
 
-impl PathPlanner {
-    /// A planner with these settings (checked by [`PlannerConfig::check`]).
-    pub fn new(config: PlannerConfig) -> Self {
+/// A clone has the settings and fresh scratch: a search's buffers are
+/// sized by the map at its next `prepare`, not copied.
+impl Clone for PathPlanner {
+    fn clone(&self) -> Self {
         Self {
-            config,
+            config: self.config.clone(),
             search: Search::default(),
         }
+    }
+}
+
+impl PathPlanner {
+    /// A planner with these settings, checked by [`PlannerConfig::check`]:
+    /// one out of its range (built in code: a config file's is checked as
+    /// it is read) is refused, naming the key.
+    pub fn new(config: PlannerConfig) -> Result<Self, Invalid> {
+        config.check()?;
+        Ok(Self {
+            config,
+            search: Search::default(),
+        })
     }
 
     /// Its settings.
@@ -455,7 +469,7 @@ mod tests {
     #[test]
     fn a_goal_only_a_person_covers_is_planned_to_as_if_they_had_walked_on() {
         let base = open_floor();
-        let mut planner = PathPlanner::new(PlannerConfig::default());
+        let mut planner = PathPlanner::new(PlannerConfig::default()).expect("valid settings");
         let (start, goal) = (Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(2.5, 1.0, 0.0));
         let at_goal = person(&base, 2.6, 1.0);
         let inflation = planner.config().dynamic_inflation();
@@ -478,7 +492,8 @@ mod tests {
         let mut wary = PathPlanner::new(PlannerConfig {
             dynamic_margin_m: 0.2,
             ..PlannerConfig::default()
-        });
+        })
+        .expect("valid settings");
         wary.plan_among(&base, &at_start, start, goal, None)
             .expect("a path from beside a person");
         // A person in the middle of the way is still planned round.
@@ -514,7 +529,7 @@ mod tests {
         )
         .expect("a valid grid");
         let base = Costmap::build(&grid, None, &PlannerConfig::default().inflation());
-        let mut planner = PathPlanner::new(PlannerConfig::default());
+        let mut planner = PathPlanner::new(PlannerConfig::default()).expect("valid settings");
         let goal = Pose2D::new(2.5, 1.0, 0.0);
         let near = person(&base, 2.2, 1.0);
         assert!(matches!(
