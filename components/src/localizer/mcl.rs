@@ -63,13 +63,18 @@
 //!   below `particles` is resampled at every update, as AMCL resamples,
 //!   so that it can grow again once the robot is unsure. Off by default:
 //!   without `min_particles` the count stays at `particles`.
-//! - **Why both are off.** With AMCL's 500 particles at least and lazy
-//!   motion, `bench stack` runs about 1.8× faster, but over the mixed
-//!   worlds of `petrinav eval --family mix --scenarios 500` the recoverer
-//!   reached 490 and 495 goals (seeds 1 and 2) against 495 and 495. In one
-//!   world lost (office, seed 12496042725943646148) the filter is sure to
-//!   within 1 cm of a pose 0.2 m off; the eager 2000-particle filter is
-//!   as wrong for a while there, and finds its way back.
+//! - **Why both are off.** Over the mixed worlds of `petrinav eval
+//!   --family mix --scenarios 500` lazy motion alone keeps the recoverer's
+//!   record (496 and 495 goals, seeds 1 and 2, against 495 and 495, no
+//!   collision), but the default run takes another course: its first
+//!   replan comes before the second person is seen, and the robot goes
+//!   round the ring (157 s, not 41.5 s), which the §5.3 story does not.
+//!   With KLD sampling down to 500 particles as well, 491 goals of 500
+//!   (seed 1) with 4 collisions; before KLD resampled a cut set at every
+//!   update, 490 and 495. In one world lost (office, seed
+//!   12496042725943646148) the filter is sure to within 1 cm of a pose
+//!   0.2 m off; the eager 2000-particle filter is as wrong for a while
+//!   there, and finds its way back.
 //! - **Augmented MCL** (§8.3.5), off by default as in AMCL: short- and
 //!   long-term averages of the scan likelihood (`alpha_fast`,
 //!   `alpha_slow`); when the short one falls below the long one, a fraction
