@@ -1334,25 +1334,11 @@ mod tests {
 
     #[test]
     fn a_filter_that_knows_where_it_is_runs_on_min_particles_and_an_unsure_one_on_more() {
-        let grid = office();
         let p0 = Matrix3::from_diagonal(&Vector3::new(0.25, 0.25, 0.09));
         // Resampled at every update, after `steps` of the corridor route.
         let counts = |cfg: MclConfig, steps: usize| {
-            let (mut truth, route) = corridor_route();
-            let mut mcl = MclLocalizer::new(&grid, truth, p0, cfg, 9).expect("a valid filter");
-            let mut rng = ChaCha8Rng::seed_from_u64(9);
-            let mut counts = Vec::new();
-            for step in route.into_iter().take(steps) {
-                truth = truth.compose(&step);
-                mcl.predict(odometry(step, &mut rng));
-                if let ScanCorrection::Applied {
-                    resampled: true, ..
-                } = mcl.correct_scan(&sweep(&grid, truth, &mut rng))
-                {
-                    counts.push(mcl.particles().count());
-                }
-            }
-            (counts, mcl, truth)
+            let r = resampling_along_route(cfg, p0, steps, 9);
+            (r.counts, r.mcl, r.truth)
         };
         let always = MclConfig {
             resample_threshold: 1.0,
@@ -1379,14 +1365,27 @@ mod tests {
         assert_eq!(mcl.particles().count(), 2000);
     }
 
-    /// The particle counts after each resampling along `steps` of the
-    /// corridor route from a guess spread by `p0`, and the worst position
-    /// error on the way.
-    fn counts_along_route(cfg: MclConfig, p0: Matrix3<f64>, steps: usize) -> (Vec<usize>, f64) {
+    /// A filter's run along `steps` of the corridor route from a guess
+    /// spread by `p0`.
+    struct Resampled {
+        /// The particle count after each resampling.
+        counts: Vec<usize>,
+        /// The worst position error after the first 20 steps.
+        worst: f64,
+        mcl: MclLocalizer,
+        truth: Pose2D,
+    }
+
+    fn resampling_along_route(
+        cfg: MclConfig,
+        p0: Matrix3<f64>,
+        steps: usize,
+        seed: u64,
+    ) -> Resampled {
         let grid = office();
         let (mut truth, route) = corridor_route();
-        let mut mcl = MclLocalizer::new(&grid, truth, p0, cfg, 21).expect("a valid filter");
-        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let mut mcl = MclLocalizer::new(&grid, truth, p0, cfg, seed).expect("a valid filter");
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (mut counts, mut worst) = (Vec::new(), 0.0f64);
         for (k, step) in route.into_iter().take(steps).enumerate() {
             truth = truth.compose(&step);
@@ -1402,7 +1401,12 @@ mod tests {
                 worst = worst.max(mcl.pose().distance(&truth));
             }
         }
-        (counts, worst)
+        Resampled {
+            counts,
+            worst,
+            mcl,
+            truth,
+        }
     }
 
     #[test]
@@ -1413,7 +1417,7 @@ mod tests {
             ..MclConfig::default()
         };
         let p0 = Matrix3::from_diagonal(&Vector3::new(0.04, 0.04, 0.01));
-        let (counts, _) = counts_along_route(cfg, p0, 30);
+        let counts = resampling_along_route(cfg, p0, 30, 21).counts;
         assert!(
             !counts.is_empty() && counts.iter().all(|&n| n == 3000),
             "{counts:?}"
@@ -1428,7 +1432,7 @@ mod tests {
                 min_particles: Some(floor),
                 ..MclConfig::default()
             };
-            let (counts, worst) = counts_along_route(cfg, p0, 150);
+            let Resampled { counts, worst, .. } = resampling_along_route(cfg, p0, 150, 21);
             // The draws fill bins around the estimate, and KLD keeps what
             // its bound asks for (about a hundred), drawn again at every
             // update.
