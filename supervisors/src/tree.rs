@@ -34,7 +34,7 @@ use components::auto_mapping::AutoMappingConfig;
 use components::config::{ComponentsConfig, LocalizerKind};
 use components::localizer::mcl::MclLocalizer;
 use components::localizer::EkfLocalizer;
-use components::mapper::Mapper;
+use components::mapper::{Mapper, MapperError};
 use components::object_recognizer::ObjectRecognizer;
 use components::path_planner::PathPlanner;
 use interfaces::geometry::Pose2D;
@@ -372,7 +372,10 @@ fn mobile_supervisor(
     let planner_grid = Arc::clone(grid);
     // The Mapper's distance transform, like MCL's field, is made once here
     // (not on every start, on a worker) and refused if the grid is not one.
-    let mapper = Mapper::new(grid, m.mapper).map_err(|e| format!("the grid map: {e}"))?;
+    let mapper = Mapper::new(grid, m.mapper).map_err(|e| match e {
+        MapperError::Config(_) => format!("[mobile.mapper]: {e}"),
+        MapperError::Grid(_) => format!("the grid map: {e}"),
+    })?;
     let mapper_tick = ticks.mapper.clone();
     let (am_cfg, am_grid, am_tick) = (m.auto_move, Arc::clone(grid), ticks.auto_move.clone());
     let am_objects = Arc::clone(objects);
