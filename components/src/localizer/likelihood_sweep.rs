@@ -75,6 +75,13 @@ pub(super) fn accumulate(
     portable(table, frames, beams, sums, 0);
 }
 
+/// Whether a `width` × `height` grid's padded sides are whole numbers an
+/// f32 counts exactly (below 2²⁴), so that a point clamped to them in f32
+/// stays within its row and column.
+pub(super) fn counted_exactly(width: usize, height: usize) -> bool {
+    width + 2 < 1 << 24 && height + 2 < 1 << 24
+}
+
 /// One particle at a time, from particle `from` on.
 fn portable(
     table: Padded<'_>,
@@ -113,12 +120,14 @@ mod avx2 {
     };
 
     /// Whether the gather may run: the table has exactly its padded size,
-    /// whose every index fits an i32, and every per-particle vector is as
-    /// long as `sums`.
+    /// whose every index fits an i32, its sides are counted exactly in f32
+    /// (below 2²⁴, or a clamp bound could round up past its row), and
+    /// every per-particle vector is as long as `sums`.
     pub(super) fn fits(table: Padded<'_>, frames: &Frames, sums: &[f32]) -> bool {
         let padded = (table.width + 2).checked_mul(table.height + 2);
         let n = sums.len();
-        padded == Some(table.values.len())
+        super::counted_exactly(table.width, table.height)
+            && padded == Some(table.values.len())
             && table.values.len() <= i32::MAX as usize
             && [&frames.gx, &frames.gy, &frames.cos, &frames.sin]
                 .iter()
@@ -130,7 +139,8 @@ mod avx2 {
     /// # Safety
     ///
     /// The CPU has AVX2, and [`fits`] holds. Then every lane's clamped
-    /// point is in `[0, width + 1] × [0, height + 1]` (NaN is sent to the
+    /// point is in `[0, width + 1] × [0, height + 1]` (the bounds are exact
+    /// in f32 below 2²⁴; NaN is sent to the
     /// lower bound: `max` returns its second operand when the first is
     /// NaN), so its index is below `(width + 2)(height + 2)`, the table's
     /// length, and the unaligned loads and stores stay below `sums.len()`.
@@ -289,5 +299,28 @@ mod tests {
         assert!(caught.is_err());
         #[cfg(target_arch = "x86_64")]
         assert!(!avx2::fits(t, &f, &[0.0]));
+    }
+
+    #[test]
+    fn a_side_past_what_f32_counts_exactly_is_refused() {
+        // Past 2²⁴ an f32 skips whole numbers, and a side's clamp bound can
+        // round up beyond its row: 2²⁴ + 3 becomes 2²⁴ + 4.
+        let side = (1usize << 24) + 3;
+        assert_eq!(side as f32 as usize, side + 1);
+        assert!(counted_exactly((1 << 24) - 3, 5));
+        assert!(!counted_exactly(side, 1));
+        assert!(!counted_exactly(1, (1 << 24) - 2));
+        #[cfg(target_arch = "x86_64")]
+        {
+            // A table of the right length for a 1-row grid of that side
+            // would be 200 MB; the check on the sides comes first.
+            let values = [0.0f32; 9];
+            let t = Padded {
+                values: &values,
+                width: side,
+                height: 1,
+            };
+            assert!(!avx2::fits(t, &Frames::default(), &[]));
+        }
     }
 }

@@ -243,8 +243,9 @@ pub enum MclError {
     /// A parameter is out of its range.
     #[error("MCL parameter `{0}` is out of range")]
     Config(&'static str),
-    /// The grid map has more cells than the likelihood field indexes.
-    #[error("the grid map is {0} × {1} cells; MCL takes at most 2³¹ cells")]
+    /// The grid map has more cells than the likelihood field indexes, or
+    /// a side longer than an `f32` counts cells exactly.
+    #[error("the grid map is {0} × {1} cells; MCL takes at most 2³¹ cells, and sides shorter than 2²⁴ cells")]
     TooLarge(usize, usize),
 }
 
@@ -300,7 +301,11 @@ impl Field {
     fn new(grid: &GridMap, config: &MclConfig) -> Result<Self, MclError> {
         grid.validate()?;
         let padded = (grid.width + 2).checked_mul(grid.height + 2);
-        if padded.is_none_or(|n| n > i32::MAX as usize) {
+        // End points are clamped to the padded grid in f32, which counts
+        // cells exactly only below 2²⁴: past it a clamp bound rounds up,
+        // and a point could land beyond its row.
+        let exact = likelihood_sweep::counted_exactly(grid.width, grid.height);
+        if !exact || padded.is_none_or(|n| n > i32::MAX as usize) {
             return Err(MclError::TooLarge(grid.width, grid.height));
         }
         let walls: Vec<bool> = grid
@@ -1566,6 +1571,23 @@ mod tests {
         assert!(
             worst_a < 0.1 && worst_b < 0.1,
             "upright {worst_a} m, turned {worst_b} m"
+        );
+    }
+
+    #[test]
+    fn a_map_wider_than_an_f32_counts_is_refused_not_misread() {
+        let grid = GridMap::unknown((1 << 24) - 1, 1, 0.05, Pose2D::default());
+        let r = MclLocalizer::new(
+            &grid,
+            Pose2D::new(1.0, 0.02, 0.0),
+            Matrix3::identity() * 0.01,
+            MclConfig::default(),
+            1,
+        );
+        assert!(
+            matches!(r, Err(MclError::TooLarge(..))),
+            "{:?}",
+            r.map(|_| ())
         );
     }
 
