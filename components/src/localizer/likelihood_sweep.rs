@@ -79,7 +79,7 @@ pub(super) fn accumulate(
 /// f32 counts exactly (below 2²⁴), so that a point clamped to them in f32
 /// stays within its row and column.
 pub(super) fn counted_exactly(width: usize, height: usize) -> bool {
-    width + 2 < 1 << 24 && height + 2 < 1 << 24
+    width.saturating_add(2) < 1 << 24 && height.saturating_add(2) < 1 << 24
 }
 
 /// One particle at a time, from particle `from` on.
