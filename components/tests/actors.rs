@@ -1154,6 +1154,72 @@ async fn contour_tracking_refuses_a_goal_it_could_never_reach_within_its_toleran
     sys.shutdown().await.unwrap();
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shells_built_with_settings_out_of_range_refuse_the_goal_with_a_fault_only() {
+    let bad = ContourConfig {
+        max_angular: -1.0,
+        ..ContourConfig::default()
+    };
+    for lockstep in [false, true] {
+        let ticks = Arc::new(Ticks::default());
+        let tick: Tick = if lockstep { Some(ticks.clone()) } else { None };
+        let (sys, events, sent) = one(ChildSpec::worker("contour_tracking", 64, move || {
+            ContourTrackingActor::new(bad, tick.clone())
+        }))
+        .await;
+        let ct = "/root/contour_tracking";
+        let go = TreeMsg::Command(Component::ContourTracking, Command::Go(goal(1, 5.0, 0.0)));
+        tell(&sys, ct, go).await;
+        tell(&sys, ct, sweep(360, f64::INFINITY, ms(0))).await;
+        tell(&sys, ct, pose_at(0.0, 0.0, ms(0))).await;
+        if lockstep {
+            tell(&sys, ct, TreeMsg::EndOfTick(ms(0))).await;
+        }
+        until("a fault", || {
+            events_in(&events)
+                .iter()
+                .any(|e| matches!(e, ComponentEvent::Fault { .. }))
+        })
+        .await;
+        tokio::time::sleep(ms(100)).await;
+        let ev = events_in(&events);
+        assert!(
+            !ev.iter()
+                .any(|e| matches!(e, ComponentEvent::Accepted { .. })),
+            "lockstep {lockstep}: {ev:?}"
+        );
+        assert_eq!(velocities(&sent), 0, "lockstep {lockstep}");
+        assert_eq!(restarts(&sys, ct), 0);
+        sys.shutdown().await.unwrap();
+    }
+    // AutoMove's shell, likewise, without a restart.
+    let bad = AutoMoveConfig {
+        max_angular: -1.0,
+        ..AutoMoveConfig::default()
+    };
+    let grid = Arc::new(room(200));
+    let (sys, events, _) = one(ChildSpec::worker("auto_move", 64, move || {
+        AutoMoveActor::new(bad, grid.clone(), None)
+    }))
+    .await;
+    let am = "/root/auto_move";
+    tell(&sys, am, pose_at(1.0, 1.0, ms(0))).await;
+    let go = TreeMsg::Command(Component::AutoMove, Command::Go(goal(1, 5.0, 1.0)));
+    tell(&sys, am, go).await;
+    until("a fault", || {
+        events_in(&events).iter().any(
+            |e| matches!(e, ComponentEvent::Fault { reason, .. } if reason.contains("max_angular")),
+        )
+    })
+    .await;
+    assert!(!events_in(&events).iter().any(|e| matches!(
+        e,
+        ComponentEvent::Accepted { .. } | ComponentEvent::AutoMoveStarted { .. }
+    )));
+    assert_eq!(restarts(&sys, am), 0);
+    sys.shutdown().await.unwrap();
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
 async fn a_new_map_is_taken_off_the_workers_so_that_other_actors_keep_running() {
     let small = Arc::new(room(100));

@@ -125,6 +125,19 @@ impl Actor for ContourTrackingActor {
                 let component = ctx.path().to_string();
                 super::emit(ctx, ComponentEvent::Fault { component, reason }).await?;
             }
+            // Settings out of range (a shell built in code) would fail the
+            // controller at its start: the goal is refused now, with a
+            // Fault and no Accepted, in lockstep as outside it.
+            TreeMsg::Command(_, Command::Go(_)) if self.config.check().is_err() => {
+                self.starting = None;
+                self.suspended = false;
+                if self.bug.take().is_some() {
+                    self.stop_on_command(ctx).await?;
+                }
+                if let Err(e) = self.config.check() {
+                    super::refuse_settings(ctx, "the goal", &e).await?;
+                }
+            }
             // The m-line starts where the robot is at this actor's end of
             // the tick (in lockstep a command may come mid-tick, before the
             // tick's pose).

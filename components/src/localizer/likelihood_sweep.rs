@@ -10,7 +10,10 @@
 //!
 //! Both do the same `f32` operations in the same order (no fused
 //! multiply-add, which Rust never contracts to either), so which one runs
-//! changes no estimate; the tests below hold them to it bit for bit.
+//! changes no estimate; the tests below hold them to it bit for bit. The
+//! one exception is a NaN's payload, which neither Rust nor LLVM keeps
+//! (a table of NaNs with different payloads sums to NaNs that may differ;
+//! MCL's table has none).
 
 /// Each particle's frame in grid cells: position, and the rotation scaled
 /// by cells per metre, one vector per coordinate so that eight particles'
@@ -124,7 +127,10 @@ mod avx2 {
     /// (below 2²⁴, or a clamp bound could round up past its row), and
     /// every per-particle vector is as long as `sums`.
     pub(super) fn fits(table: Padded<'_>, frames: &Frames, sums: &[f32]) -> bool {
-        let padded = (table.width + 2).checked_mul(table.height + 2);
+        let side = |n: usize| n.checked_add(2);
+        let padded = side(table.width)
+            .zip(side(table.height))
+            .and_then(|(w, h)| w.checked_mul(h));
         let n = sums.len();
         super::counted_exactly(table.width, table.height)
             && padded == Some(table.values.len())
@@ -321,6 +327,18 @@ mod tests {
                 height: 1,
             };
             assert!(!avx2::fits(t, &Frames::default(), &[]));
+            // Sides whose padding would wrap to a table of 5 or 0 cells.
+            for (width, height, n) in [(usize::MAX, 3, 5), (usize::MAX - 1, 1, 0)] {
+                let t = Padded {
+                    values: &values[..n],
+                    width,
+                    height,
+                };
+                assert!(
+                    !avx2::fits(t, &Frames::default(), &[]),
+                    "{width} x {height}"
+                );
+            }
         }
     }
 }

@@ -300,7 +300,11 @@ struct Field {
 impl Field {
     fn new(grid: &GridMap, config: &MclConfig) -> Result<Self, MclError> {
         grid.validate()?;
-        let padded = (grid.width + 2).checked_mul(grid.height + 2);
+        let padded = grid
+            .width
+            .checked_add(2)
+            .zip(grid.height.checked_add(2))
+            .and_then(|(w, h)| w.checked_mul(h));
         // End points are clamped to the padded grid in f32, which counts
         // cells exactly only below 2²⁴: past it a clamp bound rounds up,
         // and a point could land beyond its row.

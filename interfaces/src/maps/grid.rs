@@ -27,6 +27,15 @@ pub enum GridError {
         /// width × height.
         expected: usize,
     },
+    /// A side is 0: the grid has no cells. A side of billions beside a 0
+    /// would still cost its length in every per-row or per-column buffer.
+    #[error("a {width} × {height} grid has no cells; both sides must be at least 1")]
+    Empty {
+        /// Width.
+        width: usize,
+        /// Height.
+        height: usize,
+    },
     /// The resolution is not a positive number.
     #[error("resolution must be a positive number of metres per cell, got {0}")]
     Resolution(f64),
@@ -88,6 +97,12 @@ impl GridMap {
                 width: self.width,
                 height: self.height,
                 expected,
+            });
+        }
+        if self.width == 0 || self.height == 0 {
+            return Err(GridError::Empty {
+                width: self.width,
+                height: self.height,
             });
         }
         if !(self.resolution > 0.0 && self.resolution.is_finite()) {
@@ -563,6 +578,17 @@ mod tests {
                 value: 101
             })
         ));
+        // No cells, but a side of billions: every per-row buffer of a
+        // distance transform would be that long.
+        for (w, h) in [(usize::MAX, 0), (0, 4_000_000_000), (0, 0)] {
+            assert!(
+                matches!(
+                    GridMap::new(w, h, 0.05, o, vec![]),
+                    Err(GridError::Empty { .. })
+                ),
+                "{w} x {h}"
+            );
+        }
         assert!(GridMap::new(2, 1, 0.05, o, vec![UNKNOWN, 100]).is_ok());
     }
 
