@@ -78,6 +78,16 @@ impl Ticks {
     }
 }
 
+/// Waits (wall time) until a shell has reported a Fault.
+async fn until_a_fault(events: &Log) {
+    until("a fault", || {
+        events_in(events)
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::Fault { .. }))
+    })
+    .await;
+}
+
 /// Waits (wall time) until `f` holds.
 async fn until(what: &str, f: impl Fn() -> bool) {
     let t0 = Instant::now();
@@ -1142,12 +1152,7 @@ async fn contour_tracking_refuses_a_goal_it_could_never_reach_within_its_toleran
     .await;
     tell(&sys, ct, sweep(360, f64::INFINITY, ms(0))).await;
     tell(&sys, ct, pose_at(0.0, 0.0, ms(0))).await;
-    until("a fault", || {
-        events_in(&events)
-            .iter()
-            .any(|e| matches!(e, ComponentEvent::Fault { .. }))
-    })
-    .await;
+    until_a_fault(&events).await;
     tokio::time::sleep(ms(100)).await;
     // It does not drive at a goal it would follow for ever.
     assert_eq!(velocities(&sent), 0);
@@ -1175,12 +1180,7 @@ async fn shells_built_with_settings_out_of_range_refuse_the_goal_with_a_fault_on
         if lockstep {
             tell(&sys, ct, TreeMsg::EndOfTick(ms(0))).await;
         }
-        until("a fault", || {
-            events_in(&events)
-                .iter()
-                .any(|e| matches!(e, ComponentEvent::Fault { .. }))
-        })
-        .await;
+        until_a_fault(&events).await;
         tokio::time::sleep(ms(100)).await;
         let ev = events_in(&events);
         assert!(
