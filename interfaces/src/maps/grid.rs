@@ -148,7 +148,13 @@ impl GridMap {
     /// per step: the segment is clipped to the map, and the walk takes as
     /// many steps across columns and rows as lie between its end cells.
     /// The Mapper and AutoMapping trace every beam of every sweep with it.
-    pub fn walk_segment(&self, o: (f64, f64), e: (f64, f64), mut visit: impl FnMut(Cell, usize)) {
+    ///
+    /// On a map whose sides are below 2²⁴ cells the walk is in fixed
+    /// point ([`walk_fixed`]): the clipped ends are rounded down to
+    /// 2⁻¹⁸ of a cell or finer, and every step after is exact integer
+    /// arithmetic. It parts from the floating-point walk only where the
+    /// segment passes within that of a cell's corner.
+    pub fn walk_segment(&self, o: (f64, f64), e: (f64, f64), visit: impl FnMut(Cell, usize)) {
         if !(o.0.is_finite() && o.1.is_finite() && e.0.is_finite() && e.1.is_finite()) {
             return;
         }
@@ -160,13 +166,111 @@ impl GridMap {
         let Some((t0, t1)) = clip(o.0, o.1, dx, dy, w, h) else {
             return;
         };
-        let (ax, ay) = (o.0 + t0 * dx, o.1 + t0 * dy);
-        let (bx, by) = (o.0 + t1 * dx, o.1 + t1 * dy);
+        let a = (o.0 + t0 * dx, o.1 + t0 * dy);
+        let b = (o.0 + t1 * dx, o.1 + t1 * dy);
         // Clipped to the map's edge, an end may sit on its far border:
         // the last cell in is the one.
         let cell = |v: f64, n: usize| (v.floor().max(0.0) as usize).min(n - 1);
-        let (mut c, mut r) = (cell(ax, self.width), cell(ay, self.height));
-        let (c1, r1) = (cell(bx, self.width), cell(by, self.height));
+        let start = (cell(a.0, self.width), cell(a.1, self.height));
+        let end = (cell(b.0, self.width), cell(b.1, self.height));
+        match fraction_bits(self.width.max(self.height)) {
+            Some(bits) => self.walk_fixed(a, b, start, end, bits, visit),
+            None => self.walk_float(a, b, start, end, visit),
+        }
+    }
+
+    /// [`GridMap::walk_segment`] between the clipped ends `a` and `b`, in
+    /// cells `start` and `end`, in fixed point of `bits` fractional bits.
+    ///
+    /// Which boundary the segment crosses next is the sign of
+    /// `fy·|Δx| − fx·|Δy|`, with `fx` and `fy` the distances to the next
+    /// column and row boundary: one integer comparison, addition and
+    /// select per step, against a floating-point walk's dependent
+    /// addition, comparison and select, at half the time per cell.
+    ///
+    /// Rounding both ends down keeps their cells (⌊⌊v·2ᵏ⌋/2ᵏ⌋ = ⌊v⌋), and
+    /// the exact walk of the rounded segment then crosses, before its end,
+    /// only boundaries between `start` and `end`: the steps are those
+    /// counted between the two cells, and no bound is checked on the way.
+    /// The one crossing that may fall outside them lies on the end point
+    /// itself (an end on a boundary it does not pass into), where a tie
+    /// could put it before the last counted one; the last step is
+    /// therefore not decided, but is the end cell.
+    ///
+    /// `bits` (from [`fraction_bits`]) bounds every quantity: the ends are
+    /// below 2^(side bits + `bits`), and the decision term stays within
+    /// `2·2^bits·max(|Δx|, |Δy|)` < 2⁶², since the next crossings in x and
+    /// in y are each at most one cell ahead.
+    fn walk_fixed(
+        &self,
+        a: (f64, f64),
+        b: (f64, f64),
+        (mut c, mut r): Cell,
+        (c1, r1): Cell,
+        bits: u32,
+        mut visit: impl FnMut(Cell, usize),
+    ) {
+        let one = 1i64 << bits;
+        let scale = one as f64;
+        let fixed = |v: f64| (v * scale).floor() as i64;
+        let (x0, y0, x1, y1) = (fixed(a.0), fixed(a.1), fixed(b.0), fixed(b.1));
+        let (adx, ady) = ((x1 - x0).abs(), (y1 - y0).abs());
+        let to_next = |p: i64, at: usize, up: bool| {
+            if up {
+                (at as i64 + 1) * one - p
+            } else {
+                p - at as i64 * one
+            }
+        };
+        // Toward the rounded end: a segment within one row may still rise
+        // or fall in it. Along an axis it does not move on, the boundary
+        // ahead is never reached (a positive distance, however far).
+        let fx = to_next(x0, c, x1 > x0);
+        let fy = if ady == 0 {
+            one
+        } else {
+            to_next(y0, r, y1 > y0)
+        };
+        let mut ahead = fy * adx - fx * ady;
+        let (after_x, after_y) = (one * ady, one * adx);
+        let mut index = r * self.width + c;
+        visit((c, r), index);
+        let steps = c.abs_diff(c1) + r.abs_diff(r1);
+        if steps == 0 {
+            return;
+        }
+        // Steps of −1 are wrapping additions of usize::MAX.
+        let step_c = if c1 > c { 1 } else { usize::MAX };
+        let step_r = if r1 > r { 1 } else { usize::MAX };
+        let step_down = if r1 > r {
+            self.width
+        } else {
+            self.width.wrapping_neg()
+        };
+        for _ in 1..steps {
+            // A tie (through a corner) steps in y first, as the
+            // floating-point walk does.
+            let across = ahead > 0;
+            index = index.wrapping_add(if across { step_c } else { step_down });
+            c = c.wrapping_add(if across { step_c } else { 0 });
+            r = r.wrapping_add(if across { 0 } else { step_r });
+            ahead += if across { -after_x } else { after_y };
+            visit((c, r), index);
+        }
+        visit((c1, r1), r1 * self.width + c1);
+    }
+
+    /// [`GridMap::walk_segment`] in floating point, for maps too large for
+    /// [`GridMap::walk_fixed`].
+    fn walk_float(
+        &self,
+        (ax, ay): (f64, f64),
+        (bx, by): (f64, f64),
+        (mut c, mut r): Cell,
+        (c1, r1): Cell,
+        mut visit: impl FnMut(Cell, usize),
+    ) {
+        let (dx, dy) = (bx - ax, by - ay);
         let (mut left_x, mut left_y) = (c.abs_diff(c1), r.abs_diff(r1));
         let first = |p: f64, at: usize, d: f64| {
             if d > 0.0 {
@@ -427,6 +531,22 @@ impl GridMap {
 
 /// The part `t0..t1` (within 0..1) of the segment `o + t·d` inside the
 /// rectangle `[0, w] × [0, h]`, if any.
+/// The fractional bits of [`GridMap::walk_fixed`] on a map whose longer
+/// side is `side` cells, as many as keep its arithmetic within 62 bits;
+/// none (the floating-point walk) from 2²⁴ cells, where fewer than 18
+/// would be left.
+fn fraction_bits(side: usize) -> Option<u32> {
+    const MAX_SIDE: usize = 1 << 24;
+    if side >= MAX_SIDE {
+        return None;
+    }
+    // Ends lie within [0, side] (a rounding's breadth beyond), below
+    // 2^(side_bits + bits); the decision term's bound needs
+    // 1 + side_bits + 2·bits ≤ 62.
+    let side_bits = usize::BITS - (side + 1).leading_zeros();
+    Some((61 - side_bits) / 2)
+}
+
 fn clip(ox: f64, oy: f64, dx: f64, dy: f64, w: f64, h: f64) -> Option<(f64, f64)> {
     let (mut t0, mut t1) = (0.0f64, 1.0f64);
     for (p, q) in [(-dx, ox), (dx, w - ox), (-dy, oy), (dy, h - oy)] {
@@ -473,6 +593,142 @@ mod tests {
             }
         }
         g
+    }
+
+    /// The cells of the fixed-point and the floating-point walk of one
+    /// segment, each checked to be a walk: on the map, from neighbour to
+    /// neighbour, indices matching cells.
+    fn both_walks(g: &GridMap, o: (f64, f64), e: (f64, f64)) -> (Vec<Cell>, Vec<Cell>) {
+        let mut fixed = Vec::new();
+        g.walk_segment(o, e, |c, i| {
+            assert!(
+                c.0 < g.width && c.1 < g.height,
+                "{c:?} off the map: {o:?} -> {e:?}"
+            );
+            assert_eq!(i, c.1 * g.width + c.0);
+            fixed.push(c);
+        });
+        let mut float = Vec::new();
+        let clipped = clip(
+            o.0,
+            o.1,
+            e.0 - o.0,
+            e.1 - o.1,
+            g.width as f64,
+            g.height as f64,
+        );
+        if let (true, Some((t0, t1))) = (o.0.is_finite() && o.1.is_finite(), clipped) {
+            let (dx, dy) = (e.0 - o.0, e.1 - o.1);
+            let a = (o.0 + t0 * dx, o.1 + t0 * dy);
+            let b = (o.0 + t1 * dx, o.1 + t1 * dy);
+            let cell = |v: f64, n: usize| (v.floor().max(0.0) as usize).min(n - 1);
+            let start = (cell(a.0, g.width), cell(a.1, g.height));
+            let end = (cell(b.0, g.width), cell(b.1, g.height));
+            g.walk_float(a, b, start, end, |c, _| float.push(c));
+        }
+        for w in fixed.windows(2) {
+            let d = w[0].0.abs_diff(w[1].0) + w[0].1.abs_diff(w[1].1);
+            assert_eq!(d, 1, "{o:?} -> {e:?}: {fixed:?}");
+        }
+        (fixed, float)
+    }
+
+    /// The segment passes through (or within 10⁻⁶ of) the closed cell.
+    fn touches(o: (f64, f64), e: (f64, f64), (c, r): Cell) -> bool {
+        let (lo, hi) = (
+            (c as f64 - 1e-6, r as f64 - 1e-6),
+            (c as f64 + 1.0 + 1e-6, r as f64 + 1.0 + 1e-6),
+        );
+        clip(
+            o.0 - lo.0,
+            o.1 - lo.1,
+            e.0 - o.0,
+            e.1 - o.1,
+            hi.0 - lo.0,
+            hi.1 - lo.1,
+        )
+        .is_some()
+    }
+
+    #[test]
+    fn the_fixed_point_walk_is_the_floating_point_walk_but_at_a_corner() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = |lo: f64, hi: f64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (w, h) in [(1, 1), (1, 7), (9, 1), (37, 23), (600, 400), (4000, 3)] {
+            let g = GridMap::unknown(w, h, 0.05, Pose2D::default());
+            let (fw, fh) = (w as f64, h as f64);
+            let mut differ = 0;
+            let n = 20_000;
+            for k in 0..n {
+                // Random ends, on and off the map; then ends on cell
+                // boundaries and corners, on the border, and a hair off
+                // them, where ties are decided.
+                let mut p = || (uniform(-2.0, fw + 2.0), uniform(-2.0, fh + 2.0));
+                let (mut o, mut e) = (p(), p());
+                match k % 4 {
+                    1 => {
+                        o = (o.0.round(), o.1.round());
+                        e = (e.0.round(), e.1.round());
+                    }
+                    2 => {
+                        o = (o.0.round() + 1e-12, o.1.round());
+                        e = (e.0.round(), e.1.round() - 1e-12);
+                    }
+                    3 => {
+                        o = (o.0.clamp(0.0, fw), o.1.round().clamp(0.0, fh));
+                        e = (fw, e.1.clamp(0.0, fh));
+                    }
+                    _ => {}
+                }
+                let (fixed, float) = both_walks(&g, o, e);
+                assert_eq!(fixed.len(), float.len(), "{o:?} -> {e:?}");
+                assert_eq!(fixed.first(), float.first(), "{o:?} -> {e:?}");
+                assert_eq!(fixed.last(), float.last(), "{o:?} -> {e:?}");
+                for &c in &fixed {
+                    assert!(touches(o, e, c), "{c:?} is off {o:?} -> {e:?}");
+                }
+                // Through a corner, either walk may take either cell
+                // beside it: only segments with no tie must agree.
+                if k % 4 == 0 {
+                    differ += usize::from(fixed != float);
+                }
+            }
+            assert!(
+                differ * 1000 <= n,
+                "{differ} of {n} walks differ on {w} x {h}"
+            );
+        }
+        // Long random segments across an office-sized map: a walk parts
+        // from the other only where the segment passes within 2⁻²⁵ of a
+        // cell's corner (about one step in 10⁷).
+        let g = GridMap::unknown(600, 400, 0.05, Pose2D::default());
+        let (mut differ, mut steps) = (0, 0);
+        for _ in 0..100_000 {
+            let o = (uniform(-5.0, 605.0), uniform(-5.0, 405.0));
+            let e = (uniform(-5.0, 605.0), uniform(-5.0, 405.0));
+            let (fixed, float) = both_walks(&g, o, e);
+            assert_eq!(fixed.len(), float.len(), "{o:?} -> {e:?}");
+            steps += fixed.len();
+            differ += usize::from(fixed != float);
+        }
+        assert!(steps > 10_000_000, "{steps}");
+        assert!(differ <= 20, "{differ} walks of 100000 differ");
+    }
+
+    #[test]
+    fn a_map_too_large_for_fixed_point_is_walked_in_floating_point() {
+        assert_eq!(fraction_bits(600), Some(25));
+        assert_eq!(fraction_bits((1 << 24) - 1), Some(18));
+        assert_eq!(fraction_bits(1 << 24), None);
+        let g = GridMap::unknown(1 << 24, 1, 1.0, Pose2D::default());
+        let mut walked = Vec::new();
+        g.walk_segment((3.5, 0.5), (0.2, 0.7), |c, _| walked.push(c));
+        assert_eq!(walked, [(3, 0), (2, 0), (1, 0), (0, 0)]);
     }
 
     #[test]
