@@ -174,8 +174,9 @@ impl<M: SensorMessages> LockstepBridge<M> {
     /// start of the tick; the end of the tick goes to stage 0, then, once
     /// all of stage 0 is done, to stage 1, and so on. What a participant
     /// sends before saying it is done is therefore in a later stage's
-    /// mailbox before that stage's end of tick: the Mapper, in stage 1,
-    /// integrates a scan with the Localizer's pose of the same tick.
+    /// mailbox before that stage's end of tick: the ObjectRecognizer, in
+    /// stage 1, places the tick's detections with the Localizer's pose of
+    /// the same tick.
     pub fn participant_in_stage(&mut self, addr: Addr<M>, consumes: Consumes, stage: usize) {
         self.participants.push(Participant {
             addr,

@@ -31,6 +31,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use components::actors::Placement;
 use components::config::{ComponentsConfig, LocalizationConfig, MobileConfig, VisionConfig};
 use interfaces::messages::NavGoal;
 use interfaces::tree::{Tick, TreeMsg};
@@ -528,7 +529,12 @@ pub fn run_with(config: &RunConfig, options: &RunOptions<'_>) -> Result<Outcome,
     };
     bridge.participant_in_stage(addr(paths::LOCALIZER)?, consumes(mcl, true, !mcl), 0);
     bridge.participant_in_stage(addr(paths::AUTO_MAPPING)?, consumes(true, true, true), 0);
-    bridge.participant_in_stage(addr(paths::MAPPER)?, consumes(true, false, false), 1);
+    let mapper_stage = Placement::behind(config.localization.localizer.kind).stage();
+    bridge.participant_in_stage(
+        addr(paths::MAPPER)?,
+        consumes(true, true, false),
+        mapper_stage,
+    );
     bridge.participant_in_stage(
         addr(paths::OBJECT_RECOGNIZER)?,
         consumes(false, false, true),

@@ -13,7 +13,7 @@ use std::time::Duration;
 
 use components::actors::{
     AutoMappingActor, AutoMoveActor, ContourTrackingActor, Filter, LocalizerActor, MapperActor,
-    PathPlannerActor,
+    PathPlannerActor, Placement,
 };
 use components::auto_mapping::AutoMappingConfig;
 use components::auto_move::AutoMoveConfig;
@@ -254,6 +254,7 @@ fn run(
         .child(ChildSpec::worker("mapper", 64, move || {
             MapperActor::new(
                 Mapper::new(&g1, MapperConfig::default()).expect("the scenario's map is a grid"),
+                Placement::TickEstimate,
                 p_map.clone(),
             )
         }))

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use components::actors::{
     AutoMappingActor, AutoMoveActor, ContourTrackingActor, Filter, LocalizerActor, MapperActor,
-    PathPlannerActor,
+    PathPlannerActor, Placement,
 };
 use components::auto_mapping::AutoMappingConfig;
 use components::auto_move::AutoMoveConfig;
@@ -821,7 +821,11 @@ async fn maps_of_another_size_are_taken_by_the_mapper_planner_and_mcl_without_a_
         .intensity(10, Duration::from_secs(5))
         .control(64, move || Sink(e.clone()))
         .child(ChildSpec::worker("mapper", 64, move || {
-            MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
+            MapperActor::new(
+                Mapper::new(&g1, MapperConfig::default()).unwrap(),
+                Placement::TickEstimate,
+                None,
+            )
         }))
         .child(ChildSpec::worker("planner", 64, move || {
             PathPlannerActor::new(
@@ -900,7 +904,11 @@ async fn a_malformed_grid_in_new_maps_is_refused_with_a_fault_and_the_old_map_ke
         .intensity(10, Duration::from_secs(5))
         .control(64, move || Sink(e.clone()))
         .child(ChildSpec::worker("mapper", 64, move || {
-            MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
+            MapperActor::new(
+                Mapper::new(&g1, MapperConfig::default()).unwrap(),
+                Placement::TickEstimate,
+                None,
+            )
         }))
         .child(ChildSpec::worker("planner", 64, move || {
             PathPlannerActor::new(
@@ -1230,7 +1238,11 @@ async fn a_new_map_is_taken_off_the_workers_so_that_other_actors_keep_running() 
         .intensity(10, Duration::from_secs(5))
         .control(64, move || Sink(e.clone()))
         .child(ChildSpec::worker("mapper", 64, move || {
-            MapperActor::new(Mapper::new(&g1, MapperConfig::default()).unwrap(), None)
+            MapperActor::new(
+                Mapper::new(&g1, MapperConfig::default()).unwrap(),
+                Placement::TickEstimate,
+                None,
+            )
         }))
         .child(ChildSpec::worker("localizer", 64, move || {
             let mcl = MclLocalizer::new(

@@ -28,7 +28,7 @@ use std::time::Duration;
 
 use components::actors::{
     AutoMappingActor, AutoMoveActor, ContourTrackingActor, Filter, LocalizerActor, MapperActor,
-    ObjectRecognizerActor, PathPlannerActor,
+    ObjectRecognizerActor, PathPlannerActor, Placement,
 };
 use components::auto_mapping::AutoMappingConfig;
 use components::config::{ComponentsConfig, LocalizerKind};
@@ -377,6 +377,7 @@ fn mobile_supervisor(
         MapperError::Grid(_) => format!("the grid map: {e}"),
     })?;
     let mapper_tick = ticks.mapper.clone();
+    let placement = Placement::behind(cfg.localization.localizer.kind);
     let (am_cfg, am_grid, am_tick) = (m.auto_move, Arc::clone(grid), ticks.auto_move.clone());
     let am_objects = Arc::clone(objects);
     let (ct_cfg, ct_tick) = (m.contour_tracking, ticks.contour_tracking.clone());
@@ -402,7 +403,7 @@ fn mobile_supervisor(
         }))
         .child(ChildSpec::worker("mapper", 256, move || {
             Supervised::new(
-                MapperActor::new(mapper.clone(), mapper_tick.clone()),
+                MapperActor::new(mapper.clone(), placement, mapper_tick.clone()),
                 mapper_fault.clone(),
                 mapper_tick.clone(),
                 mapper_ending.clone(),

@@ -13,7 +13,7 @@
 //! | shell | consumes | sends | emits | stage |
 //! |---|---|---|---|---|
 //! | [`LocalizerActor`] | odometry, detections (EKF) or scan (MCL) | `Pose` | | 0 |
-//! | [`MapperActor`] | scan, `Pose` | `Obstacles` | | 1 |
+//! | [`MapperActor`] | scan, odometry, `Pose` | `Obstacles` | | 0 behind MCL (the last tick's `Pose`), 1 behind the EKF ([`Placement`]) |
 //! | [`ObjectRecognizerActor`] | detections, `Pose` | | `PoseChanged`, `PoseUnchanged` | 1 |
 //! | [`PathPlannerActor`] | `PlanRequest`, `Obstacles`, `MapsUpdated` | `PlanReply` | | none (asked) |
 //! | [`AutoMoveActor`] | commands, `Pose`, scan, `Obstacles`, `PlanReply` | `PlanRequest`, `Velocity` | `NoPath`, `PathFound`, `ReplanFailed`, `GoalReached` | 2 |
@@ -32,7 +32,7 @@ pub use auto_mapping::AutoMappingActor;
 pub use auto_move::AutoMoveActor;
 pub use contour_tracking::ContourTrackingActor;
 pub use localizer::{Filter, LocalizerActor};
-pub use mapper::MapperActor;
+pub use mapper::{MapperActor, Placement};
 pub use object_recognizer::ObjectRecognizerActor;
 pub use path_planner::PathPlannerActor;
 
