@@ -9,9 +9,10 @@
 //!   along and across, `heading_var_per_m·|d| + heading_var_per_rad·|Δθ|`
 //!   in heading. The defaults are wider than the odometry's true noise: a
 //!   particle filter must spread at least as fast as the truth can drift.
-//! - **Lazily, as in AMCL** (`lazy_motion`, off by default): the odometry
+//! - **Lazily, as in AMCL** (`lazy_motion`, the default): the odometry
 //!   is composed as it comes, and the particles are moved by the whole
-//!   increment, with the summed noise, only when a scan is integrated.
+//!   increment, with the summed noise, only when a scan is integrated
+//!   (with `lazy_motion = false`, at every odometry step).
 //!   Between scans the estimate is the last one's mean and covariance
 //!   carried forward by the same motion model, as an EKF predicts (AMCL's
 //!   pose between updates is the last update's, carried by the odometry
@@ -175,7 +176,7 @@ impl Default for MclConfig {
             resample_threshold: 0.5,
             update_min_d: 0.05,
             update_min_a: 0.05,
-            lazy_motion: false,
+            lazy_motion: true,
             alpha_slow: 0.0,
             alpha_fast: 0.0,
         }
@@ -1110,7 +1111,11 @@ mod tests {
             }
             (pos / n, head / n)
         };
-        let (eager, lazy) = (mean(MclConfig::default()), mean(amcl));
+        let eager = MclConfig {
+            lazy_motion: false,
+            ..MclConfig::default()
+        };
+        let (eager, lazy) = (mean(eager), mean(amcl));
         // Measured: 12.5 and 12.6 mm, 4.3 mrad both.
         assert!(
             lazy.0 < 1.5 * eager.0 && lazy.1 < 1.5 * eager.1,
@@ -1767,6 +1772,10 @@ mod tests {
                     alpha_fast: 0.1,
                     update_min_d: 0.05,
                     update_min_a: 0.05,
+                    // Measured on these 12 seeds: eagerly it is found again
+                    // in 3 before step 300; lazily (the default) in 2, but
+                    // only by step 440.
+                    lazy_motion: false,
                     ..MclConfig::default()
                 };
                 let mut rng = ChaCha8Rng::seed_from_u64(seed);
