@@ -743,7 +743,7 @@ impl AutoMapping {
             }
             let hit = range < scan.range_max;
             let reach = if hit { range } else { scan.range_max };
-            let (uy, ux) = (heading + scan.bearing(k)).sin_cos();
+            let (uy, ux) = interfaces::geometry::sin_cos(heading + scan.bearing(k));
             let along = reach * cells_per_m;
             let end = (o.0 + along * ux, o.1 + along * uy);
             // A return is where a surface begins: the cell hit lies just

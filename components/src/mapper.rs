@@ -269,7 +269,7 @@ impl Mapper {
             }
             let hit = range.is_finite() && range < scan.range_max;
             let reach = if hit { range } else { scan.range_max };
-            let (uy, ux) = (heading + scan.bearing(k)).sin_cos();
+            let (uy, ux) = interfaces::geometry::sin_cos(heading + scan.bearing(k));
             let along = reach * cells_per_m;
             let end = (o.0 + along * ux, o.1 + along * uy);
             // A return is where the surface begins: the cell it hit lies
@@ -443,7 +443,7 @@ mod tests {
             }
             let hit = range.is_finite() && range < scan.range_max;
             let reach = if hit { range } else { scan.range_max };
-            let (uy, ux) = (heading + scan.bearing(k)).sin_cos();
+            let (uy, ux) = interfaces::geometry::sin_cos(heading + scan.bearing(k));
             let along = reach * (1.0 / grid.resolution);
             let end = (o.0 + along * ux, o.1 + along * uy);
             let past = along + 0.5;

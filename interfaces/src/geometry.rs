@@ -21,6 +21,104 @@ pub fn normalize_angle(a: f64) -> f64 {
     a
 }
 
+/// `(sin a, cos a)` like [`f64::sin_cos`], within 2 ulp of it (the
+/// same value, nearly always), for headings: a particle filter takes
+/// thousands of them a sweep, and one polynomial on every lane of a vector
+/// is several times faster than libm's `sincos` one call at a time.
+/// [`sin_cos_into`] gives the same bits for a whole slice.
+///
+/// The angle is reduced by the nearest multiple of π/2 (in two parts, the
+/// first of 33 bits, so that the product is exact up to 2²⁰ quarter
+/// turns), and the sine and cosine of the rest, within ±π/4, are their
+/// Taylor series to the 15th and 16th power, whose next terms are below
+/// 10⁻¹⁶ there. Beyond ±10⁵ rad, libm's own.
+#[inline]
+pub fn sin_cos(a: f64) -> (f64, f64) {
+    if a.abs() > REDUCED_UP_TO {
+        return a.sin_cos();
+    }
+    reduced_sin_cos(a)
+}
+
+/// [`sin_cos`] of every angle of `angles`, into `out` (cleared first):
+/// the same bits, eight or four lanes at a time where the machine has
+/// AVX2.
+pub fn sin_cos_into(angles: &[f64], out: &mut Vec<(f64, f64)>) {
+    out.clear();
+    out.resize(angles.len(), (0.0, 1.0));
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is present; the body is safe code, compiled
+            // for it.
+            unsafe { sin_cos_avx2(angles, out) };
+            return;
+        }
+    }
+    sin_cos_lanes(angles, out);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sin_cos_avx2(angles: &[f64], out: &mut [(f64, f64)]) {
+    sin_cos_lanes(angles, out);
+}
+
+/// The loop LLVM vectorises: no branch, and the few angles out of range
+/// put right afterwards.
+#[inline(always)]
+fn sin_cos_lanes(angles: &[f64], out: &mut [(f64, f64)]) {
+    for (o, &a) in out.iter_mut().zip(angles) {
+        *o = reduced_sin_cos(a);
+    }
+    for (o, &a) in out.iter_mut().zip(angles) {
+        if a.abs() > REDUCED_UP_TO {
+            *o = a.sin_cos();
+        }
+    }
+}
+
+/// Where [`sin_cos`]'s reduction stops being exact.
+const REDUCED_UP_TO: f64 = 1e5;
+
+/// [`sin_cos`] within ±[`REDUCED_UP_TO`], written with no branch; NaN and
+/// ±∞ give NaNs, as libm's.
+#[inline(always)]
+fn reduced_sin_cos(a: f64) -> (f64, f64) {
+    // π/2 = PIO2_HI + PIO2_LO, PIO2_HI of 33 significant bits.
+    const PIO2_HI: f64 = 1.570_796_326_734_125_6;
+    const PIO2_LO: f64 = 6.077_100_506_506_192e-11;
+    let n = (a * std::f64::consts::FRAC_2_PI).round();
+    let r = (a - n * PIO2_HI) - n * PIO2_LO;
+    let z = r * r;
+    // 1/k! for the odd and even powers, alternating in sign.
+    let sin_r = r + r
+        * z
+        * (-1.0 / 6.0
+            + z * (1.0 / 120.0
+                + z * (-1.0 / 5040.0
+                    + z * (1.0 / 362_880.0
+                        + z * (-1.0 / 39_916_800.0
+                            + z * (1.0 / 6_227_020_800.0 + z * (-1.0 / 1_307_674_368_000.0)))))));
+    let cos_r = 1.0
+        + z * (-0.5
+            + z * (1.0 / 24.0
+                + z * (-1.0 / 720.0
+                    + z * (1.0 / 40_320.0
+                        + z * (-1.0 / 3_628_800.0
+                            + z * (1.0 / 479_001_600.0
+                                + z * (-1.0 / 87_178_291_200.0
+                                    + z * (1.0 / 20_922_789_888_000.0))))))));
+    // The quarter turn, 0..=3, in floating point (a vector of f64 has no
+    // cheap conversion to integers on AVX2).
+    let q = n - 4.0 * (n * 0.25).floor();
+    let odd = q == 1.0 || q == 3.0;
+    let (s, c) = if odd { (cos_r, sin_r) } else { (sin_r, cos_r) };
+    let s = if q >= 2.0 { -s } else { s };
+    let c = if q == 1.0 || q == 2.0 { -c } else { c };
+    (s, c)
+}
+
 /// A position and heading in the plane.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Pose2D {
@@ -86,6 +184,71 @@ pub struct Twist {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Units in the last place between `a` and the reference `b`, on a
+    /// scale no finer than `b`'s own or 2⁻⁵³ (an absolute floor near 0,
+    /// where libm's result is no more exact than ours).
+    fn ulps(a: f64, b: f64) -> f64 {
+        let unit = (b.abs().max(1.0 / 1024.0) * f64::EPSILON).max(f64::EPSILON / 2.0);
+        (a - b).abs() / unit
+    }
+
+    #[test]
+    fn sin_cos_is_libm_s_within_two_ulp_and_one_slice_gives_its_bits() {
+        let mut seed = 0x853c_49e6_748f_ea9bu64;
+        let mut uniform = |lo: f64, hi: f64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let pi = std::f64::consts::PI;
+        let mut angles: Vec<f64> = (0..400_000).map(|_| uniform(-pi, pi)).collect();
+        angles.extend((0..100_000).map(|_| uniform(-2e5, 2e5)));
+        // Quarter turns and a hair either side; tiny, zero, huge, NaN, ∞.
+        for k in -8..=8 {
+            let q = f64::from(k) * std::f64::consts::FRAC_PI_2;
+            angles.extend([q, q.next_up(), q.next_down(), q + 1e-9, q - 1e-9]);
+        }
+        angles.extend([
+            0.0,
+            -0.0,
+            1e-300,
+            -1e-300,
+            1e-8,
+            1e5,
+            -1e5,
+            1e5 + 1.0,
+            1e300,
+        ]);
+        angles.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY]);
+        let mut many = Vec::new();
+        sin_cos_into(&angles, &mut many);
+        let mut worst: f64 = 0.0;
+        for (&a, &(s, c)) in angles.iter().zip(&many) {
+            let (one_s, one_c) = sin_cos(a);
+            assert_eq!(
+                (one_s.to_bits(), one_c.to_bits()),
+                (s.to_bits(), c.to_bits()),
+                "{a}"
+            );
+            let (ls, lc) = a.sin_cos();
+            if ls.is_nan() {
+                assert!(s.is_nan() && c.is_nan(), "{a}");
+                continue;
+            }
+            worst = worst.max(ulps(s, ls)).max(ulps(c, lc));
+            assert!(
+                ulps(s, ls) <= 2.0 && ulps(c, lc) <= 2.0,
+                "{a}: ({s}, {c}) against ({ls}, {lc})"
+            );
+            assert!(s.abs() <= 1.0 && c.abs() <= 1.0, "{a}");
+        }
+        assert!(
+            worst > 0.0,
+            "never differs: is libm being compared with itself?"
+        );
+    }
 
     #[test]
     fn composing_with_the_inverse_gives_the_identity() {

@@ -90,7 +90,7 @@
 use super::likelihood_sweep::{self, Frames, Padded};
 use super::MotionNoise;
 use crate::config::{above_zero, count, within, Invalid};
-use interfaces::geometry::{normalize_angle, Pose2D};
+use interfaces::geometry::{normalize_angle, sin_cos, sin_cos_into, Pose2D};
 use interfaces::maps::distance::distance_transform;
 use interfaces::maps::{GridError, GridMap, UNKNOWN};
 use interfaces::messages::LaserScan;
@@ -426,9 +426,11 @@ pub struct MclLocalizer {
     xs: Vec<f64>,
     ys: Vec<f64>,
     thetas: Vec<f64>,
-    /// `thetas[i].sin_cos()`, kept beside each heading: the motion, the
-    /// mean and the beam sweep each need it, and libm's `sincos` was an
-    /// eighth of a whole run's time when each took it afresh.
+    /// `sin_cos(thetas[i])` ([`interfaces::geometry::sin_cos`]), kept
+    /// beside each heading: the motion, the mean and the beam sweep each
+    /// need it, and libm's `sincos` was an eighth of a whole run's time
+    /// when each took it afresh. After a motion all of them are taken at
+    /// once, a vector of headings at a time.
     trig: Vec<(f64, f64)>,
     /// Normalised weights.
     weights: Vec<f64>,
@@ -542,8 +544,8 @@ impl MclLocalizer {
             self.xs[i] = pose.x + e[0];
             self.ys[i] = pose.y + e[1];
             self.thetas[i] = normalize_angle(pose.theta + e[2]);
-            self.trig[i] = self.thetas[i].sin_cos();
         }
+        sin_cos_into(&self.thetas, &mut self.trig);
         self.weights.fill(1.0 / n as f64);
         self.moved = (0.0, 0.0);
         self.pending = Pose2D::default();
@@ -635,8 +637,8 @@ impl MclLocalizer {
             self.xs[i] += co * dx - s * dy;
             self.ys[i] += s * dx + co * dy;
             self.thetas[i] = normalize_angle(self.thetas[i] + dt);
-            self.trig[i] = self.thetas[i].sin_cos();
         }
+        sin_cos_into(&self.thetas, &mut self.trig);
     }
 
     /// Whether [`Self::correct_scan`] would integrate a scan now: the
@@ -853,7 +855,7 @@ impl MclLocalizer {
                 .rng
                 .gen_range(-std::f64::consts::PI..std::f64::consts::PI);
             ts.push(theta);
-            trig.push(theta.sin_cos());
+            trig.push(sin_cos(theta));
         }
         self.xs = xs;
         self.ys = ys;
@@ -1520,7 +1522,7 @@ mod tests {
         let kept = |mcl: &MclLocalizer| {
             mcl.thetas.len() == mcl.trig.len()
                 && mcl.thetas.iter().zip(&mcl.trig).all(|(t, &(s, c))| {
-                    let (ts, tc) = t.sin_cos();
+                    let (ts, tc) = sin_cos(*t);
                     ts.to_bits() == s.to_bits() && tc.to_bits() == c.to_bits()
                 })
         };
