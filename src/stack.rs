@@ -205,7 +205,7 @@ impl RunConfig {
     pub fn check(&self) -> Result<(), String> {
         self.components().check()?;
         self.supervisors.check()?;
-        for f in &self.faults {
+        for (i, f) in self.faults.iter().enumerate() {
             f.check()?;
             if !paths::COMPONENTS.contains(&f.actor.as_str()) {
                 return Err(format!(
@@ -214,6 +214,7 @@ impl RunConfig {
                     f.actor
                 ));
             }
+            supervisors::supervised::one_fault_each(&self.faults[..i], f)?;
         }
         for (key, t) in [
             ("replan_timeout_s", self.recovery.gspn.replan_timeout_s),

@@ -144,6 +144,18 @@ fn a_fault_naming_no_component_is_refused_naming_the_key() {
         during: Default::default(),
     };
     assert!(c.check().expect_err("refused").contains("at_s"));
+    // Two for one component: the second would have been dropped unsaid.
+    let at = |at_s| FaultSpec {
+        actor: paths::LOCALIZER.into(),
+        at_s,
+        during: Default::default(),
+    };
+    c.faults = vec![at(5.0), at(12.0)];
+    let e = c.check().expect_err("refused");
+    assert!(
+        e.contains("named twice") && e.contains(paths::LOCALIZER),
+        "{e}"
+    );
 }
 
 #[test]

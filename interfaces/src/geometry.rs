@@ -22,7 +22,8 @@ pub fn normalize_angle(a: f64) -> f64 {
 }
 
 /// `(sin a, cos a)` like [`f64::sin_cos`], within 2 ulp of it (the
-/// same value, nearly always), for headings: a particle filter takes
+/// same value, nearly always; near a zero of either, within 2⁻⁶¹
+/// absolutely, where libm is no closer to the truth), for headings: a particle filter takes
 /// thousands of them a sweep, and one polynomial on every lane of a vector
 /// is several times faster than libm's `sincos` one call at a time.
 /// [`sin_cos_into`] gives the same bits for a whole slice.
@@ -116,6 +117,8 @@ fn reduced_sin_cos(a: f64) -> (f64, f64) {
     let (s, c) = if odd { (cos_r, sin_r) } else { (sin_r, cos_r) };
     let s = if q >= 2.0 { -s } else { s };
     let c = if q == 1.0 || q == 2.0 { -c } else { c };
+    // sin(±0) is ±0 (the sums above give +0 for both).
+    let s = if a == 0.0 { a } else { s };
     (s, c)
 }
 
@@ -233,6 +236,13 @@ mod tests {
                 "{a}"
             );
             let (ls, lc) = a.sin_cos();
+            if a == 0.0 {
+                assert_eq!(
+                    (s.to_bits(), c.to_bits()),
+                    (ls.to_bits(), lc.to_bits()),
+                    "{a}"
+                );
+            }
             if ls.is_nan() {
                 assert!(s.is_nan() && c.is_nan(), "{a}");
                 continue;

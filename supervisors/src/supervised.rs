@@ -42,6 +42,19 @@ pub enum During {
     EndOfTick,
 }
 
+/// `fault` against those before it: a component takes one fault a run
+/// (its shell holds one), and a second for it would be dropped without a
+/// word.
+pub fn one_fault_each(earlier: &[FaultSpec], fault: &FaultSpec) -> Result<(), String> {
+    match earlier.iter().find(|e| e.actor == fault.actor) {
+        Some(e) => Err(format!(
+            "[[faults]]: `{}` is named twice (at_s {} and {}); a component takes one fault a run",
+            fault.actor, e.at_s, fault.at_s
+        )),
+        None => Ok(()),
+    }
+}
+
 impl FaultSpec {
     /// Checks the time; the path is checked where the tree is known.
     pub fn check(&self) -> Result<(), String> {

@@ -224,7 +224,7 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
         recoverer,
         faults,
     } = stack;
-    for f in &faults {
+    for (i, f) in faults.iter().enumerate() {
         f.check()?;
         if !paths::COMPONENTS.contains(&f.actor.as_str()) {
             return Err(format!(
@@ -233,6 +233,7 @@ pub fn build(stack: Stack) -> Result<SupervisorSpec<TreeMsg>, String> {
                 f.actor
             ));
         }
+        crate::supervised::one_fault_each(&faults[..i], f)?;
     }
     let fault = |path: &str| {
         faults

@@ -16,6 +16,10 @@ use crate::mapper::Mapper;
 
 /// Odometry readings kept to carry an estimate forward: 3.2 s at 20 Hz.
 const ODOMETRY_KEPT: usize = 64;
+/// Estimates kept: in real time the Localizer publishes one per odometry
+/// message, and a sweep may be stamped at its start, well before the
+/// latest (1.3 s at 50 Hz).
+const POSES_KEPT: usize = 64;
 
 /// Which estimate a lockstep sweep is placed from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -100,16 +104,25 @@ impl MapperActor {
     /// times. Without odometry over that span, or across a jump in it,
     /// the estimate as it is.
     fn pose_at(&self, t: Duration) -> Option<Pose2D> {
-        let own_tick = self.tick.is_none() || self.placement == Placement::TickEstimate;
-        let base = self
+        let real_time = self.tick.is_none();
+        let own_tick = real_time || self.placement == Placement::TickEstimate;
+        let before = self
             .poses
             .iter()
             .rev()
-            .find(|p| p.stamp < t || (own_tick && p.stamp == t))?;
+            .find(|p| p.stamp < t || (own_tick && p.stamp == t));
+        // In real time a sweep older than every estimate kept is placed
+        // from the oldest, carried back; in lockstep that cannot happen
+        // but at the start, and would depend on the threads.
+        let base = match before {
+            Some(p) => p,
+            None if real_time => self.poses.front()?,
+            None => return None,
+        };
         let reading = |at: Duration| self.odometry.iter().rev().find(|(s, _)| *s <= at);
         let carried = match (reading(base.stamp), reading(t)) {
-            (Some(&(t0, from)), Some(&(t1, to))) if t1 > t0 => {
-                let seconds = (t1 - t0).as_secs_f64();
+            (Some(&(t0, from)), Some(&(t1, to))) if t1 != t0 => {
+                let seconds = t1.abs_diff(t0).as_secs_f64();
                 let plausible = from.distance(&to)
                     <= super::ODOMETRY_JUMP_SPEED * seconds + super::ODOMETRY_JUMP_SLACK_M;
                 plausible.then(|| base.pose.compose(&from.inverse().compose(&to)))
@@ -151,7 +164,7 @@ impl Actor for MapperActor {
                 }
             }
             TreeMsg::Pose(p) => {
-                if self.poses.len() == 2 {
+                if self.poses.len() == POSES_KEPT {
                     self.poses.pop_front();
                 }
                 self.poses.push_back(p);
@@ -254,6 +267,24 @@ mod tests {
         odometry(&mut m, 50, 0.0, 0.0, 0.0);
         odometry(&mut m, 100, 40.0, 0.0, 0.0);
         assert!(close(m.pose_at(t).unwrap(), Pose2D::new(1.0, 2.0, 0.3)));
+    }
+
+    #[test]
+    fn in_real_time_a_sweep_stamped_before_the_latest_estimates_is_still_placed() {
+        // From the review: odometry and estimates at 50 Hz, a sweep stamped
+        // at its start, 60 ms before the latest estimate.
+        let mut m = shell(Placement::CarriedEstimate, None);
+        for k in 0..=5u64 {
+            let x = 0.01 * k as f64;
+            odometry(&mut m, 20 * k, x, 0.0, 0.0);
+            m.poses.push_back(estimate(20 * k, 1.0 + x, 2.0, 0.0));
+        }
+        let at = m.pose_at(Duration::from_millis(40)).unwrap();
+        assert!(close(at, Pose2D::new(1.02, 2.0, 0.0)), "{at:?}");
+        // Older than every estimate: from the oldest, carried back.
+        m.poses.pop_front();
+        let at = m.pose_at(Duration::from_millis(0)).unwrap();
+        assert!(close(at, Pose2D::new(1.0, 2.0, 0.0)), "{at:?}");
     }
 
     #[test]

@@ -188,7 +188,9 @@ impl GridMap {
     /// select per step, against a floating-point walk's dependent
     /// addition, comparison and select, at half the time per cell.
     ///
-    /// Rounding both ends down keeps their cells (⌊⌊v·2ᵏ⌋/2ᵏ⌋ = ⌊v⌋), and
+    /// Clamping both ends to the map's closed rectangle and rounding them
+    /// down keeps their cells (⌊⌊v·2ᵏ⌋/2ᵏ⌋ = ⌊v⌋, and the cells are
+    /// clamped alike), and
     /// the exact walk of the rounded segment then crosses, before its end,
     /// only boundaries between `start` and `end`: the steps are those
     /// counted between the two cells, and no bound is checked on the way.
@@ -197,8 +199,8 @@ impl GridMap {
     /// could put it before the last counted one; the last step is
     /// therefore not decided, but is the end cell.
     ///
-    /// `bits` (from [`fraction_bits`]) bounds every quantity: the ends are
-    /// below 2^(side bits + `bits`), and the decision term stays within
+    /// `bits` (from [`fraction_bits`]) bounds every quantity: the clamped
+    /// ends are within [0, 2^(side bits + `bits`)], and the decision term stays within
     /// `2·2^bits·max(|Δx|, |Δy|)` < 2⁶², since the next crossings in x and
     /// in y are each at most one cell ahead.
     fn walk_fixed(
@@ -212,8 +214,16 @@ impl GridMap {
     ) {
         let one = 1i64 << bits;
         let scale = one as f64;
-        let fixed = |v: f64| (v * scale).floor() as i64;
-        let (x0, y0, x1, y1) = (fixed(a.0), fixed(a.1), fixed(b.0), fixed(b.1));
+        // Clipping leaves the ends on the map only to within its rounding:
+        // 1e-20 below row 0 rounds down to a whole fixed unit below it, a
+        // crossing the walk would take, and from far-off ends the rounding
+        // is whole cells (and past the bound on the arithmetic). On the
+        // map's closed rectangle the ends keep their cells, which were
+        // taken clamped too.
+        let (w, h) = (self.width as f64, self.height as f64);
+        let fixed = |v: f64, side: f64| (v.clamp(0.0, side) * scale).floor() as i64;
+        let (x0, y0) = (fixed(a.0, w), fixed(a.1, h));
+        let (x1, y1) = (fixed(b.0, w), fixed(b.1, h));
         let (adx, ady) = ((x1 - x0).abs(), (y1 - y0).abs());
         let to_next = |p: i64, at: usize, up: bool| {
             if up {
@@ -718,6 +728,72 @@ mod tests {
         }
         assert!(steps > 10_000_000, "{steps}");
         assert!(differ <= 20, "{differ} walks of 100000 differ");
+    }
+
+    #[test]
+    fn ends_clipped_a_rounding_off_the_map_or_from_far_away_stay_on_it() {
+        // From the review: a start 3.5e-9 cells above row 0 leaving through
+        // it at a shallow angle clipped to an end 1e-20 below, whose fixed
+        // point was a unit below row 0; ends from 1e17 cells away clipped
+        // whole cells past the border, and overflowed in debug builds.
+        let g = GridMap::unknown(600, 400, 0.05, Pose2D::default());
+        let cases = [
+            (
+                (259.763_977_329_068_27, 3.498_011_821_003_166e-9),
+                (428.434_392_836_363_7, -1.823_352_145_355_240_3e-8),
+            ),
+            (
+                (3.498_011_821_003_166e-9, 173.175_984_886_045_5),
+                (-1.823_352_145_355_240_3e-8, 285.769_338_350_767_27),
+            ),
+            (
+                (-9.959_609_960_758_264e17, 8.978_693_833_541_094e16),
+                (9.959_609_960_758_272e17, -8.978_693_833_541_069e16),
+            ),
+            (
+                (6.892_869_147_171_718e17, 7.244_884_741_662_1e17),
+                (436.760_178_086_964_7, 112.205_453_614_442_96),
+            ),
+            (
+                (-9_405_451_283_133_458.0, -3_396_687_527_665_783.0),
+                (9_405_451_283_133_518.0, 3_396_687_527_666_472.0),
+            ),
+        ];
+        for (o, e) in cases {
+            let (fixed, float) = both_walks(&g, o, e);
+            assert_eq!(fixed.len(), float.len(), "{o:?} -> {e:?}");
+            assert_eq!(fixed.first(), float.first(), "{o:?} -> {e:?}");
+            assert_eq!(fixed.last(), float.last(), "{o:?} -> {e:?}");
+        }
+        // Many of the kind: starts within 1e-7 of the bottom and left
+        // borders leaving through them, and crossings from far away.
+        let mut seed = 0x6a09_e667_f3bc_c909u64;
+        let mut uniform = |lo: f64, hi: f64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let tall = GridMap::unknown((1 << 24) - 1, 3, 1.0, Pose2D::default());
+        for _ in 0..50_000 {
+            let (x, d) = (uniform(0.0, 600.0), uniform(0.0, 1e-7));
+            let (run, drop) = (uniform(-300.0, 300.0), uniform(1e-9, 1e-6));
+            both_walks(&g, (x, d), (x + run, -drop));
+            both_walks(&g, (d, x * 0.6), (-drop, x * 0.6 + run));
+            let scale = 10f64.powf(uniform(6.0, 19.0));
+            let angle = uniform(0.0, std::f64::consts::TAU);
+            let (c, s) = (angle.cos() * scale, angle.sin() * scale);
+            let mid = (uniform(0.0, 600.0), uniform(0.0, 400.0));
+            both_walks(&g, (mid.0 - c, mid.1 - s), (mid.0 + c, mid.1 + s));
+        }
+        // A map 2²⁴ − 1 cells long, crossed from far off: few, each walk
+        // is the whole map.
+        for _ in 0..6 {
+            let scale = 10f64.powf(uniform(8.0, 19.0));
+            let (c, s) = (scale, uniform(-1.0, 1.0) * scale * 1e-7);
+            let mid = (uniform(0.0, 16_777_215.0), uniform(0.0, 3.0));
+            both_walks(&tall, (mid.0 - c, mid.1 - s), (mid.0 + c, mid.1 + s));
+        }
     }
 
     #[test]
