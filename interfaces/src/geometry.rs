@@ -198,13 +198,7 @@ mod tests {
 
     #[test]
     fn sin_cos_is_libm_s_within_two_ulp_and_one_slice_gives_its_bits() {
-        let mut seed = 0x853c_49e6_748f_ea9bu64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = crate::uniform_source(0x853c_49e6_748f_ea9bu64);
         let pi = std::f64::consts::PI;
         let mut angles: Vec<f64> = (0..400_000).map(|_| uniform(-pi, pi)).collect();
         angles.extend((0..100_000).map(|_| uniform(-2e5, 2e5)));

@@ -25,6 +25,18 @@ pub mod maps;
 pub mod messages;
 pub mod tree;
 
+/// Tests' uniform draws: a xorshift stream from `seed` (not zero), enough
+/// to sweep inputs reproducibly without a dependency.
+#[cfg(test)]
+pub(crate) fn uniform_source(mut seed: u64) -> impl FnMut(f64, f64) -> f64 {
+    move |lo, hi| {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 pub use geometry::{Pose2D, Twist};
 pub use maps::{GridMap, HybridMap, MapObject, ObjectMap, ProbabilityMap};
 pub use messages::{

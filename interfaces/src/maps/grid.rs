@@ -249,14 +249,7 @@ impl GridMap {
         if steps == 0 {
             return;
         }
-        // Steps of −1 are wrapping additions of usize::MAX.
-        let step_c = if c1 > c { 1 } else { usize::MAX };
-        let step_r = if r1 > r { 1 } else { usize::MAX };
-        let step_down = if r1 > r {
-            self.width
-        } else {
-            self.width.wrapping_neg()
-        };
+        let (step_c, step_r, step_down) = self.steps((c, r), (c1, r1));
         for _ in 1..steps {
             // A tie (through a corner) steps in y first, as the
             // floating-point walk does.
@@ -268,6 +261,20 @@ impl GridMap {
             visit((c, r), index);
         }
         visit((c1, r1), r1 * self.width + c1);
+    }
+
+    /// A walk's steps from `(c, r)` towards `(c1, r1)`: to the next column,
+    /// to the next row, and to the next row as an index. Steps of −1 are
+    /// wrapping additions of `usize::MAX`.
+    fn steps(&self, (c, r): Cell, (c1, r1): Cell) -> (usize, usize, usize) {
+        let step_c = if c1 > c { 1 } else { usize::MAX };
+        let step_r = if r1 > r { 1 } else { usize::MAX };
+        let step_down = if r1 > r {
+            self.width
+        } else {
+            self.width.wrapping_neg()
+        };
+        (step_c, step_r, step_down)
     }
 
     /// [`GridMap::walk_segment`] in floating point, for maps too large for
@@ -299,14 +306,8 @@ impl GridMap {
         // takes is not, and for a slanted beam a branch on it is
         // mispredicted about one step in four. Each step is therefore
         // taken by selecting, not branching: the cells visited are the
-        // same. Steps of −1 are wrapping additions of usize::MAX.
-        let step_c = if c1 > c { 1 } else { usize::MAX };
-        let step_r = if r1 > r { 1 } else { usize::MAX };
-        let step_down = if r1 > r {
-            self.width
-        } else {
-            self.width.wrapping_neg()
-        };
+        // same.
+        let (step_c, step_r, step_down) = self.steps((c, r), (c1, r1));
         while left_x + left_y > 0 {
             let across = (left_y == 0) | ((left_x > 0) & (tmx < tmy));
             let (x, y) = (usize::from(across), usize::from(!across));
@@ -662,13 +663,7 @@ mod tests {
 
     #[test]
     fn the_fixed_point_walk_is_the_floating_point_walk_but_at_a_corner() {
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = crate::uniform_source(0x2545_f491_4f6c_dd1du64);
         for (w, h) in [(1, 1), (1, 7), (9, 1), (37, 23), (600, 400), (4000, 3)] {
             let g = GridMap::unknown(w, h, 0.05, Pose2D::default());
             let (fw, fh) = (w as f64, h as f64);
@@ -767,13 +762,7 @@ mod tests {
         }
         // Many of the kind: starts within 1e-7 of the bottom and left
         // borders leaving through them, and crossings from far away.
-        let mut seed = 0x6a09_e667_f3bc_c909u64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = crate::uniform_source(0x6a09_e667_f3bc_c909u64);
         let tall = GridMap::unknown((1 << 24) - 1, 3, 1.0, Pose2D::default());
         for _ in 0..50_000 {
             let (x, d) = (uniform(0.0, 600.0), uniform(0.0, 1e-7));
@@ -812,13 +801,7 @@ mod tests {
         // A rotated, offset map; segments from on and off it, some
         // crossing it, some missing it.
         let g = GridMap::unknown(37, 23, 0.05, Pose2D::new(-1.3, 2.1, 0.4));
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            lo + (hi - lo) * (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = crate::uniform_source(0x9e37_79b9_7f4a_7c15u64);
         let mut crossing = 0;
         for _ in 0..20_000 {
             let from = (uniform(-3.0, 2.0), uniform(0.5, 5.0));
