@@ -125,32 +125,29 @@ impl Actor for ContourTrackingActor {
                 let component = ctx.path().to_string();
                 super::emit(ctx, ComponentEvent::Fault { component, reason }).await?;
             }
-            // Settings out of range (a shell built in code) would fail the
-            // controller at its start: the goal is refused now, with a
-            // Fault and no Accepted, in lockstep as outside it.
-            TreeMsg::Command(_, Command::Go(_)) if self.config.check().is_err() => {
-                self.starting = None;
-                self.suspended = false;
-                if self.bug.take().is_some() {
-                    self.stop_on_command(ctx).await?;
-                }
-                if let Err(e) = self.config.check() {
-                    super::refuse_settings(ctx, "the goal", &e).await?;
-                }
-            }
-            // The m-line starts where the robot is at this actor's end of
-            // the tick (in lockstep a command may come mid-tick, before the
-            // tick's pose).
-            TreeMsg::Command(_, Command::Go(goal)) if self.tick.is_some() => {
-                self.bug = None;
-                self.suspended = false;
-                self.starting = Some(goal);
-                super::accepted(ctx).await?;
-            }
             TreeMsg::Command(_, Command::Go(goal)) => {
                 self.suspended = false;
-                self.start(goal, ctx).await?;
-                super::accepted(ctx).await?;
+                if let Err(e) = self.config.check() {
+                    // Settings out of range (a shell built in code) would
+                    // fail the controller at its start: the goal is
+                    // refused now, with a Fault and no Accepted, in
+                    // lockstep as outside it.
+                    self.starting = None;
+                    if self.bug.take().is_some() {
+                        self.stop_on_command(ctx).await?;
+                    }
+                    super::refuse_settings(ctx, "the goal", &e).await?;
+                } else if self.tick.is_some() {
+                    // The m-line starts where the robot is at this actor's
+                    // end of the tick (in lockstep a command may come
+                    // mid-tick, before the tick's pose).
+                    self.bug = None;
+                    self.starting = Some(goal);
+                    super::accepted(ctx).await?;
+                } else {
+                    self.start(goal, ctx).await?;
+                    super::accepted(ctx).await?;
+                }
             }
             // Suspend keeps the goal, as the command says; it was dropped
             // like a Cancel, and Resume then had nothing to go on with.

@@ -122,10 +122,8 @@ impl MapperActor {
         let reading = |at: Duration| self.odometry.iter().rev().find(|(s, _)| *s <= at);
         let carried = match (reading(base.stamp), reading(t)) {
             (Some(&(t0, from)), Some(&(t1, to))) if t1 != t0 => {
-                let seconds = t1.abs_diff(t0).as_secs_f64();
-                let plausible = from.distance(&to)
-                    <= super::ODOMETRY_JUMP_SPEED * seconds + super::ODOMETRY_JUMP_SLACK_M;
-                plausible.then(|| base.pose.compose(&from.inverse().compose(&to)))
+                super::odometry_moved(&from, &to, t1.abs_diff(t0).as_secs_f64())
+                    .then(|| base.pose.compose(&from.inverse().compose(&to)))
             }
             _ => None,
         };
@@ -163,19 +161,10 @@ impl Actor for MapperActor {
                     self.integrate(stamp, ctx).await?;
                 }
             }
-            TreeMsg::Pose(p) => {
-                if self.poses.len() == POSES_KEPT {
-                    self.poses.pop_front();
-                }
-                self.poses.push_back(p);
-            }
+            TreeMsg::Pose(p) => keep(&mut self.poses, p, POSES_KEPT),
             TreeMsg::Odometry(o) => {
-                let p = o.pose;
-                if p.x.is_finite() && p.y.is_finite() && p.theta.is_finite() {
-                    if self.odometry.len() == ODOMETRY_KEPT {
-                        self.odometry.pop_front();
-                    }
-                    self.odometry.push_back((o.stamp, p));
+                if let Some(p) = super::finite_odometry(&o) {
+                    keep(&mut self.odometry, (o.stamp, p), ODOMETRY_KEPT);
                 }
             }
             TreeMsg::Command(_, Command::ClearMap) => {
@@ -200,6 +189,14 @@ impl Actor for MapperActor {
         }
         Ok(Flow::Continue)
     }
+}
+
+/// Appends `item`, dropping the oldest beyond `kept`.
+fn keep<T>(items: &mut VecDeque<T>, item: T, kept: usize) {
+    if items.len() == kept {
+        items.pop_front();
+    }
+    items.push_back(item);
 }
 
 #[cfg(test)]

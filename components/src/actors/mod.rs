@@ -116,6 +116,22 @@ pub const ODOMETRY_JUMP_SPEED: f64 = 5.0;
 /// See [`ODOMETRY_JUMP_SPEED`].
 pub const ODOMETRY_JUMP_SLACK_M: f64 = 0.5;
 
+/// Whether odometry moving from `from` to `to` in `seconds` is motion, not
+/// a jump (see [`ODOMETRY_JUMP_SPEED`]).
+fn odometry_moved(
+    from: &interfaces::geometry::Pose2D,
+    to: &interfaces::geometry::Pose2D,
+    seconds: f64,
+) -> bool {
+    from.distance(to) <= ODOMETRY_JUMP_SPEED * seconds + ODOMETRY_JUMP_SLACK_M
+}
+
+/// A reading's pose, if it is finite (a driver's NaN is ignored).
+fn finite_odometry(o: &interfaces::messages::Odometry) -> Option<interfaces::geometry::Pose2D> {
+    let p = o.pose;
+    (p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()).then_some(p)
+}
+
 /// The last odometry reading, for the increments a filter predicts with.
 #[derive(Debug, Default)]
 struct OdometryTrack {
@@ -132,14 +148,11 @@ impl OdometryTrack {
         o: &interfaces::messages::Odometry,
         who: &str,
     ) -> Option<interfaces::geometry::Pose2D> {
-        let p = o.pose;
-        if !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()) {
-            return None;
-        }
+        let p = finite_odometry(o)?;
         let (t0, prev) = self.last.replace((o.stamp, p))?;
-        let d = prev.distance(&p);
         let dt = o.stamp.saturating_sub(t0).as_secs_f64();
-        if d > ODOMETRY_JUMP_SPEED * dt + ODOMETRY_JUMP_SLACK_M {
+        if !odometry_moved(&prev, &p, dt) {
+            let d = prev.distance(&p);
             tracing::warn!(actor = %who, metres = d, seconds = dt, "odometry jumped; taking the new reading as the reference");
             return None;
         }
