@@ -303,6 +303,37 @@ pub struct Outcome {
     pub prior_objects: Arc<interfaces::maps::ObjectMap>,
 }
 
+impl Outcome {
+    /// The mean position and heading standard deviations of the estimates
+    /// made while the robot was (truly) within `radius` of one of `near`
+    /// (map frame), or none if there were none.
+    pub fn mean_pose_std_near(&self, near: &[(f64, f64)], radius: f64) -> Option<(f64, f64)> {
+        let within = |t: f64| {
+            let k = self
+                .rows
+                .partition_point(|r| r.t.as_secs_f64() < t)
+                .min(self.rows.len().saturating_sub(1));
+            self.rows.get(k).is_some_and(|r| {
+                near.iter()
+                    .any(|&(x, y)| (r.truth.x - x).hypot(r.truth.y - y) <= radius)
+            })
+        };
+        let these: Vec<&(f64, f64, f64)> = self
+            .report
+            .pose_std
+            .iter()
+            .filter(|p| within(p.0))
+            .collect();
+        let n = these.len() as f64;
+        (n > 0.0).then(|| {
+            (
+                these.iter().map(|p| p.1).sum::<f64>() / n,
+                these.iter().map(|p| p.2).sum::<f64>() / n,
+            )
+        })
+    }
+}
+
 /// Loads the recoverer's state file: a missing file is a first run; a
 /// corrupt one is a warning, the initial rates, and the file kept as it is
 /// (the returned flag says not to overwrite it).

@@ -392,19 +392,24 @@ fn run(
     }
 }
 
-/// The planner keeps a 0.13 m safety margin round the 0.25 m robot (so it
-/// sees no way through the 0.75 m gaps of `path_blocking`), outside the
-/// collision monitor's 0.3 m.
+/// The shipped planner: the 0.25 m robot's footprint, the inflation as
+/// cost, and people given 0.3 m more room (so that it sees no way
+/// through the 0.75 m gaps beside the people of `path_blocking`).
 fn planner_config() -> PlannerConfig {
     PlannerConfig {
-        robot_radius: 0.38,
+        robot_radius: 0.25,
         inflation_radius: 0.7,
+        cost_scaling_factor: 4.0,
+        dynamic_margin_m: 0.2,
         ..PlannerConfig::default()
     }
 }
 
-/// `n` seeded goals at least 0.55 m from any wall (clear of the
-/// inflation), reachable on the map from `start` and from each other.
+/// The costmap's cost 0.55 m from a wall, and less further off.
+const CLEAR_COST: u8 = 80;
+
+/// `n` seeded goals at least 0.55 m from any wall, reachable on the map
+/// from `start` and from each other.
 fn random_goals(sim: &Simulator, n: usize, seed: u64) -> Vec<NavGoal> {
     let grid = &sim.world().map;
     let start = sim.start_pose();
@@ -426,9 +431,15 @@ fn random_goals(sim: &Simulator, n: usize, seed: u64) -> Vec<NavGoal> {
     let costmap = Costmap::build(grid, None, &inflation).with_obstacles(&objects, &inflation);
     let mut goals = Vec::new();
     let mut from = start;
+    let mut tries = 0;
     while goals.len() < n {
+        tries += 1;
+        assert!(
+            tries < 10_000_000,
+            "no {n} goals clear of the walls on the map"
+        );
         let cell = (rng.gen_range(0..grid.width), rng.gen_range(0..grid.height));
-        if costmap.get(cell) != Some(0) {
+        if costmap.get(cell).is_none_or(|c| c > CLEAR_COST) {
             continue;
         }
         let (x, y) = grid.cell_to_world(cell);
@@ -596,7 +607,7 @@ fn nav2_scenario(map: &str, seed: u64, dir: &Path) -> Simulator {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let start = loop {
         let cell = (rng.gen_range(0..grid.width), rng.gen_range(0..grid.height));
-        if costmap.get(cell) == Some(0) {
+        if costmap.get(cell).is_some_and(|c| c <= CLEAR_COST) {
             break grid.cell_to_world(cell);
         }
     };

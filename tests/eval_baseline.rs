@@ -17,8 +17,6 @@ fn config_for(scenario: &str) -> RunConfig {
     let mut c = RunConfig::load(&root().join("config/default.toml")).expect("the shipped config");
     c.scenario = PathBuf::from(format!("scenarios/{scenario}.toml"));
     c.recovery.policy = PolicyName::Bt;
-    c.mobile.mapper.dynamic_half_life_s = eval::NAV2_OBSTACLE_MEMORY_S;
-    c.mobile.auto_move.replan_patience_s = 0.0;
     c
 }
 
@@ -33,17 +31,21 @@ fn the_bt_baseline_replans_round_a_blocked_corridor_to_the_goal() {
 }
 
 #[test]
-fn the_bt_baseline_cannot_pass_people_its_planner_cannot_plan_between() {
-    // §5.3: no way round in the planner's map, a gap only ContourTracking
-    // fits through. The tree clears, spins, waits, backs up and replans;
-    // it never gets past.
+fn the_bt_baseline_gets_past_people_its_planner_cannot_plan_between_only_by_clearing_its_costmap() {
+    // §5.3: no way round in the planner's map once both people are seen,
+    // and gaps beside them the planner leaves to people (their margin) but
+    // the robot fits through. Nav2's tree has no ContourTracking: its
+    // planner fails, the global costmap is cleared (the context recovery),
+    // a plan through the gap is found before the people are seen again,
+    // and the controller takes the robot through.
     let mut c = config_for("path_blocking");
-    c.time_limit_s = 120.0;
+    c.time_limit_s = 200.0;
     let out = stack::run(&c, None).expect("the run");
     assert_eq!(out.error, None);
-    assert_eq!(out.report.goal_reached, vec![(1, false)]);
+    assert_eq!(out.report.goal_reached, vec![(1, true)]);
+    assert_eq!(out.collisions, vec![]);
     let used: Vec<&str> = out.report.recoveries.iter().map(|r| r.1.as_str()).collect();
-    assert!(used.contains(&"ClearEntireCostmap"), "{used:?}");
+    assert!(used.contains(&"ClearGlobalCostmap"), "{used:?}");
     assert!(!out.report.behaviors.iter().any(|b| b == "contour_tracking"));
 }
 

@@ -3,30 +3,34 @@
 //!
 //! Each control tick, from the pose estimate:
 //!
-//! 1. **Goal**: within the goal's tolerance, stop: [`Status::GoalReached`].
+//! 1. **Goal**: within the goal's tolerance, turn to its heading, then
+//!    stop: [`Status::GoalReached`] ([`crate::goal_checker`], Nav2's).
 //! 2. **Path check**: if a point of the path ahead (up to `check_ahead_m`)
-//!    is now [`Blocked`] (the Mapper saw a person there), stop:
-//!    [`Status::Blocked`], so the caller replans.
-//! 3. **Local check**: if the lidar sees anything closer than
-//!    `stop_distance_m` within ±`stop_half_angle` of the heading, stop:
-//!    [`Status::Blocked`] too. A sweep that is not
+//!    is now [`Blocked`] (on a cell the planner would not plan through for
+//!    what the Mapper sees now), stop: [`Status::Blocked`], so the caller
+//!    replans. A sweep that is not
 //!    [well formed](crate::sweep::well_formed) (no beams, NaN angles) is a
 //!    broken lidar, and one that is [blind](crate::sweep::blind) (only
 //!    dropouts and returns below the minimum range) a blinded one: either
 //!    stops the robot the same way.
-//! 4. **Collision monitor**: the command's arc is followed for a second;
-//!    the speed is scaled by how much of it is free of lidar returns, and of
-//!    the Mapper's dynamic obstacles grown by how far a person walks
-//!    meanwhile. Held still by a return beside the arc (a door jamb that
-//!    the pose error brought close), it edges past on the nearest slow arc
-//!    that is free; with none, [`Status::Blocked`].
-//! 5. **Pure pursuit** towards the point `lookahead_m` along the path from
+//! 3. **Collision monitor**: the command's swept corridor (the robot's
+//!    disc along its arc) is followed for a second; the speed is scaled by
+//!    how much of it is free of lidar returns, and of the Mapper's people
+//!    grown by how far a person walks meanwhile. Held still by a return
+//!    beside the arc (a door jamb that the pose error brought close), it
+//!    edges past on the nearest slow arc that is free; with none, no safe
+//!    command exists: [`Status::Blocked`]. (What lies beside the corridor
+//!    stops nothing: a cone ahead of the robot stopped it for a door jamb
+//!    18° off its heading.)
+//! 4. **Pure pursuit** towards the point `lookahead_m` along the path from
 //!    the nearest one: curvature `κ = 2·y/L²` in the robot frame; the speed
 //!    is regulated down on tight curvature and near the goal (Macenski et
 //!    al., *Regulated Pure Pursuit*, 2023); a target more than
 //!    `rotate_first` off the heading is turned to on the spot.
 
 use crate::config::{above_zero, Invalid};
+use crate::goal_checker::{AtGoal, GoalChecker};
+use crate::local_costmap::{LocalCostmap, LocalCostmapConfig};
 use interfaces::geometry::{normalize_angle, Pose2D, Twist};
 use interfaces::messages::{LaserScan, NavGoal, Path};
 
@@ -36,6 +40,10 @@ pub type Blocked<'a> = &'a dyn Fn(f64, f64) -> bool;
 
 /// How finely the path ahead is checked, metres.
 const CHECK_STEP_M: f64 = 0.025;
+
+/// The local costmap's cells, metres: it keeps each return itself, so
+/// the cells only bound how many it keeps.
+const LOCAL_RESOLUTION_M: f64 = 0.05;
 
 /// AutoMove's controllers, chosen in config.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
@@ -91,9 +99,6 @@ pub struct AutoMoveConfig {
     pub detour_ratio: f64,
     /// The room a detour has besides `detour_ratio`, metres.
     pub detour_slack_m: f64,
-    /// Path points closer than this to a dynamic obstacle block the path,
-    /// metres.
-    pub clearance_m: f64,
     /// Lookahead distance, metres.
     pub lookahead_m: f64,
     /// Top speed, m/s.
@@ -106,23 +111,35 @@ pub struct AutoMoveConfig {
     pub approach_m: f64,
     /// Turn on the spot when the target is further off than this, rad.
     pub rotate_first: f64,
-    /// Stop for anything the lidar sees closer than this ahead, metres.
-    pub stop_distance_m: f64,
-    /// Half the angle of "ahead", rad.
-    pub stop_half_angle: f64,
-    /// The stop distance grows by this many seconds of the robot's speed:
-    /// a person walking at it closes the gap while it brakes, s.
-    pub stop_time_s: f64,
     /// How far along the path the costmap check looks, metres: about what
     /// the lidar shows the Mapper, so a person standing in the corridor
     /// ahead is planned round when first seen, not 3 m before them.
     pub check_ahead_m: f64,
+    /// How far short of the first blocked point of its path the robot
+    /// stops, metres: it drives on while the path is mended (the planner's
+    /// replan, or the recoverer's), and is not found pressed against what
+    /// blocks it when a replan fails and a detour starts from there.
+    pub stop_short_m: f64,
     /// The robot's radius, for the collision monitor, metres.
     pub robot_radius: f64,
-    /// Room kept between the robot and what the lidar sees, metres.
+    /// Room the robot slows down to keep between it and what the lidar
+    /// sees, metres: nearer than this, the collision monitor scales the
+    /// speed down, but does not stop.
     pub safety_margin_m: f64,
+    /// What the lidar sees nearer than the robot's radius and this is a
+    /// collision: the command that would bring it there is not safe,
+    /// metres. Small, the lidar's noise: the planner plans through gaps
+    /// that leave the robot a few centimetres, and a controller that
+    /// stopped at the safety margin would stop in each of them for good.
+    pub contact_margin_m: f64,
     /// How far ahead in time the collision monitor follows the command, s.
     pub collision_horizon_s: f64,
+    /// The side of the local costmap's rolling window, metres.
+    pub local_costmap_m: f64,
+    /// The local costmap marks returns up to this far, metres.
+    pub local_marking_range_m: f64,
+    /// The local costmap's beams clear up to this far, metres.
+    pub local_clearing_range_m: f64,
     /// Nav2's progress checker: a robot that has not moved
     /// `progress_distance_m` in this long gives the goal up as "no path",
     /// for its supervisor to decide, seconds.
@@ -145,23 +162,24 @@ impl Default for AutoMoveConfig {
             replan_patience_s: 3.0,
             detour_ratio: 1.5,
             detour_slack_m: 3.0,
-            clearance_m: 0.22,
             lookahead_m: 0.6,
             max_linear: 0.6,
             max_angular: 1.5,
             regulate_radius_m: 0.9,
             approach_m: 0.8,
             rotate_first: 0.9,
-            stop_distance_m: 0.45,
-            stop_half_angle: 0.5,
-            stop_time_s: 0.7,
             check_ahead_m: 10.0,
+            stop_short_m: 0.5,
             robot_radius: 0.25,
             safety_margin_m: 0.05,
+            contact_margin_m: 0.01,
             collision_horizon_s: 1.0,
+            local_costmap_m: 4.0,
+            local_marking_range_m: 2.5,
+            local_clearing_range_m: 3.0,
             dynamic_speed: 0.6,
-            progress_timeout_s: 20.0,
-            progress_distance_m: 0.3,
+            progress_timeout_s: 10.0,
+            progress_distance_m: 0.5,
         }
     }
 }
@@ -197,24 +215,46 @@ impl AutoMoveConfig {
                 ),
             ));
         }
-        above_zero("clearance_m", self.clearance_m, 100.0)?;
         above_zero("lookahead_m", self.lookahead_m, 100.0)?;
         above_zero("max_linear", self.max_linear, 10.0)?;
         above_zero("max_angular", self.max_angular, 20.0)?;
         above_zero("regulate_radius_m", self.regulate_radius_m, 100.0)?;
         above_zero("approach_m", self.approach_m, 100.0)?;
         above_zero("rotate_first", self.rotate_first, PI)?;
-        above_zero("stop_distance_m", self.stop_distance_m, 100.0)?;
-        above_zero("stop_half_angle", self.stop_half_angle, PI)?;
-        above_zero("stop_time_s", self.stop_time_s, 60.0)?;
         above_zero("check_ahead_m", self.check_ahead_m, 1000.0)?;
+        crate::config::within("stop_short_m", self.stop_short_m, 0.0, 100.0)?;
         above_zero("robot_radius", self.robot_radius, 10.0)?;
         above_zero("safety_margin_m", self.safety_margin_m, 10.0)?;
+        crate::config::within("contact_margin_m", self.contact_margin_m, 0.0, 10.0)?;
         above_zero("collision_horizon_s", self.collision_horizon_s, 60.0)?;
+        above_zero("local_costmap_m", self.local_costmap_m, 100.0)?;
+        above_zero("local_marking_range_m", self.local_marking_range_m, 100.0)?;
+        above_zero("local_clearing_range_m", self.local_clearing_range_m, 100.0)?;
+        if self.local_clearing_range_m < self.local_marking_range_m {
+            return Err(Invalid::new(
+                "local_clearing_range_m",
+                format!(
+                    "({}) must be at least `local_marking_range_m` ({}), or a mark out of clearing range stays for good",
+                    self.local_clearing_range_m, self.local_marking_range_m
+                ),
+            ));
+        }
         above_zero("dynamic_speed", self.dynamic_speed, 10.0)?;
         above_zero("progress_timeout_s", self.progress_timeout_s, 3600.0)?;
         above_zero("progress_distance_m", self.progress_distance_m, 100.0)
     }
+}
+
+/// Why a tick concluded [`Status::Blocked`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Block {
+    /// The path ahead crosses what the planner would not plan through.
+    Path,
+    /// No command near the one wanted is safe: something is in the swept
+    /// corridor of each.
+    NoSafeCommand,
+    /// The pose or the lidar cannot be trusted.
+    Sensors,
 }
 
 /// What the tick concluded.
@@ -251,6 +291,18 @@ pub struct AutoMove {
     /// costmap check stopped at, or the lookahead point when the lidar
     /// stopped the robot.
     blocked_at: Option<(f64, f64)>,
+    /// Why the last tick was blocked, if it was.
+    block: Option<Block>,
+    /// How far along the path a start too close to an obstacle may be
+    /// left, metres ([`AutoMove::set_start_escape`]).
+    start_escape_m: f64,
+    /// The local costmap, and a fingerprint of the last sweep it took
+    /// (a sweep is stepped on twice at 20 Hz control and a 10 Hz lidar).
+    local: LocalCostmap,
+    local_stamp: Option<u64>,
+    /// Where this tick found the path ahead blocked, if it did.
+    path_block: Option<(f64, f64)>,
+    at_goal: GoalChecker,
 }
 
 impl AutoMove {
@@ -271,12 +323,52 @@ impl AutoMove {
             dynamic: Vec::new(),
             map: None,
             blocked_at: None,
+            block: None,
+            start_escape_m: 0.0,
+            local: LocalCostmap::new(LocalCostmapConfig {
+                size_m: config.local_costmap_m,
+                resolution: LOCAL_RESOLUTION_M,
+                obstacle_max_range_m: config.local_marking_range_m,
+                raytrace_max_range_m: config.local_clearing_range_m,
+            }),
+            local_stamp: None,
+            path_block: None,
+            at_goal: GoalChecker::default(),
         })
     }
 
     /// Where the way was last found blocked, map frame.
     pub fn blocked_at(&self) -> Option<(f64, f64)> {
         self.blocked_at
+    }
+
+    /// A path that starts on cells the path check calls blocked (the robot
+    /// too close to an obstacle) is not blocked for its first `m` metres,
+    /// as far as the planner's escape from such a start reaches: it is
+    /// the way out.
+    pub fn set_start_escape(&mut self, m: f64) {
+        self.start_escape_m = if m.is_finite() { m.max(0.0) } else { 0.0 };
+    }
+
+    /// Why the last tick was [`Status::Blocked`], if it was.
+    pub fn block(&self) -> Option<Block> {
+        self.block
+    }
+
+    /// Where the last tick found the path ahead blocked (on a cell the
+    /// planner would not plan through, for what the Mapper sees now), if
+    /// it did. The controller drives on along it as far as it safely
+    /// can: the blocked path is for the planner to mend (the recoverer's
+    /// replan, or Nav2's 1 Hz one), and the collision check stops the
+    /// robot short of what blocks it.
+    pub fn path_blocked_ahead(&self) -> Option<(f64, f64)> {
+        self.path_block
+    }
+
+    /// Empties the local costmap (Nav2's `ClearEntireCostmap` on the local
+    /// costmap): what is really there is seen again at the next sweep.
+    pub fn clear_local_costmap(&mut self) {
+        self.local.clear();
     }
 
     /// The grid map the robot navigates by: the collision monitor takes a
@@ -338,6 +430,15 @@ impl AutoMove {
         scan: Option<&LaserScan>,
         blocked: Option<Blocked<'_>>,
     ) -> (Twist, Status) {
+        self.block = None;
+        self.path_block = None;
+        if let Some(scan) = scan {
+            let seen = fingerprint(scan);
+            if self.local_stamp != Some(seen) {
+                self.local_stamp = Some(seen);
+                self.local.integrate(scan, pose);
+            }
+        }
         let (twist, status) = self.control(pose, scan, blocked);
         self.last_v = twist.linear;
         (twist, status)
@@ -351,6 +452,7 @@ impl AutoMove {
     ) -> (Twist, Status) {
         let stop = Twist::default();
         if !(pose.x.is_finite() && pose.y.is_finite() && pose.theta.is_finite()) {
+            self.block = Some(Block::Sensors);
             return (stop, Status::Blocked);
         }
         // A sweep whose beams cannot be placed (NaN angles, no beams), or
@@ -358,20 +460,28 @@ impl AutoMove {
         // measure), would make every lidar check pass: with the lidar
         // broken or blinded, stand still.
         if scan.is_some_and(|s| !crate::sweep::well_formed(s) || crate::sweep::blind(s)) {
+            self.block = Some(Block::Sensors);
             return (stop, Status::Blocked);
         }
         let to_goal = (self.goal.pose.x - pose.x).hypot(self.goal.pose.y - pose.y);
-        if to_goal <= self.goal.tolerance {
-            return (stop, Status::GoalReached);
+        match self
+            .at_goal
+            .check(&self.goal, pose, self.config.max_angular)
+        {
+            AtGoal::Reached => return (stop, Status::GoalReached),
+            AtGoal::Turn(turn) => return (turn, Status::Following),
+            AtGoal::No => {}
         }
         if self.path.is_empty() {
             return (stop, Status::NoPath);
         }
         self.advance_progress(pose);
+        let mut blocked_in = None;
         if let Some(blocked) = blocked {
-            if let Some(at) = self.path_blocked(blocked) {
+            if let Some((at, along)) = self.path_blocked(blocked) {
                 self.blocked_at = Some(at);
-                return (stop, Status::Blocked);
+                self.path_block = Some(at);
+                blocked_in = Some(along);
             }
         }
         let target = self.lookahead_point();
@@ -390,28 +500,6 @@ impl AutoMove {
                 Status::Following,
             );
         }
-        if let Some(scan) = scan {
-            let reach = cfg.stop_distance_m + cfg.stop_time_s * self.last_v.max(0.0);
-            if obstacle_ahead(scan, reach, cfg.stop_half_angle) {
-                // Something right ahead, but the path turns away from it:
-                // turning on the spot is safe for a round robot, and it
-                // brings the way on into view.
-                if bearing.abs() > 0.25
-                    && !obstacle_ahead_at(scan, bearing, reach, cfg.stop_half_angle)
-                {
-                    let w = bearing.signum() * cfg.max_angular.min(2.0 * bearing.abs());
-                    return (
-                        Twist {
-                            linear: 0.0,
-                            angular: w,
-                        },
-                        Status::Following,
-                    );
-                }
-                self.blocked_at = Some((target.x, target.y));
-                return (stop, Status::Blocked);
-            }
-        }
         let l2 = (lx * lx + ly * ly).max(1e-9);
         let curvature = 2.0 * ly / l2;
         let mut v = cfg.max_linear;
@@ -422,6 +510,10 @@ impl AutoMove {
         if to_goal < cfg.approach_m {
             v *= (to_goal / cfg.approach_m).max(0.2);
         }
+        if let Some(along) = blocked_in {
+            // Slow as the approach to a goal does, to a stop short of it.
+            v *= ((along - cfg.stop_short_m) / cfg.approach_m).clamp(0.0, 1.0);
+        }
         let mut w = curvature * v;
         if w.abs() > cfg.max_angular {
             // Keep the curvature: slow down rather than cut the corner.
@@ -431,16 +523,21 @@ impl AutoMove {
         if let Some(scan) = scan {
             // Keep the curvature here too, so the slowed robot stays on the
             // arc that was checked.
-            let k = collision_scale(scan, v, w, cfg, pose, &self.dynamic, self.map.as_deref());
+            let around = Surroundings {
+                dynamic: &self.dynamic,
+                local: &self.local,
+            };
+            let k = collision_scale(scan, v, w, cfg, pose, &around, self.map.as_deref());
             if k == 0.0 {
                 // Something beside the arc, not ahead (a door jamb the
                 // pose error put the robot close to): edge past it on a
                 // nearby arc that is free, as a local planner would.
-                if let Some(edge) = edge_past(scan, v, w, cfg, pose, &self.dynamic) {
+                if let Some(edge) = edge_past(scan, v, w, cfg, pose, &around, (lx, ly)) {
                     return (edge, Status::Following);
                 }
                 // Held still by what is near: blocked, so the caller replans.
                 self.blocked_at = Some((target.x, target.y));
+                self.block = Some(Block::NoSafeCommand);
                 return (stop, Status::Blocked);
             }
             v *= k;
@@ -508,10 +605,15 @@ impl AutoMove {
     /// are sampled every [`CHECK_STEP_M`] and no further, so a segment of
     /// megametres (a map of megametre cells) costs what 3 m does; and what
     /// lies behind the robot on its segment (a person crossing behind it)
-    /// does not stop it.
-    fn path_blocked(&self, blocked: Blocked<'_>) -> Option<(f64, f64)> {
+    /// does not stop it. With the point, how far along the path it is.
+    fn path_blocked(&self, blocked: Blocked<'_>) -> Option<((f64, f64), f64)> {
         let budget = self.config.check_ahead_m;
         let mut travelled = 0.0;
+        // The planner starts a path from where the robot is even when that
+        // is too close to an obstacle (a person stepped up to it), and
+        // leads it out: the blocked stretch it starts with, up to the
+        // escape's reach, is the way out, not a blocked path.
+        let mut leaving = true;
         for k in self.progress..self.path.len().saturating_sub(1) {
             let (a, b) = (self.path[k], self.path[k + 1]);
             let seg = (b.x - a.x).hypot(b.y - a.y);
@@ -524,11 +626,14 @@ impl AutoMove {
             let reach = (budget - travelled).min(rest).max(0.0);
             let n = (reach / CHECK_STEP_M).ceil().max(1.0) as usize;
             for i in 0..=n {
-                let d = from + reach * i as f64 / n as f64;
+                let ahead = reach * i as f64 / n as f64;
+                let d = from + ahead;
                 let f = if seg > 0.0 { d / seg } else { 0.0 };
                 let (x, y) = (a.x + f * (b.x - a.x), a.y + f * (b.y - a.y));
-                if blocked(x, y) {
-                    return Some((x, y));
+                if !blocked(x, y) {
+                    leaving = false;
+                } else if !(leaving && travelled + ahead <= self.start_escape_m) {
+                    return Some(((x, y), travelled + ahead));
                 }
             }
             travelled += rest;
@@ -544,19 +649,24 @@ impl AutoMove {
 /// free: each beam within a person's width of it reaches further, or has
 /// no return. A point behind a corner, beyond the lidar's range, or in a
 /// dropout is not seen, and so not seen free.
-pub fn seen_clear(scan: &LaserScan, pose: Pose2D, (x, y): (f64, f64)) -> bool {
-    const PAST_M: f64 = 0.3;
+pub fn seen_clear(scan: &LaserScan, pose: Pose2D, at: (f64, f64)) -> bool {
+    seen_clear_by(scan, pose, at, 0.3)
+}
+
+/// [`seen_clear`] within `past` metres of the point, and as far past it.
+pub fn seen_clear_by(scan: &LaserScan, pose: Pose2D, (x, y): (f64, f64), past: f64) -> bool {
+    let past_m = if past.is_finite() { past.max(0.0) } else { 0.3 };
     if !crate::sweep::well_formed(scan) || scan.angle_increment == 0.0 {
         return false;
     }
     let (lx, ly) = pose.inverse().transform_point(x, y);
     let d = lx.hypot(ly);
     // A point beyond the lidar's reach (or not a point) is not seen.
-    if d.is_nan() || d + PAST_M >= scan.range_max {
+    if d.is_nan() || d + past_m >= scan.range_max {
         return false;
     }
     let bearing = ly.atan2(lx);
-    let half = (PAST_M / d.max(PAST_M)).atan();
+    let half = (past_m / d.max(past_m)).atan();
     let mut seen = false;
     for (k, r) in crate::sweep::beams(scan, 1) {
         let off = interfaces::geometry::normalize_angle(scan.bearing(k) - bearing);
@@ -565,7 +675,7 @@ pub fn seen_clear(scan: &LaserScan, pose: Pose2D, (x, y): (f64, f64)) -> bool {
         }
         // A dropout, or a return too close to measure (−∞ included), is
         // not a beam that saw past the point.
-        if r.is_nan() || r < scan.range_min || (r.is_finite() && r < d + PAST_M) {
+        if r.is_nan() || r < scan.range_min || (r.is_finite() && r < d + past_m) {
             return false;
         }
         seen = true;
@@ -585,13 +695,13 @@ fn collision_scale(
     w: f64,
     cfg: &AutoMoveConfig,
     pose: Pose2D,
-    dynamic: &[(f64, f64)],
+    around: &Surroundings<'_>,
     map: Option<&interfaces::maps::GridMap>,
 ) -> f64 {
     if v <= 0.0 {
         return 1.0;
     }
-    let mut near = Near::around(scan, v * cfg.collision_horizon_s, cfg, pose, dynamic);
+    let mut near = Near::around(scan, v * cfg.collision_horizon_s, cfg, pose, around);
     if let Some(map) = map {
         near.add_unmapped(scan, v * cfg.collision_horizon_s, cfg, pose, map);
     }
@@ -602,10 +712,17 @@ fn collision_scale(
     // robot) stops only an arc that comes nearer it: driving off is how
     // the robot gets its room back, and a stop for it would be a livelock.
     let floor = near.floors();
+    let slow = near.floors_at(near.reach);
+    let mut scale: f64 = 1.0;
     for (i, (x, y), grown) in near.arc(v, w, cfg) {
         let free = (i - 1) as f64 / ARC_STEPS as f64;
         if near.touches((x, y), &floor) {
-            return if free < 0.2 { 0.0 } else { free };
+            return scale.min(if free < 0.2 { 0.0 } else { free });
+        }
+        // Within the safety margin but clear of contact: slowly (the gap
+        // the planner found, between a door jamb and a person).
+        if near.touches((x, y), &slow) {
+            scale = scale.min(free.max(SLOW_SCALE));
         }
         // Where a person *might* walk only slows the robot: what the Mapper
         // calls dynamic may be a cabinet the map lacks, and stopping for
@@ -615,14 +732,25 @@ fn collision_scale(
             .iter()
             .any(|p| within(*p, (x, y), grown * grown))
         {
-            return free.max(0.25);
+            scale = scale.min(free.max(0.25));
         }
     }
-    1.0
+    scale
 }
 
 /// How many points of an arc the collision monitor checks.
 const ARC_STEPS: usize = 20;
+
+/// The least speed scale for an arc that comes within the safety margin
+/// of a return, and no nearer than contact.
+const SLOW_SCALE: f64 = 0.3;
+
+/// What the collision monitor knows besides the sweep: the Mapper's
+/// people (map frame), and what the local costmap remembers.
+struct Surroundings<'a> {
+    dynamic: &'a [(f64, f64)],
+    local: &'a LocalCostmap,
+}
 
 /// What the collision monitor checks an arc against, in the robot frame.
 struct Near {
@@ -632,6 +760,9 @@ struct Near {
     people: Vec<(f64, f64)>,
     /// The robot's radius and safety margin, metres.
     reach: f64,
+    /// The robot's radius and the contact margin: nearer is a collision,
+    /// metres.
+    contact: f64,
 }
 
 impl Near {
@@ -640,24 +771,35 @@ impl Near {
         travel: f64,
         cfg: &AutoMoveConfig,
         pose: Pose2D,
-        dynamic: &[(f64, f64)],
+        around: &Surroundings<'_>,
     ) -> Self {
         let reach = cfg.robot_radius + cfg.safety_margin_m;
         // Dynamic obstacles (people) in the robot frame: they may walk
         // towards the arc at up to `dynamic_speed` while the robot drives it.
         let inv = pose.inverse();
-        let people = dynamic
+        let people = around
+            .dynamic
             .iter()
             .map(|&(x, y)| inv.transform_point(x, y))
             .filter(|&(x, y)| {
                 x.hypot(y) <= travel + reach + cfg.dynamic_speed * cfg.collision_horizon_s
             })
             .collect();
-        let returns = crate::sweep::returns_within(scan, travel + reach).collect();
+        let mut returns: Vec<(f64, f64)> =
+            crate::sweep::returns_within(scan, travel + reach).collect();
+        // What the local costmap remembers near, and the sweep does not
+        // see now: the same surfaces, mostly, which change nothing.
+        returns.extend(
+            around
+                .local
+                .returns_near(pose.x, pose.y, travel + reach)
+                .map(|(x, y)| inv.transform_point(x, y)),
+        );
         Self {
             returns,
             people,
             reach,
+            contact: cfg.robot_radius + cfg.contact_margin_m.min(cfg.safety_margin_m),
         }
     }
 
@@ -702,13 +844,19 @@ impl Near {
         }
     }
 
-    /// Each return's allowed distance, squared: the reach, or where it
+    /// Each return's allowed distance, squared: contact, or where it
     /// already is if that is nearer.
     fn floors(&self) -> Vec<f64> {
+        self.floors_at(self.contact)
+    }
+
+    /// Each return's allowed distance, squared: `r`, or where it already
+    /// is if that is nearer.
+    fn floors_at(&self, r: f64) -> Vec<f64> {
         self.returns
             .iter()
             .map(|&(x, y)| {
-                let f = x.hypot(y).min(self.reach);
+                let f = x.hypot(y).min(r);
                 f * f - 1e-9
             })
             .collect()
@@ -742,40 +890,54 @@ fn within((px, py): (f64, f64), (x, y): (f64, f64), r2: f64) -> bool {
     (px - x) * (px - x) + (py - y) * (py - y) < r2
 }
 
-/// A slow arc near the blocked command `(v, w)` along which no lidar
-/// return comes within reach, or, if one already is (the pose error put
-/// the robot close to a door jamb), comes any closer; and no person could
-/// walk into reach. The nearest in turn rate is taken; none if every one
-/// brushes something. The robot then slides past a return beside it
-/// rather than standing still in a doorway for good.
+/// A slow arc along which no lidar return comes within contact, or, if
+/// one already is (the pose error put the robot close to a door jamb),
+/// comes any closer; and no person comes within the safety margin: of
+/// those, the one that ends nearest `target` (the lookahead point, robot
+/// frame), the turn rate nearest `w` breaking ties. None if every one
+/// brushes something. The robot then slides past what is beside it, or
+/// threads the gap the planner found, rather than standing still in a
+/// doorway for good.
 fn edge_past(
     scan: &LaserScan,
     v: f64,
     w: f64,
     cfg: &AutoMoveConfig,
     pose: Pose2D,
-    dynamic: &[(f64, f64)],
+    around: &Surroundings<'_>,
+    target: (f64, f64),
 ) -> Option<Twist> {
-    const TURNS: [f64; 5] = [0.15, 0.3, 0.45, 0.6, 0.8];
+    const TURNS: i32 = 8;
     let slow = v.min(EDGE_SPEED);
-    let near = Near::around(scan, slow * cfg.collision_horizon_s, cfg, pose, dynamic);
+    let near = Near::around(scan, slow * cfg.collision_horizon_s, cfg, pose, around);
     let floor = near.floors();
+    let people = near.reach * near.reach;
     let clear = |t: &Twist| {
-        near.arc(t.linear, t.angular, cfg).all(|(_, at, grown)| {
-            !near.touches(at, &floor) && !near.people.iter().any(|p| within(*p, at, grown * grown))
+        near.arc(t.linear, t.angular, cfg).all(|(_, at, _)| {
+            !near.touches(at, &floor) && !near.people.iter().any(|p| within(*p, at, people))
         })
     };
-    let arc = TURNS
-        .iter()
-        .flat_map(|&d| [w + d, w - d])
-        .map(|w| Twist {
-            linear: slow,
-            angular: w.clamp(-cfg.max_angular, cfg.max_angular),
+    let score = |t: &Twist| {
+        let (x, y) = crate::sweep::arc_point(t.linear, t.angular, cfg.collision_horizon_s);
+        (x - target.0).hypot(y - target.1) + 0.01 * (t.angular - w).abs()
+    };
+    let arc = [slow, 0.5 * slow]
+        .into_iter()
+        .flat_map(|speed| {
+            (-TURNS..=TURNS).map(move |k| Twist {
+                linear: speed,
+                angular: cfg.max_angular * f64::from(k) / f64::from(TURNS),
+            })
         })
-        .find(clear);
-    // No arc free, but what is too close is all on one side (the jamb
-    // slightly ahead): turning on the spot is safe for a round robot, and
-    // away from it the next tick's arcs can move off.
+        .filter(|t| clear(t))
+        .min_by(|a, b| score(a).total_cmp(&score(b)))
+        // Only an arc that brings the robot nearer the target by half its
+        // length: one that leads away, or curls up on the spot, is no way
+        // past.
+        .filter(|t| score(t) < target.0.hypot(target.1) - 0.5 * t.linear * cfg.collision_horizon_s);
+    // No arc free, but what is close (within the safety margin) is all on
+    // one side (the jamb slightly ahead): turning on the spot is safe for a
+    // round robot, and away from it the next tick's arcs can move off.
     let close: Vec<f64> = near
         .returns
         .iter()
@@ -935,14 +1097,26 @@ impl RecoveryBehavior {
     }
 }
 
+/// A sweep's fingerprint: its stamp, angles and the beams read from it
+/// (FNV-1a), to take each sweep into the local costmap once.
+fn fingerprint(scan: &LaserScan) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |v: u64| {
+        h ^= v;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    };
+    eat(scan.stamp.as_nanos() as u64);
+    eat(scan.angle_min.to_bits());
+    eat(scan.angle_increment.to_bits());
+    eat(scan.ranges.len() as u64);
+    for (_, r) in crate::sweep::beams(scan, 1) {
+        eat(r.to_bits());
+    }
+    h
+}
+
 /// How fast the robot edges past something beside it, m/s.
 const EDGE_SPEED: f64 = 0.15;
-
-/// True if a lidar return lies closer than `distance` within `half_angle`
-/// of straight ahead.
-fn obstacle_ahead(scan: &LaserScan, distance: f64, half_angle: f64) -> bool {
-    obstacle_ahead_at(scan, 0.0, distance, half_angle)
-}
 
 /// True if a lidar return lies closer than `distance` within `half_angle`
 /// of `bearing` (robot frame).
@@ -1013,6 +1187,11 @@ mod tests {
             if status != Status::Following {
                 return (pose, status, k);
             }
+            // A blocked path is reported (the caller replans), and the
+            // robot would drive on as far as the lidar lets it.
+            if am.path_blocked_ahead().is_some() {
+                return (pose, Status::Blocked, k);
+            }
             // Unicycle, exact over the tick.
             pose = if tw.angular.abs() < 1e-9 {
                 Pose2D::new(
@@ -1050,7 +1229,7 @@ mod tests {
     }
 
     #[test]
-    fn a_path_blocked_in_the_costmap_stops_it_for_a_replan() {
+    fn a_path_blocked_in_the_costmap_is_reported_for_a_replan() {
         let (_, status, ticks) = drive(
             &world(),
             Pose2D::new(1.0, 1.0, 0.0),
@@ -1092,12 +1271,13 @@ mod tests {
             slowed.linear > 0.0 && slowed.linear < 0.8 * free.linear,
             "{slowed:?} {free:?}"
         );
-        // The same on both sides: no arc near the path is free.
+        // The same on both sides, closer than the robot is wide: no arc
+        // near the path is free.
         let both = LaserScan {
             angle_min: -0.6,
             angle_increment: 1.2,
-            ranges: vec![0.34, 0.34],
-            ..scan(0.34)
+            ranges: vec![0.28, 0.28],
+            ..scan(0.28)
         };
         let (stopped, st) = am.step(Pose2D::default(), Some(&both), None);
         assert_eq!(stopped.linear, 0.0, "{stopped:?}");
@@ -1122,20 +1302,22 @@ mod tests {
         am.set_path(&Path {
             poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(5.0, 0.0, 0.0)],
         });
+        // Something across the way 0.3 m ahead: every arc near the path
+        // runs into it.
         let scan = LaserScan {
             stamp: std::time::Duration::ZERO,
-            angle_min: -0.1,
+            angle_min: -0.8,
             angle_increment: 0.1,
             range_min: 0.05,
             range_max: 8.0,
-            ranges: vec![f64::INFINITY, 0.3, f64::NAN],
+            ranges: vec![0.3; 17],
         };
         assert_eq!(
             am.step(Pose2D::default(), Some(&scan), None).1,
             Status::Blocked
         );
         let clear = LaserScan {
-            ranges: vec![f64::INFINITY, 2.0, f64::NAN],
+            ranges: vec![2.0; 17],
             ..scan
         };
         let (tw, st) = am.step(Pose2D::default(), Some(&clear), None);
@@ -1200,7 +1382,7 @@ mod tests {
             let (tw, st) = am.step(Pose2D::default(), Some(&broken), None);
             assert_eq!((tw, st), (Twist::default(), Status::Blocked), "{broken:?}");
         }
-        // A person 0.3 m ahead in a sweep of a million beams still stops it.
+        // A wall 0.3 m ahead in a sweep of a million beams still stops it.
         let n = 1_000_000;
         let mut huge = LaserScan {
             angle_min: -std::f64::consts::PI,
@@ -1208,7 +1390,7 @@ mod tests {
             ranges: vec![f64::INFINITY; n],
             ..good
         };
-        for k in n / 2 - 2000..n / 2 + 2000 {
+        for k in n / 2 - 150_000..n / 2 + 150_000 {
             huge.ranges[k] = 0.3;
         }
         let t = std::time::Instant::now();
@@ -1240,14 +1422,20 @@ mod tests {
     #[test]
     fn a_door_jamb_beside_the_robot_is_edged_past_not_waited_at_for_ever() {
         // The path runs straight through a doorway, but the pose error has
-        // the robot 0.2 m right of it: the right jamb's corner is 0.3 m
-        // off, just inside the collision monitor's reach of the straight
-        // arc, and well out of the stop cone ahead.
+        // the robot 0.2 m right of it: the right jamb's corner is 0.29 m
+        // off, within the safety margin of the straight arc but clear of
+        // contact. It drives past, slowly.
         let mut am = straight(5.0);
         let jamb: Vec<(f64, f64)> = (0..10).map(|i| (0.11 + 0.02 * i as f64, -0.29)).collect();
         let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&jamb)), None);
         assert_eq!(st, Status::Following, "{tw:?}");
         assert!(tw.linear > 0.0, "{tw:?}");
+        let (free, _) = am.step(Pose2D::default(), Some(&sweep_seeing(&[])), None);
+        assert!(tw.linear < free.linear, "slowed: {tw:?} {free:?}");
+        // A jamb it would touch on the straight arc: it turns away from it.
+        let touching: Vec<(f64, f64)> = (0..10).map(|i| (0.11 + 0.02 * i as f64, -0.24)).collect();
+        let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&touching)), None);
+        assert_eq!(st, Status::Following, "{tw:?}");
         assert!(tw.angular > 0.0, "turns away from the jamb: {tw:?}");
         // Already inside the reach of a return right beside it, or of a
         // person who stepped up behind it, the robot drives on: its arc
@@ -1265,15 +1453,23 @@ mod tests {
         let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&behind)), None);
         assert_eq!(st, Status::Following, "{tw:?}");
         assert!(tw.linear > EDGE_SPEED, "at its pace, not edging: {tw:?}");
-        // With it a little ahead too, every forward arc closes in on it:
-        // the robot turns on the spot, away from it.
-        let ahead = [(0.05, -0.28), (0.0, -0.28)];
+        // With it within contact a little ahead too, the robot turns away
+        // from it.
+        let ahead = [(0.05, -0.25), (0.0, -0.25)];
         let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&ahead)), None);
         assert_eq!(st, Status::Following, "{tw:?}");
-        assert!(tw.linear == 0.0 && tw.angular > 0.0, "{tw:?}");
-        // Walled in on both sides, it stays blocked.
+        assert!(tw.angular > 0.0, "{tw:?}");
+        // Between two jambs 0.58 m apart it fits, and drives on, slowly;
+        // between two 0.48 m apart it does not, and stays blocked.
         let walls: Vec<(f64, f64)> = jamb.iter().flat_map(|&(x, y)| [(x, y), (x, -y)]).collect();
         let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&walls)), None);
+        assert_eq!(st, Status::Following, "{tw:?}");
+        assert!(tw.linear > 0.0 && tw.linear < free.linear, "{tw:?}");
+        let narrow: Vec<(f64, f64)> = touching
+            .iter()
+            .flat_map(|&(x, y)| [(x, y), (x, -y)])
+            .collect();
+        let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&narrow)), None);
         assert_eq!((tw, st), (Twist::default(), Status::Blocked));
     }
 
@@ -1343,7 +1539,9 @@ mod tests {
         // Far along the segment the checks still start at the robot.
         let far = Pose2D::new(2e6, 0.0, 0.0);
         let ahead = |x: f64, _: f64| x > 2e6 + 2.0 && x < 2e6 + 2.5;
-        assert_eq!(am.step(far, None, Some(&ahead)).1, Status::Blocked);
+        assert_eq!(am.step(far, None, Some(&ahead)).1, Status::Following);
+        let at = am.path_blocked_ahead().expect("reported blocked");
+        assert!(at.0 > 2e6 + 2.0 && at.0 < 2e6 + 2.5, "{at:?}");
     }
 
     #[test]
@@ -1355,6 +1553,7 @@ mod tests {
         let (tw, st) = am.step(Pose2D::new(4.0, 0.0, 0.0), None, Some(&behind));
         assert_eq!(st, Status::Following);
         assert!(tw.linear > 0.0);
+        assert_eq!(am.path_blocked_ahead(), None);
     }
 
     #[test]

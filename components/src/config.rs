@@ -355,17 +355,14 @@ mod tests {
             &[
                 "replan_period_s",
                 "plan_timeout_s",
-                "clearance_m",
                 "lookahead_m",
                 "max_linear",
                 "max_angular",
                 "regulate_radius_m",
                 "approach_m",
                 "rotate_first",
-                "stop_distance_m",
-                "stop_half_angle",
-                "stop_time_s",
                 "check_ahead_m",
+                "stop_short_m",
                 "robot_radius",
                 "safety_margin_m",
                 "collision_horizon_s",
@@ -501,7 +498,10 @@ mod tests {
                 "[mobile.path_planner]\ninflation_radius = 1e9\n",
                 "inflation_radius",
             ),
-            ("[mobile.auto_move]\nstop_time_s = 1e300\n", "stop_time_s"),
+            (
+                "[mobile.auto_move]\ncollision_horizon_s = 1e300\n",
+                "collision_horizon_s",
+            ),
             (
                 "[mobile.auto_move]\nreplan_period_s = 1e300\n",
                 "replan_period_s",
@@ -528,11 +528,11 @@ mod tests {
             );
         }
         // A dotted key under its parent's header is found too.
-        let msg = parse("[mobile]\nauto_move.stop_time_s = -1\n")
+        let msg = parse("[mobile]\nauto_move.collision_horizon_s = -1\n")
             .unwrap_err()
             .to_string();
         assert!(
-            msg.contains("stop_time_s") && msg.contains("line 2"),
+            msg.contains("collision_horizon_s") && msg.contains("line 2"),
             "{msg}"
         );
         // And the defaults of every table pass their own checks.

@@ -33,6 +33,7 @@ use interfaces::messages::{LaserScan, NavGoal};
 use serde::Deserialize;
 
 use crate::config::{above_zero, Invalid};
+use crate::goal_checker::AtGoal;
 
 /// ContourTracking's implementations, chosen in config.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
@@ -220,6 +221,7 @@ pub struct ContourTracking {
     /// Contour followed in this task, metres.
     followed_total: f64,
     done: Option<Status>,
+    at_goal: crate::goal_checker::GoalChecker,
 }
 
 impl ContourTracking {
@@ -252,6 +254,7 @@ impl ContourTracking {
             last: None,
             followed_total: 0.0,
             done: None,
+            at_goal: crate::goal_checker::GoalChecker::default(),
         })
     }
 
@@ -349,9 +352,16 @@ impl ContourTracking {
         }
         let (gx, gy) = (self.goal.pose.x, self.goal.pose.y);
         let to_goal = (gx - pose.x).hypot(gy - pose.y);
-        if to_goal <= self.goal.tolerance {
-            self.done = Some(Status::GoalReached);
-            return (stop, Status::GoalReached);
+        match self
+            .at_goal
+            .check(&self.goal, pose, self.config.max_angular)
+        {
+            AtGoal::Reached => {
+                self.done = Some(Status::GoalReached);
+                return (stop, Status::GoalReached);
+            }
+            AtGoal::Turn(turn) => return (turn, Status::MotionToGoal),
+            AtGoal::No => {}
         }
         let previous = self.last.replace(pose);
         let goal_bearing = normalize_angle((gy - pose.y).atan2(gx - pose.x) - pose.theta);

@@ -35,6 +35,8 @@ pub mod auto_mapping;
 pub mod auto_move;
 pub mod config;
 pub mod contour_tracking;
+pub mod goal_checker;
+pub mod local_costmap;
 pub mod localizer;
 pub mod mapper;
 pub mod object_recognizer;

@@ -155,7 +155,7 @@ fn requests(log: &Log) -> Vec<PlanRequest> {
         .unwrap()
         .iter()
         .filter_map(|m| match m {
-            TreeMsg::PlanRequest(r) => Some(*r),
+            TreeMsg::PlanRequest(r) => Some(r.clone()),
             _ => None,
         })
         .collect()
@@ -380,7 +380,7 @@ async fn replanned_path_taken_after(replanned: &[(f64, f64)]) -> u64 {
     t.command(Command::Go(goal(1, 8.0, 1.0))).await;
     t.tell(TreeMsg::EndOfTick(ms(50))).await;
     until("the first request", || requests(&t.sent).len() == 1).await;
-    let first = requests(&t.sent)[0];
+    let first = requests(&t.sent)[0].clone();
     t.tell(TreeMsg::PlanReply(Arc::new(PlanReply {
         id: first.id,
         result: Ok(path(&[(1.0, 1.0), (8.0, 1.0)])),
@@ -443,6 +443,7 @@ async fn a_detour_taken_is_left_for_the_short_way_once_the_lidar_sees_it_open() 
         TreeMsg::Obstacles(Arc::new(interfaces::tree::DynamicObstacles {
             stamp: Duration::ZERO,
             cells,
+            people: Vec::new(),
         }))
     };
     let t = AutoMoveTree::start(Planner::Silent, config).await;
@@ -456,7 +457,7 @@ async fn a_detour_taken_is_left_for_the_short_way_once_the_lidar_sees_it_open() 
     let mut at = 50;
     while !events_in(&t.events)
         .iter()
-        .any(|e| matches!(e, ComponentEvent::NoPath { goal: 1 }))
+        .any(|e| matches!(e, ComponentEvent::PathBlocked { goal: 1 }))
     {
         at += 50;
         assert!(at < 2000, "the blocked way never reported");
@@ -623,7 +624,7 @@ async fn a_plan_reply_with_an_unknown_id_or_for_a_replaced_goal_is_ignored() {
     .await;
     t.tell(TreeMsg::EndOfTick(ms(100))).await;
     until("the second request", || requests(&t.sent).len() == 2).await;
-    let (first, second) = (requests(&t.sent)[0], requests(&t.sent)[1]);
+    let (first, second) = (requests(&t.sent)[0].clone(), requests(&t.sent)[1].clone());
     assert_eq!(second.goal, Pose2D::new(8.0, 2.0, 0.0));
     let path = |to: Pose2D| interfaces::messages::Path {
         poses: vec![Pose2D::new(1.0, 1.0, 0.0), to],
@@ -760,11 +761,13 @@ async fn a_planner_past_its_deadline_answers_timed_out_and_serves_the_next_reque
         id: 1,
         start: Pose2D::new(1.0, 1.0, 0.0),
         goal: Pose2D::new(98.0, 98.0, 0.0),
+        avoid: Vec::new(),
     };
     let near = PlanRequest {
         id: 2,
         start: Pose2D::new(1.0, 1.0, 0.0),
         goal: Pose2D::new(1.3, 1.0, 0.0),
+        avoid: Vec::new(),
     };
     let t0 = Instant::now();
     tell(&sys, "/root/planner", TreeMsg::PlanRequest(far)).await;
@@ -873,6 +876,7 @@ async fn maps_of_another_size_are_taken_by_the_mapper_planner_and_mcl_without_a_
                     id: cells as u64,
                     start: Pose2D::new(0.5, 0.5, 0.0),
                     goal: Pose2D::new(0.7, 0.5, 0.0),
+                    avoid: Vec::new(),
                 }),
             )
             .await;
@@ -963,6 +967,7 @@ async fn a_malformed_grid_in_new_maps_is_refused_with_a_fault_and_the_old_map_ke
             id: 7,
             start: Pose2D::new(1.0, 1.0, 0.0),
             goal: Pose2D::new(8.0, 8.0, 0.0),
+            avoid: Vec::new(),
         }),
     )
     .await;

@@ -181,15 +181,26 @@ fn no_path_says_why_start_goal_or_disconnected() {
     let (s, t) = (Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(3.5, 1.0, 0.0));
     assert!(p.plan(&open, s, t).is_ok());
     assert_eq!(p.plan(&closed, s, t).unwrap_err(), NoPath::Disconnected);
-    // A goal in the wall, or so close that the robot would touch it.
+    // A goal in the wall, or so close that the robot would touch it, with
+    // no cell it could stand on within the goal tolerance.
+    let mut exact = PathPlanner::new(PlannerConfig {
+        goal_tolerance_m: 0.0,
+        ..p.config().clone()
+    })
+    .expect("valid settings");
     assert!(matches!(
-        p.plan(&open, s, Pose2D::new(2.025, 0.2, 0.0)),
+        exact.plan(&open, s, Pose2D::new(2.025, 0.2, 0.0)),
         Err(NoPath::GoalOccupied(254))
     ));
     assert!(matches!(
-        p.plan(&open, s, Pose2D::new(2.1, 0.2, 0.0)),
+        exact.plan(&open, s, Pose2D::new(2.1, 0.2, 0.0)),
         Err(NoPath::GoalOccupied(253))
     ));
+    // Within the tolerance of one it can stand on: planned to that.
+    let near = p.plan(&open, s, Pose2D::new(2.1, 0.2, 0.0)).unwrap();
+    let end = near.path.poses.last().unwrap();
+    assert!((end.x - 2.1).hypot(end.y - 0.2) <= p.config().goal_tolerance_m + 1e-9);
+    assert!(open.traversable(open.world_to_cell(end.x, end.y).unwrap()));
     assert!(matches!(
         p.plan(&open, Pose2D::new(2.025, 0.2, 0.0), t),
         Err(NoPath::StartOccupied(_))

@@ -3,8 +3,9 @@
   navigate_to_pose_w_replanning_and_recovery tree, in BehaviorTree.CPP's XML.
 
   - The path is recomputed at 1 Hz while the controller follows it.
-  - A failed plan, or a failed control step, first clears the probability
-    map and retries, once.
+  - A failed plan first clears the global costmap (the Mapper's
+    probability map) and retries, once; a failed control step (no safe
+    command, no progress) the local costmap (AutoMove's).
   - Then up to 6 system-level retries; each takes the next recovery in
     turn: clear the maps, spin 90 degrees, wait 5 s, back up 0.3 m at
     0.05 m/s.
@@ -18,20 +19,20 @@
         <RateController hz="1.0">
           <RecoveryNode number_of_retries="1" name="ComputePathToPose">
             <ComputePathToPose goal="{goal}" path="{path}"/>
-            <ClearEntireCostmap name="ClearGlobalCostmap-Context"/>
+            <ClearEntireCostmap name="ClearGlobalCostmap-Context" service_name="global_costmap/clear_entirely_global_costmap"/>
           </RecoveryNode>
         </RateController>
         <RecoveryNode number_of_retries="1" name="FollowPath">
           <FollowPath path="{path}"/>
-          <ClearEntireCostmap name="ClearLocalCostmap-Context"/>
+          <ClearEntireCostmap name="ClearLocalCostmap-Context" service_name="local_costmap/clear_entirely_local_costmap"/>
         </RecoveryNode>
       </PipelineSequence>
       <ReactiveFallback name="RecoveryFallback">
         <GoalUpdated/>
         <RoundRobin name="RecoveryActions">
           <Sequence name="ClearingActions">
-            <ClearEntireCostmap name="ClearLocalCostmap-Subtree"/>
-            <ClearEntireCostmap name="ClearGlobalCostmap-Subtree"/>
+            <ClearEntireCostmap name="ClearLocalCostmap-Subtree" service_name="local_costmap/clear_entirely_local_costmap"/>
+            <ClearEntireCostmap name="ClearGlobalCostmap-Subtree" service_name="global_costmap/clear_entirely_global_costmap"/>
           </Sequence>
           <Spin spin_dist="1.57"/>
           <Wait wait_duration="5"/>

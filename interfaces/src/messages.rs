@@ -142,8 +142,15 @@ pub enum ComponentEvent {
         /// The object.
         object: u32,
     },
-    /// The PathPlanner found no path.
+    /// The PathPlanner found no path, or AutoMove cannot go on: no safe
+    /// command, or no progress.
     NoPath {
+        /// The goal.
+        goal: u32,
+    },
+    /// AutoMove found the path ahead blocked by what the Mapper sees now
+    /// (it drives on as far as it safely can).
+    PathBlocked {
         /// The goal.
         goal: u32,
     },

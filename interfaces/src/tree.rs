@@ -48,8 +48,19 @@ pub struct PoseEstimate {
 pub struct DynamicObstacles {
     /// The time they were seen.
     pub stamp: Duration,
-    /// Occupied cells, in the grid map's indices.
+    /// Occupied cells of things never seen moving (a shut door, a
+    /// cabinet), in the grid map's indices: walls to the planner.
     pub cells: Vec<Cell>,
+    /// Occupied cells of things seen moving: people, whom the planner
+    /// gives more room.
+    pub people: Vec<Cell>,
+}
+
+impl DynamicObstacles {
+    /// Every occupied cell, the still ones first.
+    pub fn all(&self) -> impl Iterator<Item = &Cell> {
+        self.cells.iter().chain(&self.people)
+    }
 }
 
 /// Why the planner has no path.
@@ -81,7 +92,7 @@ pub enum NoPath {
 }
 
 /// A request to the PathPlanner.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlanRequest {
     /// Matches the reply.
     pub id: u64,
@@ -89,6 +100,12 @@ pub struct PlanRequest {
     pub start: Pose2D,
     /// To here.
     pub goal: Pose2D,
+    /// Where the way to this goal was found blocked and has not been seen
+    /// clear since (map frame): obstacles to the planner, whatever the
+    /// Mapper says of them now (a walker who stopped in a doorway and has
+    /// faded from its map is still in it, for all the robot knows).
+    #[serde(default)]
+    pub avoid: Vec<(f64, f64)>,
 }
 
 /// The PathPlanner's answer.
@@ -129,8 +146,15 @@ pub enum Command {
     Suspend,
     /// Go on towards the held goal, planning afresh.
     Resume,
-    /// Plan again now (AutoMove).
+    /// The recoverer's decision after a blocked path (the paper's t11):
+    /// stop, and plan again now (AutoMove), answered `PathFound` or
+    /// `ReplanFailed`.
     Replan,
+    /// Nav2's `ComputePathToPose`: plan from where the robot is now, and
+    /// follow the path found from then on (`PathFound`); with none
+    /// (`ReplanFailed`), go on along the last one (AutoMove). The robot is
+    /// not stopped for it.
+    ComputePath,
     /// Plan from where the robot is without driving, while another
     /// component has the robot (AutoMove, suspended): a path found is
     /// reported as `PathClear`, none as nothing.
@@ -145,8 +169,9 @@ pub enum Command {
     /// Estimate", AMCL's `initialpose`): a restarted Localizer is given
     /// the last estimate the tree had, not the run's start.
     SetPose(PoseEstimate),
-    /// Forget the evidence gathered for obstacles the grid map does not
-    /// have (the Mapper; Nav2's `ClearEntireCostmap`).
+    /// Forget what was seen (Nav2's `ClearEntireCostmap`): the evidence
+    /// for obstacles the grid map does not have (the Mapper: the global
+    /// costmap's obstacle layer), or the local costmap (AutoMove).
     ClearMap,
     /// Turn on the spot by this many radians, then hold (AutoMove; Nav2's
     /// `Spin` recovery). Answered with `BehaviorDone`.

@@ -218,8 +218,8 @@ fn write(
 /// collisions, mean time to goal and the mean error of the position
 /// estimate.
 fn print_table(header: &Header, value: &serde_json::Value) {
-    println!("| policy | family | success | 95% CI | collisions | timeouts | time to goal (mean / p95) | position error |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| policy | family | success | 95% CI | collisions | timeouts | cycles (ended in one) | time to goal (mean / p95) | position error |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for p in &header.policies {
         let mut families = header.families.clone();
         if families.len() > 1 {
@@ -232,7 +232,7 @@ fn print_table(header: &Header, value: &serde_json::Value) {
                 .as_f64()
                 .map_or("–".into(), |v| format!("{v:.2} m"));
             println!(
-                "| {} | {} | {}/{} ({:.1}%) | {:.1}–{:.1}% | {} | {} | {} / {} | {metres} |",
+                "| {} | {} | {}/{} ({:.1}%) | {:.1}–{:.1}% | {} | {} | {} ({}) | {} / {} | {metres} |",
                 p.name(),
                 f,
                 c["successes"],
@@ -242,6 +242,8 @@ fn print_table(header: &Header, value: &serde_json::Value) {
                 100.0 * c["ci95"][1].as_f64().unwrap_or(1.0),
                 c["collisions"],
                 c["timeouts"],
+                c["cycles"].as_u64().unwrap_or(0),
+                c["ended_in_cycle"].as_u64().unwrap_or(0),
                 secs("time_to_goal_mean_s"),
                 secs("time_to_goal_p95_s"),
             );

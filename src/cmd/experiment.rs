@@ -227,6 +227,23 @@ fn map_update(base: RunConfig, seed: Option<u64>, out: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Where the objects the scenario moves (its events) stand on the map,
+/// and the camera's range: the stretch of route where the two maps of
+/// §5.1 can make a difference is within that range of them.
+fn moved_objects_on_map(c: &RunConfig) -> Result<(Vec<(f64, f64)>, f64)> {
+    let path = c.base_dir.join(&c.scenario);
+    let s = sim_backend::Scenario::read(&path)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let moved: Vec<(f64, f64)> = s
+        .events
+        .iter()
+        .filter_map(|e| e.move_object.as_ref())
+        .filter_map(|m| s.objects.iter().find(|o| o.id == m.id))
+        .map(|o| (o.pose[0], o.pose[1]))
+        .collect();
+    Ok((moved, s.camera.range_max))
+}
+
 fn pose_uncertainty(base: RunConfig, seed: Option<u64>, out: &Path) -> Result<()> {
     let mut series = Vec::new();
     let mut means = (serde_json::Map::new(), serde_json::Map::new());
@@ -237,15 +254,16 @@ fn pose_uncertainty(base: RunConfig, seed: Option<u64>, out: &Path) -> Result<()
         // §5.1 localises on the landmarks of the object map.
         c.localization.localizer.kind = components::config::LocalizerKind::Ekf;
         let run = one_run(&c, seed, name)?;
-        // Over the first task: the route past object 3, the one object the
-        // two maps disagree on. The second leg, up the east corridor, is
-        // the same for both maps and only dilutes the comparison.
+        // Along the route past object 3, the one object the two maps
+        // disagree on: within the camera's range of where the map has it.
+        // The rest of the route is the same for both maps, and only
+        // dilutes the comparison (the last metres to the first goal, with
+        // no landmark in sight, as much as the second leg).
         let (pos, th, n) = run.report.pose_std_sums;
         let n = n.max(1) as f64;
-        let until = run.report.first_task_end().unwrap_or(f64::INFINITY);
+        let (moved, range) = moved_objects_on_map(&c)?;
         let (p1, h1) = run
-            .report
-            .mean_pose_std(until)
+            .mean_pose_std_near(&moved, range)
             .unwrap_or((f64::NAN, f64::NAN));
         means.0.insert(name.into(), json!(p1));
         means.1.insert(name.into(), json!(h1));
@@ -257,7 +275,7 @@ fn pose_uncertainty(base: RunConfig, seed: Option<u64>, out: &Path) -> Result<()
     let summary = json!({
         "mean_position_std_m": means.0,
         "mean_heading_std_rad": means.1,
-        "measured_over": "the first task: the route past object 3",
+        "measured_over": "the route past object 3: within the camera's range of where the map has it",
         "whole_run_mean_position_std_m": whole.0,
         "whole_run_mean_heading_std_rad": whole.1,
     });

@@ -11,6 +11,7 @@
 //! thread ran it or how many ran at once, so `--jobs` and `--shard` change
 //! how long an eval takes, not what it finds.
 
+pub mod cycles;
 pub mod summary;
 pub mod worlds;
 
@@ -60,13 +61,6 @@ impl EvalPolicy {
     }
 }
 
-/// The `bt` policy's costmap keeps what it saw until it sees the cell free
-/// again or is cleared, as Nav2's obstacle layer does: its evidence for an
-/// obstacle out of view never fades. (Fading, a person behind the robot
-/// vanishes from the map within seconds, and a 1 Hz replanner swings
-/// between the two ways round them for ever.) Seconds of half-life.
-pub const NAV2_OBSTACLE_MEMORY_S: f64 = 1e6;
-
 /// One run: a world under a policy.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
@@ -107,6 +101,13 @@ pub struct RunRecord {
     pub alternative: Option<bool>,
     /// The run could not be carried out (a broken world): why.
     pub error: Option<String>,
+    /// The first livelock in the run: recoveries repeated without getting
+    /// nearer the goal ([`cycles`]).
+    #[serde(default)]
+    pub cycle: Option<String>,
+    /// The run failed shuttling: it ended in a cycle ([`cycles::ending`]).
+    #[serde(default)]
+    pub ended_in_cycle: bool,
 }
 
 /// What an eval runs.
@@ -164,12 +165,7 @@ pub fn policy_config(base: &RunConfig, world: &World, policy: EvalPolicy) -> Run
     if world.family.localizes_on_landmarks() {
         c.localization.localizer.kind = components::config::LocalizerKind::Ekf;
     }
-    if policy == EvalPolicy::Bt {
-        // Nav2's costmap, and Nav2's planner: a plan that fails, fails
-        // (its tree's RecoveryNode retries, not the planner).
-        c.mobile.mapper.dynamic_half_life_s = NAV2_OBSTACLE_MEMORY_S;
-        c.mobile.auto_move.replan_patience_s = 0.0;
-    }
+    // Every policy on the same stack: only the recovery differs.
     c
 }
 
@@ -212,6 +208,8 @@ pub fn run_world(
         route_length_m: world.route_length_m,
         alternative: world.alternative,
         error: None,
+        cycle: None,
+        ended_in_cycle: false,
     };
     let options = RunOptions {
         scenario: Some(scenario),
@@ -234,10 +232,47 @@ pub fn run_world(
             record.recoveries = r.recoveries.len();
             record.position_error_mean_m = position_error_mean(&out.rows);
             record.error = out.error.clone();
+            if let Some((first, ending)) = cycles_in(&config, &out, world) {
+                record.cycle = first.map(|c| c.to_string());
+                record.ended_in_cycle = !record.reached && ending.is_some();
+            }
         }
         Err(e) => record.error = Some(e.to_string()),
     }
     record
+}
+
+/// The first cycle of recoveries without progress in a run's outcome, and
+/// the one it ended in, if it did.
+fn cycles_in(
+    config: &RunConfig,
+    out: &stack::Outcome,
+    world: &World,
+) -> Option<(Option<cycles::Cycle>, Option<cycles::Cycle>)> {
+    let goal = world.scenario.goals.first()?.pose;
+    let steps: Vec<(f64, String)> = if out.report.firings.is_empty() {
+        out.report.recoveries.clone()
+    } else {
+        // The ObjectRecognizer's firings interleave with anything.
+        let events = &config.recovery.gspn.events;
+        let sighting = |t: &str| {
+            ["pose_changed", "pose_unchanged"]
+                .iter()
+                .any(|e| events.get(*e).is_some_and(|ts| ts.iter().any(|x| x == t)))
+        };
+        out.report
+            .fired_at
+            .iter()
+            .zip(&out.report.firings)
+            .filter(|(_, t)| !sighting(t))
+            .map(|(&at, t)| (at, t.clone()))
+            .collect()
+    };
+    let distance = cycles::distances(&out.rows, (goal[0], goal[1]));
+    Some((
+        cycles::find(&steps, &distance),
+        cycles::ending(&steps, &distance),
+    ))
 }
 
 /// The mean distance from the estimate to the truth over the rows that

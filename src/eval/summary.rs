@@ -96,6 +96,8 @@ fn cell(runs: &[&RunRecord]) -> Value {
         "ci95": wilson95(ok.len(), n),
         "collisions": runs.iter().map(|r| r.collisions).sum::<usize>(),
         "timeouts": runs.iter().filter(|r| r.timeout).count(),
+        "cycles": runs.iter().filter(|r| r.cycle.is_some()).count(),
+        "ended_in_cycle": runs.iter().filter(|r| r.ended_in_cycle).count(),
         "errors": runs.iter().filter(|r| r.error.is_some()).count(),
         "time_to_goal_mean_s": mean(&times),
         "time_to_goal_p95_s": quantile(&times, 0.95),
@@ -195,6 +197,8 @@ pub fn summarize(header: &Header, shard: Option<String>, runs: &[RunRecord]) -> 
                 "map": r.map,
                 "seed": r.seed,
                 "why": if let Some(e) = &r.error { e.clone() } else if r.collisions > 0 { format!("{} collisions", r.collisions) } else if r.timeout { "time limit".into() } else { "gave up".into() },
+                "cycle": r.cycle,
+                "ended_in_cycle": r.ended_in_cycle,
                 "rerun": rerun_command(r, &header.config),
             })
         })

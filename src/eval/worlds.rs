@@ -548,12 +548,14 @@ fn try_draw(site: &Site, family: Family, seed: u64, rng: &mut ChaCha8Rng) -> Opt
             }
         }
     }
-    // The goal must be within the robot's reach in the true world: walls,
-    // the world's closures, standing people and landmarks, with 5 cm to
-    // spare round the robot.
+    // The goal must be within the planner's reach in the true world:
+    // walls, the world's closures, standing people and landmarks, with the
+    // clearance the planner needs and 5 cm to spare, so that no world asks
+    // for a squeeze the planner refuses.
+    let clearance = site.planner.robot_radius.max(ROBOT_RADIUS) + 0.05;
     let truth_inflation = components::path_planner::Inflation {
-        robot_radius: ROBOT_RADIUS + 0.05,
-        inflation_radius: ROBOT_RADIUS + 0.05,
+        robot_radius: clearance,
+        inflation_radius: clearance,
         ..site.planner.inflation()
     };
     let mut discs = trouble.standing.clone();
@@ -611,9 +613,10 @@ fn try_draw(site: &Site, family: Family, seed: u64, rng: &mut ChaCha8Rng) -> Opt
         objects,
         people: trouble.people,
         events: trouble.events,
+        // Nav2's goal checker: 0.25 m (and 0.25 rad, AutoMove's).
         goals: vec![GoalSpec {
             pose: [goal.0, goal.1, heading(rng)],
-            tolerance: 0.3,
+            tolerance: 0.25,
         }],
         variants: Vec::new(),
         stale_map_closed: trouble.stale_map_closed,
@@ -768,11 +771,9 @@ fn block(
         random: None,
         go_to: None,
     };
-    let blocked = site.with_shapes(
-        &[(x, y, PERSON_RADIUS)],
-        &[],
-        &site.planner.dynamic_inflation(),
-    );
+    // Standing there from the start, never seen moving: to the planner a
+    // thing like any other.
+    let blocked = site.with_shapes(&[(x, y, PERSON_RADIUS)], &[], &site.planner.inflation());
     let start = route.points[0];
     let goal = *route.points.last()?;
     t.alternative = Some(site.route(&blocked, start, goal).is_some());

@@ -95,6 +95,7 @@ impl Default for RecoveryConfig {
                 ("pose_changed", &["t4"]),
                 ("pose_unchanged", &["t5"]),
                 ("no_path", &["t11"]),
+                ("path_blocked", &["t11"]),
                 ("path_found", &["t12"]),
                 ("replan_failed", &["t13"]),
                 ("goal_reached", &["t6", "t7", "t8", "t9"]),
@@ -176,11 +177,12 @@ pub enum RecoveryError {
 }
 
 /// The event kinds, by their config names.
-const EVENT_KINDS: [&str; 10] = [
+const EVENT_KINDS: [&str; 11] = [
     "auto_move_started",
     "pose_changed",
     "pose_unchanged",
     "no_path",
+    "path_blocked",
     "path_found",
     "replan_failed",
     "path_clear",
@@ -196,6 +198,7 @@ pub fn event_kind(e: &ComponentEvent) -> Option<&'static str> {
         ComponentEvent::PoseChanged { .. } => "pose_changed",
         ComponentEvent::PoseUnchanged { .. } => "pose_unchanged",
         ComponentEvent::NoPath { .. } => "no_path",
+        ComponentEvent::PathBlocked { .. } => "path_blocked",
         ComponentEvent::PathFound { .. } => "path_found",
         ComponentEvent::ReplanFailed { .. } => "replan_failed",
         ComponentEvent::PathClear { .. } => "path_clear",
@@ -535,7 +538,11 @@ impl ErrorRecoverer {
             }
             task.extend(first_out(d));
         }
-        for name in self.config.events.get("no_path").into_iter().flatten() {
+        let replans = ["no_path", "path_blocked"]
+            .into_iter()
+            .filter_map(|e| self.config.events.get(e))
+            .flatten();
+        for name in replans {
             if let Some(t) = self.net.transition_index(name) {
                 task.extend(first_out(t));
             }

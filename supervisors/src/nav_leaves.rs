@@ -3,9 +3,9 @@
 //!
 //! | Nav2 leaf | here |
 //! |---|---|
-//! | `ComputePathToPose` | AutoMove `Replan` (the first time `Go`, then `Replan`): success on `PathFound`, failure on `ReplanFailed` |
-//! | `FollowPath` | AutoMove following its path: success on `GoalReached`, failure on `NoPath` (its path blocked, or the progress checker) |
-//! | `ClearEntireCostmap` | the Mapper's `ClearMap`: the probability map is the grid map again |
+//! | `ComputePathToPose` | AutoMove `ComputePath` (the first time `Go`, then `ComputePath`): success on `PathFound`, failure on `ReplanFailed`; the robot goes on along the last path meanwhile, as Nav2's controller does |
+//! | `FollowPath` | AutoMove following its path: success on `GoalReached`, failure on `NoPath` (no safe command: the swept corridor of every command near the one wanted is blocked; or the progress checker). A blocked path ahead (`PathBlocked`) is not a failure: the 1 Hz replan mends it |
+//! | `ClearEntireCostmap` | by its `service_name` (or, without one, its `name`): the local costmap's is AutoMove's `ClearMap`, the global costmap's the Mapper's `ClearMap` (the probability map is the grid map again) |
 //! | `Spin spin_dist` | AutoMove `Spin`: success on `BehaviorDone` |
 //! | `BackUp backup_dist backup_speed` | AutoMove `BackUp` |
 //! | `Wait wait_duration` | the robot held (AutoMove `Suspend`) for that long |
@@ -124,11 +124,9 @@ impl NavLeaves {
             ComponentEvent::PathFound { .. } if self.plan == Plan::Awaiting => {
                 self.plan = Plan::Found;
             }
-            ComponentEvent::ReplanFailed { .. } => {
-                self.active = false;
-                if self.plan == Plan::Awaiting {
-                    self.plan = Plan::Failed;
-                }
+            // AutoMove goes on along its last path.
+            ComponentEvent::ReplanFailed { .. } if self.plan == Plan::Awaiting => {
+                self.plan = Plan::Failed;
             }
             ComponentEvent::NoPath { .. } => {
                 // AutoMove has stopped: its path is blocked, its progress
@@ -207,7 +205,7 @@ impl Leaves for NavLeaves {
                         self.started = true;
                         self.send(Component::AutoMove, Command::Go(goal));
                     }
-                    self.send(Component::AutoMove, Command::Replan);
+                    self.send(Component::AutoMove, Command::ComputePath);
                     self.active = true;
                     self.plan = Plan::Awaiting;
                     Status::Running
@@ -240,8 +238,18 @@ impl Leaves for NavLeaves {
                 Follow::Running => Status::Running,
             },
             "ClearEntireCostmap" => {
-                self.actions.push(Action::Recovery("ClearEntireCostmap"));
-                self.send(Component::Mapper, Command::ClearMap);
+                let which = params
+                    .get("service_name")
+                    .or_else(|| params.get("name"))
+                    .map(|s| s.to_ascii_lowercase())
+                    .unwrap_or_default();
+                if which.contains("local") {
+                    self.actions.push(Action::Recovery("ClearLocalCostmap"));
+                    self.send(Component::AutoMove, Command::ClearMap);
+                } else {
+                    self.actions.push(Action::Recovery("ClearGlobalCostmap"));
+                    self.send(Component::Mapper, Command::ClearMap);
+                }
                 Status::Success
             }
             "Spin" => {
@@ -340,7 +348,7 @@ mod tests {
         assert_eq!(tree.tick(&mut leaves, 0.0), Status::Running);
         assert_eq!(
             commands(&leaves.take_actions()),
-            vec![Command::Go(goal()), Command::Replan]
+            vec![Command::Go(goal()), Command::ComputePath]
         );
         leaves.on_event(&ComponentEvent::PathFound { goal: 1 });
         assert_eq!(tree.tick(&mut leaves, 0.05), Status::Running);
@@ -350,7 +358,7 @@ mod tests {
         assert!(commands(&leaves.take_actions()).is_empty());
         // At 1 Hz, the replan.
         assert_eq!(tree.tick(&mut leaves, 1.0), Status::Running);
-        assert_eq!(commands(&leaves.take_actions()), vec![Command::Replan]);
+        assert_eq!(commands(&leaves.take_actions()), vec![Command::ComputePath]);
         leaves.on_event(&ComponentEvent::GoalReached { goal: 1 });
         assert_eq!(tree.tick(&mut leaves, 1.05), Status::Success);
     }
@@ -368,7 +376,7 @@ mod tests {
             for a in leaves.take_actions() {
                 match a {
                     Action::Recovery(r) => recoveries.push(r),
-                    Action::Command(_, Command::Replan) => {
+                    Action::Command(_, Command::ComputePath) => {
                         leaves.on_event(&ComponentEvent::ReplanFailed { goal: 1 })
                     }
                     Action::Command(_, Command::Spin(_) | Command::BackUp { .. }) => leaves
@@ -385,25 +393,24 @@ mod tests {
             }
             t += 0.05;
         }
-        // Each system-level try: one context clear after the failed plan;
-        // 6 retries take clear-both, spin, wait, back up, clear-both, spin.
+        // Each system-level try: one context clear of the global costmap
+        // after the failed plan; 6 retries take clear-both, spin, wait,
+        // back up, clear-both, spin.
         let system: Vec<&str> = recoveries
             .iter()
             .copied()
-            .filter(|r| *r != "ClearEntireCostmap")
+            .filter(|r| !r.ends_with("Costmap"))
             .collect();
         assert_eq!(system, vec!["Spin", "Wait", "BackUp", "Spin"]);
-        // 7 tries × one context clear, and 2 × two clears in the subtree.
-        let clears = recoveries
-            .iter()
-            .filter(|r| **r == "ClearEntireCostmap")
-            .count();
-        assert_eq!(clears, 7 + 4);
+        // 7 tries × one global context clear, and 2 × both in the subtree.
+        let count = |which: &str| recoveries.iter().filter(|r| **r == which).count();
+        assert_eq!(count("ClearGlobalCostmap"), 7 + 2);
+        assert_eq!(count("ClearLocalCostmap"), 2);
         assert!(t >= 5.0, "the wait took its 5 s: ended at {t}");
     }
 
     #[test]
-    fn a_blocked_path_fails_follow_path_and_a_recovery_resumes_auto_move() {
+    fn no_safe_command_fails_follow_path_and_a_local_clear_resumes_auto_move() {
         let mut tree = nav2_tree();
         let mut leaves = NavLeaves::new();
         leaves.start(goal());
@@ -415,10 +422,17 @@ mod tests {
         // AutoMove stops: its path is blocked.
         leaves.on_event(&ComponentEvent::NoPath { goal: 1 });
         tree.tick(&mut leaves, 0.1);
-        // FollowPath failed, the context clear ran, and FollowPath started
-        // again: AutoMove, stopped, is resumed.
+        // FollowPath failed, its context clear (of the local costmap: the
+        // controller's) ran, and FollowPath started again: AutoMove,
+        // stopped, is resumed.
         let a = leaves.take_actions();
-        assert!(a.contains(&Action::Command(Component::Mapper, Command::ClearMap)));
+        assert!(a.contains(&Action::Command(Component::AutoMove, Command::ClearMap)));
+        assert!(!a.contains(&Action::Command(Component::Mapper, Command::ClearMap)));
         assert!(a.contains(&Action::Command(Component::AutoMove, Command::Resume)));
+        // A blocked path ahead is no failure of FollowPath: the replan at
+        // 1 Hz mends it, the robot driving on meanwhile.
+        leaves.on_event(&ComponentEvent::PathBlocked { goal: 1 });
+        tree.tick(&mut leaves, 0.15);
+        assert!(commands(&leaves.take_actions()).is_empty());
     }
 }

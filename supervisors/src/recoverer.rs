@@ -232,7 +232,11 @@ impl RecovererActor {
             marking = ?fired.marked,
             "fired"
         );
-        self.report(|r| r.firings.push(fired.transition.clone()));
+        let at = ctx.now().as_secs_f64();
+        self.report(|r| {
+            r.firings.push(fired.transition.clone());
+            r.fired_at.push(at);
+        });
         let cfg = self.er.config().clone();
         let t = fired.transition.as_str();
         let goal = self.goal.clone();
@@ -259,11 +263,7 @@ impl RecovererActor {
                         .await?;
                 }
             }
-        } else if cfg
-            .events
-            .get("no_path")
-            .is_some_and(|ts| ts.iter().any(|x| x == t))
-        {
+        } else if replan_asked(&cfg).any(|x| x == t) {
             // Stop and ask for a replan, with a timeout.
             self.recovery(ctx, "replan");
             self.replan_deadline = Some(ctx.now().saturating_add(
@@ -515,12 +515,7 @@ impl RecovererActor {
             self.report(|r| r.resumed.push((t, component.to_string(), Vec::new())));
             return Ok(());
         };
-        let replanning = self
-            .er
-            .config()
-            .events
-            .get("no_path")
-            .is_some_and(|ts| ts.iter().any(|t| self.output_marked(t)));
+        let replanning = replan_asked(self.er.config()).any(|t| self.output_marked(t));
         let gspn = self.policy == Policy::Gspn;
         let commands: Vec<(Component, Command)> = match component {
             crate::tree::paths::AUTO_MOVE if !gspn => {
@@ -673,6 +668,15 @@ impl RecovererActor {
         }
         Ok(())
     }
+}
+
+/// The transitions that stop AutoMove and ask for a replan: those of a
+/// blocked path, and of no path.
+fn replan_asked(cfg: &crate::error_recoverer::RecoveryConfig) -> impl Iterator<Item = &String> {
+    ["no_path", "path_blocked"]
+        .into_iter()
+        .filter_map(|e| cfg.events.get(e))
+        .flatten()
 }
 
 async fn send_command(ctx: &Context<TreeMsg>, to: Component, c: Command) -> Result<(), Failure> {

@@ -8,6 +8,8 @@ use std::collections::BTreeMap;
 pub struct Report {
     /// Every GSPN firing, in order.
     pub firings: Vec<String>,
+    /// When each of them fired, simulated seconds.
+    pub fired_at: Vec<f64>,
     /// The behaviours used, in order (a run of one is one entry).
     pub behaviors: Vec<String>,
     /// Each goal's id and whether it was reached.

@@ -28,7 +28,7 @@ use std::time::Duration;
 
 use components::actors::{
     AutoMappingActor, AutoMoveActor, ContourTrackingActor, Filter, LocalizerActor, MapperActor,
-    ObjectRecognizerActor, PathPlannerActor, Placement,
+    ObjectRecognizerActor, PathClearance, PathPlannerActor, Placement,
 };
 use components::auto_mapping::AutoMappingConfig;
 use components::config::{ComponentsConfig, LocalizerKind};
@@ -381,6 +381,11 @@ fn mobile_supervisor(
     let placement = Placement::behind(cfg.localization.localizer.kind);
     let (am_cfg, am_grid, am_tick) = (m.auto_move, Arc::clone(grid), ticks.auto_move.clone());
     let am_objects = Arc::clone(objects);
+    // AutoMove finds its path blocked where the planner would not plan.
+    let am_clearance = PathClearance {
+        still_m: m.path_planner.robot_radius,
+        people_m: m.path_planner.dynamic_inflation().robot_radius,
+    };
     let (ct_cfg, ct_tick) = (m.contour_tracking, ticks.contour_tracking.clone());
     let (amap_cfg, amap_grid, amap_objects, amap_tick): (AutoMappingConfig, _, _, _) = (
         m.auto_mapping,
@@ -413,6 +418,7 @@ fn mobile_supervisor(
         .child(ChildSpec::worker("auto_move", 256, move || {
             Supervised::new(
                 AutoMoveActor::new(am_cfg, Arc::clone(&am_grid), am_tick.clone())
+                    .with_path_clearance(am_clearance)
                     .with_known_objects(&am_objects),
                 am_fault.clone(),
                 am_tick.clone(),

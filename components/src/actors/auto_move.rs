@@ -16,6 +16,14 @@ use crate::auto_move::{
     AutoMove, AutoMoveConfig, OnBlocked, RecoveryBehavior, RecoveryStatus, Status,
 };
 
+/// The most blocked spots AutoMove keeps for the planner to avoid.
+const KEPT: usize = 32;
+
+/// How near a kept obstacle cell, and how far past it, the lidar must see
+/// free for it to be let go, metres: less than the Mapper's static margin,
+/// so that a wall beside a shut door's cell never holds it.
+const KEPT_CLEAR_M: f64 = 0.15;
+
 /// What AutoMove is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Mode {
@@ -49,6 +57,9 @@ enum Why {
     /// shorter than the detour's rest is taken, anything else changes
     /// nothing.
     Shortcut,
+    /// Nav2's `ComputePathToPose`: success is `PathFound` and the path is
+    /// followed; failure `ReplanFailed`, and the last path is kept.
+    Compute,
 }
 
 /// AutoMove as an actor: plans through the PathPlanner, follows the path,
@@ -71,8 +82,10 @@ pub struct AutoMoveActor {
     mode: Mode,
     pose: Option<PoseEstimate>,
     scan: Option<Arc<LaserScan>>,
-    /// Dynamic obstacles, map-frame cell centres.
-    obstacles: Vec<(f64, f64)>,
+    /// The Mapper's obstacles, as the planner sees them.
+    obstacles: ObstacleIndex,
+    /// How near the path the planner keeps them.
+    clearance: PathClearance,
     next_id: u64,
     pending: Option<(u64, Why)>,
     /// Answers the pending plan `TimedOut` if the planner never does.
@@ -103,7 +116,22 @@ pub struct AutoMoveActor {
     /// What the collision monitor takes as known: the grid map with the
     /// object map's objects drawn in.
     known: Arc<GridMap>,
+    /// What the way to this goal was found blocked by (the obstacle cell
+    /// nearest the first blocked point of the path), kept until the lidar
+    /// sees it clear: the planner avoids them whatever the Mapper says of
+    /// them now (a walker who stopped in a doorway and faded from its map,
+    /// a map cleared by a recovery).
+    kept: Vec<(f64, f64)>,
+    /// Blocked paths told to the recoverer since its last decision: one
+    /// that does not answer (its net has no transition for a blocked path
+    /// in the state it is in, as while AutoMapping drives) leaves the path
+    /// to be mended here, as Nav2's planner would.
+    unanswered: u32,
 }
+
+/// Blocked paths told to a recoverer that has not answered, after which
+/// AutoMove asks its planner itself: one each `replan_period_s`.
+const UNANSWERED_ASKS: u32 = 3;
 
 impl AutoMoveActor {
     /// AutoMove with `config`, on `grid` (for the obstacles' cells).
@@ -118,7 +146,8 @@ impl AutoMoveActor {
             mode: Mode::Idle,
             pose: None,
             scan: None,
-            obstacles: Vec::new(),
+            obstacles: ObstacleIndex::default(),
+            clearance: PathClearance::default(),
             next_id: 0,
             pending: None,
             plan_timer: None,
@@ -132,7 +161,18 @@ impl AutoMoveActor {
             retry_at: None,
             patience_from_tick: false,
             detour: None,
+            kept: Vec::new(),
+            unanswered: 0,
         }
+    }
+
+    /// The path is checked with the clearances the planner plans with: a
+    /// path point it would not plan through is a blocked path, and one it
+    /// would is not. (A check stricter than the planner stopped the robot
+    /// for a replan that gave the same path, over and over.)
+    pub fn with_path_clearance(mut self, clearance: PathClearance) -> Self {
+        self.clearance = clearance;
+        self
     }
 
     /// The objects of `objects` are known to the collision monitor: a lidar
@@ -176,6 +216,7 @@ impl AutoMoveActor {
             id,
             start: pose.pose,
             goal: goal.pose,
+            avoid: self.kept.clone(),
         });
         if let Some(t) = self.plan_timer.take() {
             t.cancel();
@@ -233,6 +274,9 @@ impl AutoMoveActor {
                 super::emit(ctx, ComponentEvent::PathClear { goal }).await?;
             }
             return Ok(());
+        }
+        if why == Why::Compute {
+            return self.computed(reply, goal, ctx).await;
         }
         if self.mode != Mode::Active {
             return Ok(());
@@ -298,6 +342,34 @@ impl AutoMoveActor {
             }
         }
         Ok(())
+    }
+
+    /// The answer to a [`Why::Compute`] plan: a path found is followed from
+    /// now on (and a robot stopped for want of one drives again); none
+    /// leaves the last path as it is, the robot on it (Nav2: a failed
+    /// plan does not stop the controller).
+    async fn computed(
+        &mut self,
+        reply: &PlanReply,
+        goal: u32,
+        ctx: &Context<TreeMsg>,
+    ) -> Result<(), Failure> {
+        match &reply.result {
+            Ok(path) => {
+                if let Some(c) = self.controller.as_mut() {
+                    c.set_path(path);
+                }
+                self.detour = None;
+                if self.mode == Mode::AwaitingDecision {
+                    self.mode = Mode::Active;
+                }
+                super::emit(ctx, ComponentEvent::PathFound { goal }).await
+            }
+            Err(e) => {
+                tracing::info!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), goal, reason = %e, "no path computed: the last one is kept");
+                super::emit(ctx, ComponentEvent::ReplanFailed { goal }).await
+            }
+        }
     }
 
     /// Tries a failed replan again if its time has come.
@@ -403,17 +475,13 @@ impl AutoMoveActor {
         let (Some(pose), Some(controller)) = (self.pose, self.controller.as_mut()) else {
             return self.velocity(ctx, t, Twist::default()).await;
         };
-        let r2 = self.config.clearance_m * self.config.clearance_m;
-        let obstacles = &self.obstacles;
-        let blocked = |x: f64, y: f64| {
-            obstacles
-                .iter()
-                .any(|&(ox, oy)| (ox - x) * (ox - x) + (oy - y) * (oy - y) < r2)
-        };
+        let (grid, obstacles) = (&self.grid, &self.obstacles);
+        let blocked = |x: f64, y: f64| obstacles.blocks(grid, x, y);
         let (twist, status) = controller.step(pose.pose, self.scan.as_deref(), Some(&blocked));
+        let blocked_ahead = controller.path_blocked_ahead();
         tracing::trace!(actor = %ctx.path(), t = t.as_secs_f64(), ?status, v = twist.linear, w = twist.angular, x = pose.pose.x, y = pose.pose.y, th = pose.pose.theta, "control");
-        // The progress checker: stuck for too long is "no path" for the
-        // supervisor to decide on, not a silent wait for ever.
+        // The progress checker (Nav2's): stuck for too long is "no path"
+        // for the supervisor to decide on, not a silent wait for ever.
         let anchor = *self.progress.get_or_insert((pose.pose, t));
         if anchor.0.distance(&pose.pose) >= self.config.progress_distance_m {
             self.progress = Some((pose.pose, t));
@@ -431,35 +499,98 @@ impl AutoMoveActor {
         let may_replan = self
             .last_plan
             .is_none_or(|at| t.saturating_sub(at) >= period);
+        let goal = self.goal.as_ref().map_or(0, |g| g.id);
         match status {
             Status::Following => {}
             Status::GoalReached => {
-                let goal = self.goal.take().map_or(0, |g| g.id);
+                self.goal = None;
                 self.mode = Mode::Idle;
                 self.controller = None;
-                super::emit(ctx, ComponentEvent::GoalReached { goal }).await?;
+                return super::emit(ctx, ComponentEvent::GoalReached { goal }).await;
             }
             Status::Blocked if may_replan && self.config.on_blocked == OnBlocked::AskRecoverer => {
-                // The paper's t11: stopped, waiting for the recoverer's
+                // No safe command: stopped, waiting for the recoverer's
                 // decision (a replan it asks for, or another behaviour).
                 self.last_plan = Some(t);
                 self.mode = Mode::AwaitingDecision;
                 self.velocity(ctx, t, Twist::default()).await?;
-                let goal = self.goal.as_ref().map_or(0, |g| g.id);
-                tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, "path blocked: asking the recoverer");
-                super::emit(ctx, ComponentEvent::NoPath { goal }).await?;
+                let why = controller_block(self.controller.as_ref());
+                let (x, y) = (pose.pose.x, pose.pose.y);
+                tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, why, x, y, "no safe command: asking the recoverer");
+                return super::emit(ctx, ComponentEvent::NoPath { goal }).await;
             }
-            Status::Blocked if may_replan => self.request_plan(ctx, Why::Blocked).await?,
-            Status::NoPath if may_replan => self.request_plan(ctx, Why::Fresh).await?,
-            Status::Blocked | Status::NoPath => {}
+            Status::Blocked if may_replan => return self.request_plan(ctx, Why::Blocked).await,
+            Status::NoPath if may_replan => return self.request_plan(ctx, Why::Fresh).await,
+            Status::Blocked | Status::NoPath => return Ok(()),
+        }
+        // The path ahead is blocked: the controller drives on as far as it
+        // safely can, and the path is for the planner to mend. Asked of
+        // the recoverer (the paper's t11, and it stops the robot for the
+        // replan) or replanned here, at most every `replan_period_s`.
+        if let (Some((bx, by)), true) = (blocked_ahead, may_replan) {
+            self.last_plan = Some(t);
+            if let Some(at) = self.obstacles.blocker(&self.grid, bx, by) {
+                self.keep(at);
+            }
+            let (x, y) = (pose.pose.x, pose.pose.y);
+            match self.config.on_blocked {
+                OnBlocked::AskRecoverer if self.unanswered >= UNANSWERED_ASKS => {
+                    // A new path if there is one, the last kept if not:
+                    // the recoverer still decides what else to do.
+                    tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, x, y, at_x = bx, at_y = by, "path blocked, the recoverer silent: replanning");
+                    self.plan_soon(ctx, Why::Compute).await?;
+                }
+                OnBlocked::AskRecoverer => {
+                    self.unanswered += 1;
+                    tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, x, y, at_x = bx, at_y = by, "path blocked: telling the recoverer");
+                    super::emit(ctx, ComponentEvent::PathBlocked { goal }).await?;
+                }
+                OnBlocked::Replan => self.plan_soon(ctx, Why::Blocked).await?,
+            }
         }
         Ok(())
     }
 
+    /// Lets go of the kept obstacles the lidar now sees free, at them and
+    /// just past them: what blocked the path there has gone. While AutoMove
+    /// has the robot, driving or stopped for want of a path; not while it
+    /// is suspended and another behaviour drives (ContourTracking): the
+    /// path it is asked for then (`CheckPath`, the handback) is one that
+    /// avoids what its way was last found blocked by, or none.
+    fn forget_cleared(&mut self) {
+        if !matches!(self.mode, Mode::Active | Mode::AwaitingDecision) {
+            return;
+        }
+        if let (Some(scan), Some(pose)) = (self.scan.as_deref(), self.pose) {
+            self.kept
+                .retain(|&p| !crate::auto_move::seen_clear_by(scan, pose.pose, p, KEPT_CLEAR_M));
+        }
+    }
+
+    /// Keeps `at`, what the way was found blocked by, for the planner to
+    /// avoid until the lidar sees it clear: one point for a spot (within a
+    /// quarter of a metre), and the latest [`KEPT`] of them.
+    fn keep(&mut self, at: (f64, f64)) {
+        if !(at.0.is_finite() && at.1.is_finite()) {
+            return;
+        }
+        if self
+            .kept
+            .iter()
+            .any(|p| (p.0 - at.0).hypot(p.1 - at.1) < 0.25)
+        {
+            return;
+        }
+        if self.kept.len() == KEPT {
+            self.kept.remove(0);
+        }
+        self.kept.push(at);
+    }
+
     fn set_obstacles(&mut self, o: &DynamicObstacles) {
-        self.obstacles = cell_centres(&self.grid, o);
+        self.obstacles = ObstacleIndex::new(&self.grid, o, self.clearance);
         if let Some(c) = self.controller.as_mut() {
-            c.set_dynamic_obstacles(self.obstacles.clone());
+            c.set_dynamic_obstacles(self.obstacles.people.clone());
         }
     }
 
@@ -474,7 +605,9 @@ impl AutoMoveActor {
 
     /// A check for a path is awaited while suspended.
     fn checking(&self) -> bool {
-        self.mode == Mode::Suspended && self.pending.is_some_and(|(_, why)| why == Why::Check)
+        let asked = |why| self.pending.is_some_and(|(_, w)| w == why) && self.goal.is_some();
+        (self.mode == Mode::Suspended && asked(Why::Check))
+            || (self.mode != Mode::Recovering && asked(Why::Compute))
     }
 
     /// Stops the robot on a command. In lockstep the base drives only on a
@@ -496,6 +629,17 @@ impl AutoMoveActor {
         // tick, when its plan is asked for: a command arrives while the
         // clock may stand at either side of a tick, and the patience would
         // run a tick longer or shorter from run to run.
+        if c == Command::ComputePath {
+            // Not a decision either: Nav2's planner, asked at its rate.
+            if self.goal.is_some() && self.mode != Mode::Recovering {
+                if self.tick.is_some() {
+                    self.deferred = Some(Why::Compute);
+                } else {
+                    self.request_plan(ctx, Why::Compute).await?;
+                }
+            }
+            return Ok(());
+        }
         if c == Command::CheckPath {
             // Not a decision: only a question, asked of AutoMove
             // suspended with a goal, and once at a time.
@@ -510,6 +654,7 @@ impl AutoMoveActor {
         }
         self.retry_at = None;
         self.decision_since = None;
+        self.unanswered = 0;
         self.patience_from_tick = c == Command::Replan && self.tick.is_some();
         if c == Command::Replan && self.tick.is_none() {
             self.decision_since = Some(now);
@@ -542,8 +687,11 @@ impl AutoMoveActor {
                         return super::refuse_settings(ctx, "the goal", &e).await;
                     }
                 };
-                controller.set_dynamic_obstacles(self.obstacles.clone());
+                controller.set_dynamic_obstacles(self.obstacles.people.clone());
                 controller.set_map(Arc::clone(&self.known));
+                // The planner leads a robot too close to an obstacle out
+                // within its clearance from people and a cell.
+                controller.set_start_escape(self.clearance.people_m + self.grid.resolution);
                 self.controller = Some(controller);
                 let id = goal.id;
                 self.goal = Some(goal);
@@ -556,6 +704,7 @@ impl AutoMoveActor {
                 self.stalls = 0;
                 self.recovery = None;
                 self.detour = None;
+                self.kept.clear();
                 self.mode = Mode::Active;
                 self.last_plan = None;
                 self.progress = None;
@@ -611,11 +760,17 @@ impl AutoMoveActor {
                 self.mode = Mode::Recovering;
                 self.progress = None;
             }
+            Command::ClearMap => {
+                if let Some(c) = self.controller.as_mut() {
+                    tracing::info!(actor = %ctx.path(), t = now.as_secs_f64(), "local costmap cleared");
+                    c.clear_local_costmap();
+                }
+            }
             Command::CheckPath
+            | Command::ComputePath
             | Command::StartMapping
             | Command::FinishMapping
-            | Command::SetPose(_)
-            | Command::ClearMap => {}
+            | Command::SetPose(_) => {}
         }
         Ok(())
     }
@@ -651,6 +806,7 @@ impl Actor for AutoMoveActor {
             TreeMsg::Pose(p) => {
                 self.pose = Some(p);
                 if self.tick.is_none() {
+                    self.forget_cleared();
                     self.retry_if_due(p.stamp, ctx).await?;
                     self.control(p.stamp, ctx).await?;
                 }
@@ -668,9 +824,11 @@ impl Actor for AutoMoveActor {
                 if std::mem::take(&mut self.patience_from_tick) {
                     self.decision_since = Some(t);
                 }
+                self.forget_cleared();
                 self.retry_if_due(t, ctx).await?;
                 if let Some(why) = self.deferred.take() {
-                    let check = why == Why::Check && self.mode == Mode::Suspended;
+                    let check = (why == Why::Check && self.mode == Mode::Suspended)
+                        || (why == Why::Compute && self.mode != Mode::Recovering);
                     if self.mode == Mode::Active || check {
                         self.request_plan(ctx, why).await?;
                     }
@@ -727,13 +885,119 @@ fn known_obstacles(grid: &GridMap, objects: &interfaces::maps::ObjectMap) -> Gri
     out
 }
 
-/// The map-frame centres of the obstacles' cells.
-fn cell_centres(grid: &GridMap, o: &DynamicObstacles) -> Vec<(f64, f64)> {
-    o.cells
-        .iter()
-        .filter(|&&(c, r)| c < grid.width && r < grid.height)
-        .map(|&c| grid.cell_to_world(c))
-        .collect()
+/// How near the path's cells the planner keeps the Mapper's obstacle
+/// cells (the edge of an obstacle cell to a path cell's centre): the
+/// robot's radius, and for people its radius and the margin people are
+/// given. The same numbers as the planner's, or the two disagree on what
+/// is blocked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathClearance {
+    /// From things never seen moving, metres.
+    pub still_m: f64,
+    /// From people, metres.
+    pub people_m: f64,
+}
+
+impl Default for PathClearance {
+    /// A 0.25 m robot, people given no more room than walls.
+    fn default() -> Self {
+        Self {
+            still_m: 0.25,
+            people_m: 0.25,
+        }
+    }
+}
+
+/// The side of the buckets obstacles are sorted into, metres: at least
+/// any clearance, so that a point's neighbours are in its bucket's 3 × 3.
+const BUCKET_M: f64 = 1.0;
+
+/// An obstacle cell's centre, and how near a path cell's centre may come
+/// to it, squared.
+type Kept = (f64, f64, f64);
+
+/// The Mapper's obstacle cells, bucketed, with the clearance each keeps:
+/// "is this point on a cell the planner would not enter?" costs the few
+/// obstacles near it, not all of them.
+#[derive(Debug, Clone, Default)]
+struct ObstacleIndex {
+    /// Cell centres and how near a path cell's centre may come, squared.
+    buckets: std::collections::HashMap<(i64, i64), Vec<Kept>>,
+    /// The people's cell centres, for the collision monitor.
+    people: Vec<(f64, f64)>,
+}
+
+impl ObstacleIndex {
+    fn new(grid: &GridMap, o: &DynamicObstacles, clearance: PathClearance) -> Self {
+        let mut out = Self::default();
+        let half = 0.5 * grid.resolution;
+        let mut add =
+            |cells: &[interfaces::maps::Cell], reach: f64, people: Option<&mut Vec<_>>| {
+                let reach = (reach + half).min(BUCKET_M);
+                let mut people = people;
+                for &c in cells
+                    .iter()
+                    .filter(|c| c.0 < grid.width && c.1 < grid.height)
+                {
+                    let (x, y) = grid.cell_to_world(c);
+                    out.buckets
+                        .entry(bucket(x, y))
+                        .or_default()
+                        .push((x, y, reach * reach));
+                    if let Some(p) = people.as_deref_mut() {
+                        p.push((x, y));
+                    }
+                }
+            };
+        add(&o.cells, clearance.still_m, None);
+        let mut people = Vec::new();
+        add(&o.people, clearance.people_m, Some(&mut people));
+        out.people = people;
+        out
+    }
+
+    /// True if the cell holding `(x, y)` is one the planner would not
+    /// plan through for these obstacles.
+    fn blocks(&self, grid: &GridMap, x: f64, y: f64) -> bool {
+        self.blocker(grid, x, y).is_some()
+    }
+
+    /// The obstacle cell (its centre) nearest the cell holding `(x, y)`
+    /// of those that make it one the planner would not plan through.
+    fn blocker(&self, grid: &GridMap, x: f64, y: f64) -> Option<(f64, f64)> {
+        if self.buckets.is_empty() {
+            return None;
+        }
+        let cell = grid.world_to_cell(x, y)?;
+        let (cx, cy) = grid.cell_to_world(cell);
+        let (bx, by) = bucket(cx, cy);
+        let mut best: Option<(f64, (f64, f64))> = None;
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                for &(ox, oy, r2) in self.buckets.get(&(bx + dx, by + dy)).into_iter().flatten() {
+                    let d2 = (ox - cx) * (ox - cx) + (oy - cy) * (oy - cy);
+                    if d2 < r2 && best.is_none_or(|b| d2 < b.0) {
+                        best = Some((d2, (ox, oy)));
+                    }
+                }
+            }
+        }
+        best.map(|b| b.1)
+    }
+}
+
+fn bucket(x: f64, y: f64) -> (i64, i64) {
+    ((x / BUCKET_M).floor() as i64, (y / BUCKET_M).floor() as i64)
+}
+
+/// Why the controller was blocked, for the log.
+fn controller_block(c: Option<&AutoMove>) -> &'static str {
+    match c.and_then(AutoMove::block) {
+        Some(crate::auto_move::Block::Path) => "path",
+        Some(crate::auto_move::Block::NoSafeCommand) => "no safe command",
+        Some(crate::auto_move::Block::Sensors) => "sensors",
+        None => "",
+    }
 }
 
 /// A goal that can be reached: a finite pose and a positive, finite

@@ -103,7 +103,7 @@ impl MapperActor {
     /// [`MapperActor`]) carried forward by the odometry between the two
     /// times. Without odometry over that span, or across a jump in it,
     /// the estimate as it is.
-    fn pose_at(&self, t: Duration) -> Option<Pose2D> {
+    fn pose_at(&self, t: Duration) -> Option<(Pose2D, (f64, f64))> {
         let real_time = self.tick.is_none();
         let own_tick = real_time || self.placement == Placement::TickEstimate;
         let before = self
@@ -119,6 +119,8 @@ impl MapperActor {
             None if real_time => self.poses.front()?,
             None => return None,
         };
+        let c = base.covariance;
+        let std = ((0.5 * (c[(0, 0)] + c[(1, 1)])).sqrt(), c[(2, 2)].sqrt());
         let reading = |at: Duration| self.odometry.iter().rev().find(|(s, _)| *s <= at);
         let carried = match (reading(base.stamp), reading(t)) {
             (Some(&(t0, from)), Some(&(t1, to))) if t1 != t0 => {
@@ -127,22 +129,26 @@ impl MapperActor {
             }
             _ => None,
         };
-        Some(carried.unwrap_or(base.pose))
+        Some((carried.unwrap_or(base.pose), std))
     }
 
     async fn integrate(&mut self, t: Duration, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
         let Some(scan) = self.scan.take() else {
             return Ok(());
         };
-        let Some(pose) = self.pose_at(scan.stamp) else {
+        let Some((pose, std)) = self.pose_at(scan.stamp) else {
             return Ok(());
         };
         let now = super::seconds(t);
-        self.mapper.integrate(&scan, pose, now);
-        let cells = self.mapper.dynamic_obstacles(now);
+        self.mapper.integrate_from(&scan, pose, std, now);
+        let seen = self.mapper.dynamic_obstacles(now);
         super::send(
             ctx,
-            TreeMsg::Obstacles(Arc::new(DynamicObstacles { stamp: t, cells })),
+            TreeMsg::Obstacles(Arc::new(DynamicObstacles {
+                stamp: t,
+                cells: seen.still,
+                people: seen.people,
+            })),
         )
         .await
     }
@@ -252,7 +258,11 @@ mod tests {
         // not used: it would be there or not as the threads ran.
         m.poses.push_back(estimate(100, 9.0, 9.0, 0.0));
         let expected = Pose2D::new(1.0, 2.1, std::f64::consts::FRAC_PI_2 + 0.05);
-        assert!(close(m.pose_at(t).unwrap(), expected), "{:?}", m.pose_at(t));
+        assert!(
+            close(m.pose_at(t).unwrap().0, expected),
+            "{:?}",
+            m.pose_at(t)
+        );
     }
 
     #[test]
@@ -260,10 +270,10 @@ mod tests {
         let mut m = shell(Placement::CarriedEstimate, Some(Arc::new(Lockstep)));
         let t = Duration::from_millis(100);
         m.poses.push_back(estimate(50, 1.0, 2.0, 0.3));
-        assert!(close(m.pose_at(t).unwrap(), Pose2D::new(1.0, 2.0, 0.3)));
+        assert!(close(m.pose_at(t).unwrap().0, Pose2D::new(1.0, 2.0, 0.3)));
         odometry(&mut m, 50, 0.0, 0.0, 0.0);
         odometry(&mut m, 100, 40.0, 0.0, 0.0);
-        assert!(close(m.pose_at(t).unwrap(), Pose2D::new(1.0, 2.0, 0.3)));
+        assert!(close(m.pose_at(t).unwrap().0, Pose2D::new(1.0, 2.0, 0.3)));
     }
 
     #[test]
@@ -276,11 +286,11 @@ mod tests {
             odometry(&mut m, 20 * k, x, 0.0, 0.0);
             m.poses.push_back(estimate(20 * k, 1.0 + x, 2.0, 0.0));
         }
-        let at = m.pose_at(Duration::from_millis(40)).unwrap();
+        let at = m.pose_at(Duration::from_millis(40)).unwrap().0;
         assert!(close(at, Pose2D::new(1.02, 2.0, 0.0)), "{at:?}");
         // Older than every estimate: from the oldest, carried back.
         m.poses.pop_front();
-        let at = m.pose_at(Duration::from_millis(0)).unwrap();
+        let at = m.pose_at(Duration::from_millis(0)).unwrap().0;
         assert!(close(at, Pose2D::new(1.0, 2.0, 0.0)), "{at:?}");
     }
 
@@ -299,7 +309,7 @@ mod tests {
             m.poses.push_back(estimate(100, 4.0, 4.0, 0.0));
             odometry(&mut m, 50, 0.0, 0.0, 0.0);
             odometry(&mut m, 100, 0.5, 0.0, 0.0);
-            let at = m.pose_at(Duration::from_millis(100)).unwrap();
+            let at = m.pose_at(Duration::from_millis(100)).unwrap().0;
             assert!(
                 close(at, Pose2D::new(4.0, 4.0, 0.0)),
                 "{placement:?}: {at:?}"

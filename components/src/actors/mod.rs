@@ -29,7 +29,7 @@ mod object_recognizer;
 mod path_planner;
 
 pub use auto_mapping::AutoMappingActor;
-pub use auto_move::AutoMoveActor;
+pub use auto_move::{AutoMoveActor, PathClearance};
 pub use contour_tracking::ContourTrackingActor;
 pub use localizer::{Filter, LocalizerActor};
 pub use mapper::{MapperActor, Placement};

@@ -85,12 +85,20 @@ impl PathPlannerActor {
             return Err(Failure::new("no costmap"));
         };
         let (planner, obstacles) = (Arc::clone(&self.planner), Arc::clone(&self.obstacles));
+        // Where the asker found its way blocked: walls, with the Mapper's
+        // still things.
+        let mut still = obstacles.cells.clone();
+        still.extend(
+            req.avoid
+                .iter()
+                .filter_map(|&(x, y)| self.grid.world_to_cell(x, y)),
+        );
         // `None` for a deadline too far to express: no deadline.
         let at = Instant::now().checked_add(self.deadline);
         let work = move || {
             let mut planner = planner.lock().unwrap_or_else(|e| e.into_inner());
             planner
-                .plan_among(&base, &obstacles.cells, req.start, req.goal, at)
+                .plan_among(&base, &still, &obstacles.people, req.start, req.goal, at)
                 .map(|p| p.path)
         };
         // The search stops itself at its deadline; this wait is the

@@ -5,7 +5,9 @@
 //!
 //! - [`LETHAL`] (254): an obstacle;
 //! - [`INSCRIBED`] (253): the robot's centre here would put its footprint
-//!   on an obstacle (within the robot radius);
+//!   on an obstacle: within the robot radius of the obstacle cell's edge
+//!   (its centre's distance less half a cell), the only cost besides
+//!   [`LETHAL`] that the planner will not enter, as in Nav2;
 //! - 1..=252: within the inflation radius, `252·exp(−k·(d − r))` for a cell
 //!   `d` metres from the nearest obstacle, with `r` the robot radius and `k`
 //!   the cost scaling factor: the planner prefers to keep its distance;
@@ -63,10 +65,10 @@ impl Default for Inflation {
 }
 
 /// Nav2's inflation cost of a free cell `d` metres from the nearest
-/// obstacle, for a robot of radius `robot`, inflation radius `infl` and
-/// cost scaling factor `k`.
+/// obstacle cell's edge, for a robot of radius `robot`, inflation radius
+/// `infl` and cost scaling factor `k`.
 fn inflated_cost(d: f64, robot: f64, infl: f64, k: f64) -> u8 {
-    if d <= robot {
+    if d < robot {
         INSCRIBED
     } else if d <= infl {
         let v = f64::from(MAX_TRAVERSABLE) * (-k * (d - robot)).exp();
@@ -156,7 +158,8 @@ impl Costmap {
         for r in 0..h {
             for c in 0..w {
                 let i = r * w + c;
-                let d = f64::from(dist[i]) * res;
+                // To the obstacle cell's edge: the cells are whole.
+                let d = f64::from(dist[i]) * res - 0.5 * res;
                 let v = if obstacle[i] {
                     LETHAL
                 } else if unknown[i] && inflation.unknown_is_obstacle {
@@ -184,26 +187,35 @@ impl Costmap {
     /// proportional to the obstacles rather than the map.
     pub fn with_obstacles(&self, cells: &[Cell], inflation: &Inflation) -> Costmap {
         let mut out = self.clone();
+        out.stamp(cells, inflation);
+        out
+    }
+
+    /// [`Costmap::with_obstacles`] in place.
+    pub fn stamp(&mut self, cells: &[Cell], inflation: &Inflation) {
         if cells.is_empty() {
-            return out;
+            return;
         }
         let robot = inflation.robot_radius;
         let infl = inflation.inflation_radius.max(robot);
         // A disc wider than the map reaches no further than the map does;
         // saturating, so a radius of kilometres or a cell of micrometres
         // cannot ask for a kernel bigger than the map.
-        let reach = ((infl / self.resolution).floor() as usize).min(self.width.max(self.height));
+        let reach =
+            ((infl / self.resolution + 0.5).floor() as usize).min(self.width.max(self.height));
         // Stamping costs (2·reach + 1)² per obstacle; past what a rebuild
         // of the whole map costs, rebuild instead (the same costmap).
         let kernel_cells = (2 * reach + 1).saturating_mul(2 * reach + 1);
         if kernel_cells.saturating_mul(cells.len()) > 4 * self.width * self.height {
-            return self.rebuilt_with(cells, inflation);
+            *self = self.rebuilt_with(cells, inflation);
+            return;
         }
         let reach = reach as isize;
         let mut kernel = Vec::new();
         for dr in -reach..=reach {
             for dc in -reach..=reach {
-                let d = ((dr * dr + dc * dc) as f64).sqrt() * self.resolution;
+                let d =
+                    ((dr * dr + dc * dc) as f64).sqrt() * self.resolution - 0.5 * self.resolution;
                 if d <= infl {
                     let v = if dr == 0 && dc == 0 {
                         LETHAL
@@ -224,17 +236,16 @@ impl Costmap {
                     continue;
                 }
                 let i = self.index((cc as usize, rr as usize));
-                let old = out.cost[i];
+                let old = self.cost[i];
                 // Unknown space stays unknown unless an obstacle is seen in it.
                 if old == UNKNOWN_COST && v != LETHAL {
                     continue;
                 }
                 if old == UNKNOWN_COST || v > old {
-                    out.cost[i] = v;
+                    self.cost[i] = v;
                 }
             }
         }
-        out
     }
 
     /// [`Costmap::with_obstacles`] by a full rebuild: the obstacles are

@@ -8,6 +8,9 @@
 //! - Smoothing by shortcuts that never enter a cell costlier than the
 //!   stretch of plan they replace, so never an inflated cell the plan
 //!   avoided.
+//! - A goal tolerance, as NavFn's and Smac's: a goal the robot cannot
+//!   stand on (a person beside it, a chair on it) is planned to the
+//!   nearest cell within [`PlannerConfig::goal_tolerance_m`] where it can.
 //! - A plan that cannot be made says why ([`NoPath`]): the start or the
 //!   goal is in an obstacle, is off the map, or the goal is cut off. That is
 //!   the event for t11, and for t13 after a replan.
@@ -45,7 +48,9 @@ pub enum PlannerKind {
 pub struct PlannerConfig {
     /// The search.
     pub kind: PlannerKind,
-    /// Robot radius, metres.
+    /// The robot's footprint, a disc of this radius, metres: only cells
+    /// where it would touch an obstacle are out of bounds (Nav2's
+    /// inscribed radius); the rest of the inflation is cost.
     pub robot_radius: f64,
     /// How far obstacle cost spreads, metres.
     pub inflation_radius: f64,
@@ -62,10 +67,16 @@ pub struct PlannerConfig {
     /// Wall-clock time a plan may take before it is abandoned as timed
     /// out, ms.
     pub deadline_ms: u64,
-    /// Dynamic obstacles (people) are inflated this much more than the
-    /// map's: they move, and the planner should not thread the robot past
-    /// them at the last centimetre, metres.
+    /// People (what the Mapper has seen moving) are inflated this much
+    /// more than the map's obstacles: they move, the lidar sees only their
+    /// near side, and the planner should not thread the robot past them at
+    /// the last centimetre, metres.
     pub dynamic_margin_m: f64,
+    /// A goal the robot cannot stand on is planned to the nearest cell it
+    /// can stand on within this, metres (NavFn's `tolerance`); below the
+    /// goal checker's tolerance, so that the end of such a path counts as
+    /// the goal.
+    pub goal_tolerance_m: f64,
 }
 
 impl Default for PlannerConfig {
@@ -80,6 +91,7 @@ impl Default for PlannerConfig {
             smooth: true,
             deadline_ms: 2000,
             dynamic_margin_m: 0.0,
+            goal_tolerance_m: 0.2,
         }
     }
 }
@@ -115,6 +127,7 @@ impl PlannerConfig {
         within("cost_scaling_factor", self.cost_scaling_factor, 0.0, 1000.0)?;
         within("cost_weight", self.cost_weight, 0.0, 1000.0)?;
         within("dynamic_margin_m", self.dynamic_margin_m, 0.0, 10.0)?;
+        within("goal_tolerance_m", self.goal_tolerance_m, 0.0, 10.0)?;
         count("deadline_ms", self.deadline_ms, 1, 600_000)
     }
 
@@ -259,9 +272,18 @@ impl PathPlanner {
         } else {
             return Err(NoPath::StartOccupied(cost(s)));
         };
-        if !map.traversable(g) {
-            return Err(NoPath::GoalOccupied(cost(g)));
-        }
+        // A goal the robot cannot stand on: the nearest cell within the
+        // tolerance where it can (its heading kept).
+        let exact = map.traversable(g);
+        let g = if exact {
+            g
+        } else {
+            let reach = (self.config.goal_tolerance_m / map.resolution).floor() as usize;
+            match nearest_traversable(map, g, reach) {
+                Some(near) if reach > 0 => near,
+                _ => return Err(NoPath::GoalOccupied(cost(g))),
+            }
+        };
         // The config allows at most 1000; a planner built in code with more
         // must not overflow a move's cost.
         let weight = (self.config.cost_weight.clamp(0.0, 1000.0) * 1000.0).round() as u32;
@@ -289,7 +311,11 @@ impl PathPlanner {
             *first = start;
         }
         if let Some(last) = poses.last_mut() {
-            *last = goal;
+            *last = if exact {
+                goal
+            } else {
+                Pose2D::new(last.x, last.y, goal.theta)
+            };
         }
         for k in 1..poses.len().saturating_sub(1) {
             let (a, b) = (poses[k], poses[k + 1]);
@@ -305,68 +331,43 @@ impl PathPlanner {
 }
 
 impl PathPlanner {
-    /// The cheapest path from `start` to `goal` on `base` with the dynamic
-    /// obstacles `cells` (people) stamped on it, or why there is none.
-    ///
-    /// A goal that only people cover, free on `base`, is planned to as if
-    /// those within [`PathPlanner::keepout_m`] of it were not there: a
-    /// person standing by the goal walks on, and the robot, stopped by its
-    /// path-blocked check short of them, waits for that. Without it the
-    /// plan fails ([`NoPath::GoalOccupied`]) and the recoverer gives the
-    /// planner up for ContourTracking a metre from the goal. (A start that
-    /// people cover is left by [`PathPlanner::plan_until`]'s escape: a
-    /// person in the way stays in the way.)
+    /// The cheapest path from `start` to `goal` on `base` with the
+    /// Mapper's obstacles stamped on it: `still` (never seen moving) as
+    /// walls, `people` with [`PlannerConfig::dynamic_margin_m`] more room;
+    /// or why there is none. A goal they cover is planned to within the
+    /// goal tolerance, and no nearer: the controller checks the path
+    /// against the same obstacles, and a plan through a person at the goal
+    /// would be found blocked at once.
     pub fn plan_among(
         &mut self,
         base: &Costmap,
-        cells: &[Cell],
+        still: &[Cell],
+        people: &[Cell],
         start: Pose2D,
         goal: Pose2D,
         deadline: Option<Instant>,
     ) -> Result<Plan, NoPath> {
-        let result = self.plan_stamped(base, cells, start, goal, deadline);
-        let goal_free_on_base = base
-            .world_to_cell(goal.x, goal.y)
-            .is_some_and(|c| base.traversable(c));
-        if !matches!(result, Err(NoPath::GoalOccupied(_))) || !goal_free_on_base {
-            return result;
-        }
-        let keepout = self.keepout_m();
-        let away: Vec<Cell> = cells
-            .iter()
-            .copied()
-            .filter(|&c| {
-                let (x, y) = base.cell_to_world(c);
-                (x - goal.x).hypot(y - goal.y) > keepout
-            })
-            .collect();
-        self.plan_stamped(base, &away, start, goal, deadline)
+        self.plan_stamped(base, still, people, start, goal, deadline)
     }
 
-    /// A plan on `base` with `cells` stamped on it as people (no copy of
-    /// the costmap when there are none).
+    /// A plan on `base` with `still` and `people` stamped on it (no copy
+    /// of the costmap when there are none).
     fn plan_stamped(
         &mut self,
         base: &Costmap,
-        cells: &[Cell],
+        still: &[Cell],
+        people: &[Cell],
         start: Pose2D,
         goal: Pose2D,
         deadline: Option<Instant>,
     ) -> Result<Plan, NoPath> {
-        if cells.is_empty() {
+        if still.is_empty() && people.is_empty() {
             return self.plan_until(base, start, goal, deadline);
         }
-        let stamped = base.with_obstacles(cells, &self.config.dynamic_inflation());
+        let mut stamped = base.clone();
+        stamped.stamp(still, &self.config.inflation());
+        stamped.stamp(people, &self.config.dynamic_inflation());
         self.plan_until(&stamped, start, goal, deadline)
-    }
-
-    /// How near an end of the path a person's cells must be to be left
-    /// off the costmap when they cover it: as far as a cell makes the end
-    /// untraversable (the robot's radius with the dynamic margin), and a
-    /// person's width besides (the Mapper marks cells across a person),
-    /// metres.
-    pub fn keepout_m(&self) -> f64 {
-        self.config.dynamic_inflation().robot_radius + 0.5
     }
 }
 
@@ -467,25 +468,27 @@ mod tests {
     }
 
     #[test]
-    fn a_goal_only_a_person_covers_is_planned_to_as_if_they_had_walked_on() {
+    fn a_goal_beside_a_person_is_planned_to_within_the_tolerance_and_one_on_it_is_refused() {
         let base = open_floor();
         let mut planner = PathPlanner::new(PlannerConfig::default()).expect("valid settings");
-        let (start, goal) = (Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(2.5, 1.0, 0.0));
-        let at_goal = person(&base, 2.6, 1.0);
-        let inflation = planner.config().dynamic_inflation();
-        let stamped = base.with_obstacles(&at_goal, &inflation);
-        assert!(
-            matches!(
-                planner.plan(&stamped, start, goal),
-                Err(NoPath::GoalOccupied(_))
-            ),
-            "the goal is covered on the stamped costmap"
-        );
+        let (start, goal) = (Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(2.5, 1.0, 0.3));
+        // A person just past the goal: the robot cannot stand on it, but
+        // can within the 0.2 m tolerance.
+        let beside = person(&base, 2.9, 1.0);
         let plan = planner
-            .plan_among(&base, &at_goal, start, goal, None)
-            .expect("a path to the goal the person stands by");
+            .plan_among(&base, &[], &beside, start, goal, None)
+            .expect("a path to beside the goal");
         let end = plan.path.poses.last().expect("a path has an end");
-        assert_eq!((end.x, end.y), (goal.x, goal.y));
+        let off = (end.x - goal.x).hypot(end.y - goal.y);
+        assert!(off > 0.0 && off <= 0.2, "{end:?}");
+        assert_eq!(end.theta, goal.theta, "the goal's heading is kept");
+        // One standing on the goal: no cell within the tolerance is free,
+        // and the goal is not planned to as if they were not there.
+        let on = person(&base, 2.5, 1.0);
+        assert!(matches!(
+            planner.plan_among(&base, &on, &[], start, goal, None),
+            Err(NoPath::GoalOccupied(_))
+        ));
         // Nor does a person who stepped up to the robot hold it in place,
         // however wide the margin people are given.
         let at_start = person(&base, 0.9, 1.0);
@@ -494,12 +497,12 @@ mod tests {
             ..PlannerConfig::default()
         })
         .expect("valid settings");
-        wary.plan_among(&base, &at_start, start, goal, None)
+        wary.plan_among(&base, &[], &at_start, start, goal, None)
             .expect("a path from beside a person");
-        // A person in the middle of the way is still planned round.
+        // A person in the middle of the way is planned round.
         let between = person(&base, 1.5, 1.0);
         let round = planner
-            .plan_among(&base, &between, start, goal, None)
+            .plan_among(&base, &[], &between, start, goal, None)
             .expect("a way round");
         assert!(
             round
@@ -510,6 +513,31 @@ mod tests {
             "{:?}",
             round.path
         );
+    }
+
+    #[test]
+    fn a_gap_the_footprint_fits_is_planned_through_and_a_narrower_one_is_not() {
+        // Two walls across the floor with a gap between them: 0.6 m fits
+        // a 0.25 m robot (with the cells' half width each side to spare),
+        // 0.5 m does not.
+        for (gap, fits) in [(0.6, true), (0.5, false)] {
+            let mut cells = vec![0i8; 60 * 40];
+            let (lo, hi) = (1.0 - gap / 2.0, 1.0 + gap / 2.0);
+            for r in 0..40 {
+                let y = (r as f64 + 0.5) * 0.05;
+                if y < lo || y > hi {
+                    for c in 29..31 {
+                        cells[r * 60 + c] = 100;
+                    }
+                }
+            }
+            let grid = interfaces::maps::GridMap::new(60, 40, 0.05, Pose2D::default(), cells)
+                .expect("a valid grid");
+            let map = Costmap::build(&grid, None, &PlannerConfig::default().inflation());
+            let mut planner = PathPlanner::new(PlannerConfig::default()).expect("valid settings");
+            let plan = planner.plan(&map, Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(2.5, 1.0, 0.0));
+            assert_eq!(plan.is_ok(), fits, "a gap of {gap} m: {plan:?}");
+        }
     }
 
     #[test]
@@ -533,7 +561,7 @@ mod tests {
         let goal = Pose2D::new(2.5, 1.0, 0.0);
         let near = person(&base, 2.2, 1.0);
         assert!(matches!(
-            planner.plan_among(&base, &near, Pose2D::new(0.5, 1.0, 0.0), goal, None),
+            planner.plan_among(&base, &[], &near, Pose2D::new(0.5, 1.0, 0.0), goal, None),
             Err(NoPath::GoalOccupied(_))
         ));
     }
