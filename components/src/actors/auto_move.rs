@@ -529,20 +529,22 @@ impl AutoMoveActor {
         // replan) or replanned here, at most every `replan_period_s`.
         if let (Some((bx, by)), true) = (blocked_ahead, may_replan) {
             self.last_plan = Some(t);
-            if let Some(at) = self.obstacles.blocker(&self.grid, bx, by) {
+            let by_cell = self.obstacles.blocker(&self.grid, bx, by);
+            if let Some(at) = by_cell {
                 self.keep(at);
             }
+            let (cell_x, cell_y) = by_cell.unwrap_or((f64::NAN, f64::NAN));
             let (x, y) = (pose.pose.x, pose.pose.y);
             match self.config.on_blocked {
                 OnBlocked::AskRecoverer if self.unanswered >= UNANSWERED_ASKS => {
                     // A new path if there is one, the last kept if not:
                     // the recoverer still decides what else to do.
-                    tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, x, y, at_x = bx, at_y = by, "path blocked, the recoverer silent: replanning");
+                    tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, x, y, at_x = bx, at_y = by, cell_x, cell_y, "path blocked, the recoverer silent: replanning");
                     self.plan_soon(ctx, Why::Compute).await?;
                 }
                 OnBlocked::AskRecoverer => {
                     self.unanswered += 1;
-                    tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, x, y, at_x = bx, at_y = by, "path blocked: telling the recoverer");
+                    tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, x, y, at_x = bx, at_y = by, cell_x, cell_y, "path blocked: telling the recoverer");
                     super::emit(ctx, ComponentEvent::PathBlocked { goal }).await?;
                 }
                 OnBlocked::Replan => self.plan_soon(ctx, Why::Blocked).await?,
