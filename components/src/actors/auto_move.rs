@@ -96,6 +96,10 @@ pub struct AutoMoveActor {
     progress: Option<(Pose2D, Duration)>,
     /// Times this goal was given up for want of progress.
     stalls: u32,
+    /// Where the robot last found no safe command: found again within
+    /// `progress_distance_m` of it, the path it was given since led it
+    /// nowhere, a stall as the progress checker's.
+    unsafe_at: Option<Pose2D>,
     /// A plan to ask for at the end of this tick.
     deferred: Option<Why>,
     /// The recovery behaviour under way, and the time of its last step.
@@ -155,6 +159,7 @@ impl AutoMoveActor {
             last_plan: None,
             progress: None,
             stalls: 0,
+            unsafe_at: None,
             deferred: None,
             recovery: None,
             decision_since: None,
@@ -514,6 +519,11 @@ impl AutoMoveActor {
                 self.last_plan = Some(t);
                 self.mode = Mode::AwaitingDecision;
                 self.velocity(ctx, t, Twist::default()).await?;
+                let again = self
+                    .unsafe_at
+                    .is_some_and(|p| p.distance(&pose.pose) < self.config.progress_distance_m);
+                self.stalls += u32::from(again);
+                self.unsafe_at = Some(pose.pose);
                 let why = controller_block(self.controller.as_ref());
                 let (x, y) = (pose.pose.x, pose.pose.y);
                 tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, why, x, y, "no safe command: asking the recoverer");
@@ -704,6 +714,7 @@ impl AutoMoveActor {
                     t.cancel();
                 }
                 self.stalls = 0;
+                self.unsafe_at = None;
                 self.recovery = None;
                 self.detour = None;
                 self.kept.clear();

@@ -193,6 +193,69 @@ fn nearest_traversable(map: &Costmap, from: Cell, reach: usize) -> Option<Cell> 
     best.map(|(_, c)| c)
 }
 
+/// The cell a path from `from` (a robot too close to an obstacle) starts
+/// at: the nearest traversable cell within `reach` that the robot gets to
+/// by moving away from what is near it. Each point of the straight way
+/// there is at least as far from the nearest obstacle cell as `from` is,
+/// less a cell. The nearest free cell alone may lie across a gap the robot
+/// has edged into, between a person and a pillar, which the planner would
+/// never plan through: the path would start beyond it, AutoMove would
+/// find no safe command in the gap, and the replan that follows would
+/// give the same path again, for ever.
+fn escape_start(map: &Costmap, from: Cell, reach: usize) -> Option<Cell> {
+    let reach = reach.min(map.width.max(map.height)) as i64;
+    let (c0, r0) = (from.0 as i64, from.1 as i64);
+    let lethal = |c: i64, r: i64| {
+        c < 0
+            || r < 0
+            || map
+                .get((c as usize, r as usize))
+                .is_none_or(|v| v == LETHAL)
+    };
+    // The squared distance, in cells, from (c, r) to the nearest obstacle
+    // cell within `reach` of it (beyond that, as good as none).
+    let far = (reach + 1) * (reach + 1);
+    let clearance = |c: i64, r: i64| {
+        let mut best = far;
+        for dr in -reach..=reach {
+            for dc in -reach..=reach {
+                let d2 = dc * dc + dr * dr;
+                if d2 < best && lethal(c + dc, r + dr) {
+                    best = d2;
+                }
+            }
+        }
+        best
+    };
+    let here = (clearance(c0, r0) as f64).sqrt();
+    let floor = (here - 1.0).max(0.0);
+    let floor2 = floor * floor;
+    let mut candidates = Vec::new();
+    for r in (r0 - reach).max(0)..=(r0 + reach).min(map.height as i64 - 1) {
+        for c in (c0 - reach).max(0)..=(c0 + reach).min(map.width as i64 - 1) {
+            let d2 = (c - c0) * (c - c0) + (r - r0) * (r - r0);
+            if d2 <= reach * reach && map.traversable((c as usize, r as usize)) {
+                candidates.push((d2, c, r));
+            }
+        }
+    }
+    candidates.sort_unstable();
+    let mut memo = std::collections::HashMap::new();
+    candidates.into_iter().find_map(|(_, c, r)| {
+        let steps = (c - c0).abs().max((r - r0).abs()).max(1);
+        let away = (1..=steps).all(|k| {
+            let f = k as f64 / steps as f64;
+            let at = (
+                (c0 as f64 + f * (c - c0) as f64).round() as i64,
+                (r0 as f64 + f * (r - r0) as f64).round() as i64,
+            );
+            let d2 = *memo.entry(at).or_insert_with(|| clearance(at.0, at.1));
+            d2 as f64 >= floor2
+        });
+        away.then_some((c as usize, r as usize))
+    })
+}
+
 /// The planner: a search with its reusable state.
 #[derive(Debug)]
 pub struct PathPlanner {
@@ -268,7 +331,7 @@ impl PathPlanner {
             // the map below.
             let radius = self.config.dynamic_inflation().robot_radius;
             let reach = (radius / map.resolution).ceil() as usize + 1;
-            nearest_traversable(map, s, reach).ok_or(NoPath::StartOccupied(cost(s)))?
+            escape_start(map, s, reach).ok_or(NoPath::StartOccupied(cost(s)))?
         } else {
             return Err(NoPath::StartOccupied(cost(s)));
         };
@@ -513,6 +576,41 @@ mod tests {
             "{:?}",
             round.path
         );
+    }
+
+    #[test]
+    fn a_robot_edged_into_a_slot_escapes_back_the_way_it_came_not_through_the_slot() {
+        // A wall across the floor at x 1.45..1.55 with a 0.1 m slot at y
+        // 0.95..1.05, and a post of 0.25 m radius at (0.9, 1.0): the robot
+        // at (1.35, 1.0) is too close to both. The nearest free cell is
+        // past the slot (0.45 m east), through a neck no footprint fits;
+        // the way back out, away from the wall and the post, is longer.
+        let mut cells = vec![0i8; 60 * 40];
+        for r in 0..40 {
+            for c in 0..60 {
+                let (x, y) = ((c as f64 + 0.5) * 0.05, (r as f64 + 0.5) * 0.05);
+                let wall = (1.45..1.55).contains(&x) && !(0.95..1.05).contains(&y);
+                let post = (x - 0.9).hypot(y - 1.0) <= 0.25;
+                if wall || post {
+                    cells[r * 60 + c] = 100;
+                }
+            }
+        }
+        let grid = interfaces::maps::GridMap::new(60, 40, 0.05, Pose2D::default(), cells)
+            .expect("a valid grid");
+        let map = Costmap::build(&grid, None, &PlannerConfig::default().inflation());
+        let from = map.world_to_cell(1.35, 1.0).expect("on the map");
+        assert!(!map.traversable(from), "the robot is too close");
+        let nearest = nearest_traversable(&map, from, 14).expect("a free cell");
+        assert!(
+            map.cell_to_world(nearest).0 > 1.55,
+            "the nearest is past the slot"
+        );
+        let out = escape_start(&map, from, 14).expect("a way out");
+        let (x, y) = map.cell_to_world(out);
+        assert!(x < 1.45, "escaped through the slot to ({x}, {y})");
+        // With nowhere to go but through the slot, there is no start.
+        assert_eq!(escape_start(&map, from, 9), None);
     }
 
     #[test]
