@@ -227,7 +227,7 @@ impl AutoMoveConfig {
         above_zero("safety_margin_m", self.safety_margin_m, 10.0)?;
         crate::config::within("contact_margin_m", self.contact_margin_m, 0.0, 10.0)?;
         above_zero("collision_horizon_s", self.collision_horizon_s, 60.0)?;
-        above_zero("local_costmap_m", self.local_costmap_m, 100.0)?;
+        above_zero("local_costmap_m", self.local_costmap_m, 20.0)?;
         above_zero("local_marking_range_m", self.local_marking_range_m, 100.0)?;
         above_zero("local_clearing_range_m", self.local_clearing_range_m, 100.0)?;
         if self.local_clearing_range_m < self.local_marking_range_m {

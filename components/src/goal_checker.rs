@@ -47,7 +47,7 @@ impl GoalChecker {
         if !off.is_finite() || off.abs() <= YAW_GOAL_TOLERANCE {
             return AtGoal::Reached;
         }
-        let w = off.signum() * max_angular.min(2.0 * off.abs()).max(0.2);
+        let w = off.signum() * max_angular.min((2.0 * off.abs()).max(0.2));
         AtGoal::Turn(Twist {
             linear: 0.0,
             angular: w,

@@ -586,12 +586,11 @@ impl Mapper {
                 (d.centre.0 / res).floor() as i64,
                 (d.centre.1 / res).floor() as i64,
             );
-            for dr in -n..=n {
-                for dc in -n..=n {
-                    let (c, row) = (c0 + dc, r0 + dr);
-                    if c < 0 || row < 0 || c as usize >= w || row as usize >= h {
-                        continue;
-                    }
+            // Only the square's cells on the grid: a radius of metres on
+            // a grid of millimetres is walked over the grid, not beyond.
+            let (wi, hi) = (w as i64, h as i64);
+            for row in (r0.saturating_sub(n)).max(0)..=(r0.saturating_add(n)).min(hi - 1) {
+                for c in (c0.saturating_sub(n)).max(0)..=(c0.saturating_add(n)).min(wi - 1) {
                     let (x, y) = ((c as f64 + 0.5) * res, (row as f64 + 0.5) * res);
                     let i = row as usize * w + c as usize;
                     if (x - d.centre.0).hypot(y - d.centre.1) <= r && self.flags[i] & DYNAMIC != 0 {

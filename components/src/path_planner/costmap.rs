@@ -248,34 +248,39 @@ impl Costmap {
         }
     }
 
-    /// [`Costmap::with_obstacles`] by a full rebuild: the obstacles are
-    /// this costmap's lethal cells and `cells`, the unknown ones its
-    /// unknown cells that no new obstacle is in.
+    /// [`Costmap::stamp`] by a full pass: `cells` inflated by `inflation`
+    /// alone, as a layer over the whole map, and taken where it costs
+    /// more, as the kernel's stamps are. Not a rebuild of every obstacle
+    /// with `inflation`: the walls keep their own inflation when people,
+    /// inflated more, are stamped.
     fn rebuilt_with(&self, cells: &[Cell], inflation: &Inflation) -> Costmap {
         let (w, h) = (self.width, self.height);
         let mut obstacle = vec![false; w * h];
-        let mut unknown = vec![false; w * h];
-        for r in 0..h {
-            for c in 0..w {
-                let v = self.cost[self.index((c, r))];
-                obstacle[r * w + c] = v == LETHAL;
-                unknown[r * w + c] = v == UNKNOWN_COST;
-            }
-        }
         for &(c, r) in cells {
             if c < w && r < h {
                 obstacle[r * w + c] = true;
-                unknown[r * w + c] = false;
             }
         }
-        Self::from_masks(
+        let layer = Self::from_masks(
             (w, h),
             self.resolution,
             self.origin,
             &obstacle,
-            &unknown,
+            &vec![false; w * h],
             inflation,
-        )
+        );
+        let mut out = self.clone();
+        for r in 0..h {
+            for c in 0..w {
+                let i = out.index((c, r));
+                let (old, v) = (out.cost[i], layer.cost[i]);
+                // Unknown space stays unknown unless an obstacle is seen in it.
+                if (old == UNKNOWN_COST && v == LETHAL) || (old != UNKNOWN_COST && v > old) {
+                    out.cost[i] = v;
+                }
+            }
+        }
+        out
     }
 
     /// The cost of a cell, or `None` off the map.

@@ -193,6 +193,9 @@ fn nearest_traversable(map: &Costmap, from: Cell, reach: usize) -> Option<Cell> 
     best.map(|(_, c)| c)
 }
 
+/// The furthest a start too close to an obstacle is escaped from, cells.
+const ESCAPE_MAX_CELLS: usize = 40;
+
 /// The cell a path from `from` (a robot too close to an obstacle) starts
 /// at: the nearest traversable cell within `reach` that the robot gets to
 /// by moving away from what is near it. Each point of the straight way
@@ -203,7 +206,10 @@ fn nearest_traversable(map: &Costmap, from: Cell, reach: usize) -> Option<Cell> 
 /// find no safe command in the gap, and the replan that follows would
 /// give the same path again, for ever.
 fn escape_start(map: &Costmap, from: Cell, reach: usize) -> Option<Cell> {
-    let reach = reach.min(map.width.max(map.height)) as i64;
+    // Bounded, so that a margin of metres on a grid of centimetres costs
+    // milliseconds, not minutes: a start further from free floor than
+    // this is taken as occupied.
+    let reach = reach.min(ESCAPE_MAX_CELLS).min(map.width.max(map.height)) as i64;
     let (c0, r0) = (from.0 as i64, from.1 as i64);
     let lethal = |c: i64, r: i64| {
         c < 0
@@ -341,7 +347,13 @@ impl PathPlanner {
         let g = if exact {
             g
         } else {
-            let reach = (self.config.goal_tolerance_m / map.resolution).floor() as usize;
+            // Cell centres within the tolerance less half a cell's
+            // diagonal: the goal lies anywhere in its cell, and the path's
+            // end must be within the tolerance of the goal itself, or a
+            // goal checker as strict stops the robot short of it for good.
+            let slack =
+                self.config.goal_tolerance_m - 0.5 * std::f64::consts::SQRT_2 * map.resolution;
+            let reach = (slack.max(0.0) / map.resolution).floor() as usize;
             match nearest_traversable(map, g, reach) {
                 Some(near) if reach > 0 => near,
                 _ => return Err(NoPath::GoalOccupied(cost(g))),
@@ -576,6 +588,35 @@ mod tests {
             "{:?}",
             round.path
         );
+    }
+
+    #[test]
+    fn people_stamped_in_one_pass_over_the_map_leave_the_walls_their_own_inflation() {
+        // A wall with a 0.7 m gap, which a 0.25 m robot fits through, and
+        // a person far from it: on a map this small, stamping the person's
+        // kernel costs more than a pass over the map, which is taken.
+        let mut cells = vec![0i8; 60 * 40];
+        for r in 0..40 {
+            let y = (r as f64 + 0.5) * 0.05;
+            if !(0.65..1.35).contains(&y) {
+                for c in 29..31 {
+                    cells[r * 60 + c] = 100;
+                }
+            }
+        }
+        let grid = interfaces::maps::GridMap::new(60, 40, 0.05, Pose2D::default(), cells)
+            .expect("a valid grid");
+        let config = PlannerConfig {
+            dynamic_margin_m: 0.3,
+            ..PlannerConfig::default()
+        };
+        let base = Costmap::build(&grid, None, &config.inflation());
+        let mut planner = PathPlanner::new(config).expect("valid settings");
+        let (start, goal) = (Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(2.5, 1.0, 0.0));
+        let far = person(&base, 0.3, 0.3);
+        planner
+            .plan_among(&base, &[], &far, start, goal, None)
+            .expect("through the gap, the person far from it");
     }
 
     #[test]
