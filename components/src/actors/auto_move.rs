@@ -215,6 +215,7 @@ impl AutoMoveActor {
         }
         self.next_id += 1;
         let id = self.next_id;
+        tracing::debug!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), id, why = ?why, "plan asked for");
         self.pending = Some((id, why));
         self.last_plan = Some(ctx.now());
         let request = TreeMsg::PlanRequest(PlanRequest {

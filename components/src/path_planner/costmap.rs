@@ -196,6 +196,35 @@ impl Costmap {
         if cells.is_empty() {
             return;
         }
+        // The stamped cell nearest any other cell is on the edge of what
+        // is stamped (one of its four neighbours is not): the costs are
+        // those of the edge's kernels alone, and the cells within are made
+        // lethal. A person's disc of 0.3 m is a hundred cells, and forty
+        // on its edge.
+        let mut sorted: Vec<Cell> = cells
+            .iter()
+            .copied()
+            .filter(|&(c, r)| c < self.width && r < self.height)
+            .collect();
+        sorted.sort_unstable();
+        sorted.dedup();
+        let has = |cell: Cell| sorted.binary_search(&cell).is_ok();
+        let mut edge = Vec::with_capacity(sorted.len());
+        for &(c, r) in &sorted {
+            let within = c > 0
+                && r > 0
+                && has((c - 1, r))
+                && has((c + 1, r))
+                && has((c, r - 1))
+                && has((c, r + 1));
+            if within {
+                let i = self.index((c, r));
+                self.cost[i] = LETHAL;
+            } else {
+                edge.push((c, r));
+            }
+        }
+        let cells = &edge[..];
         let robot = inflation.robot_radius;
         let infl = inflation.inflation_radius.max(robot);
         // A disc wider than the map reaches no further than the map does;
@@ -203,10 +232,11 @@ impl Costmap {
         // cannot ask for a kernel bigger than the map.
         let reach =
             ((infl / self.resolution + 0.5).floor() as usize).min(self.width.max(self.height));
-        // Stamping costs (2·reach + 1)² per obstacle; past what a rebuild
-        // of the whole map costs, rebuild instead (the same costmap).
+        // Stamping costs (2·reach + 1)² per obstacle; past what a pass
+        // over the whole map costs (its distance transform, some twenty
+        // steps a cell), make that pass instead (the same costmap).
         let kernel_cells = (2 * reach + 1).saturating_mul(2 * reach + 1);
-        if kernel_cells.saturating_mul(cells.len()) > 4 * self.width * self.height {
+        if kernel_cells.saturating_mul(cells.len()) > 20 * self.width * self.height {
             *self = self.rebuilt_with(cells, inflation);
             return;
         }
@@ -347,6 +377,36 @@ mod tests {
         // Past the 0.55 m inflation radius: free.
         assert_eq!(cm.get((32, 10)), Some(0));
         assert_eq!(cm.get((41, 10)), None);
+    }
+
+    #[test]
+    fn a_blob_stamped_by_its_edge_equals_one_stamped_cell_by_cell_and_in_one_pass() {
+        // A disc of 0.3 m and a ring round a hole, stamped with people's
+        // inflation: by the edge's kernels (with the inside made lethal),
+        // and by a pass over the whole map, the costs are the same.
+        let mut g = GridMap::unknown(80, 60, 0.05, Pose2D::default());
+        g.cells.fill(FREE);
+        g.set((5, 5), OCCUPIED);
+        let wide = Inflation {
+            robot_radius: 0.55,
+            ..Inflation::default()
+        };
+        let base = Costmap::build(&g, None, &Inflation::default());
+        let mut cells = Vec::new();
+        for r in 0..60usize {
+            for c in 0..80usize {
+                let (x, y) = (c as f64 * 0.05, r as f64 * 0.05);
+                let disc = (x - 1.0).hypot(y - 1.5) <= 0.3;
+                let ring = ((x - 2.8).hypot(y - 1.5) - 0.4).abs() <= 0.1;
+                if disc || ring {
+                    cells.push((c, r));
+                }
+            }
+        }
+        let mut by_edge = base.clone();
+        by_edge.stamp(&cells, &wide);
+        let one_pass = base.rebuilt_with(&cells, &wide);
+        assert_eq!(by_edge.cost, one_pass.cost);
     }
 
     #[test]
