@@ -936,7 +936,7 @@ type Kept = (f64, f64, f64);
 #[derive(Debug, Clone, Default)]
 struct ObstacleIndex {
     /// Cell centres and how near a path cell's centre may come, squared.
-    buckets: std::collections::HashMap<(i64, i64), Vec<Kept>>,
+    buckets: std::collections::HashMap<(i64, i64), Vec<Kept>, BuildBucketHasher>,
     /// The people's cell centres, for the collision monitor.
     people: Vec<(f64, f64)>,
 }
@@ -999,6 +999,35 @@ impl ObstacleIndex {
         best.map(|b| b.1)
     }
 }
+
+/// The hasher of the buckets' keys: two small integers, hashed a few
+/// thousand times a tick by the path check, where SipHash's resistance to
+/// chosen keys buys nothing (the keys are cells of the map) and cost half
+/// the check's time. The multiply-rotate step of rustc's FxHasher.
+#[derive(Debug, Clone, Copy, Default)]
+struct BucketHasher(u64);
+
+impl std::hash::Hasher for BucketHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+type BuildBucketHasher = std::hash::BuildHasherDefault<BucketHasher>;
 
 fn bucket(x: f64, y: f64) -> (i64, i64) {
     ((x / BUCKET_M).floor() as i64, (y / BUCKET_M).floor() as i64)
