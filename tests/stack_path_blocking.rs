@@ -106,11 +106,9 @@ fn two_runs_with_one_seed_fire_alike_and_drive_alike_on_one_thread_or_on_workers
     }
 }
 
-#[test]
-fn swapping_the_planner_still_recovers_from_path_blocking() {
-    let mut c = config();
-    c.mobile.path_planner.kind = components::path_planner::PlannerKind::Dijkstra;
-    let out = stack::run(&c, None).expect("the run");
+/// `c` on §5.3: t11 then t13, the goal reached, no collision.
+fn recovers_from_path_blocking(c: &RunConfig) {
+    let out = stack::run(c, None).expect("the run");
     assert_eq!(out.error, None);
     assert!(
         in_order(&out.report.firings, &["t1", "t11", "t13"]),
@@ -119,6 +117,13 @@ fn swapping_the_planner_still_recovers_from_path_blocking() {
     );
     assert_eq!(out.report.goal_reached, vec![(1, true)]);
     assert_eq!(out.collisions, vec![], "collisions");
+}
+
+#[test]
+fn swapping_the_planner_still_recovers_from_path_blocking() {
+    let mut c = config();
+    c.mobile.path_planner.kind = components::path_planner::PlannerKind::Dijkstra;
+    recovers_from_path_blocking(&c);
 }
 
 /// Open (issue 30): with the EKF on landmarks the estimate drifts 0.25 m
@@ -133,15 +138,7 @@ fn swapping_the_planner_and_the_localizer_still_recovers_from_path_blocking() {
     let mut c = config();
     c.mobile.path_planner.kind = components::path_planner::PlannerKind::Dijkstra;
     c.localization.localizer.kind = components::config::LocalizerKind::Ekf;
-    let out = stack::run(&c, None).expect("the run");
-    assert_eq!(out.error, None);
-    assert!(
-        in_order(&out.report.firings, &["t1", "t11", "t13"]),
-        "{:?}",
-        out.report.firings
-    );
-    assert_eq!(out.report.goal_reached, vec![(1, true)]);
-    assert_eq!(out.collisions, vec![], "collisions");
+    recovers_from_path_blocking(&c);
 }
 
 /// The shipped config on another scenario, keeping the recoverer's state
