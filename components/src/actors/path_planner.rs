@@ -11,6 +11,10 @@ use runtime::{Actor, Context, Failure, Flow};
 
 use crate::path_planner::{Costmap, PathPlanner};
 
+/// The most points of a request's `avoid` taken: AutoMove keeps 32; a
+/// request of millions must not cost a rebuild of the map per point.
+const AVOID_MAX: usize = 256;
+
 /// The PathPlanner as an actor. The static costmap is built once per grid
 /// map, off the runtime's workers; each request stamps the Mapper's latest
 /// dynamic obstacles onto it and searches on the blocking pool within the
@@ -91,6 +95,7 @@ impl PathPlannerActor {
         still.extend(
             req.avoid
                 .iter()
+                .take(AVOID_MAX)
                 .filter_map(|&(x, y)| self.grid.world_to_cell(x, y)),
         );
         // `None` for a deadline too far to express: no deadline.

@@ -115,6 +115,10 @@ const CELLS_KEPT: usize = 512;
 /// A track not seen for this long is dropped, seconds.
 const TRACK_TIMEOUT_S: f64 = 1.0;
 
+/// The most tracks kept at once: scores of people in a crowd, a few
+/// hundred segments of clutter.
+const MAX_TRACKS: usize = 512;
+
 /// The tracks.
 #[derive(Debug, Clone)]
 pub(super) struct Tracker {
@@ -204,6 +208,10 @@ impl Tracker {
         for (s, hits_of) in segments.into_iter().enumerate() {
             let k = match track_of[s] {
                 Some(k) => k,
+                // Past the cap, what is new is not tracked (its cells stay
+                // as still things do): a sweep of thousands of scattered
+                // returns must not cost thousands squared a sweep.
+                None if self.tracks.len() >= MAX_TRACKS => continue,
                 None => {
                     self.tracks.push(Track {
                         id: self.next_id,
@@ -374,6 +382,30 @@ mod tests {
     /// A walker's returns: where the beams saw nobody before.
     fn walker(from: usize, to: usize, at: (f64, f64)) -> Vec<Hit> {
         seen(from, to, at, true)
+    }
+
+    #[test]
+    fn a_sweep_of_scattered_clutter_keeps_at_most_the_cap_of_tracks() {
+        // 2048 single returns on alternate beams, 0.5 m apart: 2048
+        // segments, each new.
+        let mut tr = Tracker::new(config());
+        for k in 0..3 {
+            let hits: Vec<Hit> = (0..2048)
+                .flat_map(|i| {
+                    blob(
+                        2 * i,
+                        2 * i + 1,
+                        (0.5 * (i % 16) as f64, 0.5 * (i / 16) as f64),
+                    )
+                })
+                .map(|mut h| {
+                    h.range = 1.0;
+                    h
+                })
+                .collect();
+            tr.update(0.1 * f64::from(k), &hits, 4096, 1);
+            assert!(tr.tracks.len() <= MAX_TRACKS, "{}", tr.tracks.len());
+        }
     }
 
     #[test]
