@@ -98,7 +98,8 @@ impl Actor for LocalizerActor {
             TreeMsg::Detections(d) => {
                 if let Filter::Ekf(f) = &mut self.filter {
                     for object in super::detections(&d, ctx.path()) {
-                        f.correct(object);
+                        let outcome = f.correct(object);
+                        tracing::debug!(actor = %ctx.path(), object = object.id, ?outcome, "landmark correction");
                     }
                 }
             }
