@@ -579,9 +579,11 @@ fn try_draw(site: &Site, family: Family, seed: u64, rng: &mut ChaCha8Rng) -> Opt
         if (x - start.0).hypot(y - start.1) < 1.2 || (x - goal.0).hypot(y - goal.1) < 1.0 {
             return None;
         }
+        // Where a landmark stands at the start, and where it is moved to.
         if objects.iter().any(|o| {
-            let q = moved_pose(o, &trouble.events);
-            (q[0] - x).hypot(q[1] - y) < p.radius + o.disc.unwrap_or(0.2) + 0.1
+            [o.pose, moved_pose(o, &trouble.events)]
+                .iter()
+                .any(|q| (q[0] - x).hypot(q[1] - y) < p.radius + o.disc.unwrap_or(0.2) + 0.1)
         }) {
             return None;
         }
@@ -651,7 +653,9 @@ fn moved_pose(o: &ObjectSpec, events: &[EventSpec]) -> [f64; 3] {
         .map_or(o.pose, |m| m.pose)
 }
 
-/// A spot for a landmark against a wall beside route point `i`, or none.
+/// A spot for a landmark against a wall beside route point `i`, or, with
+/// no wall within 3 m on that side (a warehouse's open floor), one
+/// standing free 1.2 m off the route, as a bin or a pallet would; or none.
 fn wall_spot(site: &Site, route: &Route, i: usize, side: f64, radius: f64) -> Option<(f64, f64)> {
     let (tx, ty) = route.tangent(i);
     let (nx, ny) = (-ty * side, tx * side);
@@ -663,20 +667,36 @@ fn wall_spot(site: &Site, route: &Route, i: usize, side: f64, radius: f64) -> Op
         if site.clearance_at(px + nx * d, py + ny * d) < step {
             // The wall: the landmark stands just clear of it.
             let at = d - radius - 0.12;
-            if at < 0.8 {
+            if at < OFF_ROUTE_M + radius {
                 return None;
             }
             let (x, y) = (px + nx * at, py + ny * at);
             return site.fits(x, y, radius).then_some((x, y));
         }
     }
-    None
+    let at = 1.2 + radius;
+    let (x, y) = (px + nx * at, py + ny * at);
+    site.fits(x, y, radius).then_some((x, y))
 }
 
 const LABELS: [&str; 5] = ["extinguisher", "bin", "plant", "printer", "bench"];
 
-/// 6–10 landmarks against the walls along the route, clear of it (fewer
-/// where the walls have no room).
+/// How far a landmark's outline stays from the route's line: the robot's
+/// radius and a margin, so that it passes a landmark in a corridor 2 m
+/// wide without a detour.
+const OFF_ROUTE_M: f64 = 0.55;
+
+/// 6–10 landmarks, and one every 3 m of a longer route (16 at most),
+/// against the walls along the route and clear of it (fewer where the
+/// walls have no room).
+///
+/// The route is cut into as many stretches as landmarks wanted, and each
+/// stretch is tried first, so that they stand all along it, as a landmark
+/// map for a camera has to: drawn anywhere on the route, they gathered in
+/// the rooms at its ends, where the walls have room, and an EKF on them
+/// dead-reckoned the corridors between (one office world, seed
+/// 8622559922104569284 of `moved_objects`, saw no landmark in 150 s and
+/// drifted 1.5 m). What is left unfilled is then drawn anywhere.
 fn landmarks(
     site: &Site,
     route: &Route,
@@ -684,19 +704,24 @@ fn landmarks(
     goal: (f64, f64),
     rng: &mut ChaCha8Rng,
 ) -> Vec<ObjectSpec> {
-    let want = rng.gen_range(6..=10);
+    // One every 3 m of the route at least: a camera that sees 6 m ahead
+    // then has one in view along most of it.
+    let want = rng
+        .gen_range(6..=10usize)
+        .max((route.length() / 3.0).ceil() as usize)
+        .min(16);
     let mut out: Vec<ObjectSpec> = Vec::new();
-    for _ in 0..want * 40 {
-        if out.len() >= want {
-            break;
-        }
-        let i = rng.gen_range(0..route.points.len());
+    let stretches: Vec<Vec<usize>> = (0..want)
+        .map(|k| route.window(k as f64 / want as f64, (k + 1) as f64 / want as f64))
+        .filter(|w| !w.is_empty())
+        .collect();
+    let place = |i: usize, out: &mut Vec<ObjectSpec>, rng: &mut ChaCha8Rng| -> bool {
         let side = if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
         let radius = rng.gen_range(0.12..0.2);
         let Some((x, y)) = wall_spot(site, route, i, side, radius) else {
-            continue;
+            return false;
         };
-        let clear = route.distance_to(x, y) >= 0.8 + radius
+        let clear = route.distance_to(x, y) >= OFF_ROUTE_M + radius
             && (x - start.0).hypot(y - start.1) > 1.0
             && (x - goal.0).hypot(y - goal.1) > 1.0
             && out
@@ -712,6 +737,20 @@ fn landmarks(
                 box_: None,
             });
         }
+        clear
+    };
+    for w in &stretches {
+        for _ in 0..20 {
+            if place(w[rng.gen_range(0..w.len())], &mut out, rng) {
+                break;
+            }
+        }
+    }
+    for _ in 0..want * 20 {
+        if out.len() >= want {
+            break;
+        }
+        place(rng.gen_range(0..route.points.len()), &mut out, rng);
     }
     out
 }
@@ -845,7 +884,7 @@ fn move_objects(
             };
             let d = (x - o.pose[0]).hypot(y - o.pose[1]);
             let clear = (0.8..=4.0).contains(&d)
-                && route.distance_to(x, y) >= 0.8 + radius
+                && route.distance_to(x, y) >= OFF_ROUTE_M + radius
                 && (x - start.0).hypot(y - start.1) > 1.0
                 && (x - goal.0).hypot(y - goal.1) > 1.0
                 && objects
@@ -1139,6 +1178,37 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn landmarks_stand_all_along_the_route_not_only_in_the_rooms_at_its_ends() {
+        use std::f64::consts::FRAC_1_SQRT_2;
+        // The camera sees 6 m ahead, 45° either side: a route point with
+        // no landmark in that view is one the EKF on landmarks
+        // dead-reckons through. Drawn anywhere on the route, they left 41%
+        // of it so (24 worlds); spread over its stretches, one every 3 m,
+        // 22%.
+        let site = office();
+        let (mut covered, mut points) = (0usize, 0usize);
+        for k in 0..24 {
+            let w = draw(&site, Family::MovedObjects, world_seed(7, Family::MovedObjects, k))
+                .expect("a world");
+            let start = (w.scenario.robot.start[0], w.scenario.robot.start[1]);
+            let goal = (w.scenario.goals[0].pose[0], w.scenario.goals[0].pose[1]);
+            let route = Route::new(site.route(&site.costmap, start, goal).expect("the route"));
+            for (i, p) in route.points.iter().enumerate() {
+                points += 1;
+                let (tx, ty) = route.tangent(i);
+                let in_view = w.scenario.objects.iter().any(|o| {
+                    let (dx, dy) = (o.pose[0] - p.0, o.pose[1] - p.1);
+                    let range = dx.hypot(dy);
+                    range < 6.0 && (dx * tx + dy * ty) > range * FRAC_1_SQRT_2
+                });
+                covered += usize::from(in_view);
+            }
+        }
+        let share = covered as f64 / points as f64;
+        assert!(share > 0.75, "only {share:.2} of the route has a landmark in view");
     }
 
     #[test]
