@@ -740,7 +740,16 @@ impl AutoMoveActor {
                 if self.goal.is_some() {
                     self.recovery = None;
                     self.mode = Mode::Active;
-                    self.progress = None;
+                    // A replan mends the path of the goal under way, as
+                    // Nav2's planner does beside a FollowPath that runs
+                    // on: the progress checker keeps its clock. Reset at
+                    // every replan (t11 t12, once a second), its 10 s never
+                    // ran out, `stalls` never rose, and nothing escalated
+                    // to t13: a BARN robot stood still through 71 pairs.
+                    // A resume follows another behaviour's moves: afresh.
+                    if c == Command::Resume {
+                        self.progress = None;
+                    }
                     let why = if c == Command::Replan {
                         Why::Decision
                     } else {
