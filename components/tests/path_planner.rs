@@ -85,7 +85,7 @@ fn astar_finds_the_optimal_cost_that_dijkstra_and_the_pathfinding_crate_find() {
     for density in [0.0, 0.05, 0.15, 0.25] {
         let g = random_map(&mut rng, 120, 80, density);
         let map = Costmap::build(&g, None, &astar.config().inflation());
-        for _ in 0..50 {
+        for _ in 0..80 {
             let (Some(s), Some(t)) = (random_free(&mut rng, &map), random_free(&mut rng, &map))
             else {
                 continue;

@@ -19,7 +19,8 @@
 //! & Huttenlocher), so the inflation is a true circle at every scale.
 //!
 //! The grid is stored with a one-cell lethal border, so the search never
-//! needs a bounds check.
+//! needs a bounds check; the border is inflated as any obstacle is (as
+//! Nav2 keeps a footprint within the costmap's bounds).
 
 use interfaces::maps::{Cell, GridMap, ProbabilityMap, UNKNOWN};
 
@@ -131,21 +132,21 @@ impl Costmap {
             (w, h),
             grid.resolution,
             grid.origin,
-            &obstacle,
-            &unknown,
+            (&obstacle, &unknown),
             inflation,
+            true,
         )
     }
 
     /// The costmap of a `w × h` grid whose obstacle and unknown cells are
-    /// given, inflated.
+    /// given, inflated, and with the map's edge inflated too if `edge`.
     fn from_masks(
         (w, h): (usize, usize),
         res: f64,
         origin: interfaces::geometry::Pose2D,
-        obstacle: &[bool],
-        unknown: &[bool],
+        (obstacle, unknown): (&[bool], &[bool]),
         inflation: &Inflation,
+        edge: bool,
     ) -> Self {
         let dist = interfaces::maps::distance::distance_transform(obstacle, w, h);
         let (robot, infl, k) = (
@@ -158,8 +159,19 @@ impl Costmap {
         for r in 0..h {
             for c in 0..w {
                 let i = r * w + c;
+                // The map's edge is an obstacle too, as the stored border
+                // is: the robot's footprint may no more leave the map than
+                // enter a wall. Uninflated, a path ran along a Nav2 map's
+                // open edge, half the robot off the map, where nothing
+                // showed on the lidar (a warehouse world, seed
+                // 10505953944502246143, drove into it).
+                let border = if edge {
+                    (c + 1).min(r + 1).min(w - c).min(h - r) as f64
+                } else {
+                    f64::INFINITY
+                };
                 // To the obstacle cell's edge: the cells are whole.
-                let d = f64::from(dist[i]) * res - 0.5 * res;
+                let d = f64::from(dist[i]).min(border) * res - 0.5 * res;
                 let v = if obstacle[i] {
                     LETHAL
                 } else if unknown[i] && inflation.unknown_is_obstacle {
@@ -291,13 +303,14 @@ impl Costmap {
                 obstacle[r * w + c] = true;
             }
         }
+        // The edge is the base's, inflated with the walls.
         let layer = Self::from_masks(
             (w, h),
             self.resolution,
             self.origin,
-            &obstacle,
-            &vec![false; w * h],
+            (&obstacle, &vec![false; w * h]),
             inflation,
+            false,
         );
         let mut out = self.clone();
         for r in 0..h {
@@ -364,19 +377,39 @@ mod tests {
 
     #[test]
     fn inflation_is_lethal_inscribed_then_decays_with_distance() {
-        let mut g = GridMap::unknown(41, 21, 0.05, Pose2D::default());
+        let mut g = GridMap::unknown(81, 41, 0.05, Pose2D::default());
         g.cells.fill(FREE);
-        g.set((20, 10), OCCUPIED);
+        g.set((40, 20), OCCUPIED);
         let cm = Costmap::build(&g, None, &Inflation::default());
-        assert_eq!(cm.get((20, 10)), Some(LETHAL));
+        assert_eq!(cm.get((40, 20)), Some(LETHAL));
         // 0.25 m = 5 cells: inscribed up to there.
-        assert_eq!(cm.get((25, 10)), Some(INSCRIBED));
-        let near = cm.get((27, 10)).unwrap();
-        let far = cm.get((30, 10)).unwrap();
+        assert_eq!(cm.get((45, 20)), Some(INSCRIBED));
+        let near = cm.get((47, 20)).unwrap();
+        let far = cm.get((50, 20)).unwrap();
         assert!(near > far && far > 0 && near < INSCRIBED, "{near} {far}");
         // Past the 0.55 m inflation radius: free.
-        assert_eq!(cm.get((32, 10)), Some(0));
-        assert_eq!(cm.get((41, 10)), None);
+        assert_eq!(cm.get((52, 20)), Some(0));
+        assert_eq!(cm.get((81, 20)), None);
+    }
+
+    #[test]
+    fn the_maps_edge_is_inflated_as_a_wall_is() {
+        // A map open to its edge (Nav2's warehouse): the robot's footprint
+        // stays on it, and the planner keeps its distance from the edge.
+        let mut g = GridMap::unknown(81, 41, 0.05, Pose2D::default());
+        g.cells.fill(FREE);
+        let mut wall = g.clone();
+        wall.set((0, 20), OCCUPIED);
+        let open = Costmap::build(&g, None, &Inflation::default());
+        let walled = Costmap::build(&wall, None, &Inflation::default());
+        // Cell c of the open map is as far from the edge as cell c + 1 of
+        // the walled one is from its wall cell.
+        for c in 0..12 {
+            assert_eq!(open.get((c, 20)), walled.get((c + 1, 20)), "column {c}");
+        }
+        assert_eq!(open.get((0, 20)), Some(INSCRIBED));
+        assert_eq!(open.get((40, 0)), Some(INSCRIBED));
+        assert_eq!(open.get((40, 20)), Some(0));
     }
 
     #[test]
