@@ -116,6 +116,14 @@ pub struct AutoMoveActor {
     /// way blocked at this point: once the lidar sees the point clear, the
     /// short way is asked for again, at most every `replan_period_s`.
     detour: Option<(f64, f64)>,
+    /// The obstacle cell that last blocked the path ahead (its centre):
+    /// the point a detour then waits to see clear. The blocked path point
+    /// itself may be free floor beside a person off the way's middle, and
+    /// seen clear at once: the robot left the detour, found the short way
+    /// blocked by the same person again, and shuttled between the two
+    /// until the time ran out (a permanent_blocking office world, seed
+    /// 9941515878664706522, 25 times in 130 s).
+    blocked_by: Option<(f64, f64)>,
 
     /// What the collision monitor takes as known: the grid map with the
     /// object map's objects drawn in.
@@ -166,6 +174,7 @@ impl AutoMoveActor {
             retry_at: None,
             patience_from_tick: false,
             detour: None,
+            blocked_by: None,
             kept: Vec::new(),
             unanswered: 0,
         }
@@ -322,8 +331,9 @@ impl AutoMoveActor {
                 if let Some(c) = self.controller.as_mut() {
                     c.set_path(path);
                 }
+                let blocked_by = self.blocked_by.take();
                 self.detour = if wanting && why == Why::Decision {
-                    self.controller.as_ref().and_then(AutoMove::blocked_at)
+                    blocked_by.or_else(|| self.controller.as_ref().and_then(AutoMove::blocked_at))
                 } else {
                     None
                 };
@@ -525,6 +535,9 @@ impl AutoMoveActor {
                     .is_some_and(|p| p.distance(&pose.pose) < self.config.progress_distance_m);
                 self.stalls += u32::from(again);
                 self.unsafe_at = Some(pose.pose);
+                // Held still by what is near, not by a cell on the path:
+                // the controller's point is the one to see clear.
+                self.blocked_by = None;
                 let why = controller_block(self.controller.as_ref());
                 let (x, y) = (pose.pose.x, pose.pose.y);
                 tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, why, x, y, "no safe command: asking the recoverer");
@@ -544,6 +557,7 @@ impl AutoMoveActor {
             if let Some(at) = by_cell {
                 self.keep(at);
             }
+            self.blocked_by = by_cell;
             let (cell_x, cell_y) = by_cell.unwrap_or((f64::NAN, f64::NAN));
             let (x, y) = (pose.pose.x, pose.pose.y);
             match self.config.on_blocked {
@@ -718,6 +732,7 @@ impl AutoMoveActor {
                 self.unsafe_at = None;
                 self.recovery = None;
                 self.detour = None;
+                self.blocked_by = None;
                 self.kept.clear();
                 self.mode = Mode::Active;
                 self.last_plan = None;

@@ -1,0 +1,48 @@
+//! Eval worlds whose failures were traced to a cause in the stack, run as
+//! the eval runs them: each pins down the behaviour its fix gave. A world
+//! is a function of its family, map and seed, so a change to the world
+//! generator may draw another world for the same seed; the test then says
+//! which and what it did.
+
+use std::path::PathBuf;
+
+use petrinav::eval::worlds::{self, Family};
+use petrinav::eval::{self, EvalPolicy};
+use petrinav::stack::RunConfig;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn run(family: Family, map: &str, seed: u64, policy: EvalPolicy) -> eval::RunRecord {
+    let base = RunConfig::load(&root().join("config/default.toml")).expect("the shipped config");
+    let sites = eval::load_sites(
+        &[map.to_string()],
+        &root().join("config/maps/office.yaml"),
+        &root().join("../shared/maps/nav2"),
+        &base,
+    )
+    .expect("the map loads");
+    let world = worlds::draw(&sites[0], family, seed).expect("the world");
+    eval::run_world(&base, 0, &world, policy, 0)
+}
+
+#[test]
+fn a_detour_round_a_person_off_the_ways_middle_is_kept_until_the_person_is_seen_gone() {
+    // A person stands in an office corridor a little off its middle. The
+    // path beside them was blocked by their cells, but the blocked path
+    // point itself was free floor: the detour's "short way seen clear"
+    // looked at that point, took the short way again at once, found it
+    // blocked by the same person, and shuttled t11 t12 25 times until the
+    // time ran out. Waiting to see the blocking cell clear keeps the
+    // detour.
+    let r = run(
+        Family::PermanentBlocking,
+        "office",
+        9_941_515_878_664_706_522,
+        EvalPolicy::Gspn,
+    );
+    assert_eq!(r.error, None);
+    assert!(r.success, "{r:?}");
+    assert!(!r.ended_in_cycle, "{:?}", r.cycle);
+}
