@@ -1191,8 +1191,12 @@ mod tests {
         let site = office();
         let (mut covered, mut points) = (0usize, 0usize);
         for k in 0..24 {
-            let w = draw(&site, Family::MovedObjects, world_seed(7, Family::MovedObjects, k))
-                .expect("a world");
+            let w = draw(
+                &site,
+                Family::MovedObjects,
+                world_seed(7, Family::MovedObjects, k),
+            )
+            .expect("a world");
             let start = (w.scenario.robot.start[0], w.scenario.robot.start[1]);
             let goal = (w.scenario.goals[0].pose[0], w.scenario.goals[0].pose[1]);
             let route = Route::new(site.route(&site.costmap, start, goal).expect("the route"));
@@ -1208,7 +1212,10 @@ mod tests {
             }
         }
         let share = covered as f64 / points as f64;
-        assert!(share > 0.75, "only {share:.2} of the route has a landmark in view");
+        assert!(
+            share > 0.75,
+            "only {share:.2} of the route has a landmark in view"
+        );
     }
 
     #[test]
