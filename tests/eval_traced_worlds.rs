@@ -46,3 +46,22 @@ fn a_detour_round_a_person_off_the_ways_middle_is_kept_until_the_person_is_seen_
     assert!(r.success, "{r:?}");
     assert!(!r.ended_in_cycle, "{:?}", r.cycle);
 }
+
+#[test]
+fn a_robot_on_a_map_open_to_its_edge_does_not_drive_off_it() {
+    // Nav2's warehouse has no wall along its lower edge, which the
+    // simulator counts as one. A door shut across the way left a gap by
+    // the edge that the planner took, and a pose estimate 0.13 m off put
+    // the robot into the edge, which its lidar never saw: both policies
+    // collided. Now the planner inflates the edge and the lidar sees it.
+    for policy in [EvalPolicy::Gspn, EvalPolicy::Bt] {
+        let r = run(
+            Family::StaleGridMap,
+            "warehouse",
+            10_505_953_944_502_246_143,
+            policy,
+        );
+        assert_eq!(r.error, None);
+        assert_eq!(r.collisions, 0, "{policy:?}: {r:?}");
+    }
+}

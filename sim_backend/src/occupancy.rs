@@ -193,6 +193,31 @@ impl Occupancy {
 
     /// The nearer of a grid result and a closed region's.
     #[inline]
+    /// Where a ray from the grid point `(ox, oy)` on the map, along the
+    /// grid direction `(dx, dy)`, leaves the map, in cells, if within
+    /// `max_c`. The world ends at the map's edge: a robot that reaches it
+    /// collides ([`Occupancy::disc_hits_wall`]), so the lidar sees it too.
+    /// A Nav2 map open to its edge (the warehouse's lower one) was an
+    /// invisible wall: a robot 0.13 m off in its estimate drove into it
+    /// with nothing on its lidar to stop it.
+    fn edge_hit(&self, ox: f64, oy: f64, dx: f64, dy: f64, max_c: f64) -> Option<f64> {
+        let (w, h) = (self.width as f64, self.height as f64);
+        if !(ox >= 0.0 && oy >= 0.0 && ox < w && oy < h) {
+            return None;
+        }
+        let exit = |o: f64, d: f64, side: f64| {
+            if d > 0.0 {
+                (side - o) / d
+            } else if d < 0.0 {
+                -o / d
+            } else {
+                f64::INFINITY
+            }
+        };
+        let t = exit(ox, dx, w).min(exit(oy, dy, h));
+        (t.is_finite() && t <= max_c).then_some(t)
+    }
+
     fn with_regions(
         &self,
         grid: Option<f64>,
@@ -352,6 +377,7 @@ impl Occupancy {
             },
             Err(done) => done,
         };
+        let grid = grid.or_else(|| self.edge_hit(ox, oy, dx, dy, max_c));
         self.with_regions(grid, ox, oy, dx, dy, max_c)
             .map(|t| t * self.resolution)
     }
@@ -401,8 +427,9 @@ impl Occupancy {
         // Results are in cells so far; closed regions, then metres.
         for (k, &(ux, uy)) in dirs.iter().enumerate() {
             let (dx, dy) = (c * ux + s * uy, -s * ux + c * uy);
+            let grid = out[k].or_else(|| self.edge_hit(ox, oy, dx, dy, max_c));
             out[k] = self
-                .with_regions(out[k], ox, oy, dx, dy, max_c)
+                .with_regions(grid, ox, oy, dx, dy, max_c)
                 .map(|t| t * self.resolution);
         }
     }
@@ -850,6 +877,24 @@ mod tests {
         }
     }
 
+    #[test]
+    fn the_lidar_sees_the_maps_open_edge_as_the_wall_a_robot_collides_with() {
+        // 4 m × 3 m of free floor, no wall round it (a Nav2 map open to
+        // its edge): the robot cannot leave it, and the lidar sees where.
+        let mut g = GridMap::unknown(80, 60, 0.05, Pose2D::new(-1.0, -2.0, 0.0));
+        g.cells.fill(FREE);
+        let occ = Occupancy::new(&g, &[]);
+        assert!(occ.disc_hits_wall(-0.9, 0.0, 0.25));
+        let west = occ.ray_dir(0.0, 0.0, -1.0, 0.0, 12.0).expect("a return");
+        assert!((west - 1.0).abs() < 1e-9, "{west}");
+        let mut out = Vec::new();
+        occ.rays_from(0.0, 0.0, &[(0.0, 1.0), (0.6, -0.8)], 12.0, &mut out);
+        assert!((out[0].expect("north") - 1.0).abs() < 1e-9, "{out:?}");
+        assert!((out[1].expect("south-east") - 2.5).abs() < 1e-9, "{out:?}");
+        // Beyond the range, nothing.
+        assert_eq!(occ.ray_dir(0.0, 0.0, -1.0, 0.0, 0.9), None);
+    }
+
     /// Plain Amanatides & Woo grid traversal, one cell at a time: the
     /// definition the fast casts must reproduce.
     fn dda(occ: &Occupancy, ox: f64, oy: f64, dx: f64, dy: f64, max_c: f64) -> Option<f64> {
@@ -871,8 +916,12 @@ mod tests {
                 tmy += tdy;
                 tmy - tdy
             };
-            if t > max_c || c < 0 || r < 0 || c >= occ.width as i64 || r >= occ.height as i64 {
+            if t > max_c {
                 return None;
+            }
+            // The world ends at the map's edge.
+            if c < 0 || r < 0 || c >= occ.width as i64 || r >= occ.height as i64 {
+                return Some(t);
             }
             if occ.wall(c, r) {
                 return Some(t);
@@ -999,6 +1048,14 @@ mod tests {
                         for (k, &(ux, uy)) in dirs.iter().enumerate() {
                             casts += 1;
                             if let Some(t) = out[k] {
+                                let (ex, ey) = occ.to_grid(px + ux * t, py + uy * t);
+                                let on_edge =
+                                    [ex, ey, grid.width as f64 - ex, grid.height as f64 - ey]
+                                        .iter()
+                                        .any(|v| v.abs() < 1e-6);
+                                if on_edge {
+                                    continue;
+                                }
                                 // The hit is on a wall cell: a point just past
                                 // it (or on it) lies in one.
                                 let near_wall = [0.0, 1e-7, -1e-7].iter().any(|e| {
