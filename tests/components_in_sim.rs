@@ -13,10 +13,10 @@ use std::time::Duration;
 
 use components::actors::{
     AutoMappingActor, AutoMoveActor, ContourTrackingActor, Filter, LocalizerActor, MapperActor,
-    PathPlannerActor, Placement,
+    PathClearance, PathPlannerActor, Placement,
 };
 use components::auto_mapping::AutoMappingConfig;
-use components::auto_move::AutoMoveConfig;
+use components::auto_move::{AutoMoveConfig, OnBlocked};
 use components::contour_tracking::ContourConfig;
 use components::localizer::mcl::{MclConfig, MclLocalizer};
 use components::localizer::{EkfConfig, EkfLocalizer};
@@ -59,6 +59,9 @@ struct Director {
     /// Map between the first and the second goal reached.
     mapping: bool,
     reached: usize,
+    /// Replan at once when AutoMove reports its path blocked, as the
+    /// GSPN's t11 then t12 do.
+    replan_when_blocked: bool,
 }
 
 impl Director {
@@ -115,6 +118,10 @@ impl Actor for Director {
                     ComponentEvent::GoalUnreachable { .. } => {
                         self.finished.store(true, Ordering::SeqCst)
                     }
+                    ComponentEvent::PathBlocked { .. } if self.replan_when_blocked => ctx
+                        .send(TreeMsg::Command(Component::AutoMove, Command::Replan))
+                        .await
+                        .map_err(Failure::new)?,
                     _ => {}
                 }
             }
@@ -187,14 +194,55 @@ enum Localizer {
     Mcl,
 }
 
+/// How the stand-in tree is wired besides its components.
+#[derive(Clone, Copy)]
+struct Wiring {
+    /// The planner is given the Mapper's obstacles (else it plans on the
+    /// map alone, and only AutoMove's path check sees them).
+    planner_sees_obstacles: bool,
+    /// AutoMove asks the tree when its path is blocked (the shipped
+    /// config's `on_blocked`), and the tree replans at once
+    /// ([`Director::replan_when_blocked`]).
+    replan_when_blocked: bool,
+}
+
+impl Default for Wiring {
+    fn default() -> Self {
+        Self {
+            planner_sees_obstacles: true,
+            replan_when_blocked: false,
+        }
+    }
+}
+
 fn run(
-    mut sim: Simulator,
+    sim: Simulator,
     grid: GridMap,
     goals: Vec<NavGoal>,
     driver: Component,
     localizer: Localizer,
     mapping: bool,
     limit: f64,
+) -> Outcome {
+    run_wired(
+        sim,
+        grid,
+        (goals, driver),
+        localizer,
+        mapping,
+        limit,
+        Wiring::default(),
+    )
+}
+
+fn run_wired(
+    mut sim: Simulator,
+    grid: GridMap,
+    (goals, driver): (Vec<NavGoal>, Component),
+    localizer: Localizer,
+    mapping: bool,
+    limit: f64,
+    wiring: Wiring,
 ) -> Outcome {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -236,6 +284,7 @@ fn run(
             finished: f1.clone(),
             mapping,
             reached: 0,
+            replan_when_blocked: wiring.replan_when_blocked,
         })
         .child(ChildSpec::worker("localizer", 64, move || {
             let cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-4, 1e-4, 1e-4));
@@ -265,7 +314,23 @@ fn run(
             )
         }))
         .child(ChildSpec::worker("auto_move", 64, move || {
-            AutoMoveActor::new(AutoMoveConfig::default(), g3.clone(), p_am.clone())
+            // Its path blocked where the planner would not plan, as the
+            // shipped tree has it.
+            let p = planner_config();
+            let config = AutoMoveConfig {
+                on_blocked: if wiring.replan_when_blocked {
+                    OnBlocked::AskRecoverer
+                } else {
+                    OnBlocked::Replan
+                },
+                ..AutoMoveConfig::default()
+            };
+            AutoMoveActor::new(config, g3.clone(), p_am.clone()).with_path_clearance(
+                PathClearance {
+                    still_m: p.robot_radius,
+                    people_m: p.dynamic_inflation().robot_radius,
+                },
+            )
         }))
         .child(ChildSpec::worker("contour_tracking", 64, move || {
             ContourTrackingActor::new(ContourConfig::default(), p_ct.clone())
@@ -285,7 +350,7 @@ fn run(
         .child(ChildSpec::worker("recorder", 4096, move || {
             Recorder(r2.clone())
         }))
-        .routes(|n| {
+        .routes(move |n| {
             let pose = n.children(&[
                 "mapper",
                 "auto_move",
@@ -296,7 +361,11 @@ fn run(
             ])?;
             let maps = n.children(&["localizer", "mapper", "path_planner", "recorder"])?;
             let auto_mapping = n.child("auto_mapping")?;
-            let obstacles = n.children(&["path_planner", "auto_move"])?;
+            let obstacles = if wiring.planner_sees_obstacles {
+                n.children(&["path_planner", "auto_move"])?
+            } else {
+                n.children(&["auto_move"])?
+            };
             let (planner, auto_move, ct, base) = (
                 n.child("path_planner")?,
                 n.child("auto_move")?,
@@ -522,6 +591,52 @@ fn the_localizer_stays_within_three_sigma_of_the_truth_along_the_route() {
         "only {:.1}% of {total} estimates within 3σ",
         100.0 * share
     );
+}
+
+#[test]
+fn replans_that_lead_nowhere_run_out_the_progress_checker_and_escalate() {
+    // The people of `path_blocking` stand in the corridor; the planner,
+    // blind to them, plans through them every time, AutoMove finds each
+    // path blocked and stops short, and the stand-in tree replans at once
+    // (t11, t12), about once a second. The progress checker's clock runs
+    // on through the replans: no progress for 10 s is a stall, and after
+    // two a replan is refused as a path the robot cannot make progress
+    // on (the escalation to t13). Reset at every replan, it never ran out.
+    let sim = Simulator::load(&scenario("path_blocking"), None).unwrap();
+    let grid = sim.world().map.clone();
+    let goal = sim.scenario().goals[0].clone();
+    let goals = vec![NavGoal {
+        id: 1,
+        pose: sim_backend::scenario::pose3(goal.pose),
+        tolerance: goal.tolerance,
+    }];
+    let out = run_wired(
+        sim,
+        grid,
+        (goals, Component::AutoMove),
+        Localizer::Mcl,
+        false,
+        60.0,
+        Wiring {
+            planner_sees_obstacles: false,
+            replan_when_blocked: true,
+        },
+    );
+    assert_eq!(out.error, None);
+    assert_eq!(out.collisions(), vec![], "collisions");
+    let ev = &out.record.events;
+    let blocked = ev
+        .iter()
+        .filter(|(_, e)| matches!(e, ComponentEvent::PathBlocked { .. }))
+        .count();
+    assert!(blocked >= 5, "the replan loop: {ev:?}");
+    let gave_up = ev.iter().find(|(_, e)| {
+        matches!(
+            e,
+            ComponentEvent::ReplanFailed { .. } | ComponentEvent::NoPath { .. }
+        )
+    });
+    assert!(gave_up.is_some(), "no escalation in 60 s: {ev:?}");
 }
 
 #[test]
