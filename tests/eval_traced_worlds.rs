@@ -65,3 +65,20 @@ fn a_robot_on_a_map_open_to_its_edge_does_not_drive_off_it() {
         assert_eq!(r.collisions, 0, "{policy:?}: {r:?}");
     }
 }
+
+#[test]
+fn small_landmarks_by_a_corridor_are_not_taken_for_people_who_close_it() {
+    // Bins and extinguishers against a 2 m corridor's walls, passed at
+    // close range: the tracker took glancing views of three returns for
+    // people who had come there, gave each a person's room, and the
+    // planner found no way through (ContourTracking then wall-followed a
+    // side room to the limit), or the robot shuttled between two of them.
+    for (family, seed) in [
+        (Family::StaleGridMap, 10_912_339_749_955_522_306),
+        (Family::PermanentBlocking, 14_241_326_765_918_142_331),
+    ] {
+        let r = run(family, "office", seed, EvalPolicy::Gspn);
+        assert_eq!(r.error, None);
+        assert!(r.success, "{family:?} {seed}: {r:?}");
+    }
+}

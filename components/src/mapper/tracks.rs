@@ -17,7 +17,8 @@
 //! - a track that was ever seen moving is a *person*, and the planner
 //!   gives it room (`dynamic_margin_m`): it may step out again, and the
 //!   lidar sees only its near side. So is one that stands where the beams
-//!   had seen nothing: most of a solid view's returns *arrived* (below).
+//!   had seen nothing: most of a view's returns, five or more
+//!   ([`CAME_RETURNS`]), *arrived* (below).
 //!   It came there while the robot was not looking, a person who walked
 //!   up beyond the lidar's range;
 //! - a track never seen moving, on cells never seen free, stays until the
@@ -239,7 +240,7 @@ impl Tracker {
                 tr.history.pop_front();
             }
             tr.moving = moves(&tr.history, window, speed);
-            let came = hits_of.len() >= SOLID_RETURNS
+            let came = hits_of.len() >= CAME_RETURNS
                 && extent(hits, &hits_of) <= PERSON_WIDTH_M
                 && tr
                     .history
@@ -262,6 +263,19 @@ impl Tracker {
         out
     }
 }
+
+/// The fewest returns of one view that can tell a thing came where the
+/// beams had seen nothing. A small still thing passed at close range or
+/// seen at a glancing angle shows three or four returns on cells along
+/// its outline that beams grazing it from before had crossed, and two or
+/// three of them "arrived": with [`SOLID_RETURNS`] (3) enough, every bin
+/// and cabinet of the §5.3 run became a person at some point (12 tracks,
+/// none of them walking), was given a person's room, and in the
+/// evaluation's corridors closed them to the planner (stale_grid_map
+/// office world 10912339749955522306: "no way through"; permanent_blocking
+/// office 14241326765918142331: shuttling between two landmarks). A
+/// person of 0.3 m radius shows five returns or more out to 6 m.
+const CAME_RETURNS: usize = 5;
 
 /// The fewest returns a sweep must have of a thing for its view to tell
 /// whether it moves: one or two returns are a glancing view of a face (a
@@ -456,6 +470,28 @@ mod tests {
         }
         assert_eq!(tr.tracks.len(), 1);
         assert!(tr.tracks[0].person && !tr.tracks[0].moving);
+    }
+
+    #[test]
+    fn a_glancing_view_of_three_returns_on_cells_seen_free_is_no_person_who_came() {
+        // A bin passed close: three returns a sweep, two of them on cells
+        // that beams grazing it from before had crossed.
+        let mut tr = Tracker::new(config());
+        for k in 0..20 {
+            let t = 0.1 * f64::from(k);
+            let mut hits = seen(10, 13, (2.0, 0.0), true);
+            hits[1].arrived = false;
+            tr.update(t, &hits, 360, 1);
+        }
+        assert_eq!(tr.tracks.len(), 1);
+        assert!(!tr.tracks[0].person);
+        // Five returns, all on cells seen free: someone came there.
+        let mut tr = Tracker::new(config());
+        for k in 0..20 {
+            let t = 0.1 * f64::from(k);
+            tr.update(t, &seen(10, 15, (2.0, 0.0), true), 360, 1);
+        }
+        assert!(tr.tracks[0].person);
     }
 
     #[test]
