@@ -593,6 +593,19 @@ fn the_localizer_stays_within_three_sigma_of_the_truth_along_the_route() {
     );
 }
 
+/// The simulator on `path_blocking`, its map, and its one goal.
+fn path_blocking() -> (Simulator, GridMap, Vec<NavGoal>) {
+    let sim = Simulator::load(&scenario("path_blocking"), None).unwrap();
+    let grid = sim.world().map.clone();
+    let goal = sim.scenario().goals[0].clone();
+    let goals = vec![NavGoal {
+        id: 1,
+        pose: sim_backend::scenario::pose3(goal.pose),
+        tolerance: goal.tolerance,
+    }];
+    (sim, grid, goals)
+}
+
 #[test]
 fn replans_that_lead_nowhere_run_out_the_progress_checker_and_escalate() {
     // The people of `path_blocking` stand in the corridor; the planner,
@@ -602,14 +615,7 @@ fn replans_that_lead_nowhere_run_out_the_progress_checker_and_escalate() {
     // on through the replans: no progress for 10 s is a stall, and after
     // two a replan is refused as a path the robot cannot make progress
     // on (the escalation to t13). Reset at every replan, it never ran out.
-    let sim = Simulator::load(&scenario("path_blocking"), None).unwrap();
-    let grid = sim.world().map.clone();
-    let goal = sim.scenario().goals[0].clone();
-    let goals = vec![NavGoal {
-        id: 1,
-        pose: sim_backend::scenario::pose3(goal.pose),
-        tolerance: goal.tolerance,
-    }];
+    let (sim, grid, goals) = path_blocking();
     let out = run_wired(
         sim,
         grid,
@@ -641,14 +647,7 @@ fn replans_that_lead_nowhere_run_out_the_progress_checker_and_escalate() {
 
 #[test]
 fn contour_tracking_reaches_the_goal_past_the_people_where_the_planner_has_no_path() {
-    let sim = Simulator::load(&scenario("path_blocking"), None).unwrap();
-    let grid = sim.world().map.clone();
-    let goal = sim.scenario().goals[0].clone();
-    let goals = vec![NavGoal {
-        id: 1,
-        pose: sim_backend::scenario::pose3(goal.pose),
-        tolerance: goal.tolerance,
-    }];
+    let (sim, grid, goals) = path_blocking();
     // Start ContourTracking once the people stand in the corridor.
     let out = run(
         sim,
