@@ -24,8 +24,9 @@
 //! 5. `crowds`: 5–15 people walking at random about the route.
 //! 6. `mix`: some of each.
 //!
-//! Every world has 6–10 landmarks against the walls along the route (as
-//! many of them as the walls have room for), a
+//! Every world has 6–10 landmarks (one every 3 m of a longer route, 16 at
+//! most) against the walls all along the route, or standing free where no
+//! wall is near (as many of them as there is room for), a
 //! time limit that grows with the route, and is one in which the goal can
 //! be reached: a world whose true floor (walls, closures, standing people)
 //! leaves no way for the robot, with 5 cm to spare, is drawn again. A
