@@ -608,6 +608,19 @@ impl AutoMove {
     /// does not stop it. With the point, how far along the path it is.
     fn path_blocked(&self, blocked: Blocked<'_>) -> Option<((f64, f64), f64)> {
         let budget = self.config.check_ahead_m;
+        // The planner plans from the robot's cell, and the path handed on
+        // starts at the robot's own pose: the stretch from there to the
+        // next cell's centre may clip the corner of a cell the planner
+        // would not enter. Within a cell's diagonal of the robot, a
+        // blocked point is the planner's rounding, not a blocked path
+        // (stopped there for it, the robot was given the same path back,
+        // t11 t12 eighteen times in a permanent_blocking office world,
+        // seed 16336804377378364962); what is that near is for the
+        // collision monitor.
+        let own_cell = self
+            .map
+            .as_ref()
+            .map_or(0.0, |m| m.resolution * std::f64::consts::SQRT_2);
         let mut travelled = 0.0;
         // The planner starts a path from where the robot is even when that
         // is too close to an obstacle (a person stepped up to it), and
@@ -630,10 +643,14 @@ impl AutoMove {
                 let d = from + ahead;
                 let f = if seg > 0.0 { d / seg } else { 0.0 };
                 let (x, y) = (a.x + f * (b.x - a.x), a.y + f * (b.y - a.y));
+                let along = travelled + ahead;
+                if along <= own_cell {
+                    continue;
+                }
                 if !blocked(x, y) {
                     leaving = false;
-                } else if !(leaving && travelled + ahead <= self.start_escape_m) {
-                    return Some(((x, y), travelled + ahead));
+                } else if !(leaving && along <= self.start_escape_m) {
+                    return Some(((x, y), along));
                 }
             }
             travelled += rest;
@@ -1554,6 +1571,23 @@ mod tests {
         assert_eq!(st, Status::Following);
         assert!(tw.linear > 0.0);
         assert_eq!(am.path_blocked_ahead(), None);
+    }
+
+    #[test]
+    fn a_blocked_cell_the_path_clips_beside_the_robot_is_the_planners_rounding_not_a_blocked_path()
+    {
+        // The path starts at the robot's own pose, and its first stretch
+        // to the next cell's centre clips a cell the check calls blocked
+        // 4 cm ahead: the planner planned from the robot's cell, round it.
+        let mut am = straight(10.0);
+        am.set_map(std::sync::Arc::new(world()));
+        let clipped = |x: f64, _: f64| (0.03..0.06).contains(&x);
+        am.step(Pose2D::new(0.0, 0.0, 0.0), None, Some(&clipped));
+        assert_eq!(am.path_blocked_ahead(), None);
+        // The same cell a little further on is a blocked path.
+        let ahead = |x: f64, _: f64| (0.2..0.25).contains(&x);
+        am.step(Pose2D::new(0.0, 0.0, 0.0), None, Some(&ahead));
+        assert!(am.path_blocked_ahead().is_some());
     }
 
     #[test]
