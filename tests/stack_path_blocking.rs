@@ -252,3 +252,40 @@ fn path_blocking_detour_fires_t11_then_t12_and_auto_move_resumes_to_the_goal() {
     // It went round: north of the middle room, well off the corridor.
     assert!(out.rows.iter().any(|r| r.truth.y > 10.0));
 }
+
+#[test]
+fn the_escalation_net_runs_path_blocking_to_the_goal_with_its_counter_bounded() {
+    // `nets/error_recoverer_escalation.toml` with the events its header
+    // names: the same §5.3 course (t11, then t13 once no way is left),
+    // and P7, the recoveries without progress, never past K = 3.
+    let mut c = config();
+    c.recovery.net = "nets/error_recoverer_escalation.toml".into();
+    for (kind, ts) in [
+        ("no_path", &["t11", "t17"][..]),
+        ("path_blocked", &["t11", "t17"]),
+        ("path_found", &["t12", "t13"]),
+        ("progress", &["t15", "t18"]),
+    ] {
+        c.recovery
+            .gspn
+            .events
+            .insert(kind.into(), ts.iter().map(|t| t.to_string()).collect());
+    }
+    let out = stack::run(&c, None).expect("the run");
+    assert_eq!(out.error, None);
+    let f = &out.report.firings;
+    assert!(in_order(f, &["t1", "t11", "t13"]), "{f:?}");
+    assert_eq!(out.report.goal_reached, vec![(1, true)], "{f:?}");
+    assert_eq!(out.collisions, vec![], "collisions");
+    // The counter, replayed from the firings: t11 adds, t15/t18/t16 take.
+    let mut p7 = 0i32;
+    for t in f {
+        match t.as_str() {
+            "t11" => p7 += 1,
+            "t15" | "t16" | "t18" => p7 -= 1,
+            _ => {}
+        }
+        assert!((0..=3).contains(&p7), "P7 = {p7} after {t} in {f:?}");
+    }
+    assert!(f.iter().any(|t| t == "t15" || t == "t18"), "{f:?}");
+}

@@ -146,6 +146,11 @@ pub struct AutoMoveConfig {
     pub progress_timeout_s: f64,
     /// How far counts as progress, metres.
     pub progress_distance_m: f64,
+    /// Each time the robot comes this much nearer the goal (straight
+    /// line) than it has been since the goal was given, AutoMove reports
+    /// progress: the recoveries before it paid off (t15 of
+    /// `nets/error_recoverer_escalation.toml` forgets one), metres.
+    pub progress_step_m: f64,
     /// How fast the collision monitor takes a dynamic obstacle (a person)
     /// to walk towards the robot's arc: people step up to a robot that
     /// waits, but a robot that drives on meets them half way, m/s.
@@ -180,6 +185,7 @@ impl Default for AutoMoveConfig {
             dynamic_speed: 0.6,
             progress_timeout_s: 10.0,
             progress_distance_m: 0.5,
+            progress_step_m: 1.0,
         }
     }
 }
@@ -241,7 +247,8 @@ impl AutoMoveConfig {
         }
         above_zero("dynamic_speed", self.dynamic_speed, 10.0)?;
         above_zero("progress_timeout_s", self.progress_timeout_s, 3600.0)?;
-        above_zero("progress_distance_m", self.progress_distance_m, 100.0)
+        above_zero("progress_distance_m", self.progress_distance_m, 100.0)?;
+        above_zero("progress_step_m", self.progress_step_m, 1000.0)
     }
 }
 

@@ -1447,3 +1447,131 @@ async fn a_pose_estimate_that_is_not_finite_stops_auto_move_without_a_no_path() 
     .await;
     t.sys.shutdown().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_handback_through_where_the_way_was_blocked_waits_until_the_lidar_sees_it_clear() {
+    // The short way east is found blocked by a person at (3, 1); then
+    // ContourTracking has the robot (Suspend). Asked whether the planner
+    // has a path again, a path back through the person's spot is no
+    // handback while the lidar still sees someone there, and one once it
+    // sees the spot clear; a path clear of the spot is one at once.
+    let config = AutoMoveConfig {
+        on_blocked: components::auto_move::OnBlocked::AskRecoverer,
+        replan_period_s: 0.05,
+        ..AutoMoveConfig::default()
+    };
+    let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
+    let round = path(&[(1.0, 1.0), (1.0, 8.0), (8.0, 8.0), (8.0, 1.0)]);
+    let seeing_east = |east: f64| {
+        let n = 360;
+        let mut ranges = vec![f64::INFINITY; n];
+        for r in &mut ranges[175..=185] {
+            *r = east;
+        }
+        TreeMsg::Scan(Arc::new(LaserScan {
+            stamp: Duration::ZERO,
+            angle_min: -std::f64::consts::PI,
+            angle_increment: std::f64::consts::TAU / n as f64,
+            range_min: 0.05,
+            range_max: 12.0,
+            ranges,
+        }))
+    };
+    let t = AutoMoveTree::start(Planner::Silent, config).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 1.0))).await;
+    let mut answered = 0;
+    t.tick_answering(ms(50), &mut answered, &short).await;
+    t.tell(TreeMsg::Obstacles(Arc::new(
+        interfaces::tree::DynamicObstacles {
+            stamp: Duration::ZERO,
+            cells: vec![(60, 20)],
+            people: Vec::new(),
+        },
+    )))
+    .await;
+    t.tell(seeing_east(1.8)).await;
+    let mut at = 50;
+    while !events_in(&t.events)
+        .iter()
+        .any(|e| matches!(e, ComponentEvent::PathBlocked { goal: 1 }))
+    {
+        at += 50;
+        assert!(at < 2000, "the blocked way never reported");
+        t.tick_answering(ms(at), &mut answered, &short).await;
+    }
+    t.command(Command::Suspend).await;
+    // The Mapper has forgotten the person; the planner's path is the
+    // short way again.
+    t.tell(TreeMsg::Obstacles(Arc::new(
+        interfaces::tree::DynamicObstacles {
+            stamp: Duration::ZERO,
+            cells: Vec::new(),
+            people: Vec::new(),
+        },
+    )))
+    .await;
+    assert!(
+        !handed_back(&t, &short, ms(at + 50), &mut answered).await,
+        "handed back through the person still seen"
+    );
+    assert!(
+        handed_back(&t, &round, ms(at + 100), &mut answered).await,
+        "a path round the spot is a handback"
+    );
+    t.tell(seeing_east(f64::INFINITY)).await;
+    assert!(
+        handed_back(&t, &short, ms(at + 150), &mut answered).await,
+        "the spot seen clear: the short way is a handback"
+    );
+    t.sys.shutdown().await.unwrap();
+}
+
+/// Asks a suspended AutoMove `CheckPath`, its planner answering `answer`
+/// at the tick `at`: whether it said `PathClear`.
+async fn handed_back(
+    t: &AutoMoveTree,
+    answer: &interfaces::messages::Path,
+    at: Duration,
+    answered: &mut usize,
+) -> bool {
+    let clears = || {
+        events_in(&t.events)
+            .iter()
+            .filter(|e| matches!(e, ComponentEvent::PathClear { goal: 1 }))
+            .count()
+    };
+    let before = clears();
+    t.command(Command::CheckPath).await;
+    t.tick_answering(at, answered, answer).await;
+    clears() > before
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn progress_is_reported_a_step_at_a_time_and_only_nearer_the_goal_than_ever() {
+    let t = AutoMoveTree::start(Planner::Silent, AutoMoveConfig::default()).await;
+    let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 1.0))).await;
+    let mut answered = 0;
+    t.tick_answering(ms(50), &mut answered, &short).await;
+    let progress = || {
+        events_in(&t.events)
+            .iter()
+            .filter(|e| matches!(e, ComponentEvent::Progress { goal: 1 }))
+            .count()
+    };
+    // 7 m from the goal at the start; each pose is one tick.
+    let mut at = 50;
+    let mut seen = Vec::new();
+    for x in [1.5, 2.1, 1.2, 2.9, 3.2, 5.4] {
+        at += 50;
+        t.tell(pose_at(x, 1.0, ms(at))).await;
+        t.tick_answering(ms(at), &mut answered, &short).await;
+        seen.push(progress());
+    }
+    // 1.1 m nearer: one; back and forth inside what was reached: none;
+    // 2.2 m: the second; 4.4 m: two more at once.
+    assert_eq!(seen, [0, 1, 1, 1, 2, 4]);
+    t.sys.shutdown().await.unwrap();
+}

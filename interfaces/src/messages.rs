@@ -171,6 +171,14 @@ pub enum ComponentEvent {
         /// The goal.
         goal: u32,
     },
+    /// AutoMove has brought the robot another step nearer the goal, in
+    /// a straight line, than it has been since the goal was given
+    /// (`[mobile.auto_move] progress_step_m`): the recoveries before paid
+    /// off (t15, which empties the escalation counter one token a step).
+    Progress {
+        /// The goal.
+        goal: u32,
+    },
     /// The robot reached the goal.
     GoalReached {
         /// The goal.

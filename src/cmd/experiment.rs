@@ -96,7 +96,10 @@ fn with_scenario(mut c: RunConfig, scenario: &str) -> RunConfig {
 
 fn path_blocking(base: RunConfig, seed: Option<u64>, out: &Path) -> Result<()> {
     let mut config = with_scenario(base, "path_blocking");
-    // Fig. 10 is the paper's net: ContourTracking to the goal, no handback.
+    // Fig. 10 is the paper's net and its course: ContourTracking to the
+    // goal, with no handback and no escalation.
+    config.recovery.net = std::path::PathBuf::from("nets/error_recoverer.toml");
+    config.recovery.gspn.events = supervisors::error_recoverer::RecoveryConfig::default().events;
     config.recovery.gspn.handback_period_s = 0.0;
     let run = one_run(&config, seed, "path-blocking")?;
     super::run::write_outputs(out, &run, "§5.3 path blocking")?;

@@ -253,10 +253,11 @@ fn cycles_in(
     let steps: Vec<(f64, String)> = if out.report.firings.is_empty() {
         out.report.recoveries.clone()
     } else {
-        // The ObjectRecognizer's firings interleave with anything.
+        // The ObjectRecognizer's firings and AutoMove's progress
+        // interleave with anything.
         let events = &config.recovery.gspn.events;
         let sighting = |t: &str| {
-            ["pose_changed", "pose_unchanged"]
+            ["pose_changed", "pose_unchanged", "progress"]
                 .iter()
                 .any(|e| events.get(*e).is_some_and(|ts| ts.iter().any(|x| x == t)))
         };

@@ -177,7 +177,7 @@ pub enum RecoveryError {
 }
 
 /// The event kinds, by their config names.
-const EVENT_KINDS: [&str; 11] = [
+const EVENT_KINDS: [&str; 12] = [
     "auto_move_started",
     "pose_changed",
     "pose_unchanged",
@@ -186,6 +186,7 @@ const EVENT_KINDS: [&str; 11] = [
     "path_found",
     "replan_failed",
     "path_clear",
+    "progress",
     "goal_reached",
     "goal_unreachable",
     "auto_mapping_done",
@@ -202,6 +203,7 @@ pub fn event_kind(e: &ComponentEvent) -> Option<&'static str> {
         ComponentEvent::PathFound { .. } => "path_found",
         ComponentEvent::ReplanFailed { .. } => "replan_failed",
         ComponentEvent::PathClear { .. } => "path_clear",
+        ComponentEvent::Progress { .. } => "progress",
         ComponentEvent::GoalReached { .. } => "goal_reached",
         ComponentEvent::GoalUnreachable { .. } => "goal_unreachable",
         ComponentEvent::AutoMappingDone => "auto_mapping_done",
@@ -223,7 +225,15 @@ pub struct Fired {
     pub marked: Vec<String>,
     /// Learned rates, when this firing ended a task.
     pub learned: Option<BTreeMap<String, f64>>,
+    /// The net's own immediate transitions that fired after it, in order
+    /// ([`ErrorRecoverer::automatic`]): `marked` is the marking after them.
+    pub then: Vec<String>,
 }
+
+/// The most automatic firings one firing may bring on: a net whose
+/// immediate transitions loop for ever (a vanishing loop) stops here
+/// rather than hanging the recoverer.
+const MAX_AUTOMATIC: usize = 1000;
 
 /// The ErrorRecoverer.
 #[derive(Debug, Clone)]
@@ -235,6 +245,7 @@ pub struct ErrorRecoverer {
     rng: ChaCha8Rng,
     initial_rates: BTreeMap<String, f64>,
     decisions: Vec<usize>,
+    automatic: Vec<usize>,
     trajectory: Trajectory,
     state: PersistedState,
     firings: Vec<String>,
@@ -352,6 +363,17 @@ impl ErrorRecoverer {
                 }
             }
         }
+        // Immediate transitions that no event names are the net's own
+        // (t16 empties the escalation counter when a task ends): they fire
+        // as soon as they are enabled, as in the net's analysis.
+        let automatic: Vec<usize> = (0..net.transitions.len())
+            .filter(|&t| net.transitions[t].is_immediate())
+            .filter(|&t| {
+                let name = &net.transitions[t].name;
+                !config.events.values().flatten().any(|n| n == name)
+                    && !config.replan_outcomes.contains(name)
+            })
+            .collect();
         let marking: Vec<u32> = net.places.iter().map(|p| p.initial).collect();
         let rule = FiringRule::new(&net);
         let mut er = Self {
@@ -362,6 +384,7 @@ impl ErrorRecoverer {
             rng: ChaCha8Rng::seed_from_u64(seed),
             initial_rates,
             decisions,
+            automatic,
             trajectory: Trajectory::default(),
             state,
             firings: Vec::new(),
@@ -544,7 +567,9 @@ impl ErrorRecoverer {
             .flatten();
         for name in replans {
             if let Some(t) = self.net.transition_index(name) {
-                task.extend(first_out(t));
+                // The replan's place and what it counts (the escalation
+                // counter, P7): a task given up leaves no recoveries owed.
+                task.extend(self.net.transitions[t].outputs.iter().map(|a| a.place));
             }
         }
         for p in task.iter().chain(&ready) {
@@ -588,12 +613,56 @@ impl ErrorRecoverer {
         if self.config.replan_outcomes.contains(&name) {
             self.set_replan_weights();
         }
+        let then = self.settle(at);
         Some(Fired {
             transition: name,
             at,
             marked: self.marked(),
             learned,
+            then,
         })
+    }
+
+    /// Fires the net's own immediate transitions while any is enabled (the
+    /// highest priority first, ties to the first declared), at most
+    /// [`MAX_AUTOMATIC`]; their names, in order.
+    fn settle(&mut self, at: f64) -> Vec<String> {
+        let mut then = Vec::new();
+        while then.len() < MAX_AUTOMATIC {
+            let next = self
+                .automatic
+                .iter()
+                .copied()
+                .filter(|&t| self.enabled(t))
+                .max_by_key(|&t| {
+                    let priority = match self.net.transitions[t].timing {
+                        Timing::Immediate { priority, .. } => priority,
+                        Timing::Timed { .. } => 0,
+                    };
+                    (priority, std::cmp::Reverse(t))
+                });
+            let Some(t) = next else { break };
+            if self
+                .rule
+                .fire(&self.net, t as u32, &mut self.marking)
+                .is_err()
+            {
+                break;
+            }
+            let name = self.net.transitions[t].name.clone();
+            self.firings.push(name.clone());
+            self.trajectory.samples.push((at, self.marking.clone()));
+            then.push(name);
+        }
+        then
+    }
+
+    /// The immediate transitions that fire of themselves, by index.
+    pub fn automatic(&self) -> Vec<String> {
+        self.automatic
+            .iter()
+            .map(|&t| self.net.transitions[t].name.clone())
+            .collect()
     }
 
     /// Eqs. (1)–(2) over the task that just ended at `end`.
@@ -712,6 +781,130 @@ mod tests {
         // t14 joins markings the paper's net has: still 8, 2 vanishing.
         let g = gspn::reach::explore(er.net(), Default::default()).expect("the graph");
         assert_eq!((g.len(), g.vanishing_count()), (8, 2));
+    }
+
+    /// The shipped net with escalation, and the events `config/default.toml`
+    /// maps to it.
+    fn escalating() -> ErrorRecoverer {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/nets/error_recoverer_escalation.toml");
+        let net = gspn::format::read_file(&path, &Default::default()).expect("the net");
+        let mut config = RecoveryConfig {
+            handback_period_s: 2.0,
+            ..RecoveryConfig::default()
+        };
+        for (kind, ts) in [
+            ("no_path", &["t11", "t17"][..]),
+            ("path_blocked", &["t11", "t17"]),
+            ("path_found", &["t12", "t13"]),
+            ("path_clear", &["t14"]),
+            ("progress", &["t15", "t18"]),
+        ] {
+            config
+                .events
+                .insert(kind.into(), ts.iter().map(|t| t.to_string()).collect());
+        }
+        ErrorRecoverer::new(net, config, None, 1).unwrap()
+    }
+
+    fn fired(er: &mut ErrorRecoverer, e: ComponentEvent, at: f64) -> Option<String> {
+        er.on_event(&e, at).map(|f| f.transition)
+    }
+
+    #[test]
+    fn three_replans_without_progress_escalate_to_contour_tracking_whatever_the_planner_finds() {
+        let mut er = escalating();
+        er.decide(0.0).unwrap();
+        let (blocked, found) = (
+            ComponentEvent::PathBlocked { goal: 1 },
+            ComponentEvent::PathFound { goal: 1 },
+        );
+        for k in 0..2 {
+            assert_eq!(
+                fired(&mut er, blocked.clone(), k as f64).as_deref(),
+                Some("t11")
+            );
+            assert_eq!(
+                fired(&mut er, found.clone(), k as f64).as_deref(),
+                Some("t12")
+            );
+        }
+        // The third: the planner finds the same way again, and the net
+        // takes ContourTracking.
+        assert_eq!(fired(&mut er, blocked.clone(), 2.0).as_deref(), Some("t11"));
+        assert_eq!(fired(&mut er, found.clone(), 2.0).as_deref(), Some("t13"));
+        assert_eq!(er.marked(), ["P2", "P5", "P7"]);
+        // Handed back with nothing gained, the next block escalates at once.
+        let clear = ComponentEvent::PathClear { goal: 1 };
+        assert_eq!(fired(&mut er, clear.clone(), 4.0).as_deref(), Some("t14"));
+        assert_eq!(fired(&mut er, blocked.clone(), 5.0).as_deref(), Some("t17"));
+        assert_eq!(fired(&mut er, found.clone(), 5.0).as_deref(), Some("t13"));
+        // ContourTracking's progress counts as AutoMove's does.
+        assert_eq!(
+            fired(&mut er, ComponentEvent::Progress { goal: 1 }, 6.0).as_deref(),
+            Some("t18")
+        );
+        assert_eq!(fired(&mut er, clear, 7.0).as_deref(), Some("t14"));
+        assert_eq!(fired(&mut er, blocked.clone(), 8.0).as_deref(), Some("t11"));
+        assert_eq!(fired(&mut er, found.clone(), 8.0).as_deref(), Some("t13"));
+        // The counter never passes K.
+        let p7 = er.net().place_index("P7").unwrap();
+        assert_eq!(er.marking()[p7], 3);
+    }
+
+    #[test]
+    fn progress_forgets_a_recovery_a_step_and_the_end_of_a_task_forgets_them_all() {
+        let mut er = escalating();
+        er.decide(0.0).unwrap();
+        let p7 = er.net().place_index("P7").unwrap();
+        for k in 0..2 {
+            fired(&mut er, ComponentEvent::NoPath { goal: 1 }, k as f64);
+            fired(&mut er, ComponentEvent::PathFound { goal: 1 }, k as f64);
+        }
+        assert_eq!(er.marking()[p7], 2);
+        assert_eq!(
+            fired(&mut er, ComponentEvent::Progress { goal: 1 }, 3.0).as_deref(),
+            Some("t15")
+        );
+        assert_eq!(er.marking()[p7], 1);
+        // A block now is the second since progress, not the third: a replan.
+        fired(&mut er, ComponentEvent::NoPath { goal: 1 }, 4.0);
+        assert_eq!(
+            fired(&mut er, ComponentEvent::PathFound { goal: 1 }, 4.0).as_deref(),
+            Some("t12")
+        );
+        let end = er
+            .on_event(&ComponentEvent::GoalReached { goal: 1 }, 9.0)
+            .expect("the goal");
+        assert_eq!(end.transition, "t7");
+        assert_eq!(end.then, ["t16", "t16"]);
+        assert_eq!(er.marked(), ["P0", "P5"]);
+        // A task given up leaves none owed either.
+        er.decide(10.0).unwrap();
+        fired(&mut er, ComponentEvent::NoPath { goal: 2 }, 11.0);
+        er.abandon_task();
+        assert_eq!(er.marking()[p7], 0);
+    }
+
+    #[test]
+    fn the_escalation_net_is_a_bounded_gspn_whose_counter_stops_at_k() {
+        let er = escalating();
+        let g = gspn::reach::explore(er.net(), Default::default()).expect("the graph");
+        let p7 = er.net().place_index("P7").unwrap();
+        let most = (0..g.len()).map(|m| g.store.get(m)[p7]).max();
+        assert_eq!(most, Some(3));
+        // Fig. 4's 8 markings (with t14's arcs), each tangible one at
+        // every count the task can reach it with.
+        let a = gspn::analysis::analyze(er.net(), &Default::default()).expect("analysis");
+        let escalated = a
+            .measures
+            .iter()
+            .find(|m| m.0 == "p_escalated")
+            .map(|m| m.1);
+        assert!(
+            escalated.is_some_and(|p| p > 0.0 && p < 1.0),
+            "{escalated:?}"
+        );
     }
 
     #[test]

@@ -237,6 +237,13 @@ impl RecovererActor {
             r.firings.push(fired.transition.clone());
             r.fired_at.push(at);
         });
+        for t in &fired.then {
+            tracing::info!(actor = %ctx.path(), transition = %t, at = fired.at, "fired of itself");
+            self.report(|r| {
+                r.firings.push(t.clone());
+                r.fired_at.push(at);
+            });
+        }
         let cfg = self.er.config().clone();
         let t = fired.transition.as_str();
         let goal = self.goal.clone();

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use interfaces::geometry::{Pose2D, Twist};
 use interfaces::maps::GridMap;
-use interfaces::messages::{ComponentEvent, LaserScan, NavGoal};
+use interfaces::messages::{ComponentEvent, LaserScan, NavGoal, Path};
 use interfaces::tree::{
     Command, DynamicObstacles, NoPath, PlanReply, PlanRequest, PoseEstimate, Tick, TreeMsg,
 };
@@ -96,6 +96,9 @@ pub struct AutoMoveActor {
     progress: Option<(Pose2D, Duration)>,
     /// Times this goal was given up for want of progress.
     stalls: u32,
+    /// The nearest the robot has come to this goal (straight line, less
+    /// the progress steps reported), metres.
+    nearest: Option<f64>,
     /// Where the robot last found no safe command: found again within
     /// `progress_distance_m` of it, the path it was given since led it
     /// nowhere, a stall as the progress checker's.
@@ -124,6 +127,13 @@ pub struct AutoMoveActor {
     /// until the time ran out (a permanent_blocking office world, seed
     /// 9941515878664706522, 25 times in 130 s).
     blocked_by: Option<(f64, f64)>,
+    /// Where the way to this goal was last found blocked (the obstacle
+    /// cell, or the path point if no cell): a handback (t14) is for a path
+    /// that keeps clear of it, unless the lidar sees it clear now. Handed
+    /// back onto the way that had just failed, the robot was blocked again
+    /// within a second, 25 times in 80 s (a permanent_blocking office
+    /// world, seed 16336804377378364962).
+    last_blocked: Option<(f64, f64)>,
 
     /// What the collision monitor takes as known: the grid map with the
     /// object map's objects drawn in.
@@ -167,6 +177,7 @@ impl AutoMoveActor {
             last_plan: None,
             progress: None,
             stalls: 0,
+            nearest: None,
             unsafe_at: None,
             deferred: None,
             recovery: None,
@@ -175,6 +186,7 @@ impl AutoMoveActor {
             patience_from_tick: false,
             detour: None,
             blocked_by: None,
+            last_blocked: None,
             kept: Vec::new(),
             unanswered: 0,
         }
@@ -285,8 +297,12 @@ impl AutoMoveActor {
             return Ok(());
         };
         if why == Why::Check {
-            if self.mode == Mode::Suspended && reply.result.is_ok() {
-                super::emit(ctx, ComponentEvent::PathClear { goal }).await?;
+            if let (Mode::Suspended, Ok(path)) = (self.mode, &reply.result) {
+                if self.handback_allowed(path) {
+                    super::emit(ctx, ComponentEvent::PathClear { goal }).await?;
+                } else {
+                    tracing::debug!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), goal, "a path again, but through where the way failed: no handback");
+                }
             }
             return Ok(());
         }
@@ -480,10 +496,84 @@ impl AutoMoveActor {
         Ok(())
     }
 
+    /// True if `path` may be handed back to (t14): it keeps
+    /// `progress_distance_m` from where the robot last found no safe
+    /// command, and the clearance the planner gives people from where the
+    /// way was last found blocked, unless the lidar sees that point clear
+    /// now (the person who stood there walked on). Both are forgotten
+    /// once the robot comes a progress step nearer the goal.
+    fn handback_allowed(&self, path: &Path) -> bool {
+        let near = |(x, y): (f64, f64), r: f64| {
+            let to_segment = |a: &Pose2D, b: &Pose2D| {
+                let (dx, dy) = (b.x - a.x, b.y - a.y);
+                let l2 = dx * dx + dy * dy;
+                let f = if l2 > 0.0 {
+                    (((x - a.x) * dx + (y - a.y) * dy) / l2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                (a.x + f * dx - x).hypot(a.y + f * dy - y)
+            };
+            match path.poses.as_slice() {
+                [one] => to_segment(one, one) < r,
+                poses => poses.windows(2).any(|w| to_segment(&w[0], &w[1]) < r),
+            }
+        };
+        if let Some(u) = self.unsafe_at {
+            if near((u.x, u.y), self.config.progress_distance_m) {
+                return false;
+            }
+        }
+        let Some(b) = self.last_blocked else {
+            return true;
+        };
+        let seen_clear = match (self.pose, self.scan.as_deref()) {
+            (Some(pose), Some(scan)) => crate::auto_move::seen_clear(scan, pose.pose, b),
+            _ => false,
+        };
+        seen_clear || !near(b, self.clearance.people_m)
+    }
+
+    /// Reports a `Progress` for each `progress_step_m` the robot has come
+    /// nearer the goal than ever on it (a detour round the other way
+    /// reports none until it is past the point it turned back at).
+    async fn report_progress(&mut self, at: Pose2D, ctx: &Context<TreeMsg>) -> Result<(), Failure> {
+        let Some(goal) = self.goal.as_ref() else {
+            return Ok(());
+        };
+        let (id, d) = (goal.id, goal.pose.distance(&at));
+        let step = self.config.progress_step_m;
+        let nearest = *self.nearest.get_or_insert(d);
+        if !(d.is_finite() && nearest.is_finite()) {
+            return Ok(());
+        }
+        let steps = ((nearest - d) / step).floor();
+        if steps >= 1.0 {
+            // At most a few a tick: a pose that jumped (a relocalisation)
+            // is not many metres of progress to report one by one.
+            for _ in 0..(steps as u32).min(4) {
+                super::emit(ctx, ComponentEvent::Progress { goal: id }).await?;
+            }
+            self.nearest = Some(nearest - steps * step);
+            // Where it failed before is behind it now.
+            self.unsafe_at = None;
+            self.last_blocked = None;
+        }
+        Ok(())
+    }
+
     /// One control step for time `t`.
     async fn control(&mut self, t: Duration, ctx: &mut Context<TreeMsg>) -> Result<(), Failure> {
         if self.mode == Mode::Recovering {
             return self.recover(t, ctx).await;
+        }
+        if self.mode == Mode::Suspended {
+            // Another behaviour drives (ContourTracking): its progress
+            // towards this goal is reported too (t18).
+            if let Some(p) = self.pose {
+                self.report_progress(p.pose, ctx).await?;
+            }
+            return Ok(());
         }
         if self.mode != Mode::Active || self.pending.is_some() {
             return Ok(());
@@ -496,6 +586,7 @@ impl AutoMoveActor {
         let (twist, status) = controller.step(pose.pose, self.scan.as_deref(), Some(&blocked));
         let blocked_ahead = controller.path_blocked_ahead();
         tracing::trace!(actor = %ctx.path(), t = t.as_secs_f64(), ?status, v = twist.linear, w = twist.angular, x = pose.pose.x, y = pose.pose.y, th = pose.pose.theta, "control");
+        self.report_progress(pose.pose, ctx).await?;
         // The progress checker (Nav2's): stuck for too long is "no path"
         // for the supervisor to decide on, not a silent wait for ever.
         let anchor = *self.progress.get_or_insert((pose.pose, t));
@@ -558,6 +649,7 @@ impl AutoMoveActor {
                 self.keep(at);
             }
             self.blocked_by = by_cell;
+            self.last_blocked = Some(by_cell.unwrap_or((bx, by)));
             let (cell_x, cell_y) = by_cell.unwrap_or((f64::NAN, f64::NAN));
             let (x, y) = (pose.pose.x, pose.pose.y);
             match self.config.on_blocked {
@@ -729,10 +821,12 @@ impl AutoMoveActor {
                     t.cancel();
                 }
                 self.stalls = 0;
+                self.nearest = None;
                 self.unsafe_at = None;
                 self.recovery = None;
                 self.detour = None;
                 self.blocked_by = None;
+                self.last_blocked = None;
                 self.kept.clear();
                 self.mode = Mode::Active;
                 self.last_plan = None;
