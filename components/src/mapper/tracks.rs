@@ -239,9 +239,16 @@ impl Tracker {
             while tr.history.front().is_some_and(|g| t - g.t > window) {
                 tr.history.pop_front();
             }
-            tr.moving = moves(&tr.history, window, speed);
+            // Wider than a person, it is no walker, however its centre
+            // shifts: a shut door seen from 10 m away shows more of itself
+            // as the robot comes, its centre moves, and it was taken for
+            // a person whose marks fade; the robot went round, came back
+            // once they had, and was blocked again, every 32 s (a
+            // stale-map warehouse world, seed 14512709889030097288).
+            let narrow = extent(hits, &hits_of) <= PERSON_WIDTH_M;
+            tr.moving = narrow && moves(&tr.history, window, speed);
             let came = hits_of.len() >= CAME_RETURNS
-                && extent(hits, &hits_of) <= PERSON_WIDTH_M
+                && narrow
                 && tr
                     .history
                     .back()
@@ -492,6 +499,35 @@ mod tests {
             tr.update(t, &seen(10, 15, (2.0, 0.0), true), 360, 1);
         }
         assert!(tr.tracks[0].person);
+    }
+
+    #[test]
+    fn a_door_that_shows_more_of_itself_as_the_robot_comes_is_no_walker() {
+        // Seen from 10 m, a shut door shows 16 cm more of itself each
+        // sweep, its returns fall on other cells each time (the pose's
+        // noise at that range) and on cells grazing beams had crossed: its
+        // centre moves at 0.8 m/s as a walker's would. It is 2 m wide.
+        let mut tr = Tracker::new(config());
+        for k in 0..30 {
+            let t = 0.1 * f64::from(k);
+            let at = (2.0, 0.5 * f64::from(k % 2));
+            tr.update(t, &walker(100, 200 + 8 * k as usize, at), 720, 1);
+        }
+        assert!(
+            tr.tracks.iter().all(|t| !t.person && !t.moving),
+            "a door taken for a walker"
+        );
+        // The same returns from someone 0.2 m wide, walking: a walker.
+        let walking = {
+            let mut tr = Tracker::new(config());
+            for k in 0..30 {
+                let t = 0.1 * f64::from(k);
+                let at = (2.0 + 0.08 * f64::from(k), 0.5 * f64::from(k % 2));
+                tr.update(t, &walker(100, 110, at), 720, 1);
+            }
+            tr.tracks.iter().any(|t| t.person)
+        };
+        assert!(walking);
     }
 
     #[test]
