@@ -422,30 +422,6 @@ async fn a_detour_taken_is_left_for_the_short_way_once_the_lidar_sees_it_open() 
     };
     let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
     let detour = path(&[(1.0, 1.0), (1.0, 8.0), (8.0, 8.0), (8.0, 1.0)]);
-    // A full turn of beams from (1, 1) reaching `range_max`, seeing a
-    // return at `east` due east.
-    let seeing_east = |east: f64, range_max: f64| {
-        let n = 360;
-        let mut ranges = vec![f64::INFINITY; n];
-        for r in &mut ranges[175..=185] {
-            *r = east;
-        }
-        TreeMsg::Scan(Arc::new(LaserScan {
-            stamp: Duration::ZERO,
-            angle_min: -std::f64::consts::PI,
-            angle_increment: std::f64::consts::TAU / n as f64,
-            range_min: 0.05,
-            range_max,
-            ranges,
-        }))
-    };
-    let obstacles = |cells: Vec<(usize, usize)>| {
-        TreeMsg::Obstacles(Arc::new(interfaces::tree::DynamicObstacles {
-            stamp: Duration::ZERO,
-            cells,
-            people: Vec::new(),
-        }))
-    };
     let t = AutoMoveTree::start(Planner::Silent, config).await;
     t.tell(pose_at(1.0, 1.0, ms(0))).await;
     t.command(Command::Go(goal(1, 8.0, 1.0))).await;
@@ -1462,35 +1438,13 @@ async fn a_handback_through_where_the_way_was_blocked_waits_until_the_lidar_sees
     };
     let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
     let round = path(&[(1.0, 1.0), (1.0, 8.0), (8.0, 8.0), (8.0, 1.0)]);
-    let seeing_east = |east: f64| {
-        let n = 360;
-        let mut ranges = vec![f64::INFINITY; n];
-        for r in &mut ranges[175..=185] {
-            *r = east;
-        }
-        TreeMsg::Scan(Arc::new(LaserScan {
-            stamp: Duration::ZERO,
-            angle_min: -std::f64::consts::PI,
-            angle_increment: std::f64::consts::TAU / n as f64,
-            range_min: 0.05,
-            range_max: 12.0,
-            ranges,
-        }))
-    };
     let t = AutoMoveTree::start(Planner::Silent, config).await;
     t.tell(pose_at(1.0, 1.0, ms(0))).await;
     t.command(Command::Go(goal(1, 8.0, 1.0))).await;
     let mut answered = 0;
     t.tick_answering(ms(50), &mut answered, &short).await;
-    t.tell(TreeMsg::Obstacles(Arc::new(
-        interfaces::tree::DynamicObstacles {
-            stamp: Duration::ZERO,
-            cells: vec![(60, 20)],
-            people: Vec::new(),
-        },
-    )))
-    .await;
-    t.tell(seeing_east(1.8)).await;
+    t.tell(obstacles(vec![(60, 20)])).await;
+    t.tell(seeing_east(1.8, 12.0)).await;
     let mut at = 50;
     while !events_in(&t.events)
         .iter()
@@ -1503,14 +1457,7 @@ async fn a_handback_through_where_the_way_was_blocked_waits_until_the_lidar_sees
     t.command(Command::Suspend).await;
     // The Mapper has forgotten the person; the planner's path is the
     // short way again.
-    t.tell(TreeMsg::Obstacles(Arc::new(
-        interfaces::tree::DynamicObstacles {
-            stamp: Duration::ZERO,
-            cells: Vec::new(),
-            people: Vec::new(),
-        },
-    )))
-    .await;
+    t.tell(obstacles(Vec::new())).await;
     assert!(
         !handed_back(&t, &short, ms(at + 50), &mut answered).await,
         "handed back through the person still seen"
@@ -1519,7 +1466,7 @@ async fn a_handback_through_where_the_way_was_blocked_waits_until_the_lidar_sees
         handed_back(&t, &round, ms(at + 100), &mut answered).await,
         "a path round the spot is a handback"
     );
-    t.tell(seeing_east(f64::INFINITY)).await;
+    t.tell(seeing_east(f64::INFINITY, 12.0)).await;
     assert!(
         handed_back(&t, &short, ms(at + 150), &mut answered).await,
         "the spot seen clear: the short way is a handback"
@@ -1574,4 +1521,31 @@ async fn progress_is_reported_a_step_at_a_time_and_only_nearer_the_goal_than_eve
     // 2.2 m: the second; 4.4 m: two more at once.
     assert_eq!(seen, [0, 1, 1, 1, 2, 4]);
     t.sys.shutdown().await.unwrap();
+}
+
+/// A full turn of beams from (1, 1) reaching `range_max`, seeing a return
+/// at `east` due east.
+fn seeing_east(east: f64, range_max: f64) -> TreeMsg {
+    let n = 360;
+    let mut ranges = vec![f64::INFINITY; n];
+    for r in &mut ranges[175..=185] {
+        *r = east;
+    }
+    TreeMsg::Scan(Arc::new(LaserScan {
+        stamp: Duration::ZERO,
+        angle_min: -std::f64::consts::PI,
+        angle_increment: std::f64::consts::TAU / n as f64,
+        range_min: 0.05,
+        range_max,
+        ranges,
+    }))
+}
+
+/// The Mapper's still obstacles at `cells`, no people.
+fn obstacles(cells: Vec<(usize, usize)>) -> TreeMsg {
+    TreeMsg::Obstacles(Arc::new(interfaces::tree::DynamicObstacles {
+        stamp: Duration::ZERO,
+        cells,
+        people: Vec::new(),
+    }))
 }

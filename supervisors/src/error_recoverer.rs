@@ -753,29 +753,26 @@ mod tests {
             .insert("path_clear".into(), vec!["t14".into()]);
         let mut er = ErrorRecoverer::new(net, config, None, 1).unwrap();
         er.decide(0.0).unwrap();
-        fn fire(er: &mut ErrorRecoverer, e: ComponentEvent, at: f64) -> Option<String> {
-            er.on_event(&e, at).map(|f| f.transition)
-        }
         // In P1 there is nothing to hand back.
         assert_eq!(
-            fire(&mut er, ComponentEvent::PathClear { goal: 1 }, 0.5),
+            fired(&mut er, ComponentEvent::PathClear { goal: 1 }, 0.5),
             None
         );
         assert_eq!(
-            fire(&mut er, ComponentEvent::NoPath { goal: 1 }, 1.0).as_deref(),
+            fired(&mut er, ComponentEvent::NoPath { goal: 1 }, 1.0).as_deref(),
             Some("t11")
         );
         assert_eq!(
-            fire(&mut er, ComponentEvent::ReplanFailed { goal: 1 }, 2.0).as_deref(),
+            fired(&mut er, ComponentEvent::ReplanFailed { goal: 1 }, 2.0).as_deref(),
             Some("t13")
         );
         assert_eq!(
-            fire(&mut er, ComponentEvent::PathClear { goal: 1 }, 6.0).as_deref(),
+            fired(&mut er, ComponentEvent::PathClear { goal: 1 }, 6.0).as_deref(),
             Some("t14")
         );
         assert_eq!(er.marked(), ["P1", "P5"]);
         assert_eq!(
-            fire(&mut er, ComponentEvent::GoalReached { goal: 1 }, 9.0).as_deref(),
+            fired(&mut er, ComponentEvent::GoalReached { goal: 1 }, 9.0).as_deref(),
             Some("t7")
         );
         // t14 joins markings the paper's net has: still 8, 2 vanishing.
