@@ -551,9 +551,14 @@ fn try_draw(site: &Site, family: Family, seed: u64, rng: &mut ChaCha8Rng) -> Opt
     }
     // The goal must be within the planner's reach in the true world:
     // walls, the world's closures, standing people and landmarks, with the
-    // clearance the planner needs and 5 cm to spare, so that no world asks
-    // for a squeeze the planner refuses.
-    let clearance = site.planner.robot_radius.max(ROBOT_RADIUS) + 0.05;
+    // clearance the planner needs (its padded footprint) and the robot's
+    // radius with 5 cm to spare, so that no world asks for a squeeze the
+    // planner refuses or the controller cannot thread.
+    let clearance = site
+        .planner
+        .inflation()
+        .robot_radius
+        .max(site.planner.robot_radius.max(ROBOT_RADIUS) + 0.05);
     let truth_inflation = components::path_planner::Inflation {
         robot_radius: clearance,
         inflation_radius: clearance,

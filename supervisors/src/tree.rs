@@ -383,7 +383,7 @@ fn mobile_supervisor(
     let am_objects = Arc::clone(objects);
     // AutoMove finds its path blocked where the planner would not plan.
     let am_clearance = PathClearance {
-        still_m: m.path_planner.robot_radius,
+        still_m: m.path_planner.inflation().robot_radius,
         people_m: m.path_planner.dynamic_inflation().robot_radius,
     };
     let (ct_cfg, ct_tick) = (m.contour_tracking, ticks.contour_tracking.clone());

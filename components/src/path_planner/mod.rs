@@ -52,6 +52,14 @@ pub struct PlannerConfig {
     /// where it would touch an obstacle are out of bounds (Nav2's
     /// inscribed radius); the rest of the inflation is cost.
     pub robot_radius: f64,
+    /// Added to `robot_radius` where the plan is bounded (Nav2's
+    /// `footprint_padding`), metres: the controller keeps a contact margin
+    /// of its own and tracks the path only to within the pose error, so a
+    /// plan with no room to spare is one it cannot drive. With none, the
+    /// planner led the robot into a 0.55 m gap between a person and a
+    /// wall, where it found no safe command, instead of the 0.65 m one
+    /// beside it (permanent_blocking office world 16336804377378364962).
+    pub footprint_padding_m: f64,
     /// How far obstacle cost spreads, metres.
     pub inflation_radius: f64,
     /// How fast it falls off, 1/m.
@@ -84,6 +92,7 @@ impl Default for PlannerConfig {
         Self {
             kind: PlannerKind::Astar,
             robot_radius: 0.25,
+            footprint_padding_m: 0.0,
             inflation_radius: 0.55,
             cost_scaling_factor: 10.0,
             cost_weight: 2.0,
@@ -123,6 +132,7 @@ impl PlannerConfig {
     /// make a costmap, a plan or its deadline unbounded.
     pub fn check(&self) -> Result<(), Invalid> {
         within("robot_radius", self.robot_radius, 0.0, 10.0)?;
+        within("footprint_padding_m", self.footprint_padding_m, 0.0, 1.0)?;
         within("inflation_radius", self.inflation_radius, 0.0, 50.0)?;
         within("cost_scaling_factor", self.cost_scaling_factor, 0.0, 1000.0)?;
         within("cost_weight", self.cost_weight, 0.0, 1000.0)?;
@@ -134,18 +144,18 @@ impl PlannerConfig {
     /// The costmap settings for dynamic obstacles: the robot's radius and
     /// the inflation grown by [`PlannerConfig::dynamic_margin_m`].
     pub fn dynamic_inflation(&self) -> Inflation {
-        let m = self.dynamic_margin_m;
+        let (m, base) = (self.dynamic_margin_m, self.inflation());
         Inflation {
-            robot_radius: self.robot_radius + m,
-            inflation_radius: self.inflation_radius + m,
-            ..self.inflation()
+            robot_radius: base.robot_radius + m,
+            inflation_radius: base.inflation_radius + m,
+            ..base
         }
     }
 
-    /// The costmap settings.
+    /// The costmap settings: lethal within the padded footprint.
     pub fn inflation(&self) -> Inflation {
         Inflation {
-            robot_radius: self.robot_radius,
+            robot_radius: self.robot_radius + self.footprint_padding_m,
             inflation_radius: self.inflation_radius,
             cost_scaling_factor: self.cost_scaling_factor,
             unknown_is_obstacle: self.unknown_is_obstacle,
@@ -677,6 +687,54 @@ mod tests {
             let plan = planner.plan(&map, Pose2D::new(0.5, 1.0, 0.0), Pose2D::new(2.5, 1.0, 0.0));
             assert_eq!(plan.is_ok(), fits, "a gap of {gap} m: {plan:?}");
         }
+    }
+
+    #[test]
+    fn the_footprint_padding_closes_a_gap_with_no_room_to_spare_and_leaves_a_wider_one() {
+        // A wall across the floor with a 0.55 m gap (y 0.6–1.15) and a
+        // 0.65 m one (y 1.3–1.95): unpadded, the path takes the narrow gap,
+        // straight ahead; padded by 3 cm, only the wider one is open.
+        let open = |y: f64| (0.6..1.15).contains(&y) || (1.3..1.95).contains(&y);
+        let mut cells = vec![0i8; 60 * 40];
+        for r in 0..40 {
+            if !open(r as f64 * 0.05 + 0.025) {
+                for c in 29..31 {
+                    cells[r * 60 + c] = 100;
+                }
+            }
+        }
+        let grid = interfaces::maps::GridMap::new(60, 40, 0.05, Pose2D::default(), cells)
+            .expect("a valid grid");
+        let crossing = |padding: f64| {
+            let config = PlannerConfig {
+                footprint_padding_m: padding,
+                ..PlannerConfig::default()
+            };
+            let map = Costmap::build(&grid, None, &config.inflation());
+            let mut planner = PathPlanner::new(config).expect("valid settings");
+            let plan = planner
+                .plan(&map, Pose2D::new(0.5, 0.9, 0.0), Pose2D::new(2.5, 0.9, 0.0))
+                .expect("a way through");
+            // Where the path crosses the wall (x = 1.5).
+            let w = plan
+                .path
+                .poses
+                .windows(2)
+                .find(|w| w[0].x <= 1.5 && w[1].x >= 1.5)
+                .expect("the wall crossed");
+            let f = (1.5 - w[0].x) / (w[1].x - w[0].x).max(1e-9);
+            w[0].y + f * (w[1].y - w[0].y)
+        };
+        let narrow = crossing(0.0);
+        assert!((0.6..1.15).contains(&narrow), "{narrow}");
+        let wide = crossing(0.03);
+        assert!((1.3..1.95).contains(&wide), "{wide}");
+        assert!(PlannerConfig {
+            footprint_padding_m: -0.01,
+            ..PlannerConfig::default()
+        }
+        .check()
+        .is_err());
     }
 
     #[test]
