@@ -981,6 +981,52 @@ fn edge_past(
             angular: side * 0.5 * cfg.max_angular,
         })
     })
+    .or_else(|| free_heading(&near, &floor, slow * cfg.collision_horizon_s, target, cfg))
+}
+
+/// A turn on the spot towards a heading whose straight run of `run`
+/// metres is free and leads towards `target` (robot frame), the heading
+/// nearest it first; none if that is the heading already (within a
+/// tenth of a radian) or no free heading leads there.
+///
+/// What is close on both sides (a doorway a landmark half fills, entered
+/// and then given a path back out) leaves no forward arc free and no
+/// one side to turn from; a round robot may still turn on the spot, and
+/// from a free heading the next ticks' arcs drive it out. Without this
+/// the robot stood in the doorway of permanent_blocking office world
+/// 9417553957523551156 facing the jamb it had turned to, the free way
+/// out 60° to its right.
+fn free_heading(
+    near: &Near,
+    floor: &[f64],
+    run: f64,
+    target: (f64, f64),
+    cfg: &AutoMoveConfig,
+) -> Option<Twist> {
+    const HEADINGS: i32 = 36;
+    const STEPS: i32 = 8;
+    let toward = target.1.atan2(target.0);
+    let people = near.reach * near.reach;
+    let free = |phi: f64| {
+        let (s, c) = phi.sin_cos();
+        (1..=STEPS).all(|k| {
+            let d = run * f64::from(k) / f64::from(STEPS);
+            let at = (d * c, d * s);
+            !near.touches(at, floor) && !near.people.iter().any(|p| within(*p, at, people))
+        })
+    };
+    // Towards the target by more than half the run: the arcs' own test
+    // (`edge_past`) then takes the straight run once the robot faces it.
+    let best = (0..HEADINGS)
+        .map(|k| {
+            normalize_angle(toward + std::f64::consts::TAU * f64::from(k) / f64::from(HEADINGS))
+        })
+        .filter(|&phi| (phi - toward).cos() > 0.6 && free(phi))
+        .min_by(|a, b| (a - toward).cos().total_cmp(&(b - toward).cos()).reverse())?;
+    (best.abs() > 0.1).then_some(Twist {
+        linear: 0.0,
+        angular: best.signum() * 0.5 * cfg.max_angular,
+    })
 }
 
 /// A recovery behaviour AutoMove carries out on a supervisor's command:
@@ -1494,6 +1540,50 @@ mod tests {
             .flat_map(|&(x, y)| [(x, y), (x, -y)])
             .collect();
         let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&narrow)), None);
+        assert_eq!((tw, st), (Twist::default(), Status::Blocked));
+    }
+
+    #[test]
+    fn a_robot_facing_a_wall_it_cannot_edge_along_turns_to_the_free_way_out() {
+        // The path leads off 45° to the left; a wall crosses the robot's
+        // front 0.28 m ahead, inside the safety margin of every forward
+        // arc and close on both sides, so no arc is free and there is no
+        // one side to turn from. Along the wall (north) the way is free
+        // and leads towards the path: the robot turns to it on the spot,
+        // and once facing it drives on.
+        let mut am = AutoMove::new(
+            NavGoal {
+                id: 1,
+                pose: Pose2D::new(3.0, 3.0, 0.0),
+                tolerance: 0.2,
+            },
+            AutoMoveConfig::default(),
+        )
+        .expect("valid settings");
+        am.set_path(&Path {
+            poses: vec![Pose2D::new(0.0, 0.0, 0.0), Pose2D::new(3.0, 3.0, 0.0)],
+        });
+        let wall: Vec<(f64, f64)> = (0..41).map(|i| (0.28, -0.4 + 0.02 * i as f64)).collect();
+        let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&wall)), None);
+        assert_eq!(st, Status::Following, "{tw:?}");
+        assert!(
+            tw.linear == 0.0 && tw.angular > 0.0,
+            "a left turn on the spot: {tw:?}"
+        );
+        // Facing north, the wall is on the right, level with the robot.
+        let north = Pose2D::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        let beside: Vec<(f64, f64)> = wall.iter().map(|&(x, y)| (y, -x)).collect();
+        let (tw, st) = am.step(north, Some(&sweep_seeing(&beside)), None);
+        assert_eq!(st, Status::Following, "{tw:?}");
+        assert!(tw.linear > 0.0, "driving out along the wall: {tw:?}");
+        // With the way along the wall closed too, it stays blocked: no
+        // turn towards a heading that is not free.
+        let boxed: Vec<(f64, f64)> = wall
+            .iter()
+            .copied()
+            .chain((0..15).map(|i| (0.28 - 0.02 * i as f64, 0.27)))
+            .collect();
+        let (tw, st) = am.step(Pose2D::default(), Some(&sweep_seeing(&boxed)), None);
         assert_eq!((tw, st), (Twist::default(), Status::Blocked));
     }
 
