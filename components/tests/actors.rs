@@ -196,6 +196,9 @@ struct AutoMoveTree {
     /// Velocities (and, for a silent planner, plan requests).
     sent: Log,
     ticks: Arc<Ticks>,
+    /// The simulated clock's driver, for a tree on one (ticks then move
+    /// it, as the simulator does); none on real time.
+    driver: Option<runtime::clock::LockstepDriver>,
 }
 
 impl AutoMoveTree {
@@ -207,6 +210,9 @@ impl AutoMoveTree {
         answered: &mut usize,
         path: &interfaces::messages::Path,
     ) {
+        if let Some(d) = &self.driver {
+            d.advance_to(at);
+        }
         self.tell(TreeMsg::EndOfTick(at)).await;
         let t0 = Instant::now();
         loop {
@@ -228,6 +234,20 @@ impl AutoMoveTree {
     }
 
     async fn start(planner: Planner, config: AutoMoveConfig) -> Self {
+        Self::start_on(planner, config, None).await
+    }
+
+    /// [`AutoMoveTree::start`] on simulated time, which the ticks move.
+    async fn start_simulated(planner: Planner, config: AutoMoveConfig) -> Self {
+        let (clock, driver) = Clock::lockstep();
+        Self::start_on(planner, config, Some((clock, driver))).await
+    }
+
+    async fn start_on(
+        planner: Planner,
+        config: AutoMoveConfig,
+        clock: Option<(Clock, runtime::clock::LockstepDriver)>,
+    ) -> Self {
         let (events, sent) = (Log::default(), Log::default());
         let ticks = Arc::new(Ticks::default());
         let tick: Tick = Some(ticks.clone());
@@ -265,7 +285,11 @@ impl AutoMoveTree {
                 _ => Route::Drop,
             })
         });
-        let sys = System::start(root, Clock::realtime()).await.unwrap();
+        let (clock, driver) = match clock {
+            Some((c, d)) => (c, Some(d)),
+            None => (Clock::realtime(), None),
+        };
+        let sys = System::start(root, clock).await.unwrap();
         if planner == Planner::Gone {
             sys.addr("/root/planner")
                 .unwrap()
@@ -279,6 +303,7 @@ impl AutoMoveTree {
             events,
             sent,
             ticks,
+            driver,
         }
     }
 
@@ -423,31 +448,7 @@ async fn a_detour_taken_is_left_for_the_short_way_once_the_lidar_sees_it_open() 
     let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
     let detour = path(&[(1.0, 1.0), (1.0, 8.0), (8.0, 8.0), (8.0, 1.0)]);
     let t = AutoMoveTree::start(Planner::Silent, config).await;
-    t.tell(pose_at(1.0, 1.0, ms(0))).await;
-    t.command(Command::Go(goal(1, 8.0, 1.0))).await;
-    let mut answered = 0;
-    t.tick_answering(ms(50), &mut answered, &short).await;
-    // The person: the cell at (3, 1) on the 5 cm grid, and seen there.
-    t.tell(obstacles(vec![(60, 20)])).await;
-    t.tell(seeing_east(1.8, 12.0)).await;
-    let mut at = 50;
-    while !events_in(&t.events)
-        .iter()
-        .any(|e| matches!(e, ComponentEvent::PathBlocked { goal: 1 }))
-    {
-        at += 50;
-        assert!(at < 2000, "the blocked way never reported");
-        t.tick_answering(ms(at), &mut answered, &short).await;
-    }
-    t.command(Command::Replan).await;
-    while !events_in(&t.events)
-        .iter()
-        .any(|e| matches!(e, ComponentEvent::PathFound { goal: 1 }))
-    {
-        at += 50;
-        assert!(at < 5000, "the detour never taken");
-        t.tick_answering(ms(at), &mut answered, &detour).await;
-    }
+    let (mut at, mut answered) = onto_the_detour(&t, &short, &detour).await;
     let last_linear = || {
         t.sent.lock().unwrap().iter().rev().find_map(|m| match m {
             TreeMsg::Velocity(v) => Some(v.twist.linear),
@@ -485,6 +486,37 @@ async fn a_detour_taken_is_left_for_the_short_way_once_the_lidar_sees_it_open() 
     assert_eq!(answered, taken + 1, "nothing more asked off the detour");
     assert_eq!(restarts(&t.sys, "/root/auto_move"), 0);
     t.sys.shutdown().await.unwrap();
+}
+
+/// Drives AutoMove from (1, 1) towards (8, 1) on `short` until a person
+/// (the Mapper's cell at (3, 1), seen 1.8 m east) blocks it, then answers
+/// the recoverer's replan with `detour` until it is taken. Returns the
+/// last tick's time (ms) and the requests answered.
+async fn onto_the_detour(
+    t: &AutoMoveTree,
+    short: &interfaces::messages::Path,
+    detour: &interfaces::messages::Path,
+) -> (u64, usize) {
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 1.0))).await;
+    let mut answered = 0;
+    t.tick_answering(ms(50), &mut answered, short).await;
+    t.tell(obstacles(vec![(60, 20)])).await;
+    t.tell(seeing_east(1.8, 12.0)).await;
+    let mut at = 50;
+    let seen = |what: fn(&ComponentEvent) -> bool| events_in(&t.events).iter().any(what);
+    while !seen(|e| matches!(e, ComponentEvent::PathBlocked { goal: 1 })) {
+        at += 50;
+        assert!(at < 3000, "the blocked way never reported");
+        t.tick_answering(ms(at), &mut answered, short).await;
+    }
+    t.command(Command::Replan).await;
+    while !seen(|e| matches!(e, ComponentEvent::PathFound { goal: 1 })) {
+        at += 50;
+        assert!(at < 6000, "the detour never taken");
+        t.tick_answering(ms(at), &mut answered, detour).await;
+    }
+    (at, answered)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -1521,6 +1553,274 @@ async fn progress_is_reported_a_step_at_a_time_and_only_nearer_the_goal_than_eve
     // 2.2 m: the second; 4.4 m: two more at once.
     assert_eq!(seen, [0, 1, 1, 1, 2, 4]);
     t.sys.shutdown().await.unwrap();
+}
+
+/// An AutoMove driving east from (1, 1) towards (8, 1) between two jambs
+/// 0.48 m apart, 0.1–0.3 m ahead, where the controller finds no safe
+/// command; `rounds` times told as `NoPath` and answered with a
+/// `Replan` (the planner, silent, answered with the same path east), the
+/// way free after the last; the Mapper's still obstacles at `seen`.
+/// Returns the tree, the last tick's time, the requests answered, and
+/// each replan request's `avoid`.
+async fn blocked_between_jambs(
+    rounds: usize,
+    seen: Vec<(usize, usize)>,
+) -> (AutoMoveTree, u64, usize, Vec<Vec<(f64, f64)>>) {
+    let config = AutoMoveConfig {
+        on_blocked: components::auto_move::OnBlocked::AskRecoverer,
+        replan_period_s: 0.05,
+        ..AutoMoveConfig::default()
+    };
+    let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
+    let t = AutoMoveTree::start(Planner::Silent, config).await;
+    t.tell(pose_at(1.0, 1.0, ms(0))).await;
+    t.command(Command::Go(goal(1, 8.0, 1.0))).await;
+    let mut answered = 0;
+    t.tick_answering(ms(50), &mut answered, &short).await;
+    t.tell(obstacles(seen)).await;
+    let jambs = jambs_ahead();
+    t.tell(seeing(&jambs)).await;
+    let mut at = 50;
+    let mut asked_after = Vec::new();
+    for round in 1..=rounds {
+        let no_paths = || {
+            events_in(&t.events)
+                .iter()
+                .filter(|e| matches!(e, ComponentEvent::NoPath { goal: 1 }))
+                .count()
+        };
+        while no_paths() < round {
+            at += 50;
+            assert!(at < 5000, "no safe command never reported");
+            t.tick_answering(ms(at), &mut answered, &short).await;
+        }
+        t.command(Command::Replan).await;
+        if round == rounds {
+            // Free ahead now: the last replan's path is driven.
+            t.tell(seeing(&[])).await;
+        }
+        let before = requests(&t.sent).len();
+        at += 50;
+        t.tick_answering(ms(at), &mut answered, &short).await;
+        let asked = requests(&t.sent);
+        if asked.len() > before {
+            asked_after.push(asked[before].avoid.clone());
+        }
+    }
+    (t, at, answered, asked_after)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gap_the_robot_twice_found_no_safe_command_in_is_closed_to_the_next_plan() {
+    // The first time may be a person stepping in: the replan is asked for
+    // as it was. Led back to the same spot by that replan, the gap ahead
+    // is kept closed to the next plans of this goal, and forgotten with
+    // the goal (the lidar sees free floor there, so it is not "seen
+    // clear" as a kept obstacle is).
+    let (t, mut at, mut answered, asked_after) = blocked_between_jambs(2, Vec::new()).await;
+    assert_eq!(asked_after.len(), 2, "{asked_after:?}");
+    assert!(asked_after[0].is_empty(), "{:?}", asked_after[0]);
+    assert_eq!(asked_after[1].len(), 1, "{:?}", asked_after[1]);
+    let (x, y) = asked_after[1][0];
+    assert!(
+        (1.1..=1.8).contains(&x) && (y - 1.0).abs() < 0.1,
+        "the gap ahead closed: {x} {y}"
+    );
+    t.command(Command::Go(goal(2, 1.0, 8.0))).await;
+    at += 50;
+    let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
+    t.tick_answering(ms(at), &mut answered, &short).await;
+    let asked = requests(&t.sent);
+    assert!(
+        asked.last().is_some_and(|r| r.avoid.is_empty()),
+        "kept past the goal"
+    );
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gap_beside_something_only_the_mapper_has_seen_is_not_closed_to_the_planner() {
+    // The same gap with a thing the maps do not show 0.4 m off it (a
+    // person standing, as far as anyone knows, who may walk on): the
+    // replans are asked for as before, nothing kept.
+    let (t, _, _, asked_after) = blocked_between_jambs(2, vec![(26, 26)]).await;
+    assert_eq!(asked_after.len(), 2, "{asked_after:?}");
+    assert!(asked_after.iter().all(|a| a.is_empty()), "{asked_after:?}");
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_plan_only_the_squeezes_close_is_asked_for_again_without_them() {
+    // The squeeze is the controller's guess, not something seen: if the
+    // planner finds no way through with it, the plan is asked for again
+    // without it, and nothing is reported failed.
+    let (t, mut at, mut answered, _) = blocked_between_jambs(2, Vec::new()).await;
+    t.command(Command::Replan).await;
+    at += 50;
+    t.tell(TreeMsg::EndOfTick(ms(at))).await;
+    let t0 = Instant::now();
+    let asked = loop {
+        tokio::time::sleep(ms(5)).await;
+        let asked = requests(&t.sent);
+        if asked.len() > answered {
+            break asked;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "the replan never asked for"
+        );
+    };
+    assert_eq!(asked[answered].avoid.len(), 1, "{:?}", asked[answered]);
+    t.tell(TreeMsg::PlanReply(Arc::new(PlanReply {
+        id: asked[answered].id,
+        result: Err(NoPath::Disconnected),
+    })))
+    .await;
+    answered += 1;
+    let t0 = Instant::now();
+    let again = loop {
+        tokio::time::sleep(ms(5)).await;
+        let asked = requests(&t.sent);
+        if asked.len() > answered {
+            break asked[answered].clone();
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "not asked for again: {:?}",
+            events_in(&t.events)
+        );
+    };
+    assert!(again.avoid.is_empty(), "{again:?}");
+    let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
+    t.tell(TreeMsg::PlanReply(Arc::new(PlanReply {
+        id: again.id,
+        result: Ok(short.clone()),
+    })))
+    .await;
+    answered += 1;
+    at += 50;
+    t.tick_answering(ms(at), &mut answered, &short).await;
+    let events = events_in(&t.events);
+    assert!(
+        !events
+            .iter()
+            .any(|e| matches!(e, ComponentEvent::ReplanFailed { .. })),
+        "{events:?}"
+    );
+    assert!(
+        events
+            .iter()
+            .filter(|e| matches!(e, ComponentEvent::PathFound { goal: 1 }))
+            .count()
+            >= 3,
+        "{events:?}"
+    );
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn after_a_handback_the_paths_that_failed_elsewhere_no_longer_count_as_stuck() {
+    // Three times without a safe command at one spot: a replan there now
+    // counts as none (the robot is stuck, t13). Handed back (Resume)
+    // after another behaviour moved it, a replan is a path again.
+    let (t, mut at, mut answered, _) = blocked_between_jambs(3, Vec::new()).await;
+    let failed = || {
+        events_in(&t.events)
+            .iter()
+            .filter(|e| matches!(e, ComponentEvent::ReplanFailed { goal: 1 }))
+            .count()
+    };
+    assert_eq!(failed(), 1, "stuck after three: {:?}", events_in(&t.events));
+    t.command(Command::Suspend).await;
+    t.tell(seeing(&[])).await;
+    t.tell(pose_at(1.0, 3.0, ms(at))).await;
+    t.command(Command::Resume).await;
+    let short = path(&[(1.0, 3.0), (8.0, 1.0)]);
+    at += 50;
+    t.tick_answering(ms(at), &mut answered, &short).await;
+    t.command(Command::Replan).await;
+    at += 50;
+    t.tick_answering(ms(at), &mut answered, &short).await;
+    assert_eq!(failed(), 1, "{:?}", events_in(&t.events));
+    t.sys.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_robot_on_a_detour_that_finds_no_safe_command_tells_the_recoverer_while_it_looks_for_the_short_way(
+) {
+    // On the detour north round a person at (3, 1), the lidar sees the
+    // short way's blocked spot clear: a shorter way is asked for once a
+    // replan period. The robot, facing north, finds no safe command
+    // between two jambs: that is told to the recoverer (NoPath), not held
+    // back for ever by the asks for the short way.
+    let config = AutoMoveConfig {
+        on_blocked: components::auto_move::OnBlocked::AskRecoverer,
+        replan_patience_s: 0.2,
+        replan_period_s: 0.2,
+        ..AutoMoveConfig::default()
+    };
+    let short = path(&[(1.0, 1.0), (8.0, 1.0)]);
+    let detour = path(&[(1.0, 1.0), (1.0, 8.0), (8.0, 8.0), (8.0, 1.0)]);
+    // On simulated time, as in a run: the asks' clock is the ticks'.
+    let t = AutoMoveTree::start_simulated(Planner::Silent, config).await;
+    let (mut at, mut answered) = onto_the_detour(&t, &short, &detour).await;
+    let seen = |what: fn(&ComponentEvent) -> bool| events_in(&t.events).iter().any(what);
+    let jambs = jambs_ahead();
+    let asked = answered;
+    for _ in 0..40 {
+        at += 50;
+        t.tell(TreeMsg::Pose(PoseEstimate {
+            stamp: ms(at),
+            pose: Pose2D::new(1.0, 1.0, std::f64::consts::FRAC_PI_2),
+            covariance: Matrix3::identity() * 1e-4,
+        }))
+        .await;
+        t.tell(seeing(&jambs)).await;
+        t.tick_answering(ms(at), &mut answered, &detour).await;
+        if seen(|e| matches!(e, ComponentEvent::NoPath { goal: 1 })) {
+            break;
+        }
+    }
+    assert!(
+        answered > asked,
+        "the short way never asked for: no test of the clash"
+    );
+    assert!(
+        seen(|e| matches!(e, ComponentEvent::NoPath { goal: 1 })),
+        "no safe command never told"
+    );
+    t.sys.shutdown().await.unwrap();
+}
+
+/// Two door jambs 0.48 m apart, 0.1–0.3 m ahead (robot frame): a gap the
+/// controller finds no safe command in.
+fn jambs_ahead() -> Vec<(f64, f64)> {
+    (0..10)
+        .flat_map(|i| {
+            let x = 0.11 + 0.02 * f64::from(i);
+            [(x, 0.24), (x, -0.24)]
+        })
+        .collect()
+}
+
+/// A full turn of beams seeing only `points` (robot frame), each as the
+/// beam nearest its bearing.
+fn seeing(points: &[(f64, f64)]) -> TreeMsg {
+    let n = 360;
+    let inc = std::f64::consts::TAU / n as f64;
+    let mut ranges = vec![f64::INFINITY; n];
+    for &(x, y) in points {
+        let k = ((y.atan2(x) + std::f64::consts::PI) / inc).round() as usize % n;
+        ranges[k] = ranges[k].min(x.hypot(y));
+    }
+    TreeMsg::Scan(Arc::new(LaserScan {
+        stamp: Duration::ZERO,
+        angle_min: -std::f64::consts::PI,
+        angle_increment: inc,
+        range_min: 0.05,
+        range_max: 12.0,
+        ranges,
+    }))
 }
 
 /// A full turn of beams from (1, 1) reaching `range_max`, seeing a return

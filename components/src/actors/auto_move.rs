@@ -19,6 +19,14 @@ use crate::auto_move::{
 /// The most blocked spots AutoMove keeps for the planner to avoid.
 const KEPT: usize = 32;
 
+/// The most squeezes kept for one goal ([`AutoMoveActor::squeezes`]).
+const SQUEEZES: usize = 16;
+
+/// What the Mapper alone has seen this near a gap's point may be what
+/// left the robot no safe command there, and no squeeze is kept for it,
+/// metres: the robot's reach either side of the gap.
+const UNMAPPED_NEAR_M: f64 = 0.6;
+
 /// How near a kept obstacle cell, and how far past it, the lidar must see
 /// free for it to be let go, metres: less than the Mapper's static margin,
 /// so that a wall beside a shut door's cell never holds it.
@@ -92,6 +100,13 @@ pub struct AutoMoveActor {
     plan_timer: Option<Timer>,
     held: Option<Duration>,
     last_plan: Option<Duration>,
+    /// When a shorter way than the detour was last asked for: on a clock
+    /// of its own, so that the asks (each second while the short way is
+    /// seen clear) never hold back the replan a blocked robot asks for.
+    /// Sharing `last_plan`, they kept a robot stopped in a doorway from
+    /// ever telling the recoverer, until the progress checker gave the
+    /// goal up (permanent_blocking office world 9417553957523551156).
+    last_shortcut: Option<Duration>,
     /// Where and when the robot last made progress.
     progress: Option<(Pose2D, Duration)>,
     /// Times this goal was given up for want of progress.
@@ -144,6 +159,20 @@ pub struct AutoMoveActor {
     /// them now (a walker who stopped in a doorway and faded from its map,
     /// a map cleared by a recovery).
     kept: Vec<(f64, f64)>,
+    /// Where the robot twice found no safe command on the path it was
+    /// given (the lookahead point it could not reach): a gap the planner
+    /// calls wide enough that the controller cannot pass. Free floor the
+    /// lidar sees clear at once, so kept (not seen clear) until the robot
+    /// is a progress step nearer the goal or the goal changes. Replanned
+    /// without it, the robot in permanent_blocking office world
+    /// 9417553957523551156 was led back into a doorway a landmark half
+    /// fills, three times, and ContourTracking gave up there boxed in.
+    squeezes: Vec<(f64, f64)>,
+    /// A plan to ask for again, now, without the squeezes: they alone may
+    /// have closed every way (they are the controller's guess, not what
+    /// the lidar sees), and a "no way through" of theirs would send the
+    /// robot to its last resort with a way open.
+    unsqueezed: Option<Why>,
     /// Blocked paths told to the recoverer since its last decision: one
     /// that does not answer (its net has no transition for a blocked path
     /// in the state it is in, as while AutoMapping drives) leaves the path
@@ -175,6 +204,7 @@ impl AutoMoveActor {
             plan_timer: None,
             held: None,
             last_plan: None,
+            last_shortcut: None,
             progress: None,
             stalls: 0,
             nearest: None,
@@ -188,6 +218,8 @@ impl AutoMoveActor {
             blocked_by: None,
             last_blocked: None,
             kept: Vec::new(),
+            squeezes: Vec::new(),
+            unsqueezed: None,
             unanswered: 0,
         }
     }
@@ -238,12 +270,16 @@ impl AutoMoveActor {
         let id = self.next_id;
         tracing::debug!(actor = %ctx.path(), t = ctx.now().as_secs_f64(), id, why = ?why, "plan asked for");
         self.pending = Some((id, why));
-        self.last_plan = Some(ctx.now());
+        if why == Why::Shortcut {
+            self.last_shortcut = Some(ctx.now());
+        } else {
+            self.last_plan = Some(ctx.now());
+        }
         let request = TreeMsg::PlanRequest(PlanRequest {
             id,
             start: pose.pose,
             goal: goal.pose,
-            avoid: self.kept.clone(),
+            avoid: self.kept.iter().chain(&self.squeezes).copied().collect(),
         });
         if let Some(t) = self.plan_timer.take() {
             t.cancel();
@@ -296,6 +332,15 @@ impl AutoMoveActor {
         let Some(goal) = self.goal.as_ref().map(|g| g.id) else {
             return Ok(());
         };
+        let closed = matches!(
+            reply.result,
+            Err(NoPath::Disconnected | NoPath::StartOccupied(_))
+        );
+        if closed && !self.squeezes.is_empty() {
+            self.squeezes.clear();
+            self.unsqueezed = Some(why);
+            return Ok(());
+        }
         if why == Why::Check {
             if let (Mode::Suspended, Ok(path)) = (self.mode, &reply.result) {
                 if self.handback_allowed(path) {
@@ -417,9 +462,11 @@ impl AutoMoveActor {
         } else if self.mode == Mode::Active
             && self.pending.is_none()
             && self.deferred.is_none()
-            && self
-                .last_plan
-                .is_none_or(|at| t.saturating_sub(at).as_secs_f64() >= self.config.replan_period_s)
+            && [self.last_plan, self.last_shortcut].iter().all(|last| {
+                last.is_none_or(|at| {
+                    t.saturating_sub(at).as_secs_f64() >= self.config.replan_period_s
+                })
+            })
             && self.short_way_seen_clear()
         {
             self.plan_soon(ctx, Why::Shortcut).await?;
@@ -558,6 +605,7 @@ impl AutoMoveActor {
             // Where it failed before is behind it now.
             self.unsafe_at = None;
             self.last_blocked = None;
+            self.squeezes.clear();
         }
         Ok(())
     }
@@ -621,11 +669,8 @@ impl AutoMoveActor {
                 self.last_plan = Some(t);
                 self.mode = Mode::AwaitingDecision;
                 self.velocity(ctx, t, Twist::default()).await?;
-                let again = self
-                    .unsafe_at
-                    .is_some_and(|p| p.distance(&pose.pose) < self.config.progress_distance_m);
+                let again = self.no_safe_command_at(pose.pose);
                 self.stalls += u32::from(again);
-                self.unsafe_at = Some(pose.pose);
                 // Held still by what is near, not by a cell on the path:
                 // the controller's point is the one to see clear.
                 self.blocked_by = None;
@@ -634,7 +679,10 @@ impl AutoMoveActor {
                 tracing::info!(actor = %ctx.path(), t = t.as_secs_f64(), goal, why, x, y, "no safe command: asking the recoverer");
                 return super::emit(ctx, ComponentEvent::NoPath { goal }).await;
             }
-            Status::Blocked if may_replan => return self.request_plan(ctx, Why::Blocked).await,
+            Status::Blocked if may_replan => {
+                self.no_safe_command_at(pose.pose);
+                return self.request_plan(ctx, Why::Blocked).await;
+            }
             Status::NoPath if may_replan => return self.request_plan(ctx, Why::Fresh).await,
             Status::Blocked | Status::NoPath => return Ok(()),
         }
@@ -684,6 +732,52 @@ impl AutoMoveActor {
             self.kept
                 .retain(|&p| !crate::auto_move::seen_clear_by(scan, pose.pose, p, KEPT_CLEAR_M));
         }
+    }
+
+    /// Notes that the controller found no safe command with the robot at
+    /// `at`, and says whether it had already found none there (within
+    /// `progress_distance_m`): the path given since led back to the same
+    /// spot, whose gap ahead is then kept closed to the planner.
+    fn no_safe_command_at(&mut self, at: Pose2D) -> bool {
+        let again = self
+            .unsafe_at
+            .is_some_and(|p| p.distance(&at) < self.config.progress_distance_m);
+        self.unsafe_at = Some(at);
+        let Some(controller) = self.controller.as_ref() else {
+            return again;
+        };
+        // Only a gap too narrow to drive between what the maps know (the
+        // walls, and the object map's objects): a pose or a sweep that
+        // cannot be trusted says nothing of the way ahead, and what only
+        // the Mapper has seen beside the gap may be a person standing,
+        // who walks on. (Kept for a person who stood there, the way
+        // stayed closed after they had gone: temporary_blocking office
+        // world 14590944185294560099.)
+        let ahead = controller.blocked_at();
+        let unmapped = ahead.is_some_and(|(x, y)| {
+            self.obstacles
+                .unmapped_near(&self.known, x, y, UNMAPPED_NEAR_M)
+        });
+        let narrow =
+            controller.block() == Some(crate::auto_move::Block::NoSafeCommand) && !unmapped;
+        if let (true, true, Some(ahead)) = (again, narrow, ahead) {
+            let known = self
+                .squeezes
+                .iter()
+                .any(|p| (p.0 - ahead.0).hypot(p.1 - ahead.1) < self.grid.resolution);
+            if !known && ahead.0.is_finite() && ahead.1.is_finite() {
+                if self.squeezes.len() == SQUEEZES {
+                    self.squeezes.remove(0);
+                }
+                self.squeezes.push(ahead);
+                tracing::debug!(
+                    x = ahead.0,
+                    y = ahead.1,
+                    "no safe command twice here: the gap ahead kept closed"
+                );
+            }
+        }
+        again
     }
 
     /// Keeps `at`, what the way was found blocked by, for the planner to
@@ -828,8 +922,10 @@ impl AutoMoveActor {
                 self.blocked_by = None;
                 self.last_blocked = None;
                 self.kept.clear();
+                self.squeezes.clear();
                 self.mode = Mode::Active;
                 self.last_plan = None;
+                self.last_shortcut = None;
                 self.progress = None;
                 super::emit(ctx, ComponentEvent::AutoMoveStarted { goal: id }).await?;
                 self.plan_soon(ctx, Why::Fresh).await?;
@@ -855,9 +951,16 @@ impl AutoMoveActor {
                     // every replan (t11 t12, once a second), its 10 s never
                     // ran out, `stalls` never rose, and nothing escalated
                     // to t13: a BARN robot stood still through 71 pairs.
-                    // A resume follows another behaviour's moves: afresh.
+                    // A resume follows another behaviour's moves: afresh,
+                    // and the paths the robot failed to make progress on
+                    // were from elsewhere. Counted on, the first blocked
+                    // path after a handback sent the robot straight back
+                    // to ContourTracking, with a way open (t11 t13 t14
+                    // over and over, permanent_blocking office world
+                    // 16336804377378364962).
                     if c == Command::Resume {
                         self.progress = None;
+                        self.stalls = 0;
                     }
                     let why = if c == Command::Replan {
                         Why::Decision
@@ -947,6 +1050,9 @@ impl Actor for AutoMoveActor {
             TreeMsg::Obstacles(o) => self.set_obstacles(&o),
             TreeMsg::PlanReply(r) => {
                 self.on_reply(&r, ctx).await?;
+                if let Some(why) = self.unsqueezed.take() {
+                    self.request_plan(ctx, why).await?;
+                }
                 if let Some(t) = self.held.take() {
                     self.control(t, ctx).await?;
                     self.end_tick(t);
@@ -1086,6 +1192,29 @@ impl ObstacleIndex {
         add(&o.people, clearance.people_m, Some(&mut people));
         out.people = people;
         out
+    }
+
+    /// True if an obstacle cell within `r` of `(x, y)` is one `known`
+    /// (the maps) does not show occupied: something only the Mapper has
+    /// seen, standing or walking.
+    fn unmapped_near(&self, known: &GridMap, x: f64, y: f64, r: f64) -> bool {
+        let (bx, by) = bucket(x, y);
+        let reach = (r / BUCKET_M).ceil() as i64;
+        (-reach..=reach).any(|dy| {
+            (-reach..=reach).any(|dx| {
+                self.buckets
+                    .get(&(bx + dx, by + dy))
+                    .into_iter()
+                    .flatten()
+                    .any(|&(ox, oy, _)| {
+                        (ox - x).hypot(oy - y) <= r
+                            && known
+                                .world_to_cell(ox, oy)
+                                .and_then(|c| known.get(c))
+                                .is_none_or(|v| (0..=50).contains(&v))
+                    })
+            })
+        })
     }
 
     /// True if the cell holding `(x, y)` is one the planner would not
