@@ -160,10 +160,11 @@ pub struct AutoMoveActor {
     /// a map cleared by a recovery).
     kept: Vec<(f64, f64)>,
     /// Where the robot twice found no safe command on the path it was
-    /// given (the lookahead point it could not reach): a gap the planner
-    /// calls wide enough that the controller cannot pass. Free floor the
-    /// lidar sees clear at once, so kept (not seen clear) until the robot
-    /// is a progress step nearer the goal or the goal changes. Replanned
+    /// given (the lookahead point it could not reach), between things the
+    /// maps know: a gap the planner calls wide enough that the controller
+    /// cannot pass. Free floor the lidar sees clear at once, so kept (not
+    /// seen clear) until the robot is a progress step nearer the goal or
+    /// the goal changes. Replanned
     /// without it, the robot in permanent_blocking office world
     /// 9417553957523551156 was led back into a doorway a landmark half
     /// fills, three times, and ContourTracking gave up there boxed in.
