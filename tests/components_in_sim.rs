@@ -566,7 +566,16 @@ fn the_localizer_stays_within_three_sigma_of_the_truth_along_the_route() {
         600.0,
     );
     assert_eq!(out.error, None);
-    assert_eq!(out.reached(), 4, "{:?}", out.record.events);
+    // Where the robot ended, for a run that stalls: under a loaded
+    // machine (an eval on both cores) it has failed to reach goal 4 in
+    // 2 of 9 runs, not yet traced.
+    let last = out.rows.last().map(|r| (r.t, r.truth));
+    assert_eq!(
+        out.reached(),
+        4,
+        "{:?}; the last tick and true pose: {last:?}",
+        out.record.events
+    );
     // The estimate of each tick against the truth of the same tick.
     let truth: std::collections::HashMap<Duration, Pose2D> =
         out.rows.iter().map(|r| (r.t, r.truth)).collect();
