@@ -894,6 +894,13 @@ impl Near {
             .any(|(p, f2)| within(*p, at, *f2))
     }
 
+    /// True if the robot at `at` touches no return (below its floor) and
+    /// comes within its reach of no person: a point a slow move may pass.
+    fn clear_at(&self, at: (f64, f64), floors: &[f64]) -> bool {
+        let people = self.reach * self.reach;
+        !self.touches(at, floors) && !self.people.iter().any(|p| within(*p, at, people))
+    }
+
     /// The points of the arc `(v, w)` over the horizon: (step from 1,
     /// point, how far a person could have closed in by then).
     fn arc(
@@ -935,11 +942,9 @@ fn edge_past(
     let slow = v.min(EDGE_SPEED);
     let near = Near::around(scan, slow * cfg.collision_horizon_s, cfg, pose, around);
     let floor = near.floors();
-    let people = near.reach * near.reach;
     let clear = |t: &Twist| {
-        near.arc(t.linear, t.angular, cfg).all(|(_, at, _)| {
-            !near.touches(at, &floor) && !near.people.iter().any(|p| within(*p, at, people))
-        })
+        near.arc(t.linear, t.angular, cfg)
+            .all(|(_, at, _)| near.clear_at(at, &floor))
     };
     let score = |t: &Twist| {
         let (x, y) = crate::sweep::arc_point(t.linear, t.angular, cfg.collision_horizon_s);
@@ -1006,17 +1011,16 @@ fn free_heading(
     const HEADINGS: i32 = 36;
     const STEPS: i32 = 8;
     let toward = target.1.atan2(target.0);
-    let people = near.reach * near.reach;
     let free = |phi: f64| {
         let (s, c) = phi.sin_cos();
         (1..=STEPS).all(|k| {
             let d = run * f64::from(k) / f64::from(STEPS);
-            let at = (d * c, d * s);
-            !near.touches(at, floor) && !near.people.iter().any(|p| within(*p, at, people))
+            near.clear_at((d * c, d * s), floor)
         })
     };
-    // Towards the target by more than half the run: the arcs' own test
-    // (`edge_past`) then takes the straight run once the robot faces it.
+    // Within 53° of the target (cos > 0.6): the arcs' own test in
+    // `edge_past` (nearer the target by half the run) then takes the
+    // straight run once the robot faces it.
     let best = (0..HEADINGS)
         .map(|k| {
             normalize_angle(toward + std::f64::consts::TAU * f64::from(k) / f64::from(HEADINGS))
