@@ -77,8 +77,8 @@ fn auto_move_crashing_mid_route_is_sent_the_goal_again_and_reaches_it() {
 #[test]
 fn contour_tracking_crashing_mid_way_is_started_again_towards_the_goal() {
     // In the fault-free run on the paper's net ContourTracking drives
-    // from 72 s to 127 s; it crashes 4 s in.
-    let out = run_faulted(paper_config(), paths::CONTOUR_TRACKING, 76.0);
+    // from 41.9 s to 208.6 s; it crashes 4 s in.
+    let out = run_faulted(paper_config(), paths::CONTOUR_TRACKING, 46.0);
     let r = &out.report;
     let (_, who, sent) = &r.resumed[0];
     assert_eq!(who, paths::CONTOUR_TRACKING);
@@ -102,8 +102,8 @@ fn auto_move_crashing_while_suspended_stays_idle_and_contour_tracking_goes_on() 
 
 #[test]
 fn auto_move_crashing_while_contour_tracking_drives_holds_the_goal_suspended_for_the_handback() {
-    // t13 at 72 s, the handback (t14) at 100 s in the fault-free run; the
-    // crash is at 90 s.
+    // t13 at 41.9 s, the handback (t14) at 191.9 s in the fault-free run;
+    // the crash is at 90 s.
     // The restarted AutoMove had no goal, dropped every CheckPath, and
     // ContourTracking drove to the goal.
     let out = run_with_fault(paths::AUTO_MOVE, 90.0);

@@ -327,6 +327,11 @@ struct PersonDisc {
     seen: Vec<usize>,
 }
 
+/// How far past a return the cell that tells whether the thing came there
+/// lies, metres: inside a person (0.25 m and up) and a landmark (0.12 m
+/// and up) seen head on, two cells past the one the return is on.
+const ARRIVAL_DEPTH_M: f64 = 0.1;
+
 /// The most people's bodies the Mapper keeps.
 const DISCS_KEPT: usize = 64;
 
@@ -461,7 +466,18 @@ impl Mapper {
                 }
             });
             let Some(i) = end_cell else { continue };
-            let before = log_odds[i];
+            // Inside what the beam hit, a body's depth past its surface: a
+            // cell no beam crosses while the thing stands there, whatever
+            // side it is seen from. The surface cell itself will not do: a
+            // landmark's outline is crossed by the beams grazing it, and a
+            // still disc seen at 4 m had three of its five returns on cells
+            // "seen free" (every landmark of a temporary_blocking office
+            // world became a person, seed 14592490038077130239).
+            let deep = reach * cells_per_m + 0.5 + ARRIVAL_DEPTH_M * cells_per_m;
+            let inside = grid
+                .grid_cell((o.0 + deep * ux, o.1 + deep * uy))
+                .map(|(c, r)| r * grid.width + c);
+            let arrived = inside.is_some_and(|j| log_odds[j] <= 5.0 * config.miss);
             if hit {
                 add(config, flags, log_odds, updated, i, config.hit, t);
                 marked += 1;
@@ -482,8 +498,8 @@ impl Mapper {
                     spacing: spread * reach,
                     cell: i,
                     // Seen through by five beams more than ended there:
-                    // not the surface of a thing that was there.
-                    arrived: before <= 5.0 * config.miss,
+                    // not the inside of a thing that was there.
+                    arrived,
                 });
             }
         }
@@ -960,6 +976,76 @@ mod tests {
         // The walls are static (the west wall: the person stands between
         // the robot and the east one).
         assert!(m.is_static_obstacle((0, 60), 100.0));
+    }
+
+    #[test]
+    fn small_still_things_driven_past_are_never_taken_for_people_who_came() {
+        // Landmarks of 0.15–0.2 m radius, driven past at 0.85–4 m: the
+        // beams grazing their outlines cross the cells of their surface,
+        // and, through the estimate's wobble, some of their insides. Taken
+        // for people who came there, they were given a person's room and
+        // closed the corridor beside them (temporary_blocking office world
+        // 14592490038077130239: the robot went back 35 m the way it had
+        // come).
+        let world = room();
+        let passes = [
+            // The landmark's y and radius; the robot's y and pace a tick.
+            (3.45, 0.15, 2.6, 0.05),
+            (4.5, 0.15, 1.0, 0.05),
+            (3.0, 0.12, 1.5, 0.03),
+            (5.0, 0.2, 1.0, 0.04),
+            (3.3, 0.18, 2.0, 0.025),
+        ];
+        for (ly, r, y0, step) in passes {
+            let mut m = Mapper::new(&world, MapperConfig::default()).unwrap();
+            let landmark = (7.0, ly, r);
+            for k in 0..(8.0 / step) as i32 {
+                let t = 0.1 * f64::from(k);
+                let truth = Pose2D::new(0.5 + step * f64::from(k), y0, 0.0);
+                // An estimate as good as the localizer's: a centimetre and
+                // a hundredth of a radian off, a different way each sweep;
+                // and a centimetre of range noise.
+                let wobble = (0.7 * f64::from(k)).sin();
+                let pose = Pose2D::new(
+                    truth.x + 0.01 * wobble,
+                    truth.y - 0.01 * wobble,
+                    0.01 * wobble,
+                );
+                let mut scan = sweep(&world, truth, &[landmark]);
+                for (b, range) in scan.ranges.iter_mut().enumerate() {
+                    let u =
+                        ((b as f64 * 12.9898 + f64::from(k) * 78.233).sin() * 43758.5453).fract();
+                    *range += 0.02 * (u - 0.5);
+                }
+                m.integrate(&scan, pose, t);
+                let seen = m.dynamic_obstacles(t);
+                assert!(
+                    seen.people.is_empty(),
+                    "{landmark:?} from y {y0}, at {t:.1} s: {seen:?}"
+                );
+            }
+            assert!(
+                !m.dynamic_obstacles(60.0).still.is_empty(),
+                "{landmark:?} stays"
+            );
+        }
+    }
+
+    #[test]
+    fn one_standing_where_the_beams_had_seen_free_is_a_person_who_came() {
+        let world = room();
+        let mut m = Mapper::new(&world, MapperConfig::default()).unwrap();
+        let pose = Pose2D::new(1.0, 3.0, 0.0);
+        for k in 0..10 {
+            m.integrate(&sweep(&world, pose, &[]), pose, 0.1 * f64::from(k));
+        }
+        // Stepped in between two sweeps, 5 m ahead.
+        let person = (6.0, 3.0, 0.25);
+        for k in 10..20 {
+            m.integrate(&sweep(&world, pose, &[person]), pose, 0.1 * f64::from(k));
+        }
+        let seen = m.dynamic_obstacles(2.0);
+        assert!(!seen.people.is_empty(), "a person: {seen:?}");
     }
 
     #[test]

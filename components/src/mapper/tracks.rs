@@ -31,13 +31,12 @@
 //!
 //! - its centre went faster than the threshold over most of the window
 //!   (a walker's pace is 0.5 m/s and up in the evaluation's worlds);
-//! - a quarter of its returns over the window *arrived*: they fell on
-//!   cells the beams had seen free (through them five times more than
-//!   they ended there). A still thing's new returns fall on its own
-//!   surface, which no beam has passed through (a face seen at a glancing
-//!   angle flickers between its cells and the ones before it, which never
-//!   gather that much free evidence); a walker's fall where there was
-//!   nobody a moment ago;
+//! - a quarter of its returns over the window *arrived*: the cell a
+//!   body's depth past each (inside what the beam hit) had been seen free
+//!   (beams through it five times more than ended there). Inside a still
+//!   thing no beam has passed, from whatever side; its surface will not
+//!   do, for the beams grazing a small landmark's outline cross the cells
+//!   of it; where a walker stands there was nobody a moment ago;
 //! - it left where it was: at most a fifth of the cells its newest returns
 //!   fell on are among those of its oldest in the window. A still face
 //!   seen from another side keeps most of its cells.
@@ -78,7 +77,8 @@ pub(super) struct Hit {
     pub(super) spacing: f64,
     /// The cell it marks.
     pub(super) cell: usize,
-    /// Its cell had been seen free before this return.
+    /// The cell a body's depth past it had been seen free before this
+    /// return: what it hit stands where the beams saw nothing.
     pub(super) arrived: bool,
 }
 
@@ -141,7 +141,12 @@ pub(super) struct Seen {
 }
 
 /// The share of a solid view's returns that must have arrived on cells
-/// seen free for what stands there to be a person who came there.
+/// seen free for what stands there to be a person who came there. A
+/// person who came has all of theirs so. A landmark of 0.12 m seen at 3 m
+/// through a centimetre's wobble of the estimate still has three of five
+/// (its outer beams graze it); at 0.8 it did not, but the two people of
+/// §5.3's run then each closed the corridor beside them by a centimetre,
+/// the handback never came, and Bug2 did not find the goal's door.
 const ARRIVED_SHARE: f64 = 0.6;
 
 /// The widest a person is, metres: a thing that came where the beams saw
@@ -254,6 +259,24 @@ impl Tracker {
                     .back()
                     .is_some_and(|g| g.arrived as f64 >= ARRIVED_SHARE * g.cells.len() as f64);
             let became_person = (tr.moving || came) && !tr.person;
+            if became_person {
+                let (x, y) = centres[s];
+                let (returns, arrived) = tr
+                    .history
+                    .back()
+                    .map_or((0, 0), |g| (g.cells.len(), g.arrived));
+                tracing::debug!(
+                    t,
+                    track = tr.id,
+                    x,
+                    y,
+                    moving = tr.moving,
+                    came,
+                    returns,
+                    arrived,
+                    "a person"
+                );
+            }
             tr.person |= tr.moving || came;
             for &h in &hits_of {
                 if tr.cells.len() == CELLS_KEPT {
