@@ -678,8 +678,48 @@ pub fn seen_clear(scan: &LaserScan, pose: Pose2D, at: (f64, f64)) -> bool {
 }
 
 /// [`seen_clear`] within `past` metres of the point, and as far past it.
-pub fn seen_clear_by(scan: &LaserScan, pose: Pose2D, (x, y): (f64, f64), past: f64) -> bool {
+pub fn seen_clear_by(scan: &LaserScan, pose: Pose2D, at: (f64, f64), past: f64) -> bool {
+    seen_clear_within(scan, pose, at, past, 0.0)
+}
+
+/// [`seen_clear_by`] from an estimate: the beams that may have passed the
+/// point are those within two standard deviations of the estimate's
+/// heading and position of it as well. From 10 m, a heading 0.02 rad off
+/// (a 1.6σ error of MCL's) looks 0.2 m beside the point: past the person
+/// who stood there, the short way was seen clear, taken, and driven back
+/// to (temporary_blocking office world 2733835166949410537).
+pub fn seen_clear_from(
+    scan: &LaserScan,
+    estimate: &interfaces::tree::PoseEstimate,
+    at: (f64, f64),
+    past: f64,
+) -> bool {
+    let c = &estimate.covariance;
+    let (var_xy, var_theta) = (c[(0, 0)] + c[(1, 1)], c[(2, 2)]);
+    // An estimate that cannot say how sure it is sees nothing clear.
+    if !(var_xy >= 0.0 && var_theta >= 0.0) {
+        return false;
+    }
+    let (position, heading) = (var_xy.sqrt(), var_theta.sqrt());
+    let (dx, dy) = (at.0 - estimate.pose.x, at.1 - estimate.pose.y);
+    let slack = 2.0 * (position + heading * dx.hypot(dy));
+    seen_clear_within(scan, estimate.pose, at, past, slack)
+}
+
+/// [`seen_clear_by`], the beams within `past` plus `slack` metres of the
+/// point (beside it) checked.
+fn seen_clear_within(
+    scan: &LaserScan,
+    pose: Pose2D,
+    (x, y): (f64, f64),
+    past: f64,
+    slack: f64,
+) -> bool {
     let past_m = if past.is_finite() { past.max(0.0) } else { 0.3 };
+    // An estimate that cannot say where it is sees nothing clear.
+    if !(slack.is_finite() && slack >= 0.0) {
+        return false;
+    }
     if !crate::sweep::well_formed(scan) || scan.angle_increment == 0.0 {
         return false;
     }
@@ -690,7 +730,8 @@ pub fn seen_clear_by(scan: &LaserScan, pose: Pose2D, (x, y): (f64, f64), past: f
         return false;
     }
     let bearing = ly.atan2(lx);
-    let half = (past_m / d.max(past_m)).atan();
+    let beside = past_m + slack;
+    let half = (beside / d.max(beside)).atan();
     let mut seen = false;
     for (k, r) in crate::sweep::beams(scan, 1) {
         let off = interfaces::geometry::normalize_angle(scan.bearing(k) - bearing);
@@ -1622,6 +1663,42 @@ mod tests {
             ..free.clone()
         };
         assert!(!seen_clear(&short, pose, spot));
+    }
+
+    #[test]
+    fn a_point_seen_from_afar_is_clear_only_if_the_heading_error_hides_nothing_there() {
+        // Someone 10 m ahead, just left of where the way was found blocked.
+        let person: Vec<(f64, f64)> = (0..6).map(|i| (10.0, 0.1 + 0.1 * f64::from(i))).collect();
+        let sweep = sweep_seeing(&person);
+        let spot = (10.0, -0.1);
+        assert!(
+            !seen_clear(&sweep, Pose2D::default(), spot),
+            "from the true pose they are seen"
+        );
+        // The estimate faces 0.02 rad further left (1.7 of its sigmas).
+        let off = Pose2D::new(0.0, 0.0, 0.02);
+        assert!(
+            seen_clear(&sweep, off, spot),
+            "taken at its word, the estimate looks past them"
+        );
+        let estimate = interfaces::tree::PoseEstimate {
+            stamp: std::time::Duration::ZERO,
+            pose: off,
+            covariance: nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(
+                1e-4,
+                1e-4,
+                0.012f64.powi(2),
+            )),
+        };
+        assert!(!seen_clear_from(&sweep, &estimate, spot, 0.3));
+        // Near, the same error hides nothing: what is free is seen free.
+        assert!(seen_clear_from(&sweep, &estimate, (2.0, -0.1), 0.3));
+        // An estimate that does not know where it is sees nothing clear.
+        let lost = interfaces::tree::PoseEstimate {
+            covariance: nalgebra::Matrix3::from_diagonal_element(f64::NAN),
+            ..estimate
+        };
+        assert!(!seen_clear_from(&sweep, &lost, (2.0, -0.1), 0.3));
     }
 
     fn straight(to: f64) -> AutoMove {

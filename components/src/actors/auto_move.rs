@@ -485,7 +485,7 @@ impl AutoMoveActor {
         else {
             return false;
         };
-        crate::auto_move::seen_clear(scan, pose.pose, at)
+        crate::auto_move::seen_clear_from(scan, &pose, at, 0.3)
     }
 
     /// Takes the reply to a [`Why::Shortcut`] plan if it is shorter than
@@ -576,7 +576,7 @@ impl AutoMoveActor {
             return true;
         };
         let seen_clear = match (self.pose, self.scan.as_deref()) {
-            (Some(pose), Some(scan)) => crate::auto_move::seen_clear(scan, pose.pose, b),
+            (Some(pose), Some(scan)) => crate::auto_move::seen_clear_from(scan, &pose, b, 0.3),
             _ => false,
         };
         seen_clear || !near(b, self.clearance.people_m)
@@ -731,7 +731,7 @@ impl AutoMoveActor {
         }
         if let (Some(scan), Some(pose)) = (self.scan.as_deref(), self.pose) {
             self.kept
-                .retain(|&p| !crate::auto_move::seen_clear_by(scan, pose.pose, p, KEPT_CLEAR_M));
+                .retain(|&p| !crate::auto_move::seen_clear_from(scan, &pose, p, KEPT_CLEAR_M));
         }
     }
 
